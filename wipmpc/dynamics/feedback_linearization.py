@@ -1,0 +1,182 @@
+"""Partial feedback linearization, eqs. (4)-(6), and the linearized pitch dynamics of eq. (9).
+
+Rows (v, ω, v_a) of eq. (2) read (v̇, ω̇, v̇_a) = α(x) + Ψ(x) τ (4); the input transformation
+τ = Ψ⁻¹(u − α) (5) makes them u; what is left is the pitch η = (φ, v_φ) with
+η̇ = f_η(x, u) = (v_φ, r + S Ψ⁻¹ (u − α)) (6).
+
+Computationally the pitch acceleration follows from the one combination of eq. (2) that no torque
+enters: E has a one-dimensional left null space spanned by n (nᵀE = 0; for eq. (3)
+n ∝ (R, 0, 1, 0)), so nᵀ(M ν̇ + c) = 0 gives v̇_φ as an affine function of u. Both routes are the
+same function (a test checks it); the null-space one needs no inverse of M or Ψ.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from wipmpc.dynamics.reduced_model import actuation_matrix, dynamics_terms
+from wipmpc.robot.description import Robot
+
+
+@dataclass(frozen=True)
+class FLTerms:
+    """Terms of eq. (4) and of the pitch field f_η at one state.
+
+    Attributes:
+        alpha: α(x), shape (2 + n_a,).
+        Psi: Ψ(x), shape (2 + n_a, 2 + n_a).
+        r: Drift of the pitch acceleration (row v_φ of −M⁻¹c).
+        S: Input row of the pitch acceleration (row v_φ of M⁻¹E), shape (2 + n_a,).
+    """
+
+    alpha: np.ndarray
+    Psi: np.ndarray
+    r: float
+    S: np.ndarray
+
+
+def actuated_rows(n_a: int) -> np.ndarray:
+    """Indices of (v, ω, v_a) in ν: the rows that eq. (4) linearizes."""
+    return np.r_[0, 1, 3 : 3 + n_a]
+
+
+def fl_terms(robot: Robot, data: object, q: np.ndarray, nu: np.ndarray) -> FLTerms:
+    """α, Ψ, r, S of eqs. (4) and (6), straight from their definition (reference implementation)."""
+    M, c = dynamics_terms(robot, data, q, nu)
+    E = actuation_matrix(robot)
+    Minv = np.linalg.inv(M)
+    drift = -Minv @ c
+    gain = Minv @ E
+    rows = actuated_rows(robot.n_a)
+    return FLTerms(alpha=drift[rows], Psi=gain[rows], r=float(drift[2]), S=gain[2])
+
+
+def torque_from_input(fl: FLTerms, u: np.ndarray) -> np.ndarray:
+    """τ = Ψ⁻¹ (u − α), eqs. (5) and (17)."""
+    return np.linalg.solve(fl.Psi, u - fl.alpha)
+
+
+def f_eta(fl: FLTerms, v_phi: float, u: np.ndarray) -> np.ndarray:
+    """η̇ = f_η(x, u) = (v_φ, r + S Ψ⁻¹ (u − α)), the pitch field of eq. (6)."""
+    return np.array([v_phi, fl.r + fl.S @ np.linalg.solve(fl.Psi, u - fl.alpha)])
+
+
+@dataclass(frozen=True)
+class PitchLinearization:
+    """Eq. (9) at one auxiliary sample: η̇ ≈ A_η η + B_η u + f̄_η, and the torque map there.
+
+    Attributes:
+        A: ∂f_η/∂η, shape (2, 2).
+        B: ∂f_η/∂u, shape (2, 2 + n_a).
+        f_value: f_η(x̄, ū), shape (2,).
+        f_bar: f̄_η = f_η(x̄, ū) − A η̄ − B ū, shape (2,).
+        Psi_inv: Ψ⁻¹(x̄), shape (2 + n_a, 2 + n_a).
+        Psi_inv_alpha: Ψ⁻¹(x̄) α(x̄), shape (2 + n_a,) — so τ = Ψ⁻¹ u − Ψ⁻¹ α, eq. (15).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    f_value: np.ndarray
+    f_bar: np.ndarray
+    Psi_inv: np.ndarray
+    Psi_inv_alpha: np.ndarray
+
+
+class PitchDynamics:
+    """Evaluates f_η, its Jacobians (eq. 9) and the torque map with Pinocchio.
+
+    Holds its own ``pinocchio.Data`` (one instance per thread).
+    """
+
+    def __init__(self, robot: Robot) -> None:
+        self.robot = robot
+        self.data = robot.model.createData()
+        self.E = actuation_matrix(robot)
+        # Left null space of E (eq. 3): n with nᵀE = 0, scaled so that its v_φ entry is 1.
+        U, _, _ = np.linalg.svd(self.E)
+        n = U[:, -1]
+        self.n = n / n[2]
+        self.E_pinv = np.linalg.pinv(self.E)
+        self.rows = actuated_rows(robot.n_a)
+        self._G_nT = self.robot.G_pin @ self.n  # so that nᵀ G_pinᵀ x = (G_pin n) · x
+
+    def _pin_terms(self, q: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        robot = self.robot
+        q_pin = robot.pin_configuration(q)
+        v_pin = robot.G_pin @ nu
+        M_pin = pin.crba(robot.model, self.data, q_pin)
+        M_pin = np.triu(M_pin) + np.triu(M_pin, 1).T
+        c = robot.G_pin.T @ pin.nonLinearEffects(robot.model, self.data, q_pin, v_pin)
+        M = robot.G_pin.T @ M_pin @ robot.G_pin
+        return q_pin, v_pin, M, c
+
+    def pitch_acceleration_affine(self, M: np.ndarray, c: np.ndarray) -> tuple[float, np.ndarray]:
+        """(a0, b) with v̇_φ = a0 + b·u, from nᵀ(M ν̇ + c) = 0 (the second row of f_η in eq. 6)."""
+        nM = self.n @ M
+        return float(-(self.n @ c) / nM[2]), -nM[self.rows] / nM[2]
+
+    def torque_map(self, M: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(Ψ⁻¹, Ψ⁻¹α) from M and c: τ = E⁺(M ν̇(u) + c) is exact because nᵀ(M ν̇ + c) = 0."""
+        a0, b = self.pitch_acceleration_affine(M, c)
+        P = np.zeros((M.shape[0], self.rows.size))
+        P[self.rows, np.arange(self.rows.size)] = 1.0
+        P[2, :] = b
+        Psi_inv = self.E_pinv @ M @ P
+        Psi_inv_alpha = -self.E_pinv @ (M[:, 2] * a0 + c)
+        return Psi_inv, Psi_inv_alpha
+
+    def linearize(self, q: np.ndarray, nu: np.ndarray, u: np.ndarray) -> PitchLinearization:
+        """Eq. (9) at (x̄, ū): A_η = ∂f_η/∂η, B_η = ∂f_η/∂u, f̄_η; and Ψ⁻¹, Ψ⁻¹α for eq. (15)."""
+        robot = self.robot
+        q_pin, v_pin, M, c = self._pin_terms(q, nu)
+        a0, b = self.pitch_acceleration_affine(M, c)
+        a_phi = a0 + b @ u
+        nu_dot = np.zeros(robot.nv)
+        nu_dot[self.rows] = u
+        nu_dot[2] = a_phi
+        pin.computeRNEADerivatives(robot.model, self.data, q_pin, v_pin, robot.G_pin @ nu_dot)
+        # Implicit differentiation of g(φ, v_φ, v̇_φ) = nᵀ G_pinᵀ rnea(q, G_pin ν, G_pin ν̇) = 0.
+        g_a = self.n @ M[:, 2]
+        g_phi = self._G_nT @ self.data.dtau_dq[:, robot.pitch_v_index]
+        g_vphi = self._G_nT @ (self.data.dtau_dv @ robot.G_pin[:, 2])
+        A = np.array([[0.0, 1.0], [-g_phi / g_a, -g_vphi / g_a]])
+        B = np.zeros((2, self.rows.size))
+        B[1] = b
+        f_value = np.array([nu[2], a_phi])
+        eta = np.array([q[3], nu[2]])
+        Psi_inv, Psi_inv_alpha = self.torque_map(M, c)
+        return PitchLinearization(
+            A=A,
+            B=B,
+            f_value=f_value,
+            f_bar=f_value - A @ eta - B @ u,
+            Psi_inv=Psi_inv,
+            Psi_inv_alpha=Psi_inv_alpha,
+        )
+
+    def f_eta(self, q: np.ndarray, nu: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """η̇ = f_η(x, u) of eq. (6) by the null-space route."""
+        _, _, M, c = self._pin_terms(q, nu)
+        a0, b = self.pitch_acceleration_affine(M, c)
+        return np.array([nu[2], a0 + b @ u])
+
+    def torque(self, q: np.ndarray, nu: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """τ = Ψ⁻¹(x)(u − α(x)), eq. (17)."""
+        _, _, M, c = self._pin_terms(q, nu)
+        Psi_inv, Psi_inv_alpha = self.torque_map(M, c)
+        return Psi_inv @ u - Psi_inv_alpha
+
+    def equilibrium_pitch(self, q: np.ndarray) -> float:
+        """φ*: the pitch that puts the centre of mass over the wheel axle for the arm posture q_a.
+
+        Only gravity acts at rest, and gravity has no moment about the axle exactly when the CoM
+        is above it: φ* = atan2(−c_x, c_z) with c the CoM relative to the axle in the unpitched body.
+        """
+        robot = self.robot
+        q0 = np.array(q, dtype=float).copy()
+        q0[:4] = 0.0
+        com = pin.centerOfMass(robot.model, self.data, robot.pin_configuration(q0))
+        return float(np.arctan2(-com[0], com[2] - robot.R))

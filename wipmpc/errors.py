@@ -1,0 +1,44 @@
+"""Exceptions of wipmpc: one base class, subclasses that also derive from the fitting builtin."""
+
+from __future__ import annotations
+
+
+class WipmpcError(Exception):
+    """Base class of every error wipmpc raises on purpose; its message is one line for the user."""
+
+
+class ConfigError(WipmpcError, ValueError):
+    """A scenario, robot or campaign file is malformed, incomplete or out of range.
+
+    Args:
+        where: The file (and key) at fault, e.g. ``"helix.toml: [mpc] horizon"``.
+        what: What is wrong and what would be valid.
+    """
+
+    def __init__(self, where: str, what: str) -> None:
+        self.where = where
+        self.what = what
+        super().__init__(f"{where}: {what}")
+
+
+class UnknownNameError(WipmpcError, KeyError):
+    """A name (scenario, solver, joint, frame, reference type) is not known.
+
+    The message lists the valid names.
+    """
+
+    def __init__(self, kind: str, name: str, valid: list[str] | tuple[str, ...], where: str = "") -> None:
+        self.kind = kind
+        self.name = name
+        self.valid = list(valid)
+        prefix = f"{where}: " if where else ""
+        shown = ", ".join(self.valid[:30]) + (", ..." if len(self.valid) > 30 else "")
+        self.message = f"{prefix}unknown {kind} '{name}'; valid: {shown or '(none)'}"
+        super().__init__(self.message)
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return self.message
+
+
+class SolverError(WipmpcError, RuntimeError):
+    """A QP backend is missing or failed in a way the controller cannot recover from."""

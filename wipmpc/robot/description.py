@@ -1,0 +1,443 @@
+"""Robot description: a standard URDF plus a small joint map, loaded into a Pinocchio model.
+
+The URDF's root link is the body (the part that pitches). The planar base motion (x, y, θ) and the
+pitch φ are not in such a file: the loader adds them as two root joints, a planar joint and a
+revolute joint about the wheel axis placed on the axle, R above the ground.
+Every joint the map does not name is locked (Pinocchio's reduced model).
+"""
+
+from __future__ import annotations
+
+import tomllib
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from wipmpc.errors import ConfigError, UnknownNameError
+
+DATA_DIR = Path(__file__).parent / "data"
+
+
+@dataclass(frozen=True)
+class JointMap:
+    """Which joints of a URDF are the wheels, the actuated body joints and the hands.
+
+    Attributes:
+        urdf_path: The URDF file.
+        wheel_right: Joint name of the wheel at negative body y.
+        wheel_left: Joint name of the wheel at positive body y.
+        actuated: Names of the actuated body joints q_a, in order.
+        hands: Hand frame names by label ("right", "left", ...).
+        locked: Values [rad or m] of joints to lock; unnamed joints are locked at 0.
+        wheel_radius: Override of R [m], or None to read the wheel's collision geometry.
+        half_track: Override of a [m], or None to use the wheel joint origins.
+        torque_limits: Overrides of τ_M by joint name [N·m].
+        source: The map file, for messages.
+    """
+
+    urdf_path: Path
+    wheel_right: str
+    wheel_left: str
+    actuated: tuple[str, ...]
+    hands: dict[str, str]
+    locked: dict[str, float]
+    wheel_radius: float | None = None
+    half_track: float | None = None
+    torque_limits: dict[str, float] | None = None
+    source: str = "<code>"
+
+
+def builtin_robots() -> list[str]:
+    """Names of the robot descriptions shipped with wipmpc."""
+    return sorted(p.stem for p in DATA_DIR.glob("*.toml"))
+
+
+def resolve_robot_file(name_or_path: str, relative_to: Path | None = None) -> Path:
+    """Returns the joint-map file of a built-in robot name or of a path.
+
+    Raises:
+        UnknownNameError: Neither a built-in name nor an existing file.
+    """
+    if name_or_path in builtin_robots():
+        return DATA_DIR / f"{name_or_path}.toml"
+    path = Path(name_or_path)
+    if relative_to is not None and not path.is_absolute():
+        path = relative_to / path
+    if path.is_file():
+        return path
+    raise UnknownNameError("robot", name_or_path, builtin_robots() + ["<path to a joint-map .toml>"])
+
+
+def _positive(where: str, key: str, value: object) -> float:
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not np.isfinite(value) or value <= 0:
+        raise ConfigError(where, f"'{key}' must be a positive number, got {value!r}")
+    return float(value)
+
+
+def load_joint_map(path: Path) -> JointMap:
+    """Reads and validates a joint-map TOML file.
+
+    Raises:
+        ConfigError: The file is unreadable, malformed or lacks a key.
+    """
+    where = str(path)
+    try:
+        raw = tomllib.loads(Path(path).read_text())
+    except OSError as e:
+        raise ConfigError(where, f"cannot read robot joint map ({e.strerror})") from e
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(where, f"malformed TOML ({e})") from e
+    return joint_map_from_dict(raw, base_dir=Path(path).parent, where=where)
+
+
+def joint_map_from_dict(raw: dict, base_dir: Path, where: str) -> JointMap:
+    """Validates a joint map given as a dictionary (a TOML table)."""
+    known = {"urdf", "wheels", "actuated", "hands", "locked", "wheel_radius", "half_track", "torque_limits"}
+    for key in raw:
+        if key not in known:
+            raise ConfigError(where, f"unknown key '{key}'; valid: {', '.join(sorted(known))}")
+    if not isinstance(raw.get("urdf"), str):
+        raise ConfigError(where, "missing key 'urdf' (path of the URDF file, relative to this file)")
+    wheels = raw.get("wheels")
+    if not isinstance(wheels, dict) or not isinstance(wheels.get("right"), str) or not isinstance(wheels.get("left"), str):
+        raise ConfigError(where, "[wheels] needs 'right' and 'left' joint names")
+    extra = sorted(set(wheels) - {"right", "left"})
+    if extra:
+        raise ConfigError(where, f"unknown key '{extra[0]}' in [wheels]; valid: right, left")
+    actuated = raw.get("actuated", [])
+    if not isinstance(actuated, list) or not all(isinstance(a, str) for a in actuated):
+        raise ConfigError(where, "'actuated' must be a list of joint names")
+    if len(set(actuated)) != len(actuated):
+        raise ConfigError(where, "'actuated' names a joint twice")
+    hands = raw.get("hands", {})
+    if not isinstance(hands, dict) or not all(isinstance(v, str) for v in hands.values()):
+        raise ConfigError(where, "[hands] must map labels to frame names")
+    locked = raw.get("locked", {})
+    if not isinstance(locked, dict) or not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in locked.values()
+    ):
+        raise ConfigError(where, "[locked] must map joint names to numbers")
+    limits = raw.get("torque_limits")
+    if limits is not None:
+        if not isinstance(limits, dict):
+            raise ConfigError(where, "[torque_limits] must map joint names to numbers")
+        limits = {k: _positive(where, f"torque_limits.{k}", v) for k, v in limits.items()}
+    radius = raw.get("wheel_radius")
+    track = raw.get("half_track")
+    return JointMap(
+        urdf_path=(base_dir / raw["urdf"]).resolve(),
+        wheel_right=wheels["right"],
+        wheel_left=wheels["left"],
+        actuated=tuple(actuated),
+        hands=dict(hands),
+        locked={k: float(v) for k, v in locked.items()},
+        wheel_radius=None if radius is None else _positive(where, "wheel_radius", radius),
+        half_track=None if track is None else _positive(where, "half_track", track),
+        torque_limits=limits,
+        source=where,
+    )
+
+
+def _wheel_radius_from_urdf(urdf: Path, child_link: str, where: str) -> float:
+    """The radius of the wheel link's collision cylinder or sphere."""
+    try:
+        root = ET.parse(urdf).getroot()
+    except (ET.ParseError, OSError) as e:
+        raise ConfigError(str(urdf), f"unreadable URDF ({e})") from e
+    for link in root.iter("link"):
+        if link.get("name") != child_link:
+            continue
+        for tag in ("collision", "visual"):
+            for elem in link.iter(tag):
+                for shape in ("cylinder", "sphere"):
+                    geom = elem.find(f"geometry/{shape}")
+                    if geom is not None and geom.get("radius") is not None:
+                        return float(geom.get("radius"))
+    raise ConfigError(
+        where, f"no cylinder or sphere geometry on wheel link '{child_link}' in {urdf.name}: set 'wheel_radius'"
+    )
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A WIP robot as the controller sees it: a Pinocchio model and the reduced coordinates.
+
+    Reduced coordinates (the paper's notation): q = (x, y, θ, φ, q_a), ν = (v, ω, v_φ, v_a),
+    τ = (τ_right wheel, τ_left wheel, τ_a).
+
+    Attributes:
+        model: Pinocchio model with the root joints (planar, pitch) and locked joints removed.
+        name: Robot name from the URDF.
+        R: Wheel radius [m].
+        a: Half distance between the wheels [m].
+        n_a: Number of actuated body joints.
+        actuated_names: Names of q_a in order.
+        actuator_names: Names of the 2 + n_a actuators in τ order.
+        tau_limit: Symmetric torque limits τ_M [N·m], shape (2 + n_a,).
+        q_a_lower, q_a_upper: Position limits of q_a from the URDF [rad].
+        v_a_limit: Velocity limits of q_a from the URDF [rad/s].
+        wheel_velocity_limit: Velocity limit of the wheel joints [rad/s].
+        G_pin: Constant map from ν to Pinocchio's velocity (rolling without slipping built in).
+        B_pin: Selection of the actuated Pinocchio velocity coordinates, shape (nv_pin, 2 + n_a).
+        hands: Hand frame names by label.
+        idx_q_a, idx_v_a: Pinocchio configuration and velocity indices of q_a.
+        q_pin_reference: Pinocchio configuration with the wheels and locked joints at their values.
+        skeleton: (names, frame ids or joint ids, offsets) used to draw the robot.
+        source: The joint-map file.
+    """
+
+    model: object
+    name: str
+    R: float
+    a: float
+    n_a: int
+    actuated_names: tuple[str, ...]
+    actuator_names: tuple[str, ...]
+    tau_limit: np.ndarray
+    q_a_lower: np.ndarray
+    q_a_upper: np.ndarray
+    v_a_limit: np.ndarray
+    wheel_velocity_limit: float
+    G_pin: np.ndarray
+    B_pin: np.ndarray
+    hands: dict[str, str]
+    idx_q_a: np.ndarray
+    idx_v_a: np.ndarray
+    wheel_joint_ids: tuple[int, int]
+    pitch_v_index: int
+    q_pin_reference: np.ndarray
+    source: str
+
+    @property
+    def nq(self) -> int:
+        """Size of q = (x, y, θ, φ, q_a)."""
+        return 4 + self.n_a
+
+    @property
+    def nv(self) -> int:
+        """Size of ν = (v, ω, v_φ, v_a)."""
+        return 3 + self.n_a
+
+    @property
+    def n_u(self) -> int:
+        """Size of the transformed input u = (v̇, ω̇, v̇_a) and of τ."""
+        return 2 + self.n_a
+
+    @property
+    def total_mass(self) -> float:
+        """Mass of the whole robot [kg]."""
+        return float(sum(inertia.mass for inertia in self.model.inertias))
+
+    def pin_configuration(self, q: np.ndarray) -> np.ndarray:
+        """Pinocchio configuration of reduced coordinates q (wheel angles are irrelevant: axisymmetric)."""
+        q_pin = self.q_pin_reference.copy()
+        q_pin[0] = q[0]
+        q_pin[1] = q[1]
+        q_pin[2] = np.cos(q[2])
+        q_pin[3] = np.sin(q[2])
+        q_pin[4] = q[3]
+        q_pin[self.idx_q_a] = q[4:]
+        return q_pin
+
+    def pin_velocity(self, nu: np.ndarray) -> np.ndarray:
+        """Pinocchio velocity of reduced velocities ν."""
+        return self.G_pin @ nu
+
+    def frame_id(self, name: str, where: str = "") -> int:
+        """Pinocchio frame id of a frame name, with the valid names listed when absent."""
+        if not self.model.existFrame(name):
+            raise UnknownNameError("frame", name, [f.name for f in self.model.frames], where)
+        return int(self.model.getFrameId(name))
+
+    def hand_frame(self, label_or_frame: str, where: str = "") -> str:
+        """A hand label of the map ("right") or a frame name, resolved to a frame name."""
+        frame = self.hands.get(label_or_frame, label_or_frame)
+        self.frame_id(frame, where)
+        return frame
+
+
+def load_robot(map_file: str | Path, relative_to: Path | None = None) -> Robot:
+    """Loads a robot from a built-in name or a joint-map file.
+
+    Raises:
+        ConfigError: The map or the URDF is malformed, or names a joint/frame that is absent.
+        UnknownNameError: The robot name is not built in and no such file exists.
+    """
+    path = resolve_robot_file(str(map_file), relative_to)
+    return build_robot(load_joint_map(path))
+
+
+def build_robot(jm: JointMap) -> Robot:
+    """Builds the reduced WIP model of a URDF and its joint map."""
+    import pinocchio as pin
+
+    where = jm.source
+    if not jm.urdf_path.is_file():
+        raise ConfigError(where, f"URDF file not found: {jm.urdf_path}")
+    try:
+        fixed = pin.buildModelFromUrdf(str(jm.urdf_path))
+    except (ValueError, RuntimeError) as e:
+        raise ConfigError(str(jm.urdf_path), f"unreadable URDF ({str(e).splitlines()[0] if str(e) else e})") from e
+    joint_names = list(fixed.names)[1:]
+
+    def joint_id(name: str) -> int:
+        if name not in joint_names:
+            raise UnknownNameError("joint", name, joint_names, f"{where} ({jm.urdf_path.name})")
+        return int(fixed.getJointId(name))
+
+    for name in list(jm.locked) + list(jm.actuated) + [jm.wheel_right, jm.wheel_left]:
+        joint_id(name)
+    if jm.wheel_right in jm.actuated or jm.wheel_left in jm.actuated or jm.wheel_right == jm.wheel_left:
+        raise ConfigError(where, "the two wheels must be distinct joints, not listed in 'actuated'")
+
+    # Wheel geometry in the root-link (body) frame at the neutral configuration.
+    data = fixed.createData()
+    pin.forwardKinematics(fixed, data, pin.neutral(fixed))
+    centres, axes = [], []
+    for name in (jm.wheel_right, jm.wheel_left):
+        jid = joint_id(name)
+        if fixed.joints[jid].nv != 1:
+            raise ConfigError(where, f"wheel joint '{name}' must be revolute or continuous")
+        oMi = data.oMi[jid]
+        J = pin.computeJointJacobian(fixed, data, pin.neutral(fixed), jid)  # LOCAL
+        axis_local = J[3:, fixed.joints[jid].idx_v]
+        centres.append(np.array(oMi.translation))
+        axes.append(oMi.rotation @ axis_local)
+    signs = []
+    for name, axis in zip((jm.wheel_right, jm.wheel_left), axes):
+        if abs(abs(axis[1]) - 1.0) > 1e-6:
+            raise ConfigError(where, f"wheel joint '{name}' axis {np.round(axis, 4).tolist()} is not the body's ±y axis")
+        signs.append(float(np.sign(axis[1])))
+    c_r, c_l = centres
+    if abs(c_r[0] - c_l[0]) > 1e-9 or abs(c_r[2] - c_l[2]) > 1e-9:
+        raise ConfigError(where, "the wheel joint origins are not on a common axle (different x or z in the body frame)")
+    if not c_r[1] < c_l[1]:
+        raise ConfigError(where, f"wheels.right ('{jm.wheel_right}') must be the wheel at negative body y")
+    p_axle = 0.5 * (c_r + c_l)
+    a = jm.half_track if jm.half_track is not None else float(0.5 * (c_l[1] - c_r[1]))
+    if jm.wheel_radius is not None:
+        R = jm.wheel_radius
+    else:
+        link = _child_link_of(jm.urdf_path, jm.wheel_right)
+        R = _wheel_radius_from_urdf(jm.urdf_path, link, where)
+    if not R > 0:
+        raise ConfigError(where, f"wheel radius must be positive, got {R}")
+
+    # Root joints: planar (x, y, θ; velocity in the local frame, so G_pin is constant), then the
+    # pitch about the axle, R above the ground; the URDF's root link is appended at -p_axle.
+    # Two joints rather than a composite: Pinocchio's RNEA derivatives are wrong through a
+    # composite joint (checked against finite differences, pinocchio 4.1).
+    base = pin.Model()
+    base.name = fixed.name
+    j_planar = base.addJoint(0, pin.JointModelPlanar(), pin.SE3.Identity(), "base_planar")
+    base.appendBodyToJoint(j_planar, pin.Inertia.Zero(), pin.SE3.Identity())
+    j_pitch = base.addJoint(j_planar, pin.JointModelRY(), pin.SE3(np.eye(3), np.array([0.0, 0.0, R])), "base_pitch")
+    base.appendBodyToJoint(j_pitch, pin.Inertia.Zero(), pin.SE3.Identity())
+    body = base.addFrame(pin.Frame("wip_axle", j_pitch, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+    full = pin.appendModel(base, fixed, body, pin.SE3(np.eye(3), -p_axle))
+    full.name = fixed.name
+
+    keep = {jm.wheel_right, jm.wheel_left, *jm.actuated}
+    q_ref = pin.neutral(full)
+    lock_ids = []
+    for jid in range(3, full.njoints):
+        name = full.names[jid]
+        if name in keep:
+            continue
+        lock_ids.append(jid)
+        value = jm.locked.get(name, 0.0)
+        j = full.joints[jid]
+        if j.nq == 1:
+            q_ref[j.idx_q] = value
+        elif j.nq == 2:  # continuous joint: (cos, sin)
+            q_ref[j.idx_q : j.idx_q + 2] = (np.cos(value), np.sin(value))
+        elif value != 0.0:
+            raise ConfigError(where, f"locked joint '{name}' has {j.nq} coordinates; only 1-dof joints take a value")
+    model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
+    q_pin_reference = pin.neutral(model)
+
+    for name in jm.actuated:
+        j = model.joints[model.getJointId(name)]
+        if j.nq != 1 or j.nv != 1:
+            raise ConfigError(where, f"actuated joint '{name}' must be revolute or prismatic (1 coordinate)")
+    idx_q_a = np.array([model.joints[model.getJointId(n)].idx_q for n in jm.actuated], dtype=int)
+    idx_v_a = np.array([model.joints[model.getJointId(n)].idx_v for n in jm.actuated], dtype=int)
+    wheel_ids = (int(model.getJointId(jm.wheel_right)), int(model.getJointId(jm.wheel_left)))
+    n_a = len(jm.actuated)
+    nv_red = 3 + n_a
+
+    # ν -> Pinocchio velocity. Rolling without slipping: wheel spin relative to the body
+    # (v ± a ω)/R − v_φ (right wheel at y = −a), signed by the joint axis direction.
+    G_pin = np.zeros((model.nv, nv_red))
+    G_pin[0, 0] = 1.0  # planar vx (local) = v
+    G_pin[2, 1] = 1.0  # planar ωz = ω
+    G_pin[3, 2] = 1.0  # pitch rate v_φ
+    for jid, side, sign in zip(wheel_ids, (+1.0, -1.0), signs):
+        iv = model.joints[jid].idx_v
+        G_pin[iv, :3] = sign * np.array([1.0 / R, side * a / R, -1.0])
+    for k, iv in enumerate(idx_v_a):
+        G_pin[iv, 3 + k] = 1.0
+    B_pin = np.zeros((model.nv, 2 + n_a))
+    for k, jid in enumerate(wheel_ids):
+        B_pin[model.joints[jid].idx_v, k] = signs[k]  # positive τ spins the wheel forward
+    for k, iv in enumerate(idx_v_a):
+        B_pin[iv, 2 + k] = 1.0
+
+    actuator_joints = (jm.wheel_right, jm.wheel_left, *jm.actuated)
+    tau_limit = np.empty(2 + n_a)
+    overrides = jm.torque_limits or {}
+    for k, name in enumerate(actuator_joints):
+        unknown = [n for n in overrides if n not in actuator_joints]
+        if unknown:
+            raise UnknownNameError("actuated joint in [torque_limits]", unknown[0], list(actuator_joints), where)
+        iv = model.joints[model.getJointId(name)].idx_v
+        value = overrides.get(name, float(model.effortLimit[iv]))
+        if not np.isfinite(value) or value <= 0:
+            raise ConfigError(
+                where, f"torque limit of '{name}' is {value}; set a positive <limit effort> or [torque_limits]"
+            )
+        tau_limit[k] = value
+    for label, frame in jm.hands.items():
+        if not model.existFrame(frame):
+            raise UnknownNameError("frame", frame, [f.name for f in model.frames], f"{where} [hands] {label}")
+
+    iv_wheel = model.joints[wheel_ids[0]].idx_v
+    wheel_vlim = float(model.velocityLimit[iv_wheel])
+    return Robot(
+        model=model,
+        name=model.name,
+        R=float(R),
+        a=float(a),
+        n_a=n_a,
+        actuated_names=tuple(jm.actuated),
+        actuator_names=tuple(actuator_joints),
+        tau_limit=tau_limit,
+        q_a_lower=np.array([model.lowerPositionLimit[i] for i in idx_q_a]),
+        q_a_upper=np.array([model.upperPositionLimit[i] for i in idx_q_a]),
+        v_a_limit=np.array([model.velocityLimit[i] for i in idx_v_a]),
+        wheel_velocity_limit=wheel_vlim if np.isfinite(wheel_vlim) and wheel_vlim > 0 else np.inf,
+        G_pin=G_pin,
+        B_pin=B_pin,
+        hands=dict(jm.hands),
+        idx_q_a=idx_q_a,
+        idx_v_a=idx_v_a,
+        wheel_joint_ids=wheel_ids,
+        pitch_v_index=3,
+        q_pin_reference=q_pin_reference,
+        source=where,
+    )
+
+
+def _child_link_of(urdf: Path, joint_name: str) -> str:
+    try:
+        root = ET.parse(urdf).getroot()
+    except (ET.ParseError, OSError) as e:
+        raise ConfigError(str(urdf), f"unreadable URDF ({e})") from e
+    for joint in root.iter("joint"):
+        if joint.get("name") == joint_name:
+            child = joint.find("child")
+            if child is not None and child.get("link"):
+                return str(child.get("link"))
+    raise ConfigError(str(urdf), f"joint '{joint_name}' has no child link")

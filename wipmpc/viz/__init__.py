@@ -1,0 +1,1 @@
+"""Plots, stroboscopic figures and animations of a :class:`wipmpc.log.SimulationLog`."""

@@ -1,0 +1,483 @@
+"""Stroboscopic views of a run (paper Fig. 4/6): the robot at a few instants, with its task trajectory.
+
+The robot is drawn generically from ``log.skeleton``: every edge of ``log.skeleton_edges`` as a
+thin line, the body as a thicker line from the point named ``"axle"`` to ``"body_top"`` (when both
+exist), each wheel as the circle of radius ``log.wheel_radius`` centred on its wheel point in the
+plane perpendicular to the axle (axle direction = left wheel − right wheel). Views are orthographic
+projections of the 3-D geometry, so in the top view (x–y) a wheel is a segment of length 2R along
+the heading, and in the side view (x–z) a circle when the heading is along x (an ellipse otherwise).
+
+Matplotlib is imported lazily, inside the functions; the figures are plain
+:class:`matplotlib.figure.Figure` objects on an Agg canvas (no pyplot state).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from wipmpc.log import SimulationLog
+
+#: Projections of world coordinates onto the drawing plane of each view: (horizontal, vertical).
+VIEW_AXES: dict[str, tuple[int, int]] = {"top": (0, 1), "side": (0, 2)}
+VIEW_LABELS: dict[str, tuple[str, str]] = {
+    "top": ("x [m]", "y [m]"),
+    "side": ("x [m]", "z [m]"),
+}
+VIEW_TITLES: dict[str, str] = {"top": "top view (x–y)", "side": "side view (x–z)"}
+
+ACTUAL_COLOR = "tab:red"
+DESIRED_COLOR = "tab:green"
+ROBOT_COLOR = "0.15"
+WHEEL_SAMPLES = 49
+ROBOT_GID_PREFIX = "robot-frame-"
+
+
+# --------------------------------------------------------------------------------------------
+# Geometry (no matplotlib)
+# --------------------------------------------------------------------------------------------
+
+
+def task_points_3d(r: np.ndarray) -> np.ndarray:
+    """Lifts task values to world points for drawing.
+
+    Args:
+        r: Task values, shape (T, m). For m = 2 (navigation) the values are ground points and are
+            drawn at z = 0; for m ≥ 3 the first three components are taken as (x, y, z); m = 1 is
+            drawn on the x axis.
+
+    Returns:
+        World points, shape (T, 3).
+    """
+    r = np.asarray(r, dtype=float)
+    if r.ndim == 1:
+        r = r[:, None]
+    out = np.zeros((r.shape[0], 3))
+    k = min(3, r.shape[1])
+    out[:, :k] = r[:, :k]
+    return out
+
+
+def point_index(names: list[str], name: str) -> int | None:
+    """Index of a skeleton point by name, or None when absent."""
+    try:
+        return list(names).index(name)
+    except ValueError:
+        return None
+
+
+def wheel_circle(
+    center: np.ndarray, axle: np.ndarray, radius: float, n: int = WHEEL_SAMPLES
+) -> np.ndarray:
+    """Samples the rim of a wheel in 3-D.
+
+    Args:
+        center: Wheel centre, shape (3,).
+        axle: Axle direction (any nonzero length), shape (3,).
+        radius: Wheel radius R [m].
+        n: Number of samples (the first and last coincide, closing the curve).
+
+    Returns:
+        Rim points, shape (n, 3), in the plane through ``center`` perpendicular to ``axle``.
+    """
+    a = np.asarray(axle, dtype=float)
+    norm = np.linalg.norm(a)
+    a = np.array([0.0, 1.0, 0.0]) if not np.isfinite(norm) or norm < 1e-12 else a / norm
+    # u: horizontal, perpendicular to the axle (the heading direction); w completes the frame.
+    u = np.cross(a, [0.0, 0.0, 1.0])
+    if np.linalg.norm(u) < 1e-9:  # axle vertical: any perpendicular will do
+        u = np.cross(a, [1.0, 0.0, 0.0])
+    u /= np.linalg.norm(u)
+    w = np.cross(u, a)
+    s = np.linspace(0.0, 2.0 * np.pi, n)
+    return center + radius * (np.cos(s)[:, None] * u + np.sin(s)[:, None] * w)
+
+
+@dataclass
+class RobotPose3D:
+    """World geometry of the robot at one log row.
+
+    Attributes:
+        points: All skeleton points, shape (P, 3).
+        edges: Link segments, shape (E, 2, 3).
+        body: The axle → body_top segment, shape (2, 3), or None.
+        wheels: Rims of the wheels, each shape (n, 3).
+    """
+
+    points: np.ndarray
+    edges: np.ndarray
+    body: np.ndarray | None
+    wheels: list[np.ndarray] = field(default_factory=list)
+
+
+def robot_pose(log: SimulationLog, k: int) -> RobotPose3D:
+    """Builds the drawable 3-D geometry of the robot at row ``k`` of ``log``."""
+    pts = np.asarray(log.skeleton[k], dtype=float).reshape(-1, 3)
+    edges = np.asarray(log.skeleton_edges, dtype=int).reshape(-1, 2)
+    segs = pts[edges] if edges.size else np.zeros((0, 2, 3))
+    i_axle = point_index(log.skeleton_names, "axle")
+    i_top = point_index(log.skeleton_names, "body_top")
+    body = pts[[i_axle, i_top]] if i_axle is not None and i_top is not None else None
+    wheels: list[np.ndarray] = []
+    idx = tuple(int(i) for i in log.wheel_point_indices)
+    if len(idx) == 2 and log.wheel_radius > 0 and all(0 <= i < len(pts) for i in idx):
+        right, left = pts[idx[0]], pts[idx[1]]
+        axle = left - right
+        wheels = [wheel_circle(c, axle, float(log.wheel_radius)) for c in (right, left)]
+    return RobotPose3D(points=pts, edges=segs, body=body, wheels=wheels)
+
+
+def frame_indices(n_rows: int, n_frames: int) -> np.ndarray:
+    """Regularly spaced row indices, first and last row included.
+
+    Args:
+        n_rows: Number T of log rows.
+        n_frames: Number of instants wanted (≥ 1).
+
+    Returns:
+        Increasing row indices, shape (min(n_frames, T),) — distinct rows only.
+    """
+    if n_frames < 1:
+        raise ValueError(f"n_frames must be >= 1, got {n_frames}")
+    if n_rows < 1:
+        raise ValueError("the log has no rows")
+    if n_frames == 1:
+        return np.array([n_rows - 1])
+    idx = np.unique(np.round(np.linspace(0, n_rows - 1, n_frames)).astype(int))
+    return idx
+
+
+def scene_bounds(log: SimulationLog, margin: float = 0.05) -> np.ndarray:
+    """Axis-aligned world box containing the robot at every row and both trajectories.
+
+    Args:
+        log: The run.
+        margin: Relative padding added on each side (plus the wheel radius).
+
+    Returns:
+        Array ``[[xmin, ymin, zmin], [xmax, ymax, zmax]]``; NaNs are ignored.
+    """
+    parts = [
+        np.asarray(log.skeleton, dtype=float).reshape(-1, 3),
+        task_points_3d(log.r),
+        task_points_3d(log.r_d),
+        np.zeros((1, 3)),  # keep the ground (z = 0) in view
+    ]
+    allp = np.concatenate(parts, axis=0)
+    allp = allp[np.all(np.isfinite(allp), axis=1)]
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    pad = margin * np.maximum(hi - lo, 1e-3).max() + max(float(log.wheel_radius), 0.0)
+    return np.stack([lo - pad, hi + pad])
+
+
+# --------------------------------------------------------------------------------------------
+# Drawing
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class RobotArtists:
+    """The matplotlib artists of one drawn robot instance in one view.
+
+    Attributes:
+        view: "top" or "side".
+        edges: LineCollection of the skeleton links.
+        body: Line2D of the body, or None when the skeleton has no axle/body_top.
+        wheels: One Line2D per wheel rim.
+        joints: Line2D of markers at the skeleton points.
+    """
+
+    view: str
+    edges: Any
+    body: Any
+    wheels: list[Any]
+    joints: Any
+
+    def all(self) -> list[Any]:
+        """Every artist of this instance."""
+        out = [self.edges, self.joints, *self.wheels]
+        if self.body is not None:
+            out.append(self.body)
+        return out
+
+
+def draw_robot(
+    ax: Axes,
+    view: str,
+    pose: RobotPose3D | None,
+    alpha: float = 1.0,
+    color: str = ROBOT_COLOR,
+    gid: str | None = None,
+    animated: bool = False,
+) -> RobotArtists:
+    """Draws one robot instance in a 2-D view.
+
+    Args:
+        ax: Target axes.
+        view: "top" or "side".
+        pose: Geometry from :func:`robot_pose`, or None for empty artists (to fill later with
+            :func:`update_robot`).
+        alpha: Opacity of every artist.
+        color: Colour of the stick figure.
+        gid: Group id set on every artist (used to count drawn instances).
+        animated: Mark the artists as animated (excluded from ordinary draws, for blitting).
+
+    Returns:
+        The created artists.
+    """
+    from matplotlib.collections import LineCollection
+
+    n_wheels = len(pose.wheels) if pose is not None else 2
+    edges = LineCollection([], colors=color, linewidths=1.5, alpha=alpha, zorder=4)
+    ax.add_collection(edges, autolim=False)
+    (joints,) = ax.plot([], [], "o", color=color, ms=3.0, alpha=alpha, zorder=5)
+    wheels = [ax.plot([], [], "-", color=color, lw=1.5, alpha=alpha, zorder=4)[0] for _ in range(n_wheels)]
+    body = None
+    if pose is None or pose.body is not None:
+        (body,) = ax.plot([], [], "-", color=color, lw=4.0, alpha=alpha, solid_capstyle="round", zorder=4)
+    arts = RobotArtists(view=view, edges=edges, body=body, wheels=wheels, joints=joints)
+    for a in arts.all():
+        if gid is not None:
+            a.set_gid(gid)
+        a.set_animated(animated)
+    if pose is not None:
+        update_robot(arts, pose)
+    return arts
+
+
+def update_robot(arts: RobotArtists, pose: RobotPose3D) -> None:
+    """Moves the artists of :func:`draw_robot` to a new pose."""
+    i, j = VIEW_AXES[arts.view]
+    arts.edges.set_segments([s[:, [i, j]] for s in pose.edges])
+    arts.joints.set_data(pose.points[:, i], pose.points[:, j])
+    for line, rim in zip(arts.wheels, pose.wheels, strict=False):
+        line.set_data(rim[:, i], rim[:, j])
+    if arts.body is not None and pose.body is not None:
+        arts.body.set_data(pose.body[:, i], pose.body[:, j])
+
+
+def setup_view(ax: Axes, view: str, bounds: np.ndarray) -> None:
+    """Labels, grid, equal aspect and fixed limits of a view."""
+    i, j = VIEW_AXES[view]
+    ax.set_xlim(bounds[0, i], bounds[1, i])
+    ax.set_ylim(bounds[0, j], bounds[1, j])
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel(VIEW_LABELS[view][0])
+    ax.set_ylabel(VIEW_LABELS[view][1])
+    ax.set_title(VIEW_TITLES[view], fontsize="medium")
+    ax.grid(True, alpha=0.3)
+    if view == "side":
+        ax.axhline(0.0, color="0.4", lw=1.0, zorder=1)
+
+
+def draw_trajectories(ax: Axes, view: str, log: SimulationLog) -> tuple[Any, Any]:
+    """Draws the desired (green, dashed) and actual (red) task trajectories in a view.
+
+    Returns:
+        The (actual, desired) Line2D.
+    """
+    i, j = VIEW_AXES[view]
+    rd = task_points_3d(log.r_d)
+    r = task_points_3d(log.r)
+    (des,) = ax.plot(rd[:, i], rd[:, j], "--", color=DESIRED_COLOR, lw=1.8, label="desired $r_d$", zorder=2)
+    (act,) = ax.plot(r[:, i], r[:, j], "-", color=ACTUAL_COLOR, lw=1.5, label="actual $r$", zorder=3)
+    des.set_gid("desired")
+    act.set_gid("actual")
+    return act, des
+
+
+def _new_figure(figsize: tuple[float, float], dpi: float) -> Figure:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize, dpi=dpi, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+@dataclass
+class StrobeFigure:
+    """A built stroboscopic figure, before saving.
+
+    Attributes:
+        fig: The figure.
+        axes: Axes by view name ("top", "side").
+        rows: The log rows drawn, oldest first.
+        robots: For each drawn row, its artists in each view (keys "top", "side").
+        alphas: Opacity of each drawn instance (increasing).
+    """
+
+    fig: Figure
+    axes: dict[str, Axes]
+    rows: np.ndarray
+    robots: list[dict[str, RobotArtists]]
+    alphas: np.ndarray
+
+
+def build_stroboscopic_figure(
+    log: SimulationLog,
+    title: str = "",
+    n_frames: int = 8,
+    figsize: tuple[float, float] = (12.0, 5.0),
+    dpi: float = 120,
+    layout: str = "row",
+    min_alpha: float = 0.2,
+) -> StrobeFigure:
+    """Builds the top/side stroboscopic figure without saving it.
+
+    Args:
+        log: The run.
+        title: Figure title.
+        n_frames: Number of robot instances (regularly spaced rows, first and last included;
+            fewer if the log has fewer rows).
+        figsize: Figure size [inch].
+        dpi: Resolution [pixel/inch].
+        layout: "row" (top and side views side by side) or "column" (stacked, shared x axis —
+            better for long straight runs).
+        min_alpha: Opacity of the oldest instance; the newest is opaque.
+
+    Returns:
+        The figure and handles on what was drawn.
+    """
+    from matplotlib.lines import Line2D
+
+    if layout not in ("row", "column"):
+        raise ValueError(f"layout must be 'row' or 'column', got {layout!r}")
+    fig = _new_figure(figsize, dpi)
+    if layout == "row":
+        ax_top, ax_side = fig.subplots(1, 2)
+    else:
+        ax_top, ax_side = fig.subplots(2, 1)
+    axes = {"top": ax_top, "side": ax_side}
+    bounds = scene_bounds(log)
+    rows = frame_indices(len(log.t), n_frames)
+    alphas = np.linspace(min_alpha, 1.0, len(rows)) if len(rows) > 1 else np.ones(1)
+    for view, ax in axes.items():
+        setup_view(ax, view, bounds)
+        draw_trajectories(ax, view, log)
+    robots: list[dict[str, RobotArtists]] = []
+    for n, (k, alpha) in enumerate(zip(rows, alphas, strict=True)):
+        pose = robot_pose(log, int(k))
+        robots.append(
+            {
+                view: draw_robot(ax, view, pose, alpha=float(alpha), gid=f"{ROBOT_GID_PREFIX}{n}")
+                for view, ax in axes.items()
+            }
+        )
+    t0, t1 = float(log.t[rows[0]]), float(log.t[rows[-1]])
+    handles = [
+        Line2D([], [], ls="-", color=ACTUAL_COLOR, lw=1.5, label="actual $r$"),
+        Line2D([], [], ls="--", color=DESIRED_COLOR, lw=1.8, label="desired $r_d$"),
+        Line2D(
+            [], [], ls="-", color=ROBOT_COLOR, lw=3,
+            label=f"robot, {len(rows)} instants t = {t0:.2f}…{t1:.2f} s (fainter = earlier)",
+        ),
+    ]
+    fig.legend(handles=handles, loc="outside lower center", ncol=3, frameon=False)
+    if title:
+        fig.suptitle(title)
+    return StrobeFigure(fig=fig, axes=axes, rows=rows, robots=robots, alphas=alphas)
+
+
+def plot_stroboscopic(
+    log: SimulationLog,
+    path: Path,
+    title: str,
+    n_frames: int = 8,
+    figsize: tuple[float, float] = (12.0, 5.0),
+    dpi: float = 120,
+    layout: str = "row",
+) -> Path:
+    """Saves the stroboscopic top (x–y) and side (x–z) views of a run.
+
+    The actual task trajectory r is red, the desired r_d green (dashed); navigation tasks
+    (m = 2) are drawn at z = 0. The robot is drawn at ``n_frames`` regularly spaced instants,
+    older ones fainter.
+
+    Args:
+        log: The run.
+        path: Output image file (format from its suffix, e.g. .png, .pdf); parents are created.
+        title: Figure title.
+        n_frames: Number of robot instances.
+        figsize: Figure size [inch]; a PNG is ``figsize * dpi`` pixels.
+        dpi: Resolution [pixel/inch].
+        layout: "row" (side by side) or "column" (stacked).
+
+    Returns:
+        ``path``.
+    """
+    sf = build_stroboscopic_figure(log, title, n_frames, figsize=figsize, dpi=dpi, layout=layout)
+    return _save(sf.fig, path)
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=fig.dpi)
+    fig.clear()
+    return path
+
+
+def plot_stroboscopic_3d(
+    log: SimulationLog,
+    path: Path,
+    title: str,
+    n_frames: int = 8,
+    figsize: tuple[float, float] = (8.0, 7.0),
+    dpi: float = 120,
+    elev: float = 25.0,
+    azim: float = -60.0,
+    min_alpha: float = 0.2,
+) -> Path:
+    """Saves a 3-D perspective stroboscopic view (same content as :func:`plot_stroboscopic`).
+
+    Args:
+        log: The run.
+        path: Output image file; parents are created.
+        title: Figure title.
+        n_frames: Number of robot instances.
+        figsize: Figure size [inch].
+        dpi: Resolution [pixel/inch].
+        elev: Camera elevation [deg].
+        azim: Camera azimuth [deg].
+        min_alpha: Opacity of the oldest instance.
+
+    Returns:
+        ``path``.
+    """
+    fig = _new_figure(figsize, dpi)
+    ax = fig.add_subplot(projection="3d")
+    bounds = scene_bounds(log)
+    rd, r = task_points_3d(log.r_d), task_points_3d(log.r)
+    ax.plot(rd[:, 0], rd[:, 1], rd[:, 2], "--", color=DESIRED_COLOR, lw=1.8, label="desired $r_d$")
+    ax.plot(r[:, 0], r[:, 1], r[:, 2], "-", color=ACTUAL_COLOR, lw=1.5, label="actual $r$")
+    rows = frame_indices(len(log.t), n_frames)
+    alphas = np.linspace(min_alpha, 1.0, len(rows)) if len(rows) > 1 else np.ones(1)
+    for k, alpha in zip(rows, alphas, strict=True):
+        pose = robot_pose(log, int(k))
+        for s in pose.edges:
+            ax.plot(s[:, 0], s[:, 1], s[:, 2], color=ROBOT_COLOR, lw=1.5, alpha=alpha)
+        for rim in pose.wheels:
+            ax.plot(rim[:, 0], rim[:, 1], rim[:, 2], color=ROBOT_COLOR, lw=1.5, alpha=alpha)
+        if pose.body is not None:
+            b = pose.body
+            ax.plot(b[:, 0], b[:, 1], b[:, 2], color=ROBOT_COLOR, lw=4.0, alpha=alpha)
+    ax.set_xlim(bounds[0, 0], bounds[1, 0])
+    ax.set_ylim(bounds[0, 1], bounds[1, 1])
+    ax.set_zlim(bounds[0, 2], bounds[1, 2])
+    ax.set_box_aspect(tuple(np.maximum(bounds[1] - bounds[0], 1e-3)))
+    ax.view_init(elev=elev, azim=azim)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(loc="upper left")
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
