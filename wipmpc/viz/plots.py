@@ -55,15 +55,24 @@ def _torque_panel(
     """One line per actuator, with its ±limit dashed in the same colour."""
     from matplotlib.lines import Line2D
 
-    any_limit = False
     for j, name in enumerate(names):
-        color = f"C{j % 10}"
-        ax.plot(t, tau[:, j], color=color, lw=1.4, label=name)
+        ax.plot(t, tau[:, j], color=f"C{j % 10}", lw=1.4, label=name)
+    # Actuators sharing a limit value share its line, dashed in alternating colours.
+    groups: dict[float, list[int]] = {}
+    for j in range(len(names)):
         lim = float(limits[j])
         if np.isfinite(lim) and lim > 0:
-            ax.axhline(lim, color=color, **LIMIT_STYLE)
-            ax.axhline(-lim, color=color, **LIMIT_STYLE)
-            any_limit = True
+            groups.setdefault(round(lim, 9), []).append(j)
+    any_limit = bool(groups)
+    dash = 5.0
+    for lim, members in groups.items():
+        g = len(members)
+        for n, j in enumerate(members):
+            style = {"ls": (n * dash, (dash, (g - 1) * dash + 1e-9)) if g > 1 else "--",
+                     "lw": LIMIT_STYLE["lw"], "alpha": LIMIT_STYLE["alpha"]}
+            for sign in (1.0, -1.0):
+                line = ax.axhline(sign * lim, color=f"C{j % 10}", **style)
+                line.set_gid(f"limit:{names[j]}")
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
     handles, _ = ax.get_legend_handles_labels()

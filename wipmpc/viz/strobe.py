@@ -264,17 +264,85 @@ def update_robot(arts: RobotArtists, pose: RobotPose3D) -> None:
 
 
 def setup_view(ax: Axes, view: str, bounds: np.ndarray) -> None:
-    """Labels, grid, equal aspect and fixed limits of a view."""
+    """Labels, grid and provisional limits of a view (see :func:`fit_equal_views`)."""
     i, j = VIEW_AXES[view]
     ax.set_xlim(bounds[0, i], bounds[1, i])
     ax.set_ylim(bounds[0, j], bounds[1, j])
-    ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel(VIEW_LABELS[view][0])
     ax.set_ylabel(VIEW_LABELS[view][1])
     ax.set_title(VIEW_TITLES[view], fontsize="medium")
     ax.grid(True, alpha=0.3)
     if view == "side":
         ax.axhline(0.0, color="0.4", lw=1.0, zorder=1)
+
+
+def fit_equal_views(
+    fig: Figure, axes: dict[str, Axes], bounds: np.ndarray, shared_x: bool = False
+) -> None:
+    """Sets limits giving every view an equal aspect while filling its axes, then freezes layout.
+
+    The axes keep the size the layout gave them; the data range that is too short for the box
+    is extended: upwards from the floor in the side view (the ground stays at the bottom),
+    symmetrically otherwise. With ``shared_x`` all views get the same x range.
+
+    Tick labels depend on the limits and the axes boxes on the tick labels, so layout and
+    limits are iterated a few times; the boxes are then frozen at the intersection of the last
+    two layouts (which may alternate between two states) and the limits refitted to them, so
+    later draws keep the aspect and every label configuration seen fits.
+
+    Args:
+        fig: Figure holding the axes (with a layout engine, e.g. constrained).
+        axes: Axes by view name.
+        bounds: World box from :func:`scene_bounds`.
+        shared_x: Whether the views must show the same x range.
+    """
+    w_in, h_in = fig.get_size_inches()
+
+    def apply_limits(boxes: dict[str, np.ndarray]) -> None:
+        spans: dict[str, float] = {}
+        ratios: dict[str, float] = {}
+        for view in axes:
+            i, j = VIEW_AXES[view]
+            _, _, bw, bh = boxes[view]
+            ratios[view] = (bh * h_in) / max(bw * w_in, 1e-9)
+            dx = bounds[1, i] - bounds[0, i]
+            dy = bounds[1, j] - bounds[0, j]
+            spans[view] = max(dx, dy / ratios[view])
+        if shared_x:
+            spans = dict.fromkeys(spans, max(spans.values()))
+        for view, ax in axes.items():
+            i, j = VIEW_AXES[view]
+            xc = 0.5 * (bounds[0, i] + bounds[1, i])
+            ax.set_xlim(xc - 0.5 * spans[view], xc + 0.5 * spans[view])
+            vspan = spans[view] * ratios[view]
+            if view == "side":
+                ax.set_ylim(bounds[0, j], bounds[0, j] + vspan)
+            else:
+                yc = 0.5 * (bounds[0, j] + bounds[1, j])
+                ax.set_ylim(yc - 0.5 * vspan, yc + 0.5 * vspan)
+
+    history: list[dict[str, np.ndarray]] = []
+    for _ in range(4):
+        fig.canvas.draw()
+        boxes = {view: np.array(ax.get_position().bounds) for view, ax in axes.items()}
+        history.append(boxes)
+        apply_limits(boxes)
+        if len(history) > 1 and all(
+            np.allclose(boxes[v], history[-2][v], atol=1e-6) for v in axes
+        ):
+            break
+    last = history[-2:]
+    final: dict[str, np.ndarray] = {}
+    for view in axes:
+        x0 = max(b[view][0] for b in last)
+        y0 = max(b[view][1] for b in last)
+        x1 = min(b[view][0] + b[view][2] for b in last)
+        y1 = min(b[view][1] + b[view][3] for b in last)
+        final[view] = np.array([x0, y0, x1 - x0, y1 - y0])
+    fig.set_layout_engine("none")
+    for view, ax in axes.items():
+        ax.set_position(final[view])
+    apply_limits(final)
 
 
 def draw_trajectories(ax: Axes, view: str, log: SimulationLog) -> tuple[Any, Any]:
@@ -354,7 +422,8 @@ def build_stroboscopic_figure(
     if layout == "row":
         ax_top, ax_side = fig.subplots(1, 2)
     else:
-        ax_top, ax_side = fig.subplots(2, 1)
+        ax_top, ax_side = fig.subplots(2, 1, sharex=True)
+        ax_top.tick_params(labelbottom=True)
     axes = {"top": ax_top, "side": ax_side}
     bounds = scene_bounds(log)
     rows = frame_indices(len(log.t), n_frames)
@@ -383,6 +452,7 @@ def build_stroboscopic_figure(
     fig.legend(handles=handles, loc="outside lower center", ncol=3, frameon=False)
     if title:
         fig.suptitle(title)
+    fit_equal_views(fig, axes, bounds, shared_x=layout == "column")
     return StrobeFigure(fig=fig, axes=axes, rows=rows, robots=robots, alphas=alphas)
 
 

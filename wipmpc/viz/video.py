@@ -6,7 +6,7 @@ trajectory r up to the frame's instant (red) and a time label. Axis limits are f
 clip. One figure is reused: static content is rendered once and the moving artists are blitted
 on top of it for every frame.
 
-Timing: log rows are δ = t[1] − t[0] apart, so the clip spans ``T·δ`` seconds (the last row's
+Timing: log rows are δ = (t[-1] − t[0])/(T − 1) apart, so the clip spans ``T·δ`` seconds (the last row's
 state is held for δ). It has ``max(1, round(T·δ·fps))`` frames; frame i shows the last row at or
 before ``t[0] + i/fps`` (rows are skipped or repeated to match ``fps``), see :func:`frame_rows`.
 """
@@ -39,7 +39,7 @@ def frame_rows(t: np.ndarray, fps: float) -> np.ndarray:
         raise ValueError(f"fps must be positive, got {fps}")
     if len(t) == 0:
         raise ValueError("the log has no rows")
-    dt = float(t[1] - t[0]) if len(t) > 1 else 1.0 / fps
+    dt = float(t[-1] - t[0]) / (len(t) - 1) if len(t) > 1 else 1.0 / fps
     n = max(1, int(round(len(t) * dt * fps)))
     times = t[0] + np.arange(n) / fps
     rows = np.searchsorted(t, times + 1e-9 * dt, side="right") - 1
@@ -69,7 +69,8 @@ class _Animator:
         if layout == "row":
             ax_side, ax_top = self.fig.subplots(1, 2)
         elif layout == "column":
-            ax_side, ax_top = self.fig.subplots(2, 1)
+            ax_side, ax_top = self.fig.subplots(2, 1, sharex=True)
+            ax_side.tick_params(labelbottom=True)
         else:
             raise ValueError(f"layout must be 'row' or 'column', got {layout!r}")
         self.axes = {"side": ax_side, "top": ax_top}
@@ -105,9 +106,9 @@ class _Animator:
         self.fig.legend(handles=handles, loc="outside lower center", ncol=2, frameon=False)
         if title:
             self.fig.suptitle(title)
+        strobe.fit_equal_views(self.fig, self.axes, bounds, shared_x=layout == "column")
         canvas = self.fig.canvas
-        canvas.draw()  # lays out and renders the static content once
-        self.fig.set_layout_engine("none")
+        canvas.draw()  # renders the static content once
         self.background = canvas.copy_from_bbox(self.fig.bbox)
 
     def _animated(self) -> list[Any]:

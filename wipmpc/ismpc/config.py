@@ -1,0 +1,70 @@
+"""Parameters of the IS-MPC (Sect. IV-V), validated once when built from a scenario."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ISMPCConfig:
+    """IS-MPC parameters.
+
+    Attributes:
+        horizon: N, number of control samples [-] (the paper: 25).
+        dt: δ, sampling interval [s] (the paper: 0.02).
+        K: Diagonal of the gain K of eq. (16), shape (m,).
+        W_r: Diagonal of W_r (task velocity tracking), shape (m,).
+        W_u: Diagonal of W_u (input regularization), shape (2 + n_a,).
+        W_p: Diagonal of W_p (arm position preference), shape (n_a,).
+        W_v: Diagonal of W_v (arm velocity preference), shape (n_a,).
+        q_a_preferred: Preferred arm posture of L_a [rad], shape (n_a,) (the paper: 0).
+        stability_constraint: Whether the stability constraint (13) is in the QP (off for the ablation).
+        solver: Name of the QP backend.
+    """
+
+    horizon: int = 25
+    dt: float = 0.02
+    K: np.ndarray = None  # type: ignore[assignment]
+    W_r: np.ndarray = None  # type: ignore[assignment]
+    W_u: np.ndarray = None  # type: ignore[assignment]
+    W_p: np.ndarray = None  # type: ignore[assignment]
+    W_v: np.ndarray = None  # type: ignore[assignment]
+    q_a_preferred: np.ndarray = None  # type: ignore[assignment]
+    stability_constraint: bool = True
+    solver: str = "daqp"
+
+    @staticmethod
+    def make(
+        task_dim: int,
+        n_a: int,
+        horizon: int = 25,
+        dt: float = 0.02,
+        K: float | list[float] = 1.0,
+        W_r: float | list[float] = 1.0,
+        W_u: float | list[float] = 1.0,
+        W_p: float | list[float] = 1.0,
+        W_v: float | list[float] = 1.0,
+        q_a_preferred: float | list[float] = 0.0,
+        stability_constraint: bool = True,
+        solver: str = "daqp",
+    ) -> ISMPCConfig:
+        """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
+
+        def diag(value: float | list[float], size: int) -> np.ndarray:
+            arr = np.asarray(value, dtype=float)
+            return np.full(size, float(arr)) if arr.ndim == 0 else arr.copy()
+
+        return ISMPCConfig(
+            horizon=int(horizon),
+            dt=float(dt),
+            K=diag(K, task_dim),
+            W_r=diag(W_r, task_dim),
+            W_u=diag(W_u, 2 + n_a),
+            W_p=diag(W_p, n_a),
+            W_v=diag(W_v, n_a),
+            q_a_preferred=diag(q_a_preferred, n_a),
+            stability_constraint=bool(stability_constraint),
+            solver=solver,
+        )

@@ -1,0 +1,88 @@
+"""The QP cost of Sect. IV-D: L_r + L_u + L_a, as ½ Uᵀ H U + gᵀ U (constants dropped).
+
+Every term is Σ ‖A U − b‖²_W, returned as H = AᵀWA, g = −AᵀWb (the QP objective is then half
+the cost, which has the same minimizer). U = (u^k, ..., u^{k+N−1}); u = (v̇, ω̇, v̇_a). With the input held over each interval,
+ν_lin^{k+i} = ν_lin^k + δ Σ_{j<i} u^{k+j} for ν_lin = (v, ω, v_a), and
+q_a^{k+i} = q_a^k + i δ v_a^k + δ² Σ_{j<i} (i − j − ½) u_a^{k+j}.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wipmpc.ismpc.config import ISMPCConfig
+
+
+def _lower_sum(N: int, weights: np.ndarray) -> np.ndarray:
+    """(N, N) matrix S with S[i, j] = weights[i − j] for j < i, else 0 (row i is stage i)."""
+    S = np.zeros((N, N))
+    for i in range(1, N):
+        S[i, :i] = weights[i - np.arange(i)]
+    return S
+
+
+def task_cost(
+    J: np.ndarray,
+    h: np.ndarray,
+    v_phi_bar: np.ndarray,
+    r_d: np.ndarray,
+    r_d_dot: np.ndarray,
+    nu_lin0: np.ndarray,
+    cfg: ISMPCConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    """L_r = Σ_{i=1..N} ‖J(q̄^{k+i}) ν^{k+i} − ṙ_r^{k+i}‖²_{W_r}, with ṙ_r = ṙ_d + K (r_d − h(q̄)) (16).
+
+    v_φ is not linear in U and is taken from the auxiliary trajectory, as in the paper.
+
+    Args:
+        J: Task Jacobians at q̄^{k+i}, i = 1..N, shape (N, m, 3 + n_a).
+        h: Task values at q̄^{k+i}, shape (N, m).
+        v_phi_bar: v̄_φ^{k+i}, shape (N,).
+        r_d, r_d_dot: Reference at t_{k+i}, shape (N, m).
+        nu_lin0: (v, ω, v_a) at t_k.
+        cfg: Weights.
+
+    Returns:
+        (H, g) of this term.
+    """
+    N, m, nv = J.shape
+    lin = np.r_[0, 1, 3:nv]
+    J_lin = J[:, :, lin]  # (N, m, n_u)
+    n_u = lin.size
+    r_dot_r = r_d_dot + cfg.K * (r_d - h)  # eq. (16)
+    b = r_dot_r - np.einsum("imk,k->im", J_lin, nu_lin0) - J[:, :, 2] * v_phi_bar[:, None]
+    # stage i (1..N) depends on u_j for j ≤ i − 1
+    mask = np.tril(np.ones((N, N)))
+    A = (cfg.dt * mask[:, None, :, None]) * J_lin[:, :, None, :]  # (N, m, N, n_u)
+    A = A.reshape(N * m, N * n_u)
+    w = np.tile(cfg.W_r, N)
+    Aw = A * w[:, None]
+    return A.T @ Aw, -Aw.T @ b.reshape(-1)
+
+
+def input_cost(N: int, cfg: ISMPCConfig) -> np.ndarray:
+    """L_u = Σ_{i=0..N−1} ‖u^{k+i}‖²_{W_u}: a constant diagonal H."""
+    return np.diag(np.tile(cfg.W_u, N))
+
+
+def arm_cost(q_a0: np.ndarray, v_a0: np.ndarray, N: int, n_u: int, cfg: ISMPCConfig) -> tuple[np.ndarray, np.ndarray]:
+    """L_a = Σ_{i=0..N−1} ‖q_a^{k+i} − q_pref‖²_{W_p} + ‖v_a^{k+i}‖²_{W_v} (the i = 0 term is constant)."""
+    n_a = q_a0.size
+    if n_a == 0:
+        return np.zeros((N * n_u, N * n_u)), np.zeros(N * n_u)
+    dt = cfg.dt
+    pos_w = dt * dt * (np.arange(N + 1) - 0.5)  # weight of u_j in q_a^i is δ²(i − j − ½)
+    Sp = _lower_sum(N, pos_w)
+    Sv = _lower_sum(N, np.full(N + 1, dt))
+    sel = np.zeros((n_a, n_u))
+    sel[:, 2:] = np.eye(n_a)
+    Ap = np.kron(Sp, sel)  # (N n_a, N n_u)
+    Av = np.kron(Sv, sel)
+    i = np.arange(N)[:, None]
+    bp = -(q_a0[None, :] + i * dt * v_a0[None, :] - cfg.q_a_preferred[None, :]).reshape(-1)
+    bv = -np.tile(v_a0, N)
+    wp = np.tile(cfg.W_p, N)
+    wv = np.tile(cfg.W_v, N)
+    H = Ap.T @ (Ap * wp[:, None]) + Av.T @ (Av * wv[:, None])
+    g = -Ap.T @ (wp * bp) - Av.T @ (wv * bv)
+    return H, g

@@ -1,0 +1,94 @@
+"""The stability constraint of Sect. IV-B, eqs. (10)-(13), with the truncated tail.
+
+For t ≥ t_{k+N} the pitch follows the time-invariant model (11) at x* = (q*, 0), u = 0 (10),
+where q* is the last auxiliary configuration with φ replaced by the static-equilibrium pitch φ*.
+With T*'s unstable row w (the left eigenvector of A*_η for its positive eigenvalue λ_u*),
+η_u = wᵀη obeys (12), η̇_u = λ_u* η_u + f_u*, and stays bounded iff (13):
+η_u^{k+N} = −f_u*/λ_u*. Since f*_η = −A*_η η* at an equilibrium, f_u* = −λ_u* wᵀη* and (13)
+reads wᵀ η^{k+N} = wᵀ η*: one equality row on the inputs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from wipmpc.dynamics.feedback_linearization import PitchDynamics
+from wipmpc.ismpc.prediction import HorizonModel
+
+
+@dataclass(frozen=True)
+class TerminalPitch:
+    """The time-invariant tail (11) and its unstable mode.
+
+    Attributes:
+        phi_star: φ* [rad].
+        A_star: A*_η, shape (2, 2).
+        lambda_u: λ_u* > 0 [1/s].
+        w: Unstable row of T*, scaled so that w[1] = 1 (η_u = w_φ φ + v_φ) [rad/s].
+        eta_star: η* = (φ*, 0).
+        f_u: f_u* = wᵀ f*_η.
+    """
+
+    phi_star: float
+    A_star: np.ndarray
+    lambda_u: float
+    w: np.ndarray
+    eta_star: np.ndarray
+    f_u: float
+
+    @property
+    def eta_u_target(self) -> float:
+        """−f_u*/λ_u*, the right-hand side of eq. (13)."""
+        return -self.f_u / self.lambda_u
+
+    def eta_u(self, eta: np.ndarray) -> float:
+        """η_u = wᵀη."""
+        return float(self.w @ eta)
+
+
+def terminal_pitch(pitch: PitchDynamics, q_last: np.ndarray) -> TerminalPitch:
+    """Eqs. (10)-(12) at the last auxiliary configuration."""
+    q_star = np.array(q_last, dtype=float).copy()
+    phi_star = pitch.equilibrium_pitch(q_star)
+    q_star[3] = phi_star  # eq. (10)
+    n_u = pitch.robot.n_u
+    lin = pitch.linearize(q_star, np.zeros(pitch.robot.nv), np.zeros(n_u))
+    A_star = lin.A  # eq. (11)
+    eta_star = np.array([phi_star, 0.0])
+    f_star = lin.f_value - A_star @ eta_star
+    eigval, left = np.linalg.eig(A_star.T)
+    k = int(np.argmax(eigval.real))
+    lambda_u = float(eigval[k].real)
+    w = left[:, k].real
+    w = w / w[1]
+    return TerminalPitch(
+        phi_star=phi_star,
+        A_star=A_star,
+        lambda_u=lambda_u,
+        w=w,
+        eta_star=eta_star,
+        f_u=float(w @ f_star),
+    )
+
+
+def stability_row(
+    model: HorizonModel, eta0: np.ndarray, tail: TerminalPitch
+) -> tuple[np.ndarray, float]:
+    """Eq. (13) as a_s·U = b_s over U = (u^k, ..., u^{k+N−1}) stacked.
+
+    η^{k+N} = Φ_{N−1}⋯Φ_0 η^k + Σ_i Φ_{N−1}⋯Φ_{i+1} Γ_i (B_i u_i + f̄_i); propagating wᵀ
+    backwards gives each stage's row in O(N).
+    """
+    N, _, n_u = model.B.shape
+    row = np.empty((N, n_u))
+    p = tail.w.copy()
+    const = 0.0
+    for i in range(N - 1, -1, -1):
+        pG = p @ model.Gamma[i]
+        row[i] = pG @ model.B[i]
+        const += pG @ model.f_bar[i]
+        p = p @ model.Phi[i]
+    const += p @ eta0
+    return row.reshape(-1), float(tail.eta_u_target - const)

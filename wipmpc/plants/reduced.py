@@ -1,0 +1,59 @@
+"""The robot's own full nonlinear model (1)-(2), integrated by fixed-step RK4."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix, forward_dynamics, q_dot
+from wipmpc.robot.description import Robot
+
+
+class ReducedModelPlant:
+    """Integrates eqs. (1)-(2) (not the prediction model) with the torque held over each step.
+
+    Args:
+        robot: The robot model (the plant may be a different Robot than the controller's).
+        substep_s: RK4 step [s]; each ``step`` is split into equal substeps no longer than this.
+    """
+
+    name = "reduced"
+
+    def __init__(self, robot: Robot, substep_s: float = 0.005) -> None:
+        self.robot = robot
+        self.substep_s = float(substep_s)
+        self.data = robot.model.createData()
+        self.E = actuation_matrix(robot)
+        self._q = np.zeros(robot.nq)
+        self._nu = np.zeros(robot.nv)
+
+    def reset(self, state: RobotState) -> None:
+        """Places the robot in ``state``."""
+        self._q = np.array(state.q, dtype=float)
+        self._nu = np.array(state.nu, dtype=float)
+
+    @property
+    def state(self) -> RobotState:
+        """The current state (copies)."""
+        return RobotState(q=self._q.copy(), nu=self._nu.copy())
+
+    def _deriv(self, q: np.ndarray, nu: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return q_dot(q, nu), forward_dynamics(self.robot, self.data, q, nu, tau, self.E)
+
+    def step(self, tau: np.ndarray, duration_s: float) -> RobotState:
+        """RK4 over ``duration_s`` with τ saturated at ±τ_M and held."""
+        tau = np.clip(np.asarray(tau, dtype=float), -self.robot.tau_limit, self.robot.tau_limit)
+        n = max(1, int(np.ceil(duration_s / self.substep_s - 1e-9)))
+        h = duration_s / n
+        q, nu = self._q, self._nu
+        for _ in range(n):
+            k1q, k1v = self._deriv(q, nu, tau)
+            k2q, k2v = self._deriv(q + 0.5 * h * k1q, nu + 0.5 * h * k1v, tau)
+            k3q, k3v = self._deriv(q + 0.5 * h * k2q, nu + 0.5 * h * k2v, tau)
+            k4q, k4v = self._deriv(q + h * k3q, nu + h * k3v, tau)
+            q = q + (h / 6.0) * (k1q + 2 * k2q + 2 * k3q + k4q)
+            nu = nu + (h / 6.0) * (k1v + 2 * k2v + 2 * k3v + k4v)
+        self._q, self._nu = q, nu
+        return self.state
+
+    def close(self) -> None:
+        """Nothing to free."""

@@ -1,0 +1,88 @@
+"""From a validated scenario to the objects that run it: robot, task, reference, controller config."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from wipmpc.dynamics.feedback_linearization import PitchDynamics
+from wipmpc.dynamics.reduced_model import RobotState
+from wipmpc.errors import ConfigError
+from wipmpc.ismpc.config import ISMPCConfig
+from wipmpc.references import REFERENCE_TYPES, Reference
+from wipmpc.robot.description import Robot, load_robot
+from wipmpc.scenarios.schema import Scenario
+from wipmpc.solvers.registry import check_solver
+from wipmpc.tasks import HandPositionTask, NavigationTask, Task
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Everything a closed-loop run needs, built once from a scenario."""
+
+    scenario: Scenario
+    robot: Robot
+    task: Task
+    reference: Reference
+    config: ISMPCConfig
+    initial_state: RobotState
+
+
+def make_task(robot: Robot, scenario: Scenario) -> Task:
+    """The task function of the scenario's [task] section."""
+    spec = scenario.task
+    if spec.type == "navigation":
+        return NavigationTask(spec.d)
+    return HandPositionTask(robot, spec.frame, f"{scenario.source}: [task] frame")
+
+
+def initial_state(robot: Robot, scenario: Scenario) -> RobotState:
+    """The scenario's initial state; φ defaults to the static equilibrium φ* of the arm posture."""
+    spec = scenario.initial_state
+    where = f"{scenario.source}: [initial_state]"
+    q_a = np.zeros(robot.n_a) if spec.q_a is None else np.asarray(spec.q_a, dtype=float)
+    if q_a.size != robot.n_a:
+        raise ConfigError(where, f"q_a needs {robot.n_a} entries ({', '.join(robot.actuated_names)}), got {q_a.size}")
+    q = np.r_[spec.x, spec.y, spec.theta, 0.0, q_a]
+    q[3] = PitchDynamics(robot).equilibrium_pitch(q) if spec.phi is None else spec.phi
+    nu = np.zeros(robot.nv) if spec.nu is None else np.asarray(spec.nu, dtype=float)
+    if nu.size != robot.nv:
+        raise ConfigError(where, f"nu needs {robot.nv} entries (v, ω, v_φ, v_a), got {nu.size}")
+    return RobotState(q=q, nu=nu)
+
+
+def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
+    """Loads the robot and checks every size against it (weights, posture, reference dimension)."""
+    where = str(scenario.source)
+    robot = robot or load_robot(scenario.robot, relative_to=scenario.source.parent)
+    task = make_task(robot, scenario)
+    reference = REFERENCE_TYPES[scenario.reference.type](**scenario.reference.params)
+    if reference.dim != task.dim:
+        raise ConfigError(
+            where, f"[reference] {scenario.reference.type} is {reference.dim}-D but the {task.kind} task is {task.dim}-D"
+        )
+    mpc = scenario.mpc
+    sizes = {"K": task.dim, "W_r": task.dim, "W_u": robot.n_u, "W_p": robot.n_a, "W_v": robot.n_a,
+             "q_a_preferred": robot.n_a}
+    for key, size in sizes.items():
+        value = getattr(mpc, key)
+        if isinstance(value, list) and len(value) != size:
+            section = "mpc" if key == "K" else "weights"
+            raise ConfigError(where, f"[{section}] {key} needs {size} entries for this robot and task, got {len(value)}")
+    check_solver(mpc.solver, f"{where}: [mpc] solver")
+    config = ISMPCConfig.make(
+        task_dim=task.dim,
+        n_a=robot.n_a,
+        horizon=mpc.horizon,
+        dt=mpc.dt,
+        K=mpc.K,
+        W_r=mpc.W_r,
+        W_u=mpc.W_u,
+        W_p=mpc.W_p,
+        W_v=mpc.W_v,
+        q_a_preferred=mpc.q_a_preferred,
+        stability_constraint=mpc.stability_constraint,
+        solver=mpc.solver,
+    )
+    return Problem(scenario, robot, task, reference, config, initial_state(robot, scenario))

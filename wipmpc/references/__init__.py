@@ -1,0 +1,12 @@
+"""Reference trajectories, by type name as used in scenario files."""
+
+from wipmpc.references.trajectories import Circle, Helix, Reference, SetPoint, Sine
+
+REFERENCE_TYPES: dict[str, type[Reference]] = {
+    "sine": Sine,
+    "circle": Circle,
+    "helix": Helix,
+    "setpoint": SetPoint,
+}
+
+__all__ = ["REFERENCE_TYPES", "Circle", "Helix", "Reference", "SetPoint", "Sine"]

@@ -1,0 +1,145 @@
+"""Reference trajectories r_d(t) with their time derivatives ṙ_d(t), vectorized over t."""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+class Reference(abc.ABC):
+    """A desired task trajectory; ``dim`` is its task dimension m."""
+
+    dim: int = 0
+
+    @abc.abstractmethod
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r_d(t), ṙ_d(t)) for an array of times, each of shape (len(t), m)."""
+
+
+@dataclass(frozen=True)
+class Sine(Reference):
+    """Ground sine (Sect. V-A): x_d = x0 + speed t, y_d = y0 + amplitude sin(2π (x_d − x0) / wavelength).
+
+    Attributes:
+        speed: Forward speed along x [m/s].
+        amplitude: Lateral amplitude [m].
+        wavelength: Wavelength along x [m].
+        start: (x0, y0) [m].
+    """
+
+    speed: float = 0.3
+    amplitude: float = 0.2
+    wavelength: float = 1.0
+    start: tuple[float, float] = (0.0, 0.0)
+    dim: int = field(default=2, init=False)
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        k = 2 * np.pi / self.wavelength
+        s = self.speed * t
+        r = np.stack([self.start[0] + s, self.start[1] + self.amplitude * np.sin(k * s)], axis=1)
+        rd = np.stack([np.full_like(t, self.speed), self.amplitude * k * self.speed * np.cos(k * s)], axis=1)
+        return r, rd
+
+
+@dataclass(frozen=True)
+class Circle(Reference):
+    """Circle at constant speed in a plane through ``center`` (ground circle when m = 2).
+
+    Attributes:
+        center: Centre, 2-D (ground) or 3-D [m].
+        radius: Radius [m].
+        period: Time of one turn [s]; negative turns clockwise.
+        phase: Angle at t = 0 [rad], measured from the first in-plane axis.
+        normal: For a 3-D circle, the axis "x", "y" or "z" normal to its plane.
+    """
+
+    center: tuple[float, ...] = (0.0, 0.0)
+    radius: float = 0.5
+    period: float = 10.0
+    phase: float = 0.0
+    normal: str = "z"
+
+    @property
+    def dim(self) -> int:  # type: ignore[override]
+        return len(self.center)
+
+    def _axes(self) -> tuple[int, int]:
+        if self.dim == 2:
+            return 0, 1
+        return {"x": (1, 2), "y": (0, 2), "z": (0, 1)}[self.normal]
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        w = 2 * np.pi / self.period
+        ang = self.phase + w * t
+        i, j = self._axes()
+        r = np.tile(np.asarray(self.center, dtype=float), (t.size, 1))
+        rd = np.zeros_like(r)
+        r[:, i] += self.radius * np.cos(ang)
+        r[:, j] += self.radius * np.sin(ang)
+        rd[:, i] = -self.radius * w * np.sin(ang)
+        rd[:, j] = self.radius * w * np.cos(ang)
+        return r, rd
+
+
+@dataclass(frozen=True)
+class Helix(Reference):
+    """Helix about a vertical axis: a horizontal circle whose height rises steadily.
+
+    Attributes:
+        center: (x, y) of the axis [m].
+        radius: Radius [m].
+        period: Time of one turn [s]; negative turns clockwise.
+        phase: Angle at t = 0 [rad], from the x axis.
+        z_start: Height at t = 0 [m].
+        rise_per_turn: Height gained per turn [m] (negative descends).
+    """
+
+    center: tuple[float, float] = (0.0, 0.0)
+    radius: float = 0.2
+    period: float = 5.0
+    phase: float = 0.0
+    z_start: float = 0.85
+    rise_per_turn: float = 0.05
+    dim: int = field(default=3, init=False)
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        w = 2 * np.pi / self.period
+        ang = self.phase + w * t
+        rise = self.rise_per_turn / abs(self.period)
+        r = np.stack(
+            [
+                self.center[0] + self.radius * np.cos(ang),
+                self.center[1] + self.radius * np.sin(ang),
+                self.z_start + rise * t,
+            ],
+            axis=1,
+        )
+        rd = np.stack(
+            [-self.radius * w * np.sin(ang), self.radius * w * np.cos(ang), np.full_like(t, rise)], axis=1
+        )
+        return r, rd
+
+
+@dataclass(frozen=True)
+class SetPoint(Reference):
+    """A fixed target (ground point or hand position), reached from wherever the robot starts.
+
+    Attributes:
+        target: The point, 2-D or 3-D [m].
+    """
+
+    target: tuple[float, ...] = (1.0, 0.0)
+
+    @property
+    def dim(self) -> int:  # type: ignore[override]
+        return len(self.target)
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        r = np.tile(np.asarray(self.target, dtype=float), (t.size, 1))
+        return r, np.zeros_like(r)

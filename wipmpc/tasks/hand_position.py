@@ -1,0 +1,46 @@
+"""Hand-position task: the world position of any named frame (loco-manipulation, Sect. II-C)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from wipmpc.robot.description import Robot
+from wipmpc.tasks.task import Task
+
+
+class HandPositionTask(Task):
+    """h(q) = world position of a frame; J(q) = J_frame(q_pin) G_pin.
+
+    Args:
+        robot: The robot model.
+        frame: A hand label of the joint map ("right") or any frame name of the URDF.
+        where: Context for the error message if the frame does not exist.
+    """
+
+    kind = "hand_position"
+    dim = 3
+
+    def __init__(self, robot: Robot, frame: str, where: str = "") -> None:
+        self.robot = robot
+        self.frame = robot.hand_frame(frame, where)
+        self.frame_id = robot.frame_id(self.frame)
+        self.data = robot.model.createData()
+
+    def value(self, q: np.ndarray) -> np.ndarray:
+        """Frame position in the world [m]."""
+        q_pin = self.robot.pin_configuration(q)
+        pin.forwardKinematics(self.robot.model, self.data, q_pin)
+        return pin.updateFramePlacement(self.robot.model, self.data, self.frame_id).translation.copy()
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """∂h/∂q G(q) as the frame's linear Jacobian (world-aligned) times G_pin, shape (3, 3 + n_a)."""
+        return self.value_and_jacobian(q)[1]
+
+    def value_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(h(q), J(q)) from one kinematics pass."""
+        model, data = self.robot.model, self.data
+        q_pin = self.robot.pin_configuration(q)
+        J6 = pin.computeFrameJacobian(model, data, q_pin, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        position = data.oMf[self.frame_id].translation.copy()
+        return position, J6[:3] @ self.robot.G_pin

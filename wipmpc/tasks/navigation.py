@@ -1,0 +1,34 @@
+"""Navigation task: a ground point P displaced by d along the sagittal axis (Sect. II-C)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wipmpc.tasks.task import Task
+
+
+class NavigationTask(Task):
+    """h(q) = (x + d cos θ, y + d sin θ).
+
+    Args:
+        d: Displacement of P ahead of the axle centre [m]; nonzero so that J has full rank.
+    """
+
+    kind = "navigation"
+    dim = 2
+
+    def __init__(self, d: float) -> None:
+        self.d = float(d)
+
+    def value(self, q: np.ndarray) -> np.ndarray:
+        """(x_P, y_P) [m], eq. (7)."""
+        return np.array([q[0] + self.d * np.cos(q[2]), q[1] + self.d * np.sin(q[2])])
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """J(q) of Sect. II-C, shape (2, 3 + n_a)."""
+        n_a = q.shape[0] - 4
+        c, s = np.cos(q[2]), np.sin(q[2])
+        J = np.zeros((2, 3 + n_a))
+        J[0, 0], J[0, 1] = c, -self.d * s
+        J[1, 0], J[1, 1] = s, self.d * c
+        return J
