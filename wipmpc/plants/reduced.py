@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
-from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix, forward_dynamics, q_dot
+from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix, dynamics_terms, q_dot
 from wipmpc.robot.description import Robot
 
 
@@ -25,6 +26,7 @@ class ReducedModelPlant:
         self.E = actuation_matrix(robot)
         self._q = np.zeros(robot.nq)
         self._nu = np.zeros(robot.nv)
+        self._forces: dict[int, np.ndarray] = {}
 
     def reset(self, state: RobotState) -> None:
         """Places the robot in ``state``."""
@@ -36,8 +38,30 @@ class ReducedModelPlant:
         """The current state (copies)."""
         return RobotState(q=self._q.copy(), nu=self._nu.copy())
 
+    def set_external_force(self, frame: str, force_world: np.ndarray) -> None:
+        """Applies a world-frame force [N] at the origin of ``frame`` (held until set again)."""
+        fid = self.robot.frame_id(self.robot.hand_frame(frame) if frame in self.robot.hands else frame)
+        force = np.asarray(force_world, dtype=float)
+        if np.any(force):
+            self._forces[fid] = force.copy()
+        else:
+            self._forces.pop(fid, None)
+
+    def _generalized_external_force(self, q: np.ndarray) -> np.ndarray:
+        """Σ G_pinᵀ J_frameᵀ F: the external forces projected on ν (they do work through ν only)."""
+        total = np.zeros(self.robot.nv)
+        q_pin = self.robot.pin_configuration(q)
+        for fid, force in self._forces.items():
+            J = pin.computeFrameJacobian(self.robot.model, self.data, q_pin, fid, pin.LOCAL_WORLD_ALIGNED)
+            total += self.robot.G_pin.T @ (J[:3].T @ force)
+        return total
+
     def _deriv(self, q: np.ndarray, nu: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return q_dot(q, nu), forward_dynamics(self.robot, self.data, q, nu, tau, self.E)
+        M, c = dynamics_terms(self.robot, self.data, q, nu)
+        rhs = self.E @ tau - c  # eq. (2)
+        if self._forces:
+            rhs = rhs + self._generalized_external_force(q)
+        return q_dot(q, nu), np.linalg.solve(M, rhs)
 
     def step(self, tau: np.ndarray, duration_s: float) -> RobotState:
         """RK4 over ``duration_s`` with τ saturated at ±τ_M and held."""

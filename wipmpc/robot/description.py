@@ -183,9 +183,12 @@ class Robot:
         B_pin: Selection of the actuated Pinocchio velocity coordinates, shape (nv_pin, 2 + n_a).
         hands: Hand frame names by label.
         idx_q_a, idx_v_a: Pinocchio configuration and velocity indices of q_a.
+        wheel_joint_ids: Pinocchio joint ids of the right and left wheels.
+        pitch_v_index: Pinocchio velocity index of the pitch joint.
         q_pin_reference: Pinocchio configuration with the wheels and locked joints at their values.
-        skeleton: (names, frame ids or joint ids, offsets) used to draw the robot.
         source: The joint-map file.
+        urdf_path: The URDF file the model was built from.
+        locked: Every locked joint of the URDF with its value [rad or m].
     """
 
     model: object
@@ -209,6 +212,8 @@ class Robot:
     pitch_v_index: int
     q_pin_reference: np.ndarray
     source: str
+    urdf_path: Path
+    locked: dict[str, float]
 
     @property
     def nq(self) -> int:
@@ -342,12 +347,14 @@ def build_robot(jm: JointMap) -> Robot:
     keep = {jm.wheel_right, jm.wheel_left, *jm.actuated}
     q_ref = pin.neutral(full)
     lock_ids = []
+    locked_values: dict[str, float] = {}
     for jid in range(3, full.njoints):
         name = full.names[jid]
         if name in keep:
             continue
         lock_ids.append(jid)
         value = jm.locked.get(name, 0.0)
+        locked_values[name] = float(value)
         j = full.joints[jid]
         if j.nq == 1:
             q_ref[j.idx_q] = value
@@ -427,6 +434,8 @@ def build_robot(jm: JointMap) -> Robot:
         pitch_v_index=3,
         q_pin_reference=q_pin_reference,
         source=where,
+        urdf_path=jm.urdf_path,
+        locked=locked_values,
     )
 
 

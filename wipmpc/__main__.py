@@ -1,0 +1,5 @@
+"""``python -m wipmpc`` is the ``wipmpc`` command."""
+
+from wipmpc.cli import main
+
+main()
