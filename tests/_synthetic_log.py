@@ -59,7 +59,7 @@ def make_synthetic_log(
     """
     if task_kind == "hand_position" and n_a < 1:
         raise ValueError("a hand task needs at least one arm joint")
-    n = int(round(duration / dt))
+    n = round(duration / dt)
     t = np.arange(n) * dt
     # Desired and actual ground paths; the actual one starts off the path and converges.
     xd = speed * t

@@ -209,8 +209,8 @@ def test_strobe_trajectories_and_equal_aspect(
         r3 = strobe.task_points_3d(log.r)
         for view, ax in sf.axes.items():
             i, j = strobe.VIEW_AXES[view]
-            actual = [ln for ln in ax.lines if ln.get_gid() == "actual"][0]
-            desired = [ln for ln in ax.lines if ln.get_gid() == "desired"][0]
+            actual = next(ln for ln in ax.lines if ln.get_gid() == "actual")
+            desired = next(ln for ln in ax.lines if ln.get_gid() == "desired")
             assert actual.get_color() == strobe.ACTUAL_COLOR
             assert desired.get_color() == strobe.DESIRED_COLOR
             np.testing.assert_allclose(actual.get_xdata(), r3[:, i])
@@ -224,7 +224,7 @@ def test_strobe_trajectories_and_equal_aspect(
             assert ax.get_xlim()[0] <= pts[:, i].min() and pts[:, i].max() <= ax.get_xlim()[1]
             assert ax.get_ylim()[0] <= pts[:, j].min() and pts[:, j].max() <= ax.get_ylim()[1]
         if log.task_kind == "navigation":
-            side_actual = [ln for ln in sf.axes["side"].lines if ln.get_gid() == "actual"][0]
+            side_actual = next(ln for ln in sf.axes["side"].lines if ln.get_gid() == "actual")
             np.testing.assert_allclose(side_actual.get_ydata(), 0.0)  # ground trajectory
         else:
             assert np.ptp(r3[:, 2]) > 0  # hand task: a genuine 3-D trajectory
@@ -275,10 +275,22 @@ def test_frame_rows_are_real_time(fps: int) -> None:
 
 
 def _read_frames(path: Path) -> list[np.ndarray]:
-    import imageio.v2 as iio2
+    """All frames (H, W, 3) of an MP4 (decoded by ffmpeg) or a GIF."""
+    if path.suffix == ".mp4":
+        import re
 
-    with iio2.get_reader(path) as reader:
-        return [np.asarray(f) for f in reader]
+        import imageio_ffmpeg
+
+        exe = imageio_ffmpeg.get_ffmpeg_exe()
+        cmd = [exe, "-v", "info", "-i", str(path), "-f", "rawvideo", "-pix_fmt", "rgb24", "-"]
+        res = subprocess.run(cmd, capture_output=True, check=True)
+        w, h = map(int, re.search(rb"Video: .*?, (\d+)x(\d+)", res.stderr).groups())
+        raw = np.frombuffer(res.stdout, np.uint8)
+        assert raw.size % (w * h * 3) == 0
+        return list(raw.reshape(-1, h, w, 3))
+    import imageio.v3 as iio
+
+    return list(iio.imread(path, index=None)[..., :3])
 
 
 @pytest.mark.parametrize("suffix", [".mp4", ".gif"])
@@ -326,5 +338,7 @@ def test_importing_viz_does_not_import_matplotlib() -> None:
         "bad = [m for m in ('matplotlib', 'imageio') if m in sys.modules];"
         "sys.exit(1 if bad else 0)"
     )
-    res = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True)
+    res = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=False
+    )
     assert res.returncode == 0, res.stderr

@@ -10,6 +10,7 @@ from wipmpc.dynamics.feedback_linearization import PitchDynamics
 from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.config import ISMPCConfig
+from wipmpc.ismpc.state_limits import StateLimits
 from wipmpc.references import REFERENCE_TYPES, Reference
 from wipmpc.robot.description import Robot, load_robot
 from wipmpc.scenarios.schema import Scenario
@@ -52,6 +53,42 @@ def initial_state(robot: Robot, scenario: Scenario) -> RobotState:
     return RobotState(q=q, nu=nu)
 
 
+def state_limits(robot: Robot, scenario: Scenario) -> StateLimits | None:
+    """Soft state limits: the URDF's joint and velocity limits unless the scenario overrides them.
+
+    Base speed limits default to what the wheel speed limit allows for each motion alone:
+    |v| ≤ R ψ̇_max and |ω| ≤ R ψ̇_max / a.
+    """
+    spec = scenario.state_limits
+    if not spec.enabled:
+        return None
+    where = f"{scenario.source}: [state_limits]"
+
+    def sized(key: str, value: tuple[float, ...] | None, default: np.ndarray) -> np.ndarray:
+        if value is None:
+            return default.astype(float).copy()
+        if len(value) != robot.n_a:
+            raise ConfigError(where, f"{key} needs {robot.n_a} entries ({', '.join(robot.actuated_names)}), got {len(value)}")
+        return np.asarray(value, dtype=float)
+
+    lower = sized("q_a_lower", spec.q_a_lower, robot.q_a_lower)
+    upper = sized("q_a_upper", spec.q_a_upper, robot.q_a_upper)
+    if np.any(lower >= upper):
+        raise ConfigError(where, f"q_a_lower {lower.tolist()} must be below q_a_upper {upper.tolist()}")
+    v_a = sized("v_a_max", spec.v_a_max, robot.v_a_limit)
+    v_a = np.where(v_a > 0, v_a, np.inf)  # a URDF velocity of 0 means "not given"
+    wheel = robot.wheel_velocity_limit
+    return StateLimits(
+        q_a_lower=lower,
+        q_a_upper=upper,
+        v_a_max=v_a,
+        v_max=spec.v_max if spec.v_max is not None else robot.R * wheel,
+        omega_max=spec.omega_max if spec.omega_max is not None else robot.R * wheel / robot.a,
+        slack_linear=spec.slack_linear,
+        slack_quadratic=spec.slack_quadratic,
+    )
+
+
 def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     """Loads the robot and checks every size against it (weights, posture, reference dimension)."""
     where = str(scenario.source)
@@ -84,5 +121,6 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         q_a_preferred=mpc.q_a_preferred,
         stability_constraint=mpc.stability_constraint,
         solver=mpc.solver,
+        state_limits=state_limits(robot, scenario),
     )
     return Problem(scenario, robot, task, reference, config, initial_state(robot, scenario))

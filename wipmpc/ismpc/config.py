@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wipmpc.ismpc.state_limits import StateLimits
+
 
 @dataclass(frozen=True)
 class ISMPCConfig:
@@ -22,6 +24,7 @@ class ISMPCConfig:
         q_a_preferred: Preferred arm posture of L_a [rad], shape (n_a,) (the paper: 0).
         stability_constraint: Whether the stability constraint (13) is in the QP (off for the ablation).
         solver: Name of the QP backend.
+        state_limits: Soft joint and velocity limits along the horizon, or None.
     """
 
     horizon: int = 25
@@ -34,6 +37,7 @@ class ISMPCConfig:
     q_a_preferred: np.ndarray = None  # type: ignore[assignment]
     stability_constraint: bool = True
     solver: str = "daqp"
+    state_limits: StateLimits | None = None
 
     @staticmethod
     def make(
@@ -49,6 +53,7 @@ class ISMPCConfig:
         q_a_preferred: float | list[float] = 0.0,
         stability_constraint: bool = True,
         solver: str = "daqp",
+        state_limits: StateLimits | None = None,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -67,4 +72,5 @@ class ISMPCConfig:
             q_a_preferred=diag(q_a_preferred, n_a),
             stability_constraint=bool(stability_constraint),
             solver=solver,
+            state_limits=state_limits,
         )

@@ -29,6 +29,7 @@ from wipmpc.ismpc.prediction import (
 )
 from wipmpc.ismpc.qp import QP
 from wipmpc.ismpc.stability import TerminalPitch, stability_row, terminal_pitch
+from wipmpc.ismpc.state_limits import limit_rows
 from wipmpc.references.trajectories import Reference
 from wipmpc.robot.description import Robot
 from wipmpc.solvers.registry import check_solver, solve_qp
@@ -53,6 +54,7 @@ class Plan:
         timing_ms: Wall time per phase: "linearization", "build", "solve", "total".
         qp: The QP that was solved (for checks and diagnostics).
         model: The prediction model (9) along the auxiliary trajectory.
+        slack: Slacks of the soft state limits (zero when every limit holds in the prediction).
     """
 
     t: float
@@ -66,6 +68,29 @@ class Plan:
     timing_ms: dict[str, float]
     qp: QP
     model: HorizonModel
+    slack: np.ndarray
+
+
+def with_soft_rows(qp: QP, C: np.ndarray, P: np.ndarray, d: np.ndarray, rho1: float, rho2: float) -> QP:
+    """Appends slacks s ≥ 0 and the rows C U − P s ≤ d to a QP over U, with cost ρ₁ Σs + ρ₂ ‖s‖²."""
+    n, ns = qp.H.shape[0], P.shape[1]
+    if ns == 0:
+        return qp
+    H = np.zeros((n + ns, n + ns))
+    H[:n, :n] = qp.H
+    H[n:, n:] = 2.0 * rho2 * np.eye(ns)
+    g = np.r_[qp.g, np.full(ns, rho1)]
+    blocks = []
+    rhs = []
+    if qp.G is not None:
+        blocks.append(np.hstack([qp.G, np.zeros((qp.G.shape[0], ns))]))
+        rhs.append(qp.h)
+    blocks.append(np.hstack([C, -P]))
+    rhs.append(d)
+    blocks.append(np.hstack([np.zeros((ns, n)), -np.eye(ns)]))
+    rhs.append(np.zeros(ns))
+    A = None if qp.A is None else np.hstack([qp.A, np.zeros((qp.A.shape[0], ns))])
+    return QP(H=H, g=g, G=np.vstack(blocks), h=np.concatenate(rhs), A=A, b=qp.b)
 
 
 class ISMPC:
@@ -141,12 +166,22 @@ class ISMPC:
             row, rhs = stability_row(model, np.array([q[3], nu[2]]), tail)  # eq. (13)
             A, b = row[None, :], np.array([rhs])
         qp = QP(H=self._H_u + H_r + H_a, g=g_r + g_a, G=G, h=h_in, A=A, b=b)
+        warm = aux.u.reshape(-1)
+        n_slack = 0
+        if cfg.state_limits is not None:
+            rows = limit_rows(cfg.state_limits, q, nu, N, dt, robot.actuated_names)
+            qp = with_soft_rows(qp, rows.C, rows.P, rows.d, cfg.state_limits.slack_linear,
+                                cfg.state_limits.slack_quadratic)
+            n_slack = rows.n_slack
+            warm = np.r_[warm, np.zeros(n_slack)]
         t2 = time.perf_counter()
 
-        result = solve_qp(qp, cfg.solver, warm_start=aux.u.reshape(-1))
+        result = solve_qp(qp, cfg.solver, warm_start=warm)
         t3 = time.perf_counter()
+        slack = np.zeros(n_slack)
         if result.ok:
-            U = result.x.reshape(N, robot.n_u)
+            U = result.x[: N * robot.n_u].reshape(N, robot.n_u)
+            slack = result.x[N * robot.n_u :]
         else:
             self._qp_failures += 1
             U = aux.u.copy()  # the shifted previous solution
@@ -174,6 +209,7 @@ class ISMPC:
             },
             qp=qp,
             model=model,
+            slack=slack,
         )
         self._last_plan = plan
         return plan

@@ -190,6 +190,20 @@ class InitialStateSpec:
 
 
 @dataclass(frozen=True)
+class StateLimitsSpec:
+    """Soft state limits: overrides of the URDF's joint and velocity limits (None: from the URDF)."""
+
+    enabled: bool = True
+    q_a_lower: tuple[float, ...] | None = None
+    q_a_upper: tuple[float, ...] | None = None
+    v_a_max: tuple[float, ...] | None = None
+    v_max: float | None = None
+    omega_max: float | None = None
+    slack_linear: float = 1e4
+    slack_quadratic: float = 1e3
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A validated scenario file."""
 
@@ -202,6 +216,7 @@ class Scenario:
     mpc: MPCSpec
     simulation: SimulationSpec
     initial_state: InitialStateSpec
+    state_limits: StateLimitsSpec = StateLimitsSpec()
     extra: dict[str, Any] = field(default_factory=dict)
 
     def with_overrides(self, **sections: dict[str, Any]) -> Scenario:
@@ -341,9 +356,31 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
     )
     i.finish()
 
+    sl = top.table("state_limits")
+
+    def opt_tuple(key: str, **kw: Any) -> tuple[float, ...] | None:
+        value = sl.numbers(key, None, allow_scalar=False, **kw)
+        return None if value is None else tuple(value)
+
+    limits = StateLimitsSpec(
+        enabled=sl.boolean("enabled", True),
+        q_a_lower=opt_tuple("q_a_lower"),
+        q_a_upper=opt_tuple("q_a_upper"),
+        v_a_max=opt_tuple("v_a_max", positive=True),
+        v_max=sl.number("v_max", None, positive=True),
+        omega_max=sl.number("omega_max", None, positive=True),
+        slack_linear=sl.number("slack_linear", 1e4, positive=True),
+        slack_quadratic=sl.number("slack_quadratic", 1e3, positive=True),
+    )
+    if limits.q_a_lower and limits.q_a_upper and len(limits.q_a_lower) == len(limits.q_a_upper):
+        for k, (lo, hi) in enumerate(zip(limits.q_a_lower, limits.q_a_upper)):
+            if lo >= hi:
+                raise sl.error("q_a_lower", f"entry {k} ({lo}) must be below q_a_upper ({hi})")
+    sl.finish()
+
     extra = {}
     for key in list(raw):
-        if key not in top.used and key in ("disturbances", "state_limits"):
+        if key not in top.used and key in ("disturbances",):
             top.used.add(key)
             extra[key] = raw[key]
     top.finish()
@@ -357,5 +394,6 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         mpc=mpc,
         simulation=sim,
         initial_state=init,
+        state_limits=limits,
         extra=extra,
     )

@@ -1,4 +1,4 @@
-"""Stroboscopic views of a run (paper Fig. 4/6): the robot at a few instants, with its task trajectory.
+"""Stroboscopic views of a run (paper Fig. 4/6): the robot at a few instants, and the task path.
 
 The robot is drawn generically from ``log.skeleton``: every edge of ``log.skeleton_edges`` as a
 thin line, the body as a thicker line from the point named ``"axle"`` to ``"body_top"`` (when both
@@ -238,10 +238,15 @@ def draw_robot(
     edges = LineCollection([], colors=color, linewidths=1.5, alpha=alpha, zorder=4)
     ax.add_collection(edges, autolim=False)
     (joints,) = ax.plot([], [], "o", color=color, ms=3.0, alpha=alpha, zorder=5)
-    wheels = [ax.plot([], [], "-", color=color, lw=1.5, alpha=alpha, zorder=4)[0] for _ in range(n_wheels)]
+    wheels = [
+        ax.plot([], [], "-", color=color, lw=1.5, alpha=alpha, zorder=4)[0]
+        for _ in range(n_wheels)
+    ]
     body = None
     if pose is None or pose.body is not None:
-        (body,) = ax.plot([], [], "-", color=color, lw=4.0, alpha=alpha, solid_capstyle="round", zorder=4)
+        (body,) = ax.plot(
+            [], [], "-", color=color, lw=4.0, alpha=alpha, solid_capstyle="round", zorder=4
+        )
     arts = RobotArtists(view=view, edges=edges, body=body, wheels=wheels, joints=joints)
     for a in arts.all():
         if gid is not None:
@@ -354,8 +359,12 @@ def draw_trajectories(ax: Axes, view: str, log: SimulationLog) -> tuple[Any, Any
     i, j = VIEW_AXES[view]
     rd = task_points_3d(log.r_d)
     r = task_points_3d(log.r)
-    (des,) = ax.plot(rd[:, i], rd[:, j], "--", color=DESIRED_COLOR, lw=1.8, label="desired $r_d$", zorder=2)
-    (act,) = ax.plot(r[:, i], r[:, j], "-", color=ACTUAL_COLOR, lw=1.5, label="actual $r$", zorder=3)
+    (des,) = ax.plot(
+        rd[:, i], rd[:, j], "--", color=DESIRED_COLOR, lw=1.8, label="desired $r_d$", zorder=2
+    )
+    (act,) = ax.plot(
+        r[:, i], r[:, j], "-", color=ACTUAL_COLOR, lw=1.5, label="actual $r$", zorder=3
+    )
     des.set_gid("desired")
     act.set_gid("actual")
     return act, des

@@ -6,9 +6,10 @@ trajectory r up to the frame's instant (red) and a time label. Axis limits are f
 clip. One figure is reused: static content is rendered once and the moving artists are blitted
 on top of it for every frame.
 
-Timing: log rows are δ = (t[-1] − t[0])/(T − 1) apart, so the clip spans ``T·δ`` seconds (the last row's
-state is held for δ). It has ``max(1, round(T·δ·fps))`` frames; frame i shows the last row at or
-before ``t[0] + i/fps`` (rows are skipped or repeated to match ``fps``), see :func:`frame_rows`.
+Timing: log rows are δ = (t[-1] − t[0])/(T − 1) apart, so the clip spans ``T·δ`` seconds (the
+last row's state is held for δ). It has ``max(1, round(T·δ·fps))`` frames; frame i shows the
+last row at or before ``t[0] + i/fps`` (rows are skipped or repeated to match ``fps``), see
+:func:`frame_rows`.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ def frame_rows(t: np.ndarray, fps: float) -> np.ndarray:
     if len(t) == 0:
         raise ValueError("the log has no rows")
     dt = float(t[-1] - t[0]) / (len(t) - 1) if len(t) > 1 else 1.0 / fps
-    n = max(1, int(round(len(t) * dt * fps)))
+    n = max(1, round(len(t) * dt * fps))
     times = t[0] + np.arange(n) / fps
     rows = np.searchsorted(t, times + 1e-9 * dt, side="right") - 1
     return np.clip(rows, 0, len(t) - 1)

@@ -1,0 +1,113 @@
+"""State constraints (Sect. III, end of IV-D): joint and velocity limits through the prediction model.
+
+Over the horizon i = 1..N, with the input held over each interval (as in :mod:`cost`):
+    v^{k+i}, ω^{k+i}, v_a^{k+i} = (value at t_k) + δ Σ_{j<i} u^{k+j}
+    q_a^{k+i} = q_a^k + i δ v_a^k + δ² Σ_{j<i} (i − j − ½) u_a^{k+j}
+so every limit is a linear row on U. Hard state limits together with the torque limits (15) and the
+stability equality (13) can make the QP infeasible, so the state limits are *soft*: each limited
+quantity q gets one slack s_q ≥ 0 shared over the horizon (an L∞ slack), penalized by
+ρ₁ s + ρ₂ s² in the cost. With ρ₁ larger than the constraint's Lagrange multiplier the penalty is
+exact: s = 0 whenever the hard-limited QP is feasible. The torque limits and the stability
+constraint are never softened.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class StateLimits:
+    """Limits enforced along the horizon (±inf disables one).
+
+    Attributes:
+        q_a_lower, q_a_upper: Arm joint position limits [rad], shape (n_a,).
+        v_a_max: Arm joint speed limits [rad/s], shape (n_a,).
+        v_max: Base forward speed limit |v| [m/s].
+        omega_max: Yaw rate limit |ω| [rad/s].
+        slack_linear: ρ₁, weight of the slack's L1 penalty (exact penalty).
+        slack_quadratic: ρ₂, weight of its square (keeps the Hessian positive definite).
+    """
+
+    q_a_lower: np.ndarray
+    q_a_upper: np.ndarray
+    v_a_max: np.ndarray
+    v_max: float = np.inf
+    omega_max: float = np.inf
+    slack_linear: float = 1e4
+    slack_quadratic: float = 1e3
+
+
+@dataclass(frozen=True)
+class LimitRows:
+    """Soft limits as rows over x = (U, s): C U − P s ≤ d, plus −s ≤ 0.
+
+    Attributes:
+        C: Rows over U, shape (n_rows, N n_u).
+        P: Slack incidence, shape (n_rows, n_slack) (1 where the row's slack enters).
+        d: Right-hand sides, shape (n_rows,).
+        names: One name per slack (quantity), for diagnostics.
+    """
+
+    C: np.ndarray
+    P: np.ndarray
+    d: np.ndarray
+    names: list[str]
+
+    @property
+    def n_slack(self) -> int:
+        """Number of slack variables."""
+        return self.P.shape[1]
+
+
+def _sums(N: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(S_v, S_p): row r (stage i = r + 1) weights of u_j in the velocity and the position."""
+    r = np.arange(N)[:, None]
+    j = np.arange(N)[None, :]
+    mask = j <= r
+    S_v = np.where(mask, dt, 0.0)
+    S_p = np.where(mask, dt * dt * (r + 1 - j - 0.5), 0.0)
+    return S_v, S_p
+
+
+def limit_rows(
+    limits: StateLimits, q: np.ndarray, nu: np.ndarray, N: int, dt: float, actuated_names: tuple[str, ...] = ()
+) -> LimitRows:
+    """The soft state limits at the current state (q, ν) over the next N samples."""
+    n_a = q.size - 4
+    n_u = 2 + n_a
+    S_v, S_p = _sums(N, dt)
+    steps = dt * np.arange(1, N + 1)
+    rows_C, rows_d, slack_of_row, names = [], [], [], []
+
+    def add(S: np.ndarray, k: int, const: np.ndarray, lower: float, upper: float, name: str) -> None:
+        if not (np.isfinite(lower) or np.isfinite(upper)):
+            return
+        C = np.zeros((N, N, n_u))
+        C[:, :, k] = S
+        C = C.reshape(N, N * n_u)
+        s = len(names)
+        names.append(name)
+        if np.isfinite(upper):
+            rows_C.append(C)
+            rows_d.append(upper - const)
+            slack_of_row.extend([s] * N)
+        if np.isfinite(lower):
+            rows_C.append(-C)
+            rows_d.append(const - lower)
+            slack_of_row.extend([s] * N)
+
+    label = [actuated_names[i] if i < len(actuated_names) else f"q_a{i}" for i in range(n_a)]
+    add(S_v, 0, np.full(N, nu[0]), -limits.v_max, limits.v_max, "v")
+    add(S_v, 1, np.full(N, nu[1]), -limits.omega_max, limits.omega_max, "omega")
+    for a in range(n_a):
+        add(S_v, 2 + a, np.full(N, nu[3 + a]), -limits.v_a_max[a], limits.v_a_max[a], f"{label[a]} velocity")
+        add(S_p, 2 + a, q[4 + a] + steps * nu[3 + a], limits.q_a_lower[a], limits.q_a_upper[a], f"{label[a]} position")
+    if not names:
+        return LimitRows(np.zeros((0, N * n_u)), np.zeros((0, 0)), np.zeros(0), [])
+    C = np.vstack(rows_C)
+    P = np.zeros((C.shape[0], len(names)))
+    P[np.arange(C.shape[0]), slack_of_row] = 1.0
+    return LimitRows(C=C, P=P, d=np.concatenate(rows_d), names=names)
