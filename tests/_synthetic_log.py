@@ -118,12 +118,14 @@ def make_synthetic_log(
         r = hand_right
         r_d = hand_right + np.column_stack([0.08 * decay, -0.05 * decay, 0.06 * decay])
 
-    nu = np.column_stack([
-        np.hypot(np.gradient(x, dt), np.gradient(y, dt)),
-        np.gradient(theta, dt),
-        np.gradient(phi, dt),
-        np.gradient(q_a, dt, axis=0) if n > 1 else np.zeros((n, n_a)),
-    ])
+    nu = np.column_stack(
+        [
+            np.hypot(np.gradient(x, dt), np.gradient(y, dt)),
+            np.gradient(theta, dt),
+            np.gradient(phi, dt),
+            np.gradient(q_a, dt, axis=0) if n > 1 else np.zeros((n, n_a)),
+        ]
+    )
     tau_limit = np.array([15.0, 15.0] + [10.0 if j % 2 == 0 else 6.0 for j in range(n_a)])
     k = np.arange(2 + n_a)
     tau_cmd = 1.1 * tau_limit * np.sin(2.0 * t[:, None] + k) * (0.4 + 0.6 * decay[:, None])

@@ -158,8 +158,7 @@ def test_strobe_draws_exactly_n_frames(nav_log: SimulationLog, n_frames: int) ->
     sf = strobe.build_stroboscopic_figure(nav_log, "s", n_frames, figsize=(8, 4), dpi=50)
     assert len(sf.robots) == n_frames and len(sf.rows) == n_frames
     for ax in sf.axes.values():
-        gids = {a.get_gid() for a in ax.get_children() if (a.get_gid() or "").startswith(
-            strobe.ROBOT_GID_PREFIX)}
+        gids = {a.get_gid() for a in ax.get_children() if (a.get_gid() or "").startswith(strobe.ROBOT_GID_PREFIX)}
         assert len(gids) == n_frames
     assert sf.rows[-1] == len(nav_log.t) - 1
     if n_frames > 1:
@@ -201,9 +200,7 @@ def test_strobe_robot_geometry(nav_log: SimulationLog) -> None:
             np.testing.assert_allclose(seg, pts[[a, b]][:, :2])
 
 
-def test_strobe_trajectories_and_equal_aspect(
-    nav_log: SimulationLog, hand_log: SimulationLog
-) -> None:
+def test_strobe_trajectories_and_equal_aspect(nav_log: SimulationLog, hand_log: SimulationLog) -> None:
     for log, layout in ((nav_log, "row"), (hand_log, "column")):
         sf = strobe.build_stroboscopic_figure(log, "s", 4, figsize=(9, 5), dpi=50, layout=layout)
         r3 = strobe.task_points_3d(log.r)
@@ -233,9 +230,7 @@ def test_strobe_trajectories_and_equal_aspect(
 
 @pytest.mark.parametrize("layout", ["row", "column"])
 def test_strobe_png(nav_log: SimulationLog, tmp_path: Path, layout: str) -> None:
-    path = strobe.plot_stroboscopic(
-        nav_log, tmp_path / "a" / "strobe.png", "strobe", 6, (8.0, 4.0), 50, layout
-    )
+    path = strobe.plot_stroboscopic(nav_log, tmp_path / "a" / "strobe.png", "strobe", 6, (8.0, 4.0), 50, layout)
     assert_valid_png(path, (8.0, 4.0), 50)
 
 
@@ -338,7 +333,5 @@ def test_importing_viz_does_not_import_matplotlib() -> None:
         "bad = [m for m in ('matplotlib', 'imageio') if m in sys.modules];"
         "sys.exit(1 if bad else 0)"
     )
-    res = subprocess.run(
-        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=False
-    )
+    res = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=False)
     assert res.returncode == 0, res.stderr

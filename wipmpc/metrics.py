@@ -19,8 +19,13 @@ def _stats(values: np.ndarray) -> dict[str, float]:
     }
 
 
-def summarize(result: SimulationResult, scenario: str, transient_s: float, stability_constraint: bool,
-              torque_tolerance: float = 1e-6) -> dict[str, Any]:
+def summarize(
+    result: SimulationResult,
+    scenario: str,
+    transient_s: float,
+    stability_constraint: bool,
+    torque_tolerance: float = 1e-6,
+) -> dict[str, Any]:
     """The summary of a run: status, tracking error after the transient, torques, step time."""
     log = result.log
     err = log.tracking_error

@@ -68,7 +68,9 @@ def state_limits(robot: Robot, scenario: Scenario) -> StateLimits | None:
         if value is None:
             return default.astype(float).copy()
         if len(value) != robot.n_a:
-            raise ConfigError(where, f"{key} needs {robot.n_a} entries ({', '.join(robot.actuated_names)}), got {len(value)}")
+            raise ConfigError(
+                where, f"{key} needs {robot.n_a} entries ({', '.join(robot.actuated_names)}), got {len(value)}"
+            )
         return np.asarray(value, dtype=float)
 
     lower = sized("q_a_lower", spec.q_a_lower, robot.q_a_lower)
@@ -97,16 +99,25 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     reference = REFERENCE_TYPES[scenario.reference.type](**scenario.reference.params)
     if reference.dim != task.dim:
         raise ConfigError(
-            where, f"[reference] {scenario.reference.type} is {reference.dim}-D but the {task.kind} task is {task.dim}-D"
+            where,
+            f"[reference] {scenario.reference.type} is {reference.dim}-D but the {task.kind} task is {task.dim}-D",
         )
     mpc = scenario.mpc
-    sizes = {"K": task.dim, "W_r": task.dim, "W_u": robot.n_u, "W_p": robot.n_a, "W_v": robot.n_a,
-             "q_a_preferred": robot.n_a}
+    sizes = {
+        "K": task.dim,
+        "W_r": task.dim,
+        "W_u": robot.n_u,
+        "W_p": robot.n_a,
+        "W_v": robot.n_a,
+        "q_a_preferred": robot.n_a,
+    }
     for key, size in sizes.items():
         value = getattr(mpc, key)
         if isinstance(value, list) and len(value) != size:
             section = "mpc" if key == "K" else "weights"
-            raise ConfigError(where, f"[{section}] {key} needs {size} entries for this robot and task, got {len(value)}")
+            raise ConfigError(
+                where, f"[{section}] {key} needs {size} entries for this robot and task, got {len(value)}"
+            )
     check_solver(mpc.solver, f"{where}: [mpc] solver")
     config = ISMPCConfig.make(
         task_dim=task.dim,

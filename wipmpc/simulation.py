@@ -71,8 +71,24 @@ def simulate(
     duration = scenario.simulation.duration if duration_s is None else duration_s
     steps = int(round(duration / dt))
     skeleton = Skeleton(robot)
-    rows: dict[str, list] = {k: [] for k in ("t", "q", "nu", "tau", "tau_cmd", "r", "r_d", "phi_star", "eta_u",
-                                             "eta_u_target", "skeleton", "mpc_ms", "qp_ok")}
+    rows: dict[str, list] = {
+        k: []
+        for k in (
+            "t",
+            "q",
+            "nu",
+            "tau",
+            "tau_cmd",
+            "r",
+            "r_d",
+            "phi_star",
+            "eta_u",
+            "eta_u_target",
+            "skeleton",
+            "mpc_ms",
+            "qp_ok",
+        )
+    }
     status, message = "ok", ""
     plant.reset(problem.initial_state)
     state: RobotState = plant.state
@@ -86,7 +102,10 @@ def simulate(
                     status, message = "failed", f"non-finite state at t = {t:.2f} s"
                     break
                 if abs(state.q[3]) > scenario.simulation.fall_pitch:
-                    status, message = "fell", f"|φ| = {abs(state.q[3]):.2f} rad > {scenario.simulation.fall_pitch} at t = {t:.2f} s"
+                    status, message = (
+                        "fell",
+                        f"|φ| = {abs(state.q[3]):.2f} rad > {scenario.simulation.fall_pitch} at t = {t:.2f} s",
+                    )
                     break
                 plan = controller.plan(t, state)
                 r_d, _ = problem.reference.evaluate(np.array([t]))
@@ -111,7 +130,7 @@ def simulate(
                 state = plant.step(plan.tau, dt)
                 if k % 50 == 49:
                     gc.collect(0)
-        except Exception as e:  # noqa: BLE001 - a run that fails midway still returns what it computed
+        except Exception as e:
             status, message = "failed", f"{type(e).__name__}: {e}"
             logger.debug("simulation failed", exc_info=True)
         finally:
@@ -146,5 +165,10 @@ def simulate(
         mpc_ms=arr("mpc_ms", ()),
         qp_ok=np.array(rows["qp_ok"], dtype=bool),
     )
-    return SimulationResult(log=log, status=status, message=message, qp_failures=controller.qp_failures,
-                            plant=getattr(plant, "name", type(plant).__name__))
+    return SimulationResult(
+        log=log,
+        status=status,
+        message=message,
+        qp_failures=controller.qp_failures,
+        plant=getattr(plant, "name", type(plant).__name__),
+    )

@@ -11,7 +11,7 @@ import click
 from wipmpc.errors import ConfigError
 
 
-def write_outputs(result, summary: dict, out: Path, title: str, video: bool = False) -> list[Path]:  # noqa: ANN001
+def write_outputs(result, summary: dict, out: Path, title: str, video: bool = False) -> list[Path]:
     """Writes summary.json, the time series (npz and CSV) and the figures of a run into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
@@ -32,7 +32,7 @@ def write_outputs(result, summary: dict, out: Path, title: str, video: bool = Fa
     return written
 
 
-def write_csv(log, path: Path) -> None:  # noqa: ANN001
+def write_csv(log, path: Path) -> None:
     """One row per control step: t, q, ν, τ, r, r_d."""
     import numpy as np
 
@@ -43,7 +43,9 @@ def write_csv(log, path: Path) -> None:  # noqa: ANN001
     tau_names = [f"tau_{n}" for n in log.actuator_names]
     m = log.r.shape[1]
     header = ["t", *q_names, *nu_names[:nv], *tau_names, *[f"r{i}" for i in range(m)], *[f"r_d{i}" for i in range(m)]]
-    table = np.column_stack([log.t, log.q, log.nu, log.tau, log.r, log.r_d]) if log.t.size else np.zeros((0, len(header)))
+    table = (
+        np.column_stack([log.t, log.q, log.nu, log.tau, log.r, log.r_d]) if log.t.size else np.zeros((0, len(header)))
+    )
     np.savetxt(path, table, delimiter=",", header=",".join(header), comments="", fmt="%.9g")
 
 
@@ -81,7 +83,7 @@ def run_scenario(
     problem = build_problem(scenario)
     out = out or Path("out") / (scenario.name + ("" if scenario.mpc.stability_constraint else "-no-stability"))
     steps = int(round(scenario.simulation.duration / scenario.mpc.dt))
-    with _progress(steps + 1, f"{scenario.name}", quiet) as bar:
+    with _Progress(steps + 1, f"{scenario.name}", quiet) as bar:
         result = simulate(problem, plant=make_plant(problem), progress=lambda k, n: bar.update(1))
     summary = summarize(result, scenario.name, scenario.simulation.transient, scenario.mpc.stability_constraint)
     summary["solver"] = scenario.mpc.solver
@@ -94,13 +96,13 @@ def run_scenario(
     return summary
 
 
-class _progress:
+class _Progress:
     """A tqdm bar (or nothing when quiet)."""
 
     def __init__(self, total: int, desc: str, quiet: bool) -> None:
         self.total, self.desc, self.quiet = total, desc, quiet
 
-    def __enter__(self):  # noqa: ANN204
+    def __enter__(self):
         if self.quiet:
             self.bar = None
             return self
@@ -159,15 +161,25 @@ def format_summary(s: dict) -> str:
 @click.option("--plant", type=click.Choice(["reduced", "mujoco"]), help="Physics behind the simulation.")
 @click.option("--video", is_flag=True, help="Also write animation.mp4.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar or summary.")
-def run(scenario: str, out: Path | None, no_stability_constraint: bool, solver: str | None, duration: float | None,
-        horizon: int | None, plant: str | None, video: bool, quiet: bool) -> None:
+def run(
+    scenario: str,
+    out: Path | None,
+    no_stability_constraint: bool,
+    solver: str | None,
+    duration: float | None,
+    horizon: int | None,
+    plant: str | None,
+    video: bool,
+    quiet: bool,
+) -> None:
     """Simulate SCENARIO (a built-in name or a .toml file) and write results and plots."""
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise ConfigError("--duration", f"must be > 0, got {duration}")
     if horizon is not None and horizon < 1:
         raise ConfigError("--horizon", f"must be ≥ 1, got {horizon}")
-    summary = run_scenario(scenario, out, False if no_stability_constraint else None, solver, duration, horizon,
-                           plant, video, quiet)
+    summary = run_scenario(
+        scenario, out, False if no_stability_constraint else None, solver, duration, horizon, plant, video, quiet
+    )
     if summary["status"] == "failed":
         raise SystemExit(1)
 
@@ -176,7 +188,7 @@ def run(scenario: str, out: Path | None, no_stability_constraint: bool, solver: 
 def list_scenarios() -> None:
     """List the built-in scenarios, robots and the installed QP solvers."""
     from wipmpc.robot.description import builtin_robots
-    from wipmpc.scenarios.schema import load_scenario, builtin_scenarios
+    from wipmpc.scenarios.schema import builtin_scenarios, load_scenario
     from wipmpc.solvers.registry import available_solvers
 
     click.echo("Scenarios:")

@@ -170,8 +170,9 @@ class ISMPC:
         n_slack = 0
         if cfg.state_limits is not None:
             rows = limit_rows(cfg.state_limits, q, nu, N, dt, robot.actuated_names)
-            qp = with_soft_rows(qp, rows.C, rows.P, rows.d, cfg.state_limits.slack_linear,
-                                cfg.state_limits.slack_quadratic)
+            qp = with_soft_rows(
+                qp, rows.C, rows.P, rows.d, cfg.state_limits.slack_linear, cfg.state_limits.slack_quadratic
+            )
             n_slack = rows.n_slack
             warm = np.r_[warm, np.zeros(n_slack)]
         t2 = time.perf_counter()

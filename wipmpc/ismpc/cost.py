@@ -1,7 +1,8 @@
 """The QP cost of Sect. IV-D: L_r + L_u + L_a, as ½ Uᵀ H U + gᵀ U (constants dropped).
 
 Every term is Σ ‖A U − b‖²_W, returned as H = AᵀWA, g = −AᵀWb (the QP objective is then half
-the cost, which has the same minimizer). U = (u^k, ..., u^{k+N−1}); u = (v̇, ω̇, v̇_a). With the input held over each interval,
+the cost, which has the same minimizer). U = (u^k, ..., u^{k+N−1}); u = (v̇, ω̇, v̇_a).
+With the input held over each interval,
 ν_lin^{k+i} = ν_lin^k + δ Σ_{j<i} u^{k+j} for ν_lin = (v, ω, v_a), and
 q_a^{k+i} = q_a^k + i δ v_a^k + δ² Σ_{j<i} (i − j − ½) u_a^{k+j}.
 """

@@ -73,9 +73,7 @@ def terminal_pitch(pitch: PitchDynamics, q_last: np.ndarray) -> TerminalPitch:
     )
 
 
-def stability_row(
-    model: HorizonModel, eta0: np.ndarray, tail: TerminalPitch
-) -> tuple[np.ndarray, float]:
+def stability_row(model: HorizonModel, eta0: np.ndarray, tail: TerminalPitch) -> tuple[np.ndarray, float]:
     """Eq. (13) as a_s·U = b_s over U = (u^k, ..., u^{k+N−1}) stacked.
 
     η^{k+N} = Φ_{N−1}⋯Φ_0 η^k + Σ_i Φ_{N−1}⋯Φ_{i+1} Γ_i (B_i u_i + f̄_i); propagating wᵀ

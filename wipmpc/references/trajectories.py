@@ -119,9 +119,7 @@ class Helix(Reference):
             ],
             axis=1,
         )
-        rd = np.stack(
-            [-self.radius * w * np.sin(ang), self.radius * w * np.cos(ang), np.full_like(t, rise)], axis=1
-        )
+        rd = np.stack([-self.radius * w * np.sin(ang), self.radius * w * np.cos(ang), np.full_like(t, rise)], axis=1)
         return r, rd
 
 

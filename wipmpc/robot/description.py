@@ -101,7 +101,11 @@ def joint_map_from_dict(raw: dict, base_dir: Path, where: str) -> JointMap:
     if not isinstance(raw.get("urdf"), str):
         raise ConfigError(where, "missing key 'urdf' (path of the URDF file, relative to this file)")
     wheels = raw.get("wheels")
-    if not isinstance(wheels, dict) or not isinstance(wheels.get("right"), str) or not isinstance(wheels.get("left"), str):
+    if (
+        not isinstance(wheels, dict)
+        or not isinstance(wheels.get("right"), str)
+        or not isinstance(wheels.get("left"), str)
+    ):
         raise ConfigError(where, "[wheels] needs 'right' and 'left' joint names")
     extra = sorted(set(wheels) - {"right", "left"})
     if extra:
@@ -313,11 +317,15 @@ def build_robot(jm: JointMap) -> Robot:
     signs = []
     for name, axis in zip((jm.wheel_right, jm.wheel_left), axes):
         if abs(abs(axis[1]) - 1.0) > 1e-6:
-            raise ConfigError(where, f"wheel joint '{name}' axis {np.round(axis, 4).tolist()} is not the body's ±y axis")
+            raise ConfigError(
+                where, f"wheel joint '{name}' axis {np.round(axis, 4).tolist()} is not the body's ±y axis"
+            )
         signs.append(float(np.sign(axis[1])))
     c_r, c_l = centres
     if abs(c_r[0] - c_l[0]) > 1e-9 or abs(c_r[2] - c_l[2]) > 1e-9:
-        raise ConfigError(where, "the wheel joint origins are not on a common axle (different x or z in the body frame)")
+        raise ConfigError(
+            where, "the wheel joint origins are not on a common axle (different x or z in the body frame)"
+        )
     if not c_r[1] < c_l[1]:
         raise ConfigError(where, f"wheels.right ('{jm.wheel_right}') must be the wheel at negative body y")
     p_axle = 0.5 * (c_r + c_l)

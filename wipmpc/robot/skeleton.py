@@ -25,7 +25,9 @@ class Skeleton:
         self._joint_ids = [int(model.getJointId(n)) for n in robot.actuated_names]
         hand_frames = [(label, int(model.getFrameId(f))) for label, f in robot.hands.items()]
         # body height: highest point attached to the body (joint origins and frames)
-        heights = [model.jointPlacements[j].translation[2] for j in range(3, model.njoints) if model.parents[j] == pitch_joint]
+        heights = [
+            model.jointPlacements[j].translation[2] for j in range(3, model.njoints) if model.parents[j] == pitch_joint
+        ]
         heights += [f.placement.translation[2] for f in model.frames if f.parentJoint == pitch_joint]
         top = max(heights + [2.0 * robot.R]) + 0.1
         chest_h = [model.jointPlacements[j].translation[2] for j in self._joint_ids if model.parents[j] == pitch_joint]
@@ -54,7 +56,11 @@ class Skeleton:
         pin.forwardKinematics(model, data, robot.pin_configuration(q))
         pin.updateFramePlacements(model, data)
         body = data.oMi[2]
-        pts = [body.translation, data.oMi[robot.wheel_joint_ids[0]].translation, data.oMi[robot.wheel_joint_ids[1]].translation]
+        pts = [
+            body.translation,
+            data.oMi[robot.wheel_joint_ids[0]].translation,
+            data.oMi[robot.wheel_joint_ids[1]].translation,
+        ]
         pts += [body.act(self._body_points["body_top"]), body.act(self._body_points["chest"])]
         pts += [data.oMi[j].translation for j in self._joint_ids]
         pts += [data.oMf[fid].translation for _, fid in self._hand_frames]

@@ -78,8 +78,14 @@ class Table:
         return int(value) if integer else float(value)
 
     def numbers(
-        self, key: str, default: Any = dataclasses.MISSING, *, size: int | None = None, positive: bool = False,
-        nonnegative: bool = False, allow_scalar: bool = True,
+        self,
+        key: str,
+        default: Any = dataclasses.MISSING,
+        *,
+        size: int | None = None,
+        positive: bool = False,
+        nonnegative: bool = False,
+        allow_scalar: bool = True,
     ) -> Any:
         """A number or a list of numbers (of a given size)."""
         value = self.get(key, default)

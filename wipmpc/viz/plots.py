@@ -68,8 +68,11 @@ def _torque_panel(
     for lim, members in groups.items():
         g = len(members)
         for n, j in enumerate(members):
-            style = {"ls": (n * dash, (dash, (g - 1) * dash + 1e-9)) if g > 1 else "--",
-                     "lw": LIMIT_STYLE["lw"], "alpha": LIMIT_STYLE["alpha"]}
+            style = {
+                "ls": (n * dash, (dash, (g - 1) * dash + 1e-9)) if g > 1 else "--",
+                "lw": LIMIT_STYLE["lw"],
+                "alpha": LIMIT_STYLE["alpha"],
+            }
             for sign in (1.0, -1.0):
                 line = ax.axhline(sign * lim, color=f"C{j % 10}", **style)
                 line.set_gid(f"limit:{names[j]}")
@@ -118,21 +121,19 @@ def build_tracking_and_torques_figure(
     ax_err.grid(True, alpha=0.3)
     failed = ~np.asarray(log.qp_ok, dtype=bool)
     if failed.any():
-        ax_err.plot(t[failed], np.zeros(failed.sum()), "x", color="tab:red", ms=4, clip_on=False,
-                    label="QP failed")
+        ax_err.plot(t[failed], np.zeros(failed.sum()), "x", color="tab:red", ms=4, clip_on=False, label="QP failed")
         _legend_outside(ax_err, fontsize="small")
 
     n_a = tau.shape[1] - N_WHEELS
     if n_a > 0:
-        _torque_panel(ax_arm, t, tau[:, N_WHEELS:], limits[N_WHEELS:], names[N_WHEELS:],
-                      "arm torque [N·m]")
+        _torque_panel(ax_arm, t, tau[:, N_WHEELS:], limits[N_WHEELS:], names[N_WHEELS:], "arm torque [N·m]")
     else:
         ax_arm.set_ylabel("arm torque [N·m]")
         ax_arm.grid(True, alpha=0.3)
-        ax_arm.text(0.5, 0.5, "no arm actuators ($n_a$ = 0)", transform=ax_arm.transAxes,
-                    ha="center", va="center", color="0.4")
-    _torque_panel(ax_wheel, t, tau[:, :N_WHEELS], limits[:N_WHEELS], names[:N_WHEELS],
-                  "wheel torque [N·m]")
+        ax_arm.text(
+            0.5, 0.5, "no arm actuators ($n_a$ = 0)", transform=ax_arm.transAxes, ha="center", va="center", color="0.4"
+        )
+    _torque_panel(ax_wheel, t, tau[:, :N_WHEELS], limits[:N_WHEELS], names[:N_WHEELS], "wheel torque [N·m]")
     ax_wheel.set_xlabel("time t [s]")
     if len(t) > 1:
         ax_wheel.set_xlim(t[0], t[-1])

@@ -73,9 +73,7 @@ def point_index(names: list[str], name: str) -> int | None:
         return None
 
 
-def wheel_circle(
-    center: np.ndarray, axle: np.ndarray, radius: float, n: int = WHEEL_SAMPLES
-) -> np.ndarray:
+def wheel_circle(center: np.ndarray, axle: np.ndarray, radius: float, n: int = WHEEL_SAMPLES) -> np.ndarray:
     """Samples the rim of a wheel in 3-D.
 
     Args:
@@ -238,15 +236,10 @@ def draw_robot(
     edges = LineCollection([], colors=color, linewidths=1.5, alpha=alpha, zorder=4)
     ax.add_collection(edges, autolim=False)
     (joints,) = ax.plot([], [], "o", color=color, ms=3.0, alpha=alpha, zorder=5)
-    wheels = [
-        ax.plot([], [], "-", color=color, lw=1.5, alpha=alpha, zorder=4)[0]
-        for _ in range(n_wheels)
-    ]
+    wheels = [ax.plot([], [], "-", color=color, lw=1.5, alpha=alpha, zorder=4)[0] for _ in range(n_wheels)]
     body = None
     if pose is None or pose.body is not None:
-        (body,) = ax.plot(
-            [], [], "-", color=color, lw=4.0, alpha=alpha, solid_capstyle="round", zorder=4
-        )
+        (body,) = ax.plot([], [], "-", color=color, lw=4.0, alpha=alpha, solid_capstyle="round", zorder=4)
     arts = RobotArtists(view=view, edges=edges, body=body, wheels=wheels, joints=joints)
     for a in arts.all():
         if gid is not None:
@@ -281,9 +274,7 @@ def setup_view(ax: Axes, view: str, bounds: np.ndarray) -> None:
         ax.axhline(0.0, color="0.4", lw=1.0, zorder=1)
 
 
-def fit_equal_views(
-    fig: Figure, axes: dict[str, Axes], bounds: np.ndarray, shared_x: bool = False
-) -> None:
+def fit_equal_views(fig: Figure, axes: dict[str, Axes], bounds: np.ndarray, shared_x: bool = False) -> None:
     """Sets limits giving every view an equal aspect while filling its axes, then freezes layout.
 
     The axes keep the size the layout gave them; the data range that is too short for the box
@@ -332,9 +323,7 @@ def fit_equal_views(
         boxes = {view: np.array(ax.get_position().bounds) for view, ax in axes.items()}
         history.append(boxes)
         apply_limits(boxes)
-        if len(history) > 1 and all(
-            np.allclose(boxes[v], history[-2][v], atol=1e-6) for v in axes
-        ):
+        if len(history) > 1 and all(np.allclose(boxes[v], history[-2][v], atol=1e-6) for v in axes):
             break
     last = history[-2:]
     final: dict[str, np.ndarray] = {}
@@ -359,12 +348,8 @@ def draw_trajectories(ax: Axes, view: str, log: SimulationLog) -> tuple[Any, Any
     i, j = VIEW_AXES[view]
     rd = task_points_3d(log.r_d)
     r = task_points_3d(log.r)
-    (des,) = ax.plot(
-        rd[:, i], rd[:, j], "--", color=DESIRED_COLOR, lw=1.8, label="desired $r_d$", zorder=2
-    )
-    (act,) = ax.plot(
-        r[:, i], r[:, j], "-", color=ACTUAL_COLOR, lw=1.5, label="actual $r$", zorder=3
-    )
+    (des,) = ax.plot(rd[:, i], rd[:, j], "--", color=DESIRED_COLOR, lw=1.8, label="desired $r_d$", zorder=2)
+    (act,) = ax.plot(r[:, i], r[:, j], "-", color=ACTUAL_COLOR, lw=1.5, label="actual $r$", zorder=3)
     des.set_gid("desired")
     act.set_gid("actual")
     return act, des
@@ -454,7 +439,11 @@ def build_stroboscopic_figure(
         Line2D([], [], ls="-", color=ACTUAL_COLOR, lw=1.5, label="actual $r$"),
         Line2D([], [], ls="--", color=DESIRED_COLOR, lw=1.8, label="desired $r_d$"),
         Line2D(
-            [], [], ls="-", color=ROBOT_COLOR, lw=3,
+            [],
+            [],
+            ls="-",
+            color=ROBOT_COLOR,
+            lw=3,
             label=f"robot, {len(rows)} instants t = {t0:.2f}…{t1:.2f} s (fainter = earlier)",
         ),
     ]

@@ -84,20 +84,24 @@ class _Animator:
         for view, ax in self.axes.items():
             strobe.setup_view(ax, view, bounds)
             i, j = strobe.VIEW_AXES[view]
-            ax.plot(self.rd[:, i], self.rd[:, j], "--", color=strobe.DESIRED_COLOR, lw=1.8,
-                    zorder=2)
-            (self.actual[view],) = ax.plot([], [], "-", color=strobe.ACTUAL_COLOR, lw=1.5,
-                                           zorder=3, animated=True)
-            (m_act,) = ax.plot([], [], "o", color=strobe.ACTUAL_COLOR, ms=5, zorder=6,
-                               animated=True)
-            (m_des,) = ax.plot([], [], "o", color=strobe.DESIRED_COLOR, ms=5, zorder=6,
-                               mfc="none", mew=1.5, animated=True)
+            ax.plot(self.rd[:, i], self.rd[:, j], "--", color=strobe.DESIRED_COLOR, lw=1.8, zorder=2)
+            (self.actual[view],) = ax.plot([], [], "-", color=strobe.ACTUAL_COLOR, lw=1.5, zorder=3, animated=True)
+            (m_act,) = ax.plot([], [], "o", color=strobe.ACTUAL_COLOR, ms=5, zorder=6, animated=True)
+            (m_des,) = ax.plot(
+                [], [], "o", color=strobe.DESIRED_COLOR, ms=5, zorder=6, mfc="none", mew=1.5, animated=True
+            )
             self.markers[view] = (m_act, m_des)
-            self.robots[view] = strobe.draw_robot(ax, view, strobe.robot_pose(log, 0),
-                                                  animated=True)
+            self.robots[view] = strobe.draw_robot(ax, view, strobe.robot_pose(log, 0), animated=True)
         self.time_text = ax_side.text(
-            0.02, 0.96, "", transform=ax_side.transAxes, ha="left", va="top", zorder=10,
-            animated=True, fontfamily="monospace",
+            0.02,
+            0.96,
+            "",
+            transform=ax_side.transAxes,
+            ha="left",
+            va="top",
+            zorder=10,
+            animated=True,
+            fontfamily="monospace",
             bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none"},
         )
         handles = [
@@ -183,8 +187,15 @@ def write_animation(
     try:
         if suffix == ".mp4":
             writer = iio2.get_writer(
-                path, format="FFMPEG", mode="I", fps=fps, codec="libx264", quality=8,
-                pixelformat="yuv420p", macro_block_size=1, ffmpeg_log_level="error",
+                path,
+                format="FFMPEG",
+                mode="I",
+                fps=fps,
+                codec="libx264",
+                quality=8,
+                pixelformat="yuv420p",
+                macro_block_size=1,
+                ffmpeg_log_level="error",
             )
             with writer:
                 for k in rows:
