@@ -180,3 +180,110 @@ class PitchDynamics:
         q0[:4] = 0.0
         com = pin.centerOfMass(robot.model, self.data, robot.pin_configuration(q0))
         return float(np.arctan2(-com[0], com[2] - robot.R))
+
+
+def pin_configurations(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """Pinocchio configurations of a stack of reduced configurations, shape (K, model.nq).
+
+    The batched form of :meth:`Robot.pin_configuration` (same layout, one array operation per field).
+    """
+    q = np.asarray(q, dtype=float)
+    out = np.repeat(robot.q_pin_reference[None, :], q.shape[0], axis=0)
+    out[:, 0] = q[:, 0]
+    out[:, 1] = q[:, 1]
+    out[:, 2] = np.cos(q[:, 2])
+    out[:, 3] = np.sin(q[:, 2])
+    out[:, 4] = q[:, 3]
+    out[:, robot.idx_q_a] = q[:, 4:]
+    return out
+
+
+@dataclass(frozen=True)
+class StackedLinearization:
+    """:class:`PitchLinearization` at K samples at once; every array has a leading axis of size K."""
+
+    A: np.ndarray  # (K, 2, 2)
+    B: np.ndarray  # (K, 2, n_u)
+    f_value: np.ndarray  # (K, 2)
+    f_bar: np.ndarray  # (K, 2)
+    Psi_inv: np.ndarray  # (K, n_u, n_u)
+    Psi_inv_alpha: np.ndarray  # (K, n_u)
+
+
+class BatchPitchDynamics(PitchDynamics):
+    """:meth:`PitchDynamics.linearize` over many samples with two Pinocchio passes per sample.
+
+    Pass 1 is CRBA and the bias forces (M, c); everything that is algebra on them (v̇_φ, Ψ⁻¹, Ψ⁻¹α)
+    runs once on the stacked arrays. Pass 2 is one ``computeRNEADerivatives`` per sample at the
+    acceleration of the linearization point (it needs v̇_φ from pass 1, since ∂rnea/∂q depends on
+    the acceleration). The result is the same function as the per-sample route (a test checks it).
+    """
+
+    def __init__(self, robot: Robot) -> None:
+        super().__init__(robot)
+        G = robot.G_pin
+        self._G = G
+        self._GT = np.ascontiguousarray(G.T)
+        self._G2 = G[:, 2].copy()
+        self._nv_pin = robot.model.nv
+        self._P_rows = np.zeros((robot.nv, self.rows.size))
+        self._P_rows[self.rows, np.arange(self.rows.size)] = 1.0
+
+    def linearize_many(self, q: np.ndarray, nu: np.ndarray, u: np.ndarray) -> StackedLinearization:
+        """Eq. (9) and the torque map of eq. (15) at K samples (x̄_k, ū_k): q (K, 4 + n_a), ν, u."""
+        robot, model, data = self.robot, self.robot.model, self.data
+        K = q.shape[0]
+        nvp = self._nv_pin
+        q_pin = pin_configurations(robot, q)
+        v_pin = nu @ self._GT
+        M_pin = np.empty((K, nvp, nvp))
+        h_pin = np.empty((K, nvp))
+        for k in range(K):
+            M_pin[k] = pin.crba(model, data, q_pin[k])
+            h_pin[k] = pin.nonLinearEffects(model, data, q_pin[k], v_pin[k])
+        M_pin = np.triu(M_pin) + np.triu(M_pin, 1).transpose(0, 2, 1)  # CRBA fills the upper triangle
+        M = self._GT @ M_pin @ self._G  # eq. (2): G_pinᵀ M_pin G_pin
+        c = h_pin @ self._G
+        # v̇_φ = a0 + b·u from nᵀ(M ν̇ + c) = 0 (M symmetric, so nᵀM = M n)
+        nM = M @ self.n
+        g_a = nM[:, 2]
+        a0 = -(c @ self.n) / g_a
+        b = -nM[:, self.rows] / g_a[:, None]
+        a_phi = a0 + np.einsum("kj,kj->k", b, u)
+        nu_dot = np.zeros((K, robot.nv))
+        nu_dot[:, self.rows] = u
+        nu_dot[:, 2] = a_phi
+        a_pin = nu_dot @ self._GT
+        dq_phi = np.empty((K, nvp))
+        dv = np.empty((K, nvp, nvp))
+        pv = robot.pitch_v_index
+        for k in range(K):
+            pin.computeRNEADerivatives(model, data, q_pin[k], v_pin[k], a_pin[k])
+            dq_phi[k] = data.dtau_dq[:, pv]
+            dv[k] = data.dtau_dv
+        # implicit differentiation of nᵀ G_pinᵀ rnea(q, G_pin ν, G_pin ν̇) = 0, as in linearize()
+        g_phi = dq_phi @ self._G_nT
+        g_vphi = (dv @ self._G2) @ self._G_nT
+        A = np.zeros((K, 2, 2))
+        A[:, 0, 1] = 1.0
+        A[:, 1, 0] = -g_phi / g_a
+        A[:, 1, 1] = -g_vphi / g_a
+        B = np.zeros((K, 2, self.rows.size))
+        B[:, 1] = b
+        f_value = np.stack([nu[:, 2], a_phi], axis=1)
+        eta = np.stack([q[:, 3], nu[:, 2]], axis=1)
+        f_bar = f_value - np.einsum("kij,kj->ki", A, eta) - np.einsum("kij,kj->ki", B, u)
+        # Ψ⁻¹ = E⁺ M P and Ψ⁻¹α = −E⁺(M_{:,φ} a0 + c), as in torque_map()
+        MP = M @ self._P_rows + M[:, :, 2:3] * b[:, None, :]
+        Psi_inv = self.E_pinv @ MP
+        Psi_inv_alpha = -(M[:, :, 2] * a0[:, None] + c) @ self.E_pinv.T
+        return StackedLinearization(
+            A=A, B=B, f_value=f_value, f_bar=f_bar, Psi_inv=Psi_inv, Psi_inv_alpha=Psi_inv_alpha
+        )
+
+    def equilibrium_pitch_fast(self, q: np.ndarray) -> float:
+        """:meth:`PitchDynamics.equilibrium_pitch` without the per-call copies."""
+        q0 = np.asarray(q, dtype=float).copy()
+        q0[:4] = 0.0
+        com = pin.centerOfMass(self.robot.model, self.data, pin_configurations(self.robot, q0[None])[0])
+        return float(np.arctan2(-com[0], com[2] - self.robot.R))

@@ -6,7 +6,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wipmpc.errors import ConfigError
 from wipmpc.ismpc.state_limits import StateLimits
+
+FORMULATIONS = ("condensed", "sparse")
+DEFAULT_SOLVER = "daqp"
 
 
 @dataclass(frozen=True)
@@ -25,6 +29,11 @@ class ISMPCConfig:
         stability_constraint: Whether the stability constraint (13) is in the QP (off for the ablation).
         solver: Name of the QP backend.
         state_limits: Soft joint and velocity limits along the horizon, or None.
+        formulation: "condensed" (decision variables: the inputs, or their torque-like image w)
+            or "sparse" (inputs and predicted states, a multistage QP for long horizons).
+        fast: The fast path (batched linearization, QP built once and updated per step, solver
+            workspaces). False selects the straightforward reference path (condensed only), kept
+            to check the fast one against.
     """
 
     horizon: int = 25
@@ -36,8 +45,20 @@ class ISMPCConfig:
     W_v: np.ndarray = None  # type: ignore[assignment]
     q_a_preferred: np.ndarray = None  # type: ignore[assignment]
     stability_constraint: bool = True
-    solver: str = "daqp"
+    solver: str = DEFAULT_SOLVER
     state_limits: StateLimits | None = None
+    formulation: str = "condensed"
+    fast: bool = True
+
+    def __post_init__(self) -> None:
+        if self.formulation not in FORMULATIONS:
+            raise ConfigError(
+                "ISMPCConfig.formulation", f"'{self.formulation}' is not one of: {', '.join(FORMULATIONS)}"
+            )
+        if not self.fast and self.formulation != "condensed":
+            raise ConfigError(
+                "ISMPCConfig.fast", "the reference path (fast = False) has the condensed formulation only"
+            )
 
     @staticmethod
     def make(
@@ -52,8 +73,10 @@ class ISMPCConfig:
         W_v: float | list[float] = 1.0,
         q_a_preferred: float | list[float] = 0.0,
         stability_constraint: bool = True,
-        solver: str = "daqp",
+        solver: str = DEFAULT_SOLVER,
         state_limits: StateLimits | None = None,
+        formulation: str = "condensed",
+        fast: bool = True,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -73,4 +96,6 @@ class ISMPCConfig:
             stability_constraint=bool(stability_constraint),
             solver=solver,
             state_limits=state_limits,
+            formulation=formulation,
+            fast=bool(fast),
         )

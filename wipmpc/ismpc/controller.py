@@ -14,8 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wipmpc.dynamics.feedback_linearization import PitchDynamics
+from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics
 from wipmpc.dynamics.reduced_model import RobotState
+from wipmpc.ismpc.condensed import CondensedQPBuilder, StageData
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.constraints import torque_limit_rows
 from wipmpc.ismpc.cost import arm_cost, input_cost, task_cost
@@ -23,15 +24,19 @@ from wipmpc.ismpc.prediction import (
     HorizonModel,
     Trajectory,
     auxiliary_trajectory,
+    horizon_model,
     initial_auxiliary,
     linearize_horizon,
     rollout,
+    rollout_fast,
+    zoh_closed_form,
 )
-from wipmpc.ismpc.qp import QP
-from wipmpc.ismpc.stability import TerminalPitch, stability_row, terminal_pitch
+from wipmpc.ismpc.qp import QP, with_soft_rows
+from wipmpc.ismpc.stability import TerminalPitch, stability_row, terminal_pitch, terminal_pitch_closed_form
 from wipmpc.ismpc.state_limits import limit_rows
 from wipmpc.references.trajectories import Reference
 from wipmpc.robot.description import Robot
+from wipmpc.solvers import make_workspace
 from wipmpc.solvers.registry import check_solver, solve_qp
 from wipmpc.tasks.task import Task
 
@@ -71,28 +76,6 @@ class Plan:
     slack: np.ndarray
 
 
-def with_soft_rows(qp: QP, C: np.ndarray, P: np.ndarray, d: np.ndarray, rho1: float, rho2: float) -> QP:
-    """Appends slacks s ≥ 0 and the rows C U − P s ≤ d to a QP over U, with cost ρ₁ Σs + ρ₂ ‖s‖²."""
-    n, ns = qp.H.shape[0], P.shape[1]
-    if ns == 0:
-        return qp
-    H = np.zeros((n + ns, n + ns))
-    H[:n, :n] = qp.H
-    H[n:, n:] = 2.0 * rho2 * np.eye(ns)
-    g = np.r_[qp.g, np.full(ns, rho1)]
-    blocks = []
-    rhs = []
-    if qp.G is not None:
-        blocks.append(np.hstack([qp.G, np.zeros((qp.G.shape[0], ns))]))
-        rhs.append(qp.h)
-    blocks.append(np.hstack([C, -P]))
-    rhs.append(d)
-    blocks.append(np.hstack([np.zeros((ns, n)), -np.eye(ns)]))
-    rhs.append(np.zeros(ns))
-    A = None if qp.A is None else np.hstack([qp.A, np.zeros((qp.A.shape[0], ns))])
-    return QP(H=H, g=g, G=np.vstack(blocks), h=np.concatenate(rhs), A=A, b=qp.b)
-
-
 class ISMPC:
     """Intrinsically Stable MPC for a WIP robot (Sect. IV).
 
@@ -109,8 +92,13 @@ class ISMPC:
         self.task = task
         self.reference = reference
         self.config = config
-        self.pitch = PitchDynamics(robot)
+        self.pitch = BatchPitchDynamics(robot)
         self._H_u = input_cost(config.horizon, config)
+        self._workspace = None
+        self._builder = None
+        if config.fast:
+            self._workspace = make_workspace(config.solver)
+            self._builder = make_builder(robot, config, self._workspace)
         self._previous: Trajectory | None = None
         self._qp_failures = 0
         self._last_plan: Plan | None = None
@@ -137,6 +125,12 @@ class ISMPC:
 
     def plan(self, t: float, state: RobotState) -> Plan:
         """One IS-MPC iteration; returns the torques and everything computed on the way."""
+        if self.config.fast:
+            return self._plan_fast(t, state)
+        return self._plan_reference(t, state)
+
+    def _plan_reference(self, t: float, state: RobotState) -> Plan:
+        """The straightforward path: per-stage model evaluations, the QP assembled from scratch."""
         cfg, robot = self.config, self.robot
         N, dt = cfg.horizon, cfg.dt
         q, nu = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
@@ -214,3 +208,106 @@ class ISMPC:
         )
         self._last_plan = plan
         return plan
+
+    def _plan_fast(self, t: float, state: RobotState) -> Plan:
+        """The fast path: the same QP from batched evaluations and a builder made once (a test compares)."""
+        cfg, robot, pitch = self.config, self.robot, self.pitch
+        N, dt = cfg.horizon, cfg.dt
+        q, nu = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
+        t0 = time.perf_counter()
+
+        # Auxiliary trajectory, eq. (8) (zero inputs at the first iteration).
+        if self._previous is None:
+            aux = self._initial_auxiliary(q, nu)
+        else:
+            aux = auxiliary_trajectory(q, nu, self._previous)
+        # Eq. (9) at the N auxiliary samples and eq. (11) at x* = (q*, 0), u = 0, in one batch.
+        q_star = aux.q[N].copy()
+        q_star[3] = pitch.equilibrium_pitch_fast(q_star)  # eq. (10)
+        lin = pitch.linearize_many(
+            np.vstack([aux.q[:N], q_star]),
+            np.vstack([aux.nu[:N], np.zeros(robot.nv)]),
+            np.vstack([aux.u, np.zeros(robot.n_u)]),
+        )
+        model = horizon_model(lin, dt, N)
+        tail = terminal_pitch_closed_form(pitch, float(q_star[3]), lin.A[N], lin.f_value[N], q_star)
+        h, J = self.task.values_and_jacobians(aux.q[1:])
+        t1 = time.perf_counter()
+
+        r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(1, N + 1))
+        problem = self._builder.build(
+            StageData(model=model, tail=tail, J=J, h=h, v_phi_bar=aux.nu[1:, 2], r_d=r_d, r_d_dot=r_d_dot, q=q, nu=nu)
+        )
+        t2 = time.perf_counter()
+
+        result, qp = problem.solve(self._workspace)
+        t3 = time.perf_counter()
+        n_slack = problem.n_slack
+        slack = np.zeros(n_slack)
+        if result.ok:
+            U = problem.inputs(result.x)
+            slack = problem.slack(result.x)
+        else:
+            self._qp_failures += 1
+            U = aux.u.copy()  # the shifted previous solution
+            logger.debug("QP at t=%.3f s: %s; using the shifted previous solution", t, result.status)
+
+        tau_cmd = model.Psi_inv[0] @ U[0] - model.Psi_inv_alpha[0]  # eq. (17): aux sample 0 is x^k
+        tau = np.clip(tau_cmd, -robot.tau_limit, robot.tau_limit)
+        prediction = rollout_fast(q, nu, U, model, dt)
+        self._previous = prediction
+        t4 = time.perf_counter()
+        plan = Plan(
+            t=float(t),
+            tau=tau,
+            tau_commanded=tau_cmd,
+            U=U,
+            prediction=prediction,
+            tail=tail,
+            qp_ok=result.ok,
+            qp_status=result.status,
+            timing_ms={
+                "linearization": 1e3 * (t1 - t0),
+                "build": 1e3 * (t2 - t1),
+                "solve": 1e3 * (t3 - t2),
+                "total": 1e3 * (t4 - t0),
+            },
+            qp=qp,
+            model=model,
+            slack=slack,
+        )
+        self._last_plan = plan
+        return plan
+
+    def _initial_auxiliary(self, q: np.ndarray, nu: np.ndarray) -> Trajectory:
+        """:func:`initial_auxiliary` from the batched linearization (zero inputs, eq. (9) frozen at x^k)."""
+        N, dt, n_u = self.config.horizon, self.config.dt, self.robot.n_u
+        lin = self.pitch.linearize_many(q[None], nu[None], np.zeros((1, n_u)))
+        Phi, Gamma = zoh_closed_form(lin.A, dt)
+        model = HorizonModel(
+            A=np.repeat(lin.A, N, 0),
+            B=np.repeat(lin.B, N, 0),
+            f_bar=np.repeat(lin.f_bar, N, 0),
+            Phi=np.repeat(Phi, N, 0),
+            Gamma=np.repeat(Gamma, N, 0),
+            Psi_inv=np.repeat(lin.Psi_inv, N, 0),
+            Psi_inv_alpha=np.repeat(lin.Psi_inv_alpha, N, 0),
+        )
+        return rollout_fast(q, nu, np.zeros((N, n_u)), model, dt)
+
+
+def make_builder(robot: Robot, config: ISMPCConfig, workspace: object) -> CondensedQPBuilder:
+    """The QP builder of the configured formulation, in the variables the backend prefers."""
+    if config.formulation == "sparse":
+        from wipmpc.ismpc.sparse import SparseQPBuilder
+
+        return SparseQPBuilder(robot, config)
+    return CondensedQPBuilder(
+        robot.n_u,
+        robot.nq,
+        robot.nv,
+        robot.tau_limit,
+        config,
+        bounds=bool(getattr(workspace, "prefers_bounds", False)),
+        actuated_names=robot.actuated_names,
+    )

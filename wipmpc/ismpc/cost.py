@@ -87,3 +87,66 @@ def arm_cost(q_a0: np.ndarray, v_a0: np.ndarray, N: int, n_u: int, cfg: ISMPCCon
     H = Ap.T @ (Ap * wp[:, None]) + Av.T @ (Av * wv[:, None])
     g = -Ap.T @ (wp * bp) - Av.T @ (wv * bv)
     return H, g
+
+
+class CondensedCost:
+    """L_r + L_u + L_a over U, built once per controller and updated per step (the fast path).
+
+    L_u and L_a have a constant Hessian (built here once); L_a's gradient is affine in (q_a^k, v_a^k).
+    L_r's Hessian has the structure δ² Σ_{r ≥ max(j, l)} J_rᵀ W_r J_r in block (j, l), so a reverse
+    cumulative sum over the stages gives every block at once. The result equals
+    ``input_cost + task_cost + arm_cost`` (a test checks it).
+
+    Args:
+        N: Horizon.
+        n_u: Size of u.
+        cfg: Weights.
+    """
+
+    def __init__(self, N: int, n_u: int, cfg: ISMPCConfig) -> None:
+        self.N, self.n_u, self.cfg = N, n_u, cfg
+        n_a = n_u - 2
+        H_a, _ = arm_cost(np.zeros(n_a), np.zeros(n_a), N, n_u, cfg)
+        self.H_const = input_cost(N, cfg) + H_a
+        # g_a = K_q (q_a^k − q_pref) + K_v v_a^k: arm_cost's gradient is affine, read it off once
+        self._K_q = np.zeros((N * n_u, n_a))
+        self._K_v = np.zeros((N * n_u, n_a))
+        for a in range(n_a):
+            e = np.zeros(n_a)
+            e[a] = 1.0
+            self._K_q[:, a] = arm_cost(e + cfg.q_a_preferred, np.zeros(n_a), N, n_u, cfg)[1]
+            self._K_v[:, a] = arm_cost(cfg.q_a_preferred, e, N, n_u, cfg)[1]
+        idx = np.arange(N)
+        self._max_index = np.maximum.outer(idx, idx)
+        self._lin = None
+
+    def update(
+        self,
+        J: np.ndarray,
+        h: np.ndarray,
+        v_phi_bar: np.ndarray,
+        r_d: np.ndarray,
+        r_d_dot: np.ndarray,
+        nu_lin0: np.ndarray,
+        q_a0: np.ndarray,
+        v_a0: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(H, g) of the whole cost; arguments as in :func:`task_cost` and :func:`arm_cost`."""
+        cfg, N, n_u = self.cfg, self.N, self.n_u
+        nv = J.shape[2]
+        if self._lin is None:
+            self._lin = np.r_[0, 1, 3:nv]
+        J_lin = J[:, :, self._lin]  # (N, m, n_u)
+        W = cfg.W_r
+        r_dot_r = r_d_dot + cfg.K * (r_d - h)  # eq. (16)
+        b = r_dot_r - J_lin @ nu_lin0 - J[:, :, 2] * v_phi_bar[:, None]
+        WJ = J_lin * W[None, :, None]
+        P = np.matmul(J_lin.transpose(0, 2, 1), WJ)  # J_rᵀ W_r J_r, (N, n_u, n_u)
+        S = np.cumsum(P[::-1], axis=0)[::-1]  # S_j = Σ_{r ≥ j} P_r
+        dt2 = cfg.dt * cfg.dt
+        H_r = S[self._max_index].transpose(0, 2, 1, 3).reshape(N * n_u, N * n_u)
+        H = self.H_const + dt2 * H_r
+        y = np.einsum("rmk,rm->rk", WJ, b)  # J_rᵀ W_r b_r
+        g_r = -cfg.dt * np.cumsum(y[::-1], axis=0)[::-1].reshape(-1)
+        g = g_r + self._K_q @ (q_a0 - cfg.q_a_preferred) + self._K_v @ v_a0
+        return H, g

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from wipmpc.dynamics.feedback_linearization import PitchDynamics
+from wipmpc.dynamics.feedback_linearization import PitchDynamics, StackedLinearization
 
 
 @dataclass
@@ -133,3 +133,93 @@ def initial_auxiliary(pitch: PitchDynamics, q: np.ndarray, nu: np.ndarray, N: in
         Psi_inv_alpha=np.repeat(lin.Psi_inv_alpha[None], N, 0),
     )
     return rollout(q, nu, U, model, dt)
+
+
+# --- Fast path: the same quantities from stacked arrays (see BatchPitchDynamics) -----------------
+
+# Below this value of q = (tr X / 2)² − det X (X = A δ, eigenvalues tr X / 2 ± √q) the closed form
+# loses digits to cancellation (or the eigenvalues are complex); those stages use Van Loan's expm.
+_Q_MIN = 1e-6
+
+
+def zoh_closed_form(A: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Φ, Γ) of :func:`zoh_discretize` for a stack of 2×2 matrices, in closed form.
+
+    With X = A δ, s = tr X / 2, Y = X − s I and Y² = q I (Cayley-Hamilton), for q > 0 (real
+    eigenvalues λ± = s ± r, r = √q, the case of the unstable pitch):
+    Φ = e^X = e^s (cosh r I + sinh r / r Y), and Γ = δ φ₁(X) with φ₁(z) = (e^z − 1)/z evaluated
+    by Newton interpolation on the eigenvalues: φ₁(X) = φ₁(λ₋) I + φ₁[λ₊, λ₋] (X − λ₋ I).
+    """
+    X = np.asarray(A, dtype=float) * dt
+    s = 0.5 * (X[:, 0, 0] + X[:, 1, 1])
+    det = X[:, 0, 0] * X[:, 1, 1] - X[:, 0, 1] * X[:, 1, 0]
+    q = s * s - det
+    good = q > _Q_MIN
+    r = np.sqrt(np.where(good, q, 1.0))
+    eye = np.eye(2)
+    Y = X - s[:, None, None] * eye
+    es = np.exp(s)
+    Phi = (es * np.cosh(r))[:, None, None] * eye + (es * np.sinh(r) / r)[:, None, None] * Y
+    lam_p, lam_m = s + r, s - r
+
+    def phi1(z: np.ndarray) -> np.ndarray:
+        safe = np.where(z == 0.0, 1.0, z)
+        return np.where(z == 0.0, 1.0, np.expm1(safe) / safe)
+
+    f_m = phi1(lam_m)
+    dd = (phi1(lam_p) - f_m) / (2.0 * r)
+    Gamma = dt * (f_m[:, None, None] * eye + dd[:, None, None] * (X - lam_m[:, None, None] * eye))
+    if not np.all(good):
+        bad = ~good
+        Phi[bad], Gamma[bad] = zoh_discretize(A[bad], dt)
+    return Phi, Gamma
+
+
+def horizon_model(lin: StackedLinearization, dt: float, N: int) -> HorizonModel:
+    """Eq. (9) discretized from the first N stacked linearizations (the fast twin of linearize_horizon)."""
+    Phi, Gamma = zoh_closed_form(lin.A[:N], dt)
+    return HorizonModel(
+        A=lin.A[:N],
+        B=lin.B[:N],
+        f_bar=lin.f_bar[:N],
+        Phi=Phi,
+        Gamma=Gamma,
+        Psi_inv=lin.Psi_inv[:N],
+        Psi_inv_alpha=lin.Psi_inv_alpha[:N],
+    )
+
+
+def rollout_fast(q0: np.ndarray, nu0: np.ndarray, U: np.ndarray, model: HorizonModel, dt: float) -> Trajectory:
+    """:func:`rollout` with the linear part as cumulative sums and the pitch recursion on Python floats."""
+    N = U.shape[0]
+    q = np.empty((N + 1, q0.size))
+    nu = np.empty((N + 1, nu0.size))
+    q[0], nu[0] = q0, nu0
+    dU = dt * U
+    # (v, ω, v_a) += δ u
+    nu[1:, 0] = nu0[0] + np.cumsum(dU[:, 0])
+    nu[1:, 1] = nu0[1] + np.cumsum(dU[:, 1])
+    nu[1:, 3:] = nu0[3:] + np.cumsum(dU[:, 2:], axis=0)
+    # q_a += δ v_a + δ²/2 u_a ; θ likewise with ω
+    q[1:, 4:] = q0[4:] + np.cumsum(dt * nu[:-1, 3:] + 0.5 * dt * dU[:, 2:], axis=0)
+    q[1:, 2] = q0[2] + np.cumsum(dt * nu[:-1, 1] + 0.5 * dt * dU[:, 1])
+    # (x, y): midpoint rule on eq. (1)
+    v_mid = nu[:-1, 0] + 0.5 * dU[:, 0]
+    th_mid = q[:-1, 2] + 0.5 * dt * nu[:-1, 1] + 0.125 * dt * dU[:, 1]
+    q[1:, 0] = q0[0] + np.cumsum(dt * v_mid * np.cos(th_mid))
+    q[1:, 1] = q0[1] + np.cumsum(dt * v_mid * np.sin(th_mid))
+    # pitch, eq. (9) discretized: η_{i+1} = Φ_i η_i + Γ_i (B_i u_i + f̄_i)
+    drive = np.einsum("kij,kj->ki", model.Gamma, np.einsum("kij,kj->ki", model.B, U) + model.f_bar)
+    phi = model.Phi.reshape(N, 4).tolist()
+    drv = drive.tolist()
+    e0, e1 = float(q0[3]), float(nu0[2])
+    out = [None] * N
+    for i in range(N):
+        p00, p01, p10, p11 = phi[i]
+        d0, d1 = drv[i]
+        e0, e1 = p00 * e0 + p01 * e1 + d0, p10 * e0 + p11 * e1 + d1
+        out[i] = (e0, e1)
+    eta = np.array(out)
+    q[1:, 3] = eta[:, 0]
+    nu[1:, 2] = eta[:, 1]
+    return Trajectory(q=q, nu=nu, u=U.copy())

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -43,3 +44,93 @@ class QP:
         if self.ub is not None:
             worst = max(worst, float(np.max(x - self.ub, initial=0.0)))
         return worst
+
+
+@dataclass(frozen=True)
+class SoftRows:
+    """Soft rows C x − P s ≤ d with slacks s ≥ 0 appended after x, cost ρ₁ Σ s + ρ₂ ‖s‖².
+
+    Attributes:
+        C: Rows over the QP variables, shape (n_rows, n).
+        P: Slack incidence, shape (n_rows, n_slack).
+        d: Right-hand sides, shape (n_rows,).
+        rho1: ρ₁, the exact-penalty weight.
+        rho2: ρ₂, the quadratic weight.
+    """
+
+    C: np.ndarray
+    P: np.ndarray
+    d: np.ndarray
+    rho1: float
+    rho2: float
+
+    @property
+    def n_slack(self) -> int:
+        """Number of slack variables."""
+        return self.P.shape[1]
+
+
+def with_soft_rows(qp: QP, C: np.ndarray, P: np.ndarray, d: np.ndarray, rho1: float, rho2: float) -> QP:
+    """Appends slacks s ≥ 0 and the rows C U − P s ≤ d to a QP over U, with cost ρ₁ Σs + ρ₂ ‖s‖²."""
+    n, ns = qp.H.shape[0], P.shape[1]
+    if ns == 0:
+        return qp
+    H = np.zeros((n + ns, n + ns))
+    H[:n, :n] = qp.H
+    H[n:, n:] = 2.0 * rho2 * np.eye(ns)
+    g = np.r_[qp.g, np.full(ns, rho1)]
+    blocks = []
+    rhs = []
+    if qp.G is not None:
+        blocks.append(np.hstack([qp.G, np.zeros((qp.G.shape[0], ns))]))
+        rhs.append(qp.h)
+    blocks.append(np.hstack([C, -P]))
+    rhs.append(d)
+    blocks.append(np.hstack([np.zeros((ns, n)), -np.eye(ns)]))
+    rhs.append(np.zeros(ns))
+    A = None if qp.A is None else np.hstack([qp.A, np.zeros((qp.A.shape[0], ns))])
+    lb = None if qp.lb is None else np.r_[qp.lb, np.full(ns, -np.inf)]
+    ub = None if qp.ub is None else np.r_[qp.ub, np.full(ns, np.inf)]
+    return QP(H=H, g=g, G=np.vstack(blocks), h=np.concatenate(rhs), A=A, b=qp.b, lb=lb, ub=ub)
+
+
+def hardened(qp: QP, soft: SoftRows) -> QP:
+    """The QP with the soft rows as hard rows C x ≤ d (the slacks fixed at zero)."""
+    if qp.G is None:
+        G, h = soft.C, soft.d
+    else:
+        G, h = np.vstack([qp.G, soft.C]), np.concatenate([qp.h, soft.d])
+    return QP(H=qp.H, g=qp.g, G=G, h=h, A=qp.A, b=qp.b, lb=qp.lb, ub=qp.ub)
+
+
+def solve_with_soft_rows(workspace: Any, qp: QP, soft: SoftRows | None, warm_start: np.ndarray | None = None) -> Any:
+    """Solves min over (x, s ≥ 0) of the QP plus the soft rows, usually without the slacks.
+
+    First the slacks are fixed at zero (the rows made hard). If that QP is feasible and its
+    multipliers λ of the rows satisfy Pᵀλ ≤ ρ₁, then (x*, 0) satisfies the KKT conditions of the
+    soft QP (stationarity in s reads ρ₁ + 2ρ₂ s − Pᵀλ − μ = 0 with μ = ρ₁ − Pᵀλ ≥ 0 at s = 0), which
+    is strictly convex, so it is *the* solution. Otherwise (a limit binds harder than the penalty
+    allows, or the hard QP is infeasible) the soft QP is solved as it is. Same solution, and the
+    common case has n_slack fewer variables and no active slack bounds.
+
+    Args:
+        workspace: A :class:`~wipmpc.solvers.registry.Workspace`.
+        qp: The QP without the soft rows.
+        soft: The soft rows, or None.
+        warm_start: Initial guess of x (without slacks).
+
+    Returns:
+        The backend's :class:`~wipmpc.solvers.registry.QPResult` over (x, s).
+    """
+    if soft is None or soft.n_slack == 0:
+        return workspace.solve(qp, warm_start)
+    ns = soft.n_slack
+    hard = workspace.solve(hardened(qp, soft), warm_start)
+    if hard.ok and hard.z is not None:
+        m0 = 0 if qp.G is None else qp.G.shape[0]
+        lam = np.maximum(hard.z[m0:], 0.0)
+        if np.all(soft.P.T @ lam <= soft.rho1):
+            return type(hard)(np.r_[hard.x, np.zeros(ns)], hard.status, z=None, y=hard.y)
+    full = with_soft_rows(qp, soft.C, soft.P, soft.d, soft.rho1, soft.rho2)
+    warm = None if warm_start is None else np.r_[warm_start, np.zeros(ns)]
+    return workspace.solve(full, warm)

@@ -90,3 +90,50 @@ def stability_row(model: HorizonModel, eta0: np.ndarray, tail: TerminalPitch) ->
         p = p @ model.Phi[i]
     const += p @ eta0
     return row.reshape(-1), float(tail.eta_u_target - const)
+
+
+def terminal_pitch_closed_form(
+    pitch: PitchDynamics, phi_star: float, A_star: np.ndarray, f_value: np.ndarray, q_star: np.ndarray
+) -> TerminalPitch:
+    """Eqs. (10)-(12) from A*_η and f_η(x*, 0) already evaluated (the fast path).
+
+    A*_η = [[0, 1], [α, β]] (the first row of f_η is v_φ), so λ_u* = β/2 + √(β²/4 + α) and the
+    left eigenvector with w[1] = 1 is w = (λ_u* − β, 1): the same T* row as :func:`terminal_pitch`.
+    Falls back on :func:`terminal_pitch` if A*_η has no real positive eigenvalue.
+    """
+    alpha, beta = float(A_star[1, 0]), float(A_star[1, 1])
+    disc = 0.25 * beta * beta + alpha
+    if disc <= 0.0 or A_star[0, 0] != 0.0 or A_star[0, 1] != 1.0:
+        return terminal_pitch(pitch, q_star)
+    lambda_u = 0.5 * beta + float(np.sqrt(disc))
+    w = np.array([lambda_u - beta, 1.0])
+    eta_star = np.array([phi_star, 0.0])
+    f_star = f_value - A_star @ eta_star
+    return TerminalPitch(
+        phi_star=phi_star,
+        A_star=A_star,
+        lambda_u=lambda_u,
+        w=w,
+        eta_star=eta_star,
+        f_u=float(w @ f_star),
+    )
+
+
+def stability_row_fast(model: HorizonModel, eta0: np.ndarray, tail: TerminalPitch) -> tuple[np.ndarray, float]:
+    """:func:`stability_row` with the backward recursion pᵢ = pᵢ₊₁ Φᵢ on Python floats.
+
+    Only the second row of B_i is nonzero (u enters η̇ through v̇_φ), so row_i = (pᵢ₊₁Γᵢ)₁ B_i[1].
+    """
+    N = model.B.shape[0]
+    phi = model.Phi.reshape(N, 4).tolist()
+    p0, p1 = float(tail.w[0]), float(tail.w[1])
+    p_next = [None] * N  # p_{i+1}: the row that multiplies η^{k+i+1}
+    for i in range(N - 1, -1, -1):
+        p_next[i] = (p0, p1)
+        a00, a01, a10, a11 = phi[i]
+        p0, p1 = p0 * a00 + p1 * a10, p0 * a01 + p1 * a11
+    P = np.array(p_next)
+    pG = np.einsum("ki,kij->kj", P, model.Gamma)
+    row = np.einsum("kj,kju->ku", pG, model.B)
+    const = float(np.einsum("kj,kj->", pG, model.f_bar)) + p0 * float(eta0[0]) + p1 * float(eta0[1])
+    return row.reshape(-1), float(tail.eta_u_target - const)

@@ -111,3 +111,50 @@ def limit_rows(
     P = np.zeros((C.shape[0], len(names)))
     P[np.arange(C.shape[0]), slack_of_row] = 1.0
     return LimitRows(C=C, P=P, d=np.concatenate(rows_d), names=names)
+
+
+class LimitRowsBuilder:
+    """:func:`limit_rows` built once: C and P do not depend on the state, d is affine in (q, ν).
+
+    Reads C, P and the affine map of d off :func:`limit_rows` itself (at the zero state and at unit
+    states), so the fast path follows any change of the reference rows; a state dependence of C or P
+    would be caught here.
+
+    Args:
+        limits: The limits.
+        N: Horizon.
+        dt: δ [s].
+        nq, nv: Sizes of q and ν.
+        actuated_names: Joint names for the slack names.
+    """
+
+    def __init__(
+        self, limits: StateLimits, N: int, dt: float, nq: int, nv: int, actuated_names: tuple[str, ...] = ()
+    ) -> None:
+        self.limits = limits
+
+        def rows(x: np.ndarray) -> LimitRows:
+            return limit_rows(limits, x[:nq], x[nq:], N, dt, actuated_names)
+
+        zero = rows(np.zeros(nq + nv))
+        self.C, self.P, self.names = zero.C, zero.P, zero.names
+        self.C.setflags(write=False)
+        self.P.setflags(write=False)
+        self._d0 = zero.d
+        self._L = np.empty((zero.d.size, nq + nv))
+        for k in range(nq + nv):
+            e = np.zeros(nq + nv)
+            e[k] = 1.0
+            other = rows(e)
+            if other.C.shape != self.C.shape or np.any(other.C != self.C) or np.any(other.P != self.P):
+                raise ValueError("limit_rows: C and P must not depend on the state")
+            self._L[:, k] = other.d - zero.d
+
+    @property
+    def n_slack(self) -> int:
+        """Number of slack variables."""
+        return self.P.shape[1]
+
+    def rhs(self, q: np.ndarray, nu: np.ndarray) -> np.ndarray:
+        """d at the state (q, ν)."""
+        return self._d0 + self._L @ np.concatenate([q, nu])

@@ -1,5 +1,14 @@
-"""QP backends behind one small contract: solve(QP, name) -> QPResult."""
+"""QP backends behind one small contract: solve(QP, name) -> QPResult, or a reusable workspace.
 
-from wipmpc.solvers.registry import QPResult, available_solvers, solve_qp
+Direct backends (one file each) register on import; a missing package only removes its backend.
+"""
 
-__all__ = ["QPResult", "available_solvers", "solve_qp"]
+from wipmpc.solvers.registry import QPResult, Workspace, available_solvers, make_workspace, solve_qp
+
+for _module in ("quadprog_direct", "daqp_direct", "piqp_direct"):
+    try:
+        __import__(f"wipmpc.solvers.{_module}")
+    except ImportError:  # the solver package is not installed
+        pass
+
+__all__ = ["QPResult", "Workspace", "available_solvers", "make_workspace", "solve_qp"]

@@ -1,12 +1,21 @@
 """Registry of QP backends. The default route is qpsolvers; fast direct backends register here too.
 
-A backend is a function ``(qp: QP, warm_start: np.ndarray | None) -> QPResult``.
+Two contracts:
+
+* a *backend* is a function ``(qp: QP, warm_start: np.ndarray | None) -> QPResult``, stateless, the
+  route of the reference controller path (:func:`solve_qp`);
+* a *workspace* (:class:`Workspace`) is an object made once per controller by :func:`make_workspace`
+  that may keep solver memory between the solves of a closed loop (factorizations, a DAQP model,
+  a PIQP KKT structure). Direct workspaces live one file per solver in this package and register
+  with :func:`register_workspace` from a guarded import; every other installed qpsolvers backend
+  gets a stateless workspace over qpsolvers.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -21,10 +30,14 @@ class QPResult:
     Attributes:
         x: The solution, or None when the solver failed or found the QP infeasible.
         status: A short word from the backend ("solved", "infeasible", ...).
+        z: Multipliers of G x ≤ h (≥ 0), when the backend reports them.
+        y: Multipliers of A x = b, when the backend reports them.
     """
 
     x: np.ndarray | None
     status: str
+    z: np.ndarray | None = None
+    y: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:
@@ -36,16 +49,43 @@ Backend = Callable[[QP, "np.ndarray | None"], QPResult]
 _DIRECT: dict[str, Backend] = {}
 
 
+class Workspace(Protocol):
+    """A QP backend that may keep memory between solves.
+
+    Attributes:
+        name: The solver name.
+        prefers_bounds: True when simple bounds are cheaper for it than general rows (so the
+            condensed QP is better posed in the torque-like variables w, see :mod:`wipmpc.ismpc.condensed`).
+        sparse: True when it takes scipy.sparse matrices (the non-condensed formulation).
+    """
+
+    name: str
+    prefers_bounds: bool
+    sparse: bool
+
+    def solve(self, qp: QP, warm_start: np.ndarray | None = None) -> QPResult:
+        """Solves ``qp``; never raises on a numerical failure (the result says so)."""
+        ...
+
+
+_WORKSPACES: dict[str, Callable[[], Workspace]] = {}
+
+
 def register_backend(name: str, backend: Backend) -> None:
     """Adds a direct backend (used before the qpsolvers route of the same name)."""
     _DIRECT[name] = backend
 
 
+def register_workspace(name: str, factory: Callable[[], Workspace]) -> None:
+    """Adds a direct workspace factory (used by :func:`make_workspace` before the qpsolvers route)."""
+    _WORKSPACES[name] = factory
+
+
 def available_solvers() -> list[str]:
-    """Names accepted by :func:`solve_qp`: installed qpsolvers backends and the direct ones."""
+    """Names accepted by :func:`solve_qp` and :func:`make_workspace`."""
     import qpsolvers
 
-    return sorted(set(qpsolvers.available_solvers) | set(_DIRECT))
+    return sorted(set(qpsolvers.available_solvers) | set(_DIRECT) | set(_WORKSPACES))
 
 
 def check_solver(name: str, where: str = "") -> str:
@@ -56,23 +96,59 @@ def check_solver(name: str, where: str = "") -> str:
     return name
 
 
-def _qpsolvers_backend(name: str) -> Backend:
+def _qpsolvers_kwargs(name: str) -> dict:
+    if name == "osqp":  # OSQP's default tolerances return first inputs off by O(1)
+        return {"eps_abs": 1e-8, "eps_rel": 1e-8, "max_iter": 20000, "polish": True}
+    return {}
+
+
+def _qpsolvers_solve(name: str, qp: QP, warm_start: np.ndarray | None) -> QPResult:
     import qpsolvers
 
+    problem = qpsolvers.Problem(qp.H, qp.g, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub)
+    try:
+        sol = qpsolvers.solve_problem(problem, solver=name, initvals=warm_start, **_qpsolvers_kwargs(name))
+    except Exception as e:  # a backend's own exception on a degenerate problem
+        return QPResult(None, f"error: {type(e).__name__}")
+    if not sol.found or sol.x is None:
+        return QPResult(None, "infeasible or failed")
+    z = None if sol.z is None else np.asarray(sol.z, dtype=float)
+    y = None if sol.y is None else np.asarray(sol.y, dtype=float)
+    return QPResult(np.asarray(sol.x, dtype=float), "solved", z=z, y=y)
+
+
+def _qpsolvers_backend(name: str) -> Backend:
     def solve(qp: QP, warm_start: np.ndarray | None) -> QPResult:
-        problem = qpsolvers.Problem(qp.H, qp.g, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub)
-        kwargs = {}
-        if name == "osqp":  # OSQP's default tolerances return first inputs off by O(1)
-            kwargs = {"eps_abs": 1e-8, "eps_rel": 1e-8, "max_iter": 20000, "polish": True}
-        try:
-            sol = qpsolvers.solve_problem(problem, solver=name, initvals=warm_start, **kwargs)
-        except Exception as e:  # a backend's own exception on a degenerate problem
-            return QPResult(None, f"error: {type(e).__name__}")
-        if not sol.found or sol.x is None:
-            return QPResult(None, "infeasible or failed")
-        return QPResult(np.asarray(sol.x, dtype=float), "solved")
+        return _qpsolvers_solve(name, qp, warm_start)
 
     return solve
+
+
+class QpsolversWorkspace:
+    """Any installed qpsolvers backend behind the workspace contract (no memory kept).
+
+    Args:
+        name: A qpsolvers solver name.
+    """
+
+    prefers_bounds = False
+
+    def __init__(self, name: str) -> None:
+        import qpsolvers
+
+        self.name = name
+        self.sparse = name in qpsolvers.sparse_solvers
+
+    def solve(self, qp: QP, warm_start: np.ndarray | None = None) -> QPResult:
+        """Solves through ``qpsolvers.solve_problem``."""
+        return _qpsolvers_solve(self.name, qp, warm_start)
+
+
+def make_workspace(name: str, where: str = "") -> Workspace:
+    """A workspace for the named solver: the direct one if registered, else the qpsolvers route."""
+    check_solver(name, where)
+    factory = _WORKSPACES.get(name)
+    return factory() if factory is not None else QpsolversWorkspace(name)
 
 
 def solve_qp(qp: QP, name: str, warm_start: np.ndarray | None = None) -> QPResult:

@@ -44,3 +44,17 @@ class HandPositionTask(Task):
         J6 = pin.computeFrameJacobian(model, data, q_pin, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
         position = data.oMf[self.frame_id].translation.copy()
         return position, J6[:3] @ self.robot.G_pin
+
+    def values_and_jacobians(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """h and J at a stack of configurations: one kinematics pass each, the products batched."""
+        from wipmpc.dynamics.feedback_linearization import pin_configurations
+
+        model, data, fid = self.robot.model, self.data, self.frame_id
+        q_pin = pin_configurations(self.robot, q)
+        K = q.shape[0]
+        h = np.empty((K, 3))
+        J6 = np.empty((K, 3, model.nv))
+        for k in range(K):
+            J6[k] = pin.computeFrameJacobian(model, data, q_pin[k], fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+            h[k] = data.oMf[fid].translation
+        return h, J6 @ self.robot.G_pin

@@ -32,3 +32,12 @@ class NavigationTask(Task):
         J[0, 0], J[0, 1] = c, -self.d * s
         J[1, 0], J[1, 1] = s, self.d * c
         return J
+
+    def values_and_jacobians(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """h and J at a stack of configurations, as array operations."""
+        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+        h = np.stack([q[:, 0] + self.d * c, q[:, 1] + self.d * s], axis=1)
+        J = np.zeros((q.shape[0], 2, q.shape[1] - 1))
+        J[:, 0, 0], J[:, 0, 1] = c, -self.d * s
+        J[:, 1, 0], J[:, 1, 1] = s, self.d * c
+        return h, J

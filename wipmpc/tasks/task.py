@@ -31,3 +31,11 @@ class Task(abc.ABC):
     def value_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(h(q), J(q)); subclasses may share work between the two."""
         return self.value(q), self.jacobian(q)
+
+    def values_and_jacobians(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """h and J at a stack of configurations q (K, 4 + n_a): shapes (K, m) and (K, m, 3 + n_a).
+
+        The default loops over :meth:`value_and_jacobian`; subclasses may batch.
+        """
+        pairs = [self.value_and_jacobian(qk) for qk in q]
+        return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])

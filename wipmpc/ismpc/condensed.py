@@ -1,0 +1,165 @@
+"""The condensed IS-MPC QP of Sect. IV-D for the fast path: built once, updated per step.
+
+Decision variables are the inputs U = (u^k, ..., u^{k+N−1}), or, for backends with native simple
+bounds, the equivalent w_i = Ψ̄_i⁻¹ u_i (so u_i = Ψ̄_i w_i): with the block-diagonal
+D = diag(Ψ̄_0, ..., Ψ̄_{N−1}) the QP maps as H_w = DᵀHD, g_w = Dᵀg, A_w = A D, C_w = C D, and the
+torque rows (15) become the bounds Ψ̄⁻¹ᾱ − τ_M ≤ w ≤ Ψ̄⁻¹ᾱ + τ_M (w_i − Ψ̄_i⁻¹ᾱ_i is the torque).
+The soft state limits (:mod:`state_limits`) are rows over the same variables plus slacks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from wipmpc.ismpc.config import ISMPCConfig
+from wipmpc.ismpc.cost import CondensedCost
+from wipmpc.ismpc.prediction import HorizonModel
+from wipmpc.ismpc.qp import QP, SoftRows, solve_with_soft_rows
+from wipmpc.ismpc.stability import TerminalPitch, stability_row_fast
+from wipmpc.ismpc.state_limits import LimitRowsBuilder
+
+if TYPE_CHECKING:
+    from wipmpc.solvers.registry import QPResult, Workspace
+
+
+@dataclass(frozen=True)
+class StageData:
+    """What the QP needs from the linearization and the task, stage by stage.
+
+    Attributes:
+        model: Eq. (9) along the auxiliary trajectory.
+        tail: Eqs. (10)-(12).
+        J, h: Task Jacobians and values at q̄^{k+i}, i = 1..N.
+        v_phi_bar: v̄_φ^{k+i}, i = 1..N.
+        r_d, r_d_dot: Reference at t_{k+i}, i = 1..N.
+        q, nu: The current state x^k.
+    """
+
+    model: HorizonModel
+    tail: TerminalPitch
+    J: np.ndarray
+    h: np.ndarray
+    v_phi_bar: np.ndarray
+    r_d: np.ndarray
+    r_d_dot: np.ndarray
+    q: np.ndarray
+    nu: np.ndarray
+
+
+@dataclass(frozen=True)
+class CondensedProblem:
+    """One step's condensed QP and how to read the inputs off its solution.
+
+    Attributes:
+        qp: The QP without the soft rows (torque limits, stability row).
+        soft: The soft state-limit rows, or None.
+        Psi: Ψ̄_i per stage when the variables are w (u_i = Ψ̄_i w_i), else None (variables U).
+        N, n_u: Horizon and size of u.
+    """
+
+    qp: QP
+    soft: SoftRows | None
+    Psi: np.ndarray | None
+    N: int
+    n_u: int
+
+    @property
+    def n_slack(self) -> int:
+        """Number of slack variables of the soft rows."""
+        return 0 if self.soft is None else self.soft.n_slack
+
+    def inputs(self, x: np.ndarray) -> np.ndarray:
+        """U (shape (N, n_u)) from the first N·n_u entries of a solution."""
+        W = x[: self.N * self.n_u].reshape(self.N, self.n_u)
+        if self.Psi is None:
+            return W.copy()
+        return np.einsum("kij,kj->ki", self.Psi, W)
+
+    def slack(self, x: np.ndarray) -> np.ndarray:
+        """The slacks of a solution."""
+        return x[self.N * self.n_u :].copy()
+
+    def solve(self, workspace: Workspace, warm_start: np.ndarray | None = None) -> tuple[QPResult, QP]:
+        """Solves with the soft rows (see :func:`solve_with_soft_rows`); returns the result and the QP."""
+        result = solve_with_soft_rows(workspace, self.qp, self.soft, warm_start)
+        return result, self.qp
+
+
+class CondensedQPBuilder:
+    """Builds the condensed QP; constant parts (L_u, L_a Hessians, state-limit rows) once.
+
+    Args:
+        n_u: Size of u.
+        nq, nv: Sizes of q and ν.
+        tau_limit: τ_M [N·m].
+        cfg: The controller configuration.
+        bounds: Whether to use the w-variables (torque rows as bounds).
+        actuated_names: Joint names (slack names of the state limits).
+    """
+
+    def __init__(
+        self,
+        n_u: int,
+        nq: int,
+        nv: int,
+        tau_limit: np.ndarray,
+        cfg: ISMPCConfig,
+        bounds: bool,
+        actuated_names: tuple[str, ...] = (),
+    ) -> None:
+        self.cfg = cfg
+        self.N, self.n_u = cfg.horizon, n_u
+        self.tau_limit = np.asarray(tau_limit, dtype=float)
+        self.bounds = bounds
+        self.cost = CondensedCost(cfg.horizon, n_u, cfg)
+        self.limits = None
+        if cfg.state_limits is not None:
+            self.limits = LimitRowsBuilder(cfg.state_limits, cfg.horizon, cfg.dt, nq, nv, actuated_names)
+            if self.limits.n_slack == 0:
+                self.limits = None
+        idx = np.arange(self.N)
+        self._diag = (idx, slice(None), idx, slice(None))
+
+    def build(self, s: StageData) -> CondensedProblem:
+        """The QP of this step."""
+        cfg, N, n_u = self.cfg, self.N, self.n_u
+        q, nu = s.q, s.nu
+        H, g = self.cost.update(s.J, s.h, s.v_phi_bar, s.r_d, s.r_d_dot, np.r_[nu[:2], nu[3:]], q[4:], nu[3:])
+        A = b = None
+        if cfg.stability_constraint:
+            row, rhs = stability_row_fast(s.model, np.array([q[3], nu[2]]), s.tail)  # eq. (13)
+            A, b = row[None, :], np.array([rhs])
+        Psi_inv, Psi_inv_alpha = s.model.Psi_inv, s.model.Psi_inv_alpha
+        upper = (Psi_inv_alpha + self.tau_limit).reshape(-1)  # eq. (15)
+        lower = (Psi_inv_alpha - self.tau_limit).reshape(-1)
+        soft = None
+        if not self.bounds:
+            D_inv = np.zeros((N, n_u, N, n_u))
+            D_inv[self._diag] = Psi_inv
+            D_inv = D_inv.reshape(N * n_u, N * n_u)
+            qp = QP(H=H, g=g, G=np.vstack([D_inv, -D_inv]), h=np.concatenate([upper, -lower]), A=A, b=b)
+            if self.limits is not None:
+                lim = cfg.state_limits
+                soft = SoftRows(
+                    self.limits.C, self.limits.P, self.limits.rhs(q, nu), lim.slack_linear, lim.slack_quadratic
+                )
+            return CondensedProblem(qp=qp, soft=soft, Psi=None, N=N, n_u=n_u)
+        # w-variables: u_i = Ψ̄_i w_i
+        Psi = np.linalg.inv(Psi_inv)
+        H4 = H.reshape(N, n_u, N, n_u).transpose(0, 2, 1, 3)  # (i, j) blocks
+        H_w = np.matmul(np.matmul(Psi.transpose(0, 2, 1)[:, None], H4), Psi[None, :])
+        H_w = H_w.transpose(0, 2, 1, 3).reshape(N * n_u, N * n_u)
+        H_w = 0.5 * (H_w + H_w.T)
+        g_w = np.einsum("kji,kj->ki", Psi, g.reshape(N, n_u)).reshape(-1)
+        if A is not None:
+            A = np.einsum("kj,kji->ki", A.reshape(N, n_u), Psi).reshape(1, -1)
+        qp = QP(H=H_w, g=g_w, A=A, b=b, lb=lower, ub=upper)
+        if self.limits is not None:
+            lim = cfg.state_limits
+            C = self.limits.C
+            C_w = np.matmul(C.reshape(-1, N, n_u).transpose(1, 0, 2), Psi).transpose(1, 0, 2).reshape(C.shape)
+            soft = SoftRows(C_w, self.limits.P, self.limits.rhs(q, nu), lim.slack_linear, lim.slack_quadratic)
+        return CondensedProblem(qp=qp, soft=soft, Psi=Psi, N=N, n_u=n_u)

@@ -1,0 +1,73 @@
+"""DAQP (dual active-set, exact), called through its own Python API with a reusable workspace.
+
+``daqp.Model`` keeps its memory across solves; when the QP keeps its shape, ``update`` reuses the
+working set of the previous solve as the warm start (MPC problems change little between steps).
+Simple bounds are native (cheaper than rows), so the condensed QP is handed over in w-variables.
+"""
+
+from __future__ import annotations
+
+import daqp
+import numpy as np
+
+from wipmpc.ismpc.qp import QP
+from wipmpc.solvers.registry import QPResult, register_workspace
+
+_INF = 1e30  # DAQP's infinity
+_EQUALITY = 5
+
+
+class DaqpWorkspace:
+    """One ``daqp.Model`` per QP shape (hard and soft variants of the same controller QP alternate)."""
+
+    name = "daqp"
+    prefers_bounds = True
+    sparse = False
+
+    def __init__(self) -> None:
+        self._models: dict[tuple[int, int, int], daqp.Model] = {}
+
+    def solve(self, qp: QP, warm_start: np.ndarray | None = None) -> QPResult:
+        """Solves ``qp`` (dense)."""
+        H = np.asarray(qp.H, dtype=float)
+        n = H.shape[0]
+        lb = np.full(n, -_INF) if qp.lb is None else np.where(np.isfinite(qp.lb), qp.lb, -_INF)
+        ub = np.full(n, _INF) if qp.ub is None else np.where(np.isfinite(qp.ub), qp.ub, _INF)
+        rows, upper, lower, sense = [], [ub], [lb], [np.zeros(n, dtype=np.int32)]
+        me = 0 if qp.A is None else qp.A.shape[0]
+        mg = 0 if qp.G is None else qp.G.shape[0]
+        if me:
+            rows.append(qp.A)
+            upper.append(qp.b)
+            lower.append(qp.b)
+            sense.append(np.full(me, _EQUALITY, dtype=np.int32))
+        if mg:
+            rows.append(qp.G)
+            upper.append(qp.h)
+            lower.append(np.full(mg, -_INF))
+            sense.append(np.zeros(mg, dtype=np.int32))
+        A = np.vstack(rows) if rows else np.zeros((0, n))
+        bu, bl, s = np.concatenate(upper), np.concatenate(lower), np.concatenate(sense)
+        key = (n, me, mg)
+        model = self._models.get(key)
+        try:
+            if model is None:
+                model = daqp.Model()
+                flag, _ = model.setup(H, np.asarray(qp.g, dtype=float), A, bu, bl, s)
+                if flag < 0:
+                    return QPResult(None, f"setup failed ({flag})")
+                self._models[key] = model
+            else:
+                model.update(H=H, f=np.asarray(qp.g, dtype=float), A=A, bupper=bu, blower=bl)
+            x, _, exitflag, info = model.solve()
+        except Exception as e:
+            self._models.pop(key, None)
+            return QPResult(None, f"error: {type(e).__name__}")
+        if exitflag < 1:
+            self._models.pop(key, None)  # start the next solve from a clean workspace
+            return QPResult(None, f"exitflag {exitflag}")
+        lam = np.asarray(info["lam"], dtype=float)
+        return QPResult(np.asarray(x, dtype=float), "solved", z=lam[n + me :].copy(), y=lam[n : n + me].copy())
+
+
+register_workspace("daqp", DaqpWorkspace)
