@@ -226,57 +226,72 @@ class BatchPitchDynamics(PitchDynamics):
         self._GT = np.ascontiguousarray(G.T)
         self._G2 = G[:, 2].copy()
         self._nv_pin = robot.model.nv
-        self._P_rows = np.zeros((robot.nv, self.rows.size))
-        self._P_rows[self.rows, np.arange(self.rows.size)] = 1.0
+        self._GT_rows = np.ascontiguousarray(G[:, self.rows].T)
+        self._E_pinv_T_neg = -np.ascontiguousarray(self.E_pinv.T)
+        self._diag_pin = np.arange(self._nv_pin)
+        self._data_upper = robot.model.createData()  # CRBA and bias forces only (see linearize_many)
+        # Pinocchio 3 fills the upper triangle of M only, Pinocchio 4 all of it: check which
+        probe = robot.model.createData()
+        try:
+            q_probe = pin.randomConfiguration(robot.model)
+        except Exception:  # noqa: BLE001 - unbounded joints: a perturbed reference configuration
+            q_probe = robot.q_pin_reference + 0.1
+        M_probe = pin.crba(robot.model, probe, q_probe)
+        self._crba_fills_lower = bool(np.any(np.tril(M_probe, -1) != 0.0))
 
     def linearize_many(self, q: np.ndarray, nu: np.ndarray, u: np.ndarray) -> StackedLinearization:
         """Eq. (9) and the torque map of eq. (15) at K samples (x̄_k, ū_k): q (K, 4 + n_a), ν, u."""
-        robot, model, data = self.robot, self.robot.model, self.data
+        robot, model = self.robot, self.robot.model
         K = q.shape[0]
         nvp = self._nv_pin
         q_pin = pin_configurations(robot, q)
         v_pin = nu @ self._GT
         M_pin = np.empty((K, nvp, nvp))
         h_pin = np.empty((K, nvp))
+        crba, nle, data = pin.crba, pin.nonLinearEffects, self._data_upper
         for k in range(K):
-            M_pin[k] = pin.crba(model, data, q_pin[k])
-            h_pin[k] = pin.nonLinearEffects(model, data, q_pin[k], v_pin[k])
-        M_pin = np.triu(M_pin) + np.triu(M_pin, 1).transpose(0, 2, 1)  # CRBA fills the upper triangle
+            M_pin[k] = crba(model, data, q_pin[k])
+            h_pin[k] = nle(model, data, q_pin[k], v_pin[k])
+        if not self._crba_fills_lower:
+            # CRBA filled the upper triangle; this Data's lower triangle is never written (zeros)
+            M_pin += M_pin.transpose(0, 2, 1)
+            M_pin[:, self._diag_pin, self._diag_pin] *= 0.5
         M = self._GT @ M_pin @ self._G  # eq. (2): G_pinᵀ M_pin G_pin
         c = h_pin @ self._G
         # v̇_φ = a0 + b·u from nᵀ(M ν̇ + c) = 0 (M symmetric, so nᵀM = M n)
         nM = M @ self.n
         g_a = nM[:, 2]
         a0 = -(c @ self.n) / g_a
-        b = -nM[:, self.rows] / g_a[:, None]
+        b = nM[:, self.rows] / -g_a[:, None]
         a_phi = a0 + np.einsum("kj,kj->k", b, u)
-        nu_dot = np.zeros((K, robot.nv))
-        nu_dot[:, self.rows] = u
-        nu_dot[:, 2] = a_phi
-        a_pin = nu_dot @ self._GT
+        a_pin = u @ self._GT_rows + a_phi[:, None] * self._G2  # G_pin ν̇ with ν̇ = (u, v̇_φ)
         dq_phi = np.empty((K, nvp))
         dv = np.empty((K, nvp, nvp))
-        pv = robot.pitch_v_index
+        pv, derivatives, data = robot.pitch_v_index, pin.computeRNEADerivatives, self.data
         for k in range(K):
-            pin.computeRNEADerivatives(model, data, q_pin[k], v_pin[k], a_pin[k])
-            dq_phi[k] = data.dtau_dq[:, pv]
-            dv[k] = data.dtau_dv
+            d_q, d_v, _ = derivatives(model, data, q_pin[k], v_pin[k], a_pin[k])
+            dq_phi[k] = d_q[:, pv]
+            dv[k] = d_v
         # implicit differentiation of nᵀ G_pinᵀ rnea(q, G_pin ν, G_pin ν̇) = 0, as in linearize()
         g_phi = dq_phi @ self._G_nT
-        g_vphi = (dv @ self._G2) @ self._G_nT
+        g_vphi = dv @ self._G2 @ self._G_nT
         A = np.zeros((K, 2, 2))
         A[:, 0, 1] = 1.0
-        A[:, 1, 0] = -g_phi / g_a
-        A[:, 1, 1] = -g_vphi / g_a
+        A[:, 1, 0] = g_phi / -g_a
+        A[:, 1, 1] = g_vphi / -g_a
         B = np.zeros((K, 2, self.rows.size))
         B[:, 1] = b
-        f_value = np.stack([nu[:, 2], a_phi], axis=1)
-        eta = np.stack([q[:, 3], nu[:, 2]], axis=1)
-        f_bar = f_value - np.einsum("kij,kj->ki", A, eta) - np.einsum("kij,kj->ki", B, u)
+        f_value = np.empty((K, 2))
+        f_value[:, 0] = nu[:, 2]
+        f_value[:, 1] = a_phi
+        # f̄ = f − A η̄ − B ū, with A's first row (0, 1) and B's first row 0
+        f_bar = np.empty((K, 2))
+        f_bar[:, 0] = 0.0
+        f_bar[:, 1] = a_phi - A[:, 1, 0] * q[:, 3] - A[:, 1, 1] * nu[:, 2] - np.einsum("kj,kj->k", b, u)
         # Ψ⁻¹ = E⁺ M P and Ψ⁻¹α = −E⁺(M_{:,φ} a0 + c), as in torque_map()
-        MP = M @ self._P_rows + M[:, :, 2:3] * b[:, None, :]
-        Psi_inv = self.E_pinv @ MP
-        Psi_inv_alpha = -(M[:, :, 2] * a0[:, None] + c) @ self.E_pinv.T
+        M_phi = M[:, :, 2]
+        Psi_inv = self.E_pinv @ (M[:, :, self.rows] + M_phi[:, :, None] * b[:, None, :])
+        Psi_inv_alpha = (M_phi * a0[:, None] + c) @ self._E_pinv_T_neg
         return StackedLinearization(
             A=A, B=B, f_value=f_value, f_bar=f_bar, Psi_inv=Psi_inv, Psi_inv_alpha=Psi_inv_alpha
         )

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+import scipy.sparse
 
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.cost import CondensedCost
@@ -54,14 +55,17 @@ class CondensedProblem:
     """One step's condensed QP and how to read the inputs off its solution.
 
     Attributes:
-        qp: The QP without the soft rows (torque limits, stability row).
+        qp: The QP with the soft rows made hard (its last rows, from ``m_hard`` on), which is
+            what is solved first (see :func:`solve_with_soft_rows`).
         soft: The soft state-limit rows, or None.
+        m_hard: Number of rows of ``qp.G`` that are not soft rows.
         Psi: Ψ̄_i per stage when the variables are w (u_i = Ψ̄_i w_i), else None (variables U).
         N, n_u: Horizon and size of u.
     """
 
     qp: QP
     soft: SoftRows | None
+    m_hard: int
     Psi: np.ndarray | None
     N: int
     n_u: int
@@ -84,8 +88,7 @@ class CondensedProblem:
 
     def solve(self, workspace: Workspace, warm_start: np.ndarray | None = None) -> tuple[QPResult, QP]:
         """Solves with the soft rows (see :func:`solve_with_soft_rows`); returns the result and the QP."""
-        result = solve_with_soft_rows(workspace, self.qp, self.soft, warm_start)
-        return result, self.qp
+        return solve_with_soft_rows(workspace, self.qp, self.soft, self.m_hard, warm_start)
 
 
 class CondensedQPBuilder:
@@ -122,10 +125,27 @@ class CondensedQPBuilder:
                 self.limits = None
         idx = np.arange(self.N)
         self._diag = (idx, slice(None), idx, slice(None))
+        n = self.N * n_u
+        if not bounds:
+            # G = [D⁻¹; −D⁻¹; C] as CSR with a fixed pattern: D⁻¹'s row (i, a) holds Ψ̄_i⁻¹[a, :] at
+            # the columns of stage i, so its data are Ψ̄⁻¹ raveled; the rows C are constant.
+            cols = (np.arange(self.N)[:, None, None] * n_u + np.arange(n_u)[None, None, :]).repeat(n_u, 1)
+            C = None if self.limits is None else scipy.sparse.csr_matrix(self.limits.C)
+            indices = [cols.reshape(-1), cols.reshape(-1)] + ([] if C is None else [C.indices])
+            counts = [np.full(2 * n, n_u)] + ([] if C is None else [np.diff(C.indptr)])
+            data = [np.zeros(2 * n * n_u)] + ([] if C is None else [C.data])
+            indptr = np.r_[0, np.cumsum(np.concatenate(counts))]
+            m = 2 * n + (0 if C is None else C.shape[0])
+            self._G = scipy.sparse.csr_matrix((np.concatenate(data), np.concatenate(indices), indptr), shape=(m, n))
+            self._nnz_torque = n * n_u
 
     def build(self, s: StageData) -> CondensedProblem:
-        """The QP of this step."""
+        """The QP of this step.
+
+        Its arrays may be the builder's buffers, overwritten by the next call (copy what you keep).
+        """
         cfg, N, n_u = self.cfg, self.N, self.n_u
+        n = N * n_u
         q, nu = s.q, s.nu
         H, g = self.cost.update(s.J, s.h, s.v_phi_bar, s.r_d, s.r_d_dot, np.r_[nu[:2], nu[3:]], q[4:], nu[3:])
         A = b = None
@@ -136,30 +156,35 @@ class CondensedQPBuilder:
         upper = (Psi_inv_alpha + self.tau_limit).reshape(-1)  # eq. (15)
         lower = (Psi_inv_alpha - self.tau_limit).reshape(-1)
         soft = None
+        d = None
+        if self.limits is not None:
+            lim = cfg.state_limits
+            d = self.limits.rhs(q, nu)
         if not self.bounds:
-            D_inv = np.zeros((N, n_u, N, n_u))
-            D_inv[self._diag] = Psi_inv
-            D_inv = D_inv.reshape(N * n_u, N * n_u)
-            qp = QP(H=H, g=g, G=np.vstack([D_inv, -D_inv]), h=np.concatenate([upper, -lower]), A=A, b=b)
-            if self.limits is not None:
-                lim = cfg.state_limits
-                soft = SoftRows(
-                    self.limits.C, self.limits.P, self.limits.rhs(q, nu), lim.slack_linear, lim.slack_quadratic
-                )
-            return CondensedProblem(qp=qp, soft=soft, Psi=None, N=N, n_u=n_u)
+            # G = [D⁻¹; −D⁻¹; C]: only the data of D⁻¹ change
+            G = self._G
+            nnz = self._nnz_torque
+            G.data[:nnz] = Psi_inv.reshape(-1)
+            np.negative(G.data[:nnz], out=G.data[nnz : 2 * nnz])
+            h = np.concatenate([upper, -lower] if d is None else [upper, -lower, d])
+            if d is not None:
+                soft = SoftRows(self.limits.C, self.limits.P, d, lim.slack_linear, lim.slack_quadratic)
+            qp = QP(H=H, g=g, G=G, h=h, A=A, b=b)
+            return CondensedProblem(qp=qp, soft=soft, m_hard=2 * n, Psi=None, N=N, n_u=n_u)
         # w-variables: u_i = Ψ̄_i w_i
         Psi = np.linalg.inv(Psi_inv)
         H4 = H.reshape(N, n_u, N, n_u).transpose(0, 2, 1, 3)  # (i, j) blocks
         H_w = np.matmul(np.matmul(Psi.transpose(0, 2, 1)[:, None], H4), Psi[None, :])
-        H_w = H_w.transpose(0, 2, 1, 3).reshape(N * n_u, N * n_u)
+        H_w = H_w.transpose(0, 2, 1, 3).reshape(n, n)
         H_w = 0.5 * (H_w + H_w.T)
         g_w = np.einsum("kji,kj->ki", Psi, g.reshape(N, n_u)).reshape(-1)
         if A is not None:
             A = np.einsum("kj,kji->ki", A.reshape(N, n_u), Psi).reshape(1, -1)
-        qp = QP(H=H_w, g=g_w, A=A, b=b, lb=lower, ub=upper)
-        if self.limits is not None:
-            lim = cfg.state_limits
+        G = h = None
+        if d is not None:
             C = self.limits.C
-            C_w = np.matmul(C.reshape(-1, N, n_u).transpose(1, 0, 2), Psi).transpose(1, 0, 2).reshape(C.shape)
-            soft = SoftRows(C_w, self.limits.P, self.limits.rhs(q, nu), lim.slack_linear, lim.slack_quadratic)
-        return CondensedProblem(qp=qp, soft=soft, Psi=Psi, N=N, n_u=n_u)
+            G = np.matmul(C.reshape(-1, N, n_u).transpose(1, 0, 2), Psi).transpose(1, 0, 2).reshape(C.shape)
+            h = d
+            soft = SoftRows(G, self.limits.P, d, lim.slack_linear, lim.slack_quadratic)
+        qp = QP(H=H_w, g=g_w, G=G, h=h, A=A, b=b, lb=lower, ub=upper)
+        return CondensedProblem(qp=qp, soft=soft, m_hard=0, Psi=Psi, N=N, n_u=n_u)

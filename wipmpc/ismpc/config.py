@@ -34,6 +34,8 @@ class ISMPCConfig:
         fast: The fast path (batched linearization, QP built once and updated per step, solver
             workspaces). False selects the straightforward reference path (condensed only), kept
             to check the fast one against.
+        lazy_rows: On the fast condensed path, hand inequality rows to the solver lazily
+            (constraint generation, :mod:`wipmpc.solvers.lazy`): the same solution, fewer rows.
     """
 
     horizon: int = 25
@@ -49,6 +51,7 @@ class ISMPCConfig:
     state_limits: StateLimits | None = None
     formulation: str = "condensed"
     fast: bool = True
+    lazy_rows: bool = True
 
     def __post_init__(self) -> None:
         if self.formulation not in FORMULATIONS:
@@ -77,6 +80,7 @@ class ISMPCConfig:
         state_limits: StateLimits | None = None,
         formulation: str = "condensed",
         fast: bool = True,
+        lazy_rows: bool = True,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -98,4 +102,5 @@ class ISMPCConfig:
             state_limits=state_limits,
             formulation=formulation,
             fast=bool(fast),
+            lazy_rows=bool(lazy_rows),
         )

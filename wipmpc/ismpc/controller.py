@@ -37,6 +37,7 @@ from wipmpc.ismpc.state_limits import limit_rows
 from wipmpc.references.trajectories import Reference
 from wipmpc.robot.description import Robot
 from wipmpc.solvers import make_workspace
+from wipmpc.solvers.lazy import LazyRowsWorkspace
 from wipmpc.solvers.registry import check_solver, solve_qp
 from wipmpc.tasks.task import Task
 
@@ -98,6 +99,8 @@ class ISMPC:
         self._builder = None
         if config.fast:
             self._workspace = make_workspace(config.solver)
+            if config.lazy_rows and not self._workspace.sparse:
+                self._workspace = LazyRowsWorkspace(self._workspace)
             self._builder = make_builder(robot, config, self._workspace)
         self._previous: Trajectory | None = None
         self._qp_failures = 0

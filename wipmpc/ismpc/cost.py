@@ -116,8 +116,10 @@ class CondensedCost:
             e[a] = 1.0
             self._K_q[:, a] = arm_cost(e + cfg.q_a_preferred, np.zeros(n_a), N, n_u, cfg)[1]
             self._K_v[:, a] = arm_cost(cfg.q_a_preferred, e, N, n_u, cfg)[1]
-        idx = np.arange(N)
-        self._max_index = np.maximum.outer(idx, idx)
+        # H_r[(j, a), (l, b)] = δ² S[max(j, l), a, b]: one gather from the stacked S
+        stage = np.repeat(np.arange(N), n_u)
+        comp = np.tile(np.arange(n_u), N)
+        self._gather = (np.maximum.outer(stage, stage) * n_u + comp[:, None]) * n_u + comp[None, :]
         self._lin = None
 
     def update(
@@ -143,9 +145,9 @@ class CondensedCost:
         WJ = J_lin * W[None, :, None]
         P = np.matmul(J_lin.transpose(0, 2, 1), WJ)  # J_rᵀ W_r J_r, (N, n_u, n_u)
         S = np.cumsum(P[::-1], axis=0)[::-1]  # S_j = Σ_{r ≥ j} P_r
-        dt2 = cfg.dt * cfg.dt
-        H_r = S[self._max_index].transpose(0, 2, 1, 3).reshape(N * n_u, N * n_u)
-        H = self.H_const + dt2 * H_r
+        H = np.take(S.reshape(-1), self._gather)
+        H *= cfg.dt * cfg.dt
+        H += self.H_const
         y = np.einsum("rmk,rm->rk", WJ, b)  # J_rᵀ W_r b_r
         g_r = -cfg.dt * np.cumsum(y[::-1], axis=0)[::-1].reshape(-1)
         g = g_r + self._K_q @ (q_a0 - cfg.q_a_preferred) + self._K_v @ v_a0

@@ -149,30 +149,41 @@ def zoh_closed_form(A: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     eigenvalues λ± = s ± r, r = √q, the case of the unstable pitch):
     Φ = e^X = e^s (cosh r I + sinh r / r Y), and Γ = δ φ₁(X) with φ₁(z) = (e^z − 1)/z evaluated
     by Newton interpolation on the eigenvalues: φ₁(X) = φ₁(λ₋) I + φ₁[λ₊, λ₋] (X − λ₋ I).
+    Stages with q ≤ 1e-6 (complex or nearly repeated eigenvalues) use Van Loan's expm instead.
     """
-    X = np.asarray(A, dtype=float) * dt
-    s = 0.5 * (X[:, 0, 0] + X[:, 1, 1])
-    det = X[:, 0, 0] * X[:, 1, 1] - X[:, 0, 1] * X[:, 1, 0]
-    q = s * s - det
+    A = np.asarray(A, dtype=float)
+    x00, x01, x10, x11 = (dt * A[:, i, j] for i, j in ((0, 0), (0, 1), (1, 0), (1, 1)))
+    s = 0.5 * (x00 + x11)
+    q = 0.25 * (x00 - x11) ** 2 + x01 * x10  # s² − det X
     good = q > _Q_MIN
     r = np.sqrt(np.where(good, q, 1.0))
-    eye = np.eye(2)
-    Y = X - s[:, None, None] * eye
     es = np.exp(s)
-    Phi = (es * np.cosh(r))[:, None, None] * eye + (es * np.sinh(r) / r)[:, None, None] * Y
+    ch = es * np.cosh(r)
+    sh = es * np.sinh(r) / r
+    Phi = np.empty_like(A)
+    Phi[:, 0, 0] = ch + sh * (x00 - s)
+    Phi[:, 0, 1] = sh * x01
+    Phi[:, 1, 0] = sh * x10
+    Phi[:, 1, 1] = ch + sh * (x11 - s)
     lam_p, lam_m = s + r, s - r
-
-    def phi1(z: np.ndarray) -> np.ndarray:
-        safe = np.where(z == 0.0, 1.0, z)
-        return np.where(z == 0.0, 1.0, np.expm1(safe) / safe)
-
-    f_m = phi1(lam_m)
-    dd = (phi1(lam_p) - f_m) / (2.0 * r)
-    Gamma = dt * (f_m[:, None, None] * eye + dd[:, None, None] * (X - lam_m[:, None, None] * eye))
+    f_m = _phi1(lam_m)
+    dd = (_phi1(lam_p) - f_m) / (2.0 * r)
+    Gamma = np.empty_like(A)
+    Gamma[:, 0, 0] = dt * (f_m + dd * (x00 - lam_m))
+    Gamma[:, 0, 1] = dt * dd * x01
+    Gamma[:, 1, 0] = dt * dd * x10
+    Gamma[:, 1, 1] = dt * (f_m + dd * (x11 - lam_m))
     if not np.all(good):
         bad = ~good
         Phi[bad], Gamma[bad] = zoh_discretize(A[bad], dt)
     return Phi, Gamma
+
+
+def _phi1(z: np.ndarray) -> np.ndarray:
+    """φ₁(z) = (e^z − 1)/z, with φ₁(0) = 1 (expm1 keeps it accurate near 0)."""
+    zero = z == 0.0
+    safe = np.where(zero, 1.0, z)
+    return np.where(zero, 1.0, np.expm1(safe) / safe)
 
 
 def horizon_model(lin: StackedLinearization, dt: float, N: int) -> HorizonModel:

@@ -94,43 +94,49 @@ def with_soft_rows(qp: QP, C: np.ndarray, P: np.ndarray, d: np.ndarray, rho1: fl
     return QP(H=H, g=g, G=np.vstack(blocks), h=np.concatenate(rhs), A=A, b=qp.b, lb=lb, ub=ub)
 
 
-def hardened(qp: QP, soft: SoftRows) -> QP:
-    """The QP with the soft rows as hard rows C x ≤ d (the slacks fixed at zero)."""
-    if qp.G is None:
-        G, h = soft.C, soft.d
-    else:
-        G, h = np.vstack([qp.G, soft.C]), np.concatenate([qp.h, soft.d])
-    return QP(H=qp.H, g=qp.g, G=G, h=h, A=qp.A, b=qp.b, lb=qp.lb, ub=qp.ub)
+def solve_with_soft_rows(
+    workspace: Any, qp: QP, soft: SoftRows | None, m_hard: int, warm_start: np.ndarray | None = None
+) -> tuple[Any, QP]:
+    """Solves min over (x, s ≥ 0) of a QP plus soft rows, usually without the slacks.
 
-
-def solve_with_soft_rows(workspace: Any, qp: QP, soft: SoftRows | None, warm_start: np.ndarray | None = None) -> Any:
-    """Solves min over (x, s ≥ 0) of the QP plus the soft rows, usually without the slacks.
-
-    First the slacks are fixed at zero (the rows made hard). If that QP is feasible and its
-    multipliers λ of the rows satisfy Pᵀλ ≤ ρ₁, then (x*, 0) satisfies the KKT conditions of the
-    soft QP (stationarity in s reads ρ₁ + 2ρ₂ s − Pᵀλ − μ = 0 with μ = ρ₁ − Pᵀλ ≥ 0 at s = 0), which
-    is strictly convex, so it is *the* solution. Otherwise (a limit binds harder than the penalty
-    allows, or the hard QP is infeasible) the soft QP is solved as it is. Same solution, and the
-    common case has n_slack fewer variables and no active slack bounds.
+    ``qp`` holds the soft rows as hard rows (G's rows from ``m_hard`` on are soft.C): the slacks
+    fixed at zero. If that QP is feasible and its multipliers λ of the soft rows satisfy
+    Pᵀλ ≤ ρ₁, then (x*, 0) satisfies the KKT conditions of the soft QP (stationarity in s reads
+    ρ₁ + 2ρ₂ s − Pᵀλ − μ = 0, so μ = ρ₁ − Pᵀλ ≥ 0 at s = 0), which is strictly convex: it is *the*
+    solution. Otherwise (a limit binds harder than the penalty allows, or the hard QP is
+    infeasible) the soft QP is solved as it is. Same solution; the common case has n_slack fewer
+    variables and no active slack bounds.
 
     Args:
         workspace: A :class:`~wipmpc.solvers.registry.Workspace`.
-        qp: The QP without the soft rows.
-        soft: The soft rows, or None.
+        qp: The QP with the soft rows as hard rows.
+        soft: The soft rows, or None (then ``qp`` is solved as it is).
+        m_hard: Number of rows of ``qp.G`` before the soft rows.
         warm_start: Initial guess of x (without slacks).
 
     Returns:
-        The backend's :class:`~wipmpc.solvers.registry.QPResult` over (x, s).
+        The backend's :class:`~wipmpc.solvers.registry.QPResult` over (x, s), and the QP solved last.
     """
     if soft is None or soft.n_slack == 0:
-        return workspace.solve(qp, warm_start)
+        return workspace.solve(qp, warm_start), qp
     ns = soft.n_slack
-    hard = workspace.solve(hardened(qp, soft), warm_start)
+    hard = workspace.solve(qp, warm_start)
     if hard.ok and hard.z is not None:
-        m0 = 0 if qp.G is None else qp.G.shape[0]
-        lam = np.maximum(hard.z[m0:], 0.0)
+        lam = np.maximum(hard.z[m_hard:], 0.0)
         if np.all(soft.P.T @ lam <= soft.rho1):
-            return type(hard)(np.r_[hard.x, np.zeros(ns)], hard.status, z=None, y=hard.y)
-    full = with_soft_rows(qp, soft.C, soft.P, soft.d, soft.rho1, soft.rho2)
+            return type(hard)(np.r_[hard.x, np.zeros(ns)], hard.status, z=None, y=hard.y), qp
+    G = qp.G.toarray() if hasattr(qp.G, "toarray") else qp.G
+    C = soft.C.toarray() if hasattr(soft.C, "toarray") else soft.C
+    base = QP(
+        H=qp.H,
+        g=qp.g,
+        G=None if m_hard == 0 else G[:m_hard],
+        h=None if m_hard == 0 else qp.h[:m_hard],
+        A=qp.A,
+        b=qp.b,
+        lb=qp.lb,
+        ub=qp.ub,
+    )
+    full = with_soft_rows(base, C, soft.P, soft.d, soft.rho1, soft.rho2)
     warm = None if warm_start is None else np.r_[warm_start, np.zeros(ns)]
-    return workspace.solve(full, warm)
+    return workspace.solve(full, warm), full

@@ -16,11 +16,46 @@ from wipmpc.solvers.registry import QPResult, register_workspace
 
 
 class QuadprogWorkspace:
-    """quadprog with a LAPACK factorization of H; no state is kept between solves."""
+    """quadprog with a LAPACK factorization of H; keeps the constraint buffer between solves."""
 
     name = "quadprog"
     prefers_bounds = False
     sparse = False
+
+    def __init__(self) -> None:
+        self._buffers: dict[tuple[int, int], np.ndarray] = {}
+
+    def _constraints(self, qp: QP, n: int) -> tuple[np.ndarray, np.ndarray, int, int]:
+        """quadprog's C x ≥ b as the rows [A; −G; bounds] of one C-contiguous buffer, and b."""
+        me = 0 if qp.A is None else qp.A.shape[0]
+        mg = 0 if qp.G is None else qp.G.shape[0]
+        bound_rows, bound_rhs = [], []
+        eye = None
+        for bound, sign in ((qp.lb, 1.0), (qp.ub, -1.0)):
+            if bound is None:
+                continue
+            finite = np.isfinite(bound)
+            if np.any(finite):
+                eye = np.eye(n) if eye is None else eye
+                bound_rows.append(sign * eye[finite])
+                bound_rhs.append(sign * np.asarray(bound, dtype=float)[finite])
+        mb = sum(r.shape[0] for r in bound_rows)
+        m = me + mg + mb
+        C = self._buffers.get((m, n))
+        if C is None:
+            C = self._buffers[(m, n)] = np.empty((m, n))
+        rhs = []
+        if me:
+            C[:me] = qp.A
+            rhs.append(np.asarray(qp.b, dtype=float))
+        if mg:
+            np.negative(qp.G, out=C[me : me + mg])  # −G x ≥ −h
+            rhs.append(-np.asarray(qp.h, dtype=float))
+        if mb:
+            C[me + mg :] = np.vstack(bound_rows)
+            rhs.extend(bound_rhs)
+        b = np.concatenate(rhs) if rhs else np.zeros(0)
+        return C, b, me, mg
 
     def solve(self, qp: QP, warm_start: np.ndarray | None = None) -> QPResult:
         """Solves ``qp`` (dense); the warm start is ignored (Goldfarb-Idnani starts unconstrained)."""
@@ -32,40 +67,13 @@ class QuadprogWorkspace:
         R_inv, info = lapack.dtrtri(R, lower=0)
         if info != 0:
             return QPResult(None, "singular Cholesky factor")
-        blocks, rhs = [], []
-        meq = 0
-        if qp.A is not None and qp.A.shape[0]:
-            blocks.append(np.asarray(qp.A, dtype=float))
-            rhs.append(np.asarray(qp.b, dtype=float))
-            meq = qp.A.shape[0]
-        m_G = 0
-        if qp.G is not None and qp.G.shape[0]:
-            blocks.append(-np.asarray(qp.G, dtype=float))  # C x ≥ b form: −G x ≥ −h
-            rhs.append(-np.asarray(qp.h, dtype=float))
-            m_G = qp.G.shape[0]
-        eye = np.eye(n)
-        for bound, sign in ((qp.lb, 1.0), (qp.ub, -1.0)):
-            if bound is None:
-                continue
-            finite = np.isfinite(bound)
-            if np.any(finite):
-                blocks.append(sign * eye[finite])
-                rhs.append(sign * np.asarray(bound, dtype=float)[finite])
-        if blocks:
-            C = np.vstack(blocks)  # C-contiguous, so C.T is the Fortran array quadprog wants
-            b = np.concatenate(rhs)
-        else:
-            C, b = np.zeros((0, n)), np.zeros(0)
+        C, b, me, mg = self._constraints(qp, n)
         try:
-            x, _, _, _, lagrangian, _ = quadprog.solve_qp(R_inv, -np.asarray(qp.g, dtype=float), C.T, b, meq, True)
+            # C.T of a C-contiguous buffer is the Fortran-ordered (n, m) array quadprog wants
+            x, _, _, _, lagrangian, _ = quadprog.solve_qp(R_inv, -np.asarray(qp.g, dtype=float), C.T, b, me, True)
         except ValueError as e:  # "constraints are inconsistent, no solution"
             return QPResult(None, f"infeasible ({e})")
-        return QPResult(
-            np.asarray(x),
-            "solved",
-            z=np.asarray(lagrangian[meq : meq + m_G]),
-            y=np.asarray(lagrangian[:meq]),
-        )
+        return QPResult(np.asarray(x), "solved", z=np.asarray(lagrangian[me : me + mg]), y=np.asarray(lagrangian[:me]))
 
 
 register_workspace("quadprog", QuadprogWorkspace)
