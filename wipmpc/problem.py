@@ -14,6 +14,7 @@ from wipmpc.ismpc.state_limits import StateLimits
 from wipmpc.references import REFERENCE_TYPES, Reference
 from wipmpc.robot.description import Robot, load_robot
 from wipmpc.scenarios.schema import Scenario
+from wipmpc.solvers import sparse_solvers
 from wipmpc.solvers.registry import check_solver
 from wipmpc.tasks import HandPositionTask, NavigationTask, Task
 
@@ -119,6 +120,12 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
                 where, f"[{section}] {key} needs {size} entries for this robot and task, got {len(value)}"
             )
     check_solver(mpc.solver, f"{where}: [mpc] solver")
+    if mpc.formulation == "sparse" and mpc.solver not in sparse_solvers():
+        raise ConfigError(
+            where,
+            f"[mpc] solver '{mpc.solver}' takes dense matrices only; formulation = \"sparse\" needs one of: "
+            + ", ".join(sparse_solvers()),
+        )
     config = ISMPCConfig.make(
         task_dim=task.dim,
         n_a=robot.n_a,
@@ -133,5 +140,6 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         stability_constraint=mpc.stability_constraint,
         solver=mpc.solver,
         state_limits=state_limits(robot, scenario),
+        formulation=mpc.formulation,
     )
     return Problem(scenario, robot, task, reference, config, initial_state(robot, scenario))

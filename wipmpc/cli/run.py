@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from pathlib import Path
 
 import click
@@ -11,7 +12,7 @@ import click
 from wipmpc.errors import ConfigError
 
 
-def write_outputs(result, summary: dict, out: Path, title: str, video: bool = False) -> list[Path]:
+def write_outputs(result, summary: dict, out: Path, title: str, video: bool = False, plots: bool = True) -> list[Path]:
     """Writes summary.json, the time series (npz and CSV) and the figures of a run into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
@@ -19,7 +20,7 @@ def write_outputs(result, summary: dict, out: Path, title: str, video: bool = Fa
     log.save_npz(out / "timeseries.npz")
     write_csv(log, out / "timeseries.csv")
     written = [out / "summary.json", out / "timeseries.npz", out / "timeseries.csv"]
-    if log.t.size >= 2:
+    if plots and log.t.size >= 2:
         from wipmpc.viz import plots, strobe
 
         written.append(plots.plot_tracking_and_torques(log, out / "tracking_torques.png", title))
@@ -59,6 +60,8 @@ def run_scenario(
     plant: str | None = None,
     video: bool = False,
     quiet: bool = False,
+    formulation: str | None = None,
+    plots: bool = True,
 ) -> dict:
     """Loads, simulates, summarizes and writes one scenario; returns the summary."""
     from wipmpc.metrics import summarize
@@ -74,6 +77,8 @@ def run_scenario(
         mpc["solver"] = solver
     if horizon is not None:
         mpc["horizon"] = horizon
+    if formulation is not None:
+        mpc["formulation"] = formulation
     sim = {}
     if duration is not None:
         sim["duration"] = duration
@@ -83,13 +88,17 @@ def run_scenario(
     problem = build_problem(scenario)
     out = out or Path("out") / (scenario.name + ("" if scenario.mpc.stability_constraint else "-no-stability"))
     steps = int(round(scenario.simulation.duration / scenario.mpc.dt))
+    start = time.perf_counter()
     with _Progress(steps + 1, f"{scenario.name}", quiet) as bar:
         result = simulate(problem, plant=make_plant(problem), progress=lambda k, n: bar.update(1))
+    wall = time.perf_counter() - start
     summary = summarize(result, scenario.name, scenario.simulation.transient, scenario.mpc.stability_constraint)
     summary["solver"] = scenario.mpc.solver
     summary["horizon"] = scenario.mpc.horizon
+    summary["formulation"] = scenario.mpc.formulation
+    summary["simulation_wall_s"] = wall
     title = f"{scenario.name} ({'IS-MPC' if scenario.mpc.stability_constraint else 'no stability constraint'})"
-    write_outputs(result, summary, out, title, video=video)
+    write_outputs(result, summary, out, title, video=video, plots=plots)
     summary["out"] = str(out)
     if not quiet:
         click.echo(format_summary(summary))
@@ -132,7 +141,9 @@ def format_summary(s: dict) -> str:
     lines = [
         f"{s['scenario']}: {s['status'].upper()}" + (f" ({s['message']})" if s.get("message") else ""),
         f"  simulated {s['sim_time_s']:.2f} s on the {s['plant']} plant, stability constraint "
-        f"{'on' if s['stability_constraint'] else 'off'}, solver {s.get('solver', '?')}, N = {s.get('horizon', '?')}",
+        f"{'on' if s['stability_constraint'] else 'off'}, solver {s.get('solver', '?')}, N = {s.get('horizon', '?')}"
+        + (f", {s['formulation']} QP" if "formulation" in s else "")
+        + (f", {s['simulation_wall_s']:.2f} s wall" if "simulation_wall_s" in s else ""),
         f"  tracking error after {s['transient_s']:.1f} s: RMS {mm(e['rms_after_transient'])}, "
         f"max {mm(e['max_after_transient'])}, final {mm(e['final'])}",
     ]
@@ -159,7 +170,9 @@ def format_summary(s: dict) -> str:
 @click.option("--duration", type=float, help="Simulated time [s].")
 @click.option("--horizon", type=int, help="MPC horizon N.")
 @click.option("--plant", type=click.Choice(["reduced", "mujoco"]), help="Physics behind the simulation.")
+@click.option("--formulation", type=click.Choice(["condensed", "sparse"]), help="QP formulation [default: scenario's].")
 @click.option("--video", is_flag=True, help="Also write animation.mp4.")
+@click.option("--no-plots", is_flag=True, help="Write the data only (summary, time series).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar or summary.")
 def run(
     scenario: str,
@@ -169,7 +182,9 @@ def run(
     duration: float | None,
     horizon: int | None,
     plant: str | None,
+    formulation: str | None,
     video: bool,
+    no_plots: bool,
     quiet: bool,
 ) -> None:
     """Simulate SCENARIO (a built-in name or a .toml file) and write results and plots."""
@@ -178,7 +193,17 @@ def run(
     if horizon is not None and horizon < 1:
         raise ConfigError("--horizon", f"must be ≥ 1, got {horizon}")
     summary = run_scenario(
-        scenario, out, False if no_stability_constraint else None, solver, duration, horizon, plant, video, quiet
+        scenario,
+        out,
+        False if no_stability_constraint else None,
+        solver,
+        duration,
+        horizon,
+        plant,
+        video,
+        quiet,
+        formulation=formulation,
+        plots=not no_plots,
     )
     if summary["status"] == "failed":
         raise SystemExit(1)

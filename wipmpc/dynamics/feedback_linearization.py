@@ -234,7 +234,7 @@ class BatchPitchDynamics(PitchDynamics):
         probe = robot.model.createData()
         try:
             q_probe = pin.randomConfiguration(robot.model)
-        except Exception:  # noqa: BLE001 - unbounded joints: a perturbed reference configuration
+        except Exception:  # unbounded joints: a perturbed reference configuration
             q_probe = robot.q_pin_reference + 0.1
         M_probe = pin.crba(robot.model, probe, q_probe)
         self._crba_fills_lower = bool(np.any(np.tril(M_probe, -1) != 0.0))

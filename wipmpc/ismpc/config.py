@@ -10,7 +10,7 @@ from wipmpc.errors import ConfigError
 from wipmpc.ismpc.state_limits import StateLimits
 
 FORMULATIONS = ("condensed", "sparse")
-DEFAULT_SOLVER = "daqp"
+DEFAULT_SOLVER = "quadprog"  # see docs/PERFORMANCE.md
 
 
 @dataclass(frozen=True)

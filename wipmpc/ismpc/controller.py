@@ -16,6 +16,7 @@ import numpy as np
 
 from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics
 from wipmpc.dynamics.reduced_model import RobotState
+from wipmpc.errors import ConfigError
 from wipmpc.ismpc.condensed import CondensedQPBuilder, StageData
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.constraints import torque_limit_rows
@@ -32,11 +33,12 @@ from wipmpc.ismpc.prediction import (
     zoh_closed_form,
 )
 from wipmpc.ismpc.qp import QP, with_soft_rows
+from wipmpc.ismpc.sparse import SparseQPBuilder
 from wipmpc.ismpc.stability import TerminalPitch, stability_row, terminal_pitch, terminal_pitch_closed_form
 from wipmpc.ismpc.state_limits import limit_rows
 from wipmpc.references.trajectories import Reference
 from wipmpc.robot.description import Robot
-from wipmpc.solvers import make_workspace
+from wipmpc.solvers import make_workspace, sparse_solvers
 from wipmpc.solvers.lazy import LazyRowsWorkspace
 from wipmpc.solvers.registry import check_solver, solve_qp
 from wipmpc.tasks.task import Task
@@ -99,7 +101,13 @@ class ISMPC:
         self._builder = None
         if config.fast:
             self._workspace = make_workspace(config.solver)
-            if config.lazy_rows and not self._workspace.sparse:
+            if config.formulation == "sparse" and not self._workspace.sparse:
+                raise ConfigError(
+                    "ISMPCConfig.solver",
+                    f"'{config.solver}' takes dense matrices only; the sparse formulation needs one of: "
+                    + ", ".join(sparse_solvers()),
+                )
+            if config.formulation == "condensed" and config.lazy_rows:
                 self._workspace = LazyRowsWorkspace(self._workspace)
             self._builder = make_builder(robot, config, self._workspace)
         self._previous: Trajectory | None = None
@@ -299,18 +307,13 @@ class ISMPC:
         return rollout_fast(q, nu, np.zeros((N, n_u)), model, dt)
 
 
-def make_builder(robot: Robot, config: ISMPCConfig, workspace: object) -> CondensedQPBuilder:
-    """The QP builder of the configured formulation, in the variables the backend prefers."""
+def make_builder(robot: Robot, config: ISMPCConfig, workspace: object) -> CondensedQPBuilder | SparseQPBuilder:
+    """The QP builder of the configured formulation, in the variables that suit the backend."""
     if config.formulation == "sparse":
-        from wipmpc.ismpc.sparse import SparseQPBuilder
-
         return SparseQPBuilder(robot, config)
+    # w-variables pay off for solvers with native bounds that see every row; with lazy rows the
+    # torque limits are better left as rows, which can stay out of the solver (bounds cannot).
+    bounds = bool(getattr(workspace, "prefers_bounds", False)) and not config.lazy_rows
     return CondensedQPBuilder(
-        robot.n_u,
-        robot.nq,
-        robot.nv,
-        robot.tau_limit,
-        config,
-        bounds=bool(getattr(workspace, "prefers_bounds", False)),
-        actuated_names=robot.actuated_names,
+        robot.n_u, robot.nq, robot.nv, robot.tau_limit, config, bounds=bounds, actuated_names=robot.actuated_names
     )

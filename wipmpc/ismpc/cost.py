@@ -134,7 +134,7 @@ class CondensedCost:
         v_a0: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(H, g) of the whole cost; arguments as in :func:`task_cost` and :func:`arm_cost`."""
-        cfg, N, n_u = self.cfg, self.N, self.n_u
+        cfg = self.cfg
         nv = J.shape[2]
         if self._lin is None:
             self._lin = np.r_[0, 1, 3:nv]

@@ -169,7 +169,8 @@ class MPCSpec:
     W_v: Any = 1.0
     q_a_preferred: Any = 0.0
     stability_constraint: bool = True
-    solver: str = "daqp"
+    solver: str = "quadprog"
+    formulation: str = "condensed"
 
 
 @dataclass(frozen=True)
@@ -326,7 +327,8 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         dt=m.number("dt", 0.02, positive=True),
         K=m.numbers("K", 1.0, positive=True),
         stability_constraint=m.boolean("stability_constraint", True),
-        solver=m.string("solver", "daqp"),
+        solver=m.string("solver", "quadprog"),
+        formulation=m.string("formulation", "condensed", choices=("condensed", "sparse")),
         W_r=w.numbers("W_r", 1.0, nonnegative=True),
         W_u=w.numbers("W_u", 1.0, positive=True),
         W_p=w.numbers("W_p", 1.0, nonnegative=True),

@@ -3,7 +3,14 @@
 Direct backends (one file each) register on import; a missing package only removes its backend.
 """
 
-from wipmpc.solvers.registry import QPResult, Workspace, available_solvers, make_workspace, solve_qp
+from wipmpc.solvers.registry import (
+    QPResult,
+    Workspace,
+    available_solvers,
+    make_workspace,
+    solve_qp,
+    sparse_solvers,
+)
 
 for _module in ("quadprog_direct", "daqp_direct", "piqp_direct"):
     try:
@@ -11,4 +18,4 @@ for _module in ("quadprog_direct", "daqp_direct", "piqp_direct"):
     except ImportError:  # the solver package is not installed
         pass
 
-__all__ = ["QPResult", "Workspace", "available_solvers", "make_workspace", "solve_qp"]
+__all__ = ["QPResult", "Workspace", "available_solvers", "make_workspace", "solve_qp", "sparse_solvers"]

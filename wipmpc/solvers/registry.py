@@ -32,12 +32,14 @@ class QPResult:
         status: A short word from the backend ("solved", "infeasible", ...).
         z: Multipliers of G x ≤ h (≥ 0), when the backend reports them.
         y: Multipliers of A x = b, when the backend reports them.
+        z_box: Multipliers of lb ≤ x ≤ ub (> 0 at an active upper bound, < 0 at a lower one).
     """
 
     x: np.ndarray | None
     status: str
     z: np.ndarray | None = None
     y: np.ndarray | None = None
+    z_box: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:
@@ -114,7 +116,8 @@ def _qpsolvers_solve(name: str, qp: QP, warm_start: np.ndarray | None) -> QPResu
         return QPResult(None, "infeasible or failed")
     z = None if sol.z is None else np.asarray(sol.z, dtype=float)
     y = None if sol.y is None else np.asarray(sol.y, dtype=float)
-    return QPResult(np.asarray(sol.x, dtype=float), "solved", z=z, y=y)
+    z_box = None if sol.z_box is None else np.asarray(sol.z_box, dtype=float)
+    return QPResult(np.asarray(sol.x, dtype=float), "solved", z=z, y=y, z_box=z_box)
 
 
 def _qpsolvers_backend(name: str) -> Backend:
@@ -142,6 +145,18 @@ class QpsolversWorkspace:
     def solve(self, qp: QP, warm_start: np.ndarray | None = None) -> QPResult:
         """Solves through ``qpsolvers.solve_problem``."""
         return _qpsolvers_solve(self.name, qp, warm_start)
+
+
+def sparse_solvers() -> list[str]:
+    """Installed solvers that take scipy.sparse matrices (for the sparse formulation)."""
+    names = []
+    for name in available_solvers():
+        try:
+            if make_workspace(name).sparse:
+                names.append(name)
+        except Exception:  # a backend that cannot even be made is not offered
+            continue
+    return names
 
 
 def make_workspace(name: str, where: str = "") -> Workspace:
