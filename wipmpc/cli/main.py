@@ -36,10 +36,12 @@ def main(verbose: bool) -> None:
 
 
 def _register() -> None:
+    from wipmpc.cli import bench as _bench
     from wipmpc.cli import run as _run
 
     main.add_command(_run.run)
     main.add_command(_run.list_scenarios)
+    main.add_command(_bench.bench)
 
 
 _register()

@@ -124,6 +124,15 @@ class ISMPC:
         """The diagnostics of the last step."""
         return self._last_plan
 
+    @property
+    def previous(self) -> Trajectory | None:
+        """The last prediction (the next step's auxiliary trajectory, eq. (8)), or None."""
+        return self._previous
+
+    def restore(self, previous: Trajectory | None) -> None:
+        """Sets the previous prediction, so that the next step linearizes along it (for checks)."""
+        self._previous = previous
+
     def reset(self) -> None:
         """Forgets the previous solution: the next step starts from zero inputs (footnote 2)."""
         self._previous = None

@@ -11,7 +11,7 @@ import daqp
 import numpy as np
 
 from wipmpc.ismpc.qp import QP
-from wipmpc.solvers.registry import QPResult, register_workspace
+from wipmpc.solvers.registry import QPResult, dense, register_workspace
 
 _INF = 1e30  # DAQP's infinity
 _EQUALITY = 5
@@ -29,8 +29,9 @@ class DaqpWorkspace:
 
     def solve(self, qp: QP, warm_start: np.ndarray | None = None) -> QPResult:
         """Solves ``qp`` (dense)."""
-        H = np.asarray(qp.H, dtype=float)
+        H = dense(qp.H)
         n = H.shape[0]
+        qp = QP(H, qp.g, dense(qp.G), qp.h, dense(qp.A), qp.b, qp.lb, qp.ub)
         lb = np.full(n, -_INF) if qp.lb is None else np.where(np.isfinite(qp.lb), qp.lb, -_INF)
         ub = np.full(n, _INF) if qp.ub is None else np.where(np.isfinite(qp.ub), qp.ub, _INF)
         rows, upper, lower, sense = [], [ub], [lb], [np.zeros(n, dtype=np.int32)]

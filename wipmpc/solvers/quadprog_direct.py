@@ -12,7 +12,7 @@ import quadprog
 from scipy.linalg import lapack
 
 from wipmpc.ismpc.qp import QP
-from wipmpc.solvers.registry import QPResult, register_workspace
+from wipmpc.solvers.registry import QPResult, dense, register_workspace
 
 
 class QuadprogWorkspace:
@@ -59,8 +59,9 @@ class QuadprogWorkspace:
 
     def solve(self, qp: QP, warm_start: np.ndarray | None = None) -> QPResult:
         """Solves ``qp`` (dense); the warm start is ignored (Goldfarb-Idnani starts unconstrained)."""
-        H = np.asarray(qp.H, dtype=float)
+        H = dense(qp.H)
         n = H.shape[0]
+        qp = QP(H, qp.g, dense(qp.G), qp.h, dense(qp.A), qp.b, qp.lb, qp.ub)
         R, info = lapack.dpotrf(H, lower=0, clean=1)
         if info != 0:
             return QPResult(None, "H is not positive definite")

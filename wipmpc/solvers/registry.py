@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -73,6 +73,13 @@ class Workspace(Protocol):
 _WORKSPACES: dict[str, Callable[[], Workspace]] = {}
 
 
+def dense(M: Any) -> np.ndarray | None:
+    """A dense array of a matrix that may be scipy.sparse (None stays None)."""
+    if M is None:
+        return None
+    return M.toarray() if hasattr(M, "toarray") else np.asarray(M, dtype=float)
+
+
 def register_backend(name: str, backend: Backend) -> None:
     """Adds a direct backend (used before the qpsolvers route of the same name)."""
     _DIRECT[name] = backend
@@ -107,7 +114,10 @@ def _qpsolvers_kwargs(name: str) -> dict:
 def _qpsolvers_solve(name: str, qp: QP, warm_start: np.ndarray | None) -> QPResult:
     import qpsolvers
 
-    problem = qpsolvers.Problem(qp.H, qp.g, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub)
+    G, H, A = qp.G, qp.H, qp.A
+    if name not in qpsolvers.sparse_solvers:
+        G, H, A = dense(G), dense(H), dense(A)
+    problem = qpsolvers.Problem(H, qp.g, G, qp.h, A, qp.b, qp.lb, qp.ub)
     try:
         sol = qpsolvers.solve_problem(problem, solver=name, initvals=warm_start, **_qpsolvers_kwargs(name))
     except Exception as e:  # a backend's own exception on a degenerate problem
