@@ -8,6 +8,7 @@ No simulator is needed: a user's real-time loop calls :meth:`ISMPC.step` every Î
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass
@@ -136,7 +137,25 @@ class ISMPC:
         return self.plan(t, state).tau
 
     def plan(self, t: float, state: RobotState) -> Plan:
-        """One IS-MPC iteration; returns the torques and everything computed on the way."""
+        """One IS-MPC iteration; returns the torques and everything computed on the way.
+
+        Without the stability constraint the prediction can diverge (the ablation); a non-finite
+        prediction is no linearization point, so the next step restarts from zero inputs
+        (footnote 2), and a non-finite torque is replaced by zero and counted as a QP failure.
+        """
+        with np.errstate(over="ignore", invalid="ignore"):
+            plan = self._plan(t, state)
+        if not np.all(np.isfinite(plan.tau_commanded)):
+            self._qp_failures += int(plan.qp_ok)
+            zero = np.zeros(self.robot.n_u)
+            plan = dataclasses.replace(plan, tau=zero, tau_commanded=zero, qp_ok=False, qp_status="non-finite")
+        pred = plan.prediction
+        if not (np.all(np.isfinite(pred.q)) and np.all(np.isfinite(pred.nu))):
+            self._previous = None
+        self._last_plan = plan
+        return plan
+
+    def _plan(self, t: float, state: RobotState) -> Plan:
         cfg, robot = self.config, self.robot
         N, dt = cfg.horizon, cfg.dt
         q, nu = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)

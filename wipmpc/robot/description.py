@@ -285,6 +285,7 @@ def build_robot(jm: JointMap) -> Robot:
     where = jm.source
     if not jm.urdf_path.is_file():
         raise ConfigError(where, f"URDF file not found: {jm.urdf_path}")
+    check_urdf_inertias(jm.urdf_path)
     try:
         fixed = pin.buildModelFromUrdf(str(jm.urdf_path))
     except (ValueError, RuntimeError) as e:
@@ -445,6 +446,37 @@ def build_robot(jm: JointMap) -> Robot:
         urdf_path=jm.urdf_path,
         locked=locked_values,
     )
+
+
+def check_urdf_inertias(urdf: Path) -> None:
+    """Every link's mass is finite and ≥ 0 and its inertia is symmetric positive semidefinite.
+
+    Pinocchio accepts a negative mass silently; the dynamics would then be meaningless.
+    """
+    try:
+        root = ET.parse(urdf).getroot()
+    except (ET.ParseError, OSError) as e:
+        raise ConfigError(str(urdf), f"unreadable URDF ({e})") from e
+    for link in root.iter("link"):
+        name = link.get("name")
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        try:
+            mass_elem = inertial.find("mass")
+            mass = float(mass_elem.get("value")) if mass_elem is not None else 0.0
+            ie = inertial.find("inertia")
+            keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+            ixx, ixy, ixz, iyy, iyz, izz = (float(ie.get(k, 0.0)) for k in keys) if ie is not None else (0.0,) * 6
+        except (TypeError, ValueError) as e:
+            raise ConfigError(str(urdf), f"link '{name}': unreadable mass or inertia ({e})") from e
+        if not np.isfinite(mass) or mass < 0:
+            raise ConfigError(str(urdf), f"link '{name}': mass must be a number ≥ 0, got {mass}")
+        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        if not np.all(np.isfinite(inertia)) or np.linalg.eigvalsh(inertia).min() < -1e-12:
+            raise ConfigError(
+                str(urdf), f"link '{name}': inertia must be positive semidefinite, got {inertia.tolist()}"
+            )
 
 
 def _child_link_of(urdf: Path, joint_name: str) -> str:

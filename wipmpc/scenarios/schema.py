@@ -126,7 +126,9 @@ class Table:
     def table(self, key: str, required: bool = False) -> Table:
         """A sub-table (empty when absent and not required)."""
         if required and key not in self.raw:
-            raise self.error(key, "missing table")
+            name = f"{self.name}.{key}" if self.name else key
+            return_error = ConfigError(self.where, f"[{name}]: missing table")
+            raise return_error
         self.used.add(key)
         name = f"{self.name}.{key}" if self.name else key
         return Table(self.raw.get(key, {}), self.where, name)

@@ -64,6 +64,8 @@ def _qpsolvers_backend(name: str) -> Backend:
         kwargs = {}
         if name == "osqp":  # OSQP's default tolerances return first inputs off by O(1)
             kwargs = {"eps_abs": 1e-8, "eps_rel": 1e-8, "max_iter": 20000, "polish": True}
+        elif name == "proxqp":  # its default eps_abs (1e-5) leaves visible constraint violations
+            kwargs = {"eps_abs": 1e-9, "eps_rel": 0.0}
         try:
             sol = qpsolvers.solve_problem(problem, solver=name, initvals=warm_start, **kwargs)
         except Exception as e:  # a backend's own exception on a degenerate problem

@@ -1,0 +1,177 @@
+"""IS-MPC pieces (Sect. IV): discretization, stability row, cost, constraints, fallback."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.integrate
+
+from wipmpc.dynamics.reduced_model import RobotState
+from wipmpc.ismpc.controller import ISMPC
+from wipmpc.ismpc.cost import arm_cost, task_cost
+from wipmpc.ismpc.prediction import rollout, zoh_discretize
+from wipmpc.problem import build_problem
+from wipmpc.scenarios.schema import load_scenario
+from wipmpc.solvers import registry
+from wipmpc.solvers.registry import QPResult, available_solvers
+
+
+def test_zoh_matches_fine_integration():
+    rng = np.random.default_rng(0)
+    A = np.array([[0.0, 1.0], [21.0, 0.3]])
+    c = rng.normal(size=2)
+    eta0 = rng.normal(size=2)
+    dt = 0.02
+    Phi, Gamma = zoh_discretize(A[None], dt)
+    sol = scipy.integrate.solve_ivp(lambda t, y: A @ y + c, (0, dt), eta0, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(Phi[0] @ eta0 + Gamma[0] @ c, sol.y[:, -1], rtol=1e-9, atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def nav_problem():
+    return build_problem(load_scenario("navigation-sine"))
+
+
+@pytest.fixture(scope="module")
+def helix_problem():
+    return build_problem(load_scenario("helix"))
+
+
+def _advance(problem, steps: int) -> tuple[ISMPC, RobotState]:
+    """A controller that has run a few closed-loop steps (so the auxiliary trajectory is a real one)."""
+    from wipmpc.plants.reduced import ReducedModelPlant
+
+    ctrl = ISMPC(problem.robot, problem.task, problem.reference, problem.config)
+    plant = ReducedModelPlant(problem.robot)
+    plant.reset(problem.initial_state)
+    state = plant.state
+    for k in range(steps):
+        state = plant.step(ctrl.step(k * problem.config.dt, state), problem.config.dt)
+    return ctrl, state
+
+
+@pytest.fixture(scope="module")
+def advanced(nav_problem, helix_problem):
+    """Both problems after 30 closed-loop steps."""
+    return [(p, *_advance(p, 30)) for p in (nav_problem, helix_problem)]
+
+
+@pytest.mark.parametrize("solver", [s for s in ("daqp", "quadprog", "proxqp", "piqp") if s in available_solvers()])
+def test_qp_solution_satisfies_stability_and_torque_limits(advanced, solver):
+    import dataclasses
+
+    for problem, ctrl, state in advanced:
+        ctrl2 = ISMPC(
+            problem.robot, problem.task, problem.reference, dataclasses.replace(problem.config, solver=solver)
+        )
+        ctrl2._previous = ctrl._previous  # same auxiliary trajectory
+        plan = ctrl2.plan(30 * problem.config.dt, state)
+        assert plan.qp_ok
+        N = plan.U.shape[0]
+        x = np.r_[plan.U.reshape(-1), plan.slack]
+        assert plan.qp.max_violation(x) < 1e-6
+        # eq. (13) on the prediction: η_u at the end of the horizon hits −f_u*/λ_u*
+        eta_N = np.array([plan.prediction.q[N, 3], plan.prediction.nu[N, 2]])
+        assert plan.tail.eta_u(eta_N) == pytest.approx(plan.tail.eta_u_target, abs=1e-6)
+        # eq. (15) at every stage, in torque terms
+        tau = np.einsum("ijk,ik->ij", plan.model.Psi_inv, plan.U) - plan.model.Psi_inv_alpha
+        assert np.all(np.abs(tau) <= problem.robot.tau_limit + 1e-6)
+        np.testing.assert_allclose(plan.tau_commanded, tau[0])
+
+
+def test_solvers_agree(nav_problem):
+    """Different backends, same QP: the same first input (so the same torques)."""
+    ctrl, state = _advance(nav_problem, 20)
+    import dataclasses
+
+    taus = {}
+    for solver in [s for s in ("daqp", "quadprog", "proxqp", "piqp") if s in available_solvers()]:
+        c = ISMPC(
+            nav_problem.robot,
+            nav_problem.task,
+            nav_problem.reference,
+            dataclasses.replace(nav_problem.config, solver=solver),
+        )
+        c._previous = ctrl._previous
+        taus[solver] = c.plan(0.4, state).tau
+    ref = taus.pop("daqp")
+    for solver, tau in taus.items():
+        np.testing.assert_allclose(tau, ref, atol=1e-4, err_msg=solver)
+
+
+def test_condensed_cost_equals_direct_sum(helix_problem):
+    """½UᵀHU + gᵀU equals ½(L_r + L_a) up to a constant, evaluated on rolled-out predictions."""
+    problem = helix_problem
+    ctrl, state = _advance(problem, 10)
+    plan = ctrl.plan(0.2, state)
+    cfg, N = problem.config, problem.config.horizon
+    aux_q = plan.prediction.q  # any trajectory serves as the linearization points
+    aux_nu = plan.prediction.nu
+    h = np.array([problem.task.value(aux_q[i]) for i in range(1, N + 1)])
+    J = np.array([problem.task.jacobian(aux_q[i]) for i in range(1, N + 1)])
+    r_d, r_d_dot = problem.reference.evaluate(0.2 + cfg.dt * np.arange(1, N + 1))
+    nu0 = state.nu
+    H_r, g_r = task_cost(J, h, aux_nu[1:, 2], r_d, r_d_dot, np.r_[nu0[:2], nu0[3:]], cfg)
+    H_a, g_a = arm_cost(state.q[4:], nu0[3:], N, problem.robot.n_u, cfg)
+    rng = np.random.default_rng(1)
+
+    def direct(U: np.ndarray) -> float:
+        traj = rollout(state.q, state.nu, U, plan.model, cfg.dt)
+        L_r = 0.0
+        for i in range(1, N + 1):
+            nu_i = traj.nu[i].copy()
+            nu_i[2] = aux_nu[i, 2]
+            e = J[i - 1] @ nu_i - (r_d_dot[i - 1] + cfg.K * (r_d[i - 1] - h[i - 1]))
+            L_r += e @ (cfg.W_r * e)
+        L_a = sum(
+            (traj.q[i, 4:] - cfg.q_a_preferred) @ (cfg.W_p * (traj.q[i, 4:] - cfg.q_a_preferred))
+            + traj.nu[i, 3:] @ (cfg.W_v * traj.nu[i, 3:])
+            for i in range(N)
+        )
+        return 0.5 * (L_r + L_a)
+
+    def condensed(U: np.ndarray) -> float:
+        x = U.reshape(-1)
+        return 0.5 * x @ (H_r + H_a) @ x + (g_r + g_a) @ x
+
+    U0 = np.zeros((N, problem.robot.n_u))
+    for _ in range(3):
+        U = rng.normal(0, 1, U0.shape)
+        assert condensed(U) - condensed(U0) == pytest.approx(direct(U) - direct(U0), rel=1e-9, abs=1e-9)
+
+
+def test_failed_qp_falls_back_on_shifted_solution(nav_problem):
+    """A backend that fails does not crash the loop: it is counted and the previous plan is reused."""
+    ctrl, state = _advance(nav_problem, 10)
+    previous_U = ctrl.last_plan.U
+    registry.register_backend("always-fails", lambda qp, warm: QPResult(None, "infeasible"))
+    try:
+        import dataclasses
+
+        failing = ISMPC(
+            nav_problem.robot,
+            nav_problem.task,
+            nav_problem.reference,
+            dataclasses.replace(nav_problem.config, solver="always-fails"),
+        )
+        failing._previous = ctrl._previous
+        plan = failing.plan(0.2, state)
+        assert not plan.qp_ok and failing.qp_failures == 1
+        np.testing.assert_allclose(plan.U[:-1], previous_U[1:])
+        assert np.all(np.abs(plan.tau) <= nav_problem.robot.tau_limit)
+    finally:
+        registry._DIRECT.pop("always-fails", None)
+
+
+def test_unknown_solver_lists_installed(nav_problem):
+    import dataclasses
+
+    from wipmpc.errors import UnknownNameError
+
+    with pytest.raises(UnknownNameError, match="daqp"):
+        ISMPC(
+            nav_problem.robot,
+            nav_problem.task,
+            nav_problem.reference,
+            dataclasses.replace(nav_problem.config, solver="nope"),
+        )
