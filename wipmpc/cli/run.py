@@ -108,7 +108,8 @@ class _Progress:
             return self
         from tqdm import tqdm
 
-        self.bar = tqdm(total=self.total, desc=self.desc, unit="step", leave=False, dynamic_ncols=True)
+        # disable=None: no bar when stderr is not a terminal (CI logs, pipes)
+        self.bar = tqdm(total=self.total, desc=self.desc, unit="step", leave=False, dynamic_ncols=True, disable=None)
         return self
 
     def update(self, n: int) -> None:
