@@ -1,0 +1,473 @@
+"""A MuJoCo plant: the robot's URDF compiled by MuJoCo, the wheels rolling on a floor by contact.
+
+The controller's model assumes rolling without slipping and a rigid ground; here both come from
+physics instead. The robot is built from the *same* URDF the controller reads
+(``robot.urdf_path``), through MuJoCo's URDF import and a few :class:`mujoco.MjSpec` edits, so there
+is no second hand-written robot model:
+
+* the URDF's root link (the body that pitches) gets a free joint, and a floor plane is added;
+* every link keeps its own MuJoCo body (``fusestatic`` off), so massless frames such as the hands
+  stay addressable; inertias come only from the URDF's ``<inertial>`` elements
+  (``inertiafromgeom`` false, no ``balanceinertia``: MuJoCo must not change what Pinocchio reads);
+* each wheel gets a contact *sphere* of radius R centred on its axle point: a cylinder lying on the
+  floor touches it along its two rims and resists turning; ``condim`` 3 gives a point contact with
+  sliding friction only, no torsional or rolling friction. The URDF's own collision geometry is kept
+  for display only (no contacts), and the two spheres collide with the floor only;
+* motors on the wheel joints and on q_a, with ``ctrlrange`` and ``forcerange`` at ±τ_M in τ order;
+  the wheel gear is the sign of the joint axis along the body's y, so positive τ rolls forward as
+  in eq. (3);
+* joints the controller locks (``robot.locked``) are removed and their child body turned to the
+  locked value: rigid, as in Pinocchio's reduced model.
+
+Settings (see docs/MUJOCO.md for the measurements behind them):
+
+* integrator RK4 with a 1 ms step: MuJoCo's default semi-implicit Euler at 2 ms drifted ~1e-2 rad in
+  pitch from the reduced model within 1 s of a free fall; RK4 at 1 ms agrees to ~1e-5 rad;
+* contact ``solref`` (0.002, 1): a stiff, critically damped contact (time constant 2 ms, twice the
+  step as MuJoCo requires); ``solimp`` (0.99, 0.999, 0.001) makes the constraint nearly hard, which
+  keeps the creep of soft friction small; elliptic friction cone with friction 1 (the wheels need
+  up to ~0.75 at full torque, 10 N·m / 0.13 m against ~105 N of load per wheel).
+
+Reduced coordinates from MuJoCo's state: (x, y) is the axle centre (midpoint of the two wheel joint
+anchors), θ and φ the yaw and pitch of the root body (ZYX angles; the roll, ~0 on flat ground, is
+not part of the state), q_a the arm joints; v is the axle-centre velocity along the heading, ω = θ̇,
+v_φ = φ̇, v_a the arm joint rates. Slip and contact compliance are real effects here, so ν is what a
+perfect state estimator would measure, not a rolling-constraint projection.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from wipmpc.dynamics.reduced_model import RobotState
+from wipmpc.errors import ConfigError, UnknownNameError
+from wipmpc.robot.description import Robot
+from wipmpc.robot.perturbation import ModelPerturbation
+
+try:
+    import mujoco
+except ImportError as e:  # pragma: no cover - depends on the installation
+    raise ImportError("the MuJoCo plant needs the 'mujoco' package: pip install 'wipmpc[mujoco]'") from e
+
+
+@dataclass(frozen=True)
+class MujocoSettings:
+    """Physics settings of the MuJoCo plant (defaults as measured in docs/MUJOCO.md).
+
+    Attributes:
+        integrator: "RK4", "implicitfast", "implicit" or "Euler".
+        contact_solref: (time constant [s], damping ratio) of the wheel-floor contact.
+        contact_solimp: MuJoCo's constraint impedance (d0, d_width, width [m]).
+        friction: Sliding friction coefficient of the wheel-floor contact.
+        cone: "elliptic" or "pyramidal" friction cone.
+        impratio: Ratio of frictional to normal constraint impedance (elliptic cones).
+        noslip_iterations: Iterations of MuJoCo's post-hoc no-slip solver (0 = off).
+    """
+
+    integrator: str = "RK4"
+    contact_solref: tuple[float, float] = (0.002, 1.0)
+    contact_solimp: tuple[float, float, float] = (0.99, 0.999, 0.001)
+    friction: float = 1.0
+    cone: str = "elliptic"
+    impratio: float = 1.0
+    noslip_iterations: int = 0
+
+
+_INTEGRATORS = {
+    "RK4": "mjINT_RK4",
+    "implicitfast": "mjINT_IMPLICITFAST",
+    "implicit": "mjINT_IMPLICIT",
+    "Euler": "mjINT_EULER",
+}
+
+
+def _rot_z(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rot_y(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _quat_of_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    quat = np.zeros(4)
+    mujoco.mju_axisAngle2Quat(quat, np.asarray(axis, dtype=float), float(angle))
+    return quat
+
+
+def _rotate(quat: np.ndarray, vec: np.ndarray) -> np.ndarray:
+    out = np.zeros(3)
+    mujoco.mju_rotVecQuat(out, np.asarray(vec, dtype=float), np.asarray(quat, dtype=float))
+    return out
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    out = np.zeros(4)
+    mujoco.mju_mulQuat(out, np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+    return out
+
+
+class _FrameResolver:
+    """Maps a hand label, URDF link name or Pinocchio frame name to (MuJoCo body, point in it)."""
+
+    def __init__(self, robot: Robot, body_names: set[str]) -> None:
+        self.robot = robot
+        self.body_names = body_names
+
+    def resolve(self, name: str, where: str = "") -> tuple[str, np.ndarray]:
+        """The MuJoCo body that carries frame ``name`` and the frame origin in that body [m]."""
+        import pinocchio as pin
+
+        frame = self.robot.hands.get(name, name)
+        if frame in self.body_names:
+            return frame, np.zeros(3)
+        model = self.robot.model
+        if model.existFrame(frame):
+            f = model.frames[model.getFrameId(frame)]
+            for b in model.frames:
+                if b.parentJoint == f.parentJoint and b.type == pin.FrameType.BODY and b.name in self.body_names:
+                    return b.name, np.array((b.placement.inverse() * f.placement).translation)
+        valid = sorted(self.robot.hands) + sorted(self.body_names - {"world"}) + [f.name for f in model.frames]
+        raise UnknownNameError("frame", frame, list(dict.fromkeys(valid)), where)
+
+
+def _joint_of(spec: mujoco.MjSpec, name: str) -> object:
+    for joint in spec.joints:
+        if joint.name == name:
+            return joint
+    raise UnknownNameError("joint", name, [j.name for j in spec.joints], "MuJoCo model")
+
+
+def _lock_joint(spec: mujoco.MjSpec, name: str, value: float) -> None:
+    """Removes joint ``name`` and fixes its child body at the joint value (rigid, as Pinocchio)."""
+    joint = _joint_of(spec, name)
+    body = joint.parent
+    axis = np.array(joint.axis, dtype=float)
+    axis /= np.linalg.norm(axis)
+    pos, quat = np.array(body.pos, dtype=float), np.array(body.quat, dtype=float)
+    if joint.type == mujoco.mjtJoint.mjJNT_HINGE:
+        anchor = np.array(joint.pos, dtype=float)
+        turn = _quat_of_axis_angle(axis, value)
+        body.pos = pos + _rotate(quat, anchor - _rotate(turn, anchor))
+        body.quat = _quat_mul(quat, turn)
+    elif joint.type == mujoco.mjtJoint.mjJNT_SLIDE:
+        body.pos = pos + _rotate(quat, axis * value)
+    elif value != 0.0:
+        raise ConfigError("MuJoCo model", f"locked joint '{name}' is not 1-dof; only 1-dof joints take a value")
+    spec.delete(joint)
+
+
+def build_spec(
+    robot: Robot,
+    perturbation: ModelPerturbation | None = None,
+    timestep_s: float = 0.001,
+    settings: MujocoSettings | None = None,
+) -> mujoco.MjSpec:
+    """The MuJoCo model of ``robot``: its URDF plus free joint, floor, wheel spheres and motors.
+
+    Args:
+        robot: The controller's robot (its URDF, wheel radius, actuators, limits, locked joints).
+        perturbation: How the plant differs from the model (applied before compiling).
+        timestep_s: Integration step [s].
+        settings: Physics settings.
+
+    Returns:
+        The edited spec; ``spec.compile()`` gives the model, ``spec.to_xml()`` an MJCF to inspect.
+
+    Raises:
+        ConfigError: The URDF cannot be imported or does not have the structure the robot needs.
+    """
+    settings = settings or MujocoSettings()
+    pert = perturbation or ModelPerturbation()
+    try:
+        spec = mujoco.MjSpec.from_file(str(robot.urdf_path))
+    except (ValueError, RuntimeError) as e:
+        raise ConfigError(str(robot.urdf_path), f"MuJoCo cannot import the URDF ({e})") from e
+    spec.compiler.fusestatic = False  # keep massless links (hands) as bodies
+    spec.compiler.discardvisual = True
+    spec.compiler.balanceinertia = False  # MuJoCo must see the inertias Pinocchio sees
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    spec.modelname = robot.name
+
+    opt = spec.option
+    opt.timestep = float(timestep_s)
+    opt.gravity = [0.0, 0.0, -9.81]
+    if settings.integrator not in _INTEGRATORS:
+        raise ConfigError("MujocoSettings", f"unknown integrator '{settings.integrator}'; valid: {list(_INTEGRATORS)}")
+    opt.integrator = getattr(mujoco.mjtIntegrator, _INTEGRATORS[settings.integrator])
+    opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if settings.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
+    opt.impratio = float(settings.impratio)
+    opt.noslip_iterations = int(settings.noslip_iterations)
+
+    roots = list(spec.worldbody.bodies)
+    if len(roots) != 1:
+        raise ConfigError(str(robot.urdf_path), f"expected one root link, MuJoCo found {[b.name for b in roots]}")
+    root = roots[0]
+    root.add_freejoint(name="wip_root")
+
+    for name, value in robot.locked.items():
+        _lock_joint(spec, name, value)
+
+    # Contacts: only the wheel spheres against the floor.
+    for geom in spec.geoms:
+        geom.contype = 0
+        geom.conaffinity = 0
+        geom.group = 1
+    floor = spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 0.05])
+    wheel_radius = robot.R * pert.wheel_radius_scale
+    contact = {
+        "contype": 0,
+        "conaffinity": 1,
+        "condim": 3,
+        "friction": [settings.friction, 0.0, 0.0],
+        "solref": list(settings.contact_solref),
+        "solimp": [*settings.contact_solimp, 0.5, 2.0],
+    }
+    for key, value in contact.items():
+        setattr(floor, key, value)
+    for side, joint_name in zip(("right", "left"), robot.actuator_names[:2]):
+        joint = _joint_of(spec, joint_name)
+        sphere = joint.parent.add_geom(
+            name=f"wip_{side}_wheel_contact",
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            size=[wheel_radius, 0.0, 0.0],
+            pos=list(joint.pos),
+        )
+        for key, value in {**contact, "contype": 1, "conaffinity": 0}.items():
+            setattr(sphere, key, value)
+
+    # Motors in τ order; the wheel gear carries the sign of the joint axis along body y (B_pin).
+    for k, joint_name in enumerate(robot.actuator_names):
+        iv = robot.model.joints[robot.model.getJointId(joint_name)].idx_v
+        gear = float(robot.B_pin[iv, k])
+        limit = float(robot.tau_limit[k])
+        joint = _joint_of(spec, joint_name)
+        joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        joint.actfrcrange = [-limit, limit]
+        act = spec.add_actuator(name=f"motor_{joint_name}", target=joint_name)
+        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        act.gear = [gear, 0.0, 0.0, 0.0, 0.0, 0.0]
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.ctrlrange = [-limit, limit]
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.forcerange = [-limit, limit]
+
+    _apply_perturbation(spec, robot, root, pert)
+    return spec
+
+
+def _apply_perturbation(spec: mujoco.MjSpec, robot: Robot, root: object, pert: ModelPerturbation) -> None:
+    """Mass and inertia scales, body CoM offset and hand payload (the wheel radius is set above)."""
+    if pert.is_identity:
+        return
+    for body in spec.bodies:
+        if body.name == "world":
+            continue
+        body.mass = body.mass * pert.mass_scale
+        body.inertia = np.array(body.inertia) * pert.inertia_scale
+        if not np.all(np.isnan(body.fullinertia)):
+            body.fullinertia = np.array(body.fullinertia) * pert.inertia_scale
+    root.ipos = np.array(root.ipos) + np.asarray(pert.com_offset, dtype=float)
+    if pert.payload_mass > 0.0:
+        resolver = _FrameResolver(robot, {b.name for b in spec.bodies})
+        body_name, point = resolver.resolve(pert.payload_frame, "ModelPerturbation.payload_frame")
+        parent = next(b for b in spec.bodies if b.name == body_name)
+        payload = parent.add_body(name="wip_payload", pos=list(point))
+        payload.mass = float(pert.payload_mass)
+        payload.inertia = [1e-9, 1e-9, 1e-9]  # a point mass (MuJoCo needs a positive inertia)
+        payload.ipos = [0.0, 0.0, 0.0]
+        payload.explicitinertial = True
+
+
+class MujocoPlant:
+    """The robot simulated by MuJoCo, read and driven in the controller's reduced coordinates.
+
+    Args:
+        robot: The controller's robot; the plant compiles the same URDF (``robot.urdf_path``).
+        scenario: The scenario (accepted for :func:`wipmpc.simulation.make_plant`; unused so far).
+        perturbation: How the simulated robot differs from the model (mass, inertia, CoM, wheel
+            radius, payload), or None for the model itself.
+        timestep_s: MuJoCo's integration step [s]; each ``step`` is split into equal substeps no
+            longer than this.
+        settings: Physics settings (integrator, contact); the defaults are the measured ones.
+
+    Attributes:
+        model: The compiled ``mujoco.MjModel``.
+        data: The ``mujoco.MjData``.
+        wheel_radius: The plant's wheel radius [m] (the controller's R times the perturbation).
+        half_track: Half the distance between the wheel joint anchors [m].
+        axle_in_body: The axle centre in the root body frame [m].
+    """
+
+    name = "mujoco"
+
+    def __init__(
+        self,
+        robot: Robot,
+        scenario: object | None = None,
+        perturbation: ModelPerturbation | None = None,
+        timestep_s: float = 0.001,
+        *,
+        settings: MujocoSettings | None = None,
+    ) -> None:
+        if not timestep_s > 0:
+            raise ConfigError("MujocoPlant", f"timestep_s must be positive, got {timestep_s}")
+        self.robot = robot
+        self.scenario = scenario
+        self.perturbation = perturbation or ModelPerturbation()
+        self.settings = settings or MujocoSettings()
+        self.timestep_s = float(timestep_s)
+        self.spec = build_spec(robot, self.perturbation, self.timestep_s, self.settings)
+        try:
+            self.model = self.spec.compile()
+        except ValueError as e:
+            raise ConfigError(str(robot.urdf_path), f"MuJoCo cannot compile the robot ({e})") from e
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.wheel_radius = robot.R * self.perturbation.wheel_radius_scale
+
+        def jid(name: str) -> int:
+            return int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name))
+
+        self._root_body = int(m.jnt_bodyid[jid("wip_root")])
+        wheel_ids = [jid(n) for n in robot.actuator_names[:2]]
+        self._wheel_qvel = np.array([m.jnt_dofadr[j] for j in wheel_ids])
+        self._wheel_gear = np.array([m.actuator_gear[k, 0] for k in range(2)])
+        arm_ids = [jid(n) for n in robot.actuated_names]
+        self._arm_qpos = np.array([m.jnt_qposadr[j] for j in arm_ids], dtype=int)
+        self._arm_qvel = np.array([m.jnt_dofadr[j] for j in arm_ids], dtype=int)
+
+        # Wheel anchors in the root body frame, at the reference pose (free joint at identity).
+        d = self.data
+        mujoco.mj_kinematics(m, d)
+        anchors = np.array([d.xanchor[j] for j in wheel_ids])
+        self.axle_in_body = 0.5 * (anchors[0] + anchors[1])
+        self.half_track = float(0.5 * np.linalg.norm(anchors[1] - anchors[0]))
+
+        self._resolver = _FrameResolver(robot, {m.body(i).name for i in range(m.nbody)})
+        self._forces: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}
+        self._theta_ref = 0.0
+        mujoco.mj_resetData(m, d)
+
+    # -- coordinates -------------------------------------------------------------------------
+
+    def reset(self, state: RobotState) -> None:
+        """Places the robot in ``state``, wheels on the floor and rolling without slipping."""
+        m, d = self.model, self.data
+        q = np.asarray(state.q, dtype=float)
+        nu = np.asarray(state.nu, dtype=float)
+        x, y, theta, phi = q[:4]
+        v, omega, v_phi = nu[:3]
+        mujoco.mj_resetData(m, d)
+        R_wb = _rot_z(theta) @ _rot_y(phi)
+        lever = R_wb @ self.axle_in_body
+        axle = np.array([x, y, self.wheel_radius])
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, R_wb.ravel())
+        omega_world = np.array([0.0, 0.0, omega]) + v_phi * np.array([-math.sin(theta), math.cos(theta), 0.0])
+        v_axle = v * np.array([math.cos(theta), math.sin(theta), 0.0])
+        d.qpos[0:3] = axle - lever
+        d.qpos[3:7] = quat
+        d.qvel[0:3] = v_axle - np.cross(omega_world, lever)  # free joint: world-frame linear velocity
+        d.qvel[3:6] = R_wb.T @ omega_world  # and body-frame angular velocity
+        d.qpos[self._arm_qpos] = q[4:]
+        d.qvel[self._arm_qvel] = nu[3:]
+        # Rolling without slipping: spin relative to the body (v ± a ω)/R − v_φ (right wheel at −a).
+        for k, side in enumerate((+1.0, -1.0)):
+            spin = (v + side * self.half_track * omega) / self.wheel_radius - v_phi
+            d.qvel[self._wheel_qvel[k]] = self._wheel_gear[k] * spin
+        self._theta_ref = float(theta)
+        mujoco.mj_forward(m, d)
+
+    def _euler(self) -> tuple[np.ndarray, float, float, float, np.ndarray]:
+        quat = self.data.qpos[3:7]
+        mat = np.zeros(9)
+        mujoco.mju_quat2Mat(mat, quat)
+        R_wb = mat.reshape(3, 3)
+        yaw = math.atan2(R_wb[1, 0], R_wb[0, 0])
+        pitch = math.atan2(-R_wb[2, 0], math.hypot(R_wb[2, 1], R_wb[2, 2]))
+        roll = math.atan2(R_wb[2, 1], R_wb[2, 2])
+        return R_wb, yaw, pitch, roll, self.data.qvel[3:6].copy()
+
+    @property
+    def roll(self) -> float:
+        """Roll of the root body [rad] (not part of the reduced state; ~0 on flat ground)."""
+        return self._euler()[3]
+
+    @property
+    def state(self) -> RobotState:
+        """The current state in reduced coordinates (θ unwrapped continuously)."""
+        d = self.data
+        R_wb, yaw, pitch, roll, w_b = self._euler()
+        theta = self._theta_ref + _wrap(yaw - self._theta_ref)
+        lever = R_wb @ self.axle_in_body
+        axle = d.qpos[0:3] + lever
+        v_axle = d.qvel[0:3] + np.cross(R_wb @ w_b, lever)
+        v = v_axle[0] * math.cos(theta) + v_axle[1] * math.sin(theta)
+        sr, cr = math.sin(roll), math.cos(roll)
+        omega = (sr * w_b[1] + cr * w_b[2]) / math.cos(pitch)  # ZYX Euler rates
+        v_phi = cr * w_b[1] - sr * w_b[2]
+        q = np.r_[axle[0], axle[1], theta, pitch, d.qpos[self._arm_qpos]]
+        nu = np.r_[v, omega, v_phi, d.qvel[self._arm_qvel]]
+        return RobotState(q=q, nu=nu)
+
+    # -- driving ------------------------------------------------------------------------------
+
+    def set_external_force(self, frame: str, force_world: np.ndarray) -> None:
+        """Applies a world-frame force [N] at the origin of ``frame`` (held until set again).
+
+        Args:
+            frame: A hand label of ``robot.hands``, a URDF link name or a Pinocchio frame name.
+            force_world: The force in world axes; zero removes it.
+
+        Raises:
+            UnknownNameError: ``frame`` is none of those.
+        """
+        body_name, point = self._resolver.resolve(frame, "MujocoPlant.set_external_force")
+        force = np.asarray(force_world, dtype=float).reshape(3)
+        key = self.robot.hands.get(frame, frame)
+        if np.any(force):
+            bid = int(mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, body_name))
+            self._forces[key] = (bid, point, force.copy())
+        else:
+            self._forces.pop(key, None)
+
+    def _apply_forces(self) -> None:
+        """The held forces as body wrenches about each body's CoM (MuJoCo's xfrc_applied)."""
+        d = self.data
+        d.xfrc_applied[:] = 0.0
+        if not self._forces:
+            return
+        mujoco.mj_kinematics(self.model, d)
+        for bid, point, force in self._forces.values():
+            p_world = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ point
+            d.xfrc_applied[bid, :3] += force
+            d.xfrc_applied[bid, 3:] += np.cross(p_world - d.xipos[bid], force)
+
+    def step(self, tau: np.ndarray, duration_s: float) -> RobotState:
+        """Holds τ (saturated at ±τ_M) for ``duration_s`` [s] of MuJoCo steps; returns the state."""
+        tau = np.clip(np.asarray(tau, dtype=float), -self.robot.tau_limit, self.robot.tau_limit)
+        m, d = self.model, self.data
+        n = max(1, int(math.ceil(duration_s / self.timestep_s - 1e-9)))
+        m.opt.timestep = duration_s / n
+        d.ctrl[:] = tau
+        for _ in range(n):
+            self._apply_forces()
+            mujoco.mj_step(m, d)
+        self._theta_ref = float(self.state.q[2])
+        return self.state
+
+    def close(self) -> None:
+        """Drops the MuJoCo model and data."""
+        self._forces.clear()
+        self.model = None
+        self.data = None
