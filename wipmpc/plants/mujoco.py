@@ -213,6 +213,7 @@ def build_spec(
         raise ConfigError(str(robot.urdf_path), f"expected one root link, MuJoCo found {[b.name for b in roots]}")
     root = roots[0]
     root.add_freejoint(name="wip_root")
+    spec.worldbody.add_site(name="wip_world")  # reference frame of the external-force actuators
 
     for name, value in robot.locked.items():
         _lock_joint(spec, name, value)
@@ -338,7 +339,6 @@ class MujocoPlant:
         def jid(name: str) -> int:
             return int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name))
 
-        self._root_body = int(m.jnt_bodyid[jid("wip_root")])
         wheel_ids = [jid(n) for n in robot.actuator_names[:2]]
         self._wheel_qvel = np.array([m.jnt_dofadr[j] for j in wheel_ids])
         self._wheel_gear = np.array([m.actuator_gear[k, 0] for k in range(2)])
@@ -354,7 +354,7 @@ class MujocoPlant:
         self.half_track = float(0.5 * np.linalg.norm(anchors[1] - anchors[0]))
 
         self._resolver = _FrameResolver(robot, {m.body(i).name for i in range(m.nbody)})
-        self._forces: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}
+        self._force_actuators: dict[str, int] = {}  # frame name -> actuator id
         self._theta_ref = 0.0
         mujoco.mj_resetData(m, d)
 
@@ -425,6 +425,12 @@ class MujocoPlant:
     def set_external_force(self, frame: str, force_world: np.ndarray) -> None:
         """Applies a world-frame force [N] at the origin of ``frame`` (held until set again).
 
+        The force acts through a site actuator whose reference site is the world frame: MuJoCo
+        recomputes its moment arm Jᵀ at every RK4 stage, as the reduced plant does. (A wrench held
+        in ``xfrc_applied`` over a step is only first-order accurate when the body turns fast, e.g.
+        a pushed, free-swinging forearm.) The first force on a frame adds the site and the actuator
+        and recompiles the model, keeping the state.
+
         Args:
             frame: A hand label of ``robot.hands``, a URDF link name or a Pinocchio frame name.
             force_world: The force in world axes; zero removes it.
@@ -435,39 +441,50 @@ class MujocoPlant:
         body_name, point = self._resolver.resolve(frame, "MujocoPlant.set_external_force")
         force = np.asarray(force_world, dtype=float).reshape(3)
         key = self.robot.hands.get(frame, frame)
-        if np.any(force):
-            bid = int(mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, body_name))
-            self._forces[key] = (bid, point, force.copy())
-        else:
-            self._forces.pop(key, None)
+        if key not in self._force_actuators:
+            if not np.any(force):
+                return
+            body = next(b for b in self.spec.bodies if b.name == body_name)
+            site = body.add_site(name=f"wip_force_{key}", pos=list(point))
+            act = self.spec.add_actuator(name=f"wip_force_{key}", target=site.name, refsite="wip_world")
+            act.trntype = mujoco.mjtTrn.mjTRN_SITE
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+            act.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
+            act.gear = [0.0] * 6
+            gears = self.model.actuator_gear.copy()
+            self.model, self.data = self.spec.recompile(self.model, self.data)
+            self.model.actuator_gear[: gears.shape[0]] = gears  # recompiling resets them to the spec's
+            aid = int(mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, act.name))
+            self._force_actuators[key] = aid
+            self.data.ctrl[aid] = 1.0
+        aid = self._force_actuators[key]
+        self.model.actuator_gear[aid, :3] = force  # actuator force = ctrl (1) x gear, in world axes
+        self.model.actuator_gear[aid, 3:] = 0.0
 
-    def _apply_forces(self) -> None:
-        """The held forces as body wrenches about each body's CoM (MuJoCo's xfrc_applied)."""
-        d = self.data
-        d.xfrc_applied[:] = 0.0
-        if not self._forces:
-            return
-        mujoco.mj_kinematics(self.model, d)
-        for bid, point, force in self._forces.values():
-            p_world = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ point
-            d.xfrc_applied[bid, :3] += force
-            d.xfrc_applied[bid, 3:] += np.cross(p_world - d.xipos[bid], force)
+    @property
+    def external_forces(self) -> dict[str, np.ndarray]:
+        """The forces [N] held on frames, by frame name (world axes)."""
+        return {
+            key: self.model.actuator_gear[aid, :3].copy()
+            for key, aid in self._force_actuators.items()
+            if np.any(self.model.actuator_gear[aid, :3])
+        }
 
     def step(self, tau: np.ndarray, duration_s: float) -> RobotState:
         """Holds τ (saturated at ±τ_M) for ``duration_s`` [s] of MuJoCo steps; returns the state."""
         tau = np.clip(np.asarray(tau, dtype=float), -self.robot.tau_limit, self.robot.tau_limit)
         m, d = self.model, self.data
-        n = max(1, int(math.ceil(duration_s / self.timestep_s - 1e-9)))
+        n = max(1, math.ceil(duration_s / self.timestep_s - 1e-9))
         m.opt.timestep = duration_s / n
-        d.ctrl[:] = tau
+        d.ctrl[: tau.size] = tau
+        d.ctrl[tau.size :] = 1.0  # the external-force actuators (their gear is the force)
         for _ in range(n):
-            self._apply_forces()
             mujoco.mj_step(m, d)
         self._theta_ref = float(self.state.q[2])
         return self.state
 
     def close(self) -> None:
         """Drops the MuJoCo model and data."""
-        self._forces.clear()
+        self._force_actuators.clear()
         self.model = None
         self.data = None
