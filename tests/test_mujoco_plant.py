@@ -107,20 +107,25 @@ def test_reset_state_round_trip(robot):
         assert abs(plant.roll) < 1e-12
 
 
-def test_reset_rolls_without_slipping(robot):
+@pytest.mark.parametrize("wheel_radius_scale", [1.0, 1.05])
+def test_reset_rolls_without_slipping(robot, wheel_radius_scale):
     """After reset the wheel contact points are at rest on the floor and the axle is R above it."""
     import mujoco
 
-    plant = MujocoPlant(robot)
-    plant.reset(RobotState(q=np.r_[0.3, -0.1, 0.7, 0.2, 0.1, 0.2, 0.3, 0.4], nu=np.r_[0.4, 0.6, -0.5, 0.0, 0, 0, 0]))
+    plant = MujocoPlant(robot, perturbation=ModelPerturbation(wheel_radius_scale=wheel_radius_scale))
+    state = RobotState(q=np.r_[0.3, -0.1, 0.7, 0.2, 0.1, 0.2, 0.3, 0.4], nu=np.r_[0.4, 0.6, -0.5, 0.0, 0, 0, 0])
+    plant.reset(state)
     m, d = plant.model, plant.data
+    radius = robot.R * wheel_radius_scale
     for side in ("right", "left"):
         gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"wip_{side}_wheel_contact")
-        point = d.geom_xpos[gid] - np.array([0.0, 0.0, robot.R])
+        point = d.geom_xpos[gid] - np.array([0.0, 0.0, radius])
         jac = np.zeros((3, m.nv))
         mujoco.mj_jac(m, d, jac, None, point, m.geom_bodyid[gid])
-        assert abs(d.geom_xpos[gid][2] - robot.R) < 1e-12
+        assert abs(d.geom_xpos[gid][2] - radius) < 1e-12
+        assert m.geom_size[gid][0] == pytest.approx(radius)
         np.testing.assert_allclose(jac @ d.qvel, 0.0, atol=1e-12)
+    np.testing.assert_allclose(plant.state.nu, state.nu, atol=1e-12)
 
 
 def test_theta_is_continuous_across_pi(robot, upright):
@@ -150,7 +155,10 @@ def test_mass_and_com_equal_pinocchio(robot):
     assert mass_mj == pytest.approx(robot.total_mass, abs=1e-12)
     np.testing.assert_allclose(com_mj, com_pin, atol=1e-12)
     assert com_mj[2] == pytest.approx(com_pin[2], abs=1e-12)
-    assert mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_BODY, "right_hand") >= 0  # hands kept
+    pin.framesForwardKinematics(robot.model, data, robot.pin_configuration(q))
+    for frame in robot.hands.values():  # hands kept as bodies, where the controller has them
+        bid = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_BODY, frame)
+        np.testing.assert_allclose(plant.data.xpos[bid], data.oMf[robot.frame_id(frame)].translation, atol=1e-12)
 
 
 def test_locked_joint_stays_at_its_value(robot):
@@ -220,6 +228,20 @@ def test_torque_saturates(robot, upright):
         plant.reset(s0)
         states.append(plant.step(tau, 0.05))
     np.testing.assert_array_equal(states[0].q, states[1].q)
+
+
+def test_payload_sits_at_the_hand(robot):
+    """A payload point mass at the right hand moves the CoM exactly as Pinocchio predicts."""
+    plant = MujocoPlant(robot, perturbation=ModelPerturbation(payload_mass=2.0, payload_frame="right"))
+    q = np.r_[0.1, 0.2, 0.3, 0.1, 1.2, 0.6, 0.0, 0.0]
+    plant.reset(RobotState(q=q, nu=np.zeros(robot.nv)))
+    data = robot.model.createData()
+    q_pin = robot.pin_configuration(q)
+    com = pin.centerOfMass(robot.model, data, q_pin)
+    pin.framesForwardKinematics(robot.model, data, q_pin)
+    hand = data.oMf[robot.frame_id("right_hand")].translation
+    expected = (robot.total_mass * com + 2.0 * hand) / (robot.total_mass + 2.0)
+    np.testing.assert_allclose(plant.data.subtree_com[plant.model.body("torso").id], expected, atol=1e-12)
 
 
 def test_perturbation_on_the_spec(robot):

@@ -19,14 +19,22 @@ is no second hand-written robot model:
 * joints the controller locks (``robot.locked``) are removed and their child body turned to the
   locked value: rigid, as in Pinocchio's reduced model.
 
-Settings (see docs/MUJOCO.md for the measurements behind them):
+Settings (docs/MUJOCO.md has the measurements behind them, against the reduced plant):
 
-* integrator RK4 with a 1 ms step: MuJoCo's default semi-implicit Euler at 2 ms drifted ~1e-2 rad in
-  pitch from the reduced model within 1 s of a free fall; RK4 at 1 ms agrees to ~1e-5 rad;
-* contact ``solref`` (0.002, 1): a stiff, critically damped contact (time constant 2 ms, twice the
-  step as MuJoCo requires); ``solimp`` (0.99, 0.999, 0.001) makes the constraint nearly hard, which
-  keeps the creep of soft friction small; elliptic friction cone with friction 1 (the wheels need
-  up to ~0.75 at full torque, 10 N·m / 0.13 m against ~105 N of load per wheel).
+* integrator RK4 with a 1 ms step. MuJoCo's default (semi-implicit Euler, 2 ms, default contact)
+  is off by 3e-3 rad in pitch after a 0.5 s free fall and 5e-3 rad after 1 s; implicitfast at 1 ms
+  by 2e-3 rad; RK4 at 1 ms with the contact below by 2e-6 rad (4e-6 rad over 1 s);
+* contact ``solref`` (0.002, 1): stiff and critically damped, the time constant twice the step
+  (MuJoCo's stability rule). MuJoCo's default contact (0.02 s, solimp 0.9) lets the wheels sink
+  0.5 mm and is off by 8e-4 rad after the 0.5 s fall even with RK4 at 1 ms; here they sink ~1e-6 m;
+* ``solimp`` (0.99, 0.999, 0.001): a nearly hard constraint; against MuJoCo's (0.9, 0.95) it cuts
+  the steady creep of the soft friction tenfold (3e-6 instead of 3e-5 m/s at 0.3 N·m per wheel);
+* elliptic cone, friction 1 (full wheel torque needs ~0.75: 77 N against ~105 N of load per wheel);
+  cone type, impratio and the no-slip solver change nothing measurable here.
+
+What remains is physics the reduced model does not have: contact compliance (~1e-6 m at rest, 5e-6 m driving), creep, a
+sideways creep in fast turns (~1e-3 m/s at ω = 2.5 rad/s; it scales with the contact time constant,
+not with friction), the URDF joint limits (enforced here, not by eq. (2)), and a free roll.
 
 Reduced coordinates from MuJoCo's state: (x, y) is the axle centre (midpoint of the two wheel joint
 anchors), θ and φ the yaw and pitch of the root body (ZYX angles; the roll, ~0 on flat ground, is
@@ -414,7 +422,9 @@ class MujocoPlant:
         v_axle = d.qvel[0:3] + np.cross(R_wb @ w_b, lever)
         v = v_axle[0] * math.cos(theta) + v_axle[1] * math.sin(theta)
         sr, cr = math.sin(roll), math.cos(roll)
-        omega = (sr * w_b[1] + cr * w_b[2]) / math.cos(pitch)  # ZYX Euler rates
+        cp = math.cos(pitch)
+        cp = cp if abs(cp) > 1e-12 else math.copysign(1e-12, cp)  # lying flat: yaw rate undefined
+        omega = (sr * w_b[1] + cr * w_b[2]) / cp  # ZYX Euler rates
         v_phi = cr * w_b[1] - sr * w_b[2]
         q = np.r_[axle[0], axle[1], theta, pitch, d.qpos[self._arm_qpos]]
         nu = np.r_[v, omega, v_phi, d.qvel[self._arm_qvel]]
@@ -473,6 +483,8 @@ class MujocoPlant:
     def step(self, tau: np.ndarray, duration_s: float) -> RobotState:
         """Holds τ (saturated at ±τ_M) for ``duration_s`` [s] of MuJoCo steps; returns the state."""
         tau = np.clip(np.asarray(tau, dtype=float), -self.robot.tau_limit, self.robot.tau_limit)
+        if not duration_s > 0:
+            return self.state
         m, d = self.model, self.data
         n = max(1, math.ceil(duration_s / self.timestep_s - 1e-9))
         m.opt.timestep = duration_s / n
