@@ -128,6 +128,33 @@ def test_reset_rolls_without_slipping(robot, wheel_radius_scale):
     np.testing.assert_allclose(plant.state.nu, state.nu, atol=1e-12)
 
 
+def test_root_link_away_from_the_axle(tmp_path):
+    """A URDF whose root-link origin is 0.1 m above the axle: same round trip and same free fall."""
+    urdf = (resolve_robot_file("alter_ego").parent / "alter_ego.urdf").read_text()
+    for y in ("-0.248", "0.248"):
+        urdf = urdf.replace(
+            f'<origin xyz="0.0 {y} 0.0" rpy="-1.5707963267948966 0 0"/>',
+            f'<origin xyz="0.0 {y} -0.1" rpy="-1.5707963267948966 0 0"/>',
+        )
+    assert urdf.count(' -0.1" rpy') == 2
+    (tmp_path / "high.urdf").write_text(urdf)
+    jm = load_joint_map(resolve_robot_file("alter_ego"))
+    high = build_robot(dataclasses.replace(jm, urdf_path=tmp_path / "high.urdf"))
+    plant = MujocoPlant(high)
+    np.testing.assert_allclose(plant.axle_in_body, [0.0, 0.0, -0.1], atol=1e-12)
+    state = RobotState(q=np.r_[0.3, -0.2, 2.5, 0.3, 0.1, 0.2, 0.3, 0.4], nu=np.r_[0.4, -0.6, 0.5, 0.1, 0.2, 0.3, 0.4])
+    plant.reset(state)
+    np.testing.assert_allclose(plant.state.q, state.q, atol=1e-9)
+    np.testing.assert_allclose(plant.state.nu, state.nu, atol=1e-9)
+    q0 = np.zeros(high.nq)
+    q0[3] = PitchDynamics(high).equilibrium_pitch(q0) + 0.05
+    ref, mj = trajectories(high, RobotState(q=q0, nu=np.zeros(high.nv)), np.zeros(high.n_u), 0.5)
+    dphi, dx = np.max(np.abs(mj[:, 3] - ref[:, 3])), np.max(np.abs(mj[:, 0] - ref[:, 0]))
+    print(f"root 0.1 m above the axle, free fall 0.5 s: max |Δφ| = {dphi:.1e} rad, |Δx| = {dx:.1e} m")
+    assert dphi < 1e-4
+    assert dx < 1e-4
+
+
 def test_theta_is_continuous_across_pi(robot, upright):
     """Spinning through θ = π keeps θ continuous (the helix turns the robot more than once)."""
     plant = MujocoPlant(robot)

@@ -354,10 +354,12 @@ class MujocoPlant:
         self._arm_qpos = np.array([m.jnt_qposadr[j] for j in arm_ids], dtype=int)
         self._arm_qvel = np.array([m.jnt_dofadr[j] for j in arm_ids], dtype=int)
 
-        # Wheel anchors in the root body frame, at the reference pose (free joint at identity).
+        # Wheel anchors in the root body frame (at qpos0; they do not depend on any joint but the root).
         d = self.data
         mujoco.mj_kinematics(m, d)
-        anchors = np.array([d.xanchor[j] for j in wheel_ids])
+        root = int(m.jnt_bodyid[jid("wip_root")])
+        R_root = d.xmat[root].reshape(3, 3)
+        anchors = np.array([R_root.T @ (d.xanchor[j] - d.xpos[root]) for j in wheel_ids])
         self.axle_in_body = 0.5 * (anchors[0] + anchors[1])
         self.half_track = float(0.5 * np.linalg.norm(anchors[1] - anchors[0]))
 
