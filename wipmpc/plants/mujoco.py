@@ -212,7 +212,10 @@ def build_spec(
     if settings.integrator not in _INTEGRATORS:
         raise ConfigError("MujocoSettings", f"unknown integrator '{settings.integrator}'; valid: {list(_INTEGRATORS)}")
     opt.integrator = getattr(mujoco.mjtIntegrator, _INTEGRATORS[settings.integrator])
-    opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if settings.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
+    cones = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC, "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}
+    if settings.cone not in cones:
+        raise ConfigError("MujocoSettings", f"unknown cone '{settings.cone}'; valid: {list(cones)}")
+    opt.cone = cones[settings.cone]
     opt.impratio = float(settings.impratio)
     opt.noslip_iterations = int(settings.noslip_iterations)
 
@@ -292,7 +295,7 @@ def _apply_perturbation(spec: mujoco.MjSpec, robot: Robot, root: object, pert: M
         parent = next(b for b in spec.bodies if b.name == body_name)
         payload = parent.add_body(name="wip_payload", pos=list(point))
         payload.mass = float(pert.payload_mass)
-        payload.inertia = [1e-9, 1e-9, 1e-9]  # a point mass (MuJoCo needs a positive inertia)
+        payload.inertia = [1e-9, 1e-9, 1e-9]  # a point mass, up to a negligible inertia
         payload.ipos = [0.0, 0.0, 0.0]
         payload.explicitinertial = True
 
