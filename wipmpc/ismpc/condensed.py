@@ -18,7 +18,7 @@ import scipy.sparse
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.cost import CondensedCost
 from wipmpc.ismpc.prediction import HorizonModel
-from wipmpc.ismpc.qp import QP, SoftRows, solve_with_soft_rows
+from wipmpc.ismpc.qp import QP, SoftRows, solve_with_soft_rows, with_soft_rows
 from wipmpc.ismpc.stability import TerminalPitch, stability_row_fast
 from wipmpc.ismpc.state_limits import LimitRowsBuilder
 
@@ -51,6 +51,39 @@ class StageData:
 
 
 @dataclass(frozen=True)
+class _InputsQP:
+    """The ingredients of the QP over (U, s), kept to build it only when somebody asks."""
+
+    H: np.ndarray
+    g: np.ndarray
+    A: np.ndarray | None
+    b: np.ndarray | None
+    Psi_inv: np.ndarray
+    upper: np.ndarray
+    lower: np.ndarray
+    soft: SoftRows | None
+
+    def build(self) -> QP:
+        N, n_u, _ = self.Psi_inv.shape
+        D_inv = np.zeros((N, n_u, N, n_u))
+        idx = np.arange(N)
+        D_inv[idx, :, idx, :] = self.Psi_inv
+        D_inv = D_inv.reshape(N * n_u, N * n_u)
+        qp = QP(
+            H=self.H,
+            g=self.g,
+            G=np.vstack([D_inv, -D_inv]),
+            h=np.concatenate([self.upper, -self.lower]),
+            A=self.A,
+            b=self.b,
+        )
+        if self.soft is None:
+            return qp
+        s = self.soft
+        return with_soft_rows(qp, np.asarray(s.C), s.P, s.d, s.rho1, s.rho2)
+
+
+@dataclass(frozen=True)
 class CondensedProblem:
     """One step's condensed QP and how to read the inputs off its solution.
 
@@ -69,6 +102,11 @@ class CondensedProblem:
     Psi: np.ndarray | None
     N: int
     n_u: int
+    inputs_qp: _InputsQP
+
+    def full_qp(self) -> QP:
+        """This step's QP over (U, slacks) in the layout of the reference path (built on demand)."""
+        return self.inputs_qp.build()
 
     @property
     def n_slack(self) -> int:
@@ -170,8 +208,13 @@ class CondensedQPBuilder:
             if d is not None:
                 soft = SoftRows(self.limits.C, self.limits.P, d, lim.slack_linear, lim.slack_quadratic)
             qp = QP(H=H, g=g, G=G, h=h, A=A, b=b)
-            return CondensedProblem(qp=qp, soft=soft, m_hard=2 * n, Psi=None, N=N, n_u=n_u)
+            inputs_qp = _InputsQP(H, g, A, b, Psi_inv, upper, lower, soft)
+            return CondensedProblem(qp=qp, soft=soft, m_hard=2 * n, Psi=None, N=N, n_u=n_u, inputs_qp=inputs_qp)
         # w-variables: u_i = Ψ̄_i w_i
+        soft_U = None
+        if d is not None:
+            soft_U = SoftRows(self.limits.C, self.limits.P, d, lim.slack_linear, lim.slack_quadratic)
+        inputs_qp = _InputsQP(H, g, A, b, Psi_inv, upper, lower, soft_U)
         Psi = np.linalg.inv(Psi_inv)
         H4 = H.reshape(N, n_u, N, n_u).transpose(0, 2, 1, 3)  # (i, j) blocks
         H_w = np.matmul(np.matmul(Psi.transpose(0, 2, 1)[:, None], H4), Psi[None, :])
@@ -187,4 +230,4 @@ class CondensedQPBuilder:
             h = d
             soft = SoftRows(G, self.limits.P, d, lim.slack_linear, lim.slack_quadratic)
         qp = QP(H=H_w, g=g_w, G=G, h=h, A=A, b=b, lb=lower, ub=upper)
-        return CondensedProblem(qp=qp, soft=soft, m_hard=0, Psi=Psi, N=N, n_u=n_u)
+        return CondensedProblem(qp=qp, soft=soft, m_hard=0, Psi=Psi, N=N, n_u=n_u, inputs_qp=inputs_qp)

@@ -8,9 +8,12 @@ No simulator is needed: a user's real-time loop calls :meth:`ISMPC.step` every Î
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import logging
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -60,9 +63,10 @@ class Plan:
         qp_ok: Whether the QP was solved (else U is the shifted previous solution).
         qp_status: The backend's word.
         timing_ms: Wall time per phase: "linearization", "build", "solve", "total".
-        qp: The QP that was solved (for checks and diagnostics).
         model: The prediction model (9) along the auxiliary trajectory.
         slack: Slacks of the soft state limits (zero when every limit holds in the prediction).
+        qp_factory: Returns the step's QP (see :attr:`qp`).
+        qp_solution: The solution in :attr:`qp`'s variables.
     """
 
     t: float
@@ -74,9 +78,21 @@ class Plan:
     qp_ok: bool
     qp_status: str
     timing_ms: dict[str, float]
-    qp: QP
     model: HorizonModel
     slack: np.ndarray
+    qp_factory: Callable[[], QP] = field(repr=False, compare=False)
+    qp_solution: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    @functools.cached_property
+    def qp(self) -> QP:
+        """The step's QP, for checks and diagnostics (built on first access on the fast path).
+
+        Condensed formulation: over x = (U, slacks), in the layout of the reference path (torque
+        rows (15), stability row (13), soft state-limit rows), whatever variables the solver saw.
+        Sparse formulation: the multistage QP over the stage variables and slacks.
+        :attr:`qp_solution` is the solution in the same variables.
+        """
+        return self.qp_factory()
 
 
 class ISMPC:
@@ -107,7 +123,7 @@ class ISMPC:
                     f"'{config.solver}' takes dense matrices only; the sparse formulation needs one of: "
                     + ", ".join(sparse_solvers()),
                 )
-            if config.formulation == "condensed" and config.lazy_rows:
+            if config.formulation == "condensed" and config.lazy_rows and getattr(self._workspace, "lazy_ok", True):
                 self._workspace = LazyRowsWorkspace(self._workspace)
             self._builder = make_builder(robot, config, self._workspace)
         self._previous: Trajectory | None = None
@@ -144,7 +160,25 @@ class ISMPC:
         return self.plan(t, state).tau
 
     def plan(self, t: float, state: RobotState) -> Plan:
-        """One IS-MPC iteration; returns the torques and everything computed on the way."""
+        """One IS-MPC iteration; returns the torques and everything computed on the way.
+
+        Without the stability constraint the prediction can diverge (the ablation); a non-finite
+        prediction is no linearization point, so the next step restarts from zero inputs
+        (footnote 2), and a non-finite torque is replaced by zero and counted as a QP failure.
+        """
+        with np.errstate(over="ignore", invalid="ignore"):
+            plan = self._plan(t, state)
+        if not np.all(np.isfinite(plan.tau_commanded)):
+            self._qp_failures += int(plan.qp_ok)
+            zero = np.zeros(self.robot.n_u)
+            plan = dataclasses.replace(plan, tau=zero, tau_commanded=zero, qp_ok=False, qp_status="non-finite")
+        pred = plan.prediction
+        if not (np.all(np.isfinite(pred.q)) and np.all(np.isfinite(pred.nu))):
+            self._previous = None
+        self._last_plan = plan
+        return plan
+
+    def _plan(self, t: float, state: RobotState) -> Plan:
         if self.config.fast:
             return self._plan_fast(t, state)
         return self._plan_reference(t, state)
@@ -222,7 +256,8 @@ class ISMPC:
                 "solve": 1e3 * (t3 - t2),
                 "total": 1e3 * (t4 - t0),
             },
-            qp=qp,
+            qp_factory=lambda: qp,
+            qp_solution=result.x if result.ok else None,
             model=model,
             slack=slack,
         )
@@ -260,7 +295,7 @@ class ISMPC:
         )
         t2 = time.perf_counter()
 
-        result, qp = problem.solve(self._workspace)
+        result, _ = problem.solve(self._workspace)
         t3 = time.perf_counter()
         n_slack = problem.n_slack
         slack = np.zeros(n_slack)
@@ -292,12 +327,23 @@ class ISMPC:
                 "solve": 1e3 * (t3 - t2),
                 "total": 1e3 * (t4 - t0),
             },
-            qp=qp,
+            qp_factory=problem.full_qp,
+            qp_solution=self._solution_of_full_qp(problem, result, U, slack),
             model=model,
             slack=slack,
         )
         self._last_plan = plan
         return plan
+
+    def _solution_of_full_qp(
+        self, problem: object, result: object, U: np.ndarray, slack: np.ndarray
+    ) -> np.ndarray | None:
+        """The solution in the variables of ``problem.full_qp()``."""
+        if not result.ok:
+            return None
+        if self.config.formulation == "condensed":
+            return np.r_[U.reshape(-1), slack]
+        return result.x if result.x.size == problem.full_qp_size else np.r_[result.x, np.zeros(problem.n_slack)]
 
     def _initial_auxiliary(self, q: np.ndarray, nu: np.ndarray) -> Trajectory:
         """:func:`initial_auxiliary` from the batched linearization (zero inputs, eq. (9) frozen at x^k)."""

@@ -187,6 +187,16 @@ class SparseProblem:
         """Number of slack variables of the soft state limits."""
         return len(self.builder.limits)
 
+    @property
+    def full_qp_size(self) -> int:
+        """Number of variables of :meth:`full_qp`."""
+        return self.builder.n_stage_vars + self.n_slack
+
+    def full_qp(self) -> QP:
+        """This step's QP with the slack variables (its own copy, built on demand)."""
+        b = self.builder
+        return b.qp_for(b.soft_variant or b.hard_variant, self.values, copy=True)
+
     def inputs(self, x: np.ndarray) -> np.ndarray:
         """U (shape (N, n_u)) from a solution."""
         W = x[self.builder.w_idx[:, None] + np.arange(self.n_u)[None]]
@@ -309,8 +319,8 @@ class SparseQPBuilder:
         qp = self.qp_for(self.hard_variant, values)
         return SparseProblem(qp=qp, N=N, n_u=n_u, Psi=Psi, builder=self, values=values)
 
-    def qp_for(self, v: _Variant, values: dict) -> QP:
-        """Scatters the step's values into a variant's patterns."""
+    def qp_for(self, v: _Variant, values: dict, copy: bool = False) -> QP:
+        """Scatters the step's values into a variant's patterns (into new matrices if ``copy``)."""
         N, n_u = self.N, self.n_u
         tri = v._P_tri
         ns = v.n - self.n_stage_vars
@@ -319,7 +329,8 @@ class SparseQPBuilder:
         pv[v.P_nn] = values["P_nn"][:, tri[0], tri[1]].reshape(-1)
         pv[v.P_qq] = values["P_qq"].reshape(-1)
         pv[v.P_ss] = 2.0 * self.rho2
-        v.P.data[:] = pv[v.P_perm]
+        P = v.P.copy() if copy else v.P
+        P.data[:] = pv[v.P_perm]
         av = np.empty(v.A_perm.size)
         av[v.A_next] = 1.0
         av[v.A_nu] = -1.0
@@ -329,7 +340,8 @@ class SparseQPBuilder:
         av[v.A_w] = -values["BdPsi"].reshape(-1)
         if self.cfg.stability_constraint:
             av[v.A_stab] = values["w_tail"]
-        v.A.data[:] = av[v.A_perm]
+        A = v.A.copy() if copy else v.A
+        A.data[:] = av[v.A_perm]
         c = np.zeros(v.n)
         c[self.x_idx[:, None] + np.arange(self.n_x)[None]] = values["c_x"]
         if ns:
@@ -339,11 +351,11 @@ class SparseQPBuilder:
         lb[w_cols] = values["lb_w"].reshape(N, n_u)
         ub[w_cols] = values["ub_w"].reshape(N, n_u)
         return QP(
-            H=v.P,
+            H=P,
             g=c,
             G=v.G,
             h=None if v.G is None else v.h_const,
-            A=v.A,
+            A=A,
             b=values["b_eq"],
             lb=lb,
             ub=ub,

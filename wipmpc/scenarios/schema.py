@@ -126,7 +126,9 @@ class Table:
     def table(self, key: str, required: bool = False) -> Table:
         """A sub-table (empty when absent and not required)."""
         if required and key not in self.raw:
-            raise self.error(key, "missing table")
+            name = f"{self.name}.{key}" if self.name else key
+            return_error = ConfigError(self.where, f"[{name}]: missing table")
+            raise return_error
         self.used.add(key)
         name = f"{self.name}.{key}" if self.name else key
         return Table(self.raw.get(key, {}), self.where, name)
@@ -169,7 +171,7 @@ class MPCSpec:
     W_v: Any = 1.0
     q_a_preferred: Any = 0.0
     stability_constraint: bool = True
-    solver: str = "quadprog"
+    solver: str = "daqp"
     formulation: str = "condensed"
 
 
@@ -327,7 +329,7 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         dt=m.number("dt", 0.02, positive=True),
         K=m.numbers("K", 1.0, positive=True),
         stability_constraint=m.boolean("stability_constraint", True),
-        solver=m.string("solver", "quadprog"),
+        solver=m.string("solver", "daqp"),
         formulation=m.string("formulation", "condensed", choices=("condensed", "sparse")),
         W_r=w.numbers("W_r", 1.0, nonnegative=True),
         W_u=w.numbers("W_u", 1.0, positive=True),

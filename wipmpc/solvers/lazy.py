@@ -73,9 +73,10 @@ class LazyRowsWorkspace:
                 self.backend_calls += 1
                 return self.inner.solve(full, warm_start)  # let the solver see everything
             violated = np.flatnonzero(qp.G @ result.x - qp.h > tol)
-            if violated.size == 0:
+            new = np.setdiff1d(violated, rows, assume_unique=True)
+            if new.size == 0:  # feasible, or violating only rows the solver saw (its tolerance)
                 break
-            rows = np.union1d(rows, violated)
+            rows = np.union1d(rows, new)
         z = np.zeros(m)
         if result.z is not None:
             z[rows] = result.z

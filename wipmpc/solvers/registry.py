@@ -108,6 +108,8 @@ def check_solver(name: str, where: str = "") -> str:
 def _qpsolvers_kwargs(name: str) -> dict:
     if name == "osqp":  # OSQP's default tolerances return first inputs off by O(1)
         return {"eps_abs": 1e-8, "eps_rel": 1e-8, "max_iter": 20000, "polish": True}
+    if name == "proxqp":  # its default eps_abs (1e-5) leaves visible constraint violations
+        return {"eps_abs": 1e-9, "eps_rel": 0.0}
     return {}
 
 
@@ -169,9 +171,34 @@ def sparse_solvers() -> list[str]:
     return names
 
 
+class FunctionWorkspace:
+    """A backend function registered with :func:`register_backend`, behind the workspace contract.
+
+    Nothing is assumed about it (``lazy_ok`` is False: it sees every QP whole).
+
+    Args:
+        name: Its registered name.
+        backend: The function.
+    """
+
+    prefers_bounds = False
+    sparse = False
+    lazy_ok = False
+
+    def __init__(self, name: str, backend: Backend) -> None:
+        self.name = name
+        self._backend = backend
+
+    def solve(self, qp: QP, warm_start: np.ndarray | None = None) -> QPResult:
+        """Calls the function."""
+        return self._backend(qp, warm_start)
+
+
 def make_workspace(name: str, where: str = "") -> Workspace:
     """A workspace for the named solver: the direct one if registered, else the qpsolvers route."""
     check_solver(name, where)
+    if name in _DIRECT:
+        return FunctionWorkspace(name, _DIRECT[name])
     factory = _WORKSPACES.get(name)
     return factory() if factory is not None else QpsolversWorkspace(name)
 
