@@ -343,3 +343,15 @@ def test_sparse_formulation_closed_loop(name, bound):
     assert s["status"] == "ok" and s["qp_failures"] == 0
     assert s["tracking_error_m"]["rms_after_transient"] <= bound
     assert s["torque_limit_violations"] == 0
+
+
+def test_fast_plant_dynamics_equal_reference(robot):
+    """The plant's eq. (2) evaluation (fewer copies, Cholesky solve) is the same function."""
+    rng = np.random.default_rng(9)
+    plant = ReducedModelPlant(robot)
+    for _ in range(20):
+        q, nu = random_state(rng, robot)
+        tau = rng.normal(size=robot.n_u)
+        fast, ref = plant._deriv(q, nu, tau), plant._deriv_reference(q, nu, tau)
+        np.testing.assert_allclose(fast[0], ref[0], rtol=1e-14, atol=1e-15)
+        np.testing.assert_allclose(fast[1], ref[1], rtol=1e-12, atol=1e-12)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg import lapack
 
 from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix, dynamics_terms, q_dot
 from wipmpc.robot.description import Robot
@@ -27,6 +28,14 @@ class ReducedModelPlant:
         self._q = np.zeros(robot.nq)
         self._nu = np.zeros(robot.nv)
         self._forces: dict[int, np.ndarray] = {}
+        # the fast evaluation of eq. (2) (same function as dynamics_terms + solve, fewer copies)
+        self._G = robot.G_pin
+        self._GT = np.ascontiguousarray(robot.G_pin.T)
+        self._q_pin = robot.q_pin_reference.copy()
+        self._idx_q_a = np.asarray(robot.idx_q_a)
+        self._data_M = robot.model.createData()  # CRBA only: its lower triangle is never written
+        M = pin.crba(robot.model, robot.model.createData(), pin.neutral(robot.model) + 0.1)
+        self._crba_fills_lower = bool(np.any(np.tril(M, -1) != 0.0))
 
     def reset(self, state: RobotState) -> None:
         """Places the robot in ``state``."""
@@ -56,12 +65,35 @@ class ReducedModelPlant:
             total += self.robot.G_pin.T @ (J[:3].T @ force)
         return total
 
-    def _deriv(self, q: np.ndarray, nu: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _deriv_reference(self, q: np.ndarray, nu: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(q̇, ν̇) of eqs. (1)-(2) through :func:`dynamics_terms` (the straightforward route)."""
         M, c = dynamics_terms(self.robot, self.data, q, nu)
         rhs = self.E @ tau - c  # eq. (2)
         if self._forces:
             rhs = rhs + self._generalized_external_force(q)
         return q_dot(q, nu), np.linalg.solve(M, rhs)
+
+    def _deriv(self, q: np.ndarray, nu: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(q̇, ν̇) of eqs. (1)-(2): M = G_pinᵀ M_pin G_pin, c = G_pinᵀ h_pin, ν̇ = M⁻¹(Eτ − c)."""
+        model = self.robot.model
+        q_pin = self._q_pin
+        q_pin[0] = q[0]
+        q_pin[1] = q[1]
+        q_pin[2] = np.cos(q[2])
+        q_pin[3] = np.sin(q[2])
+        q_pin[4] = q[3]
+        q_pin[self._idx_q_a] = q[4:]
+        M_pin = pin.crba(model, self._data_M, q_pin)
+        if not self._crba_fills_lower:
+            M_pin = M_pin + M_pin.T - np.diag(np.diag(M_pin))
+        h_pin = pin.nonLinearEffects(model, self.data, q_pin, self._G @ nu)
+        rhs = self.E @ tau - self._GT @ h_pin  # eq. (2)
+        if self._forces:
+            rhs = rhs + self._generalized_external_force(q)
+        c_, nu_dot, info = lapack.dposv(self._GT @ M_pin @ self._G, rhs)
+        if info != 0:  # not positive definite (cannot happen for a physical model): the LU route
+            nu_dot = np.linalg.solve(self._GT @ M_pin @ self._G, rhs)
+        return q_dot(q, nu), nu_dot
 
     def step(self, tau: np.ndarray, duration_s: float) -> RobotState:
         """RK4 over ``duration_s`` with τ saturated at ±τ_M and held."""

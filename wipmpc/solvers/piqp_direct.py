@@ -44,14 +44,16 @@ class PiqpSparseWorkspace:
 
     Args:
         kkt_solver: PIQP's KKT backend ("sparse_multistage" exploits the stage structure).
+        preconditioner_iter: Ruiz equilibration passes (PIQP's default is 10).
     """
 
     name = "piqp"
     prefers_bounds = True
     sparse = True
 
-    def __init__(self, kkt_solver: str = "sparse_multistage") -> None:
+    def __init__(self, kkt_solver: str = "sparse_multistage", preconditioner_iter: int = 0) -> None:
         self.kkt_solver = kkt_solver
+        self.preconditioner_iter = preconditioner_iter
         self._solvers: dict[tuple, tuple[piqp.SparseSolver, _UpperTriangle]] = {}
 
     def solve(self, qp: QP, warm_start: np.ndarray | None = None) -> QPResult:
@@ -78,7 +80,9 @@ class PiqpSparseWorkspace:
             if entry is None or entry[1].indices_ref is not getattr(qp.H, "indices", None):
                 solver = piqp.SparseSolver()
                 solver.settings.kkt_solver = getattr(piqp.KKTSolver, self.kkt_solver)
-                solver.settings.preconditioner_reuse_on_update = True
+                # Measured on the IS-MPC QPs (N = 25..100): without Ruiz scaling PIQP needs 8-10
+                # interior-point iterations instead of 10-13, for the same solution (1e-10).
+                solver.settings.preconditioner_iter = self.preconditioner_iter
                 upper = _UpperTriangle(H, getattr(qp.H, "indices", None))
                 solver.setup(upper.matrix, g, A, b, G, None, h, lb, ub)
                 self._solvers[key] = (solver, upper)
