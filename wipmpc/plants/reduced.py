@@ -90,7 +90,7 @@ class ReducedModelPlant:
         rhs = self.E @ tau - self._GT @ h_pin  # eq. (2)
         if self._forces:
             rhs = rhs + self._generalized_external_force(q)
-        c_, nu_dot, info = lapack.dposv(self._GT @ M_pin @ self._G, rhs)
+        _, nu_dot, info = lapack.dposv(self._GT @ M_pin @ self._G, rhs)
         if info != 0:  # not positive definite (cannot happen for a physical model): the LU route
             nu_dot = np.linalg.solve(self._GT @ M_pin @ self._G, rhs)
         return q_dot(q, nu), nu_dot
