@@ -141,9 +141,8 @@ def run_case(case: BenchCase, steps: int | None = None, check_every: int = 10) -
         "steps_timed": len(timing),
     }
     for phase in PHASES:
-        row[f"{phase}_ms" if phase != "linearization" else "linearization_ms"] = _stats(
-            np.array([t[phase] for t in timing])
-        )
+        row[f"{phase}_ms"] = _stats(np.array([t[phase] for t in timing]))
+    row["total_cpu_ms"] = _stats(np.array([t.get("total_cpu", np.nan) for t in timing]))
     calls = _backend_calls(controller)
     if calls is not None:
         solves = getattr(controller._workspace, "solves", 0) or 1
@@ -259,7 +258,7 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     """A plain-text table: one line per row, times in ms."""
     head = (
         f"{'scenario':16s} {'N':>4s} {'formulation':11s} {'solver':26s} "
-        f"{'lin':>6s} {'build':>6s} {'solve':>6s} {'total':>6s} {'p99':>6s} {'max':>6s} {'x base':>6s} "
+        f"{'lin':>6s} {'build':>6s} {'solve':>6s} {'total':>6s} {'p99':>6s} {'max':>6s} {'cpu99':>6s} {'x base':>6s} "
         f"{'tau err':>8s} {'status':6s}"
     )
     lines = [head, "-" * len(head)]
@@ -270,12 +269,14 @@ def format_table(rows: list[dict[str, Any]]) -> str:
             f"{r['scenario']:16s} {r['horizon']:4d} {r['formulation']:11s} {_label(r):26s} "
             f"{r['linearization_ms']['median']:6.2f} {r['build_ms']['median']:6.2f} {r['solve_ms']['median']:6.2f} "
             f"{r['total_ms']['median']:6.2f} {r['total_ms']['p99']:6.2f} {r['total_ms']['max']:6.2f} "
+            f"{r['total_cpu_ms']['p99']:6.2f} "
             f"{'' if ratio is None else f'{ratio:6.1f}':>6s} {'' if err is None else f'{err:8.1e}':>8s} "
             f"{r['status']:6s}"
         )
     lines.append(
-        "lin/build/solve/total: medians over the timed steps [ms]; p99, max: of the total; "
-        "x base: baseline median / median; tau err: largest |τ − τ_exact| [N·m] over the checked steps"
+        "lin/build/solve/total: medians over the timed steps [ms] (wall); p99, max: of the total (wall); "
+        "cpu99: p99 of the step's thread CPU time (no preemption);\n"
+        "x base: baseline median / median (wall); tau err: largest |τ − τ_exact| [N·m] over the checked steps"
     )
     return "\n".join(lines)
 

@@ -62,7 +62,8 @@ class Plan:
         tail: The terminal pitch model and its unstable mode (eqs. 10-12).
         qp_ok: Whether the QP was solved (else U is the shifted previous solution).
         qp_status: The backend's word.
-        timing_ms: Wall time per phase: "linearization", "build", "solve", "total".
+        timing_ms: Wall time per phase: "linearization", "build", "solve", "total"; and
+            "total_cpu", the CPU time of the step's thread (what the step cost without preemption).
         model: The prediction model (9) along the auxiliary trajectory.
         slack: Slacks of the soft state limits (zero when every limit holds in the prediction).
         qp_factory: Returns the step's QP (see :attr:`qp`).
@@ -188,6 +189,7 @@ class ISMPC:
         cfg, robot = self.config, self.robot
         N, dt = cfg.horizon, cfg.dt
         q, nu = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
+        c0 = time.thread_time()
         t0 = time.perf_counter()
 
         # Auxiliary trajectory, eq. (8) (zero inputs at the first iteration).
@@ -241,6 +243,7 @@ class ISMPC:
         prediction = rollout(q, nu, U, model, dt)
         self._previous = prediction
         t4 = time.perf_counter()
+        c4 = time.thread_time()
         plan = Plan(
             t=float(t),
             tau=tau,
@@ -255,6 +258,7 @@ class ISMPC:
                 "build": 1e3 * (t2 - t1),
                 "solve": 1e3 * (t3 - t2),
                 "total": 1e3 * (t4 - t0),
+                "total_cpu": 1e3 * (c4 - c0),
             },
             qp_factory=lambda: qp,
             qp_solution=result.x if result.ok else None,
@@ -269,6 +273,7 @@ class ISMPC:
         cfg, robot, pitch = self.config, self.robot, self.pitch
         N, dt = cfg.horizon, cfg.dt
         q, nu = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
+        c0 = time.thread_time()
         t0 = time.perf_counter()
 
         # Auxiliary trajectory, eq. (8) (zero inputs at the first iteration).
@@ -312,6 +317,7 @@ class ISMPC:
         prediction = rollout_fast(q, nu, U, model, dt)
         self._previous = prediction
         t4 = time.perf_counter()
+        c4 = time.thread_time()
         plan = Plan(
             t=float(t),
             tau=tau,
@@ -326,6 +332,7 @@ class ISMPC:
                 "build": 1e3 * (t2 - t1),
                 "solve": 1e3 * (t3 - t2),
                 "total": 1e3 * (t4 - t0),
+                "total_cpu": 1e3 * (c4 - c0),
             },
             qp_factory=problem.full_qp,
             qp_solution=self._solution_of_full_qp(problem, result, U, slack),
