@@ -259,24 +259,26 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     head = (
         f"{'scenario':16s} {'N':>4s} {'formulation':11s} {'solver':26s} "
         f"{'lin':>6s} {'build':>6s} {'solve':>6s} {'total':>6s} {'p99':>6s} {'max':>6s} {'cpu99':>6s} {'x base':>6s} "
-        f"{'tau err':>8s} {'status':6s}"
+        f"{'tau err':>8s} {'calls':>5s} {'status':6s}"
     )
     lines = [head, "-" * len(head)]
     for r in rows:
         err = r.get("tau_error_max_nm")
         ratio = r.get("ratio_to_baseline")
+        calls = r.get("backend_calls_per_solve")
         lines.append(
             f"{r['scenario']:16s} {r['horizon']:4d} {r['formulation']:11s} {_label(r):26s} "
             f"{r['linearization_ms']['median']:6.2f} {r['build_ms']['median']:6.2f} {r['solve_ms']['median']:6.2f} "
             f"{r['total_ms']['median']:6.2f} {r['total_ms']['p99']:6.2f} {r['total_ms']['max']:6.2f} "
             f"{r['total_cpu_ms']['p99']:6.2f} "
             f"{'' if ratio is None else f'{ratio:6.1f}':>6s} {'' if err is None else f'{err:8.1e}':>8s} "
-            f"{r['status']:6s}"
+            f"{'' if calls is None else f'{calls:5.2f}':>5s} {r['status']:6s}"
         )
     lines.append(
         "lin/build/solve/total: medians over the timed steps [ms] (wall); p99, max: of the total (wall); "
         "cpu99: p99 of the step's thread CPU time (no preemption);\n"
-        "x base: baseline median / median (wall); tau err: largest |τ − τ_exact| [N·m] over the checked steps"
+        "x base: baseline median / median (wall); tau err: largest |τ − τ_exact| [N·m] over the checked steps;\n"
+        "calls: backend calls per QP with constraint generation (0: every QP was settled by the KKT solve)"
     )
     return "\n".join(lines)
 

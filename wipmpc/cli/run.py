@@ -79,6 +79,11 @@ def run_scenario(
         mpc["horizon"] = horizon
     if formulation is not None:
         mpc["formulation"] = formulation
+        if formulation == "sparse" and solver is None:
+            from wipmpc.solvers import sparse_solvers
+
+            if scenario.mpc.solver not in sparse_solvers():
+                mpc["solver"] = "piqp"  # the scenario's solver takes dense matrices only
     sim = {}
     if duration is not None:
         sim["duration"] = duration
@@ -171,7 +176,11 @@ def format_summary(s: dict) -> str:
 @click.option("--duration", type=float, help="Simulated time [s].")
 @click.option("--horizon", type=int, help="MPC horizon N.")
 @click.option("--plant", type=click.Choice(["reduced", "mujoco"]), help="Physics behind the simulation.")
-@click.option("--formulation", type=click.Choice(["condensed", "sparse"]), help="QP formulation [default: scenario's].")
+@click.option(
+    "--formulation",
+    type=click.Choice(["condensed", "sparse"]),
+    help="QP formulation [default: the scenario's]; sparse uses piqp unless --solver (or the scenario) names another.",
+)
 @click.option("--video", is_flag=True, help="Also write animation.mp4.")
 @click.option("--no-plots", is_flag=True, help="Write the data only (summary, time series).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar or summary.")
