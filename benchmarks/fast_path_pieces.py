@@ -21,14 +21,14 @@ import timeit
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from wipmpc.ismpc.condensed import StageData
 from wipmpc.ismpc.controller import ISMPC
 from wipmpc.ismpc.cost import CondensedCost, arm_cost, input_cost, task_cost
-from wipmpc.ismpc.prediction import Trajectory, auxiliary_trajectory, zoh_closed_form, zoh_discretize
+from wipmpc.ismpc.prediction import Trajectory, auxiliary_trajectory, horizon_model, zoh_closed_form, zoh_discretize
+from wipmpc.ismpc.stability import terminal_pitch_closed_form
 from wipmpc.plants.reduced import ReducedModelPlant
 from wipmpc.problem import build_problem
 from wipmpc.scenarios.schema import load_scenario
-from wipmpc.solvers import make_workspace
-from wipmpc.solvers.lazy import LazyRowsWorkspace
 from wipmpc.solvers.registry import solve_qp
 
 
@@ -65,9 +65,13 @@ def main() -> None:
         )
         A = pitch.linearize_many(Q, NU, U).A[:N]
         rows.append(
-            ("zero-order hold (N stages)", best_us(lambda: zoh_discretize(A, cfg.dt)), best_us(lambda: zoh_closed_form(A, cfg.dt)))
+            (
+                "zero-order hold (N stages)",
+                best_us(lambda: zoh_discretize(A, cfg.dt)),
+                best_us(lambda: zoh_closed_form(A, cfg.dt)),
+            )
         )
-        m, robot = problem.task.dim, problem.robot
+        robot = problem.robot
         h, J = problem.task.values_and_jacobians(aux.q[1:])
         r_d, r_d_dot = problem.reference.evaluate(0.8 + cfg.dt * np.arange(1, N + 1))
         nu_lin0 = np.r_[state.nu[:2], state.nu[3:]]
@@ -85,16 +89,35 @@ def main() -> None:
                 best_us(lambda: cost.update(J, h, aux.nu[1:, 2], r_d, r_d_dot, nu_lin0, state.q[4:], state.nu[3:])),
             )
         )
-        del m
-        reference_qp = ctrl.last_plan.qp  # over (U, s), every row
-        rows.append(("solve: qpsolvers quadprog, every row", best_us(lambda: solve_qp(reference_qp, "quadprog"), 5), None))
-        rows.append(("solve: qpsolvers daqp, every row", best_us(lambda: solve_qp(reference_qp, "daqp"), 5), None))
+        # the step's QP: as the reference path solves it (slacks and every row, through qpsolvers),
+        # and as the fast path does (slacks fixed at zero first, the builder's QP, a direct workspace)
+        lin = pitch.linearize_many(Q, NU, U)
+        q_star = aux.q[N].copy()
+        q_star[3] = pitch.equilibrium_pitch_fast(q_star)
+        lin = pitch.linearize_many(np.vstack([aux.q[:N], q_star]), NU, U)
+        model = horizon_model(lin, cfg.dt, N)
+        tail = terminal_pitch_closed_form(pitch, float(q_star[3]), lin.A[N], lin.f_value[N], q_star)
+        data = StageData(model, tail, J, h, aux.nu[1:, 2], r_d, r_d_dot, state.q, state.nu)
         for solver in ("quadprog", "daqp"):
-            ws = make_workspace(solver)
-            rows.append((f"solve: {solver} workspace, every row", None, best_us(lambda ws=ws: ws.solve(reference_qp), 5)))
-            lazy = LazyRowsWorkspace(make_workspace(solver))
-            lazy.solve(reference_qp)
-            rows.append((f"solve: {solver} workspace, lazy rows", None, best_us(lambda lazy=lazy: lazy.solve(reference_qp))))
+            for lazy in (False, True):
+                c = ISMPC(
+                    robot, problem.task, problem.reference, dataclasses.replace(cfg, solver=solver, lazy_rows=lazy)
+                )
+                qp_problem = c._builder.build(data)
+                reference_qp = qp_problem.full_qp()
+                if not lazy:
+                    rows.append(
+                        (
+                            f"solve, {solver}: qpsolvers, slacks + every row",
+                            best_us(lambda q=reference_qp, s=solver: solve_qp(q, s), 5),
+                            None,
+                        )
+                    )
+                label = "lazy rows" if lazy else "every row" + (" (w-variables)" if c._builder.bounds else "")
+                ws = c._workspace
+                rows.append(
+                    (f"solve, {solver}: workspace, {label}", None, best_us(lambda p=qp_problem, w=ws: p.solve(w), 5))
+                )
         q, nu, tau = state.q, state.nu, ctrl.last_plan.tau
         rows.append(
             (
@@ -104,10 +127,11 @@ def main() -> None:
             )
         )
     print(f"{name}, N = {N}: best of 7 [µs]")
-    print(f"{'piece':42s} {'reference':>10s} {'fast':>10s}")
+    print(f"{'piece':50s} {'reference':>10s} {'fast':>10s}")
     for label, ref, fast in rows:
-        print(f"{label:42s} {'' if ref is None else f'{ref:10.1f}':>10s} {'' if fast is None else f'{fast:10.1f}':>10s}")
-    _ = dataclasses
+        print(
+            f"{label:50s} {'' if ref is None else f'{ref:10.1f}':>10s} {'' if fast is None else f'{fast:10.1f}':>10s}"
+        )
 
 
 if __name__ == "__main__":
