@@ -60,3 +60,64 @@ def summarize(
         "stability_constraint": bool(stability_constraint),
         "steps": int(log.t.size),
     }
+
+
+def joint_limit_summary(
+    log,
+    names: list[str],
+    q_lower: np.ndarray,
+    q_upper: np.ndarray,
+    v_max: np.ndarray,
+    enforced: bool,
+    tolerance_rad: float = 0.01,
+    tolerance_rad_s: float = 0.05,
+) -> dict[str, Any]:
+    """How the arm joints kept to their position and speed limits in the plant.
+
+    Args:
+        log: The run's :class:`~wipmpc.log.SimulationLog`.
+        names: Arm joint names, in q_a order.
+        q_lower, q_upper: Position limits [rad], shape (n_a,).
+        v_max: Speed limits [rad/s], shape (n_a,).
+        enforced: Whether the controller had the soft state limits on.
+        tolerance_rad: Excursion beyond a position limit that still counts as holding [rad].
+        tolerance_rad_s: Excursion beyond a speed limit that still counts as holding [rad/s].
+
+    Returns:
+        Per joint: the limits, the range reached, the largest excursion beyond the limits;
+        ``violations``: joints whose excursion passed the tolerance.
+    """
+    q_a = np.asarray(log.q, dtype=float)[:, 4:]
+    v_a = np.asarray(log.nu, dtype=float)[:, 3:]
+    n = q_a.shape[0]
+    lower, upper, vmax = (np.asarray(a, dtype=float) for a in (q_lower, q_upper, v_max))
+    if n:
+        q_exc = np.maximum(np.maximum(lower - q_a.min(axis=0), q_a.max(axis=0) - upper), 0.0)
+        v_peak = np.abs(v_a).max(axis=0)
+    else:
+        q_exc = v_peak = np.zeros(len(names))
+    v_exc = np.maximum(v_peak - vmax, 0.0)
+    violations = [
+        name
+        for j, name in enumerate(names)
+        if q_exc[j] > tolerance_rad or (np.isfinite(vmax[j]) and v_exc[j] > tolerance_rad_s)
+    ]
+
+    def finite(values: np.ndarray) -> list[float | None]:
+        return [float(v) if np.isfinite(v) else None for v in values]
+
+    return {
+        "enforced": bool(enforced),
+        "joints": list(names),
+        "lower": finite(lower),
+        "upper": finite(upper),
+        "min": q_a.min(axis=0).tolist() if n else [],
+        "max": q_a.max(axis=0).tolist() if n else [],
+        "max_excursion_rad": q_exc.tolist(),
+        "speed_limit": finite(vmax),
+        "max_abs_speed": v_peak.tolist(),
+        "max_speed_excursion_rad_s": v_exc.tolist(),
+        "tolerance_rad": float(tolerance_rad),
+        "tolerance_rad_s": float(tolerance_rad_s),
+        "violations": violations,
+    }

@@ -36,10 +36,14 @@ def main(verbose: bool) -> None:
 
 
 def _register() -> None:
+    from wipmpc.cli import report as _report
     from wipmpc.cli import run as _run
+    from wipmpc.cli import study_horizon as _study
 
     main.add_command(_run.run)
     main.add_command(_run.list_scenarios)
+    main.add_command(_study.study)
+    main.add_command(_report.report)
 
 
 _register()

@@ -11,8 +11,12 @@ import click
 from wipmpc.errors import ConfigError
 
 
-def write_outputs(result, summary: dict, out: Path, title: str, video: bool = False) -> list[Path]:
-    """Writes summary.json, the time series (npz and CSV) and the figures of a run into ``out``."""
+def write_outputs(result, summary: dict, out: Path, title: str, video: bool = False, limits=None) -> list[Path]:
+    """Writes summary.json, the time series (npz and CSV) and the figures of a run into ``out``.
+
+    ``limits`` (a :class:`~wipmpc.ismpc.state_limits.StateLimits`) adds joints.png: the arm joint
+    positions and speeds with these limits dashed.
+    """
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
     log = result.log
@@ -25,6 +29,12 @@ def write_outputs(result, summary: dict, out: Path, title: str, video: bool = Fa
         written.append(plots.plot_tracking_and_torques(log, out / "tracking_torques.png", title))
         written.append(plots.plot_pitch(log, out / "pitch.png", title))
         written.append(strobe.plot_stroboscopic(log, out / "strobe.png", title))
+        if limits is not None:
+            from wipmpc.viz import joints
+
+            written.append(
+                joints.plot_joints(log, out / "joints.png", title, limits.q_a_lower, limits.q_a_upper, limits.v_a_max)
+            )
         if video:
             from wipmpc.viz import video as vid
 
@@ -61,7 +71,7 @@ def run_scenario(
     quiet: bool = False,
 ) -> dict:
     """Loads, simulates, summarizes and writes one scenario; returns the summary."""
-    from wipmpc.metrics import summarize
+    from wipmpc.metrics import joint_limit_summary, summarize
     from wipmpc.problem import build_problem
     from wipmpc.scenarios.schema import load_scenario
     from wipmpc.simulation import make_plant, simulate
@@ -88,12 +98,34 @@ def run_scenario(
     summary = summarize(result, scenario.name, scenario.simulation.transient, scenario.mpc.stability_constraint)
     summary["solver"] = scenario.mpc.solver
     summary["horizon"] = scenario.mpc.horizon
+    limits = reported_limits(problem)
+    summary["joint_limits"] = joint_limit_summary(
+        result.log,
+        list(problem.robot.actuated_names),
+        limits.q_a_lower,
+        limits.q_a_upper,
+        limits.v_a_max,
+        enforced=problem.config.state_limits is not None,
+    )
     title = f"{scenario.name} ({'IS-MPC' if scenario.mpc.stability_constraint else 'no stability constraint'})"
-    write_outputs(result, summary, out, title, video=video)
+    write_outputs(result, summary, out, title, video=video, limits=limits)
     summary["out"] = str(out)
     if not quiet:
         click.echo(format_summary(summary))
     return summary
+
+
+def reported_limits(problem):
+    """The joint and speed limits a run is measured against: the scenario's [state_limits] values
+    (URDF limits unless overridden), also when the controller runs without them (``enabled = false``).
+    """
+    import dataclasses
+
+    from wipmpc.problem import state_limits
+
+    scenario = problem.scenario
+    on = dataclasses.replace(scenario, state_limits=dataclasses.replace(scenario.state_limits, enabled=True))
+    return state_limits(problem.robot, on)
 
 
 class _Progress:
@@ -140,6 +172,14 @@ def format_summary(s: dict) -> str:
         lines.append(
             f"  torques: highest share of limit {tq['max_abs'][worst]:.2f}/{tq['limit'][worst]:.1f} N·m "
             f"({tq['actuators'][worst]}), limit violations {s['torque_limit_violations']}"
+        )
+    jl = s.get("joint_limits")
+    if jl and jl["joints"]:
+        worst_j = max(range(len(jl["joints"])), key=lambda j: jl["max_excursion_rad"][j])
+        lines.append(
+            f"  joint limits ({'enforced' if jl['enforced'] else 'not enforced'}): largest excursion "
+            f"{jl['max_excursion_rad'][worst_j]:.4f} rad ({jl['joints'][worst_j]}), "
+            f"violations: {', '.join(jl['violations']) or 'none'}"
         )
     m = s["mpc_ms"]
     lines.append(

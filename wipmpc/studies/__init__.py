@@ -1,0 +1,1 @@
+"""Studies: families of closed-loop runs that measure one claim of the paper."""

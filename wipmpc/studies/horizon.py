@@ -1,0 +1,293 @@
+"""The horizon study: how long a horizon plain MPC needs to keep balance, against IS-MPC.
+
+The paper's claim (Sect. I): without an explicit stability constraint an MPC needs a long
+prediction horizon to generate stable behaviours, while IS-MPC, with the stability constraint
+(13), is stable with a short one. For each horizon N the scenario runs twice, with and without
+the constraint, all else equal (the scenario's weights, δ, duration); each run reports whether it
+fell, the tracking error after the transient and the controller's step time.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wipmpc.errors import ConfigError
+
+DEFAULT_HORIZONS: tuple[int, ...] = (5, 10, 15, 25, 50, 75, 100)
+
+
+@dataclass(frozen=True)
+class HorizonRun:
+    """One closed-loop run of the study.
+
+    Attributes:
+        horizon: N.
+        stability_constraint: Whether the stability constraint (13) was in the QP.
+        status: "ok", "fell" or "failed".
+        message: Why the run ended early, if it did.
+        time_survived_s: Simulated time before the end of the run or the fall [s].
+        rms_error_m: RMS tracking error after the transient [m] (NaN if it fell before).
+        max_error_m: Maximum tracking error after the transient [m].
+        final_error_m: Tracking error at the last sample [m].
+        step_ms_median: Median controller step time [ms].
+        step_ms_p99: 99th percentile of the step time [ms].
+        qp_failures: QPs that failed (each fell back on the shifted previous solution).
+    """
+
+    horizon: int
+    stability_constraint: bool
+    status: str
+    message: str
+    time_survived_s: float
+    rms_error_m: float
+    max_error_m: float
+    final_error_m: float
+    step_ms_median: float
+    step_ms_p99: float
+    qp_failures: int
+
+    @property
+    def fell(self) -> bool:
+        """True when the robot fell (|φ| passed the scenario's threshold)."""
+        return self.status == "fell"
+
+
+@dataclass(frozen=True)
+class HorizonStudy:
+    """All runs of a study on one scenario.
+
+    Attributes:
+        scenario: The scenario's name.
+        duration_s: Simulated time of each run [s].
+        transient_s: Start of the tracking-error window [s].
+        dt: δ [s].
+        horizons: The N tested, increasing.
+        runs: One run per (N, with/without the constraint).
+    """
+
+    scenario: str
+    duration_s: float
+    transient_s: float
+    dt: float
+    horizons: tuple[int, ...]
+    runs: tuple[HorizonRun, ...] = field(default_factory=tuple)
+
+    def run(self, horizon: int, stability_constraint: bool) -> HorizonRun:
+        """The run at N = ``horizon`` with or without the constraint."""
+        for r in self.runs:
+            if r.horizon == horizon and r.stability_constraint == stability_constraint:
+                return r
+        raise KeyError(f"no run at N = {horizon}, stability constraint {stability_constraint}")
+
+    def balanced_from(self, stability_constraint: bool) -> int | None:
+        """Smallest tested N from which no run (at that N or any larger one) fell, or None."""
+        result = None
+        for n in reversed(self.horizons):
+            if self.run(n, stability_constraint).status != "ok":
+                break
+            result = n
+        return result
+
+
+def parse_horizons(text: str) -> tuple[int, ...]:
+    """Parses "5,10,25" into increasing distinct horizons ≥ 1.
+
+    Raises:
+        ConfigError: On anything else.
+    """
+    try:
+        values = sorted({int(v) for v in text.split(",") if v.strip()})
+    except ValueError as e:
+        raise ConfigError("--horizons", f"must be comma-separated whole numbers, got {text!r}") from e
+    if not values or values[0] < 1:
+        raise ConfigError("--horizons", f"needs horizons ≥ 1, got {text!r}")
+    return tuple(values)
+
+
+def run_horizon_study(
+    scenario_name: str,
+    horizons: Sequence[int] = DEFAULT_HORIZONS,
+    duration_s: float | None = None,
+    progress: Callable[[HorizonRun], None] | None = None,
+) -> HorizonStudy:
+    """Runs the scenario at each horizon, with and without the stability constraint.
+
+    Args:
+        scenario_name: A built-in scenario name or a scenario file.
+        horizons: The N to test.
+        duration_s: Simulated time per run [s] (default: the scenario's).
+        progress: Called with each finished run.
+
+    Returns:
+        The study, runs ordered by N then with-constraint first.
+    """
+    from wipmpc.metrics import summarize
+    from wipmpc.problem import build_problem
+    from wipmpc.scenarios.schema import load_scenario
+    from wipmpc.simulation import simulate
+
+    base = load_scenario(scenario_name)
+    sim = {} if duration_s is None else {"duration": float(duration_s)}
+    horizons = tuple(sorted({int(n) for n in horizons}))
+    if not horizons or horizons[0] < 1:
+        raise ConfigError("horizons", f"needs horizons ≥ 1, got {list(horizons)}")
+    runs: list[HorizonRun] = []
+    for n in horizons:
+        for stable in (True, False):
+            scenario = base.with_overrides(mpc={"horizon": n, "stability_constraint": stable}, simulation=sim)
+            result = simulate(build_problem(scenario))
+            s = summarize(result, scenario.name, scenario.simulation.transient, stable)
+            e = s["tracking_error_m"]
+            run = HorizonRun(
+                horizon=n,
+                stability_constraint=stable,
+                status=s["status"],
+                message=s["message"],
+                time_survived_s=s["sim_time_s"],
+                rms_error_m=e["rms_after_transient"],
+                max_error_m=e["max_after_transient"],
+                final_error_m=e["final"],
+                step_ms_median=s["mpc_ms"]["median"],
+                step_ms_p99=s["mpc_ms"]["p99"],
+                qp_failures=s["qp_failures"],
+            )
+            runs.append(run)
+            if progress is not None:
+                progress(run)
+    scenario = base.with_overrides(simulation=sim)
+    return HorizonStudy(
+        scenario=base.name,
+        duration_s=scenario.simulation.duration,
+        transient_s=scenario.simulation.transient,
+        dt=scenario.mpc.dt,
+        horizons=horizons,
+        runs=tuple(runs),
+    )
+
+
+def _mm(x: float) -> str:
+    return "—" if x is None or not math.isfinite(x) else f"{1e3 * x:.1f}"
+
+
+def _outcome(r: HorizonRun) -> str:
+    if r.status == "ok":
+        return "balanced"
+    if r.status == "fell":
+        return f"**fell** at {r.time_survived_s:.2f} s"
+    return f"failed at {r.time_survived_s:.2f} s"
+
+
+def conclusion(study: HorizonStudy) -> str:
+    """One sentence on the paper's claim, from the table."""
+    plain = study.balanced_from(False)
+    ismpc = study.balanced_from(True)
+    tested = f"N ∈ {{{', '.join(str(n) for n in study.horizons)}}}"
+    if plain is None:
+        plain_txt = f"plain MPC (no stability constraint) fell at every horizon tested ({tested})"
+    else:
+        plain_txt = (
+            f"plain MPC (no stability constraint) stops falling at N = {plain} "
+            f"(T_c = {plain * study.dt:.2f} s) and stays balanced at every longer horizon tested"
+        )
+    if ismpc is None:
+        is_txt = "IS-MPC fell at the longest horizon tested"
+    else:
+        is_txt = f"IS-MPC keeps balance from N = {ismpc} (T_c = {ismpc * study.dt:.2f} s)"
+    return f"On {study.scenario}, {plain_txt}; {is_txt}."
+
+
+def markdown_table(study: HorizonStudy) -> str:
+    """The study as a Markdown table, one row per N."""
+    lines = [
+        f"Horizon study on `{study.scenario}`: {study.duration_s:g} s per run, δ = {study.dt:g} s, "
+        f"tracking error after {study.transient_s:g} s.",
+        "",
+        "| N | T_c [s] | IS-MPC | RMS [mm] | max [mm] | step median / p99 [ms] "
+        "| no stability constraint | RMS [mm] | max [mm] | step median / p99 [ms] |",
+        "|---:|---:|---|---:|---:|---:|---|---:|---:|---:|",
+    ]
+    for n in study.horizons:
+        a, b = study.run(n, True), study.run(n, False)
+        lines.append(
+            f"| {n} | {n * study.dt:.2f} | {_outcome(a)} | {_mm(a.rms_error_m)} | {_mm(a.max_error_m)} "
+            f"| {a.step_ms_median:.1f} / {a.step_ms_p99:.1f} | {_outcome(b)} | {_mm(b.rms_error_m)} "
+            f"| {_mm(b.max_error_m)} | {b.step_ms_median:.1f} / {b.step_ms_p99:.1f} |"
+        )
+    lines += ["", conclusion(study), ""]
+    return "\n".join(lines)
+
+
+def study_to_json(study: HorizonStudy) -> dict[str, Any]:
+    """The study as plain data (NaN written as null)."""
+
+    def clean(v: Any) -> Any:
+        return None if isinstance(v, float) and not math.isfinite(v) else v
+
+    data = asdict(study)
+    data["runs"] = [{k: clean(v) for k, v in {**asdict(r), "fell": r.fell}.items()} for r in study.runs]
+    data["balanced_from"] = {"ismpc": study.balanced_from(True), "no_stability_constraint": study.balanced_from(False)}
+    data["conclusion"] = conclusion(study)
+    return data
+
+
+def plot_horizon_study(study: HorizonStudy, path: Path, dpi: float = 120) -> Path:
+    """Saves time survived, tracking error and step time against N, with and without (13)."""
+    from matplotlib.lines import Line2D
+
+    from wipmpc.viz.plots import _legend_outside, _new_figure, _save
+
+    fig = _new_figure((9.0, 7.5), dpi)
+    ax_t, ax_e, ax_ms = fig.subplots(3, 1, sharex=True)
+    styles = {True: ("C0", "o", "IS-MPC"), False: ("C3", "s", "no stability constraint")}
+    for stable, (color, marker, label) in styles.items():
+        runs = [study.run(n, stable) for n in study.horizons]
+        n = np.array(study.horizons, dtype=float)
+        survived = np.array([r.time_survived_s for r in runs])
+        ax_t.plot(n, survived, "-", color=color, marker=marker, label=label)
+        fell = np.array([r.status != "ok" for r in runs])
+        if fell.any():
+            ax_t.plot(n[fell], survived[fell], "x", color="k", ms=9, mew=2, ls="none")
+        rms = np.array([r.rms_error_m if r.status == "ok" else np.nan for r in runs]) * 1e3
+        ax_e.plot(n, rms, "-", color=color, marker=marker, label=label)
+        med = np.array([r.step_ms_median for r in runs])
+        p99 = np.array([r.step_ms_p99 for r in runs])
+        ax_ms.plot(n, med, "-", color=color, marker=marker, label=f"{label}, median")
+        ax_ms.plot(n, p99, ":", color=color, marker=marker, mfc="none", label=f"{label}, p99")
+    ax_t.axhline(study.duration_s, color="0.5", ls="--", lw=1.0)
+    ax_t.set_ylabel("time before falling\n(or run length) [s]")
+    ax_t.set_ylim(0.0, study.duration_s * 1.08)
+    handles, _ = ax_t.get_legend_handles_labels()
+    handles.append(Line2D([], [], ls="none", marker="x", color="k", mew=2, label="fell"))
+    _legend_outside(ax_t, handles=handles, fontsize="small")
+    ax_e.set_ylabel(f"RMS tracking error\nafter {study.transient_s:g} s [mm]")
+    ax_e.set_ylim(bottom=0.0)
+    _legend_outside(ax_e, fontsize="small")
+    ax_ms.set_ylabel("controller step [ms]")
+    ax_ms.axhline(1e3 * study.dt, color="0.5", ls="--", lw=1.0)
+    ax_ms.text(study.horizons[0], 1e3 * study.dt, " δ (real time)", va="bottom", fontsize="small", color="0.4")
+    ax_ms.set_yscale("log")
+    ax_ms.set_xlabel("horizon N [samples]")
+    _legend_outside(ax_ms, fontsize="small")
+    for ax in (ax_t, ax_e, ax_ms):
+        ax.grid(True, alpha=0.3)
+    ax_ms.set_xticks(list(study.horizons))
+    fig.suptitle(f"Horizon study: {study.scenario}")
+    return _save(fig, path)
+
+
+def write_horizon_study(study: HorizonStudy, out: Path) -> list[Path]:
+    """Writes horizon.md, horizon.json and horizon.png into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    md = out / "horizon.md"
+    md.write_text(f"# Horizon study: {study.scenario}\n\n![horizon study](horizon.png)\n\n{markdown_table(study)}")
+    js = out / "horizon.json"
+    js.write_text(json.dumps(study_to_json(study), indent=2) + "\n")
+    return [md, js, plot_horizon_study(study, out / "horizon.png")]
