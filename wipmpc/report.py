@@ -18,6 +18,7 @@ import html
 import json
 import math
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -172,14 +173,17 @@ def run_report(
         scenario = load_scenario(name)
         for stable in (True, False) if ablation else (True,):
             folder = scenario.name if stable else f"{scenario.name}-no-stability"
-            summary = run_scenario(
-                name,
-                out / folder,
-                stability_constraint=None if stable else False,
-                duration=duration_s,
-                video=video and stable,
-                quiet=True,
-            )
+            with warnings.catch_warnings():
+                if not stable:  # a falling robot overflows the linearization on its way down
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                summary = run_scenario(
+                    name,
+                    out / folder,
+                    stability_constraint=None if stable else False,
+                    duration=duration_s,
+                    video=video and stable,
+                    quiet=True,
+                )
             summary.pop("out", None)
             entry = Entry(
                 name=scenario.name,

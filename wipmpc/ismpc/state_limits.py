@@ -9,6 +9,25 @@ quantity q gets one slack s_q ≥ 0 shared over the horizon (an L∞ slack), pen
 ρ₁ s + ρ₂ s² in the cost. With ρ₁ larger than the constraint's Lagrange multiplier the penalty is
 exact: s = 0 whenever the hard-limited QP is feasible. The torque limits and the stability
 constraint are never softened.
+
+Infeasibility behaviour:
+
+* Hard limits can be impossible to meet together with (15) and (13): a joint already beyond its
+  limit (the first predicted sample cannot be back inside), a joint moving towards its limit
+  faster than the torque limits can stop it, or a stability constraint that needs an arm motion
+  the limit forbids. The slacks are unbounded above, so the soft rows can always be met: the QP
+  is feasible whenever (15) and (13) are, whatever the state limits. The solution then has
+  s_q > 0, the smallest violation (in the L∞ sense over the horizon) worth its cost, and the
+  applied torque still meets (14) exactly (15 on the first sample is exact, eq. 17) and the
+  stability constraint holds. As soon as the hard-limited QP is feasible again, s = 0 again.
+* If the QP still fails (torque and stability rows infeasible together, or a numerical failure
+  of the backend), the controller applies the previous solution shifted by one sample (the
+  auxiliary inputs of eq. 8; zero inputs at the first step), saturates the resulting torque at
+  ±τ_M, sets ``Plan.qp_ok = False`` and counts it in ``ISMPC.qp_failures`` (the ``qp_failures``
+  of summary.json).
+* The plants have no joint stops: the limits hold only through the controller. Each run's
+  summary.json reports the largest excursion beyond each limit, measured in the plant
+  (``joint_limits``), and joints.png draws the limits dashed.
 """
 
 from __future__ import annotations

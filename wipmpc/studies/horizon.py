@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -142,7 +143,10 @@ def run_horizon_study(
     for n in horizons:
         for stable in (True, False):
             scenario = base.with_overrides(mpc={"horizon": n, "stability_constraint": stable}, simulation=sim)
-            result = simulate(build_problem(scenario))
+            with warnings.catch_warnings():
+                if not stable:  # a falling robot overflows the linearization on its way down
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                result = simulate(build_problem(scenario))
             s = summarize(result, scenario.name, scenario.simulation.transient, stable)
             e = s["tracking_error_m"]
             run = HorizonRun(

@@ -105,10 +105,10 @@ def build_joints_figure(
     v_a = np.asarray(log.nu, dtype=float)[:, 3:]
     n_a = q_a.shape[1]
     names = list(log.actuator_names[N_WHEELS:]) or [f"q_a{i}" for i in range(n_a)]
-    lower, upper, vmax = (np.broadcast_to(np.asarray(a, dtype=float), (n_a,)) for a in (q_lower, q_upper, v_max))
     for key, arr in (("q_lower", q_lower), ("q_upper", q_upper), ("v_max", v_max)):
         if np.size(arr) not in (1, n_a):
             raise ValueError(f"{key} needs {n_a} entries (one per arm joint), got {np.size(arr)}")
+    lower, upper, vmax = (np.broadcast_to(np.asarray(a, dtype=float), (n_a,)) for a in (q_lower, q_upper, v_max))
     colors = [f"C{j % 10}" for j in range(n_a)]
 
     fig = _new_figure(figsize, dpi)

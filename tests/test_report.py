@@ -1,0 +1,151 @@
+"""The report, the horizon study and the joint-limit figure, on short runs."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _synthetic_log import make_synthetic_log
+from click.testing import CliRunner
+
+from wipmpc.cli.main import main
+from wipmpc.errors import ConfigError
+from wipmpc.report import Criterion, criterion_for, run_report, short_actuator
+from wipmpc.studies.horizon import (
+    HorizonRun,
+    HorizonStudy,
+    conclusion,
+    markdown_table,
+    parse_horizons,
+    run_horizon_study,
+    write_horizon_study,
+)
+from wipmpc.viz import joints
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def summary(status: str = "ok", rms: float = 0.01, final: float = 0.001, violations: int = 0, joints=()) -> dict:
+    return {
+        "status": status,
+        "tracking_error_m": {"rms_after_transient": rms, "max_after_transient": 2 * rms, "final": final},
+        "torque_limit_violations": violations,
+        "qp_failures": 0,
+        "joint_limits": {"violations": list(joints)},
+    }
+
+
+def test_criteria_follow_the_issue() -> None:
+    assert criterion_for("navigation-sine", "navigation", "sine", True) == Criterion("rms", 0.015)
+    assert criterion_for("helix", "hand_position", "helix", True) == Criterion("rms", 0.025)
+    assert criterion_for("hand-posture", "hand_position", "setpoint", True) == Criterion("final", 0.005)
+    assert criterion_for("arm-limit", "hand_position", "setpoint", True).kind == "limits"
+    assert criterion_for("helix", "hand_position", "helix", False) == Criterion("falls")
+    rms = Criterion("rms", 0.015)
+    assert rms.met(summary(rms=0.014)) and not rms.met(summary(rms=0.016))
+    assert not rms.met(summary(status="fell", rms=0.001))
+    assert not rms.met(summary(violations=1))
+    assert not rms.met(summary(joints=["right_elbow_joint"]))
+    assert not rms.met(summary(rms=math.nan))
+    assert Criterion("final", 0.005).met(summary(rms=1.0, final=0.004))
+    assert Criterion("falls").met(summary(status="fell")) and not Criterion("falls").met(summary())
+    assert Criterion("limits", 0.01).met(summary(rms=0.12)) and not Criterion("limits", 0.01).met(
+        summary(joints=["right_shoulder_pitch_joint"])
+    )
+    assert short_actuator("right_shoulder_pitch_joint") == "R shoulder"
+    assert short_actuator("left_wheel_joint") == "L wheel"
+
+
+def test_report_writes_markdown_html_and_json(tmp_path: Path) -> None:
+    out = tmp_path / "report"
+    results = tmp_path / "docs" / "RESULTS.md"
+    entries = run_report(out, duration_s=0.3, scenarios=["navigation-sine"], results_md=results)
+    assert [e.folder for e in entries] == ["navigation-sine", "navigation-sine-no-stability"]
+    md = (out / "report.md").read_text()
+    page = (out / "report.html").read_text()
+    data = json.loads((out / "report.json").read_text())
+    for text in (md, page):
+        assert "navigation-sine" in text and "RMS after transient" in text and "at limit" in text
+        assert "wipmpc report --out" in text
+    for file in ("tracking_torques.png", "strobe.png", "pitch.png", "joints.png"):
+        assert (out / "navigation-sine" / file).read_bytes()[:8] == PNG_SIGNATURE
+        assert f"navigation-sine/{file}" in md
+    assert page.count("data:image/png;base64,") >= 4  # figures embedded: the page stands alone
+    assert page.startswith("<!DOCTYPE html>") and page.rstrip().endswith("</html>")
+    assert [r["folder"] for r in data["runs"]] == ["navigation-sine", "navigation-sine-no-stability"]
+    assert "joint_limits" in data["runs"][0]["summary"]
+    table = results.read_text()
+    assert "wipmpc report" in table and "| navigation-sine |" in table and "![" not in table
+
+
+def test_report_command_line(tmp_path: Path) -> None:
+    res = CliRunner().invoke(main, ["report", "--help"])
+    assert res.exit_code == 0 and "--duration" in res.output and "--results-md" in res.output
+    res = CliRunner().invoke(main, ["report", "--out", str(tmp_path), "--duration", "-1"])
+    assert res.exit_code == 2 and "--duration" in res.output
+
+
+def fake_study(fall_below: int | None) -> HorizonStudy:
+    horizons = (5, 10, 25, 50)
+    runs = []
+    for n in horizons:
+        for stable in (True, False):
+            falls = not stable and (fall_below is None or n < fall_below)
+            runs.append(
+                HorizonRun(n, stable, "fell" if falls else "ok", "", 0.5 if falls else 10.0, 0.01, 0.02, 0.01, 1, 2, 0)
+            )
+    return HorizonStudy("navigation-sine", 10.0, 5.0, 0.02, horizons, tuple(runs))
+
+
+def test_horizon_study_conclusion() -> None:
+    study = fake_study(fall_below=25)
+    assert study.balanced_from(False) == 25 and study.balanced_from(True) == 5
+    assert "stops falling at N = 25" in conclusion(study)
+    never = fake_study(fall_below=None)
+    assert never.balanced_from(False) is None
+    assert "fell at every horizon tested" in conclusion(never)
+    table = markdown_table(study)
+    assert table.count("\n| ") == 5 and "**fell** at 0.50 s" in table
+    assert parse_horizons("25, 5,10,5") == (5, 10, 25)
+    for bad in ("", "0,5", "a,b"):
+        with pytest.raises(ConfigError):
+            parse_horizons(bad)
+
+
+def test_horizon_study_runs_and_writes(tmp_path: Path) -> None:
+    study = run_horizon_study("navigation-sine", horizons=(5, 10), duration_s=0.3)
+    assert study.horizons == (5, 10) and len(study.runs) == 4
+    assert {(r.horizon, r.stability_constraint) for r in study.runs} == {(5, True), (5, False), (10, True), (10, False)}
+    assert all(r.step_ms_median > 0 for r in study.runs)
+    files = write_horizon_study(study, tmp_path)
+    assert [f.name for f in files] == ["horizon.md", "horizon.json", "horizon.png"]
+    data = json.loads((tmp_path / "horizon.json").read_text())
+    assert len(data["runs"]) == 4 and "conclusion" in data
+    assert (tmp_path / "horizon.png").read_bytes()[:8] == PNG_SIGNATURE
+    res = CliRunner().invoke(main, ["study", "horizon", "--help"])
+    assert res.exit_code == 0 and "--horizons" in res.output
+
+
+def test_joints_figure_draws_limits_and_reports_excursions(tmp_path: Path) -> None:
+    log = make_synthetic_log(n_a=4, duration=1.0)
+    lower, upper = np.array([-1.0, -0.2, -1.0, -0.2]), np.array([0.6, 2.4, 3.0, 2.4])
+    v_max = np.array([0.5, 8.0, 6.0, 8.0])
+    fig = joints.build_joints_figure(log, lower, upper, v_max, "joints", figsize=(7, 5), dpi=50)
+    ax_q, ax_v = fig.axes
+    names = log.actuator_names[2:]
+    for j, name in enumerate(names):
+        limits = sorted(float(ln.get_ydata()[0]) for ln in ax_q.lines if ln.get_gid() == f"limit:{name}")
+        assert limits == pytest.approx([lower[j], upper[j]])
+    # joint 0 rises to 0.8 rad in the synthetic log: 0.2 rad past its 0.6 limit
+    exc = joints.excursion(log.q[:, 4:], lower, upper)
+    assert exc[0] == pytest.approx(log.q[:, 4].max() - 0.6) and np.all(exc[1:] == 0)
+    assert f"{exc.max():.4f} rad" in ax_q.get_title()
+    # only the speed limit that the run comes close to is drawn
+    assert [ln.get_gid() for ln in ax_v.lines if ln.get_gid()] == [f"limit:{names[0]}"] * 2
+    path = joints.plot_joints(log, tmp_path / "j.png", "j", lower, upper, v_max, figsize=(7, 5), dpi=50)
+    assert path.read_bytes()[:8] == PNG_SIGNATURE
+    with pytest.raises(ValueError):
+        joints.build_joints_figure(log, lower[:3], upper, v_max)
