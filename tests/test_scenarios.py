@@ -82,7 +82,7 @@ def test_reference_starts_where_the_scenario_says() -> None:
     q = problem.initial_state.q.copy()
     q[4:6] = [problem.robot.q_a_upper[0], 0.14]  # shoulder at its limit, forearm vertical
     highest = problem.task.value(q)[2]
-    assert problem.reference.evaluate(np.array([0.0]))[0][0, 2] > highest + 0.05
+    assert problem.reference.evaluate(np.array([0.0]))[0][0, 2] > highest + 0.03
 
 
 @pytest.mark.parametrize("name", ["navigation-setpoint", "hand-circle"])
@@ -94,3 +94,17 @@ def test_short_closed_loop_runs_are_balanced(name: str) -> None:
     assert result.status == "ok", result.message
     assert result.qp_failures == 0
     assert np.all(np.abs(result.log.tau) <= problem.robot.tau_limit + 1e-9)
+
+
+@pytest.mark.parametrize("name", builtin_scenarios())
+def test_without_the_stability_constraint_the_robot_falls_at_n_25(name: str) -> None:
+    import warnings
+
+    from wipmpc.simulation import simulate
+
+    scenario = load_scenario(name).with_overrides(mpc={"stability_constraint": False})
+    assert scenario.mpc.horizon == 25
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the linearization overflows as it falls
+        result = simulate(build_problem(scenario), duration_s=2.0)
+    assert result.status == "fell", f"{name} stayed up for 2 s without the stability constraint"

@@ -339,6 +339,15 @@ def fit_equal_views(fig: Figure, axes: dict[str, Axes], bounds: np.ndarray, shar
     apply_limits(final)
 
 
+def point_marker(points: np.ndarray) -> dict[str, Any]:
+    """Line style extras that make a constant trajectory (a set-point) visible: a star at its point."""
+    pts = np.asarray(points, dtype=float)
+    finite = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(finite) and float(np.ptp(finite, axis=0).max()) < 1e-9:
+        return {"marker": "*", "ms": 14, "markevery": [0], "mec": "k", "mew": 0.6}
+    return {}
+
+
 def draw_trajectories(ax: Axes, view: str, log: SimulationLog) -> tuple[Any, Any]:
     """Draws the desired (green, dashed) and actual (red) task trajectories in a view.
 
@@ -348,7 +357,9 @@ def draw_trajectories(ax: Axes, view: str, log: SimulationLog) -> tuple[Any, Any
     i, j = VIEW_AXES[view]
     rd = task_points_3d(log.r_d)
     r = task_points_3d(log.r)
-    (des,) = ax.plot(rd[:, i], rd[:, j], "--", color=DESIRED_COLOR, lw=1.8, label="desired $r_d$", zorder=2)
+    (des,) = ax.plot(
+        rd[:, i], rd[:, j], "--", color=DESIRED_COLOR, lw=1.8, label="desired $r_d$", zorder=2, **point_marker(rd)
+    )
     (act,) = ax.plot(r[:, i], r[:, j], "-", color=ACTUAL_COLOR, lw=1.5, label="actual $r$", zorder=3)
     des.set_gid("desired")
     act.set_gid("actual")

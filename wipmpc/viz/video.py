@@ -84,7 +84,15 @@ class _Animator:
         for view, ax in self.axes.items():
             strobe.setup_view(ax, view, bounds)
             i, j = strobe.VIEW_AXES[view]
-            ax.plot(self.rd[:, i], self.rd[:, j], "--", color=strobe.DESIRED_COLOR, lw=1.8, zorder=2)
+            ax.plot(
+                self.rd[:, i],
+                self.rd[:, j],
+                "--",
+                color=strobe.DESIRED_COLOR,
+                lw=1.8,
+                zorder=2,
+                **strobe.point_marker(self.rd),
+            )
             (self.actual[view],) = ax.plot([], [], "-", color=strobe.ACTUAL_COLOR, lw=1.5, zorder=3, animated=True)
             (m_act,) = ax.plot([], [], "o", color=strobe.ACTUAL_COLOR, ms=5, zorder=6, animated=True)
             (m_des,) = ax.plot(
