@@ -62,7 +62,14 @@ def test_criteria_follow_the_issue() -> None:
 def test_report_writes_markdown_html_and_json(tmp_path: Path) -> None:
     out = tmp_path / "report"
     results = tmp_path / "docs" / "RESULTS.md"
-    entries = run_report(out, duration_s=0.3, scenarios=["navigation-sine"], results_md=results)
+    write_horizon_study(fake_study(fall_below=None), tmp_path / "study")
+    entries = run_report(
+        out,
+        duration_s=0.3,
+        scenarios=["navigation-sine"],
+        results_md=results,
+        horizon_studies=[tmp_path / "study" / "horizon.json"],
+    )
     assert [e.folder for e in entries] == ["navigation-sine", "navigation-sine-no-stability"]
     md = (out / "report.md").read_text()
     page = (out / "report.html").read_text()
@@ -79,6 +86,9 @@ def test_report_writes_markdown_html_and_json(tmp_path: Path) -> None:
     assert "joint_limits" in data["runs"][0]["summary"]
     table = results.read_text()
     assert "wipmpc report" in table and "| navigation-sine |" in table and "![" not in table
+    for text in (md, page, table):
+        assert "Horizon study" in text and "fell at every horizon tested" in text
+    assert (out / "horizon-navigation-sine.png").read_bytes()[:8] == PNG_SIGNATURE
 
 
 def test_report_command_line(tmp_path: Path) -> None:

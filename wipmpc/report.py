@@ -22,7 +22,10 @@ import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from wipmpc.studies.horizon import HorizonStudy
 
 #: Acceptance criteria (issue 3): RMS tracking error after the transient, by task kind; final
 #: error for set-point references.
@@ -145,6 +148,7 @@ def run_report(
     video: bool = False,
     ablation: bool = True,
     results_md: Path | None = None,
+    horizon_studies: Sequence[Path] = (),
     progress: Callable[[str], None] | None = None,
 ) -> list[Entry]:
     """Runs the scenarios (and their ablations) and writes report.md, report.html, report.json.
@@ -156,6 +160,8 @@ def run_report(
         video: Also write animation.mp4 for the IS-MPC runs.
         ablation: Also run each scenario without the stability constraint.
         results_md: Also write the tables, with the command that regenerates them, to this file.
+        horizon_studies: horizon.json files of ``wipmpc study horizon`` runs to include (their
+            table, conclusion and figure).
         progress: Called with a line of text after each run.
 
     Returns:
@@ -199,11 +205,29 @@ def run_report(
                 progress(
                     f"{folder}: {_status(summary)}, {'meets' if entry.met else 'MISSES'} {entry.criterion.describe()}"
                 )
-    command = command_line(duration_s, scenarios, video, ablation, out, results_md)
-    write_report(entries, out, command, wall_s=time.perf_counter() - started)
+    studies = [load_horizon_study(Path(p), out) for p in horizon_studies]
+    command = command_line(duration_s, scenarios, video, ablation, out, results_md, horizon_studies)
+    write_report(entries, out, command, wall_s=time.perf_counter() - started, studies=studies)
     if results_md is not None:
-        write_results_md(entries, Path(results_md), command)
+        write_results_md(entries, Path(results_md), command, studies=studies)
     return entries
+
+
+def load_horizon_study(path: Path, out: Path) -> HorizonStudy:
+    """Reads a horizon.json and copies its horizon.png (if any) into the report folder."""
+    import shutil
+
+    from wipmpc.errors import ConfigError
+    from wipmpc.studies.horizon import study_from_json
+
+    try:
+        study = study_from_json(json.loads(Path(path).read_text()))
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ConfigError(str(path), f"not a horizon study file ({type(e).__name__}: {e})") from e
+    png = Path(path).with_name("horizon.png")
+    if png.is_file():
+        shutil.copyfile(png, out / f"horizon-{study.scenario}.png")
+    return study
 
 
 def command_line(
@@ -213,6 +237,7 @@ def command_line(
     ablation: bool,
     out: Path,
     results_md: Path | None,
+    horizon_studies: Sequence[Path] = (),
 ) -> str:
     """The ``wipmpc report`` command that regenerates a report."""
     parts = ["wipmpc report", f"--out {out}"]
@@ -226,6 +251,8 @@ def command_line(
         parts.append("--no-ablation")
     if results_md is not None:
         parts.append(f"--results-md {results_md}")
+    for path in horizon_studies:
+        parts.append(f"--horizon-json {path}")
     return " ".join(parts)
 
 
@@ -360,7 +387,11 @@ def saturation_lines(entries: Sequence[Entry], threshold: float = 0.01) -> list[
 
 
 def _blocks(
-    entries: Sequence[Entry], command: str, wall_s: float | None, figures: bool = True
+    entries: Sequence[Entry],
+    command: str,
+    wall_s: float | None,
+    figures: bool = True,
+    studies: Sequence[HorizonStudy] = (),
 ) -> list[tuple[str, Any]]:
     """The report as blocks: ("h1"/"h2"/"h3", text), ("p", text), ("table", (header, rows)),
     ("img", (path, alt)), ("video", path); without the per-scenario figure sections if not ``figures``.
@@ -391,6 +422,17 @@ def _blocks(
     jt = joints_table([e for e in entries if e.stability_constraint])
     if jt[0]:
         blocks += [("h2", "Arm joint ranges (IS-MPC runs)"), ("table", jt)]
+    for study in studies:
+        from wipmpc.studies import horizon
+
+        blocks += [
+            ("h2", f"Horizon study: `{study.scenario}`"),
+            ("p", horizon.caption(study)),
+            ("table", horizon.table_rows(study)),
+            ("p", horizon.conclusion(study)),
+        ]
+        if figures:
+            blocks.append(("img", (f"horizon-{study.scenario}.png", f"horizon study on {study.scenario}")))
     if not figures:
         return blocks
     by_name: dict[str, list[Entry]] = {}
@@ -507,10 +549,12 @@ def render_html(blocks: list[tuple[str, Any]], root: Path, title: str = "wipmpc 
     )
 
 
-def write_report(entries: Sequence[Entry], out: Path, command: str, wall_s: float | None = None) -> list[Path]:
+def write_report(
+    entries: Sequence[Entry], out: Path, command: str, wall_s: float | None = None, studies: Sequence[HorizonStudy] = ()
+) -> list[Path]:
     """Writes report.md, report.html and report.json into ``out``."""
     out = Path(out)
-    blocks = _blocks(entries, command, wall_s)
+    blocks = _blocks(entries, command, wall_s, studies=studies)
     md, page, js = out / "report.md", out / "report.html", out / "report.json"
     md.write_text(render_markdown(blocks, out))
     page.write_text(render_html(blocks, out))
@@ -531,7 +575,7 @@ def write_report(entries: Sequence[Entry], out: Path, command: str, wall_s: floa
     return [md, page, js]
 
 
-def write_results_md(entries: Sequence[Entry], path: Path, command: str) -> Path:
+def write_results_md(entries: Sequence[Entry], path: Path, command: str, studies: Sequence[HorizonStudy] = ()) -> Path:
     """The report's tables (no figures), with the command that regenerates them."""
     blocks: list[tuple[str, Any]] = [
         ("h1", "Results"),
@@ -542,7 +586,7 @@ def write_results_md(entries: Sequence[Entry], path: Path, command: str) -> Path
             "machine and its load.",
         ),
     ]
-    blocks += _blocks(entries, command, None, figures=False)[2:]
+    blocks += _blocks(entries, command, None, figures=False, studies=studies)[2:]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(render_markdown(blocks, path.parent))

@@ -27,6 +27,13 @@ from wipmpc.errors import ConfigError
     type=click.Path(dir_okay=False, path_type=Path),
     help="Also write the tables to this Markdown file (e.g. docs/RESULTS.md).",
 )
+@click.option(
+    "--horizon-json",
+    "horizon_json",
+    multiple=True,
+    type=click.Path(dir_okay=False, exists=True, path_type=Path),
+    help="Include a `wipmpc study horizon` result (its horizon.json; repeatable).",
+)
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines.")
 def report(
     out: Path,
@@ -35,6 +42,7 @@ def report(
     video: bool,
     no_ablation: bool,
     results_md: Path | None,
+    horizon_json: tuple[Path, ...],
     quiet: bool,
 ) -> None:
     """Run the scenarios (and their ablation) and write report.md, report.html and report.json."""
@@ -49,6 +57,7 @@ def report(
         video=video,
         ablation=not no_ablation,
         results_md=results_md,
+        horizon_studies=horizon_json,
         progress=None if quiet else click.echo,
     )
     if not quiet:

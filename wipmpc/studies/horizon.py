@@ -9,6 +9,7 @@ fell, the tracking error after the transient and the controller's step time.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import warnings
@@ -207,25 +208,73 @@ def conclusion(study: HorizonStudy) -> str:
     return f"On {study.scenario}, {plain_txt}; {is_txt}."
 
 
-def markdown_table(study: HorizonStudy) -> str:
-    """The study as a Markdown table, one row per N."""
-    lines = [
-        f"Horizon study on `{study.scenario}`: {study.duration_s:g} s per run, δ = {study.dt:g} s, "
-        f"tracking error after {study.transient_s:g} s.",
-        "",
-        "| N | T_c [s] | IS-MPC | RMS [mm] | max [mm] | step median / p99 [ms] "
-        "| no stability constraint | RMS [mm] | max [mm] | step median / p99 [ms] |",
-        "|---:|---:|---|---:|---:|---:|---|---:|---:|---:|",
+def table_rows(study: HorizonStudy) -> tuple[list[str], list[list[str]]]:
+    """The study as a table: header and one row per N."""
+    header = [
+        "N",
+        "T_c [s]",
+        "IS-MPC",
+        "RMS [mm]",
+        "max [mm]",
+        "step median / p99 [ms]",
+        "no stability constraint",
+        "RMS [mm]",
+        "max [mm]",
+        "step median / p99 [ms]",
     ]
+    rows = []
     for n in study.horizons:
         a, b = study.run(n, True), study.run(n, False)
-        lines.append(
-            f"| {n} | {n * study.dt:.2f} | {_outcome(a)} | {_mm(a.rms_error_m)} | {_mm(a.max_error_m)} "
-            f"| {a.step_ms_median:.1f} / {a.step_ms_p99:.1f} | {_outcome(b)} | {_mm(b.rms_error_m)} "
-            f"| {_mm(b.max_error_m)} | {b.step_ms_median:.1f} / {b.step_ms_p99:.1f} |"
+        rows.append(
+            [
+                str(n),
+                f"{n * study.dt:.2f}",
+                _outcome(a),
+                _mm(a.rms_error_m),
+                _mm(a.max_error_m),
+                f"{a.step_ms_median:.1f} / {a.step_ms_p99:.1f}",
+                _outcome(b),
+                _mm(b.rms_error_m),
+                _mm(b.max_error_m),
+                f"{b.step_ms_median:.1f} / {b.step_ms_p99:.1f}",
+            ]
         )
+    return header, rows
+
+
+def caption(study: HorizonStudy) -> str:
+    """What the table's runs are."""
+    return (
+        f"Horizon study on `{study.scenario}`: {study.duration_s:g} s per run, δ = {study.dt:g} s, "
+        f"tracking error after {study.transient_s:g} s; every other setting as in the scenario file."
+    )
+
+
+def markdown_table(study: HorizonStudy) -> str:
+    """The study as a Markdown table, one row per N, with its caption and conclusion."""
+    header, rows = table_rows(study)
+    lines = [caption(study), "", "| " + " | ".join(header) + " |", "|" + "|".join("---:" for _ in header) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
     lines += ["", conclusion(study), ""]
     return "\n".join(lines)
+
+
+def study_from_json(data: dict[str, Any]) -> HorizonStudy:
+    """Reads back what :func:`study_to_json` wrote."""
+    names = {f.name for f in dataclasses.fields(HorizonRun)}
+
+    def number(v: Any) -> Any:
+        return math.nan if v is None else v
+
+    runs = tuple(HorizonRun(**{k: number(v) for k, v in r.items() if k in names}) for r in data["runs"])
+    return HorizonStudy(
+        scenario=data["scenario"],
+        duration_s=data["duration_s"],
+        transient_s=data["transient_s"],
+        dt=data["dt"],
+        horizons=tuple(data["horizons"]),
+        runs=runs,
+    )
 
 
 def study_to_json(study: HorizonStudy) -> dict[str, Any]:
