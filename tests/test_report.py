@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -113,10 +114,17 @@ def fake_study(fall_below: int | None) -> HorizonStudy:
 def test_horizon_study_conclusion() -> None:
     study = fake_study(fall_below=25)
     assert study.balanced_from(False) == 25 and study.balanced_from(True) == 5
+    assert study.tracks_from(True) == 5 and study.tracks_from(False) == 25
     assert "stops falling at N = 25" in conclusion(study)
     never = fake_study(fall_below=None)
     assert never.balanced_from(False) is None
     assert "fell at every horizon tested" in conclusion(never)
+    runaway = dataclasses.replace(
+        study, runs=tuple(dataclasses.replace(r, rms_error_m=30.0) if r.horizon < 25 else r for r in study.runs)
+    )
+    assert runaway.balanced_from(True) == 5 and runaway.tracks_from(True) == 25
+    assert "tracks the task from N = 25" in conclusion(runaway)
+    assert "balanced, **task lost**" in markdown_table(runaway)
     table = markdown_table(study)
     assert table.count("\n| ") == 5 and "**fell** at 0.50 s" in table
     assert parse_horizons("25, 5,10,5") == (5, 10, 25)

@@ -23,6 +23,8 @@ import numpy as np
 from wipmpc.errors import ConfigError
 
 DEFAULT_HORIZONS: tuple[int, ...] = (5, 10, 15, 25, 50, 75, 100)
+#: A balanced run whose RMS tracking error after the transient exceeds this has lost the task [m].
+TASK_LOST_M = 0.1
 
 
 @dataclass(frozen=True)
@@ -90,9 +92,19 @@ class HorizonStudy:
 
     def balanced_from(self, stability_constraint: bool) -> int | None:
         """Smallest tested N from which no run (at that N or any larger one) fell, or None."""
+        return self._from(stability_constraint, lambda r: r.status == "ok")
+
+    def tracks_from(self, stability_constraint: bool, lost_m: float = TASK_LOST_M) -> int | None:
+        """Smallest tested N from which every run stays balanced with RMS error ≤ ``lost_m``, or None."""
+        return self._from(
+            stability_constraint,
+            lambda r: r.status == "ok" and math.isfinite(r.rms_error_m) and r.rms_error_m <= lost_m,
+        )
+
+    def _from(self, stability_constraint: bool, good: Callable[[HorizonRun], bool]) -> int | None:
         result = None
         for n in reversed(self.horizons):
-            if self.run(n, stability_constraint).status != "ok":
+            if not good(self.run(n, stability_constraint)):
                 break
             result = n
         return result
@@ -183,7 +195,8 @@ def _mm(x: float) -> str:
 
 def _outcome(r: HorizonRun) -> str:
     if r.status == "ok":
-        return "balanced"
+        lost = not (math.isfinite(r.rms_error_m) and r.rms_error_m <= TASK_LOST_M)
+        return "balanced, **task lost**" if lost else "balanced"
     if r.status == "fell":
         return f"**fell** at {r.time_survived_s:.2f} s"
     return f"failed at {r.time_survived_s:.2f} s"
@@ -205,6 +218,14 @@ def conclusion(study: HorizonStudy) -> str:
         is_txt = "IS-MPC fell at the longest horizon tested"
     else:
         is_txt = f"IS-MPC keeps balance from N = {ismpc} (T_c = {ismpc * study.dt:.2f} s)"
+        tracks = study.tracks_from(True)
+        if tracks is None:
+            is_txt += f" but loses the task (RMS error > {1e3 * TASK_LOST_M:g} mm) at the longest horizon tested"
+        elif tracks != ismpc:
+            is_txt += (
+                f" and tracks the task from N = {tracks} (T_c = {tracks * study.dt:.2f} s); at shorter horizons it "
+                f"stays balanced but loses the task (RMS error > {1e3 * TASK_LOST_M:g} mm)"
+            )
     return f"On {study.scenario}, {plain_txt}; {is_txt}."
 
 
@@ -246,7 +267,8 @@ def caption(study: HorizonStudy) -> str:
     """What the table's runs are."""
     return (
         f"Horizon study on `{study.scenario}`: {study.duration_s:g} s per run, δ = {study.dt:g} s, "
-        f"tracking error after {study.transient_s:g} s; every other setting as in the scenario file."
+        f'tracking error after {study.transient_s:g} s ("task lost": RMS above {1e3 * TASK_LOST_M:g} mm); '
+        "every other setting as in the scenario file."
     )
 
 
@@ -320,7 +342,17 @@ def plot_horizon_study(study: HorizonStudy, path: Path, dpi: float = 120) -> Pat
     handles.append(Line2D([], [], ls="none", marker="x", color="k", mew=2, label="fell"))
     _legend_outside(ax_t, handles=handles, fontsize="small")
     ax_e.set_ylabel(f"RMS tracking error\nafter {study.transient_s:g} s [mm]")
-    ax_e.set_ylim(bottom=0.0)
+    ax_e.set_yscale("log")
+    ax_e.axhline(1e3 * TASK_LOST_M, color="0.5", ls="--", lw=1.0)
+    ax_e.text(
+        study.horizons[-1],
+        1e3 * TASK_LOST_M,
+        "task lost above ",
+        ha="right",
+        va="bottom",
+        fontsize="small",
+        color="0.4",
+    )
     _legend_outside(ax_e, fontsize="small")
     ax_ms.set_ylabel("controller step [ms]")
     ax_ms.axhline(1e3 * study.dt, color="0.5", ls="--", lw=1.0)

@@ -192,7 +192,7 @@ def build_pitch_figure(
     _legend_outside(ax_phi, fontsize="small")
 
     ax_eta.plot(t, log.eta_u, color="C1", lw=1.4, label="$\\eta_u$")
-    ax_eta.plot(t, log.eta_u_target, color="k", ls="--", lw=1.2, label="terminal target")
+    ax_eta.plot(t, log.eta_u_target, color="k", ls="--", lw=1.2, label="target of (13)\n$-f_u^*/\\lambda_u^*$")
     ax_eta.set_ylabel("unstable component\n$\\eta_u$ [rad/s]")
     ax_eta.set_xlabel("time t [s]")
     ax_eta.grid(True, alpha=0.3)
