@@ -386,12 +386,46 @@ def saturation_lines(entries: Sequence[Entry], threshold: float = 0.01) -> list[
     return lines
 
 
+def arm_static_loads(robot_name: str = "alter_ego") -> tuple[list[str], list[float], list[float]]:
+    """(arm actuator names, largest static gravity torques, torque limits) of a robot [N·m]."""
+    from wipmpc.robot.description import load_robot
+
+    robot = load_robot(robot_name)
+    return list(robot.actuated_names), static_gravity_torque(robot), robot.tau_limit[2:].tolist()
+
+
+def static_gravity_torque(robot, samples: int = 41) -> list[float]:
+    """Largest gravity torque each arm joint must hold at rest anywhere in its joint range [N·m].
+
+    Gravity on the links beyond each joint, over a grid of arm postures (body upright, φ = 0):
+    an arm actuator whose limit is above this value reaches its limit only through dynamic loads.
+    """
+    import itertools
+
+    import numpy as np
+    import pinocchio as pin
+
+    grids = [np.linspace(lo, hi, samples) for lo, hi in zip(robot.q_a_lower, robot.q_a_upper, strict=True)]
+    data = robot.model.createData()
+    worst = np.zeros(robot.n_a)
+    # the arms are independent chains: sweep joints pairwise (shoulder, elbow) per arm
+    pairs = [(j, j + 1) for j in range(0, robot.n_a - 1, 2)] or [(0,)]
+    for pair in pairs:
+        for values in itertools.product(*(grids[j] for j in pair)):
+            q = np.zeros(robot.nq)
+            q[[4 + j for j in pair]] = values
+            g = pin.computeGeneralizedGravity(robot.model, data, robot.pin_configuration(q))
+            worst[list(pair)] = np.maximum(worst[list(pair)], np.abs(g[robot.idx_v_a][list(pair)]))
+    return worst.tolist()
+
+
 def _blocks(
     entries: Sequence[Entry],
     command: str,
     wall_s: float | None,
     figures: bool = True,
     studies: Sequence[HorizonStudy] = (),
+    static_loads: tuple[list[str], list[float], list[float]] | None = None,
 ) -> list[tuple[str, Any]]:
     """The report as blocks: ("h1"/"h2"/"h3", text), ("p", text), ("table", (header, rows)),
     ("img", (path, alt)), ("video", path); without the per-scenario figure sections if not ``figures``.
@@ -419,6 +453,19 @@ def _blocks(
     sat = saturation_lines(entries)
     blocks.append(("h2", "Arm actuators at their torque limit (balanced runs)"))
     blocks += [("p", line) for line in sat] or [("p", "No arm actuator reaches its torque limit in a balanced run.")]
+    if static_loads:
+        names, loads, limits = static_loads
+        cells = ", ".join(
+            f"{short_actuator(n)} {load:.2f} / {lim:g} N·m" for n, load, lim in zip(names, loads, limits, strict=True)
+        )
+        blocks.append(
+            (
+                "p",
+                "Largest gravity torque each arm actuator must hold at rest anywhere in its joint range (body "
+                f"upright), against its limit: {cells}. Where this is below the limit, the actuator reaches its "
+                "limit only through dynamic loads (fast motion).",
+            )
+        )
     jt = joints_table([e for e in entries if e.stability_constraint])
     if jt[0]:
         blocks += [("h2", "Arm joint ranges (IS-MPC runs)"), ("table", jt)]
@@ -554,7 +601,7 @@ def write_report(
 ) -> list[Path]:
     """Writes report.md, report.html and report.json into ``out``."""
     out = Path(out)
-    blocks = _blocks(entries, command, wall_s, studies=studies)
+    blocks = _blocks(entries, command, wall_s, studies=studies, static_loads=arm_static_loads())
     md, page, js = out / "report.md", out / "report.html", out / "report.json"
     md.write_text(render_markdown(blocks, out))
     page.write_text(render_html(blocks, out))
@@ -586,7 +633,10 @@ def write_results_md(entries: Sequence[Entry], path: Path, command: str, studies
             "machine and its load.",
         ),
     ]
-    blocks += _blocks(entries, command, None, figures=False, studies=studies)[2:]
+    if studies:
+        names = ", ".join(f"`wipmpc study horizon {st.scenario}`" for st in studies)
+        blocks.append(("p", f"The horizon study files (horizon.json) come from {names} (default --out)."))
+    blocks += _blocks(entries, command, None, figures=False, studies=studies, static_loads=arm_static_loads())[2:]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(render_markdown(blocks, path.parent))
