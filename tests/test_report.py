@@ -167,3 +167,14 @@ def test_joints_figure_draws_limits_and_reports_excursions(tmp_path: Path) -> No
     assert path.read_bytes()[:8] == PNG_SIGNATURE
     with pytest.raises(ValueError):
         joints.build_joints_figure(log, lower[:3], upper, v_max)
+
+
+def test_static_gravity_torque_is_the_horizontal_arm_load() -> None:
+    from wipmpc.report import arm_static_loads
+
+    names, loads, limits = arm_static_loads()
+    assert names[:2] == ["right_shoulder_pitch_joint", "right_elbow_joint"]
+    # forearm 1.0 kg with its CoM 0.09 m from the elbow; upper arm 1.8 kg at 0.084 m, forearm CoM 0.258 m away
+    assert loads[1] == pytest.approx(1.0 * 9.81 * 0.09, rel=1e-3)
+    assert loads[0] == pytest.approx(9.81 * (1.8 * 0.084 + 1.0 * 0.258), rel=1e-3)
+    assert loads[2:] == pytest.approx(loads[:2]) and limits == [6.0, 1.1, 6.0, 1.1]

@@ -636,6 +636,7 @@ def write_results_md(entries: Sequence[Entry], path: Path, command: str, studies
     if studies:
         names = ", ".join(f"`wipmpc study horizon {st.scenario}`" for st in studies)
         blocks.append(("p", f"The horizon study files (horizon.json) come from {names} (default --out)."))
+    blocks.append(("p", "What the numbers mean, and what they do not show: docs/SCENARIOS.md, section Findings."))
     blocks += _blocks(entries, command, None, figures=False, studies=studies, static_loads=arm_static_loads())[2:]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
