@@ -10,8 +10,10 @@ import dataclasses
 import numpy as np
 import pytest
 
+from wipmpc.dynamics.feedback_linearization import PitchDynamics
 from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.ismpc.controller import ISMPC
+from wipmpc.ismpc.qp import QP
 from wipmpc.ismpc.stability import stability_row
 from wipmpc.problem import Problem, build_problem
 from wipmpc.scenarios.schema import Scenario, load_scenario
@@ -79,10 +81,7 @@ def start_beyond_the_limit(problem: Problem) -> RobotState:
     nu = problem.initial_state.nu.copy()
     q[4 + SHOULDER] = problem.robot.q_a_upper[SHOULDER] + 0.1
     nu[3 + SHOULDER] = 3.0
-    q[3] = problem.initial_state.q[3]
-    from wipmpc.dynamics.feedback_linearization import PitchDynamics
-
-    q[3] = PitchDynamics(problem.robot).equilibrium_pitch(q)
+    q[3] = PitchDynamics(problem.robot).equilibrium_pitch(q)  # balanced for that arm posture
     return RobotState(q=q, nu=nu)
 
 
@@ -92,6 +91,12 @@ def test_infeasible_hard_limits_keep_the_qp_feasible_through_the_slack() -> None
     controller = ISMPC(problem.robot, problem.task, problem.reference, problem.config)
     plan = controller.plan(0.0, state)
     assert plan.qp_ok, plan.qp_status
+    # The same QP with the state limits hard (every slack fixed at 0) has no solution ...
+    n = plan.U.size
+    qp = plan.qp
+    hard = QP(H=qp.H[:n, :n], g=qp.g[:n], G=qp.G[:, :n], h=qp.h, A=qp.A[:, :n], b=qp.b)
+    assert not registry.solve_qp(hard, "daqp").ok
+    assert qp.max_violation(np.r_[plan.U.reshape(-1), plan.slack]) < 1e-6  # ... the soft one is solved
     assert plan.slack.max() > 1e-3  # the position slack of the shoulder absorbs the violation
     assert np.all(plan.slack >= -1e-9)
     # Torque limits (15) are never softened: on the first sample they are exactly eq. (14).
