@@ -173,6 +173,7 @@ def run_report(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     names = list(scenarios) if scenarios else builtin_scenarios()
+    studies = [load_horizon_study(Path(p), out) for p in horizon_studies]  # fail early on a bad file
     entries: list[Entry] = []
     started = time.perf_counter()
     for name in names:
@@ -205,7 +206,6 @@ def run_report(
                 progress(
                     f"{folder}: {_status(summary)}, {'meets' if entry.met else 'MISSES'} {entry.criterion.describe()}"
                 )
-    studies = [load_horizon_study(Path(p), out) for p in horizon_studies]
     command = command_line(duration_s, scenarios, video, ablation, out, results_md, horizon_studies)
     write_report(entries, out, command, wall_s=time.perf_counter() - started, studies=studies)
     if results_md is not None:
