@@ -634,7 +634,13 @@ def write_results_md(entries: Sequence[Entry], path: Path, command: str, studies
         ),
     ]
     if studies:
-        names = ", ".join(f"`wipmpc study horizon {st.scenario}`" for st in studies)
+        from wipmpc.studies.horizon import DEFAULT_HORIZONS
+
+        def cmd(st: HorizonStudy) -> str:
+            opts = "" if st.horizons == DEFAULT_HORIZONS else f" --horizons {','.join(map(str, st.horizons))}"
+            return f"`wipmpc study horizon {st.scenario}{opts}`"
+
+        names = ", ".join(cmd(st) for st in studies)
         blocks.append(("p", f"The horizon study files (horizon.json) come from {names} (default --out)."))
     blocks.append(("p", "What the numbers mean, and what they do not show: docs/SCENARIOS.md, section Findings."))
     blocks += _blocks(entries, command, None, figures=False, studies=studies, static_loads=arm_static_loads())[2:]
