@@ -174,7 +174,7 @@ def test_static_gravity_torque_is_the_horizontal_arm_load() -> None:
 
     names, loads, limits = arm_static_loads()
     assert names[:2] == ["right_shoulder_pitch_joint", "right_elbow_joint"]
-    # forearm 1.0 kg with its CoM 0.09 m from the elbow; upper arm 1.8 kg at 0.084 m, forearm CoM 0.258 m away
-    assert loads[1] == pytest.approx(1.0 * 9.81 * 0.09, rel=1e-3)
-    assert loads[0] == pytest.approx(9.81 * (1.8 * 0.084 + 1.0 * 0.258), rel=1e-3)
+    # forearm 1.0 kg with its CoM 0.105 m from the elbow; upper arm 1.8 kg at 0.084 m, forearm CoM 0.273 m away
+    assert loads[1] == pytest.approx(1.0 * 9.81 * 0.105, rel=1e-3)
+    assert loads[0] == pytest.approx(9.81 * (1.8 * 0.084 + 1.0 * 0.273), rel=1e-3)
     assert loads[2:] == pytest.approx(loads[:2]) and limits == [6.0, 1.1, 6.0, 1.1]

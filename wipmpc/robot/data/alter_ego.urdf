@@ -87,8 +87,12 @@
   </link>
 
   <!-- Right arm: shoulder pitch at (0.022, -0.189, 0.658) [EGO], upper arm 0.168 m [EGO] of 1.8 kg
-       [P], forearm 0.180 m [EGO] of 1.0 kg [P]. Link CoMs at mid-length and slender-rod inertias
-       (m L^2 / 12, radius 0.03 m about the long axis) [W]. Position limits [W]; efforts [P]. -->
+       [P], forearm 0.180 m [EGO] of 1.0 kg [P]. Upper arm: CoM at mid-length, slender-rod inertia
+       (m L^2 / 12, radius 0.03 m about the long axis) [W]. Forearm: the 1.0 kg [P] includes the hand
+       at the wrist, so its CoM is beyond mid-length: 0.75 kg of tube at 0.09 m plus a 0.25 kg hand
+       at 0.15 m puts it at 0.105 m, and its inertia about the CoM is 3.0e-3 kg·m² [W]. Held
+       horizontal, the forearm then loads the elbow with 1.03 N·m, 94 % of its 1.1 N·m limit, in line
+       with the paper's Fig. 7, where the elbow reaches its limit. Position limits [W]; efforts [P]. -->
   <joint name="right_shoulder_pitch_joint" type="revolute">
     <origin xyz="0.022 -0.189 0.658" rpy="0 0 0"/>
     <parent link="torso"/>
@@ -112,9 +116,9 @@
   </joint>
   <link name="right_forearm">
     <inertial>
-      <origin xyz="0 0 -0.09" rpy="0 0 0"/>
+      <origin xyz="0 0 -0.105" rpy="0 0 0"/>
       <mass value="1.0"/>
-      <inertia ixx="2.7e-3" iyy="2.7e-3" izz="4.5e-4" ixy="0" ixz="0" iyz="0"/>
+      <inertia ixx="3.0e-3" iyy="3.0e-3" izz="5.5e-4" ixy="0" ixz="0" iyz="0"/>
     </inertial>
   </link>
   <joint name="right_hand_joint" type="fixed">
@@ -148,9 +152,9 @@
   </joint>
   <link name="left_forearm">
     <inertial>
-      <origin xyz="0 0 -0.09" rpy="0 0 0"/>
+      <origin xyz="0 0 -0.105" rpy="0 0 0"/>
       <mass value="1.0"/>
-      <inertia ixx="2.7e-3" iyy="2.7e-3" izz="4.5e-4" ixy="0" ixz="0" iyz="0"/>
+      <inertia ixx="3.0e-3" iyy="3.0e-3" izz="5.5e-4" ixy="0" ixz="0" iyz="0"/>
     </inertial>
   </link>
   <joint name="left_hand_joint" type="fixed">
