@@ -21,7 +21,7 @@ def _stats(values: np.ndarray) -> dict[str, float]:
 
 def summarize(result: SimulationResult, scenario: str, transient_s: float, stability_constraint: bool,
               torque_tolerance: float = 1e-6) -> dict[str, Any]:
-    """The summary of a run: status, tracking error after the transient, torques, step time."""
+    """The summary of a run: status, tracking error after the transient, torques, step time, disturbances."""
     log = result.log
     err = log.tracking_error
     after = err[log.t >= transient_s] if log.t.size else err
@@ -54,4 +54,5 @@ def summarize(result: SimulationResult, scenario: str, transient_s: float, stabi
         "qp_failures": int(result.qp_failures),
         "stability_constraint": bool(stability_constraint),
         "steps": int(log.t.size),
+        "disturbances": result.disturbances,
     }

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import gc
+import itertools
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
+from wipmpc.disturbances import Disturbances, Push
 from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.ismpc.controller import ISMPC
 from wipmpc.log import SimulationLog
@@ -30,6 +33,7 @@ class SimulationResult:
         message: Why it ended early, if it did.
         qp_failures: QPs that failed (each fell back on the shifted previous solution).
         plant: The plant's name.
+        disturbances: The ``disturbances`` block of the summary (pushes with the impulse applied).
     """
 
     log: SimulationLog
@@ -37,16 +41,64 @@ class SimulationResult:
     message: str
     qp_failures: int
     plant: str
+    disturbances: dict[str, Any] = field(default_factory=dict)
 
 
 def make_plant(problem: Problem, name: str | None = None) -> Plant:
-    """The plant of the scenario (or ``name``)."""
+    """The plant of the scenario (or ``name``), built on the robot of its model mismatch and payload.
+
+    The controller keeps ``problem.robot``; the reduced-model plant integrates the perturbed copy of
+    :func:`~wipmpc.robot.perturb.perturb_robot`, the MuJoCo plant applies the perturbation itself.
+    """
     name = name or problem.scenario.simulation.plant
+    perturbation = problem.scenario.disturbances.perturbation
+    where = f"{problem.scenario.source}: [disturbances]"
     if name == "mujoco":
         from wipmpc.plants.mujoco import MujocoPlant  # optional dependency
 
-        return MujocoPlant(problem.robot, problem.scenario)
-    return ReducedModelPlant(problem.robot, substep_s=problem.scenario.simulation.substep)
+        if perturbation.is_identity:
+            return MujocoPlant(problem.robot, problem.scenario)
+        from wipmpc.robot.perturb import check_perturbation
+
+        check_perturbation(perturbation, where)
+        return MujocoPlant(problem.robot, problem.scenario, perturbation=perturbation)
+    from wipmpc.robot.perturb import perturb_robot
+
+    robot = perturb_robot(problem.robot, perturbation, where)
+    return ReducedModelPlant(robot, substep_s=problem.scenario.simulation.substep)
+
+
+def _push_segments(pushes: tuple[Push, ...], t: float, dt: float) -> list[tuple[float, list[int]]]:
+    """[t, t + dt) cut at the pushes' start and end times: (length, indices of the active pushes)."""
+    eps = 1e-9
+    cuts = sorted({t, t + dt, *(e for p in pushes for e in (p.time_s, p.end_s) if t + eps < e < t + dt - eps)})
+    segments = []
+    for a, b in itertools.pairwise(cuts):
+        mid = 0.5 * (a + b)
+        segments.append((b - a, [i for i, p in enumerate(pushes) if p.time_s <= mid < p.end_s]))
+    return segments
+
+
+class _Sensor:
+    """Between plant and controller: Gaussian noise on (q, ν), then a delay of whole steps."""
+
+    def __init__(self, disturbances: Disturbances, n_a: int, rng: np.random.Generator) -> None:
+        self.q_std, self.nu_std = disturbances.noise.std(n_a)
+        self.noisy = not disturbances.noise.is_zero
+        self.delay = disturbances.delay_steps
+        self.rng = rng
+        self.buffer: list[RobotState] = []
+
+    def measure(self, state: RobotState) -> RobotState:
+        """The state the controller sees at this step (call once per step, in order)."""
+        if self.noisy:
+            q = state.q + self.q_std * self.rng.standard_normal(state.q.size)
+            nu = state.nu + self.nu_std * self.rng.standard_normal(state.nu.size)
+            state = RobotState(q=q, nu=nu)
+        self.buffer.append(state)
+        seen = self.buffer[max(0, len(self.buffer) - 1 - self.delay)]
+        del self.buffer[: max(0, len(self.buffer) - 1 - self.delay)]
+        return seen
 
 
 def simulate(
@@ -55,8 +107,16 @@ def simulate(
     plant: Plant | None = None,
     duration_s: float | None = None,
     progress: Callable[[int, int], None] | None = None,
+    rng: np.random.Generator | None = None,
 ) -> SimulationResult:
     """Runs the closed loop for the scenario's duration (or ``duration_s``).
+
+    The scenario's disturbances act here: each push is applied through ``plant.set_external_force``
+    over exactly [time, time + duration) (control intervals are cut at its ends), and the controller
+    sees the plant's state through the sensor noise and delay (``rng`` draws the noise; by default
+    a generator seeded with the disturbances' seed). Model mismatch and payload are in the plant
+    (see :func:`make_plant`). The log holds the true state; with noise or delay the measured one
+    is in ``log.extra["q_measured"]`` / ``["nu_measured"]`` (what the controller saw at step k).
 
     The run stops early when the robot falls or a step raises; what was computed is kept.
     BLAS is pinned to one thread and garbage collection is kept out of the timed steps.
@@ -74,6 +134,16 @@ def simulate(
     rows: dict[str, list] = {k: [] for k in ("t", "q", "nu", "tau", "tau_cmd", "r", "r_d", "phi_star", "eta_u",
                                              "eta_u_target", "skeleton", "mpc_ms", "qp_ok")}
     status, message = "ok", ""
+    disturbances = scenario.disturbances
+    heading = float(problem.initial_state.q[2])
+    for push in disturbances.pushes:  # bad names fail here, before the run
+        robot.frame_id(robot.hands.get(push.body, push.body), f"{scenario.source}: [disturbances] push body")
+    forces = [push.force_world(heading) for push in disturbances.pushes]
+    applied = [0.0] * len(disturbances.pushes)
+    pushes = disturbances.pushes
+    push_bodies = sorted({push.body for push in pushes})
+    sensor = _Sensor(disturbances, robot.n_a, rng or np.random.default_rng(disturbances.seed))
+    measured: dict[str, list] = {"q": [], "nu": []}
     plant.reset(problem.initial_state)
     state: RobotState = plant.state
     gc_was_enabled = gc.isenabled()
@@ -88,7 +158,11 @@ def simulate(
                 if abs(state.q[3]) > scenario.simulation.fall_pitch:
                     status, message = "fell", f"|φ| = {abs(state.q[3]):.2f} rad > {scenario.simulation.fall_pitch} at t = {t:.2f} s"
                     break
-                plan = controller.plan(t, state)
+                seen = state if disturbances.ideal_sensing else sensor.measure(state)
+                if not disturbances.ideal_sensing:
+                    measured["q"].append(seen.q)
+                    measured["nu"].append(seen.nu)
+                plan = controller.plan(t, seen)
                 r_d, _ = problem.reference.evaluate(np.array([t]))
                 eta = np.array([state.q[3], state.nu[2]])
                 rows["t"].append(t)
@@ -108,7 +182,16 @@ def simulate(
                     progress(k, steps)
                 if k == steps:
                     break
-                state = plant.step(plan.tau, dt)
+                if pushes:
+                    for length, active in _push_segments(pushes, t, dt):
+                        for body in push_bodies:
+                            total = sum((forces[i] for i in active if pushes[i].body == body), np.zeros(3))
+                            plant.set_external_force(body, total)
+                        for i in active:
+                            applied[i] += pushes[i].force_n * length
+                        state = plant.step(plan.tau, length)
+                else:
+                    state = plant.step(plan.tau, dt)
                 if k % 50 == 49:
                     gc.collect(0)
         except Exception as e:  # noqa: BLE001 - a run that fails midway still returns what it computed
@@ -146,5 +229,11 @@ def simulate(
         mpc_ms=arr("mpc_ms", ()),
         qp_ok=np.array(rows["qp_ok"], dtype=bool),
     )
+    if measured["q"]:
+        log.extra["q_measured"] = np.array(measured["q"][:n], dtype=float).reshape(n, nq)
+        log.extra["nu_measured"] = np.array(measured["nu"][:n], dtype=float).reshape(n, nv)
+    block = disturbances.summary(robot.n_a, heading, dt)
+    for entry, impulse in zip(block["pushes"], applied):
+        entry["applied_impulse_ns"] = impulse
     return SimulationResult(log=log, status=status, message=message, qp_failures=controller.qp_failures,
-                            plant=getattr(plant, "name", type(plant).__name__))
+                            plant=getattr(plant, "name", type(plant).__name__), disturbances=block)

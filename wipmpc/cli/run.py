@@ -57,8 +57,13 @@ def run_scenario(
     plant: str | None = None,
     video: bool = False,
     quiet: bool = False,
+    disturbances: dict | None = None,
 ) -> dict:
-    """Loads, simulates, summarizes and writes one scenario; returns the summary."""
+    """Loads, simulates, summarizes and writes one scenario; returns the summary.
+
+    ``disturbances`` are keyword arguments of :func:`wipmpc.disturbances.with_overrides` applied
+    to the scenario's ``[disturbances]``.
+    """
     from wipmpc.metrics import summarize
     from wipmpc.problem import build_problem
     from wipmpc.scenarios.schema import load_scenario
@@ -78,6 +83,12 @@ def run_scenario(
     if plant is not None:
         sim["plant"] = plant
     scenario = scenario.with_overrides(mpc=mpc, simulation=sim)
+    if disturbances:
+        import dataclasses
+
+        from wipmpc.disturbances import with_overrides
+
+        scenario = dataclasses.replace(scenario, disturbances=with_overrides(scenario.disturbances, **disturbances))
     problem = build_problem(scenario)
     out = out or Path("out") / (scenario.name + ("" if scenario.mpc.stability_constraint else "-no-stability"))
     steps = int(round(scenario.simulation.duration / scenario.mpc.dt))
@@ -144,6 +155,11 @@ def format_summary(s: dict) -> str:
         f"  controller step: median {m['median']:.2f} ms, p99 {m['p99']:.2f} ms, max {m['max']:.2f} ms; "
         f"QP failures {s['qp_failures']}"
     )
+    d = s.get("disturbances") or {}
+    if d.get("pushes"):
+        lines.append("  pushes: " + ", ".join(
+            f"{p['force_n']:.1f} N {p['direction']} on {p['body']} at {p['time_s']:.2f} s for {p['duration_s']:.3f} s "
+            f"({p['impulse_ns']:.2f} N·s)" for p in d["pushes"]))
     if "out" in s:
         lines.append(f"  results in {s['out']}/")
     return "\n".join(lines)
@@ -159,15 +175,29 @@ def format_summary(s: dict) -> str:
 @click.option("--plant", type=click.Choice(["reduced", "mujoco"]), help="Physics behind the simulation.")
 @click.option("--video", is_flag=True, help="Also write animation.mp4.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar or summary.")
+@click.option("--push", "pushes", multiple=True, metavar="TIME:FORCE_N:DURATION_S[:BODY[:DIRECTION]]",
+              help="A push (repeatable): FORCE_N signed (+ forward, - backward of the initial heading) or FX,FY "
+                   "in world; BODY a frame/body or hand label [torso]; DIRECTION forward/backward/left/right.")
+@click.option("--payload", metavar="KG[:FRAME]", help="Mass in a hand [right] that the controller does not know.")
+@click.option("--mass-scale", type=float, help="Plant link masses = this x the controller's.")
+@click.option("--inertia-scale", type=float, help="Plant link inertias = this x the controller's.")
+@click.option("--com-offset", metavar="X,Y,Z", help="Shift of the plant's body centre of mass [m], body frame.")
+@click.option("--wheel-radius-scale", type=float, help="Plant wheel radius = this x the controller's.")
+@click.option("--noise", metavar="SCALE|Q,../NU,..", help="Sensor noise: a scale of the default standard deviations, "
+              "or per-component standard deviations of q and ν separated by '/'.")
+@click.option("--delay", type=int, metavar="STEPS", help="Measurement delay in control steps.")
+@click.option("--seed", type=int, help="Seed of the sensor-noise generator.")
 def run(scenario: str, out: Path | None, no_stability_constraint: bool, solver: str | None, duration: float | None,
-        horizon: int | None, plant: str | None, video: bool, quiet: bool) -> None:
+        horizon: int | None, plant: str | None, video: bool, quiet: bool, **disturbance_options: object) -> None:
     """Simulate SCENARIO (a built-in name or a .toml file) and write results and plots."""
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise ConfigError("--duration", f"must be > 0, got {duration}")
     if horizon is not None and horizon < 1:
         raise ConfigError("--horizon", f"must be ≥ 1, got {horizon}")
+    from wipmpc.disturbances import cli_overrides
+
     summary = run_scenario(scenario, out, False if no_stability_constraint else None, solver, duration, horizon,
-                           plant, video, quiet)
+                           plant, video, quiet, disturbances=cli_overrides(**disturbance_options))
     if summary["status"] == "failed":
         raise SystemExit(1)
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from wipmpc.disturbances import Disturbances, disturbances_from_table
 from wipmpc.errors import ConfigError, UnknownNameError
 from wipmpc.references import REFERENCE_TYPES
 
@@ -202,6 +203,7 @@ class Scenario:
     mpc: MPCSpec
     simulation: SimulationSpec
     initial_state: InitialStateSpec
+    disturbances: Disturbances = field(default_factory=Disturbances)
     extra: dict[str, Any] = field(default_factory=dict)
 
     def with_overrides(self, **sections: dict[str, Any]) -> Scenario:
@@ -341,9 +343,11 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
     )
     i.finish()
 
+    disturbances = disturbances_from_table(top.table("disturbances"))
+
     extra = {}
     for key in list(raw):
-        if key not in top.used and key in ("disturbances", "state_limits"):
+        if key not in top.used and key in ("state_limits",):
             top.used.add(key)
             extra[key] = raw[key]
     top.finish()
@@ -357,5 +361,6 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         mpc=mpc,
         simulation=sim,
         initial_state=init,
+        disturbances=disturbances,
         extra=extra,
     )

@@ -1,0 +1,428 @@
+"""Disturbances of a run: pushes, model mismatch and payload, sensor noise and delay (data only).
+
+A :class:`Disturbances` is part of a scenario (its ``[disturbances]`` section, read by
+:func:`disturbances_from_table`) and can be changed from the command line
+(:func:`with_overrides`). :func:`wipmpc.simulation.simulate` applies the pushes through
+``Plant.set_external_force`` and the sensing between plant and controller; the plant is built on
+the perturbed model (:func:`wipmpc.simulation.make_plant`).
+
+A scenario file may hold, every key optional::
+
+    [disturbances]
+    seed = 0                 # of the sensor-noise generator
+    delay_steps = 0          # the controller sees the state measured this many steps ago
+    noise = 1.0              # a scale of DEFAULT_NOISE_Q / DEFAULT_NOISE_NU, or a table:
+    # noise = { q = [...], nu = [...] }   # per-component standard deviations (or one number each)
+
+    [disturbances.mismatch]  # the plant differs from the controller's model by this
+    mass_scale = 1.2
+    inertia_scale = 0.8
+    com_offset = [0.01, 0.0, 0.0]   # [m] body frame
+    wheel_radius_scale = 1.0
+
+    [disturbances.payload]   # a mass in a hand that the controller does not know
+    mass = 0.5               # [kg]
+    frame = "right"          # hand label or frame name
+
+    [[disturbances.push]]
+    time = 3.0               # [s]
+    force = 40.0             # [N] magnitude (or impulse = ... [N·s], force = impulse / duration)
+    duration = 0.1           # [s]
+    direction = "forward"    # forward/backward/left/right of the initial heading, or [x, y] in world
+    body = "torso"           # frame or body name of the URDF, or a hand label
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from wipmpc.errors import ConfigError
+from wipmpc.robot.perturbation import ModelPerturbation
+
+if TYPE_CHECKING:
+    from wipmpc.scenarios.schema import Table
+
+DIRECTIONS = ("forward", "backward", "left", "right")
+
+#: Standard deviations of the measurement noise at ``noise = 1``, per component of
+#: q = (x [m], y [m], θ, φ, q_a... [rad]): odometry-grade position, IMU-grade pitch, encoder-grade joints.
+DEFAULT_NOISE_Q = {"x": 2e-3, "y": 2e-3, "theta": 2e-3, "phi": 2e-3, "q_a": 1e-3}
+#: ... and of ν = (v [m/s], ω, v_φ, v_a... [rad/s]).
+DEFAULT_NOISE_NU = {"v": 1e-2, "omega": 1e-2, "v_phi": 1e-2, "v_a": 1e-2}
+
+
+@dataclass(frozen=True)
+class Push:
+    """A horizontal force held on a body for a while.
+
+    Attributes:
+        time_s: Start [s].
+        force_n: Magnitude [N] (> 0).
+        duration_s: How long it is held [s] (> 0).
+        direction: "forward", "backward", "left", "right" (relative to the robot's heading at
+            t = 0) or a horizontal world vector (x, y) (normalized).
+        body: Frame or body name of the URDF, or a hand label; the force acts at its origin.
+    """
+
+    time_s: float
+    force_n: float
+    duration_s: float
+    direction: str | tuple[float, float] = "forward"
+    body: str = "torso"
+
+    @property
+    def impulse_ns(self) -> float:
+        """F · duration [N·s]."""
+        return self.force_n * self.duration_s
+
+    @property
+    def end_s(self) -> float:
+        """When the force is removed [s]."""
+        return self.time_s + self.duration_s
+
+    def force_world(self, heading_rad: float) -> np.ndarray:
+        """The force vector [N] in world axes, for a robot whose initial heading is ``heading_rad``."""
+        if isinstance(self.direction, str):
+            c, s = math.cos(heading_rad), math.sin(heading_rad)
+            unit = {"forward": (c, s), "backward": (-c, -s), "left": (-s, c), "right": (s, -c)}[self.direction]
+        else:
+            unit = tuple(np.asarray(self.direction, dtype=float) / np.linalg.norm(self.direction))
+        return self.force_n * np.array([unit[0], unit[1], 0.0])
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Zero-mean Gaussian noise added to the measured state.
+
+    Attributes:
+        scale: Factor on :data:`DEFAULT_NOISE_Q` and :data:`DEFAULT_NOISE_NU` (0 = no noise); used
+            for the components that ``q_std`` / ``nu_std`` leave unset.
+        q_std: Standard deviation per component of q, or one number for all, or None.
+        nu_std: The same for ν.
+    """
+
+    scale: float = 0.0
+    q_std: tuple[float, ...] | float | None = None
+    nu_std: tuple[float, ...] | float | None = None
+
+    def std(self, n_a: int) -> tuple[np.ndarray, np.ndarray]:
+        """The standard deviations of q (4 + n_a) and ν (3 + n_a)."""
+        dq, dv = DEFAULT_NOISE_Q, DEFAULT_NOISE_NU
+        default_q = self.scale * np.r_[dq["x"], dq["y"], dq["theta"], dq["phi"], np.full(n_a, dq["q_a"])]
+        default_nu = self.scale * np.r_[dv["v"], dv["omega"], dv["v_phi"], np.full(n_a, dv["v_a"])]
+        return _std(self.q_std, default_q, "q"), _std(self.nu_std, default_nu, "nu")
+
+    @property
+    def is_zero(self) -> bool:
+        """True when no component has noise."""
+        return self.scale == 0.0 and not np.any(self.q_std or 0.0) and not np.any(self.nu_std or 0.0)
+
+
+def _std(value: tuple[float, ...] | float | None, default: np.ndarray, name: str) -> np.ndarray:
+    if value is None:
+        return default
+    if isinstance(value, (int, float)):
+        return np.full(default.size, float(value))
+    if len(value) != default.size:
+        raise ConfigError("noise", f"{name} needs {default.size} standard deviations for this robot, got {len(value)}")
+    return np.asarray(value, dtype=float)
+
+
+@dataclass(frozen=True)
+class Disturbances:
+    """What happens to a run besides the reference: pushes, mismatch, payload, sensing.
+
+    Attributes:
+        pushes: The pushes, in any order.
+        perturbation: Mismatch and payload of the plant (the controller keeps the nominal model).
+        noise: Measurement noise.
+        delay_steps: The controller at step k sees the measurement of step max(0, k − delay_steps).
+        seed: Seed of the noise generator (runs are reproducible).
+    """
+
+    pushes: tuple[Push, ...] = ()
+    perturbation: ModelPerturbation = field(default_factory=ModelPerturbation)
+    noise: SensorNoise = field(default_factory=SensorNoise)
+    delay_steps: int = 0
+    seed: int = 0
+
+    @property
+    def ideal_sensing(self) -> bool:
+        """True when the controller sees the plant's state as it is."""
+        return self.noise.is_zero and self.delay_steps == 0
+
+    def summary(self, n_a: int, heading_rad: float, dt: float) -> dict[str, Any]:
+        """The ``disturbances`` block of summary.json."""
+        p = self.perturbation
+        q_std, nu_std = self.noise.std(n_a)
+        return {
+            "pushes": [
+                {
+                    "time_s": push.time_s,
+                    "duration_s": push.duration_s,
+                    "force_n": push.force_n,
+                    "direction": push.direction if isinstance(push.direction, str) else list(push.direction),
+                    "force_world_n": push.force_world(heading_rad).tolist(),
+                    "body": push.body,
+                    "impulse_ns": push.impulse_ns,
+                }
+                for push in self.pushes
+            ],
+            "total_impulse_ns": float(sum(push.impulse_ns for push in self.pushes)),
+            "payload": {"mass_kg": p.payload_mass, "frame": p.payload_frame},
+            "mismatch": {
+                "mass_scale": p.mass_scale,
+                "inertia_scale": p.inertia_scale,
+                "com_offset_m": list(p.com_offset),
+                "wheel_radius_scale": p.wheel_radius_scale,
+            },
+            "noise": {"q_std": q_std.tolist(), "nu_std": nu_std.tolist()},
+            "delay_steps": self.delay_steps,
+            "delay_s": self.delay_steps * dt,
+            "seed": self.seed,
+        }
+
+
+# ---------------------------------------------------------------------------------------------
+# Parsing: the [disturbances] section of a scenario file and the `wipmpc run` options.
+
+
+def disturbances_from_table(tab: Table) -> Disturbances:
+    """Validates a ``[disturbances]`` table (see the module docstring); unknown keys are errors."""
+    seed = tab.number("seed", 0, integer=True, nonnegative=True)
+    delay = tab.number("delay_steps", 0, integer=True, nonnegative=True)
+    noise = SensorNoise()
+    if tab.has("noise"):
+        if isinstance(tab.raw["noise"], dict):
+            nt = tab.table("noise")
+            noise = SensorNoise(
+                scale=nt.number("scale", 0.0, nonnegative=True),
+                q_std=_tuple_or_number(nt.numbers("q", None, nonnegative=True)),
+                nu_std=_tuple_or_number(nt.numbers("nu", None, nonnegative=True)),
+            )
+            nt.finish()
+        else:
+            noise = SensorNoise(scale=tab.number("noise", nonnegative=True))
+    mm = tab.table("mismatch")
+    com = mm.numbers("com_offset", [0.0, 0.0, 0.0], size=3, allow_scalar=False)
+    mismatch = {
+        "mass_scale": mm.number("mass_scale", 1.0, positive=True),
+        "inertia_scale": mm.number("inertia_scale", 1.0, positive=True),
+        "com_offset": tuple(com),
+        "wheel_radius_scale": mm.number("wheel_radius_scale", 1.0, positive=True),
+    }
+    mm.finish()
+    pl = tab.table("payload")
+    payload_mass = pl.number("mass", 0.0, nonnegative=True)
+    payload_frame = pl.string("frame", "right")
+    pl.finish()
+    raw_pushes = tab.get("push", [])
+    if not isinstance(raw_pushes, list):
+        raise tab.error("push", "must be an array of tables ([[disturbances.push]])")
+    pushes = []
+    for k, raw in enumerate(raw_pushes):
+        pushes.append(_push_from_table(_sub(tab, raw, f"push[{k}]")))
+    tab.finish()
+    return Disturbances(
+        pushes=tuple(pushes),
+        perturbation=ModelPerturbation(payload_mass=payload_mass, payload_frame=payload_frame, **mismatch),
+        noise=noise,
+        delay_steps=delay,
+        seed=seed,
+    )
+
+
+def _sub(tab: Table, raw: Any, name: str) -> Table:
+    from wipmpc.scenarios.schema import Table
+
+    return Table(raw, tab.where, f"{tab.name}.{name}")
+
+
+def _tuple_or_number(value: Any) -> Any:
+    return tuple(value) if isinstance(value, list) else value
+
+
+def _push_from_table(t: Table) -> Push:
+    time_s = t.number("time", nonnegative=True)
+    duration = t.number("duration", 0.1, positive=True)
+    if t.has("force") == t.has("impulse"):
+        raise t.error("force", "give exactly one of force [N] and impulse [N·s]")
+    force = t.number("force", positive=True) if t.has("force") else t.number("impulse", positive=True) / duration
+    direction = t.get("direction", "forward")
+    if isinstance(direction, str):
+        direction = t.string("direction", choices=DIRECTIONS)
+    else:
+        vec = t.numbers("direction", size=2, allow_scalar=False)
+        if not any(vec):
+            raise t.error("direction", "the vector must be nonzero")
+        direction = (vec[0], vec[1])
+    body = t.string("body", "torso")
+    t.finish()
+    return Push(time_s=time_s, force_n=force, duration_s=duration, direction=direction, body=body)
+
+
+def parse_push_option(text: str) -> Push:
+    """Reads ``TIME:FORCE_N:DURATION_S[:BODY[:DIRECTION]]`` (the ``--push`` option).
+
+    FORCE_N is signed (positive: forward, negative: backward) or a world vector "FX,FY";
+    DIRECTION (forward/backward/left/right, of the initial heading) applies to |FORCE_N|.
+
+    Raises:
+        ConfigError: A field is missing or malformed.
+    """
+    where = f"--push {text}"
+    parts = text.split(":")
+    if not 3 <= len(parts) <= 5:
+        raise ConfigError(where, "expected TIME:FORCE_N:DURATION_S[:BODY[:DIRECTION]]")
+    try:
+        time_s, duration = float(parts[0]), float(parts[2])
+        components = [float(v) for v in parts[1].split(",")]
+    except ValueError as e:
+        raise ConfigError(where, f"TIME, FORCE_N and DURATION_S must be numbers ({e})") from e
+    if not (math.isfinite(time_s) and time_s >= 0):
+        raise ConfigError(where, f"TIME must be ≥ 0, got {parts[0]}")
+    if not (math.isfinite(duration) and duration > 0):
+        raise ConfigError(where, f"DURATION_S must be > 0, got {parts[2]}")
+    if len(components) not in (1, 2) or not all(math.isfinite(c) for c in components) or not any(components):
+        raise ConfigError(where, f"FORCE_N must be a nonzero number or FX,FY, got {parts[1]}")
+    body = parts[3] if len(parts) > 3 and parts[3] else "torso"
+    if len(components) == 2:
+        if len(parts) == 5:
+            raise ConfigError(where, "give a DIRECTION or a vector FX,FY, not both")
+        return Push(time_s, float(np.hypot(*components)), duration, (components[0], components[1]), body)
+    force = components[0]
+    if len(parts) == 5:
+        if parts[4] not in DIRECTIONS:
+            raise ConfigError(where, f"DIRECTION '{parts[4]}' is not one of: {', '.join(DIRECTIONS)}")
+        direction = parts[4] if force > 0 else _opposite(parts[4])
+    else:
+        direction = "forward" if force > 0 else "backward"
+    return Push(time_s, abs(force), duration, direction, body)
+
+
+def _opposite(direction: str) -> str:
+    return {"forward": "backward", "backward": "forward", "left": "right", "right": "left"}[direction]
+
+
+def parse_noise_option(text: str, where: str = "--noise") -> SensorNoise:
+    """Reads ``SCALE`` or ``Q_1,...,Q_nq/NU_1,...,NU_nv`` (standard deviations per component).
+
+    Raises:
+        ConfigError: Not numbers, or negative.
+    """
+    try:
+        if "/" in text:
+            q_text, nu_text = text.split("/", 1)
+            q = tuple(float(v) for v in q_text.split(","))
+            nu = tuple(float(v) for v in nu_text.split(","))
+            values = q + nu
+        else:
+            values = (float(text),)
+    except ValueError as e:
+        raise ConfigError(where, f"expected SCALE or Q_1,...,Q_nq/NU_1,...,NU_nv, got '{text}'") from e
+    if not all(math.isfinite(v) and v >= 0 for v in values):
+        raise ConfigError(where, f"standard deviations must be ≥ 0, got '{text}'")
+    if "/" in text:
+        return SensorNoise(q_std=q, nu_std=nu)
+    return SensorNoise(scale=values[0])
+
+
+def with_overrides(
+    base: Disturbances,
+    *,
+    pushes: tuple[Push, ...] = (),
+    payload_kg: float | None = None,
+    payload_frame: str | None = None,
+    mass_scale: float | None = None,
+    inertia_scale: float | None = None,
+    com_offset: tuple[float, float, float] | None = None,
+    wheel_radius_scale: float | None = None,
+    noise: SensorNoise | None = None,
+    delay_steps: int | None = None,
+    seed: int | None = None,
+) -> Disturbances:
+    """``base`` with the given fields replaced; ``pushes`` are added to the base's.
+
+    Raises:
+        ConfigError: A value is out of range (named by its command-line option).
+    """
+    checks = {
+        "--payload": (payload_kg, lambda v: v >= 0),
+        "--mass-scale": (mass_scale, lambda v: v > 0),
+        "--inertia-scale": (inertia_scale, lambda v: v > 0),
+        "--wheel-radius-scale": (wheel_radius_scale, lambda v: v > 0),
+        "--delay": (delay_steps, lambda v: v >= 0),
+        "--seed": (seed, lambda v: v >= 0),
+    }
+    for option, (value, ok) in checks.items():
+        if value is not None and not (math.isfinite(value) and ok(value)):
+            raise ConfigError(option, f"out of range: {value}")
+    changes = {
+        "mass_scale": mass_scale,
+        "inertia_scale": inertia_scale,
+        "com_offset": com_offset,
+        "wheel_radius_scale": wheel_radius_scale,
+        "payload_mass": payload_kg,
+        "payload_frame": payload_frame,
+    }
+    perturbation = dataclasses.replace(base.perturbation, **{k: v for k, v in changes.items() if v is not None})
+    return Disturbances(
+        pushes=base.pushes + tuple(pushes),
+        perturbation=perturbation,
+        noise=base.noise if noise is None else noise,
+        delay_steps=base.delay_steps if delay_steps is None else int(delay_steps),
+        seed=base.seed if seed is None else int(seed),
+    )
+
+
+def cli_overrides(
+    pushes: tuple[str, ...] = (),
+    payload: str | None = None,
+    mass_scale: float | None = None,
+    inertia_scale: float | None = None,
+    com_offset: str | None = None,
+    wheel_radius_scale: float | None = None,
+    noise: str | None = None,
+    delay: int | None = None,
+    seed: int | None = None,
+) -> dict[str, Any]:
+    """The keyword arguments of :func:`with_overrides` given by the ``wipmpc run`` options (as text).
+
+    Raises:
+        ConfigError: An option is malformed (named in the message).
+    """
+    out: dict[str, Any] = {}
+    if pushes:
+        out["pushes"] = tuple(parse_push_option(text) for text in pushes)
+    if payload is not None:
+        mass_text, _, frame = payload.partition(":")
+        try:
+            out["payload_kg"] = float(mass_text)
+        except ValueError as e:
+            raise ConfigError("--payload", f"expected KG[:FRAME], got '{payload}'") from e
+        if frame:
+            out["payload_frame"] = frame
+    if com_offset is not None:
+        try:
+            offset = tuple(float(v) for v in com_offset.split(","))
+        except ValueError as e:
+            raise ConfigError("--com-offset", f"expected X,Y,Z [m], got '{com_offset}'") from e
+        if len(offset) != 3 or not all(math.isfinite(v) for v in offset):
+            raise ConfigError("--com-offset", f"expected 3 finite numbers X,Y,Z [m], got '{com_offset}'")
+        out["com_offset"] = offset
+    if noise is not None:
+        out["noise"] = parse_noise_option(noise)
+    values = {
+        "mass_scale": mass_scale,
+        "inertia_scale": inertia_scale,
+        "wheel_radius_scale": wheel_radius_scale,
+        "delay_steps": delay,
+        "seed": seed,
+    }
+    out.update({k: v for k, v in values.items() if v is not None})
+    return out

@@ -1,0 +1,95 @@
+"""Applying a :class:`~wipmpc.robot.perturbation.ModelPerturbation` to a Pinocchio robot model.
+
+The reduced-model plant is built on the perturbed copy while the controller keeps the nominal
+robot: the controller's model is then wrong by exactly the perturbation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+from wipmpc.errors import ConfigError
+from wipmpc.robot.description import Robot, build_robot, load_joint_map
+from wipmpc.robot.perturbation import ModelPerturbation
+
+#: The Pinocchio joint that carries the body (the URDF's root link and every link locked to it).
+BODY_JOINT = "base_pitch"
+
+
+def check_perturbation(perturbation: ModelPerturbation, where: str = "perturbation") -> None:
+    """Rejects scales that are not positive or values that are not finite.
+
+    Raises:
+        ConfigError: A scale is ≤ 0, the payload mass is < 0, or a value is not finite.
+    """
+    for key in ("mass_scale", "inertia_scale", "wheel_radius_scale"):
+        value = getattr(perturbation, key)
+        if not (math.isfinite(value) and value > 0):
+            raise ConfigError(where, f"{key} must be > 0, got {value!r}")
+    if not (math.isfinite(perturbation.payload_mass) and perturbation.payload_mass >= 0):
+        raise ConfigError(where, f"payload_mass must be ≥ 0, got {perturbation.payload_mass!r}")
+    if len(perturbation.com_offset) != 3 or not all(math.isfinite(v) for v in perturbation.com_offset):
+        raise ConfigError(where, f"com_offset needs 3 finite entries, got {perturbation.com_offset!r}")
+
+
+def perturb_robot(robot: Robot, perturbation: ModelPerturbation, where: str = "perturbation") -> Robot:
+    """A copy of ``robot`` whose Pinocchio model is the "real" robot described by ``perturbation``.
+
+    In this order: the wheel radius is changed by rebuilding the robot from its joint map with the
+    ``wheel_radius`` override (so R, G_pin and the axle height change together); every link mass is
+    multiplied by ``mass_scale`` and every rotational inertia (about the link's centre of mass) by
+    ``inertia_scale``; the body's centre of mass (the body joint's inertia: the root link with the
+    links locked to it) moves by ``com_offset`` in the body frame; and a point mass
+    ``payload_mass`` is appended to the parent joint of the payload frame at that frame's origin
+    (not scaled). The identity perturbation returns ``robot`` itself.
+
+    Args:
+        robot: The nominal robot (left unchanged).
+        perturbation: How the plant differs from it.
+        where: Prefix of error messages (e.g. the scenario file and key).
+
+    Returns:
+        The perturbed robot; same coordinates, actuators and limits as ``robot``.
+
+    Raises:
+        ConfigError: A value is out of range, or the wheel radius must change but the robot has
+            no joint-map file to rebuild from.
+        UnknownNameError: The payload frame is neither a hand label nor a frame of the model.
+    """
+    import pinocchio as pin
+
+    check_perturbation(perturbation, where)
+    if perturbation.is_identity:
+        return robot
+    p = perturbation
+    if p.payload_mass > 0:
+        robot.hand_frame(p.payload_frame, f"{where}: payload_frame")  # fail before any work
+    if p.wheel_radius_scale != 1.0:
+        source = Path(robot.source)
+        if not source.is_file():
+            raise ConfigError(where, f"wheel_radius_scale needs the robot's joint-map file, not '{robot.source}'")
+        jm = dataclasses.replace(load_joint_map(source), wheel_radius=robot.R * p.wheel_radius_scale)
+        robot = build_robot(jm)
+    model = pin.Model(robot.model)
+    for jid in range(1, model.njoints):
+        inertia = model.inertias[jid]
+        if inertia.mass == 0.0:
+            continue
+        model.inertias[jid] = pin.Inertia(
+            inertia.mass * p.mass_scale, np.array(inertia.lever), np.array(inertia.inertia) * p.inertia_scale
+        )
+    if any(p.com_offset):
+        jid = model.getJointId(BODY_JOINT)
+        inertia = model.inertias[jid]
+        model.inertias[jid] = pin.Inertia(
+            inertia.mass, np.array(inertia.lever) + np.asarray(p.com_offset, dtype=float), np.array(inertia.inertia)
+        )
+    if p.payload_mass > 0:
+        frame = model.frames[model.getFrameId(robot.hand_frame(p.payload_frame))]
+        point = pin.Inertia(p.payload_mass, np.array(frame.placement.translation), np.zeros((3, 3)))
+        model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + point
+    return dataclasses.replace(robot, model=model)
