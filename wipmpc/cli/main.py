@@ -39,5 +39,11 @@ def _register() -> None:
     main.add_command(_run.run)
     main.add_command(_run.list_scenarios)
 
+    from wipmpc.cli import campaign as _campaign
+    from wipmpc.cli import study as _study
+
+    main.add_command(_campaign.campaign)
+    main.add_command(_study.study)
+
 
 _register()

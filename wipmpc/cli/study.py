@@ -1,0 +1,79 @@
+"""``wipmpc study push SCENARIO``: the largest push survived, forward and backward, by bisection."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+
+@click.group()
+def study() -> None:
+    """Studies that search over disturbances."""
+
+
+@study.command("push")
+@click.argument("scenario")
+@click.option("--plant", type=click.Choice(["reduced", "mujoco"]), default="reduced", show_default=True)
+@click.option("--duration-s", type=float, default=0.1, show_default=True, help="Push duration [s].")
+@click.option("--at", "at_s", type=float, default=3.0, show_default=True, help="Push start [s].")
+@click.option("--body", default="torso", show_default=True, help="Frame or body pushed (or a hand label).")
+@click.option("--settle-s", type=float, default=3.0, show_default=True, help="Simulated time after the push [s].")
+@click.option(
+    "--tolerance", "tolerance_ns", type=float, default=0.1, show_default=True, help="Final bracket width [N·s]."
+)
+@click.option("--directions", default="forward,backward", show_default=True, help="Comma-separated directions.")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Output folder [default: out/study-push-SCENARIO-PLANT].",
+)
+def push(
+    scenario: str,
+    plant: str,
+    duration_s: float,
+    at_s: float,
+    body: str,
+    settle_s: float,
+    tolerance_ns: float,
+    directions: str,
+    out: Path | None,
+) -> None:
+    """Largest push impulse SCENARIO survives in each direction (one process per direction)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from wipmpc.campaign import write_json_atomic, write_text_atomic
+    from wipmpc.problem import build_problem
+    from wipmpc.scenarios.schema import load_scenario
+    from wipmpc.study import PushStudy, format_markdown, largest_push
+
+    problem = build_problem(load_scenario(scenario))  # bad names fail here, in one line
+    problem.robot.frame_id(problem.robot.hands.get(body, body), "--body")
+    if plant == "mujoco":
+        from wipmpc.simulation import make_plant
+
+        make_plant(problem, "mujoco").close()
+    studies = [
+        PushStudy(scenario, plant, d.strip(), at_s, duration_s, body, settle_s, tolerance_ns)
+        for d in directions.split(",")
+    ]
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=len(studies), mp_context=ctx) as pool:
+        limits = list(pool.map(largest_push, studies))
+    out = out or Path("out") / f"study-push-{problem.scenario.name}-{plant}"
+    out.mkdir(parents=True, exist_ok=True)
+    data = {
+        "scenario": problem.scenario.name,
+        "plant": plant,
+        "body": body,
+        "at_s": at_s,
+        "duration_s": duration_s,
+        "settle_s": settle_s,
+        "tolerance_ns": tolerance_ns,
+        "results": [lim.as_dict() for lim in limits],
+    }
+    write_json_atomic(out / "push_study.json", data)
+    text = format_markdown(limits)
+    write_text_atomic(out / "push_study.md", text)
+    click.echo(text + f"\nresults in {out}/ (push_study.json, push_study.md)")

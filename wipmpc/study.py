@@ -1,0 +1,173 @@
+"""Push-recovery study: the largest push impulse a scenario survives, by bracketing and bisection.
+
+For a direction (forward or backward of the initial heading), a body, a start time and a push
+duration, the force magnitude F is bracketed (doubled or halved from a first guess until one run
+survives and one falls) and then bisected until the bracket is narrower than the tolerance in
+impulse, F · duration. Survival means the run ends with status "ok" (|φ| never passed the
+scenario's fall threshold) ``settle_s`` after the push. The search assumes survival is monotone
+in F; every evaluation is kept in the result so that this can be checked.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from wipmpc.disturbances import DIRECTIONS, Push
+from wipmpc.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class PushStudy:
+    """What to search.
+
+    Attributes:
+        scenario: Scenario name or path.
+        plant: "reduced" or "mujoco".
+        direction: "forward", "backward", "left" or "right" of the initial heading.
+        at_s: Push start [s].
+        duration_s: Push duration [s].
+        body: Frame or body name, or hand label.
+        settle_s: Simulated time after the push [s].
+        tolerance_ns: Width of the final bracket in impulse [N·s].
+        first_force_n: First force tried [N].
+        max_force_n: Give up bracketing above this [N].
+    """
+
+    scenario: str
+    plant: str = "reduced"
+    direction: str = "forward"
+    at_s: float = 3.0
+    duration_s: float = 0.1
+    body: str = "torso"
+    settle_s: float = 3.0
+    tolerance_ns: float = 0.1
+    first_force_n: float = 20.0
+    max_force_n: float = 5000.0
+
+    def __post_init__(self) -> None:
+        if self.direction not in DIRECTIONS:
+            raise ConfigError("--direction", f"'{self.direction}' is not one of: {', '.join(DIRECTIONS)}")
+        for key in ("duration_s", "settle_s", "tolerance_ns", "first_force_n", "max_force_n"):
+            if not getattr(self, key) > 0:
+                raise ConfigError(
+                    f"--{key.rsplit('_', 1)[0].replace('_', '-')}", f"must be > 0, got {getattr(self, key)}"
+                )
+        if not self.at_s >= 0:
+            raise ConfigError("--at", f"must be ≥ 0, got {self.at_s}")
+
+
+@dataclass
+class PushLimit:
+    """The result of one direction.
+
+    Attributes:
+        study: What was searched.
+        survived_force_n: Largest force survived [N] (0 if none).
+        failed_force_n: Smallest force that made the robot fall [N] (None if none up to the max).
+        evaluations: (force [N], impulse [N·s], survived, status message) of every run, in order.
+    """
+
+    study: PushStudy
+    survived_force_n: float = 0.0
+    failed_force_n: float | None = None
+    evaluations: list[tuple[float, float, bool, str]] = field(default_factory=list)
+
+    @property
+    def survived_impulse_ns(self) -> float:
+        """Largest impulse survived [N·s]."""
+        return self.survived_force_n * self.study.duration_s
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        d = self.study.duration_s
+        return {
+            "direction": self.study.direction,
+            "largest_survived_impulse_ns": self.survived_impulse_ns,
+            "largest_survived_force_n": self.survived_force_n,
+            "smallest_failed_impulse_ns": None if self.failed_force_n is None else self.failed_force_n * d,
+            "smallest_failed_force_n": self.failed_force_n,
+            "evaluations": [
+                {"force_n": f, "impulse_ns": i, "survived": s, "status": m} for f, i, s, m in self.evaluations
+            ],
+        }
+
+
+def _survives(study: PushStudy, force_n: float) -> tuple[bool, str]:
+    from wipmpc.problem import build_problem
+    from wipmpc.scenarios.schema import load_scenario
+    from wipmpc.simulation import make_plant, simulate
+
+    scenario = load_scenario(study.scenario)
+    duration = study.at_s + study.duration_s + study.settle_s
+    scenario = scenario.with_overrides(simulation={"plant": study.plant, "duration": duration})
+    push = Push(study.at_s, force_n, study.duration_s, study.direction, study.body)
+    scenario = dataclasses.replace(scenario, disturbances=dataclasses.replace(scenario.disturbances, pushes=(push,)))
+    problem = build_problem(scenario)
+    plant = make_plant(problem)
+    try:
+        result = simulate(problem, plant=plant)
+    finally:
+        plant.close()
+    return result.status == "ok", result.status + (f": {result.message}" if result.message else "")
+
+
+def largest_push(study: PushStudy) -> PushLimit:
+    """Brackets then bisects the force until the impulse bracket is within the tolerance."""
+    out = PushLimit(study)
+
+    def survives(force: float) -> bool:
+        ok, message = _survives(study, force)
+        out.evaluations.append((force, force * study.duration_s, ok, message))
+        return ok
+
+    force = study.first_force_n
+    lo, hi = 0.0, None
+    if survives(force):
+        lo = force
+        while hi is None and force < study.max_force_n:
+            force = min(2.0 * force, study.max_force_n)
+            if survives(force):
+                lo = force
+            else:
+                hi = force
+    else:
+        hi = force
+        while lo == 0.0 and (hi * study.duration_s) > study.tolerance_ns:
+            force = 0.5 * hi
+            if survives(force):
+                lo = force
+            else:
+                hi = force
+    if hi is not None:
+        while (hi - lo) * study.duration_s > study.tolerance_ns:
+            mid = 0.5 * (lo + hi)
+            if survives(mid):
+                lo = mid
+            else:
+                hi = mid
+    out.survived_force_n, out.failed_force_n = lo, hi
+    return out
+
+
+def format_markdown(limits: list[PushLimit]) -> str:
+    """The results as a markdown table."""
+    s = limits[0].study
+    lines = [
+        f"# Push recovery: {s.scenario} on the {s.plant} plant",
+        "",
+        f"Push on `{s.body}` at t = {s.at_s:g} s for {s.duration_s:g} s, survival judged {s.settle_s:g} s after it; "
+        f"bisection on the force to {s.tolerance_ns:g} N·s.",
+        "",
+        "| direction | largest survived [N·s] | force [N] | smallest fall [N·s] | runs |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for lim in limits:
+        d = lim.as_dict()
+        fail = d["smallest_failed_impulse_ns"]
+        lines.append(
+            f"| {d['direction']} | {d['largest_survived_impulse_ns']:.2f} | {d['largest_survived_force_n']:.1f} | "
+            f"{'none up to the max' if fail is None else f'{fail:.2f}'} | {len(d['evaluations'])} |"
+        )
+    return "\n".join(lines) + "\n"
