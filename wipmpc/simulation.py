@@ -72,6 +72,8 @@ def _push_segments(pushes: tuple[Push, ...], t: float, dt: float) -> list[tuple[
     """[t, t + dt) cut at the pushes' start and end times: (length, indices of the active pushes)."""
     eps = 1e-9
     cuts = sorted({t, t + dt, *(e for p in pushes for e in (p.time_s, p.end_s) if t + eps < e < t + dt - eps)})
+    if len(cuts) == 2:  # not cut: step by δ itself (t + δ − t may differ from δ in the last bit)
+        return [(dt, [i for i, p in enumerate(pushes) if p.time_s <= t + 0.5 * dt < p.end_s])]
     segments = []
     for a, b in itertools.pairwise(cuts):
         mid = 0.5 * (a + b)
