@@ -502,7 +502,8 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
         problem = build_problem(scenario)
         plant = make_plant(problem)
         try:
-            result = simulate(problem, plant=plant)
+            with np.errstate(all="ignore"):  # a diverging (falling) run is a result, not a warning
+                result = simulate(problem, plant=plant)
         finally:
             plant.close()
         summary = summarize(result, scenario.name, scenario.simulation.transient, scenario.mpc.stability_constraint)

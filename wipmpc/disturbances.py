@@ -255,7 +255,7 @@ def _push_from_table(t: Table) -> Push:
     force = t.number("force", positive=True) if t.has("force") else t.number("impulse", positive=True) / duration
     direction = t.get("direction", "forward")
     if isinstance(direction, str):
-        direction = t.string("direction", choices=DIRECTIONS)
+        direction = t.string("direction", "forward", choices=DIRECTIONS)
     else:
         vec = t.numbers("direction", size=2, allow_scalar=False)
         if not any(vec):

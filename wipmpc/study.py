@@ -14,6 +14,8 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from wipmpc.disturbances import DIRECTIONS, Push
 from wipmpc.errors import ConfigError
 
@@ -107,7 +109,8 @@ def _survives(study: PushStudy, force_n: float) -> tuple[bool, str]:
     problem = build_problem(scenario)
     plant = make_plant(problem)
     try:
-        result = simulate(problem, plant=plant)
+        with np.errstate(all="ignore"):  # a diverging (falling) run is a result, not a warning
+            result = simulate(problem, plant=plant)
     finally:
         plant.close()
     return result.status == "ok", result.status + (f": {result.message}" if result.message else "")

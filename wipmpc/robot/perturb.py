@@ -42,8 +42,8 @@ def perturb_robot(robot: Robot, perturbation: ModelPerturbation, where: str = "p
     In this order: the wheel radius is changed by rebuilding the robot from its joint map with the
     ``wheel_radius`` override (so R, G_pin and the axle height change together); every link mass is
     multiplied by ``mass_scale`` and every rotational inertia (about the link's centre of mass) by
-    ``inertia_scale``; the body's centre of mass (the body joint's inertia: the root link with the
-    links locked to it) moves by ``com_offset`` in the body frame; and a point mass
+    ``inertia_scale``; the centre of mass of the URDF's root link (the body) moves by ``com_offset``
+    in its frame (the links locked to it stay where they are); and a point mass
     ``payload_mass`` is appended to the parent joint of the payload frame at that frame's origin
     (not scaled). The identity perturbation returns ``robot`` itself.
 
@@ -83,13 +83,30 @@ def perturb_robot(robot: Robot, perturbation: ModelPerturbation, where: str = "p
             inertia.mass * p.mass_scale, np.array(inertia.lever), np.array(inertia.inertia) * p.inertia_scale
         )
     if any(p.com_offset):
+        # the root link's own mass moves (as in the MuJoCo plant); links locked to it stay
         jid = model.getJointId(BODY_JOINT)
-        inertia = model.inertias[jid]
-        model.inertias[jid] = pin.Inertia(
-            inertia.mass, np.array(inertia.lever) + np.asarray(p.com_offset, dtype=float), np.array(inertia.inertia)
-        )
+        root = next(f for f in model.frames if f.parentJoint == jid and f.type == pin.FrameType.BODY)
+        mass = root.inertia.mass * p.mass_scale
+        lever = root.placement.act(np.array(root.inertia.lever))
+        offset = root.placement.rotation @ np.asarray(p.com_offset, dtype=float)
+        model.inertias[jid] = _move_point_mass(model.inertias[jid], mass, lever, lever + offset)
     if p.payload_mass > 0:
         frame = model.frames[model.getFrameId(robot.hand_frame(p.payload_frame))]
         point = pin.Inertia(p.payload_mass, np.array(frame.placement.translation), np.zeros((3, 3)))
         model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + point
     return dataclasses.replace(robot, model=model)
+
+
+def _move_point_mass(inertia: object, mass: float, old: np.ndarray, new: np.ndarray) -> object:
+    """``inertia`` with a part of mass ``mass`` moved from point ``old`` to ``new`` (parallel axes)."""
+    import pinocchio as pin
+
+    def steiner(m: float, p: np.ndarray) -> np.ndarray:  # m (|p|² I − p pᵀ)
+        return m * (p @ p * np.eye(3) - np.outer(p, p))
+
+    total = inertia.mass
+    com = np.array(inertia.lever)
+    first_moment = total * com + mass * (new - old)
+    about_origin = np.array(inertia.inertia) + steiner(total, com) - steiner(mass, old) + steiner(mass, new)
+    com_new = first_moment / total
+    return pin.Inertia(total, com_new, about_origin - steiner(total, com_new))
