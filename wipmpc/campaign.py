@@ -655,6 +655,7 @@ def run_campaign(
     workers: int | None = None,
     progress: bool = True,
     only: Iterable[int] | None = None,
+    connect_timeout_s: float = 10.0,
 ) -> CampaignResult:
     """Runs the campaign's missing runs in parallel, writing each record as it completes.
 
@@ -665,6 +666,7 @@ def run_campaign(
         workers: Processes of the local pool [default: CPU count].
         progress: Show a tqdm bar on stderr.
         only: Run just these indices (with the others already done or not).
+        connect_timeout_s: How long to try reaching the Dask scheduler [s].
 
     Raises:
         ConfigError: The results folder holds another campaign, the cluster cannot be reached, or
@@ -709,7 +711,7 @@ def run_campaign(
         bar = tqdm(total=len(wanted), initial=len(skipped), desc=campaign.name, unit="run", dynamic_ncols=True)
     try:
         specs = [sample_run(campaign, i) for i in todo]
-        for record in _execute(specs, cluster, workers):
+        for record in _execute(specs, cluster, workers, connect_timeout_s):
             record["fingerprint"] = campaign.fingerprint
             write_json_atomic(runs_dir / _RUN_FILE.format(record["index"]), record)
             done[record["index"]] = record
@@ -726,12 +728,14 @@ def run_campaign(
     return CampaignResult(records=records, executed=executed, skipped=skipped, aggregate=agg, out=out)
 
 
-def _execute(specs: list[RunSpec], cluster: str | None, workers: int | None) -> Iterator[dict[str, Any]]:
+def _execute(
+    specs: list[RunSpec], cluster: str | None, workers: int | None, timeout_s: float = 10.0
+) -> Iterator[dict[str, Any]]:
     """Records in completion order, from a local process pool or a Dask cluster (same submit API)."""
     if not specs:
         return
     if cluster is not None:
-        yield from _execute_dask(specs, cluster)
+        yield from _execute_dask(specs, cluster, timeout_s)
         return
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -747,19 +751,20 @@ def _execute(specs: list[RunSpec], cluster: str | None, workers: int | None) -> 
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _execute_dask(specs: list[RunSpec], address: str) -> Iterator[dict[str, Any]]:
+def _execute_dask(specs: list[RunSpec], address: str, timeout_s: float) -> Iterator[dict[str, Any]]:
     try:
         from distributed import Client, as_completed
     except ImportError as e:
         raise ConfigError("--cluster", "needs dask[distributed] (pip install 'wipmpc[cluster]')") from e
     try:
-        client = Client(address, timeout="10s", set_as_default=False)
+        client = Client(address, timeout=f"{timeout_s}s", set_as_default=False)
     except (OSError, TimeoutError, ValueError) as e:
-        raise ConfigError("--cluster", f"cannot connect to the Dask scheduler at {address} ({e})") from e
+        why = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise ConfigError("--cluster", f"cannot connect to the Dask scheduler at {address} ({why})") from e
     try:
         futures = [client.submit(execute_run, spec, pure=False) for spec in specs]
         try:
-            for future in as_completed(futures):
+            for future in as_completed(futures, loop=client.loop):
                 yield future.result()
         finally:
             client.cancel(futures)

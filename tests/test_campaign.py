@@ -1,0 +1,182 @@
+"""Campaigns: seeded runs identical on a process pool and a Dask cluster, resume, tables, file errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from wipmpc.campaign import deterministic_view, load_campaign, run_campaign, sample_run
+from wipmpc.cli.main import main
+from wipmpc.errors import ConfigError
+
+CAMPAIGN = """
+name = "tiny"
+scenarios = ["navigation-sine"]
+runs = 4
+seed = 16
+plant = "reduced"
+duration = 1.0
+transient = 0.5
+
+[mismatch]
+mass_scale = { uniform = [0.8, 1.2] }
+inertia_scale = { uniform = [0.8, 1.2] }
+com_offset = { normal = 0.003 }
+
+[payload]
+mass = { uniform = [0.0, 0.3] }
+
+[sensing]
+noise = 1.0
+delay_steps = { choice = [0, 1] }
+
+[push]
+impulse = { choice = [1.0, 60.0] }   # 60 N·s at the head: a fall
+duration = 0.1
+time = { uniform = [0.1, 0.3] }
+direction = "forward_backward"
+body = "head"
+"""
+
+
+def _write(tmp_path: Path, text: str, name: str = "campaign.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def pool_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("pool")
+    campaign = load_campaign(_write(tmp, CAMPAIGN))
+    return campaign, run_campaign(campaign, tmp / "out", workers=2, progress=False)
+
+
+def test_runs_are_determined_by_seed_and_index(tmp_path):
+    campaign = load_campaign(_write(tmp_path, CAMPAIGN))
+    a, b = sample_run(campaign, 2), sample_run(campaign, 2)
+    assert a == b
+    assert sample_run(campaign, 3).disturbances != a.disturbances
+    other = dataclasses.replace(campaign, seed=17)
+    assert sample_run(other, 2).disturbances != a.disturbances
+    assert sample_run(dataclasses.replace(campaign, runs=100), 2) == a  # more runs: run 2 unchanged
+    for i in range(4):
+        p = sample_run(campaign, i).disturbances.perturbation
+        assert 0.8 <= p.mass_scale <= 1.2 and 0.0 <= p.payload_mass <= 0.3
+
+
+def test_local_pool_and_dask_cluster_give_the_same_runs(pool_run, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    campaign, pooled = pool_run
+    assert sorted(pooled.executed) == [0, 1, 2, 3]
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=50
+    ) as cluster:
+        dasked = run_campaign(campaign, tmp_path / "dask", cluster=cluster.scheduler_address, progress=False)
+    assert sorted(dasked.executed) == [0, 1, 2, 3]
+    for i in range(4):
+        assert deterministic_view(dasked.records[i]) == deterministic_view(pooled.records[i])
+    files = sorted(p.name for p in (tmp_path / "dask" / "runs").iterdir())
+    assert files == [f"run-{i:05d}.json" for i in range(4)]
+
+
+def test_table_reports_success_rate_percentiles_and_failures(pool_run):
+    _, result = pool_run
+    agg = result.aggregate
+    records = result.records.values()
+    heavy = {r["index"] for r in records if r["sampled"]["push_impulse_ns"] > 50}
+    assert heavy and len(heavy) < 4  # the draw holds both kinds
+    failed = {r["index"] for r in records if not r["success"]}
+    assert failed == heavy
+    assert agg["success_rate"] == pytest.approx((4 - len(heavy)) / 4)
+    assert sorted(agg["failure_seeds"]) == sorted(result.records[i]["run_seed"] for i in heavy)
+    assert all(f["status"] == "fell" for f in agg["failures"])
+    p = agg["tracking_rms_m"]
+    assert p["p50"] <= p["p90"] <= p["p99"] <= p["max"]
+    assert agg["worst"]["index"] not in heavy
+    out = result.out
+    rows = (out / "results.csv").read_text().strip().splitlines()
+    assert len(rows) == 5 and rows[0].startswith("index,scenario,run_seed,status,success")
+    assert json.loads((out / "summary.json").read_text())["success_rate"] == agg["success_rate"]
+    assert "Success rate" in (out / "results.md").read_text()
+    for r in records:
+        assert r["disturbances"]["pushes"][0]["impulse_ns"] == pytest.approx(r["sampled"]["push_impulse_ns"])
+        assert r["command"].startswith("wipmpc run navigation-sine --plant reduced")
+
+
+def test_resume_runs_only_the_missing_runs(pool_run, tmp_path):
+    campaign, full = pool_run
+    out = tmp_path / "out"
+    partial = run_campaign(campaign, out, workers=2, progress=False, only=[0, 2])  # an interrupted campaign
+    assert sorted(partial.executed) == [0, 2]
+    (out / "runs" / ".run-00001.json.abc.tmp").write_text('{"half": ')  # a write cut short
+    kept = {i: (out / "runs" / f"run-{i:05d}.json").stat().st_mtime_ns for i in (0, 2)}
+    resumed = run_campaign(campaign, out, workers=2, progress=False)
+    assert sorted(resumed.executed) == [1, 3] and sorted(resumed.skipped) == [0, 2]
+    assert {i: (out / "runs" / f"run-{i:05d}.json").stat().st_mtime_ns for i in (0, 2)} == kept
+    assert not list((out / "runs").glob("*.tmp"))
+    for i in range(4):
+        assert deterministic_view(resumed.records[i]) == deterministic_view(full.records[i])
+    again = run_campaign(campaign, out, workers=2, progress=False)
+    assert again.executed == [] and len(again.records) == 4
+
+
+def test_results_folder_of_another_campaign_is_refused(pool_run, tmp_path):
+    campaign, full = pool_run
+    out = tmp_path / "copy"
+    shutil.copytree(full.out, out)
+    with pytest.raises(ConfigError, match="different campaign"):
+        run_campaign(dataclasses.replace(campaign, fingerprint="something else"), out, progress=False)
+
+
+def test_cli_campaign_prints_the_table(tmp_path):
+    text = CAMPAIGN.replace("runs = 4", "runs = 2").replace("duration = 1.0", "duration = 0.3")
+    path = _write(tmp_path, text)
+    result = CliRunner().invoke(main, ["campaign", str(path), "--out", str(tmp_path / "o"), "--workers", "2", "-q"])
+    assert result.exit_code == 0, result.output
+    result = CliRunner().invoke(main, ["campaign", str(path), "--out", str(tmp_path / "o")])
+    assert result.exit_code == 0, result.output
+    assert "ran 0, kept 2 done before" in result.output
+    assert "tracking error [mm]" in result.output
+
+
+@pytest.mark.parametrize(
+    ("change", "expected"),
+    [
+        (("runs = 4", "runs = 0"), "runs: must be > 0"),
+        (("seed = 16", "sed = 16"), "sed: unknown key"),
+        (('plant = "reduced"', 'plant = "gazebo"'), "plant: 'gazebo' is not one of"),
+        (('["navigation-sine"]', '["nowhere"]'), "scenarios: 'nowhere' is neither a built-in scenario"),
+        (("[0.8, 1.2] }\ninertia", "[1.2, 0.8] }\ninertia"), "[mismatch.mass_scale] uniform: needs lo ≤ hi"),
+        (("mass_scale = { uniform = [0.8, 1.2] }", "mass_scale = -1"), "[mismatch] mass_scale: the value must be > 0"),
+        (("{ normal = 0.003 }", "{ normal = 0.003, uniform = [0, 1] }"), "[mismatch] com_offset: needs exactly one"),
+        (("{ choice = [0, 1] }", "{ choice = [0, 1], p = 2 }"), "[sensing.delay_steps] p: unknown key"),
+        (('"forward_backward"', '"up"'), "[push] direction: 'up' is not one of"),
+        (('body = "head"', 'body = "nose"'), "[push] body: unknown frame 'nose'"),
+        (("runs = 4", "runs = [4"), "malformed TOML"),
+    ],
+)
+def test_bad_campaign_file_is_a_one_line_error(tmp_path, change, expected):
+    old, new = change
+    assert old in CAMPAIGN
+    path = _write(tmp_path, CAMPAIGN.replace(old, new, 1))
+    result = CliRunner().invoke(main, ["campaign", str(path), "--out", str(tmp_path / "o"), "-q"])
+    assert result.exit_code == 2, result.output
+    assert "Traceback" not in result.output
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and str(path) in lines[0] and expected in lines[0], result.output
+
+
+def test_missing_campaign_file_and_bad_cluster_are_one_line_errors(tmp_path):
+    result = CliRunner().invoke(main, ["campaign", str(tmp_path / "none.toml")])
+    assert result.exit_code == 2 and "Traceback" not in result.output and "cannot read" in result.output
+    pytest.importorskip("distributed")
+    campaign = load_campaign(_write(tmp_path, CAMPAIGN))
+    with pytest.raises(ConfigError, match="cannot connect to the Dask scheduler") as info:
+        run_campaign(campaign, tmp_path / "o", cluster="tcp://127.0.0.1:9", progress=False, connect_timeout_s=1.0)
+    assert "\n" not in str(info.value)
