@@ -414,3 +414,54 @@ def test_run_options_reach_the_summary(tmp_path):
     assert d["pushes"][0]["direction"] == "left"
     assert d["payload"]["mass_kg"] == 0.2 and d["mismatch"]["mass_scale"] == 1.1
     assert d["delay_steps"] == 1 and d["seed"] == 9 and d["noise"]["q_std"][0] == pytest.approx(1e-3)
+
+
+# --- push study ---------------------------------------------------------------------------------
+
+
+def test_push_study_brackets_then_bisects_to_the_tolerance(monkeypatch):
+    import wipmpc.study as study
+
+    limit = 123.4  # [N]: survived below
+    monkeypatch.setattr(study, "_survives", lambda s, force: (force < limit, "ok" if force < limit else "fell"))
+    result = study.largest_push(study.PushStudy("navigation-sine", duration_s=0.1, tolerance_ns=0.05))
+    assert result.survived_force_n < limit <= result.failed_force_n
+    assert (result.failed_force_n - result.survived_force_n) * 0.1 <= 0.05
+    assert result.survived_impulse_ns == pytest.approx(result.survived_force_n * 0.1)
+    forces = [f for f, *_ in result.evaluations]
+    assert forces[:4] == [20.0, 40.0, 80.0, 160.0]  # doubling until the first fall
+    low = study.largest_push(study.PushStudy("navigation-sine", first_force_n=1000.0, tolerance_ns=0.05))
+    assert low.survived_force_n < limit <= low.failed_force_n
+    with pytest.raises(ConfigError):
+        study.PushStudy("navigation-sine", direction="up")
+
+
+def test_push_study_cli_writes_its_result(tmp_path):
+    import json
+
+    args = [
+        "study",
+        "push",
+        "navigation-sine",
+        "--at",
+        "0.2",
+        "--settle-s",
+        "0.3",
+        "--tolerance",
+        "10",
+        "--directions",
+        "backward",
+        "--body",
+        "head",
+        "--out",
+        str(tmp_path),
+    ]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    data = json.loads((tmp_path / "push_study.json").read_text())
+    (entry,) = data["results"]
+    assert entry["direction"] == "backward" and entry["largest_survived_impulse_ns"] > 0
+    assert entry["smallest_failed_impulse_ns"] - entry["largest_survived_impulse_ns"] <= 10
+    assert "| backward |" in (tmp_path / "push_study.md").read_text()
+    bad = CliRunner().invoke(main, ["study", "push", "navigation-sine", "--body", "nose"])
+    assert bad.exit_code == 2 and "Traceback" not in bad.output and "unknown frame 'nose'" in bad.output

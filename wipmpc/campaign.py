@@ -487,6 +487,7 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
     from wipmpc.metrics import summarize
     from wipmpc.problem import build_problem
     from wipmpc.simulation import make_plant, simulate
+    from wipmpc.study import rolled_over
 
     start = time.perf_counter()
     record: dict[str, Any] = {
@@ -504,11 +505,14 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
         try:
             with np.errstate(all="ignore"):  # a diverging (falling) run is a result, not a warning
                 result = simulate(problem, plant=plant)
+            rolled = rolled_over(plant, scenario.simulation.fall_pitch)
         finally:
             plant.close()
         summary = summarize(result, scenario.name, scenario.simulation.transient, scenario.mpc.stability_constraint)
         err = summary["tracking_error_m"]
         status, message = summary["status"], summary["message"]
+        if status == "ok" and rolled:
+            status, message = "fell", rolled
         success = status == "ok"
         max_err = err["max_after_transient"]
         if success and spec.max_tracking_error_m is not None and math.isfinite(max_err):

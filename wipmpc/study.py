@@ -111,9 +111,20 @@ def _survives(study: PushStudy, force_n: float) -> tuple[bool, str]:
     try:
         with np.errstate(all="ignore"):  # a diverging (falling) run is a result, not a warning
             result = simulate(problem, plant=plant)
+        rolled = rolled_over(plant, scenario.simulation.fall_pitch)
     finally:
         plant.close()
+    if result.status == "ok" and rolled:
+        return False, f"fell: {rolled}"
     return result.status == "ok", result.status + (f": {result.message}" if result.message else "")
+
+
+def rolled_over(plant: object, limit_rad: float) -> str:
+    """Why the plant's robot lies on its side at the end (|roll| > limit), or "" (plants without roll: "")."""
+    roll = getattr(plant, "roll", None)
+    if roll is None or not np.isfinite(roll) or abs(roll) <= limit_rad:
+        return ""
+    return f"|roll| = {abs(roll):.2f} rad > {limit_rad} at the end (rolled over sideways)"
 
 
 def largest_push(study: PushStudy) -> PushLimit:
