@@ -330,7 +330,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
         delay_steps=delay_steps,
         push=push,
     )
-    return dataclasses.replace(campaign, fingerprint=_fingerprint(campaign))
+    return dataclasses.replace(campaign, fingerprint=fingerprint(campaign))
 
 
 def _resolve_scenario(name: str, campaign_file: Path, top: Any) -> str:
@@ -350,7 +350,7 @@ def _resolve_scenario(name: str, campaign_file: Path, top: Any) -> str:
     return str(candidate.resolve())
 
 
-def _fingerprint(c: Campaign) -> str:
+def fingerprint(c: Campaign) -> str:
     """Hash of what determines each run: the campaign without ``runs`` and the scenario files' text."""
     from wipmpc.scenarios.schema import resolve_scenario
 

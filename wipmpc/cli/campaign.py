@@ -22,9 +22,16 @@ from wipmpc.errors import ConfigError
 )
 @click.option("--workers", type=int, help="Local worker processes [default: CPU count].")
 @click.option("--runs", type=int, help="Override the number of runs (run i keeps its parameters).")
+@click.option("--plant", type=click.Choice(["reduced", "mujoco"]), help="Override the campaign's plant.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar or table.")
 def campaign(
-    campaign_file: Path, out: Path | None, cluster: str | None, workers: int | None, runs: int | None, quiet: bool
+    campaign_file: Path,
+    out: Path | None,
+    cluster: str | None,
+    workers: int | None,
+    runs: int | None,
+    plant: str | None,
+    quiet: bool,
 ) -> None:
     """Run the randomized robustness campaign of CAMPAIGN_FILE and write its table."""
     import dataclasses
@@ -38,6 +45,11 @@ def campaign(
     spec = load_campaign(campaign_file)
     if runs is not None:
         spec = dataclasses.replace(spec, runs=runs)
+    if plant is not None and plant != spec.plant:
+        from wipmpc.campaign import fingerprint
+
+        spec = dataclasses.replace(spec, plant=plant)
+        spec = dataclasses.replace(spec, fingerprint=fingerprint(spec))
     out = out or Path("out") / f"campaign-{spec.name}"
     result = run_campaign(spec, out, cluster=cluster, workers=workers, progress=not quiet)
     if not quiet:
