@@ -180,3 +180,17 @@ def test_missing_campaign_file_and_bad_cluster_are_one_line_errors(tmp_path):
     with pytest.raises(ConfigError, match="cannot connect to the Dask scheduler") as info:
         run_campaign(campaign, tmp_path / "o", cluster="tcp://127.0.0.1:9", progress=False, connect_timeout_s=1.0)
     assert "\n" not in str(info.value)
+
+
+def test_reproduce_command_repeats_a_run(pool_run, tmp_path):
+    import shlex
+
+    _, result = pool_run
+    record = result.records[1]
+    args = shlex.split(record["command"])[1:]  # without "wipmpc"
+    run = CliRunner().invoke(main, [*args, "-q", "--out", str(tmp_path)])
+    assert run.exit_code == 0, run.output
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["status"] == record["status"]
+    assert summary["tracking_error_m"]["final"] == pytest.approx(record["tracking_final_m"], abs=1e-9)
+    assert summary["disturbances"]["seed"] == record["run_seed"]

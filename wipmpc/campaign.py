@@ -543,21 +543,19 @@ def reproduce_command(spec: RunSpec) -> str:
     p = d.perturbation
     parts = ["wipmpc run", spec.scenario, f"--plant {spec.plant}"]
     if spec.duration_s is not None:
-        parts.append(f"--duration {spec.duration_s:g}")
+        parts.append(f"--duration {spec.duration_s!r}")
     for push in d.pushes:
         if isinstance(push.direction, str):
-            parts.append(
-                f"--push {push.time_s:.6g}:{push.force_n:.6g}:{push.duration_s:.6g}:{push.body}:{push.direction}"
-            )
+            parts.append(f"--push {push.time_s!r}:{push.force_n!r}:{push.duration_s!r}:{push.body}:{push.direction}")
         else:
             f = push.force_world(0.0)
-            parts.append(f"--push {push.time_s:.6g}:{f[0]:.6g},{f[1]:.6g}:{push.duration_s:.6g}:{push.body}")
-    parts.append(f"--mass-scale {p.mass_scale:.6g} --inertia-scale {p.inertia_scale:.6g}")
-    parts.append("--com-offset " + ",".join(f"{v:.6g}" for v in p.com_offset))
-    parts.append(f"--wheel-radius-scale {p.wheel_radius_scale:.6g}")
+            parts.append(f"--push {push.time_s!r}:{float(f[0])!r},{float(f[1])!r}:{push.duration_s!r}:{push.body}")
+    parts.append(f"--mass-scale {p.mass_scale!r} --inertia-scale {p.inertia_scale!r}")
+    parts.append("--com-offset " + ",".join(repr(float(v)) for v in p.com_offset))
+    parts.append(f"--wheel-radius-scale {p.wheel_radius_scale!r}")
     if p.payload_mass > 0:
-        parts.append(f"--payload {p.payload_mass:.6g}:{p.payload_frame}")
-    parts.append(f"--noise {d.noise.scale:.6g} --delay {d.delay_steps} --seed {d.seed}")
+        parts.append(f"--payload {p.payload_mass!r}:{p.payload_frame}")
+    parts.append(f"--noise {d.noise.scale!r} --delay {d.delay_steps} --seed {d.seed}")
     return " ".join(parts)
 
 
