@@ -26,7 +26,7 @@ def summarize(
     stability_constraint: bool,
     torque_tolerance: float = 1e-6,
 ) -> dict[str, Any]:
-    """The summary of a run: status, tracking error after the transient, torques, step time."""
+    """The summary of a run: status, tracking error after the transient, torques, step time, disturbances."""
     log = result.log
     err = log.tracking_error
     after = err[log.t >= transient_s] if log.t.size else err
@@ -59,6 +59,7 @@ def summarize(
         "qp_failures": int(result.qp_failures),
         "stability_constraint": bool(stability_constraint),
         "steps": int(log.t.size),
+        "disturbances": result.disturbances,
     }
 
 

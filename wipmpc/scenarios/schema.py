@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from wipmpc.disturbances import Disturbances, disturbances_from_table
 from wipmpc.errors import ConfigError, UnknownNameError
 from wipmpc.references import REFERENCE_TYPES
 
@@ -225,7 +226,7 @@ class Scenario:
     simulation: SimulationSpec
     initial_state: InitialStateSpec
     state_limits: StateLimitsSpec = StateLimitsSpec()
-    extra: dict[str, Any] = field(default_factory=dict)
+    disturbances: Disturbances = field(default_factory=Disturbances)
 
     def with_overrides(self, **sections: dict[str, Any]) -> Scenario:
         """A copy with fields of the mpc / simulation sections replaced, e.g. ``mpc={"horizon": 50}``."""
@@ -386,11 +387,8 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
                 raise sl.error("q_a_lower", f"entry {k} ({lo}) must be below q_a_upper ({hi})")
     sl.finish()
 
-    extra = {}
-    for key in list(raw):
-        if key not in top.used and key in ("disturbances",):
-            top.used.add(key)
-            extra[key] = raw[key]
+    disturbances = disturbances_from_table(top.table("disturbances"))
+
     top.finish()
     return Scenario(
         name=name,
@@ -403,5 +401,5 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         simulation=sim,
         initial_state=init,
         state_limits=limits,
-        extra=extra,
+        disturbances=disturbances,
     )
