@@ -37,10 +37,16 @@ def main(verbose: bool) -> None:
 
 def _register() -> None:
     from wipmpc.cli import bench as _bench
+    from wipmpc.cli import campaign as _campaign
+    from wipmpc.cli import report as _report
     from wipmpc.cli import run as _run
+    from wipmpc.cli import study as _study
 
     main.add_command(_run.run)
     main.add_command(_run.list_scenarios)
+    main.add_command(_study.study)
+    main.add_command(_report.report)
+    main.add_command(_campaign.campaign)
     main.add_command(_bench.bench)
 
 

@@ -12,8 +12,14 @@ import click
 from wipmpc.errors import ConfigError
 
 
-def write_outputs(result, summary: dict, out: Path, title: str, video: bool = False, plots: bool = True) -> list[Path]:
-    """Writes summary.json, the time series (npz and CSV) and the figures of a run into ``out``."""
+def write_outputs(
+    result, summary: dict, out: Path, title: str, video: bool = False, limits=None, plots: bool = True
+) -> list[Path]:
+    """Writes summary.json, the time series (npz and CSV) and the figures of a run into ``out``.
+
+    ``limits`` (a :class:`~wipmpc.ismpc.state_limits.StateLimits`) adds joints.png: the arm joint
+    positions and speeds with these limits dashed. ``plots`` False writes the data only.
+    """
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
     log = result.log
@@ -26,6 +32,12 @@ def write_outputs(result, summary: dict, out: Path, title: str, video: bool = Fa
         written.append(plots.plot_tracking_and_torques(log, out / "tracking_torques.png", title))
         written.append(plots.plot_pitch(log, out / "pitch.png", title))
         written.append(strobe.plot_stroboscopic(log, out / "strobe.png", title))
+        if limits is not None:
+            from wipmpc.viz import joints
+
+            written.append(
+                joints.plot_joints(log, out / "joints.png", title, limits.q_a_lower, limits.q_a_upper, limits.v_a_max)
+            )
         if video:
             from wipmpc.viz import video as vid
 
@@ -62,9 +74,14 @@ def run_scenario(
     quiet: bool = False,
     formulation: str | None = None,
     plots: bool = True,
+    disturbances: dict | None = None,
 ) -> dict:
-    """Loads, simulates, summarizes and writes one scenario; returns the summary."""
-    from wipmpc.metrics import summarize
+    """Loads, simulates, summarizes and writes one scenario; returns the summary.
+
+    ``disturbances`` are keyword arguments of :func:`wipmpc.disturbances.with_overrides` applied
+    to the scenario's ``[disturbances]``.
+    """
+    from wipmpc.metrics import joint_limit_summary, summarize
     from wipmpc.problem import build_problem
     from wipmpc.scenarios.schema import load_scenario
     from wipmpc.simulation import make_plant, simulate
@@ -90,6 +107,12 @@ def run_scenario(
     if plant is not None:
         sim["plant"] = plant
     scenario = scenario.with_overrides(mpc=mpc, simulation=sim)
+    if disturbances:
+        import dataclasses
+
+        from wipmpc.disturbances import with_overrides
+
+        scenario = dataclasses.replace(scenario, disturbances=with_overrides(scenario.disturbances, **disturbances))
     problem = build_problem(scenario)
     out = out or Path("out") / (scenario.name + ("" if scenario.mpc.stability_constraint else "-no-stability"))
     steps = int(round(scenario.simulation.duration / scenario.mpc.dt))
@@ -102,12 +125,34 @@ def run_scenario(
     summary["horizon"] = scenario.mpc.horizon
     summary["formulation"] = scenario.mpc.formulation
     summary["simulation_wall_s"] = wall
+    limits = reported_limits(problem)
+    summary["joint_limits"] = joint_limit_summary(
+        result.log,
+        list(problem.robot.actuated_names),
+        limits.q_a_lower,
+        limits.q_a_upper,
+        limits.v_a_max,
+        enforced=problem.config.state_limits is not None,
+    )
     title = f"{scenario.name} ({'IS-MPC' if scenario.mpc.stability_constraint else 'no stability constraint'})"
-    write_outputs(result, summary, out, title, video=video, plots=plots)
+    write_outputs(result, summary, out, title, video=video, limits=limits, plots=plots)
     summary["out"] = str(out)
     if not quiet:
         click.echo(format_summary(summary))
     return summary
+
+
+def reported_limits(problem):
+    """The joint and speed limits a run is measured against: the scenario's [state_limits] values
+    (URDF limits unless overridden), also when the controller runs without them (``enabled = false``).
+    """
+    import dataclasses
+
+    from wipmpc.problem import state_limits
+
+    scenario = problem.scenario
+    on = dataclasses.replace(scenario, state_limits=dataclasses.replace(scenario.state_limits, enabled=True))
+    return state_limits(problem.robot, on)
 
 
 class _Progress:
@@ -158,11 +203,29 @@ def format_summary(s: dict) -> str:
             f"  torques: highest share of limit {tq['max_abs'][worst]:.2f}/{tq['limit'][worst]:.1f} N·m "
             f"({tq['actuators'][worst]}), limit violations {s['torque_limit_violations']}"
         )
+    jl = s.get("joint_limits")
+    if jl and jl["joints"]:
+        worst_j = max(range(len(jl["joints"])), key=lambda j: jl["max_excursion_rad"][j])
+        lines.append(
+            f"  joint limits ({'enforced' if jl['enforced'] else 'not enforced'}): largest excursion "
+            f"{jl['max_excursion_rad'][worst_j]:.4f} rad ({jl['joints'][worst_j]}), "
+            f"violations: {', '.join(jl['violations']) or 'none'}"
+        )
     m = s["mpc_ms"]
     lines.append(
         f"  controller step: median {m['median']:.2f} ms, p99 {m['p99']:.2f} ms, max {m['max']:.2f} ms; "
         f"QP failures {s['qp_failures']}"
     )
+    d = s.get("disturbances") or {}
+    if d.get("pushes"):
+        lines.append(
+            "  pushes: "
+            + ", ".join(
+                f"{p['force_n']:.1f} N {p['direction']} on {p['body']} at {p['time_s']:.2f} s "
+                f"for {p['duration_s']:.3f} s ({p['impulse_ns']:.2f} N·s)"
+                for p in d["pushes"]
+            )
+        )
     if "out" in s:
         lines.append(f"  results in {s['out']}/")
     return "\n".join(lines)
@@ -184,6 +247,27 @@ def format_summary(s: dict) -> str:
 @click.option("--video", is_flag=True, help="Also write animation.mp4.")
 @click.option("--no-plots", is_flag=True, help="Write the data only (summary, time series).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar or summary.")
+@click.option(
+    "--push",
+    "pushes",
+    multiple=True,
+    metavar="TIME:FORCE_N:DURATION_S[:BODY[:DIRECTION]]",
+    help="A push (repeatable): FORCE_N signed (+ forward, - backward of the initial heading) or FX,FY "
+    "in world; BODY a frame/body or hand label [torso]; DIRECTION forward/backward/left/right.",
+)
+@click.option("--payload", metavar="KG[:FRAME]", help="Mass in a hand [right] that the controller does not know.")
+@click.option("--mass-scale", type=float, help="Plant link masses = this x the controller's.")
+@click.option("--inertia-scale", type=float, help="Plant link inertias = this x the controller's.")
+@click.option("--com-offset", metavar="X,Y,Z", help="Shift of the plant's body centre of mass [m], body frame.")
+@click.option("--wheel-radius-scale", type=float, help="Plant wheel radius = this x the controller's.")
+@click.option(
+    "--noise",
+    metavar="SCALE|Q,../NU,..",
+    help="Sensor noise: a scale of the default standard deviations, "
+    "or per-component standard deviations of q and ν separated by '/'.",
+)
+@click.option("--delay", type=int, metavar="STEPS", help="Measurement delay in control steps.")
+@click.option("--seed", type=int, help="Seed of the sensor-noise generator.")
 def run(
     scenario: str,
     out: Path | None,
@@ -196,12 +280,15 @@ def run(
     video: bool,
     no_plots: bool,
     quiet: bool,
+    **disturbance_options: object,
 ) -> None:
     """Simulate SCENARIO (a built-in name or a .toml file) and write results and plots."""
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise ConfigError("--duration", f"must be > 0, got {duration}")
     if horizon is not None and horizon < 1:
         raise ConfigError("--horizon", f"must be ≥ 1, got {horizon}")
+    from wipmpc.disturbances import cli_overrides
+
     summary = run_scenario(
         scenario,
         out,
@@ -214,6 +301,7 @@ def run(
         quiet,
         formulation=formulation,
         plots=not no_plots,
+        disturbances=cli_overrides(**disturbance_options),
     )
     if summary["status"] == "failed":
         raise SystemExit(1)
