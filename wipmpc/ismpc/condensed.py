@@ -125,8 +125,25 @@ class CondensedProblem:
         return x[self.N * self.n_u :].copy()
 
     def solve(self, workspace: Workspace, warm_start: np.ndarray | None = None) -> tuple[QPResult, QP]:
-        """Solves with the soft rows (see :func:`solve_with_soft_rows`); returns the result and the QP."""
+        """Solves with the soft rows (see :func:`solve_with_soft_rows`); returns the result and the QP.
+
+        An opaque workspace (a user's backend function) gets :meth:`full_qp`, as on the reference path.
+        """
+        if getattr(workspace, "opaque", False):
+            full = self.full_qp()
+            warm = None if warm_start is None else np.r_[self._in_inputs(warm_start), np.zeros(self.n_slack)]
+            return workspace.solve(full, warm), full
         return solve_with_soft_rows(workspace, self.qp, self.soft, self.m_hard, warm_start)
+
+    def warm_start(self, U: np.ndarray) -> np.ndarray:
+        """An initial guess in this QP's variables (without slacks) from inputs U (N, n_u)."""
+        if self.Psi is None:
+            return U.reshape(-1).copy()
+        return np.einsum("kij,kj->ki", self.inputs_qp.Psi_inv, U).reshape(-1)
+
+    def _in_inputs(self, x: np.ndarray) -> np.ndarray:
+        """The U part of a guess in this QP's variables."""
+        return x if self.Psi is None else self.inputs(x).reshape(-1)
 
 
 class CondensedQPBuilder:

@@ -124,7 +124,9 @@ class ISMPC:
                     f"'{config.solver}' takes dense matrices only; the sparse formulation needs one of: "
                     + ", ".join(sparse_solvers()),
                 )
-            if config.formulation == "condensed" and config.lazy_rows and getattr(self._workspace, "lazy_ok", True):
+            # only solvers that start from a guess get one (quadprog and DAQP's workspace do not)
+            self._uses_warm_start = getattr(self._workspace, "uses_warm_start", True)
+            if config.formulation == "condensed" and config.lazy_rows and not getattr(self._workspace, "opaque", False):
                 self._workspace = LazyRowsWorkspace(self._workspace)
             self._builder = make_builder(robot, config, self._workspace)
         self._previous: Trajectory | None = None
@@ -300,7 +302,8 @@ class ISMPC:
         )
         t2 = time.perf_counter()
 
-        result, _ = problem.solve(self._workspace)
+        warm = problem.warm_start(aux.u) if self._uses_warm_start else None
+        result, _ = problem.solve(self._workspace, warm)
         t3 = time.perf_counter()
         n_slack = problem.n_slack
         slack = np.zeros(n_slack)

@@ -197,6 +197,10 @@ class SparseProblem:
         b = self.builder
         return b.qp_for(b.soft_variant or b.hard_variant, self.values, copy=True)
 
+    def warm_start(self, U: np.ndarray) -> None:
+        """No initial guess (PIQP is an interior-point method: it has no use for one)."""
+        return None
+
     def inputs(self, x: np.ndarray) -> np.ndarray:
         """U (shape (N, n_u)) from a solution."""
         W = x[self.builder.w_idx[:, None] + np.arange(self.n_u)[None]]
@@ -207,7 +211,7 @@ class SparseProblem:
         n0 = self.builder.n_stage_vars
         return x[n0:].copy() if x.size > n0 else np.zeros(self.n_slack)
 
-    def solve(self, workspace: Workspace, warm_start: np.ndarray | None = None) -> tuple[QPResult, QP]:
+    def solve(self, workspace: Workspace, warm_start: None = None) -> tuple[QPResult, QP]:
         """Hard variant first; the soft one if a limit binds harder than its penalty allows.
 
         The bound multipliers of every quantity's rows (both sides, all stages) must sum to at

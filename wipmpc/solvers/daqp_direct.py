@@ -21,6 +21,7 @@ class DaqpWorkspace:
     """One ``daqp.Model`` per QP shape (hard and soft variants of the same controller QP alternate)."""
 
     name = "daqp"
+    uses_warm_start = False
     prefers_bounds = True
     sparse = False
 

@@ -38,6 +38,7 @@ class LazyRowsWorkspace:
         self.name = inner.name
         self.prefers_bounds = inner.prefers_bounds
         self.sparse = inner.sparse
+        self.uses_warm_start = getattr(inner, "uses_warm_start", True)
         self._active: dict[tuple[int, int], np.ndarray] = {}
         self.rounds = 0  # reduced QPs solved in the last call
         self.backend_calls = 0  # calls of the inner backend since construction

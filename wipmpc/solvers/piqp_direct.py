@@ -48,6 +48,7 @@ class PiqpSparseWorkspace:
     """
 
     name = "piqp"
+    uses_warm_start = False
     prefers_bounds = True
     sparse = True
 

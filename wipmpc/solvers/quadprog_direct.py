@@ -19,6 +19,7 @@ class QuadprogWorkspace:
     """quadprog with a LAPACK factorization of H; keeps the constraint buffer between solves."""
 
     name = "quadprog"
+    uses_warm_start = False
     prefers_bounds = False
     sparse = False
 

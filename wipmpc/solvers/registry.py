@@ -59,6 +59,8 @@ class Workspace(Protocol):
         prefers_bounds: True when simple bounds are cheaper for it than general rows (so the
             condensed QP is better posed in the torque-like variables w, see :mod:`wipmpc.ismpc.condensed`).
         sparse: True when it takes scipy.sparse matrices (the non-condensed formulation).
+        uses_warm_start: Whether an initial guess helps it (optional, True if absent).
+        opaque: Whether it must see the reference path's QP whole (optional, False if absent).
     """
 
     name: str
@@ -174,7 +176,8 @@ def sparse_solvers() -> list[str]:
 class FunctionWorkspace:
     """A backend function registered with :func:`register_backend`, behind the workspace contract.
 
-    Nothing is assumed about it (``lazy_ok`` is False: it sees every QP whole).
+    Nothing is assumed about it (``opaque``): it is handed the QP of the reference path whole, over
+    (U, slacks) with every row, once per step, as the reference path does.
 
     Args:
         name: Its registered name.
@@ -183,7 +186,7 @@ class FunctionWorkspace:
 
     prefers_bounds = False
     sparse = False
-    lazy_ok = False
+    opaque = True
 
     def __init__(self, name: str, backend: Backend) -> None:
         self.name = name
