@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 
 from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.ismpc.config import DEFAULT_SOLVER
@@ -283,6 +284,19 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def _equilibrated_cond(K: np.ndarray, passes: int = 20) -> float:
+    """cond(S K S) after symmetric Ruiz scaling (every row's largest entry brought to 1).
+
+    Raw condition numbers mix units (torques, angles, speeds); the scaled one is what a solver
+    that equilibrates (as PIQP and OSQP do) works with.
+    """
+    K = np.array(K, dtype=float)
+    for _ in range(passes):
+        d = 1.0 / np.sqrt(np.maximum(np.max(np.abs(K), axis=1), 1e-300))
+        K = d[:, None] * K * d[None, :]
+    return float(np.linalg.cond(K))
+
+
 def conditioning(scenario: str, horizons: Iterable[int], at_step: int = 100) -> list[dict[str, Any]]:
     """Condition numbers of the QP at one closed-loop step, per horizon, in both formulations.
 
@@ -298,10 +312,8 @@ def conditioning(scenario: str, horizons: Iterable[int], at_step: int = 100) -> 
     out = []
     for N in horizons:
         problem = make_problem(BenchCase(scenario, DEFAULT_SOLVER, "condensed", N))
-        cfg = dataclasses.replace(problem.config, lazy_rows=False)
+        cfg = problem.config
         dense = ISMPC(problem.robot, problem.task, problem.reference, cfg)
-        w_cfg = dataclasses.replace(cfg, solver="daqp")
-        w_ctrl = ISMPC(problem.robot, problem.task, problem.reference, w_cfg)
         sparse = ISMPC(
             problem.robot,
             problem.task,
@@ -317,23 +329,26 @@ def conditioning(scenario: str, horizons: Iterable[int], at_step: int = 100) -> 
         t = at_step * cfg.dt
         previous = dense.previous
         plan = dense.plan(t, state)
-        H, a = plan.qp.H, plan.qp.A
-        w_ctrl.restore(previous)
-        H_w = w_ctrl.plan(t, state).qp.H
+        n_u = problem.robot.n_u
+        n = N * n_u
+        H, a = plan.qp.H[:n, :n], None if plan.qp.A is None else plan.qp.A[:, :n]  # over U (no slacks)
+        D = scipy.linalg.block_diag(*np.linalg.inv(plan.model.Psi_inv))  # u_i = Ψ̄_i w_i
+        H_w = D.T @ H @ D
         sparse.restore(previous)
         sq = sparse.plan(t, state).qp
-        n_u = problem.robot.n_u
         row: dict[str, Any] = {"scenario": problem.scenario.name, "horizon": N, "step": at_step}
         row["cond_H_condensed_U"] = float(np.linalg.cond(H))
         row["cond_H_condensed_w"] = float(np.linalg.cond(H_w))
         if a is not None:
             kkt = np.block([[H, a.T], [a, np.zeros((1, 1))]])
             row["cond_KKT_condensed"] = float(np.linalg.cond(kkt))
+            row["cond_KKT_condensed_scaled"] = _equilibrated_cond(kkt)
             norms = np.linalg.norm(a.reshape(N, n_u), axis=1)
             row["stability_row_spread"] = float(norms.max() / norms[norms > 0].min())
         P, A = sq.H.toarray(), sq.A.toarray()
         kkt = np.block([[P, A.T], [A, np.zeros((A.shape[0], A.shape[0]))]])
         row["cond_KKT_sparse"] = float(np.linalg.cond(kkt))
+        row["cond_KKT_sparse_scaled"] = _equilibrated_cond(kkt)
         row["n_condensed"], row["n_sparse"] = int(H.shape[0]), int(P.shape[0])
         out.append(row)
     return out
@@ -342,16 +357,23 @@ def conditioning(scenario: str, horizons: Iterable[int], at_step: int = 100) -> 
 def format_conditioning(rows: list[dict[str, Any]]) -> str:
     """The conditioning table."""
     head = (
-        f"{'scenario':16s} {'N':>4s} {'cond H(U)':>10s} {'cond H(w)':>10s} {'cond KKT':>10s} "
-        f"{'a spread':>10s} {'cond KKT sparse':>15s}"
+        f"{'scenario':16s} {'N':>4s} {'H(U)':>9s} {'H(w)':>9s} {'a spread':>9s} "
+        f"{'KKT cond':>9s} {'scaled':>9s} {'KKT sparse':>10s} {'scaled':>9s}"
     )
+    nan = float("nan")
     lines = [head, "-" * len(head)]
     for r in rows:
         lines.append(
-            f"{r['scenario']:16s} {r['horizon']:4d} {r['cond_H_condensed_U']:10.2e} {r['cond_H_condensed_w']:10.2e} "
-            f"{r.get('cond_KKT_condensed', float('nan')):10.2e} {r.get('stability_row_spread', float('nan')):10.2e} "
-            f"{r['cond_KKT_sparse']:15.2e}"
+            f"{r['scenario']:16s} {r['horizon']:4d} {r['cond_H_condensed_U']:9.2e} {r['cond_H_condensed_w']:9.2e} "
+            f"{r.get('stability_row_spread', nan):9.2e} {r.get('cond_KKT_condensed', nan):9.2e} "
+            f"{r.get('cond_KKT_condensed_scaled', nan):9.2e} {r['cond_KKT_sparse']:10.2e} "
+            f"{r['cond_KKT_sparse_scaled']:9.2e}"
         )
+    lines.append(
+        "condition numbers (2-norm) at one closed-loop step: H(U), H(w) the condensed Hessian over U and over "
+        "w = Ψ̄⁻¹u;\na spread: max/min stage norm of the stability row (13); KKT: [[H, aᵀ], [a, 0]] condensed, "
+        "[[P, Aᵀ], [A, 0]] sparse; scaled: after symmetric Ruiz equilibration"
+    )
     return "\n".join(lines)
 
 
