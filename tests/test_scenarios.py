@@ -108,3 +108,19 @@ def test_without_the_stability_constraint_the_robot_falls_at_n_25(name: str) -> 
         warnings.simplefilter("ignore", RuntimeWarning)  # the linearization overflows as it falls
         result = simulate(build_problem(scenario), duration_s=2.0)
     assert result.status == "fell", f"{name} stayed up for 2 s without the stability constraint"
+
+
+def test_hand_sine_holds_the_right_elbow_at_its_torque_limit() -> None:
+    """The saturation demo: the first strokes put the elbow at +τ_M, exactly, balanced (Fig. 7)."""
+    from wipmpc.simulation import simulate
+
+    problem = build_problem(load_scenario("hand-sine"))
+    result = simulate(problem, duration_s=5.0)
+    assert result.status == "ok", result.message
+    assert result.qp_failures == 0
+    log = result.log
+    elbow = problem.robot.actuator_names.index("right_elbow_joint")
+    limit = problem.robot.tau_limit[elbow]
+    at_limit = log.tau[:, elbow] >= limit * (1 - 1e-6)
+    assert at_limit.sum() >= 30  # ≥ 0.6 s at the limit in the first 5 s (the 10 s run: 27 %)
+    assert np.all(np.abs(log.tau_commanded) <= problem.robot.tau_limit + 1e-6)  # (15) holds: no clipping needed

@@ -1,12 +1,13 @@
 """Reference trajectories, by type name as used in scenario files."""
 
-from wipmpc.references.trajectories import Circle, Helix, Reference, SetPoint, Sine
+from wipmpc.references.trajectories import Circle, Helix, Line, Reference, SetPoint, Sine
 
 REFERENCE_TYPES: dict[str, type[Reference]] = {
     "sine": Sine,
     "circle": Circle,
     "helix": Helix,
     "setpoint": SetPoint,
+    "line": Line,
 }
 
-__all__ = ["REFERENCE_TYPES", "Circle", "Helix", "Reference", "SetPoint", "Sine"]
+__all__ = ["REFERENCE_TYPES", "Circle", "Helix", "Line", "Reference", "SetPoint", "Sine"]

@@ -141,3 +141,43 @@ class SetPoint(Reference):
         t = np.atleast_1d(np.asarray(t, dtype=float))
         r = np.tile(np.asarray(self.target, dtype=float), (t.size, 1))
         return r, np.zeros_like(r)
+
+
+@dataclass(frozen=True)
+class Line(Reference):
+    """A straight line at constant velocity, with an optional sinusoid superposed on it.
+
+    r_d(t) = start + velocity t + amplitude sin(2π t / period + phase): with the default zero
+    amplitude a plain line (e.g. a hand carried level while the robot drives); with an amplitude
+    across the velocity, a sine drawn along the line (e.g. vertical hand strokes while driving).
+
+    Attributes:
+        start: r_d(0) without the sinusoid, 2-D (ground) or 3-D [m].
+        velocity: Constant velocity of the line [m/s], as many entries as ``start``.
+        amplitude: Amplitude of the sinusoid along each axis [m], as many entries as ``start``.
+        period: Period of the sinusoid [s].
+        phase: Phase of the sinusoid at t = 0 [rad] (0: it starts at the line, rising).
+    """
+
+    start: tuple[float, ...] = (0.0, 0.0)
+    velocity: tuple[float, ...] = (0.0, 0.0)
+    amplitude: tuple[float, ...] = ()
+    period: float = 1.0
+    phase: float = 0.0
+
+    @property
+    def dim(self) -> int:  # type: ignore[override]
+        return len(self.start)
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        v = np.asarray(self.velocity, dtype=float)
+        r = np.asarray(self.start, dtype=float)[None, :] + t[:, None] * v[None, :]
+        rd = np.tile(v, (t.size, 1))
+        if len(self.amplitude):
+            a = np.asarray(self.amplitude, dtype=float)
+            w = 2 * np.pi / self.period
+            ang = w * t + self.phase
+            r += np.sin(ang)[:, None] * a[None, :]
+            rd += (w * np.cos(ang))[:, None] * a[None, :]
+        return r, rd

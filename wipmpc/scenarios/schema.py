@@ -293,6 +293,16 @@ def _reference(tab: Table) -> ReferenceSpec:
     for key in ("center", "target"):
         if key in params and len(params[key]) not in (2, 3):
             raise tab.error(key, "needs 2 (ground) or 3 (hand) entries")
+    if kind == "line":
+        for key in ("start", "velocity"):
+            if key not in params:
+                raise tab.error(key, "missing key")
+        n = len(params["start"])
+        if n not in (2, 3):
+            raise tab.error("start", "needs 2 (ground) or 3 (hand) entries")
+        for key in ("velocity", "amplitude"):
+            if key in params and len(params[key]) != n:
+                raise tab.error(key, f"needs {n} entries, as many as start")
     tab.finish()
     return ReferenceSpec(type=kind, params=params)
 
