@@ -9,6 +9,7 @@ import scipy.integrate
 from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.ismpc.controller import ISMPC
 from wipmpc.ismpc.cost import arm_cost, task_cost
+from wipmpc.ismpc.pitch_cost import pitch_cost
 from wipmpc.ismpc.prediction import rollout, zoh_discretize
 from wipmpc.problem import build_problem
 from wipmpc.scenarios.schema import load_scenario
@@ -138,6 +139,54 @@ def test_condensed_cost_equals_direct_sum(helix_problem):
     for _ in range(3):
         U = rng.normal(0, 1, U0.shape)
         assert condensed(U) - condensed(U0) == pytest.approx(direct(U) - direct(U0), rel=1e-9, abs=1e-9)
+
+
+def test_condensed_pitch_cost_equals_direct_sum(nav_problem):
+    """½UᵀHU + gᵀU of the pitch-regulation cost equals ½ Σ_{i=1..N} ‖η^{k+i} − η*‖²_W on rolled-out predictions."""
+    ctrl, state = _advance(nav_problem, 10)
+    plan = ctrl.plan(0.2, state)
+    cfg, N, n_u = nav_problem.config, nav_problem.config.horizon, nav_problem.robot.n_u
+    eta0 = np.array([state.q[3], state.nu[2]])
+    eta_star = plan.tail.eta_star
+    assert eta_star[0] == pytest.approx(plan.tail.phi_star) and eta_star[1] == 0.0
+    rng = np.random.default_rng(2)
+    U0 = np.zeros((N, n_u))
+
+    def direct(U: np.ndarray, w: np.ndarray) -> float:
+        traj = rollout(state.q, state.nu, U, plan.model, cfg.dt)
+        e = np.column_stack([traj.q[1:, 3], traj.nu[1:, 2]]) - eta_star  # i = 1..N
+        return 0.5 * float(np.sum(w * e * e))
+
+    def condensed(U: np.ndarray, H: np.ndarray, g: np.ndarray) -> float:
+        x = U.reshape(-1)
+        return 0.5 * x @ H @ x + g @ x
+
+    for weight in (3.0, np.array([2.0, 0.5])):
+        H, g = pitch_cost(plan.model, eta0, eta_star, weight)
+        w = np.broadcast_to(weight, (2,))
+        for _ in range(3):
+            U = rng.normal(0, 1, U0.shape)
+            expected = direct(U, w) - direct(U0, w)
+            assert condensed(U, H, g) - condensed(U0, H, g) == pytest.approx(expected, rel=1e-9, abs=1e-9)
+        np.testing.assert_allclose(H, H.T, atol=1e-9)
+
+
+def test_pitch_weight_zero_is_the_papers_qp(nav_problem):
+    """W_pitch = 0 (the default) leaves the QP as it was; W_pitch > 0 adds exactly the pitch term."""
+    import dataclasses
+
+    ctrl, state = _advance(nav_problem, 10)
+    assert nav_problem.config.W_pitch == 0.0
+    base = ISMPC(nav_problem.robot, nav_problem.task, nav_problem.reference, nav_problem.config)
+    reg = ISMPC(
+        nav_problem.robot, nav_problem.task, nav_problem.reference, dataclasses.replace(nav_problem.config, W_pitch=5.0)
+    )
+    base._previous = reg._previous = ctrl._previous
+    p0, p1 = base.plan(0.2, state), reg.plan(0.2, state)
+    n = nav_problem.config.horizon * nav_problem.robot.n_u
+    H_p, g_p = pitch_cost(p0.model, np.array([state.q[3], state.nu[2]]), p0.tail.eta_star, 5.0)
+    np.testing.assert_allclose(p1.qp.H[:n, :n] - p0.qp.H[:n, :n], H_p, atol=1e-9)
+    np.testing.assert_allclose(p1.qp.g[:n] - p0.qp.g[:n], g_p, atol=1e-9)
 
 
 def test_failed_qp_falls_back_on_shifted_solution(nav_problem):

@@ -16,12 +16,16 @@ from wipmpc.cli.main import main
 from wipmpc.errors import ConfigError
 from wipmpc.report import Criterion, criterion_for, run_report, short_actuator
 from wipmpc.studies.horizon import (
+    DEFAULT_PITCH_WEIGHT,
     HorizonRun,
     HorizonStudy,
     conclusion,
     markdown_table,
     parse_horizons,
     run_horizon_study,
+    study_from_json,
+    study_to_json,
+    table_rows,
     write_horizon_study,
 )
 from wipmpc.viz import joints
@@ -99,16 +103,22 @@ def test_report_command_line(tmp_path: Path) -> None:
     assert res.exit_code == 2 and "--duration" in res.output
 
 
-def fake_study(fall_below: int | None) -> HorizonStudy:
+def fake_study(fall_below: int | None, pitch_fall_below: int | None = None) -> HorizonStudy:
+    """IS-MPC always balanced; no (13) falls below ``fall_below`` (always if None); with
+    ``pitch_fall_below`` a pitch-regulated column (W_pitch = 2) that falls below it."""
     horizons = (5, 10, 25, 50)
     runs = []
+    variants = [(True, 0.0, 0), (False, 0.0, fall_below)]
+    if pitch_fall_below is not None:
+        variants.append((False, 2.0, pitch_fall_below))
     for n in horizons:
-        for stable in (True, False):
-            falls = not stable and (fall_below is None or n < fall_below)
-            runs.append(
-                HorizonRun(n, stable, "fell" if falls else "ok", "", 0.5 if falls else 10.0, 0.01, 0.02, 0.01, 1, 2, 0)
-            )
-    return HorizonStudy("navigation-sine", 10.0, 5.0, 0.02, horizons, tuple(runs))
+        for stable, w, below in variants:
+            falls = not stable and (below is None or n < below)
+            status, survived = ("fell", 0.5) if falls else ("ok", 10.0)
+            runs.append(HorizonRun(n, stable, status, "", survived, 0.01, 0.02, 0.01, 1, 2, 0, pitch_weight=w))
+    return HorizonStudy(
+        "navigation-sine", 10.0, 5.0, 0.02, horizons, tuple(runs), pitch_weight=2.0 if pitch_fall_below else 0.0
+    )
 
 
 def test_horizon_study_conclusion() -> None:
@@ -133,18 +143,47 @@ def test_horizon_study_conclusion() -> None:
             parse_horizons(bad)
 
 
+def test_horizon_study_with_the_pitch_regulated_baseline() -> None:
+    study = fake_study(fall_below=None, pitch_fall_below=25)
+    assert study.has_pitch_baseline and not fake_study(fall_below=None).has_pitch_baseline
+    assert study.balanced_from(False) is None and study.balanced_from(False, pitch=True) == 25
+    assert study.run(10, False, pitch=True).status == "fell" and study.run(25, False, pitch=True).pitch_weight == 2.0
+    text = conclusion(study)
+    assert "fell at every horizon tested" in text
+    assert "MPC with pitch regulation (W_pitch = 2) and no stability constraint stops falling at N = 25" in text
+    assert "(T_c = 0.50 s; it fell at N = 10)" in text
+    header, rows = table_rows(study)
+    assert len(header) == 14 and "pitch regulation (W_pitch = 2), no (13)" in header
+    assert rows[1][10] == "**fell** at 0.50 s" and rows[2][10] == "balanced"
+    assert len(table_rows(fake_study(fall_below=None))[0]) == 10  # a two-column study keeps its format
+    back = study_from_json(json.loads(json.dumps(study_to_json(study))))
+    assert back == study
+    assert study_to_json(study)["balanced_from"]["pitch_regulation"] == 25
+    old = study_to_json(fake_study(fall_below=None))  # a horizon.json written before the baseline existed
+    old.pop("pitch_weight")
+    for r in old["runs"]:
+        r.pop("pitch_weight")
+    assert study_from_json(old) == fake_study(fall_below=None)
+
+
 def test_horizon_study_runs_and_writes(tmp_path: Path) -> None:
     study = run_horizon_study("navigation-sine", horizons=(5, 10), duration_s=0.3)
-    assert study.horizons == (5, 10) and len(study.runs) == 4
-    assert {(r.horizon, r.stability_constraint) for r in study.runs} == {(5, True), (5, False), (10, True), (10, False)}
+    assert study.horizons == (5, 10) and len(study.runs) == 6 and study.pitch_weight == DEFAULT_PITCH_WEIGHT
+    assert {(r.horizon, r.stability_constraint, r.pitch_weight) for r in study.runs} == {
+        (n, stable, w) for n in (5, 10) for stable, w in ((True, 0.0), (False, 0.0), (False, DEFAULT_PITCH_WEIGHT))
+    }
     assert all(r.step_ms_median > 0 for r in study.runs)
     files = write_horizon_study(study, tmp_path)
     assert [f.name for f in files] == ["horizon.md", "horizon.json", "horizon.png"]
     data = json.loads((tmp_path / "horizon.json").read_text())
-    assert len(data["runs"]) == 4 and "conclusion" in data
+    assert len(data["runs"]) == 6 and "conclusion" in data and data["pitch_weight"] == DEFAULT_PITCH_WEIGHT
     assert (tmp_path / "horizon.png").read_bytes()[:8] == PNG_SIGNATURE
+    assert len(run_horizon_study("navigation-sine", horizons=(5,), duration_s=0.1, pitch_weight=0.0).runs) == 2
+    with pytest.raises(ConfigError, match="pitch-weight"):
+        run_horizon_study("navigation-sine", horizons=(5,), duration_s=0.1, pitch_weight=-1.0)
     res = CliRunner().invoke(main, ["study", "horizon", "--help"])
-    assert res.exit_code == 0 and "--horizons" in res.output
+    assert res.exit_code == 0 and "--horizons" in res.output and "--pitch-weight" in res.output
+    assert f"default: {DEFAULT_PITCH_WEIGHT}" in " ".join(res.output.split())  # the CLI's default is the study's
 
 
 def test_joints_figure_draws_limits_and_reports_excursions(tmp_path: Path) -> None:

@@ -60,8 +60,25 @@ def test_scenario_uses_the_paper_constants(name: str) -> None:
     np.testing.assert_allclose(cfg.W_p, W_p)
     np.testing.assert_allclose(cfg.W_v, W_v)
     np.testing.assert_allclose(cfg.q_a_preferred, 0.0)
+    assert cfg.W_pitch == 0.0  # the paper's cost: no pitch term (the horizon study's baseline adds one)
     if problem.task.kind == "navigation":
         assert problem.task.d == pytest.approx(0.2)
+
+
+def test_pitch_weight_is_read_from_the_weights_table() -> None:
+    """[weights] W_pitch (the pitch-regulation baseline) defaults to 0, the paper's cost, and must be ≥ 0."""
+    import tomllib
+
+    from wipmpc.errors import ConfigError
+    from wipmpc.scenarios.schema import scenario_from_dict
+
+    raw = tomllib.loads((SCENARIO_DIR / "navigation-sine.toml").read_text())
+    assert build_problem(scenario_from_dict(raw, SCENARIO_DIR / "x.toml")).config.W_pitch == 0.0
+    raw["weights"]["W_pitch"] = 2.5
+    assert build_problem(scenario_from_dict(raw, SCENARIO_DIR / "x.toml")).config.W_pitch == 2.5
+    raw["weights"]["W_pitch"] = -1.0
+    with pytest.raises(ConfigError, match="W_pitch: must be ≥ 0"):
+        scenario_from_dict(raw, SCENARIO_DIR / "x.toml")
 
 
 @pytest.mark.parametrize("name", builtin_scenarios())

@@ -133,5 +133,6 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         stability_constraint=mpc.stability_constraint,
         solver=mpc.solver,
         state_limits=state_limits(robot, scenario),
+        W_pitch=mpc.W_pitch,
     )
     return Problem(scenario, robot, task, reference, config, initial_state(robot, scenario))

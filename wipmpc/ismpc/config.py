@@ -25,6 +25,8 @@ class ISMPCConfig:
         stability_constraint: Whether the stability constraint (13) is in the QP (off for the ablation).
         solver: Name of the QP backend.
         state_limits: Soft joint and velocity limits along the horizon, or None.
+        W_pitch: Weight of the optional pitch-regulation cost Σ ‖η^{k+i} − η*‖² along the horizon
+            (:mod:`wipmpc.ismpc.pitch_cost`); 0, the default, is the paper's cost.
     """
 
     horizon: int = 25
@@ -38,6 +40,7 @@ class ISMPCConfig:
     stability_constraint: bool = True
     solver: str = "daqp"
     state_limits: StateLimits | None = None
+    W_pitch: float = 0.0
 
     @staticmethod
     def make(
@@ -54,6 +57,7 @@ class ISMPCConfig:
         stability_constraint: bool = True,
         solver: str = "daqp",
         state_limits: StateLimits | None = None,
+        W_pitch: float = 0.0,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -73,4 +77,5 @@ class ISMPCConfig:
             stability_constraint=bool(stability_constraint),
             solver=solver,
             state_limits=state_limits,
+            W_pitch=float(W_pitch),
         )

@@ -20,6 +20,7 @@ from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.constraints import torque_limit_rows
 from wipmpc.ismpc.cost import arm_cost, input_cost, task_cost
+from wipmpc.ismpc.pitch_cost import pitch_cost
 from wipmpc.ismpc.prediction import (
     HorizonModel,
     Trajectory,
@@ -179,6 +180,9 @@ class ISMPC:
         nu_lin0 = np.r_[nu[:2], nu[3:]]
         H_r, g_r = task_cost(J, h, aux.nu[1:, 2], r_d, r_d_dot, nu_lin0, cfg)
         H_a, g_a = arm_cost(q[4:], nu[3:], N, robot.n_u, cfg)
+        if cfg.W_pitch > 0:  # optional pitch regulation (a baseline, not the paper's cost)
+            H_p, g_p = pitch_cost(model, np.array([q[3], nu[2]]), tail.eta_star, cfg.W_pitch)
+            H_a, g_a = H_a + H_p, g_a + g_p
         G, h_in = torque_limit_rows(model, robot.tau_limit)  # eq. (15)
         A = b = None
         if cfg.stability_constraint:

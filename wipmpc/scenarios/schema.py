@@ -160,7 +160,11 @@ class ReferenceSpec:
 
 @dataclass(frozen=True)
 class MPCSpec:
-    """Horizon N, δ [s], gain K, weights (diagonals or scalars), stability switch, solver."""
+    """Horizon N, δ [s], gain K, weights (diagonals or scalars), stability switch, solver.
+
+    ``W_pitch`` (``[weights] W_pitch``, default 0: the paper's cost) weighs an optional pitch
+    regulation Σ ‖η^{k+i} − η*‖² along the horizon, for baselines (:mod:`wipmpc.ismpc.pitch_cost`).
+    """
 
     horizon: int = 25
     dt: float = 0.02
@@ -172,6 +176,7 @@ class MPCSpec:
     q_a_preferred: Any = 0.0
     stability_constraint: bool = True
     solver: str = "daqp"
+    W_pitch: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -344,6 +349,7 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         W_p=w.numbers("W_p", 1.0, nonnegative=True),
         W_v=w.numbers("W_v", 1.0, nonnegative=True),
         q_a_preferred=w.numbers("q_a_preferred", 0.0),
+        W_pitch=w.number("W_pitch", 0.0, nonnegative=True),
     )
     m.finish()
     w.finish()

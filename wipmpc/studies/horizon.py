@@ -1,10 +1,17 @@
 """The horizon study: how long a horizon plain MPC needs to keep balance, against IS-MPC.
 
 The paper's claim (Sect. I): without an explicit stability constraint an MPC needs a long
-prediction horizon to generate stable behaviours, while IS-MPC, with the stability constraint
-(13), is stable with a short one. For each horizon N the scenario runs twice, with and without
-the constraint, all else equal (the scenario's weights, δ, duration); each run reports whether it
-fell, the tracking error after the transient and the controller's step time.
+prediction horizon to generate stable behaviours, "either by regulating to zero the body pitch
+angle [...] or by tracking a pre-computed pitch trajectory", while IS-MPC, with the stability
+constraint (13), is stable with a short one. For each horizon N the scenario runs three times, all
+else equal (the scenario's weights, δ, duration):
+
+- IS-MPC, with (13);
+- the same MPC without (13): its cost has no term in the pitch at all, so no horizon can help;
+- the MPC with pitch regulation and no (13), the baseline the claim is about: the cost gets
+  W_pitch Σ_{i=1..N} ‖η^{k+i} − η*‖² (:mod:`wipmpc.ismpc.pitch_cost`), the same W_pitch at every N.
+
+Each run reports whether it fell, the tracking error after the transient and the step time.
 """
 
 from __future__ import annotations
@@ -23,6 +30,10 @@ import numpy as np
 from wipmpc.errors import ConfigError
 
 DEFAULT_HORIZONS: tuple[int, ...] = (5, 10, 15, 25, 50, 75, 100)
+#: W_pitch of the pitch-regulated baseline: unit weight on φ − φ* [rad] and v_φ [rad/s], as the
+#: paper weighs the arm positions and velocities of L_a in the navigation task (W_p = W_v = I,
+#: Sect. V-A): the pitch regulated like one more joint, not tuned to the study.
+DEFAULT_PITCH_WEIGHT = 1.0
 #: A balanced run whose RMS tracking error after the transient exceeds this has lost the task [m].
 TASK_LOST_M = 0.1
 
@@ -43,6 +54,7 @@ class HorizonRun:
         step_ms_median: Median controller step time [ms].
         step_ms_p99: 99th percentile of the step time [ms].
         qp_failures: QPs that failed (each fell back on the shifted previous solution).
+        pitch_weight: W_pitch of the pitch-regulation cost (0: none, the paper's cost).
     """
 
     horizon: int
@@ -56,6 +68,7 @@ class HorizonRun:
     step_ms_median: float
     step_ms_p99: float
     qp_failures: int
+    pitch_weight: float = 0.0
 
     @property
     def fell(self) -> bool:
@@ -73,7 +86,8 @@ class HorizonStudy:
         transient_s: Start of the tracking-error window [s].
         dt: δ [s].
         horizons: The N tested, increasing.
-        runs: One run per (N, with/without the constraint).
+        runs: One run per (N, controller).
+        pitch_weight: W_pitch of the pitch-regulated baseline runs (0: the study has none).
     """
 
     scenario: str
@@ -82,29 +96,38 @@ class HorizonStudy:
     dt: float
     horizons: tuple[int, ...]
     runs: tuple[HorizonRun, ...] = field(default_factory=tuple)
+    pitch_weight: float = 0.0
 
-    def run(self, horizon: int, stability_constraint: bool) -> HorizonRun:
-        """The run at N = ``horizon`` with or without the constraint."""
+    @property
+    def has_pitch_baseline(self) -> bool:
+        """Whether the study ran the pitch-regulated baseline (W_pitch > 0, no (13))."""
+        return self.pitch_weight > 0
+
+    def run(self, horizon: int, stability_constraint: bool, pitch: bool = False) -> HorizonRun:
+        """The run at N = ``horizon`` with or without the constraint (``pitch``: the pitch-regulated one)."""
         for r in self.runs:
-            if r.horizon == horizon and r.stability_constraint == stability_constraint:
+            same = r.horizon == horizon and r.stability_constraint == stability_constraint
+            if same and (r.pitch_weight > 0) == pitch:
                 return r
-        raise KeyError(f"no run at N = {horizon}, stability constraint {stability_constraint}")
+        what = ", pitch regulation" if pitch else ""
+        raise KeyError(f"no run at N = {horizon}, stability constraint {stability_constraint}{what}")
 
-    def balanced_from(self, stability_constraint: bool) -> int | None:
+    def balanced_from(self, stability_constraint: bool, pitch: bool = False) -> int | None:
         """Smallest tested N from which no run (at that N or any larger one) fell, or None."""
-        return self._from(stability_constraint, lambda r: r.status == "ok")
+        return self._from(stability_constraint, pitch, lambda r: r.status == "ok")
 
-    def tracks_from(self, stability_constraint: bool, lost_m: float = TASK_LOST_M) -> int | None:
+    def tracks_from(self, stability_constraint: bool, lost_m: float = TASK_LOST_M, pitch: bool = False) -> int | None:
         """Smallest tested N from which every run stays balanced with RMS error ≤ ``lost_m``, or None."""
         return self._from(
             stability_constraint,
+            pitch,
             lambda r: r.status == "ok" and math.isfinite(r.rms_error_m) and r.rms_error_m <= lost_m,
         )
 
-    def _from(self, stability_constraint: bool, good: Callable[[HorizonRun], bool]) -> int | None:
+    def _from(self, stability_constraint: bool, pitch: bool, good: Callable[[HorizonRun], bool]) -> int | None:
         result = None
         for n in reversed(self.horizons):
-            if not good(self.run(n, stability_constraint)):
+            if not good(self.run(n, stability_constraint, pitch)):
                 break
             result = n
         return result
@@ -130,17 +153,20 @@ def run_horizon_study(
     horizons: Sequence[int] = DEFAULT_HORIZONS,
     duration_s: float | None = None,
     progress: Callable[[HorizonRun], None] | None = None,
+    pitch_weight: float = DEFAULT_PITCH_WEIGHT,
 ) -> HorizonStudy:
-    """Runs the scenario at each horizon, with and without the stability constraint.
+    """Runs the scenario at each horizon: IS-MPC, no (13), and pitch regulation without (13).
 
     Args:
         scenario_name: A built-in scenario name or a scenario file.
         horizons: The N to test.
         duration_s: Simulated time per run [s] (default: the scenario's).
         progress: Called with each finished run.
+        pitch_weight: W_pitch of the pitch-regulated baseline, the same at every N (0: leave the
+            baseline out). IS-MPC and the plain MPC run the paper's cost (W_pitch = 0).
 
     Returns:
-        The study, runs ordered by N then with-constraint first.
+        The study, runs ordered by N, then IS-MPC, no (13), pitch regulation.
     """
     from wipmpc.metrics import summarize
     from wipmpc.problem import build_problem
@@ -148,14 +174,20 @@ def run_horizon_study(
     from wipmpc.simulation import simulate
 
     base = load_scenario(scenario_name)
+    if not (math.isfinite(pitch_weight) and pitch_weight >= 0):
+        raise ConfigError("--pitch-weight", f"must be ≥ 0, got {pitch_weight}")
     sim = {} if duration_s is None else {"duration": float(duration_s)}
+    variants = [(True, 0.0), (False, 0.0)]  # the paper's cost
+    if pitch_weight > 0:
+        variants.append((False, float(pitch_weight)))
     horizons = tuple(sorted({int(n) for n in horizons}))
     if not horizons or horizons[0] < 1:
         raise ConfigError("horizons", f"needs horizons ≥ 1, got {list(horizons)}")
     runs: list[HorizonRun] = []
     for n in horizons:
-        for stable in (True, False):
-            scenario = base.with_overrides(mpc={"horizon": n, "stability_constraint": stable}, simulation=sim)
+        for stable, w_pitch in variants:
+            mpc = {"horizon": n, "stability_constraint": stable, "W_pitch": w_pitch}
+            scenario = base.with_overrides(mpc=mpc, simulation=sim)
             with warnings.catch_warnings():
                 if not stable:  # a falling robot overflows the linearization on its way down
                     warnings.simplefilter("ignore", RuntimeWarning)
@@ -174,6 +206,7 @@ def run_horizon_study(
                 step_ms_median=s["mpc_ms"]["median"],
                 step_ms_p99=s["mpc_ms"]["p99"],
                 qp_failures=s["qp_failures"],
+                pitch_weight=w_pitch,
             )
             runs.append(run)
             if progress is not None:
@@ -186,6 +219,7 @@ def run_horizon_study(
         dt=scenario.mpc.dt,
         horizons=horizons,
         runs=tuple(runs),
+        pitch_weight=float(pitch_weight),
     )
 
 
@@ -226,7 +260,29 @@ def conclusion(study: HorizonStudy) -> str:
                 f" and tracks the task from N = {tracks} (T_c = {tracks * study.dt:.2f} s); at shorter horizons it "
                 f"stays balanced but loses the task (RMS error > {1e3 * TASK_LOST_M:g} mm)"
             )
-    return f"On {study.scenario}, {plain_txt}; {is_txt}."
+    text = f"On {study.scenario}, {plain_txt}; {is_txt}."
+    if study.has_pitch_baseline:
+        text += " " + _pitch_conclusion(study)
+    return text
+
+
+def _pitch_conclusion(study: HorizonStudy) -> str:
+    w = f"W_pitch = {study.pitch_weight:g}"
+    balanced = study.balanced_from(False, pitch=True)
+    if balanced is None:
+        return f"MPC with pitch regulation ({w}) and no stability constraint fell at the longest horizon tested."
+    shorter = [n for n in study.horizons if n < balanced]
+    fell = f"; it fell at N = {shorter[-1]}" if shorter else ""
+    text = (
+        f"MPC with pitch regulation ({w}) and no stability constraint stops falling at N = {balanced} "
+        f"(T_c = {balanced * study.dt:.2f} s{fell})"
+    )
+    tracks = study.tracks_from(False, pitch=True)
+    if tracks is None:
+        text += f" but loses the task (RMS error > {1e3 * TASK_LOST_M:g} mm) at the longest horizon tested"
+    elif tracks != balanced:
+        text += f" and tracks the task from N = {tracks} (T_c = {tracks * study.dt:.2f} s)"
+    return text + "."
 
 
 def table_rows(study: HorizonStudy) -> tuple[list[str], list[list[str]]]:
@@ -243,33 +299,39 @@ def table_rows(study: HorizonStudy) -> tuple[list[str], list[list[str]]]:
         "max [mm]",
         "step median / p99 [ms]",
     ]
+    if study.has_pitch_baseline:
+        header += [
+            f"pitch regulation (W_pitch = {study.pitch_weight:g}), no (13)",
+            "RMS [mm]",
+            "max [mm]",
+            "step median / p99 [ms]",
+        ]
     rows = []
     for n in study.horizons:
-        a, b = study.run(n, True), study.run(n, False)
-        rows.append(
-            [
-                str(n),
-                f"{n * study.dt:.2f}",
-                _outcome(a),
-                _mm(a.rms_error_m),
-                _mm(a.max_error_m),
-                f"{a.step_ms_median:.1f} / {a.step_ms_p99:.1f}",
-                _outcome(b),
-                _mm(b.rms_error_m),
-                _mm(b.max_error_m),
-                f"{b.step_ms_median:.1f} / {b.step_ms_p99:.1f}",
-            ]
-        )
+        runs = [study.run(n, True), study.run(n, False)]
+        if study.has_pitch_baseline:
+            runs.append(study.run(n, False, pitch=True))
+        row = [str(n), f"{n * study.dt:.2f}"]
+        for r in runs:
+            step = f"{r.step_ms_median:.1f} / {r.step_ms_p99:.1f}"
+            row += [_outcome(r), _mm(r.rms_error_m), _mm(r.max_error_m), step]
+        rows.append(row)
     return header, rows
 
 
 def caption(study: HorizonStudy) -> str:
     """What the table's runs are."""
-    return (
+    text = (
         f"Horizon study on `{study.scenario}`: {study.duration_s:g} s per run, δ = {study.dt:g} s, "
         f'tracking error after {study.transient_s:g} s ("task lost": RMS above {1e3 * TASK_LOST_M:g} mm); '
         "every other setting as in the scenario file."
     )
+    if study.has_pitch_baseline:
+        text += (
+            " The pitch-regulation baseline adds W_pitch Σ_{i=1..N} ‖η^{k+i} − η*‖² (η = (φ, v_φ), "
+            f"η* = (φ*, 0)) to the cost, W_pitch = {study.pitch_weight:g} at every N, and has no (13)."
+        )
+    return text
 
 
 def markdown_table(study: HorizonStudy) -> str:
@@ -296,6 +358,7 @@ def study_from_json(data: dict[str, Any]) -> HorizonStudy:
         dt=data["dt"],
         horizons=tuple(data["horizons"]),
         runs=runs,
+        pitch_weight=float(data.get("pitch_weight") or 0.0),
     )
 
 
@@ -308,6 +371,8 @@ def study_to_json(study: HorizonStudy) -> dict[str, Any]:
     data = asdict(study)
     data["runs"] = [{k: clean(v) for k, v in {**asdict(r), "fell": r.fell}.items()} for r in study.runs]
     data["balanced_from"] = {"ismpc": study.balanced_from(True), "no_stability_constraint": study.balanced_from(False)}
+    if study.has_pitch_baseline:
+        data["balanced_from"]["pitch_regulation"] = study.balanced_from(False, pitch=True)
     data["conclusion"] = conclusion(study)
     return data
 
@@ -320,9 +385,11 @@ def plot_horizon_study(study: HorizonStudy, path: Path, dpi: float = 120) -> Pat
 
     fig = _new_figure((9.0, 7.5), dpi)
     ax_t, ax_e, ax_ms = fig.subplots(3, 1, sharex=True)
-    styles = {True: ("C0", "o", "IS-MPC"), False: ("C3", "s", "no stability constraint")}
-    for stable, (color, marker, label) in styles.items():
-        runs = [study.run(n, stable) for n in study.horizons]
+    styles = [(True, False, "C0", "o", "IS-MPC"), (False, False, "C3", "s", "no stability constraint")]
+    if study.has_pitch_baseline:
+        styles.append((False, True, "C2", "^", f"pitch regulation (W_pitch = {study.pitch_weight:g}), no (13)"))
+    for stable, pitch, color, marker, label in styles:
+        runs = [study.run(n, stable, pitch) for n in study.horizons]
         n = np.array(study.horizons, dtype=float)
         survived = np.array([r.time_survived_s for r in runs])
         ax_t.plot(n, survived, "-", color=color, marker=marker, label=label)
