@@ -91,6 +91,7 @@ def test_report_writes_markdown_html_and_json(tmp_path: Path) -> None:
     assert "joint_limits" in data["runs"][0]["summary"]
     table = results.read_text()
     assert "wipmpc report" in table and "| navigation-sine |" in table and "![" not in table
+    assert "`wipmpc study horizon navigation-sine --horizons 5,10,25,50 --pitch-weight 0`" in table  # provenance
     for text in (md, page, table):
         assert "Horizon study" in text and "fell at every horizon tested" in text
     assert (out / "horizon-navigation-sine.png").read_bytes()[:8] == PNG_SIGNATURE

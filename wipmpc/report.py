@@ -634,10 +634,12 @@ def write_results_md(entries: Sequence[Entry], path: Path, command: str, studies
         ),
     ]
     if studies:
-        from wipmpc.studies.horizon import DEFAULT_HORIZONS
+        from wipmpc.studies.horizon import DEFAULT_HORIZONS, DEFAULT_PITCH_WEIGHT
 
         def cmd(st: HorizonStudy) -> str:
             opts = "" if st.horizons == DEFAULT_HORIZONS else f" --horizons {','.join(map(str, st.horizons))}"
+            if st.pitch_weight != DEFAULT_PITCH_WEIGHT:
+                opts += f" --pitch-weight {st.pitch_weight:g}"
             return f"`wipmpc study horizon {st.scenario}{opts}`"
 
         names = ", ".join(cmd(st) for st in studies)
