@@ -161,7 +161,11 @@ class ReferenceSpec:
 
 @dataclass(frozen=True)
 class MPCSpec:
-    """Horizon N, δ [s], gain K, weights (diagonals or scalars), stability switch, solver."""
+    """Horizon N, δ [s], gain K, weights (diagonals or scalars), stability switch, solver.
+
+    ``W_pitch`` (``[weights] W_pitch``, default 0: the paper's cost) weighs an optional pitch
+    regulation Σ ‖η^{k+i} − η*‖² along the horizon, for baselines (:mod:`wipmpc.ismpc.pitch_cost`).
+    """
 
     horizon: int = 25
     dt: float = 0.02
@@ -173,6 +177,7 @@ class MPCSpec:
     q_a_preferred: Any = 0.0
     stability_constraint: bool = True
     solver: str = "daqp"
+    W_pitch: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -294,6 +299,16 @@ def _reference(tab: Table) -> ReferenceSpec:
     for key in ("center", "target"):
         if key in params and len(params[key]) not in (2, 3):
             raise tab.error(key, "needs 2 (ground) or 3 (hand) entries")
+    if kind == "line":
+        for key in ("start", "velocity"):
+            if key not in params:
+                raise tab.error(key, "missing key")
+        n = len(params["start"])
+        if n not in (2, 3):
+            raise tab.error("start", "needs 2 (ground) or 3 (hand) entries")
+        for key in ("velocity", "amplitude"):
+            if key in params and len(params[key]) != n:
+                raise tab.error(key, f"needs {n} entries, as many as start")
     tab.finish()
     return ReferenceSpec(type=kind, params=params)
 
@@ -335,6 +350,7 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         W_p=w.numbers("W_p", 1.0, nonnegative=True),
         W_v=w.numbers("W_v", 1.0, nonnegative=True),
         q_a_preferred=w.numbers("q_a_preferred", 0.0),
+        W_pitch=w.number("W_pitch", 0.0, nonnegative=True),
     )
     m.finish()
     w.finish()
