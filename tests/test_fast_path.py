@@ -355,3 +355,20 @@ def test_fast_plant_dynamics_equal_reference(robot):
         fast, ref = plant._deriv(q, nu, tau), plant._deriv_reference(q, nu, tau)
         np.testing.assert_allclose(fast[0], ref[0], rtol=1e-14, atol=1e-15)
         np.testing.assert_allclose(fast[1], ref[1], rtol=1e-12, atol=1e-12)
+
+
+def test_pitch_regulation_cost_on_every_path(problem):
+    """The optional W_pitch term (the horizon study's baseline) is in the fast and sparse QPs too."""
+    base = dataclasses.replace(problem.config, W_pitch=2.0)
+    problem = dataclasses.replace(problem, config=base)
+    configs = {
+        "reference": dataclasses.replace(base, fast=False, solver="quadprog"),
+        "fast": dataclasses.replace(base, solver="daqp"),
+    }
+    if "piqp" in available_solvers():
+        configs["sparse"] = dataclasses.replace(base, formulation="sparse", solver="piqp")
+    plans = _lockstep(problem, configs, steps=20)
+    for k, ref in enumerate(plans["reference"]):
+        np.testing.assert_allclose(plans["fast"][k].tau_commanded, ref.tau_commanded, atol=1e-9)
+        if "sparse" in plans:
+            np.testing.assert_allclose(plans["sparse"][k].tau_commanded, ref.tau_commanded, atol=1e-6)

@@ -60,8 +60,25 @@ def test_scenario_uses_the_paper_constants(name: str) -> None:
     np.testing.assert_allclose(cfg.W_p, W_p)
     np.testing.assert_allclose(cfg.W_v, W_v)
     np.testing.assert_allclose(cfg.q_a_preferred, 0.0)
+    assert cfg.W_pitch == 0.0  # the paper's cost: no pitch term (the horizon study's baseline adds one)
     if problem.task.kind == "navigation":
         assert problem.task.d == pytest.approx(0.2)
+
+
+def test_pitch_weight_is_read_from_the_weights_table() -> None:
+    """[weights] W_pitch (the pitch-regulation baseline) defaults to 0, the paper's cost, and must be ≥ 0."""
+    import tomllib
+
+    from wipmpc.errors import ConfigError
+    from wipmpc.scenarios.schema import scenario_from_dict
+
+    raw = tomllib.loads((SCENARIO_DIR / "navigation-sine.toml").read_text())
+    assert build_problem(scenario_from_dict(raw, SCENARIO_DIR / "x.toml")).config.W_pitch == 0.0
+    raw["weights"]["W_pitch"] = 2.5
+    assert build_problem(scenario_from_dict(raw, SCENARIO_DIR / "x.toml")).config.W_pitch == 2.5
+    raw["weights"]["W_pitch"] = -1.0
+    with pytest.raises(ConfigError, match="W_pitch: must be ≥ 0"):
+        scenario_from_dict(raw, SCENARIO_DIR / "x.toml")
 
 
 @pytest.mark.parametrize("name", builtin_scenarios())
@@ -108,3 +125,19 @@ def test_without_the_stability_constraint_the_robot_falls_at_n_25(name: str) -> 
         warnings.simplefilter("ignore", RuntimeWarning)  # the linearization overflows as it falls
         result = simulate(build_problem(scenario), duration_s=2.0)
     assert result.status == "fell", f"{name} stayed up for 2 s without the stability constraint"
+
+
+def test_hand_sine_holds_the_right_elbow_at_its_torque_limit() -> None:
+    """The saturation demo: the first strokes put the elbow at +τ_M, exactly, balanced (Fig. 7)."""
+    from wipmpc.simulation import simulate
+
+    problem = build_problem(load_scenario("hand-sine"))
+    result = simulate(problem, duration_s=5.0)
+    assert result.status == "ok", result.message
+    assert result.qp_failures == 0
+    log = result.log
+    elbow = problem.robot.actuator_names.index("right_elbow_joint")
+    limit = problem.robot.tau_limit[elbow]
+    at_limit = log.tau[:, elbow] >= limit * (1 - 1e-6)
+    assert at_limit.sum() >= 30  # ≥ 0.6 s at the limit in the first 5 s (the 10 s run: 27 %)
+    assert np.all(np.abs(log.tau_commanded) <= problem.robot.tau_limit + 1e-6)  # (15) holds: no clipping needed

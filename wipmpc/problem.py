@@ -141,5 +141,6 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         solver=mpc.solver,
         state_limits=state_limits(robot, scenario),
         formulation=mpc.formulation,
+        W_pitch=mpc.W_pitch,
     )
     return Problem(scenario, robot, task, reference, config, initial_state(robot, scenario))

@@ -17,6 +17,7 @@ import scipy.sparse
 
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.cost import CondensedCost
+from wipmpc.ismpc.pitch_cost import pitch_cost
 from wipmpc.ismpc.prediction import HorizonModel
 from wipmpc.ismpc.qp import QP, SoftRows, solve_with_soft_rows, with_soft_rows
 from wipmpc.ismpc.stability import TerminalPitch, stability_row_fast
@@ -203,6 +204,10 @@ class CondensedQPBuilder:
         n = N * n_u
         q, nu = s.q, s.nu
         H, g = self.cost.update(s.J, s.h, s.v_phi_bar, s.r_d, s.r_d_dot, np.r_[nu[:2], nu[3:]], q[4:], nu[3:])
+        if cfg.W_pitch > 0:  # optional pitch regulation (a baseline, not the paper's cost)
+            H_p, g_p = pitch_cost(s.model, np.array([q[3], nu[2]]), s.tail.eta_star, cfg.W_pitch)
+            H += H_p
+            g += g_p
         A = b = None
         if cfg.stability_constraint:
             row, rhs = stability_row_fast(s.model, np.array([q[3], nu[2]]), s.tail)  # eq. (13)

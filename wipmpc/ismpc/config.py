@@ -36,6 +36,8 @@ class ISMPCConfig:
             to check the fast one against.
         lazy_rows: On the fast condensed path, hand inequality rows to the solver lazily
             (constraint generation, :mod:`wipmpc.solvers.lazy`): the same solution, fewer rows.
+        W_pitch: Weight of the optional pitch-regulation cost Σ ‖η^{k+i} − η*‖² along the horizon
+            (:mod:`wipmpc.ismpc.pitch_cost`); 0, the default, is the paper's cost.
     """
 
     horizon: int = 25
@@ -49,6 +51,7 @@ class ISMPCConfig:
     stability_constraint: bool = True
     solver: str = DEFAULT_SOLVER
     state_limits: StateLimits | None = None
+    W_pitch: float = 0.0
     formulation: str = "condensed"
     fast: bool = True
     lazy_rows: bool = True
@@ -81,6 +84,7 @@ class ISMPCConfig:
         formulation: str = "condensed",
         fast: bool = True,
         lazy_rows: bool = True,
+        W_pitch: float = 0.0,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -103,4 +107,5 @@ class ISMPCConfig:
             formulation=formulation,
             fast=bool(fast),
             lazy_rows=bool(lazy_rows),
+            W_pitch=float(W_pitch),
         )

@@ -17,7 +17,8 @@ held over each interval (as in :mod:`cost` and :mod:`prediction`):
 
 Cost (the same L_r + L_u + L_a as the condensed QP, ½ of it as objective): ‖Ψ̄_i w_i‖²_{W_u},
 ‖J_lin ν_lin_i − (ṙ_r − J_φ v̄_φ)‖²_{W_r} (i = 1..N), ‖q_a_i − q_pref‖²_{W_p} + ‖v_a_i‖²_{W_v}
-(i = 1..N−1). Stability (13): wᵀη_N = −f_u*/λ_u*. State limits on x_1..x_N: as bounds on the
+(i = 1..N−1), and the optional ‖η_i − η*‖²_{W_pitch} (i = 1..N) of :mod:`pitch_cost`.
+Stability (13): wᵀη_N = −f_u*/λ_u*. State limits on x_1..x_N: as bounds on the
 states when the slacks are fixed at zero, as rows x − s ≤ upper, −x − s ≤ −lower otherwise (see
 :func:`~wipmpc.ismpc.qp.solve_with_soft_rows` for why the first is tried first and when it is exact).
 """
@@ -104,6 +105,8 @@ class _Variant:
         self.P_nn = P.add(x_idx[:, None] + tri[0][None], x_idx[:, None] + tri[1][None])
         qa = n_u + np.arange(n_a)
         self.P_qq = P.add(x_idx[:, None] + qa[None], x_idx[:, None] + qa[None])
+        eta = n_u + n_a + np.arange(2)
+        self.P_ee = P.add(x_idx[:, None] + eta[None], x_idx[:, None] + eta[None])  # optional W_pitch
         self.P_ss = P.add(b.n_stage_vars + np.arange(ns), b.n_stage_vars + np.arange(ns))
         self.P, self.P_perm = P.finish()
         self._P_tri = tri
@@ -298,7 +301,11 @@ class SparseQPBuilder:
         b_r = s.r_d_dot + cfg.K * (s.r_d - s.h) - J[:, :, 2] * s.v_phi_bar[:, None]  # eq. (16), v_φ from aux
         c_nu = -np.einsum("rmk,rm->rk", WJ, b_r)
         c_qa = np.vstack([np.tile(-cfg.W_p * cfg.q_a_preferred, (N - 1, 1)), np.zeros((1, n_a))])
-        values["c_x"] = np.hstack([c_nu, c_qa, np.zeros((N, 2))])
+        # optional pitch regulation ‖η_i − η*‖²_{W_pitch}, i = 1..N (a baseline, not the paper's cost)
+        w_eta = np.broadcast_to(np.asarray(cfg.W_pitch, dtype=float), (2,))
+        values["P_ee"] = np.tile(w_eta, (N, 1))
+        c_eta = np.tile(-w_eta * s.tail.eta_star, (N, 1))
+        values["c_x"] = np.hstack([c_nu, c_qa, c_eta])
         # dynamics: B_d Ψ̄_i with B_d = [δ I; δ²/2 (0 | I); Γ_i B_i]
         Bd = np.zeros((N, n_x, n_u))
         Bd[:, np.arange(n_u), np.arange(n_u)] = dt
@@ -332,6 +339,7 @@ class SparseQPBuilder:
         pv[v.P_ww] = values["P_ww"][:, tri[0], tri[1]].reshape(-1)
         pv[v.P_nn] = values["P_nn"][:, tri[0], tri[1]].reshape(-1)
         pv[v.P_qq] = values["P_qq"].reshape(-1)
+        pv[v.P_ee] = values["P_ee"].reshape(-1)
         pv[v.P_ss] = 2.0 * self.rho2
         P = v.P.copy() if copy else v.P
         P.data[:] = pv[v.P_perm]
