@@ -17,7 +17,9 @@ def _csv(value: str | None) -> list[str] | None:
 
 @click.command()
 @click.argument("scenario", required=False)
-@click.option("--solver", help="Comma-separated QP backends [default: quadprog condensed, piqp sparse].")
+@click.option(
+    "--solver", help="Comma-separated QP backends [default: the default solver (daqp) condensed, piqp sparse]."
+)
 @click.option("--formulation", default="condensed,sparse", show_default=True, help="condensed, sparse or both.")
 @click.option("--horizon", default="25", show_default=True, help="Comma-separated horizons N, e.g. 25,50,100.")
 @click.option("--steps", type=int, help="Closed-loop steps per case [default: the scenario's duration].")
@@ -56,6 +58,8 @@ def bench(
         raise ConfigError("--horizon", f"needs whole numbers, got {horizon!r}") from e
     if not horizons or min(horizons) < 1:
         raise ConfigError("--horizon", f"needs horizons ≥ 1, got {horizon!r}")
+    if check_every < 1:
+        raise ConfigError("--check-every", f"must be ≥ 1, got {check_every}")
     if steps is not None and steps < 2:
         raise ConfigError("--steps", f"must be ≥ 2, got {steps}")
     solvers = _csv(solver)
