@@ -4,6 +4,12 @@
     -> torque rows (15) -> cost L_r + L_u + L_a -> QP -> u^k -> τ^k by eq. (17)
 
 No simulator is needed: a user's real-time loop calls :meth:`ISMPC.step` every δ seconds.
+
+Two paths compute the same QP (``tests/test_fast_path.py``): the *fast* one (the default) evaluates
+eq. (9) for all stages in one batch (:class:`BatchPitchDynamics`), builds the QP with a builder made
+once per controller (:mod:`condensed` or :mod:`sparse`) and solves it in a solver workspace; the
+*reference* one (``ISMPCConfig.fast = False``) is the straightforward per-stage construction.
+See docs/PERFORMANCE.md.
 """
 
 from __future__ import annotations
