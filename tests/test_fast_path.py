@@ -398,3 +398,25 @@ def test_bench_json_rows(tmp_path):
         assert r["status"] == "ok"
         if not r["baseline"]:
             assert r["tau_error_max_nm"] < 1e-6
+
+
+def test_reduced_qp_through_its_dual():
+    """The dual route (backend on the multipliers, the LAPACK factor of H reused) gives the primal answer."""
+    from scipy.linalg import lapack
+
+    from wipmpc.solvers.lazy import dual_of_reduced
+
+    rng = np.random.default_rng(10)
+    ws = make_workspace("daqp")
+    for tight in (1.0, 0.01):
+        qp = _random_qp(rng, 25, 6, tight)
+        R = lapack.dpotrf(qp.H, lower=0, clean=1)[0]
+        got, ref = dual_of_reduced(qp, R, ws), ws.solve(qp)
+        assert got.ok and ref.ok
+        np.testing.assert_allclose(got.x, ref.x, rtol=1e-8, atol=1e-8)
+        np.testing.assert_allclose(got.z, ref.z, rtol=1e-6, atol=1e-7)
+    # dependent rows: the dual has no unique answer and is refused (the primal route takes over)
+    qp = _random_qp(rng, 25, 3, 1.0)
+    qp = QP(qp.H, qp.g, np.vstack([qp.G, qp.G[:1]]), np.r_[qp.h, qp.h[:1]], qp.A, qp.b)
+    R = lapack.dpotrf(qp.H, lower=0, clean=1)[0]
+    assert not dual_of_reduced(qp, R, ws).ok

@@ -60,7 +60,8 @@ class DaqpWorkspace:
                     return QPResult(None, f"setup failed ({flag})")
                 self._models[key] = model
             else:
-                model.update(H=H, f=np.asarray(qp.g, dtype=float), A=A, bupper=bu, blower=bl)
+                # (daqp 0.11's update raises IndexError on an A without rows: leave it out then)
+                model.update(H=H, f=np.asarray(qp.g, dtype=float), A=A if A.shape[0] else None, bupper=bu, blower=bl)
             x, _, exitflag, info = model.solve()
         except Exception as e:
             self._models.pop(key, None)

@@ -8,8 +8,11 @@ so it is the optimum of the full QP (convexity); rows left out have zero multipl
 ever get added, so it terminates; a failure of a reduced QP falls back on the full one.
 
 A reduced QP with no inequality at all (no row, no finite bound) is a linear KKT system; it is
-solved directly by a Cholesky factorization (LAPACK) instead of the backend, and the backend is
-called only when an inequality enters. :attr:`LazyRowsWorkspace.backend_calls` counts the calls.
+solved directly by a Cholesky factorization H = RᵀR (LAPACK) instead of the backend. When rows
+enter, the backend solves the reduced QP's *dual*, a QP over the multipliers of the few generated
+rows (see :func:`dual_of_reduced`), with the same factor R: no factorization of H by the backend.
+If the dual is ill-posed (dependent rows) or its answer fails the primal check, the backend gets the
+reduced QP itself. :attr:`LazyRowsWorkspace.backend_calls` counts the backend's calls.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ import scipy.sparse
 from scipy.linalg import lapack
 
 from wipmpc.ismpc.qp import QP
-from wipmpc.solvers.registry import QPResult, Workspace
+from wipmpc.solvers.registry import QPResult, Workspace, dense
 
 _FEASIBILITY_TOL = 1e-9
 
@@ -47,6 +50,7 @@ class LazyRowsWorkspace:
     def solve(self, qp: QP, warm_start: np.ndarray | None = None) -> QPResult:
         """Solves ``qp`` by constraint generation over the rows of G."""
         self.solves += 1
+        self._factor = None  # H = RᵀR, computed once per call and shared by the rounds
         if qp.G is None or qp.G.shape[0] == 0:
             self.rounds = 1
             return self._solve_reduced(qp, warm_start)
@@ -86,26 +90,80 @@ class LazyRowsWorkspace:
             self._active[key] = rows
         return QPResult(result.x, result.status, z=z, y=result.y)
 
+    def _cholesky(self, H: np.ndarray) -> np.ndarray | None:
+        """R with H = RᵀR (upper), once per :meth:`solve`; None if H is not positive definite."""
+        if self._factor is None:
+            R, info = lapack.dpotrf(H, lower=0, clean=1)
+            self._factor = (R if info == 0 else None,)
+        return self._factor[0]
+
     def _solve_reduced(self, qp: QP, warm_start: np.ndarray | None) -> QPResult:
-        """The backend, or the KKT system directly when the QP has equalities only."""
+        """A reduced QP: the KKT system, its dual through the backend, or the backend on it."""
         no_rows = qp.G is None or qp.G.shape[0] == 0
         no_bounds = all(bound is None or not np.any(np.isfinite(bound)) for bound in (qp.lb, qp.ub))
-        if no_rows and no_bounds:
-            result = equality_constrained_minimizer(qp)
-            if result.ok:
-                return result
+        R = self._cholesky(dense(qp.H)) if no_bounds else None
+        if R is not None:
+            if no_rows:
+                result = equality_constrained_minimizer(qp, R)
+                if result.ok:
+                    return result
+            else:
+                self.backend_calls += 1
+                result = dual_of_reduced(qp, R, self.inner)
+                if result.ok:
+                    return result
         self.backend_calls += 1
         return self.inner.solve(qp, warm_start)
 
 
-def equality_constrained_minimizer(qp: QP) -> QPResult:
+def dual_of_reduced(qp: QP, R: np.ndarray, inner: Workspace) -> QPResult:
+    """min ½ xᵀHx + gᵀx s.t. A x = b, G x ≤ h (a few rows, no bounds) through its dual.
+
+    With H = RᵀR, C = [A; G], d = [b; h], Y = R⁻ᵀCᵀ and ĝ = R⁻ᵀg, the minimizer for multipliers λ
+    is x(λ) = −R⁻¹(ĝ + Yλ), and λ solves the dual QP min ½ λᵀ(YᵀY)λ + (Yᵀĝ + d)ᵀλ with
+    λ ≥ 0 on the rows of G (free on those of A). Strong duality holds (convex QP); the answer is
+    checked on the primal side (feasibility and complementarity at the backend's tolerance) and
+    refused otherwise, as it is when YᵀY is singular (dependent rows: the dual is not unique).
+    """
+    me = 0 if qp.A is None else qp.A.shape[0]
+    G = dense(qp.G)
+    C = G if me == 0 else np.vstack([dense(qp.A), G])
+    d = np.asarray(qp.h, dtype=float) if me == 0 else np.r_[qp.b, qp.h]
+    Y = lapack.dtrtrs(R, np.ascontiguousarray(C.T), trans=1)[0]
+    g_hat = lapack.dtrtrs(R, np.asarray(qp.g, dtype=float), trans=1)[0]
+    S = Y.T @ Y
+    diag = np.diag(S)
+    if np.any(diag <= 0.0):
+        return QPResult(None, "dual not positive definite")
+    scale = 1.0 / np.sqrt(diag)  # rows of C normalized: the conditioning that measures dependence
+    if np.linalg.cond(scale[:, None] * S * scale[None, :]) > 1e10:
+        return QPResult(None, "dual not positive definite")
+    m = C.shape[0]
+    lb = np.r_[np.full(me, -np.inf), np.zeros(m - me)]
+    dual = inner.solve(QP(H=S, g=Y.T @ g_hat + d, lb=lb, ub=np.full(m, np.inf)))
+    if not dual.ok:
+        return QPResult(None, f"dual: {dual.status}")
+    lam = dual.x.copy()
+    lam[me:] = np.maximum(lam[me:], 0.0)
+    x = -lapack.dtrtrs(R, g_hat + Y @ lam)[0]
+    residual = G @ x - qp.h
+    scale = np.maximum(1.0, np.abs(qp.h))  # of the right-hand sides, for the tolerances
+    if np.any(residual > 1e-7 * scale) or np.any(np.abs(lam[me:] * residual) > 1e-7 * scale * (1 + lam[me:])):
+        return QPResult(None, "dual answer fails the primal check")
+    if me and np.any(np.abs(dense(qp.A) @ x - qp.b) > 1e-7 * np.maximum(1.0, np.abs(qp.b))):
+        return QPResult(None, "dual answer fails the equality check")
+    return QPResult(x, "solved", z=lam[me:], y=lam[:me])
+
+
+def equality_constrained_minimizer(qp: QP, R: np.ndarray | None = None) -> QPResult:
     """min ½ xᵀHx + gᵀx s.t. A x = b by the KKT conditions: H x + g + Aᵀy = 0, A x = b.
 
-    With H = RᵀR: x = −H⁻¹(g + Aᵀy), y = −(A H⁻¹ Aᵀ)⁻¹ (b + A H⁻¹ g).
+    With H = RᵀR (R may be given): x = −H⁻¹(g + Aᵀy), y = −(A H⁻¹ Aᵀ)⁻¹ (b + A H⁻¹ g).
     """
-    R, info = lapack.dpotrf(qp.H, lower=0, clean=0)
-    if info != 0:
-        return QPResult(None, "H is not positive definite")
+    if R is None:
+        R, info = lapack.dpotrf(dense(qp.H), lower=0, clean=1)
+        if info != 0:
+            return QPResult(None, "H is not positive definite")
     x0 = lapack.dpotrs(R, -np.asarray(qp.g, dtype=float), lower=0)[0]
     if qp.A is None or qp.A.shape[0] == 0:
         return QPResult(x0, "solved", z=np.zeros(0), y=np.zeros(0))
