@@ -241,44 +241,26 @@ class ISMPC:
 
         result = solve_qp(qp, cfg.solver, warm_start=warm)
         t3 = time.perf_counter()
-        slack = np.zeros(n_slack)
         if result.ok:
             U = result.x[: N * robot.n_u].reshape(N, robot.n_u)
             slack = result.x[N * robot.n_u :]
         else:
-            self._qp_failures += 1
-            U = aux.u.copy()  # the shifted previous solution
-            logger.debug("QP at t=%.3f s: %s; using the shifted previous solution", t, result.status)
-
-        tau_cmd = model.Psi_inv[0] @ U[0] - model.Psi_inv_alpha[0]  # eq. (17): aux sample 0 is x^k
-        tau = np.clip(tau_cmd, -robot.tau_limit, robot.tau_limit)
-        prediction = rollout(q, nu, U, model, dt)
-        self._previous = prediction
-        t4 = time.perf_counter()
-        c4 = time.thread_time()
-        plan = Plan(
-            t=float(t),
-            tau=tau,
-            tau_commanded=tau_cmd,
-            U=U,
-            prediction=prediction,
-            tail=tail,
-            qp_ok=result.ok,
-            qp_status=result.status,
-            timing_ms={
-                "linearization": 1e3 * (t1 - t0),
-                "build": 1e3 * (t2 - t1),
-                "solve": 1e3 * (t3 - t2),
-                "total": 1e3 * (t4 - t0),
-                "total_cpu": 1e3 * (c4 - c0),
-            },
+            U, slack = self._fallback(t, aux, result, n_slack)
+        return self._finish(
+            t,
+            q,
+            nu,
+            U,
+            slack,
+            aux,
+            model,
+            tail,
+            result,
+            rollout,
+            (c0, t0, t1, t2, t3),
             qp_factory=lambda: qp,
             qp_solution=result.x if result.ok else None,
-            model=model,
-            slack=slack,
         )
-        self._last_plan = plan
-        return plan
 
     def _plan_fast(self, t: float, state: RobotState) -> Plan:
         """The fast path: the same QP from batched evaluations and a builder made once (a test compares)."""
@@ -316,18 +298,55 @@ class ISMPC:
         result, _ = problem.solve(self._workspace, warm)
         t3 = time.perf_counter()
         n_slack = problem.n_slack
-        slack = np.zeros(n_slack)
         if result.ok:
             U = problem.inputs(result.x)
             slack = problem.slack(result.x)
         else:
-            self._qp_failures += 1
-            U = aux.u.copy()  # the shifted previous solution
-            logger.debug("QP at t=%.3f s: %s; using the shifted previous solution", t, result.status)
+            U, slack = self._fallback(t, aux, result, n_slack)
+        return self._finish(
+            t,
+            q,
+            nu,
+            U,
+            slack,
+            aux,
+            model,
+            tail,
+            result,
+            rollout_fast,
+            (c0, t0, t1, t2, t3),
+            qp_factory=problem.full_qp,
+            qp_solution=self._solution_of_full_qp(problem, result, U, slack),
+        )
 
+    def _fallback(self, t: float, aux: Trajectory, result: object, n_slack: int) -> tuple[np.ndarray, np.ndarray]:
+        """A failed QP: count it and reuse the shifted previous solution (zero slacks)."""
+        self._qp_failures += 1
+        logger.debug("QP at t=%.3f s: %s; using the shifted previous solution", t, result.status)
+        return aux.u.copy(), np.zeros(n_slack)
+
+    def _finish(
+        self,
+        t: float,
+        q: np.ndarray,
+        nu: np.ndarray,
+        U: np.ndarray,
+        slack: np.ndarray,
+        aux: Trajectory,
+        model: HorizonModel,
+        tail: TerminalPitch,
+        result: object,
+        rollout_fn: object,
+        clocks: tuple[float, float, float, float, float],
+        qp_factory: object,
+        qp_solution: np.ndarray | None,
+    ) -> Plan:
+        """Eq. (17) with the first input, the prediction for the next auxiliary trajectory, the Plan."""
+        robot = self.robot
+        c0, t0, t1, t2, t3 = clocks
         tau_cmd = model.Psi_inv[0] @ U[0] - model.Psi_inv_alpha[0]  # eq. (17): aux sample 0 is x^k
         tau = np.clip(tau_cmd, -robot.tau_limit, robot.tau_limit)
-        prediction = rollout_fast(q, nu, U, model, dt)
+        prediction = rollout_fn(q, nu, U, model, self.config.dt)
         self._previous = prediction
         t4 = time.perf_counter()
         c4 = time.thread_time()
@@ -347,8 +366,8 @@ class ISMPC:
                 "total": 1e3 * (t4 - t0),
                 "total_cpu": 1e3 * (c4 - c0),
             },
-            qp_factory=problem.full_qp,
-            qp_solution=self._solution_of_full_qp(problem, result, U, slack),
+            qp_factory=qp_factory,
+            qp_solution=qp_solution,
             model=model,
             slack=slack,
         )
