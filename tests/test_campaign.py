@@ -23,6 +23,10 @@ plant = "reduced"
 duration = 1.0
 transient = 0.5
 
+[criterion]          # P starts 0.1 m off the path: within 0.2 m RMS after 0.5 s unless the robot falls
+kind = "rms"
+bound = 0.2
+
 [mismatch]
 mass_scale = { uniform = [0.8, 1.2] }
 inertia_scale = { uniform = [0.8, 1.2] }
@@ -92,10 +96,13 @@ def test_table_reports_success_rate_percentiles_and_failures(pool_run):
     heavy = {r["index"] for r in records if r["sampled"]["push_impulse_ns"] > 50}
     assert heavy and len(heavy) < 4  # the draw holds both kinds
     failed = {r["index"] for r in records if not r["success"]}
-    assert failed == heavy
-    assert agg["success_rate"] == pytest.approx((4 - len(heavy)) / 4)
-    assert sorted(agg["failure_seeds"]) == sorted(result.records[i]["run_seed"] for i in heavy)
-    assert all(f["status"] == "fell" for f in agg["failures"])
+    fell = {r["index"] for r in records if r["status"] == "fell"}
+    assert fell == heavy and heavy <= failed
+    # a success is the verdict "ok": criterion met (here also the joint limits) and no fall
+    assert all(r["success"] == (r["status"] == "ok") and r["success"] == r["criterion"]["met"] for r in records)
+    assert agg["success_rate"] == pytest.approx((4 - len(failed)) / 4)
+    assert sorted(agg["failure_seeds"]) == sorted(result.records[i]["run_seed"] for i in failed)
+    assert {f["status"] for f in agg["failures"]} <= {"fell", "off-track"}
     p = agg["tracking_rms_m"]
     assert p["p50"] <= p["p90"] <= p["p99"] <= p["max"]
     assert agg["worst"]["index"] not in heavy
@@ -189,7 +196,7 @@ def test_reproduce_command_repeats_a_run(pool_run, tmp_path):
     record = result.records[1]
     args = shlex.split(record["command"])[1:]  # without "wipmpc"
     run = CliRunner().invoke(main, [*args, "-q", "--out", str(tmp_path)])
-    assert run.exit_code == 0, run.output
+    assert run.exit_code == {"ok": 0, "off-track": 3, "fell": 4}[record["status"]], run.output
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["status"] == record["status"]
     assert summary["tracking_error_m"]["final"] == pytest.approx(record["tracking_final_m"], abs=1e-9)

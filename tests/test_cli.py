@@ -25,7 +25,7 @@ def _invoke(*args: str):
 def test_run_writes_summary_series_and_plots(tmp_path: Path):
     out = tmp_path / "nav"
     res = _invoke("run", "navigation-sine", "--duration", "1.0", "--out", str(out), "--quiet")
-    assert res.exit_code == 0, res.output
+    assert res.exit_code == 3, res.output  # 1 s < the 5 s transient: no tracking figure, off-track
     s = json.loads((out / "summary.json").read_text())
     for key in (
         "scenario",
@@ -41,7 +41,7 @@ def test_run_writes_summary_series_and_plots(tmp_path: Path):
         "stability_constraint",
     ):
         assert key in s
-    assert s["status"] == "ok" and s["sim_time_s"] == pytest.approx(1.0)
+    assert s["status"] == "off-track" and s["sim_time_s"] == pytest.approx(1.0)
     assert set(s["tracking_error_m"]) >= {"rms_after_transient", "max_after_transient", "final"}
     assert set(s["mpc_ms"]) == {"median", "p99", "max"}
     assert len(s["torque_nm"]["max_abs"]) == len(s["torque_nm"]["limit"]) == 6
@@ -55,7 +55,7 @@ def test_run_writes_summary_series_and_plots(tmp_path: Path):
 
 def test_no_stability_constraint_reports_fell(tmp_path: Path):
     res = _invoke("run", "helix", "--no-stability-constraint", "--duration", "3", "--out", str(tmp_path), "-q")
-    assert res.exit_code == 0
+    assert res.exit_code == 4
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["status"] == "fell" and s["fell"] and not s["stability_constraint"]
     assert s["sim_time_s"] < 3.0  # what was computed up to the fall is written

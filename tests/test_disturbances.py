@@ -407,7 +407,7 @@ def test_run_options_reach_the_summary(tmp_path):
             "9",
         ],
     )
-    assert result.exit_code == 0, result.output
+    assert result.exit_code == 3, result.output  # 0.2 s: balanced, no tracking figure yet (off-track)
     d = json.loads((tmp_path / "summary.json").read_text())["disturbances"]
     assert d["pushes"][0]["impulse_ns"] == pytest.approx(2.0)
     assert d["pushes"][0]["direction"] == "left"

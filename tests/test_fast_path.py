@@ -334,15 +334,12 @@ def test_sparse_formulation_closed_loop(name, bound):
     """The paper's figures hold with the non-condensed QP too."""
     if "piqp" not in available_solvers():
         pytest.skip("piqp not installed")
-    from wipmpc.metrics import summarize
-    from wipmpc.simulation import simulate
+    from wipmpc.run import run_scenario
 
-    scenario = load_scenario(name).with_overrides(mpc={"formulation": "sparse", "solver": "piqp"})
-    result = simulate(build_problem(scenario))
-    s = summarize(result, scenario.name, scenario.simulation.transient, True)
-    assert s["status"] == "ok" and s["qp_failures"] == 0
-    assert s["tracking_error_m"]["rms_after_transient"] <= bound
-    assert s["torque_limit_violations"] == 0
+    s = run_scenario(name, formulation="sparse", solver="piqp").summary
+    assert s.status == "ok" and s.qp_failures == 0
+    assert s.tracking_error_m.rms_after_transient <= bound
+    assert s.torque_limit_violations == 0
 
 
 def test_fast_plant_dynamics_equal_reference(robot):

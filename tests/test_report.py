@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +13,7 @@ from click.testing import CliRunner
 
 from wipmpc.cli.main import main
 from wipmpc.errors import ConfigError
-from wipmpc.report import Criterion, criterion_for, run_report, short_actuator
+from wipmpc.report import run_report, short_actuator
 from wipmpc.studies.horizon import (
     DEFAULT_PITCH_WEIGHT,
     HorizonRun,
@@ -33,33 +32,7 @@ from wipmpc.viz import joints
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
-def summary(status: str = "ok", rms: float = 0.01, final: float = 0.001, violations: int = 0, joints=()) -> dict:
-    return {
-        "status": status,
-        "tracking_error_m": {"rms_after_transient": rms, "max_after_transient": 2 * rms, "final": final},
-        "torque_limit_violations": violations,
-        "qp_failures": 0,
-        "joint_limits": {"violations": list(joints)},
-    }
-
-
-def test_criteria_follow_the_issue() -> None:
-    assert criterion_for("navigation-sine", "navigation", "sine", True) == Criterion("rms", 0.015)
-    assert criterion_for("helix", "hand_position", "helix", True) == Criterion("rms", 0.025)
-    assert criterion_for("hand-posture", "hand_position", "setpoint", True) == Criterion("final", 0.005)
-    assert criterion_for("arm-limit", "hand_position", "setpoint", True).kind == "limits"
-    assert criterion_for("helix", "hand_position", "helix", False) == Criterion("falls")
-    rms = Criterion("rms", 0.015)
-    assert rms.met(summary(rms=0.014)) and not rms.met(summary(rms=0.016))
-    assert not rms.met(summary(status="fell", rms=0.001))
-    assert not rms.met(summary(violations=1))
-    assert not rms.met(summary(joints=["right_elbow_joint"]))
-    assert not rms.met(summary(rms=math.nan))
-    assert Criterion("final", 0.005).met(summary(rms=1.0, final=0.004))
-    assert Criterion("falls").met(summary(status="fell")) and not Criterion("falls").met(summary())
-    assert Criterion("limits", 0.01).met(summary(rms=0.12)) and not Criterion("limits", 0.01).met(
-        summary(joints=["right_shoulder_pitch_joint"])
-    )
+def test_short_actuator_names() -> None:
     assert short_actuator("right_shoulder_pitch_joint") == "R shoulder"
     assert short_actuator("left_wheel_joint") == "L wheel"
 

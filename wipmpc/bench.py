@@ -127,9 +127,7 @@ def run_case(case: BenchCase, steps: int | None = None, check_every: int = 10) -
     recorder = _Recorder(controller, exact, check_every)
     duration = None if steps is None else steps * config.dt
     result = simulate(problem, controller=recorder, plant=make_plant(problem), duration_s=duration)  # type: ignore[arg-type]
-    summary = summarize(
-        result, problem.scenario.name, problem.scenario.simulation.transient, config.stability_constraint
-    )
+    summary = summarize(result, problem).to_dict()
     timing = recorder.timing[1:]  # the first step includes one-off set-up work
     row: dict[str, Any] = {
         "scenario": problem.scenario.name,

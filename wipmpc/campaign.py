@@ -19,6 +19,10 @@ Example (every section optional)::
     transient = 2.0                   # [s] excluded from the tracking metrics (optional)
     max_tracking_error = 0.3          # [m] success also needs max error after the transient ≤ this (optional)
 
+    [criterion]                       # replaces the scenarios' acceptance criterion (optional)
+    kind = "rms"                      # success = status ok: this criterion met and no fall
+    bound = 0.02
+
     # each value: a number, { uniform = [lo, hi] }, { normal = std, mean = m } or { choice = [...] }
     [mismatch]
     mass_scale = { uniform = [0.8, 1.2] }
@@ -63,9 +67,11 @@ from typing import Any
 
 import numpy as np
 
+from wipmpc.criterion import Criterion, criterion_from_table
 from wipmpc.disturbances import DIRECTIONS, Disturbances, Push, SensorNoise
 from wipmpc.errors import ConfigError
 from wipmpc.robot.perturbation import ModelPerturbation
+from wipmpc.summary import jsonable
 
 PLANTS = ("reduced", "mujoco")
 PUSH_DIRECTIONS = ("random", "forward_backward", "any", *DIRECTIONS)
@@ -147,7 +153,7 @@ class Campaign:
         duration_s: Simulated time per run [s], or None for the scenario's.
         transient_s: Start of the tracking metrics [s], or None for the scenario's.
         max_tracking_error_m: Success also requires the max tracking error after the transient
-            to stay below this [m]; None: surviving (no fall, no failure) is success.
+            to stay below this [m]; None: status ok (the scenario's criterion met, no fall) is success.
         mass_scale, inertia_scale, wheel_radius_scale: Distributions of the mismatch factors.
         com_offset: Distributions of the body CoM shift x, y, z [m].
         payload_mass: Distribution of the hand payload [kg]; payload_frame: where.
@@ -167,6 +173,7 @@ class Campaign:
     duration_s: float | None = None
     transient_s: float | None = None
     max_tracking_error_m: float | None = None
+    criterion: Criterion | None = None
     mass_scale: Distribution = field(default_factory=lambda: constant(1.0))
     inertia_scale: Distribution = field(default_factory=lambda: constant(1.0))
     com_offset: tuple[Distribution, Distribution, Distribution] = field(
@@ -269,6 +276,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
     duration = top.number("duration", None, positive=True)
     transient = top.number("transient", None, nonnegative=True)
     max_err = top.number("max_tracking_error", None, positive=True)
+    criterion = criterion_from_table(top.table("criterion"), None)
 
     mm = top.table("mismatch")
     mass_scale = _distribution(mm, "mass_scale", 1.0, minimum=0.0, strict=True)
@@ -320,6 +328,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
         duration_s=duration,
         transient_s=transient,
         max_tracking_error_m=max_err,
+        criterion=criterion,
         mass_scale=mass_scale,
         inertia_scale=inertia_scale,
         com_offset=com,  # type: ignore[arg-type]
@@ -375,6 +384,7 @@ class RunSpec:
         plant: "reduced" or "mujoco".
         duration_s, transient_s: Overrides of the scenario's, or None.
         max_tracking_error_m: Success threshold, or None.
+        criterion: The campaign's acceptance criterion, or None for the scenario's.
         disturbances: The sampled disturbances (its seed draws the sensor noise).
         sampled: The sampled parameters, flat, for the table.
     """
@@ -386,6 +396,7 @@ class RunSpec:
     duration_s: float | None
     transient_s: float | None
     max_tracking_error_m: float | None
+    criterion: Criterion | None
     disturbances: Disturbances
     sampled: dict[str, Any]
 
@@ -455,6 +466,7 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
         duration_s=c.duration_s,
         transient_s=c.transient_s,
         max_tracking_error_m=c.max_tracking_error_m,
+        criterion=c.criterion,
         disturbances=disturbances,
         sampled=sampled,
     )
@@ -476,7 +488,7 @@ def _scenario_of(spec: RunSpec) -> Any:
     if spec.transient_s is not None:
         sim["transient"] = spec.transient_s
     scenario = scenario.with_overrides(simulation=sim)
-    return dataclasses.replace(scenario, disturbances=spec.disturbances)
+    return dataclasses.replace(scenario, disturbances=spec.disturbances, criterion=spec.criterion or scenario.criterion)
 
 
 def execute_run(spec: RunSpec) -> dict[str, Any]:
@@ -484,10 +496,7 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
 
     Top-level and free of state so that a process pool or a Dask worker can call it.
     """
-    from wipmpc.metrics import summarize
-    from wipmpc.problem import build_problem
-    from wipmpc.simulation import make_plant, simulate
-    from wipmpc.study import rolled_over
+    from wipmpc.run import run_scenario
 
     start = time.perf_counter()
     record: dict[str, Any] = {
@@ -499,23 +508,12 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
         "sampled": spec.sampled,
     }
     try:
-        scenario = _scenario_of(spec)
-        problem = build_problem(scenario)
-        plant = make_plant(problem)
-        try:
-            with np.errstate(all="ignore"):  # a diverging (falling) run is a result, not a warning
-                result = simulate(problem, plant=plant)
-            rolled = rolled_over(plant, scenario.simulation.fall_pitch)
-        finally:
-            plant.close()
-        summary = summarize(result, scenario.name, scenario.simulation.transient, scenario.mpc.stability_constraint)
+        summary = run_scenario(_scenario_of(spec)).summary.to_dict()
         err = summary["tracking_error_m"]
         status, message = summary["status"], summary["message"]
-        if status == "ok" and rolled:
-            status, message = "fell", rolled
-        success = status == "ok"
+        success = status == "ok"  # the scenario's criterion met, no fall
         max_err = err["max_after_transient"]
-        if success and spec.max_tracking_error_m is not None and math.isfinite(max_err):
+        if success and spec.max_tracking_error_m is not None and max_err is not None:
             if max_err > spec.max_tracking_error_m:
                 success = False
                 message = f"max tracking error {max_err:.3f} m > {spec.max_tracking_error_m:g} m"
@@ -528,13 +526,14 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
             tracking_max_m=max_err,
             tracking_final_m=err["final"],
             qp_failures=summary["qp_failures"],
+            criterion=summary["criterion"],
             disturbances=summary["disturbances"],
         )
     except Exception as e:  # a broken run is a result too, not the end of the campaign
         record.update(status="error", success=False, message=f"{type(e).__name__}: {e}".splitlines()[0])
     record["wall_s"] = time.perf_counter() - start
     record["command"] = reproduce_command(spec)
-    return _jsonable(record)
+    return jsonable(record)
 
 
 def reproduce_command(spec: RunSpec) -> str:
@@ -544,6 +543,10 @@ def reproduce_command(spec: RunSpec) -> str:
     parts = ["wipmpc run", spec.scenario, f"--plant {spec.plant}"]
     if spec.duration_s is not None:
         parts.append(f"--duration {spec.duration_s!r}")
+    if spec.transient_s is not None:
+        parts.append(f"--transient {spec.transient_s!r}")
+    if spec.criterion is not None:
+        parts.append(f"--criterion {spec.criterion.kind}:{spec.criterion.bound!r}")
     for push in d.pushes:
         if isinstance(push.direction, str):
             parts.append(f"--push {push.time_s!r}:{push.force_n!r}:{push.duration_s!r}:{push.body}:{push.direction}")
@@ -557,18 +560,6 @@ def reproduce_command(spec: RunSpec) -> str:
         parts.append(f"--payload {p.payload_mass!r}:{p.payload_frame}")
     parts.append(f"--noise {d.noise.scale!r} --delay {d.delay_steps} --seed {d.seed}")
     return " ".join(parts)
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, (np.floating, float)):
-        return None if not math.isfinite(value) else float(value)
-    if isinstance(value, (np.integer, np.bool_)):
-        return value.item()
-    return value
 
 
 # ---------------------------------------------------------------------------------------------

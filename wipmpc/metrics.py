@@ -1,66 +1,120 @@
-"""Figures of merit of a run, as written to summary.json."""
+"""Figures of merit of a run and the :class:`~wipmpc.summary.Summary` that gathers them."""
 
 from __future__ import annotations
 
-from typing import Any
+import dataclasses
+import math
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from wipmpc.simulation import SimulationResult
+from wipmpc.chatter import alternating_share
+from wipmpc.criterion import judge
+from wipmpc.log import SimulationLog
+from wipmpc.summary import StepTimes, Summary, TorqueStats, TrackingError
+
+if TYPE_CHECKING:
+    from wipmpc.ismpc.state_limits import StateLimits
+    from wipmpc.problem import Problem
+    from wipmpc.simulation import SimulationResult
 
 
-def _stats(values: np.ndarray) -> dict[str, float]:
-    if values.size == 0:
-        return {"median": float("nan"), "p99": float("nan"), "max": float("nan")}
-    return {
-        "median": float(np.median(values)),
-        "p99": float(np.percentile(values, 99)),
-        "max": float(np.max(values)),
-    }
-
-
-def summarize(
-    result: SimulationResult,
-    scenario: str,
-    transient_s: float,
-    stability_constraint: bool,
-    torque_tolerance: float = 1e-6,
-) -> dict[str, Any]:
-    """The summary of a run: status, tracking error after the transient, torques, step time, disturbances."""
-    log = result.log
+def tracking_error(log: SimulationLog, transient_s: float) -> TrackingError:
+    """RMS and max of ‖r − r_d‖ after the transient, and its last value [m] (NaN when none)."""
     err = log.tracking_error
     after = err[log.t >= transient_s] if log.t.size else err
+    return TrackingError(
+        rms_after_transient=float(np.sqrt(np.mean(after**2))) if after.size else math.nan,
+        max_after_transient=float(np.max(after)) if after.size else math.nan,
+        final=float(err[-1]) if err.size else math.nan,
+    )
+
+
+def torque_stats(log: SimulationLog) -> TorqueStats:
+    """Largest |τ|, share of the steps at the limit and wheel-torque alternation, per actuator."""
     limit = log.tau_limit
-    over = np.abs(log.tau_commanded) > limit + torque_tolerance
     at_limit = np.abs(log.tau) >= limit * (1 - 1e-6)
-    # the first step includes one-off set-up work: leave it out of the timing statistics
-    timing = log.mpc_ms[1:] if log.mpc_ms.size > 1 else log.mpc_ms
-    return {
-        "scenario": scenario,
-        "status": result.status,
-        "fell": result.status == "fell",
-        "message": result.message,
-        "plant": result.plant,
-        "sim_time_s": float(log.t[-1]) if log.t.size else 0.0,
-        "transient_s": float(transient_s),
-        "tracking_error_m": {
-            "rms_after_transient": float(np.sqrt(np.mean(after**2))) if after.size else float("nan"),
-            "max_after_transient": float(np.max(after)) if after.size else float("nan"),
-            "final": float(err[-1]) if err.size else float("nan"),
-        },
-        "torque_nm": {
-            "actuators": list(log.actuator_names),
-            "max_abs": np.max(np.abs(log.tau), axis=0).tolist() if log.t.size else [],
-            "limit": limit.tolist(),
-            "fraction_at_limit": at_limit.mean(axis=0).tolist() if log.t.size else [],
-        },
-        "torque_limit_violations": int(np.count_nonzero(over)),
-        "mpc_ms": _stats(timing),
-        "qp_failures": int(result.qp_failures),
-        "stability_constraint": bool(stability_constraint),
-        "steps": int(log.t.size),
-        "disturbances": result.disturbances,
-    }
+    return TorqueStats(
+        actuators=list(log.actuator_names),
+        max_abs=np.max(np.abs(log.tau), axis=0).tolist() if log.t.size else [],
+        limit=limit.tolist(),
+        fraction_at_limit=at_limit.mean(axis=0).tolist() if log.t.size else [],
+        alternating_share=alternating_share(log.tau_commanded),
+    )
+
+
+def summarize(result: SimulationResult, problem: Problem, wall_s: float = math.nan) -> Summary:
+    """The summary of a run, its status judged against the scenario's criterion.
+
+    A run that ended balanced ("ok" from the simulation) is ``ok`` when the criterion is met and
+    ``off-track`` otherwise; falls, failures and interruptions keep their status.
+
+    Args:
+        result: The closed loop's log and how it ended.
+        problem: What ran (scenario, robot, controller configuration).
+        wall_s: Wall time of the closed loop [s].
+    """
+    scenario, log = problem.scenario, result.log
+    transient = scenario.simulation.transient
+    error = tracking_error(log, transient)
+    # commanded torques of eq. (17), before the saturation: a violation is the QP's, not the plant's
+    violations = int(np.count_nonzero(np.abs(log.tau_commanded) > log.tau_limit + 1e-6))
+    limits = reported_limits(problem)
+    joints = joint_limit_summary(
+        log,
+        list(problem.robot.actuated_names),
+        limits.q_a_lower,
+        limits.q_a_upper,
+        limits.v_a_max,
+        enforced=problem.config.state_limits is not None,
+    )
+    excursion = max(joints["max_excursion_rad"], default=0.0)
+    verdict = judge(
+        scenario.acceptance(), error.rms_after_transient, error.final, excursion, violations, joints["violations"]
+    )
+    status, message = result.status, result.message
+    if status != "ok":  # a run that did not end balanced meets no criterion
+        verdict = dataclasses.replace(verdict, met=False, why=f"{status}: {message}")
+    elif not verdict.met:
+        status, message = "off-track", f"criterion {scenario.acceptance().describe()} not met: {verdict.why}"
+    timing = log.mpc_ms[1:] if log.mpc_ms.size > 1 else log.mpc_ms  # the first step includes set-up work
+    return Summary(
+        scenario=scenario.name,
+        status=status,
+        message=message,
+        plant=result.plant,
+        sim_time_s=float(log.t[-1]) if log.t.size else 0.0,
+        transient_s=float(transient),
+        tracking_error_m=error,
+        torque_nm=torque_stats(log),
+        torque_limit_violations=violations,
+        mpc_ms=StepTimes.of(timing),
+        qp_failures=int(result.qp_failures),
+        stability_constraint=bool(scenario.mpc.stability_constraint),
+        steps=int(log.t.size),
+        disturbances=result.disturbances,
+        solver=scenario.mpc.solver,
+        horizon=scenario.mpc.horizon,
+        formulation=scenario.mpc.formulation,
+        simulation_wall_s=float(wall_s),
+        joint_limits=joints,
+        criterion=verdict,
+    )
+
+
+def reported_limits(problem: Problem) -> StateLimits:
+    """The joint and speed limits a run is measured against.
+
+    The scenario's [state_limits] values (URDF limits unless overridden), also when the controller
+    runs without them (``enabled = false``).
+    """
+    from wipmpc.problem import state_limits
+
+    scenario = problem.scenario
+    on = dataclasses.replace(scenario, state_limits=dataclasses.replace(scenario.state_limits, enabled=True))
+    limits = state_limits(problem.robot, on)
+    assert limits is not None  # enabled
+    return limits
 
 
 def joint_limit_summary(

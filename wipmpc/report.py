@@ -2,7 +2,7 @@
 
 For each scenario the report runs the scenario as shipped (IS-MPC, N from the file) and its
 ablation (the same run without the stability constraint (13)), writes each run's outputs (see
-:func:`wipmpc.cli.run.write_outputs`) into a folder of its own, and gathers them into one Markdown
+:func:`wipmpc.outputs.write_outputs`) into a folder of its own, and gathers them into one Markdown
 and one HTML page: a status/tracking table with the acceptance criterion of each scenario, a
 torque table (max |τ| against τ_M and the share of the run at the limit, per actuator), the joint
 limits reached, step times, and the figures.
@@ -24,17 +24,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from wipmpc.criterion import JOINT_TOLERANCE_RAD
+
 if TYPE_CHECKING:
     from wipmpc.studies.horizon import HorizonStudy
-
-#: Acceptance criteria (issue 3): RMS tracking error after the transient, by task kind; final
-#: error for set-point references.
-RMS_CRITERION_M = {"navigation": 0.015, "hand_position": 0.025}
-FINAL_CRITERION_M = 0.005
-JOINT_TOLERANCE_RAD = 0.01
-#: Scenarios whose target lies beyond reach by design: they are judged by the joint limits
-#: holding, not by the tracking error.
-LIMIT_DEMOS = ("arm-limit",)
 
 FIGURES = (
     ("tracking_torques.png", "tracking error and torques (Fig. 5/7 layout)"),
@@ -42,65 +35,6 @@ FIGURES = (
     ("pitch.png", "pitch φ with φ*, and η_u with its target (13)"),
     ("joints.png", "arm joints with their limits"),
 )
-
-
-@dataclass(frozen=True)
-class Criterion:
-    """What a run must show.
-
-    Attributes:
-        kind: "rms" (RMS error after the transient), "final" (last error), "limits" (joint
-            limits hold) or "falls" (the ablation must fall).
-        threshold: The bound [m] for "rms" and "final", [rad] for "limits".
-    """
-
-    kind: str
-    threshold: float = 0.0
-
-    def describe(self) -> str:
-        """A few words for the table."""
-        if self.kind == "rms":
-            return f"RMS ≤ {1e3 * self.threshold:g} mm"
-        if self.kind == "final":
-            return f"final ≤ {1e3 * self.threshold:g} mm"
-        if self.kind == "limits":
-            return f"joint limits hold (≤ {self.threshold:g} rad)"
-        return "falls"
-
-    def met(self, summary: dict[str, Any]) -> bool:
-        """Whether the run's summary meets it (status, torque and joint limits included)."""
-        if self.kind == "falls":
-            return summary["status"] == "fell"
-        if summary["status"] != "ok" or summary["torque_limit_violations"] or summary["qp_failures"]:
-            return False
-        if joint_violations(summary):
-            return False
-        e = summary["tracking_error_m"]
-        if self.kind == "rms":
-            return _finite(e["rms_after_transient"]) and e["rms_after_transient"] <= self.threshold
-        if self.kind == "final":
-            return _finite(e["final"]) and e["final"] <= self.threshold
-        return True
-
-
-def _finite(x: Any) -> bool:
-    return isinstance(x, (int, float)) and math.isfinite(x)
-
-
-def joint_violations(summary: dict[str, Any]) -> list[str]:
-    """Joints whose position or speed went beyond its limit by more than the tolerance."""
-    return list(summary.get("joint_limits", {}).get("violations", []))
-
-
-def criterion_for(name: str, task_kind: str, reference_type: str, stability_constraint: bool) -> Criterion:
-    """The acceptance criterion of a run."""
-    if not stability_constraint:
-        return Criterion("falls")
-    if name in LIMIT_DEMOS:
-        return Criterion("limits", JOINT_TOLERANCE_RAD)
-    if reference_type == "setpoint":
-        return Criterion("final", FINAL_CRITERION_M)
-    return Criterion("rms", RMS_CRITERION_M.get(task_kind, RMS_CRITERION_M["hand_position"]))
 
 
 @dataclass(frozen=True)
@@ -114,7 +48,8 @@ class Entry:
         reference_type: The reference's type name.
         summary: Its summary.json content.
         folder: Its output folder, relative to the report folder.
-        criterion: What it must show.
+        criterion: What it must show: the scenario's criterion (:mod:`wipmpc.criterion`) for an
+            IS-MPC run, "falls" for an ablation.
     """
 
     name: str
@@ -123,7 +58,7 @@ class Entry:
     reference_type: str
     summary: dict[str, Any]
     folder: str
-    criterion: Criterion
+    criterion: str
 
     @property
     def stability_constraint(self) -> bool:
@@ -132,8 +67,8 @@ class Entry:
 
     @property
     def met(self) -> bool:
-        """Whether it meets its criterion."""
-        return self.criterion.met(self.summary)
+        """Whether it meets its criterion: status ok for IS-MPC (the run's verdict), fell for an ablation."""
+        return self.summary["status"] == ("ok" if self.stability_constraint else "fell")
 
 
 # --------------------------------------------------------------------------------------------
@@ -167,7 +102,7 @@ def run_report(
     Returns:
         The runs, IS-MPC then ablation for each scenario.
     """
-    from wipmpc.cli.run import run_scenario
+    from wipmpc.run import run_scenario
     from wipmpc.scenarios.schema import builtin_scenarios, load_scenario
 
     out = Path(out)
@@ -183,15 +118,14 @@ def run_report(
             with warnings.catch_warnings():
                 if not stable:  # a falling robot overflows the linearization on its way down
                     warnings.simplefilter("ignore", RuntimeWarning)
-                summary = run_scenario(
-                    name,
-                    out / folder,
+                run = run_scenario(
+                    scenario,
+                    out=out / folder,
                     stability_constraint=None if stable else False,
                     duration=duration_s,
                     video=video and stable,
-                    quiet=True,
                 )
-            summary.pop("out", None)
+            summary = run.summary.to_dict()
             entry = Entry(
                 name=scenario.name,
                 description=scenario.description,
@@ -199,13 +133,11 @@ def run_report(
                 reference_type=scenario.reference.type,
                 summary=summary,
                 folder=folder,
-                criterion=criterion_for(scenario.name, scenario.task.type, scenario.reference.type, stable),
+                criterion=scenario.acceptance().describe() if stable else "falls",
             )
             entries.append(entry)
             if progress is not None:
-                progress(
-                    f"{folder}: {_status(summary)}, {'meets' if entry.met else 'MISSES'} {entry.criterion.describe()}"
-                )
+                progress(f"{folder}: {_status(summary)}, {'meets' if entry.met else 'MISSES'} {entry.criterion}")
     command = command_line(duration_s, scenarios, video, ablation, out, results_md, horizon_studies)
     write_report(entries, out, command, wall_s=time.perf_counter() - started, studies=studies)
     if results_md is not None:
@@ -270,13 +202,17 @@ def short_actuator(name: str) -> str:
     return " ".join(words) or name
 
 
+def _finite(x: Any) -> bool:
+    return isinstance(x, (int, float)) and math.isfinite(x)
+
+
 def _mm(x: Any) -> str:
     return f"{1e3 * x:.1f}" if _finite(x) else "—"
 
 
 def _status(s: dict[str, Any]) -> str:
-    if s["status"] == "ok":
-        return "ok"
+    if s["status"] in ("ok", "off-track"):
+        return s["status"]
     return f"{s['status']} at {s['sim_time_s']:.2f} s"
 
 
@@ -320,7 +256,7 @@ def tracking_table(entries: Sequence[Entry]) -> tuple[list[str], list[list[str]]
                 _mm(err["rms_after_transient"]),
                 _mm(err["max_after_transient"]),
                 _mm(err["final"]),
-                e.criterion.describe(),
+                e.criterion,
                 "yes" if e.met else "**no**",
                 str(s["torque_limit_violations"]),
                 f"{exc:.4f}{worst}",
@@ -611,7 +547,7 @@ def write_report(
             {
                 "scenario": e.name,
                 "folder": e.folder,
-                "criterion": e.criterion.describe(),
+                "criterion": e.criterion,
                 "met": e.met,
                 "summary": e.summary,
             }

@@ -29,7 +29,8 @@ class SimulationResult:
 
     Attributes:
         log: The time series.
-        status: "ok", "fell" (|φ| passed the fall threshold) or "failed" (an error stopped it).
+        status: "ok" (ran to its end), "fell" (|φ| passed the fall threshold), "failed" (an error
+            stopped it) or "interrupted" (``stop`` returned a reason, or KeyboardInterrupt).
         message: Why it ended early, if it did.
         qp_failures: QPs that failed (each fell back on the shifted previous solution).
         plant: The plant's name.
@@ -110,6 +111,7 @@ def simulate(
     duration_s: float | None = None,
     progress: Callable[[int, int], None] | None = None,
     rng: np.random.Generator | None = None,
+    stop: Callable[[], str] | None = None,
 ) -> SimulationResult:
     """Runs the closed loop for the scenario's duration (or ``duration_s``).
 
@@ -120,7 +122,8 @@ def simulate(
     (see :func:`make_plant`). The log holds the true state; with noise or delay the measured one
     is in ``log.extra["q_measured"]`` / ``["nu_measured"]`` (what the controller saw at step k).
 
-    The run stops early when the robot falls or a step raises; what was computed is kept.
+    The run stops early when the robot falls, a step raises, ``stop()`` returns a reason (e.g.
+    "SIGTERM"; checked before each step) or a KeyboardInterrupt arrives; what was computed is kept.
     BLAS is pinned to one thread and garbage collection is kept out of the timed steps.
     """
     from threadpoolctl import threadpool_limits
@@ -179,6 +182,10 @@ def simulate(
                         f"|φ| = {abs(state.q[3]):.2f} rad > {scenario.simulation.fall_pitch} at t = {t:.2f} s",
                     )
                     break
+                reason = stop() if stop is not None else ""
+                if reason:
+                    status, message = "interrupted", f"{reason} at t = {t:.2f} s"
+                    break
                 seen = state if disturbances.ideal_sensing else sensor.measure(state)
                 if not disturbances.ideal_sensing:
                     measured["q"].append(seen.q)
@@ -215,18 +222,20 @@ def simulate(
                     state = plant.step(plan.tau, dt)
                 if k % 50 == 49:
                     gc.collect(0)
+        except KeyboardInterrupt:
+            status, message = "interrupted", f"SIGINT at t = {rows['t'][-1] if rows['t'] else 0.0:.2f} s"
         except Exception as e:
-            status, message = "failed", f"{type(e).__name__}: {e}"
-            logger.debug("simulation failed", exc_info=True)
+            status, message = "failed", f"{type(e).__name__}: {e}".splitlines()[0]
+            logger.debug("simulation failed at step %d", len(rows["t"]), exc_info=True)
         finally:
             if gc_was_enabled:
                 gc.enable()
-    n = len(rows["t"])
+    n = min(len(v) for v in rows.values())  # an interrupted step may have logged part of its row
     nq, nv, nu_ = robot.nq, robot.nv, robot.n_u
     m = problem.task.dim
 
     def arr(key: str, shape: tuple[int, ...]) -> np.ndarray:
-        return np.array(rows[key], dtype=float).reshape((n, *shape))
+        return np.array(rows[key][:n], dtype=float).reshape((n, *shape))
 
     log = SimulationLog(
         t=arr("t", ()),
@@ -248,7 +257,7 @@ def simulate(
         wheel_radius=robot.R,
         wheel_point_indices=skeleton.wheel_indices,
         mpc_ms=arr("mpc_ms", ()),
-        qp_ok=np.array(rows["qp_ok"], dtype=bool),
+        qp_ok=np.array(rows["qp_ok"][:n], dtype=bool),
     )
     if measured["q"]:
         log.extra["q_measured"] = np.array(measured["q"][:n], dtype=float).reshape(n, nq)

@@ -14,8 +14,6 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from wipmpc.disturbances import DIRECTIONS, Push
 from wipmpc.errors import ConfigError
 
@@ -97,34 +95,16 @@ class PushLimit:
 
 
 def _survives(study: PushStudy, force_n: float) -> tuple[bool, str]:
-    from wipmpc.problem import build_problem
+    """Whether the robot stays balanced (status ok or off-track) under the push, and its status."""
+    from wipmpc.run import run_scenario
     from wipmpc.scenarios.schema import load_scenario
-    from wipmpc.simulation import make_plant, simulate
 
     scenario = load_scenario(study.scenario)
-    duration = study.at_s + study.duration_s + study.settle_s
-    scenario = scenario.with_overrides(simulation={"plant": study.plant, "duration": duration})
     push = Push(study.at_s, force_n, study.duration_s, study.direction, study.body)
     scenario = dataclasses.replace(scenario, disturbances=dataclasses.replace(scenario.disturbances, pushes=(push,)))
-    problem = build_problem(scenario)
-    plant = make_plant(problem)
-    try:
-        with np.errstate(all="ignore"):  # a diverging (falling) run is a result, not a warning
-            result = simulate(problem, plant=plant)
-        rolled = rolled_over(plant, scenario.simulation.fall_pitch)
-    finally:
-        plant.close()
-    if result.status == "ok" and rolled:
-        return False, f"fell: {rolled}"
-    return result.status == "ok", result.status + (f": {result.message}" if result.message else "")
-
-
-def rolled_over(plant: object, limit_rad: float) -> str:
-    """Why the plant's robot lies on its side at the end (|roll| > limit), or "" (plants without roll: "")."""
-    roll = getattr(plant, "roll", None)
-    if roll is None or not np.isfinite(roll) or abs(roll) <= limit_rad:
-        return ""
-    return f"|roll| = {abs(roll):.2f} rad > {limit_rad} at the end (rolled over sideways)"
+    duration = study.at_s + study.duration_s + study.settle_s
+    summary = run_scenario(scenario, plant=study.plant, duration=duration).summary
+    return summary.status in ("ok", "off-track"), summary.status + (f": {summary.message}" if summary.message else "")
 
 
 def largest_push(study: PushStudy) -> PushLimit:

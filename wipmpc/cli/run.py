@@ -2,157 +2,16 @@
 
 from __future__ import annotations
 
-import json
 import math
-import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from wipmpc.errors import ConfigError
 
-
-def write_outputs(
-    result, summary: dict, out: Path, title: str, video: bool = False, limits=None, plots: bool = True
-) -> list[Path]:
-    """Writes summary.json, the time series (npz and CSV) and the figures of a run into ``out``.
-
-    ``limits`` (a :class:`~wipmpc.ismpc.state_limits.StateLimits`) adds joints.png: the arm joint
-    positions and speeds with these limits dashed. ``plots`` False writes the data only.
-    """
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
-    log = result.log
-    log.save_npz(out / "timeseries.npz")
-    write_csv(log, out / "timeseries.csv")
-    written = [out / "summary.json", out / "timeseries.npz", out / "timeseries.csv"]
-    if plots and log.t.size >= 2:
-        from wipmpc.viz import plots, strobe
-
-        written.append(plots.plot_tracking_and_torques(log, out / "tracking_torques.png", title))
-        written.append(plots.plot_pitch(log, out / "pitch.png", title))
-        written.append(strobe.plot_stroboscopic(log, out / "strobe.png", title))
-        if limits is not None:
-            from wipmpc.viz import joints
-
-            written.append(
-                joints.plot_joints(log, out / "joints.png", title, limits.q_a_lower, limits.q_a_upper, limits.v_a_max)
-            )
-        if video:
-            from wipmpc.viz import video as vid
-
-            written.append(vid.write_animation(log, out / "animation.mp4", title=title))
-    return written
-
-
-def write_csv(log, path: Path) -> None:
-    """One row per control step: t, q, ν, τ, r, r_d."""
-    import numpy as np
-
-    nq, nv = log.q.shape[1], log.nu.shape[1]
-    n_a = nq - 4
-    q_names = ["x", "y", "theta", "phi"] + [f"q_a{i}" for i in range(n_a)]
-    nu_names = ["v", "omega", "v_phi"] + [f"v_a{i}" for i in range(n_a)]
-    tau_names = [f"tau_{n}" for n in log.actuator_names]
-    m = log.r.shape[1]
-    header = ["t", *q_names, *nu_names[:nv], *tau_names, *[f"r{i}" for i in range(m)], *[f"r_d{i}" for i in range(m)]]
-    table = (
-        np.column_stack([log.t, log.q, log.nu, log.tau, log.r, log.r_d]) if log.t.size else np.zeros((0, len(header)))
-    )
-    np.savetxt(path, table, delimiter=",", header=",".join(header), comments="", fmt="%.9g")
-
-
-def run_scenario(
-    scenario_name: str,
-    out: Path | None,
-    stability_constraint: bool | None = None,
-    solver: str | None = None,
-    duration: float | None = None,
-    horizon: int | None = None,
-    plant: str | None = None,
-    video: bool = False,
-    quiet: bool = False,
-    formulation: str | None = None,
-    plots: bool = True,
-    disturbances: dict | None = None,
-) -> dict:
-    """Loads, simulates, summarizes and writes one scenario; returns the summary.
-
-    ``disturbances`` are keyword arguments of :func:`wipmpc.disturbances.with_overrides` applied
-    to the scenario's ``[disturbances]``.
-    """
-    from wipmpc.metrics import joint_limit_summary, summarize
-    from wipmpc.problem import build_problem
-    from wipmpc.scenarios.schema import load_scenario
-    from wipmpc.simulation import make_plant, simulate
-
-    scenario = load_scenario(scenario_name)
-    mpc = {}
-    if stability_constraint is not None:
-        mpc["stability_constraint"] = stability_constraint
-    if solver is not None:
-        mpc["solver"] = solver
-    if horizon is not None:
-        mpc["horizon"] = horizon
-    if formulation is not None:
-        mpc["formulation"] = formulation
-        if formulation == "sparse" and solver is None:
-            from wipmpc.solvers import sparse_solvers
-
-            if scenario.mpc.solver not in sparse_solvers():
-                mpc["solver"] = "piqp"  # the scenario's solver takes dense matrices only
-    sim = {}
-    if duration is not None:
-        sim["duration"] = duration
-    if plant is not None:
-        sim["plant"] = plant
-    scenario = scenario.with_overrides(mpc=mpc, simulation=sim)
-    if disturbances:
-        import dataclasses
-
-        from wipmpc.disturbances import with_overrides
-
-        scenario = dataclasses.replace(scenario, disturbances=with_overrides(scenario.disturbances, **disturbances))
-    problem = build_problem(scenario)
-    out = out or Path("out") / (scenario.name + ("" if scenario.mpc.stability_constraint else "-no-stability"))
-    steps = int(round(scenario.simulation.duration / scenario.mpc.dt))
-    start = time.perf_counter()
-    with _Progress(steps + 1, f"{scenario.name}", quiet) as bar:
-        result = simulate(problem, plant=make_plant(problem), progress=lambda k, n: bar.update(1))
-    wall = time.perf_counter() - start
-    summary = summarize(result, scenario.name, scenario.simulation.transient, scenario.mpc.stability_constraint)
-    summary["solver"] = scenario.mpc.solver
-    summary["horizon"] = scenario.mpc.horizon
-    summary["formulation"] = scenario.mpc.formulation
-    summary["simulation_wall_s"] = wall
-    limits = reported_limits(problem)
-    summary["joint_limits"] = joint_limit_summary(
-        result.log,
-        list(problem.robot.actuated_names),
-        limits.q_a_lower,
-        limits.q_a_upper,
-        limits.v_a_max,
-        enforced=problem.config.state_limits is not None,
-    )
-    title = f"{scenario.name} ({'IS-MPC' if scenario.mpc.stability_constraint else 'no stability constraint'})"
-    write_outputs(result, summary, out, title, video=video, limits=limits, plots=plots)
-    summary["out"] = str(out)
-    if not quiet:
-        click.echo(format_summary(summary))
-    return summary
-
-
-def reported_limits(problem):
-    """The joint and speed limits a run is measured against: the scenario's [state_limits] values
-    (URDF limits unless overridden), also when the controller runs without them (``enabled = false``).
-    """
-    import dataclasses
-
-    from wipmpc.problem import state_limits
-
-    scenario = problem.scenario
-    on = dataclasses.replace(scenario, state_limits=dataclasses.replace(scenario.state_limits, enabled=True))
-    return state_limits(problem.robot, on)
+if TYPE_CHECKING:
+    from wipmpc.summary import Summary
 
 
 class _Progress:
@@ -180,8 +39,11 @@ class _Progress:
             self.bar.close()
 
 
-def format_summary(s: dict) -> str:
+def format_summary(summary: Summary, out: Path | None = None) -> str:
     """A few lines for the terminal."""
+    from wipmpc.criterion import Criterion
+
+    s = summary.to_dict()
     e = s["tracking_error_m"]
 
     def mm(x: float) -> str:
@@ -191,6 +53,9 @@ def format_summary(s: dict) -> str:
     worst = max(range(len(tq["limit"])), key=lambda i: tq["max_abs"][i] / tq["limit"][i]) if tq["max_abs"] else None
     lines = [
         f"{s['scenario']}: {s['status'].upper()}" + (f" ({s['message']})" if s.get("message") else ""),
+        f"  criterion {Criterion(summary.criterion.kind, summary.criterion.bound).describe()}: "
+        + ("met" if summary.criterion.met else "NOT met")
+        + f"; wheel torques alternate on {100 * s['torque_nm']['alternating_share']:.1f} % of the steps",
         f"  simulated {s['sim_time_s']:.2f} s on the {s['plant']} plant, stability constraint "
         f"{'on' if s['stability_constraint'] else 'off'}, solver {s.get('solver', '?')}, N = {s.get('horizon', '?')}"
         + (f", {s['formulation']} QP" if "formulation" in s else "")
@@ -226,18 +91,41 @@ def format_summary(s: dict) -> str:
                 for p in d["pushes"]
             )
         )
-    if "out" in s:
-        lines.append(f"  results in {s['out']}/")
+    if out is not None:
+        lines.append(f"  results in {out}/")
     return "\n".join(lines)
 
 
-@click.command()
+EXIT_STATUS_HELP = (
+    "Exit status: 0 ok (criterion met), 3 off-track (balanced, criterion not met), 4 fell, 1 failed, "
+    "2 bad input, 130/143 interrupted by SIGINT/SIGTERM (the results so far are written)."
+)
+
+
+def option_label(key: str) -> str:
+    """The command-line option of a :func:`wipmpc.run.run_scenario` keyword, for error messages."""
+    return {
+        "stability_constraint": "--no-stability-constraint",
+        "payload_kg": "--payload",
+        "payload_frame": "--payload",
+        "delay_steps": "--delay",
+        "pushes": "--push",
+    }.get(key, "--" + key.replace("_", "-"))
+
+
+@click.command(epilog=EXIT_STATUS_HELP)
 @click.argument("scenario")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), help="Output folder [default: out/SCENARIO].")
 @click.option("--no-stability-constraint", is_flag=True, help="Drop the stability constraint (13): the ablation.")
 @click.option("--solver", help="QP backend (see `wipmpc list`).")
 @click.option("--duration", type=float, help="Simulated time [s].")
 @click.option("--horizon", type=int, help="MPC horizon N.")
+@click.option("--transient", type=float, help="Start of the tracking metrics [s].")
+@click.option(
+    "--criterion",
+    metavar="KIND:BOUND",
+    help="Acceptance criterion: rms:M (RMS after the transient ≤ M metres), final:M, limits:RAD.",
+)
 @click.option("--plant", type=click.Choice(["reduced", "mujoco"]), help="Physics behind the simulation.")
 @click.option(
     "--formulation",
@@ -275,6 +163,8 @@ def run(
     solver: str | None,
     duration: float | None,
     horizon: int | None,
+    transient: float | None,
+    criterion: str | None,
     plant: str | None,
     formulation: str | None,
     video: bool,
@@ -287,24 +177,38 @@ def run(
         raise ConfigError("--duration", f"must be > 0, got {duration}")
     if horizon is not None and horizon < 1:
         raise ConfigError("--horizon", f"must be ≥ 1, got {horizon}")
+    from wipmpc.criterion import parse_criterion
     from wipmpc.disturbances import cli_overrides
+    from wipmpc.run import run_scenario
+    from wipmpc.scenarios.schema import load_scenario
 
-    summary = run_scenario(
-        scenario,
-        out,
-        False if no_stability_constraint else None,
-        solver,
-        duration,
-        horizon,
-        plant,
-        video,
-        quiet,
-        formulation=formulation,
-        plots=not no_plots,
-        disturbances=cli_overrides(**disturbance_options),
-    )
-    if summary["status"] == "failed":
-        raise SystemExit(1)
+    base = load_scenario(scenario)
+    stable = not no_stability_constraint and base.mpc.stability_constraint
+    out = out or Path("out") / (base.name + ("" if stable else "-no-stability"))
+    steps = int(round((duration or base.simulation.duration) / base.mpc.dt))
+    with _Progress(steps + 1, base.name, quiet) as bar:
+        result = run_scenario(
+            base,
+            out=out,
+            plots=not no_plots,
+            video=video,
+            progress=lambda k, n: bar.update(1),
+            handle_signals=True,
+            label=option_label,
+            stability_constraint=False if no_stability_constraint else None,
+            solver=solver,
+            duration=duration,
+            horizon=horizon,
+            transient=transient,
+            criterion=None if criterion is None else parse_criterion(criterion, "--criterion"),
+            plant=plant,
+            formulation=formulation,
+            **cli_overrides(**disturbance_options),  # type: ignore[arg-type]
+        )
+    if not quiet:
+        click.echo(format_summary(result.summary, out))
+    if result.summary.exit_status:
+        raise SystemExit(result.summary.exit_status)
 
 
 @click.command("list")

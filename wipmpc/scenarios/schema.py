@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from wipmpc.criterion import Criterion, criterion_from_table, default_criterion
 from wipmpc.disturbances import Disturbances, disturbances_from_table
 from wipmpc.errors import ConfigError, UnknownNameError
 from wipmpc.references import REFERENCE_TYPES
@@ -233,6 +234,11 @@ class Scenario:
     initial_state: InitialStateSpec
     state_limits: StateLimitsSpec = StateLimitsSpec()
     disturbances: Disturbances = field(default_factory=Disturbances)
+    criterion: Criterion | None = None
+
+    def acceptance(self) -> Criterion:
+        """The ``[criterion]`` of the file, or the default of its task and reference."""
+        return self.criterion or default_criterion(self.task.type, self.reference.type)
 
     def with_overrides(self, **sections: dict[str, Any]) -> Scenario:
         """A copy with fields of the mpc / simulation sections replaced, e.g. ``mpc={"horizon": 50}``."""
@@ -406,6 +412,7 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
     sl.finish()
 
     disturbances = disturbances_from_table(top.table("disturbances"))
+    criterion = criterion_from_table(top.table("criterion"), None)
 
     top.finish()
     return Scenario(
@@ -420,4 +427,5 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         initial_state=init,
         state_limits=limits,
         disturbances=disturbances,
+        criterion=criterion,
     )

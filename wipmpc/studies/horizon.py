@@ -45,7 +45,7 @@ class HorizonRun:
     Attributes:
         horizon: N.
         stability_constraint: Whether the stability constraint (13) was in the QP.
-        status: "ok", "fell" or "failed".
+        status: "ok", "off-track" (balanced, the scenario's criterion not met), "fell" or "failed".
         message: Why the run ended early, if it did.
         time_survived_s: Simulated time before the end of the run or the fall [s].
         rms_error_m: RMS tracking error after the transient [m] (NaN if it fell before).
@@ -74,6 +74,11 @@ class HorizonRun:
     def fell(self) -> bool:
         """True when the robot fell (|φ| passed the scenario's threshold)."""
         return self.status == "fell"
+
+    @property
+    def balanced(self) -> bool:
+        """Whether the robot stayed up to the end (ok or off-track)."""
+        return self.status in ("ok", "off-track")
 
 
 @dataclass(frozen=True)
@@ -114,14 +119,14 @@ class HorizonStudy:
 
     def balanced_from(self, stability_constraint: bool, pitch: bool = False) -> int | None:
         """Smallest tested N from which no run (at that N or any larger one) fell, or None."""
-        return self._from(stability_constraint, pitch, lambda r: r.status == "ok")
+        return self._from(stability_constraint, pitch, lambda r: r.balanced)
 
     def tracks_from(self, stability_constraint: bool, lost_m: float = TASK_LOST_M, pitch: bool = False) -> int | None:
         """Smallest tested N from which every run stays balanced with RMS error ≤ ``lost_m``, or None."""
         return self._from(
             stability_constraint,
             pitch,
-            lambda r: r.status == "ok" and math.isfinite(r.rms_error_m) and r.rms_error_m <= lost_m,
+            lambda r: r.balanced and math.isfinite(r.rms_error_m) and r.rms_error_m <= lost_m,
         )
 
     def _from(self, stability_constraint: bool, pitch: bool, good: Callable[[HorizonRun], bool]) -> int | None:
@@ -168,15 +173,13 @@ def run_horizon_study(
     Returns:
         The study, runs ordered by N, then IS-MPC, no (13), pitch regulation.
     """
-    from wipmpc.metrics import summarize
-    from wipmpc.problem import build_problem
+    from wipmpc.run import run_scenario
     from wipmpc.scenarios.schema import load_scenario
-    from wipmpc.simulation import simulate
 
     base = load_scenario(scenario_name)
     if not (math.isfinite(pitch_weight) and pitch_weight >= 0):
         raise ConfigError("--pitch-weight", f"must be ≥ 0, got {pitch_weight}")
-    sim = {} if duration_s is None else {"duration": float(duration_s)}
+    duration = None if duration_s is None else float(duration_s)
     variants = [(True, 0.0), (False, 0.0)]  # the paper's cost
     if pitch_weight > 0:
         variants.append((False, float(pitch_weight)))
@@ -186,32 +189,31 @@ def run_horizon_study(
     runs: list[HorizonRun] = []
     for n in horizons:
         for stable, w_pitch in variants:
-            mpc = {"horizon": n, "stability_constraint": stable, "W_pitch": w_pitch}
-            scenario = base.with_overrides(mpc=mpc, simulation=sim)
             with warnings.catch_warnings():
                 if not stable:  # a falling robot overflows the linearization on its way down
                     warnings.simplefilter("ignore", RuntimeWarning)
-                result = simulate(build_problem(scenario))
-            s = summarize(result, scenario.name, scenario.simulation.transient, stable)
-            e = s["tracking_error_m"]
+                s = run_scenario(
+                    base, horizon=n, stability_constraint=stable, W_pitch=w_pitch, duration=duration
+                ).summary
+            e = s.tracking_error_m
             run = HorizonRun(
                 horizon=n,
                 stability_constraint=stable,
-                status=s["status"],
-                message=s["message"],
-                time_survived_s=s["sim_time_s"],
-                rms_error_m=e["rms_after_transient"],
-                max_error_m=e["max_after_transient"],
-                final_error_m=e["final"],
-                step_ms_median=s["mpc_ms"]["median"],
-                step_ms_p99=s["mpc_ms"]["p99"],
-                qp_failures=s["qp_failures"],
+                status=s.status,
+                message=s.message,
+                time_survived_s=s.sim_time_s,
+                rms_error_m=e.rms_after_transient,
+                max_error_m=e.max_after_transient,
+                final_error_m=e.final,
+                step_ms_median=s.mpc_ms.median,
+                step_ms_p99=s.mpc_ms.p99,
+                qp_failures=s.qp_failures,
                 pitch_weight=w_pitch,
             )
             runs.append(run)
             if progress is not None:
                 progress(run)
-    scenario = base.with_overrides(simulation=sim)
+    scenario = base.with_overrides(simulation={} if duration is None else {"duration": duration})
     return HorizonStudy(
         scenario=base.name,
         duration_s=scenario.simulation.duration,
@@ -228,7 +230,7 @@ def _mm(x: float) -> str:
 
 
 def _outcome(r: HorizonRun) -> str:
-    if r.status == "ok":
+    if r.balanced:
         lost = not (math.isfinite(r.rms_error_m) and r.rms_error_m <= TASK_LOST_M)
         return "balanced, **task lost**" if lost else "balanced"
     if r.status == "fell":
@@ -393,10 +395,10 @@ def plot_horizon_study(study: HorizonStudy, path: Path, dpi: float = 120) -> Pat
         n = np.array(study.horizons, dtype=float)
         survived = np.array([r.time_survived_s for r in runs])
         ax_t.plot(n, survived, "-", color=color, marker=marker, label=label)
-        fell = np.array([r.status != "ok" for r in runs])
+        fell = np.array([not r.balanced for r in runs])
         if fell.any():
             ax_t.plot(n[fell], survived[fell], "x", color="k", ms=9, mew=2, ls="none")
-        rms = np.array([r.rms_error_m if r.status == "ok" else np.nan for r in runs]) * 1e3
+        rms = np.array([r.rms_error_m if r.balanced else np.nan for r in runs]) * 1e3
         ax_e.plot(n, rms, "-", color=color, marker=marker, label=label)
         med = np.array([r.step_ms_median for r in runs])
         p99 = np.array([r.step_ms_p99 for r in runs])

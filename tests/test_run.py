@@ -1,0 +1,141 @@
+"""The library run API: overrides, the criterion and the verdicts, strict JSON, partial results."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wipmpc.chatter import alternating_share
+from wipmpc.criterion import Criterion, default_criterion, judge
+from wipmpc.errors import ConfigError, UnknownNameError
+from wipmpc.run import apply_overrides, prepare_out, run_scenario
+from wipmpc.scenarios.schema import load_scenario, scenario_from_dict
+from wipmpc.summary import jsonable
+
+
+def test_default_criteria_follow_task_and_reference() -> None:
+    assert default_criterion("navigation", "sine") == Criterion("rms", 0.015)
+    assert default_criterion("hand_position", "helix") == Criterion("rms", 0.025)
+    assert default_criterion("hand_position", "setpoint") == Criterion("final", 0.005)
+    assert default_criterion("head_position", "circle") == Criterion("rms", 0.025)
+    assert load_scenario("arm-limit").acceptance() == Criterion("limits", 0.01)
+    assert load_scenario("navigation-setpoint").acceptance().kind == "final"
+
+
+def test_judge_requires_the_bound_and_the_limits() -> None:
+    rms = Criterion("rms", 0.015)
+    assert judge(rms, 0.014, 1.0, 0.0, 0, []).met
+    assert not judge(rms, 0.016, 0.0, 0.0, 0, []).met
+    assert not judge(rms, math.nan, 0.0, 0.0, 0, []).met  # nothing measured is not success
+    assert judge(rms, math.nan, 0.0, 0.0, 0, []).value is None
+    assert not judge(rms, 0.001, 0.0, 0.0, 3, []).met
+    assert not judge(rms, 0.001, 0.0, 0.0, 0, ["right_elbow_joint"]).met
+    assert judge(Criterion("final", 0.005), 1.0, 0.004, 0.0, 0, []).met
+    assert judge(Criterion("limits", 0.01), 0.5, 0.5, 0.009, 0, []).met
+    assert not judge(Criterion("limits", 0.01), 0.0, 0.0, 0.02, 0, []).met
+
+
+def test_criterion_section_is_validated(tmp_path: Path) -> None:
+    import tomllib
+
+    raw = tomllib.loads(Path(load_scenario("helix").source).read_text())
+    raw["criterion"] = {"kind": "final", "bound": 0.01}
+    assert scenario_from_dict(raw, tmp_path / "x.toml").acceptance() == Criterion("final", 0.01)
+    for bad in ({"kind": "best"}, {"kind": "rms", "bound": -1.0}, {"kind": "rms", "limit": 1.0}):
+        raw["criterion"] = bad
+        with pytest.raises(ConfigError, match=r"\[criterion\]"):
+            scenario_from_dict(raw, tmp_path / "x.toml")
+
+
+def test_alternating_share_counts_sign_changes_of_large_steps() -> None:
+    t = np.arange(100)
+    steady = np.column_stack([np.sin(0.05 * t), np.cos(0.05 * t)])
+    assert alternating_share(steady) == 0.0
+    chatter = steady.copy()
+    chatter[::2, 0] += 0.5  # ±0.5 N·m every other step on the right wheel
+    assert alternating_share(chatter) > 0.95
+    small = steady.copy()
+    small[::2, 1] += 0.1  # changes below the 0.2 N·m threshold do not count
+    assert alternating_share(small) == 0.0
+    assert alternating_share(steady[:2]) == 0.0
+
+
+def test_jsonable_writes_nan_as_null() -> None:
+    out = jsonable({"a": math.nan, "b": [1.0, math.inf], "c": np.float64(2.0), "d": np.array([np.nan, 1])})
+    assert out == {"a": None, "b": [1.0, None], "c": 2.0, "d": [None, 1.0]}
+    json.dumps(out, allow_nan=False)
+
+
+def test_overrides_apply_and_unknown_ones_are_named() -> None:
+    base = load_scenario("navigation-sine")
+    s = apply_overrides(base, horizon=30, duration=2.0, mass_scale=1.1, solver=None)
+    assert s.mpc.horizon == 30 and s.simulation.duration == 2.0
+    assert s.disturbances.perturbation.mass_scale == 1.1 and s.mpc.solver == base.mpc.solver
+    assert apply_overrides(base, formulation="sparse").mpc.solver == "piqp"  # daqp is dense-only
+    with pytest.raises(UnknownNameError, match="horizn"):
+        apply_overrides(base, horizn=3)
+
+
+def test_a_run_that_ends_before_the_transient_is_off_track(tmp_path: Path) -> None:
+    run = run_scenario("navigation-sine", duration=1.0, out=tmp_path / "r", plots=False)
+    s = run.summary
+    assert s.status == "off-track" and s.exit_status == 3
+    assert not s.criterion.met and s.criterion.value is None
+    text = (tmp_path / "r" / "summary.json").read_text()
+    data = json.loads(text)  # strict JSON: NaN would be rejected by JSON.parse
+    assert "NaN" not in text and data["tracking_error_m"]["rms_after_transient"] is None
+    assert data["criterion"] == {"kind": "rms", "bound": 0.015, "value": None, "met": False, "why": s.criterion.why}
+    assert data["status"] == "off-track" and data["fell"] is False
+    assert set(data) >= {"scenario", "status", "message", "plant", "tracking_error_m", "torque_nm", "mpc_ms"}
+
+
+def test_a_fall_keeps_what_was_computed(tmp_path: Path) -> None:
+    run = run_scenario("helix", stability_constraint=False, duration=3.0, out=tmp_path / "f", plots=False)
+    assert run.status == "fell" and run.summary.exit_status == 4
+    npz = np.load(tmp_path / "f" / "timeseries.npz")
+    assert npz["t"].size == run.log.t.size > 5
+    json.loads((tmp_path / "f" / "summary.json").read_text())
+
+
+def test_an_unwritable_out_fails_before_the_run(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(ConfigError, match="cannot write"):
+        prepare_out(blocker / "sub", "--out")
+    start = time.perf_counter()
+    with pytest.raises(ConfigError, match="out"):
+        run_scenario("navigation-sine", out=blocker / "sub")
+    assert time.perf_counter() - start < 10.0  # nothing simulated (a full run is ~2 s, loading ~1 s)
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_stops_the_run_and_keeps_its_results(tmp_path: Path, sig: int, code: int) -> None:
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "wipmpc", "run", "navigation-sine", "--duration", "60", "--no-plots", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONWARNINGS": "ignore"},
+    )
+    deadline = time.monotonic() + 60
+    while not out.exists() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.1)  # the folder is made (and checked writable) just before the closed loop
+    time.sleep(2.0)  # some steps in
+    proc.send_signal(sig)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == code, stderr
+    data = json.loads((out / "summary.json").read_text())
+    assert data["status"] == "interrupted" and signal.Signals(sig).name in data["message"]
+    steps = np.load(out / "timeseries.npz")["t"].size
+    assert 10 < steps < 3000 and data["steps"] == steps
+    assert "Traceback" not in stderr

@@ -1,0 +1,226 @@
+"""Run a scenario from the library: ``run_scenario(scenario, **overrides) -> RunResult``.
+
+This is the one pipeline every front end uses (the CLI, the report, the studies, the campaigns):
+
+    scenario (name, path or Scenario) + overrides -> Problem -> plant -> closed loop
+    -> Summary (status judged against the scenario's criterion) -> files (optional)
+
+Overrides are the command line's options as keyword arguments: ``duration``, ``transient``,
+``horizon``, ``dt``, ``solver``, ``formulation``, ``stability_constraint``, ``W_pitch``, ``plant``,
+``fall_pitch``, ``criterion`` (a :class:`~wipmpc.criterion.Criterion`) and the disturbances
+``pushes``, ``payload_kg``, ``payload_frame``, ``mass_scale``, ``inertia_scale``, ``com_offset``,
+``wheel_radius_scale``, ``noise``, ``delay_steps``, ``seed``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wipmpc.errors import ConfigError, UnknownNameError
+from wipmpc.log import SimulationLog
+from wipmpc.problem import Problem, build_problem
+from wipmpc.scenarios.schema import Scenario, load_scenario
+from wipmpc.simulation import SimulationResult, make_plant, simulate
+from wipmpc.summary import Summary
+
+#: Overrides of scenario fields: keyword -> (section, field).
+SCENARIO_OVERRIDES = {
+    "horizon": ("mpc", "horizon"),
+    "dt": ("mpc", "dt"),
+    "solver": ("mpc", "solver"),
+    "formulation": ("mpc", "formulation"),
+    "stability_constraint": ("mpc", "stability_constraint"),
+    "W_pitch": ("mpc", "W_pitch"),
+    "duration": ("simulation", "duration"),
+    "transient": ("simulation", "transient"),
+    "plant": ("simulation", "plant"),
+    "fall_pitch": ("simulation", "fall_pitch"),
+}
+#: Overrides of the disturbances (keywords of :func:`wipmpc.disturbances.with_overrides`).
+DISTURBANCE_OVERRIDES = (
+    "pushes",
+    "payload_kg",
+    "payload_frame",
+    "mass_scale",
+    "inertia_scale",
+    "com_offset",
+    "wheel_radius_scale",
+    "noise",
+    "delay_steps",
+    "seed",
+)
+
+
+@dataclass
+class RunResult:
+    """A finished run.
+
+    Attributes:
+        scenario: The scenario as run (overrides applied).
+        problem: Robot, task, reference and controller configuration.
+        simulation: The closed loop's log and how it ended.
+        summary: What it showed (``summary.to_dict()`` is summary.json).
+        out: The folder written, or None.
+        written: The files written.
+    """
+
+    scenario: Scenario
+    problem: Problem
+    simulation: SimulationResult
+    summary: Summary
+    out: Path | None = None
+    written: list[Path] = field(default_factory=list)
+
+    @property
+    def log(self) -> SimulationLog:
+        """The time series."""
+        return self.simulation.log
+
+    @property
+    def status(self) -> str:
+        """The summary's status."""
+        return self.summary.status
+
+
+def apply_overrides(scenario: Scenario, label: Callable[[str], str] = lambda key: key, **overrides: Any) -> Scenario:
+    """``scenario`` with the given overrides (keywords of :func:`run_scenario`); None values are skipped.
+
+    Args:
+        scenario: The scenario.
+        label: Names an override in error messages (the CLI passes its option names).
+        **overrides: See the module docstring.
+
+    Raises:
+        ConfigError: An unknown keyword or an invalid value.
+    """
+    from wipmpc.disturbances import with_overrides
+    from wipmpc.solvers import sparse_solvers
+
+    given = {k: v for k, v in overrides.items() if v is not None}
+    valid = {*SCENARIO_OVERRIDES, *DISTURBANCE_OVERRIDES, "criterion"}
+    unknown = sorted(set(given) - valid)
+    if unknown:
+        raise UnknownNameError("override", unknown[0], sorted(valid))
+    sections: dict[str, dict[str, Any]] = {"mpc": {}, "simulation": {}}
+    for key, value in given.items():
+        if key in SCENARIO_OVERRIDES:
+            section, name = SCENARIO_OVERRIDES[key]
+            sections[section][name] = value
+    if given.get("formulation") == "sparse" and "solver" not in given and scenario.mpc.solver not in sparse_solvers():
+        sections["mpc"]["solver"] = "piqp"  # the scenario's solver takes dense matrices only
+    scenario = scenario.with_overrides(**sections)
+    if "criterion" in given:
+        scenario = dataclasses.replace(scenario, criterion=given["criterion"])
+    rest = {k: v for k, v in given.items() if k in DISTURBANCE_OVERRIDES}
+    if rest:
+        scenario = dataclasses.replace(scenario, disturbances=with_overrides(scenario.disturbances, **rest))
+    return scenario
+
+
+def run_scenario(
+    scenario: str | Path | Scenario,
+    *,
+    out: str | Path | None = None,
+    plots: bool = True,
+    video: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+    handle_signals: bool = False,
+    label: Callable[[str], str] = lambda key: key,
+    **overrides: Any,
+) -> RunResult:
+    """Loads, simulates and summarizes one scenario; writes its files when ``out`` is given.
+
+    Args:
+        scenario: A built-in scenario name, a path to a scenario file, or a :class:`Scenario`.
+        out: Folder for summary.json, the time series and (``plots``) the figures; created and
+            checked writable before the run. None writes nothing.
+        plots: Also write the figures (with ``out``).
+        video: Also write animation.mp4 (with ``out``).
+        progress: Called with (step, steps) after each control step.
+        handle_signals: Turn SIGINT/SIGTERM into a stop at the next step (status
+            "interrupted", results kept); only from the main thread. Without it a
+            KeyboardInterrupt still ends the run as "interrupted".
+        label: Names an override in error messages.
+        **overrides: The command line's options (see the module docstring).
+
+    Returns:
+        The run: scenario, problem, log, summary, files.
+
+    Raises:
+        ConfigError: Bad input (unknown scenario, invalid override, unwritable ``out``), before
+            anything is simulated.
+    """
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(str(scenario))
+    scenario = apply_overrides(scenario, label, **overrides)
+    problem = build_problem(scenario)
+    folder = None if out is None else prepare_out(Path(out), label("out"))
+    plant = make_plant(problem)
+    start = time.perf_counter()
+    try:
+        with _stop_on_signals(handle_signals) as stop:
+            with np.errstate(all="ignore"):  # a diverging (falling) run is a result, not a warning
+                result = simulate(problem, plant=plant, progress=progress, stop=stop)
+        rolled = _rolled_over(plant, scenario.simulation.fall_pitch)
+    finally:
+        plant.close()
+    if result.status == "ok" and rolled:
+        result = dataclasses.replace(result, status="fell", message=rolled)
+    from wipmpc.metrics import summarize
+
+    summary = summarize(result, problem, wall_s=time.perf_counter() - start)
+    run = RunResult(scenario=scenario, problem=problem, simulation=result, summary=summary, out=folder)
+    if folder is not None:
+        from wipmpc.outputs import write_outputs
+
+        run.written = write_outputs(run, folder, plots=plots, video=video)
+    return run
+
+
+def prepare_out(out: Path, where: str = "out") -> Path:
+    """Creates ``out`` and checks that a file can be written in it, before any computation."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".wipmpc-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise ConfigError(where, f"cannot write into '{out}' ({e.strerror or type(e).__name__})") from e
+    return out
+
+
+def _rolled_over(plant: object, limit_rad: float) -> str:
+    """Why the plant's robot lies on its side at the end (|roll| > limit), or "" (plants without roll: "")."""
+    roll = getattr(plant, "roll", None)
+    if roll is None or not np.isfinite(roll) or abs(roll) <= limit_rad:
+        return ""
+    return f"|roll| = {abs(roll):.2f} rad > {limit_rad} at the end (rolled over sideways)"
+
+
+@contextlib.contextmanager
+def _stop_on_signals(enabled: bool) -> Iterator[Callable[[], str]]:
+    """A ``stop()`` for :func:`simulate` that returns "SIGINT"/"SIGTERM" once one has arrived."""
+    received: list[str] = []
+    if not enabled or threading.current_thread() is not threading.main_thread():
+        yield lambda: ""
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        received.append(signal.Signals(signum).name)
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield lambda: received[0] if received else ""
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)

@@ -1,0 +1,161 @@
+"""The summary of a run (``summary.json``) as typed dataclasses.
+
+:class:`Summary` holds what :func:`wipmpc.run.run_scenario` measured; :meth:`Summary.to_dict`
+is exactly the content of ``summary.json``, with every non-finite number written as ``null`` (the
+file is strict JSON: JavaScript's ``JSON.parse`` reads it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from wipmpc.criterion import Verdict
+
+#: What a run can end as, with the exit status of ``wipmpc run``.
+EXIT_STATUS = {"ok": 0, "failed": 1, "off-track": 3, "fell": 4, "interrupted": 130}
+
+
+@dataclass(frozen=True)
+class TrackingError:
+    """Task error ‖r − r_d‖ [m]: RMS and max after the transient, and at the last step."""
+
+    rms_after_transient: float
+    max_after_transient: float
+    final: float
+
+
+@dataclass(frozen=True)
+class TorqueStats:
+    """Torques per actuator [N·m] and the step-to-step alternation of the wheel torques.
+
+    Attributes:
+        actuators: Names, in τ order.
+        max_abs: Largest |τ| applied.
+        limit: τ_M.
+        fraction_at_limit: Share of the steps at the limit.
+        alternating_share: Share of the steps at which a wheel's commanded torque alternates
+            (:func:`wipmpc.chatter.alternating_share`).
+    """
+
+    actuators: list[str]
+    max_abs: list[float]
+    limit: list[float]
+    fraction_at_limit: list[float]
+    alternating_share: float
+
+
+@dataclass(frozen=True)
+class StepTimes:
+    """Wall time of the controller steps [ms] (the first, set-up step left out)."""
+
+    median: float
+    p99: float
+    max: float
+
+    @staticmethod
+    def of(values: np.ndarray) -> StepTimes:
+        """The statistics of ``values`` (NaN when empty)."""
+        if values.size == 0:
+            return StepTimes(math.nan, math.nan, math.nan)
+        return StepTimes(float(np.median(values)), float(np.percentile(values, 99)), float(np.max(values)))
+
+
+@dataclass(frozen=True)
+class Summary:
+    """What a run showed.
+
+    Attributes:
+        scenario: Scenario name.
+        status: "ok" (criterion met), "off-track" (balanced, criterion not met), "fell",
+            "failed" (an error stopped it) or "interrupted" (SIGINT/SIGTERM).
+        message: Why it is not ok, in one line ("" when ok).
+        plant: The plant's name.
+        sim_time_s: Simulated time reached [s].
+        transient_s: Start of the tracking metrics [s].
+        tracking_error_m: Task error.
+        torque_nm: Torques.
+        torque_limit_violations: Steps × actuators whose commanded torque exceeded τ_M.
+        mpc_ms: Controller step times.
+        qp_failures: QPs that failed (each fell back on the shifted previous solution).
+        stability_constraint: Whether eq. (13) was in the QP.
+        steps: Control steps logged.
+        disturbances: Pushes, mismatch, sensing (see :mod:`wipmpc.disturbances`).
+        solver: QP backend.
+        horizon: N.
+        formulation: "condensed" or "sparse".
+        simulation_wall_s: Wall time of the closed loop [s].
+        joint_limits: How the arm joints kept to their limits (see
+            :func:`wipmpc.metrics.joint_limit_summary`).
+        criterion: The acceptance criterion and its verdict.
+        extra: Blocks added by extensions (written at the top level of summary.json).
+    """
+
+    scenario: str
+    status: str
+    message: str
+    plant: str
+    sim_time_s: float
+    transient_s: float
+    tracking_error_m: TrackingError
+    torque_nm: TorqueStats
+    torque_limit_violations: int
+    mpc_ms: StepTimes
+    qp_failures: int
+    stability_constraint: bool
+    steps: int
+    disturbances: dict[str, Any]
+    solver: str
+    horizon: int
+    formulation: str
+    simulation_wall_s: float
+    joint_limits: dict[str, Any]
+    criterion: Verdict
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def fell(self) -> bool:
+        """Whether the robot fell."""
+        return self.status == "fell"
+
+    @property
+    def exit_status(self) -> int:
+        """The exit status of ``wipmpc run`` for this run (0 ok, 3 off-track, 4 fell, 1 failed)."""
+        if self.status == "interrupted":
+            return 143 if "SIGTERM" in self.message else 130
+        return EXIT_STATUS[self.status]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The content of summary.json (non-finite numbers as None)."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "extra"}
+        out["fell"] = self.fell
+        out.update(self.extra)
+        return jsonable(out)
+
+    def to_json(self) -> str:
+        """summary.json's text (strict JSON)."""
+        return json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
+
+
+def jsonable(value: Any) -> Any:
+    """``value`` with dataclasses, tuples and NumPy values turned into JSON types, NaN/inf into None."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    return value
