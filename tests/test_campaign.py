@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from wipmpc.campaign import deterministic_view, load_campaign, run_campaign, sample_run
 from wipmpc.cli.main import main
 from wipmpc.errors import ConfigError
+from wipmpc.experiments.campaign import deterministic_view, load_campaign, run_campaign, sample_run
 
 CAMPAIGN = """
 name = "tiny"

@@ -419,7 +419,7 @@ def test_run_options_reach_the_summary(tmp_path):
 
 
 def test_push_study_brackets_then_bisects_to_the_tolerance(monkeypatch):
-    import wipmpc.study as study
+    import wipmpc.experiments.push as study
 
     limit = 123.4  # [N]: survived below
     monkeypatch.setattr(study, "_survives", lambda s, force: (force < limit, "ok" if force < limit else "fell"))

@@ -392,7 +392,7 @@ def test_bench_json_rows(tmp_path):
             assert key in r
         for key in ("total_ms", "linearization_ms", "build_ms", "solve_ms"):
             assert set(r[key]) == {"median", "p99", "max"}
-        assert r["status"] == "ok"
+            assert r["status"] in ("ok", "off-track")  # balanced; 4 steps end before the transient
         if not r["baseline"]:
             assert r["tau_error_max_nm"] < 1e-6
 

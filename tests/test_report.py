@@ -13,8 +13,7 @@ from click.testing import CliRunner
 
 from wipmpc.cli.main import main
 from wipmpc.errors import ConfigError
-from wipmpc.report import run_report, short_actuator
-from wipmpc.studies.horizon import (
+from wipmpc.experiments.horizon import (
     DEFAULT_PITCH_WEIGHT,
     HorizonRun,
     HorizonStudy,
@@ -27,6 +26,7 @@ from wipmpc.studies.horizon import (
     table_rows,
     write_horizon_study,
 )
+from wipmpc.experiments.report import run_report, short_actuator
 from wipmpc.viz import joints
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -183,7 +183,7 @@ def test_joints_figure_draws_limits_and_reports_excursions(tmp_path: Path) -> No
 
 
 def test_static_gravity_torque_is_the_horizontal_arm_load() -> None:
-    from wipmpc.report import arm_static_loads
+    from wipmpc.experiments.report import arm_static_loads
 
     names, loads, limits = arm_static_loads()
     assert names[:2] == ["right_shoulder_pitch_joint", "right_elbow_joint"]

@@ -45,7 +45,7 @@ def bench(
     the condensed QP, torque limits as general rows). BLAS runs on one thread; garbage collection
     stays out of the timed steps.
     """
-    from wipmpc import bench as b
+    from wipmpc.experiments import bench as b
     from wipmpc.solvers.registry import check_solver
 
     formulations = _csv(formulation) or []

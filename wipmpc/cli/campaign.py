@@ -36,7 +36,7 @@ def campaign(
     """Run the randomized robustness campaign of CAMPAIGN_FILE and write its table."""
     import dataclasses
 
-    from wipmpc.campaign import format_table, load_campaign, run_campaign
+    from wipmpc.experiments.campaign import format_table, load_campaign, run_campaign
 
     if workers is not None and workers < 1:
         raise ConfigError("--workers", f"must be ≥ 1, got {workers}")
@@ -46,7 +46,7 @@ def campaign(
     if runs is not None:
         spec = dataclasses.replace(spec, runs=runs)
     if plant is not None and plant != spec.plant:
-        from wipmpc.campaign import fingerprint
+        from wipmpc.experiments.campaign import fingerprint
 
         spec = dataclasses.replace(spec, plant=plant)
         spec = dataclasses.replace(spec, fingerprint=fingerprint(spec))

@@ -22,7 +22,7 @@ from wipmpc.errors import ConfigError
 @click.option(
     "--pitch-weight",
     type=float,
-    default=1.0,  # wipmpc.studies.horizon.DEFAULT_PITCH_WEIGHT (not imported: keeps the CLI start light)
+    default=1.0,  # wipmpc.experiments.horizon.DEFAULT_PITCH_WEIGHT (not imported: keeps the CLI start light)
     show_default=True,
     help="W_pitch of the third column, MPC with pitch regulation and no (13), the same at every N (0: leave it out).",
 )
@@ -39,7 +39,7 @@ def horizon(
     Writes horizon.md (table), horizon.json and horizon.png: whether each run fell, its tracking
     error after the transient and the controller's step time.
     """
-    from wipmpc.studies.horizon import markdown_table, parse_horizons, run_horizon_study, write_horizon_study
+    from wipmpc.experiments.horizon import markdown_table, parse_horizons, run_horizon_study, write_horizon_study
 
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise ConfigError("--duration", f"must be > 0, got {duration}")

@@ -46,7 +46,7 @@ def report(
     quiet: bool,
 ) -> None:
     """Run the scenarios (and their ablation) and write report.md, report.html and report.json."""
-    from wipmpc.report import run_report
+    from wipmpc.experiments.report import run_report
 
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise ConfigError("--duration", f"must be > 0, got {duration}")

@@ -52,10 +52,10 @@ def push(
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    from wipmpc.campaign import write_json_atomic, write_text_atomic
+    from wipmpc.experiments.files import write_json_atomic, write_text_atomic
+    from wipmpc.experiments.push import PushStudy, format_markdown, largest_push
     from wipmpc.problem import build_problem
     from wipmpc.scenarios.schema import load_scenario
-    from wipmpc.study import PushStudy, format_markdown, largest_push
 
     problem = build_problem(load_scenario(scenario))  # bad names fail here, in one line
     problem.robot.frame_id(problem.robot.hands.get(body, body), "--body")

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 from wipmpc.criterion import JOINT_TOLERANCE_RAD
 
 if TYPE_CHECKING:
-    from wipmpc.studies.horizon import HorizonStudy
+    from wipmpc.experiments.horizon import HorizonStudy
 
 FIGURES = (
     ("tracking_torques.png", "tracking error and torques (Fig. 5/7 layout)"),
@@ -150,7 +150,7 @@ def load_horizon_study(path: Path, out: Path) -> HorizonStudy:
     import shutil
 
     from wipmpc.errors import ConfigError
-    from wipmpc.studies.horizon import study_from_json
+    from wipmpc.experiments.horizon import study_from_json
 
     try:
         study = study_from_json(json.loads(Path(path).read_text()))
@@ -406,7 +406,7 @@ def _blocks(
     if jt[0]:
         blocks += [("h2", "Arm joint ranges (IS-MPC runs)"), ("table", jt)]
     for study in studies:
-        from wipmpc.studies import horizon
+        from wipmpc.experiments import horizon
 
         blocks += [
             ("h2", f"Horizon study: `{study.scenario}`"),
@@ -570,7 +570,7 @@ def write_results_md(entries: Sequence[Entry], path: Path, command: str, studies
         ),
     ]
     if studies:
-        from wipmpc.studies.horizon import DEFAULT_HORIZONS, DEFAULT_PITCH_WEIGHT
+        from wipmpc.experiments.horizon import DEFAULT_HORIZONS, DEFAULT_PITCH_WEIGHT
 
         def cmd(st: HorizonStudy) -> str:
             opts = "" if st.horizons == DEFAULT_HORIZONS else f" --horizons {','.join(map(str, st.horizons))}"

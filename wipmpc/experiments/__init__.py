@@ -1,0 +1,2 @@
+"""Experiments built on :func:`wipmpc.run.run_scenario`: the report, the horizon and push studies,
+randomized campaigns and the step-time benchmark."""

@@ -1,0 +1,357 @@
+"""Randomized robustness campaigns: many seeded runs with sampled disturbances and mismatch.
+
+A campaign file (TOML) names the scenario(s), the number of runs, a base seed, the plant and the
+distributions; run ``i`` draws its parameters from ``numpy.random.default_rng([seed, i])`` only,
+so a run gives the same result wherever it executes (local process pool or Dask cluster) and in
+any order. Each finished run is written at once, atomically, as ``runs/run-NNNNN.json`` in the
+results folder; running again skips the runs that are there (resume). The aggregate (success
+rate, tracking-error percentiles, worst case, failures with their seeds) goes to
+``results.csv``, ``summary.json`` and ``results.md``.
+
+Example (every section optional)::
+
+    name = "navigation-sine-robustness"
+    scenarios = ["navigation-sine"]   # built-in names or paths relative to this file; run i uses i mod len
+    runs = 100                        # in total
+    seed = 2026                       # base seed
+    plant = "reduced"                 # or "mujoco"
+    duration = 6.0                    # [s] overrides the scenarios' (optional)
+    transient = 2.0                   # [s] excluded from the tracking metrics (optional)
+    max_tracking_error = 0.3          # [m] success also needs max error after the transient ≤ this (optional)
+
+    [criterion]                       # replaces the scenarios' acceptance criterion (optional)
+    kind = "rms"                      # success = status ok: this criterion met and no fall
+    bound = 0.02
+
+    # each value: a number, { uniform = [lo, hi] }, { normal = std, mean = m } or { choice = [...] }
+    [mismatch]
+    mass_scale = { uniform = [0.8, 1.2] }
+    inertia_scale = { uniform = [0.8, 1.2] }
+    com_offset = { normal = 0.005 }   # [m] each of x, y, z (or a list of 3 distributions)
+    wheel_radius_scale = 1.0
+
+    [payload]
+    mass = { uniform = [0.0, 0.5] }   # [kg]
+    frame = "right"
+
+    [sensing]
+    noise = 1.0                       # scale of the default standard deviations
+    delay_steps = { choice = [0, 1] }
+
+    [push]
+    count = 1                         # pushes per run
+    impulse = { uniform = [0.0, 5.0] }   # [N·s]
+    duration = 0.1                    # [s]; the force is impulse / duration
+    time = { uniform = [1.0, 4.0] }   # [s]
+    direction = "random"              # random world angle; "forward_backward"; "any" (of the four); or one of them
+    body = "torso"
+
+Normal samples are clipped to the valid range (scales > 0, masses, impulses and times ≥ 0).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wipmpc.criterion import Criterion, criterion_from_table
+from wipmpc.disturbances import DIRECTIONS
+from wipmpc.errors import ConfigError
+
+PLANTS = ("reduced", "mujoco")
+PUSH_DIRECTIONS = ("random", "forward_backward", "any", *DIRECTIONS)
+_RUN_FILE = "run-{:05d}.json"
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """A scalar distribution: ``constant`` (a), ``uniform`` [a, b], ``normal`` (mean a, std b), ``choice``.
+
+    Attributes:
+        kind: "constant", "uniform", "normal" or "choice".
+        a: The constant, the lower bound or the mean.
+        b: The upper bound or the standard deviation.
+        choices: The values of a "choice".
+        minimum: Samples below are clipped to it (normal distributions only reach it).
+    """
+
+    kind: str
+    a: float = 0.0
+    b: float = 0.0
+    choices: tuple[float, ...] = ()
+    minimum: float = -math.inf
+
+    def sample(self, rng: np.random.Generator) -> float:
+        """One draw (constants draw nothing from ``rng``)."""
+        if self.kind == "constant":
+            return self.a
+        if self.kind == "uniform":
+            value = float(rng.uniform(self.a, self.b))
+        elif self.kind == "normal":
+            value = float(rng.normal(self.a, self.b))
+        else:
+            value = float(self.choices[int(rng.integers(len(self.choices)))])
+        return max(value, self.minimum)
+
+    def describe(self) -> str:
+        """A few words for the report."""
+        return {
+            "constant": f"{self.a:g}",
+            "uniform": f"uniform [{self.a:g}, {self.b:g}]",
+            "normal": f"normal (mean {self.a:g}, std {self.b:g})",
+            "choice": f"one of {list(self.choices)}",
+        }[self.kind]
+
+
+def constant(value: float) -> Distribution:
+    """A distribution that always gives ``value``."""
+    return Distribution("constant", float(value))
+
+
+@dataclass(frozen=True)
+class PushDistribution:
+    """How the pushes of a run are drawn (see the module docstring)."""
+
+    count: int = 0
+    impulse_ns: Distribution = field(default_factory=lambda: constant(0.0))
+    duration_s: Distribution = field(default_factory=lambda: constant(0.1))
+    time_s: Distribution = field(default_factory=lambda: constant(1.0))
+    direction: str = "random"
+    body: str = "torso"
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A validated campaign file.
+
+    Attributes:
+        name: Name of the campaign.
+        source: The file.
+        scenarios: Scenario names or paths; run i uses ``scenarios[i % len(scenarios)]``.
+        runs: Total number of runs.
+        seed: Base seed.
+        plant: "reduced" or "mujoco".
+        duration_s: Simulated time per run [s], or None for the scenario's.
+        transient_s: Start of the tracking metrics [s], or None for the scenario's.
+        max_tracking_error_m: Success also requires the max tracking error after the transient
+            to stay below this [m]; None: status ok (the scenario's criterion met, no fall) is success.
+        mass_scale, inertia_scale, wheel_radius_scale: Distributions of the mismatch factors.
+        com_offset: Distributions of the body CoM shift x, y, z [m].
+        payload_mass: Distribution of the hand payload [kg]; payload_frame: where.
+        noise_scale: Distribution of the scale of the default sensor noise.
+        delay_steps: Distribution of the measurement delay [steps] (rounded).
+        push: The push distribution.
+        fingerprint: Hash of everything that determines run i (not ``runs``), to refuse resuming
+            into a results folder of another campaign.
+    """
+
+    name: str
+    source: Path
+    scenarios: tuple[str, ...]
+    runs: int
+    seed: int
+    plant: str = "reduced"
+    duration_s: float | None = None
+    transient_s: float | None = None
+    max_tracking_error_m: float | None = None
+    criterion: Criterion | None = None
+    mass_scale: Distribution = field(default_factory=lambda: constant(1.0))
+    inertia_scale: Distribution = field(default_factory=lambda: constant(1.0))
+    com_offset: tuple[Distribution, Distribution, Distribution] = field(
+        default_factory=lambda: (constant(0.0), constant(0.0), constant(0.0))
+    )
+    wheel_radius_scale: Distribution = field(default_factory=lambda: constant(1.0))
+    payload_mass: Distribution = field(default_factory=lambda: constant(0.0))
+    payload_frame: str = "right"
+    noise_scale: Distribution = field(default_factory=lambda: constant(0.0))
+    delay_steps: Distribution = field(default_factory=lambda: constant(0.0))
+    push: PushDistribution = field(default_factory=PushDistribution)
+    fingerprint: str = ""
+
+
+def load_campaign(path: str | Path) -> Campaign:
+    """Reads and validates a campaign file.
+
+    Raises:
+        ConfigError: The file is unreadable or a key is missing, unknown or out of range (one line
+            naming the file and key).
+    """
+    import tomllib
+
+    path = Path(path)
+    where = str(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except OSError as e:
+        raise ConfigError(where, f"cannot read campaign file ({e.strerror})") from e
+    except UnicodeDecodeError as e:
+        raise ConfigError(where, "not a text file") from e
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(where, f"malformed TOML ({e})") from e
+    return campaign_from_dict(raw, path)
+
+
+def _distribution(
+    tab: Any, key: str, default: float, *, minimum: float = -math.inf, strict: bool = False
+) -> Distribution:
+    """A distribution key: a number or one of {uniform, normal, choice}; values must be ≥ (or >) minimum."""
+    from wipmpc.scenarios.schema import Table
+
+    raw = tab.get(key, default)
+
+    def check(value: float, what: str) -> None:
+        if value < minimum or (strict and value == minimum):
+            raise tab.error(key, f"{what} must be {'>' if strict else '≥'} {minimum:g}, got {value!r}")
+
+    if not isinstance(raw, dict):
+        value = tab.number(key, default)
+        check(value, "the value")
+        return Distribution("constant", value, minimum=minimum)
+    sub = Table(raw, tab.where, f"{tab.name}.{key}" if tab.name else key)
+    kinds = [k for k in ("uniform", "normal", "choice") if k in raw]
+    if len(kinds) != 1:
+        raise tab.error(key, "needs exactly one of uniform = [lo, hi], normal = std (and mean), choice = [...]")
+    kind = kinds[0]
+    floor = minimum + (1e-6 if strict else 0.0)
+    if kind == "uniform":
+        lo, hi = sub.numbers("uniform", size=2, allow_scalar=False)
+        if lo > hi:
+            raise sub.error("uniform", f"needs lo ≤ hi, got [{lo:g}, {hi:g}]")
+        check(lo, "the lower bound")
+        dist = Distribution("uniform", lo, hi, minimum=floor)
+    elif kind == "normal":
+        std = sub.number("normal", nonnegative=True)
+        mean = sub.number("mean", default)
+        check(mean, "the mean")
+        dist = Distribution("normal", mean, std, minimum=floor)
+    else:
+        values = sub.numbers("choice", allow_scalar=False)
+        if not values:
+            raise sub.error("choice", "needs at least one value")
+        for value in values:
+            check(value, "every choice")
+        dist = Distribution("choice", choices=tuple(values), minimum=floor)
+    sub.finish()
+    return dist
+
+
+def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
+    """Validates a parsed campaign file (see the module docstring)."""
+    from wipmpc.scenarios.schema import Table
+
+    where = str(path)
+    top = Table(raw, where, "")
+    name = top.string("name", path.stem)
+    top.string("description", "")
+    scen = top.get("scenarios", None)
+    if scen is None:
+        scen = [top.string("scenario")]
+    elif isinstance(scen, str):
+        scen = [scen]
+    if not isinstance(scen, list) or not scen or not all(isinstance(s, str) for s in scen):
+        raise top.error("scenarios", f"must be a non-empty list of scenario names or paths, got {scen!r}")
+    scenarios = tuple(_resolve_scenario(s, path, top) for s in scen)
+    runs = top.number("runs", positive=True, integer=True)
+    seed = top.number("seed", 0, nonnegative=True, integer=True)
+    plant = top.string("plant", "reduced", choices=PLANTS)
+    duration = top.number("duration", None, positive=True)
+    transient = top.number("transient", None, nonnegative=True)
+    max_err = top.number("max_tracking_error", None, positive=True)
+    criterion = criterion_from_table(top.table("criterion"), None)
+
+    mm = top.table("mismatch")
+    mass_scale = _distribution(mm, "mass_scale", 1.0, minimum=0.0, strict=True)
+    inertia_scale = _distribution(mm, "inertia_scale", 1.0, minimum=0.0, strict=True)
+    wheel_radius_scale = _distribution(mm, "wheel_radius_scale", 1.0, minimum=0.0, strict=True)
+    if isinstance(mm.raw.get("com_offset"), list):
+        items = mm.raw["com_offset"]
+        if len(items) != 3:
+            raise mm.error("com_offset", f"needs 3 distributions (x, y, z), got {len(items)}")
+        mm.get("com_offset")
+        com = tuple(
+            _distribution(Table({"xyz"[k]: v}, where, "mismatch.com_offset"), "xyz"[k], 0.0)
+            for k, v in enumerate(items)
+        )
+    else:
+        one = _distribution(mm, "com_offset", 0.0)
+        com = (one, one, one)
+    mm.finish()
+
+    pl = top.table("payload")
+    payload_mass = _distribution(pl, "mass", 0.0, minimum=0.0)
+    payload_frame = pl.string("frame", "right")
+    pl.finish()
+
+    se = top.table("sensing")
+    noise_scale = _distribution(se, "noise", 0.0, minimum=0.0)
+    delay_steps = _distribution(se, "delay_steps", 0.0, minimum=0.0)
+    se.finish()
+
+    pu = top.table("push")
+    push = PushDistribution(
+        count=pu.number("count", 1 if pu.raw else 0, nonnegative=True, integer=True),
+        impulse_ns=_distribution(pu, "impulse", 0.0, minimum=0.0),
+        duration_s=_distribution(pu, "duration", 0.1, minimum=0.0, strict=True),
+        time_s=_distribution(pu, "time", 1.0, minimum=0.0),
+        direction=pu.string("direction", "random", choices=PUSH_DIRECTIONS),
+        body=pu.string("body", "torso"),
+    )
+    pu.finish()
+    top.finish()
+
+    campaign = Campaign(
+        name=name,
+        source=path,
+        scenarios=scenarios,
+        runs=runs,
+        seed=seed,
+        plant=plant,
+        duration_s=duration,
+        transient_s=transient,
+        max_tracking_error_m=max_err,
+        criterion=criterion,
+        mass_scale=mass_scale,
+        inertia_scale=inertia_scale,
+        com_offset=com,  # type: ignore[arg-type]
+        wheel_radius_scale=wheel_radius_scale,
+        payload_mass=payload_mass,
+        payload_frame=payload_frame,
+        noise_scale=noise_scale,
+        delay_steps=delay_steps,
+        push=push,
+    )
+    return dataclasses.replace(campaign, fingerprint=fingerprint(campaign))
+
+
+def _resolve_scenario(name: str, campaign_file: Path, top: Any) -> str:
+    from wipmpc.scenarios.schema import builtin_scenarios
+
+    if name in builtin_scenarios():
+        return name
+    candidate = Path(name)
+    if not candidate.is_absolute():
+        candidate = campaign_file.parent / candidate
+    if not candidate.is_file():
+        raise top.error(
+            "scenarios",
+            f"'{name}' is neither a built-in scenario ({', '.join(builtin_scenarios())}) "
+            "nor a file (paths are relative to the campaign file)",
+        )
+    return str(candidate.resolve())
+
+
+def fingerprint(c: Campaign) -> str:
+    """Hash of what determines each run: the campaign without ``runs`` and the scenario files' text."""
+    from wipmpc.scenarios.schema import resolve_scenario
+
+    parts = dataclasses.asdict(dataclasses.replace(c, runs=0, source=Path(), fingerprint="", name=""))
+    texts = [resolve_scenario(s).read_text() for s in c.scenarios]
+    blob = json.dumps({"campaign": parts, "scenarios": texts}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]

@@ -1,0 +1,51 @@
+"""Atomic writes of result files, and the records already in a results folder."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from wipmpc.disturbances import DIRECTIONS
+
+PLANTS = ("reduced", "mujoco")
+PUSH_DIRECTIONS = ("random", "forward_backward", "any", *DIRECTIONS)
+_RUN_FILE = "run-{:05d}.json"
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Writes JSON to a temporary file in the same folder, then renames it over ``path``."""
+    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Writes text so that ``path`` is either absent, the old file or the whole new one."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_done(runs_dir: Path, fingerprint: str) -> dict[int, dict[str, Any]]:
+    """The records already in ``runs_dir`` (leftover temporary files are removed)."""
+    done: dict[int, dict[str, Any]] = {}
+    if not runs_dir.is_dir():
+        return done
+    for tmp in runs_dir.glob(".*.tmp"):
+        tmp.unlink(missing_ok=True)
+    for path in sorted(runs_dir.glob("run-*.json")):
+        try:
+            record = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError):
+            continue  # cannot happen with atomic writes; run it again if it does
+        if record.get("fingerprint") == fingerprint and isinstance(record.get("index"), int):
+            done[record["index"]] = record
+    return done

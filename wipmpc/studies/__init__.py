@@ -1,1 +1,0 @@
-"""Studies: families of closed-loop runs that measure one claim of the paper."""
