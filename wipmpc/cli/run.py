@@ -40,55 +40,53 @@ class _Progress:
 
 
 def format_summary(summary: Summary, out: Path | None = None) -> str:
-    """A few lines for the terminal."""
+    """A few lines for the terminal (``n/a`` for what the run did not measure)."""
     from wipmpc.criterion import Criterion
 
-    s = summary.to_dict()
-    e = s["tracking_error_m"]
+    s, e, tq, v = summary, summary.tracking_error_m, summary.torque_nm, summary.criterion
 
     def mm(x: float) -> str:
-        return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{1e3 * x:.1f} mm"
+        return "n/a" if x is None or not math.isfinite(x) else f"{1e3 * x:.1f} mm"
 
-    tq = s["torque_nm"]
-    worst = max(range(len(tq["limit"])), key=lambda i: tq["max_abs"][i] / tq["limit"][i]) if tq["max_abs"] else None
+    def ms(x: float) -> str:
+        return "n/a" if not math.isfinite(x) else f"{x:.2f} ms"
+
     lines = [
-        f"{s['scenario']}: {s['status'].upper()}" + (f" ({s['message']})" if s.get("message") else ""),
-        f"  criterion {Criterion(summary.criterion.kind, summary.criterion.bound).describe()}: "
-        + ("met" if summary.criterion.met else "NOT met")
-        + f"; wheel torques alternate on {100 * s['torque_nm']['alternating_share']:.1f} % of the steps",
-        f"  simulated {s['sim_time_s']:.2f} s on the {s['plant']} plant, stability constraint "
-        f"{'on' if s['stability_constraint'] else 'off'}, solver {s.get('solver', '?')}, N = {s.get('horizon', '?')}"
-        + (f", {s['formulation']} QP" if "formulation" in s else "")
-        + (f", {s['simulation_wall_s']:.2f} s wall" if "simulation_wall_s" in s else ""),
-        f"  tracking error after {s['transient_s']:.1f} s: RMS {mm(e['rms_after_transient'])}, "
-        f"max {mm(e['max_after_transient'])}, final {mm(e['final'])}",
+        f"{s.scenario}: {s.status.upper()}" + (f" ({s.message})" if s.message else ""),
+        f"  criterion {Criterion(v.kind, v.bound).describe()}: {'met' if v.met else 'NOT met'}; "
+        f"wheel torques alternate on {100 * tq.alternating_share:.1f} % of the steps",
+        f"  simulated {s.sim_time_s:.2f} s on the {s.plant} plant, stability constraint "
+        f"{'on' if s.stability_constraint else 'off'}, solver {s.solver}, N = {s.horizon}, {s.formulation} QP, "
+        f"{s.simulation_wall_s:.2f} s wall",
+        f"  tracking error after {s.transient_s:.1f} s: RMS {mm(e.rms_after_transient)}, "
+        f"max {mm(e.max_after_transient)}, final {mm(e.final)}",
     ]
-    if worst is not None:
+    if tq.max_abs:
+        worst = max(range(len(tq.limit)), key=lambda i: tq.max_abs[i] / tq.limit[i])
         lines.append(
-            f"  torques: highest share of limit {tq['max_abs'][worst]:.2f}/{tq['limit'][worst]:.1f} N·m "
-            f"({tq['actuators'][worst]}), limit violations {s['torque_limit_violations']}"
+            f"  torques: highest share of limit {tq.max_abs[worst]:.2f}/{tq.limit[worst]:.1f} N·m "
+            f"({tq.actuators[worst]}), limit violations {s.torque_limit_violations}"
         )
-    jl = s.get("joint_limits")
-    if jl and jl["joints"]:
+    jl = s.joint_limits
+    if jl.get("joints"):
         worst_j = max(range(len(jl["joints"])), key=lambda j: jl["max_excursion_rad"][j])
         lines.append(
             f"  joint limits ({'enforced' if jl['enforced'] else 'not enforced'}): largest excursion "
             f"{jl['max_excursion_rad'][worst_j]:.4f} rad ({jl['joints'][worst_j]}), "
             f"violations: {', '.join(jl['violations']) or 'none'}"
         )
-    m = s["mpc_ms"]
+    m = s.mpc_ms
     lines.append(
-        f"  controller step: median {m['median']:.2f} ms, p99 {m['p99']:.2f} ms, max {m['max']:.2f} ms; "
-        f"QP failures {s['qp_failures']}"
+        f"  controller step: median {ms(m.median)}, p99 {ms(m.p99)}, max {ms(m.max)}; QP failures {s.qp_failures}"
     )
-    d = s.get("disturbances") or {}
-    if d.get("pushes"):
+    pushes = (s.disturbances or {}).get("pushes")
+    if pushes:
         lines.append(
             "  pushes: "
             + ", ".join(
                 f"{p['force_n']:.1f} N {p['direction']} on {p['body']} at {p['time_s']:.2f} s "
                 f"for {p['duration_s']:.3f} s ({p['impulse_ns']:.2f} N·s)"
-                for p in d["pushes"]
+                for p in pushes
             )
         )
     if out is not None:

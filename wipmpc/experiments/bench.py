@@ -32,6 +32,7 @@ from wipmpc.ismpc.config import DEFAULT_SOLVER
 from wipmpc.ismpc.controller import ISMPC, Plan
 from wipmpc.problem import Problem, build_problem
 from wipmpc.scenarios.schema import load_scenario
+from wipmpc.summary import jsonable
 
 BASELINE_SOLVER = "quadprog"
 PHASES = ("linearization", "build", "solve", "total")
@@ -382,4 +383,4 @@ def save_json(
     payload: dict[str, Any] = {"machine": machine(), "command": command, "rows": rows}
     if conditioning_rows:
         payload["conditioning"] = conditioning_rows
-    Path(path).write_text(json.dumps(payload, indent=2, allow_nan=True) + "\n")
+    Path(path).write_text(json.dumps(jsonable(payload), indent=2, allow_nan=False) + "\n")

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from wipmpc.disturbances import DIRECTIONS
+from wipmpc.summary import jsonable
 
 PLANTS = ("reduced", "mujoco")
 PUSH_DIRECTIONS = ("random", "forward_backward", "any", *DIRECTIONS)
@@ -17,7 +18,7 @@ _RUN_FILE = "run-{:05d}.json"
 
 def write_json_atomic(path: Path, data: Any) -> None:
     """Writes JSON to a temporary file in the same folder, then renames it over ``path``."""
-    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+    write_text_atomic(path, json.dumps(jsonable(data), indent=2, sort_keys=True, allow_nan=False) + "\n")
 
 
 def write_text_atomic(path: Path, text: str) -> None:

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from wipmpc.errors import ConfigError
+from wipmpc.summary import jsonable
 
 DEFAULT_HORIZONS: tuple[int, ...] = (5, 10, 15, 25, 50, 75, 100)
 #: W_pitch of the pitch-regulated baseline: unit weight on φ − φ* [rad] and v_φ [rad/s], as the
@@ -443,5 +444,5 @@ def write_horizon_study(study: HorizonStudy, out: Path) -> list[Path]:
     md = out / "horizon.md"
     md.write_text(f"# Horizon study: {study.scenario}\n\n![horizon study](horizon.png)\n\n{markdown_table(study)}")
     js = out / "horizon.json"
-    js.write_text(json.dumps(study_to_json(study), indent=2) + "\n")
+    js.write_text(json.dumps(jsonable(study_to_json(study)), indent=2, allow_nan=False) + "\n")
     return [md, js, plot_horizon_study(study, out / "horizon.png")]

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from wipmpc.criterion import JOINT_TOLERANCE_RAD
+from wipmpc.summary import jsonable
 
 if TYPE_CHECKING:
     from wipmpc.experiments.horizon import HorizonStudy
@@ -554,7 +555,7 @@ def write_report(
             for e in entries
         ],
     }
-    js.write_text(json.dumps(data, indent=2, allow_nan=True) + "\n")
+    js.write_text(json.dumps(jsonable(data), indent=2, allow_nan=False) + "\n")
     return [md, page, js]
 
 
