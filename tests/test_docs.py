@@ -57,3 +57,13 @@ def test_readme_results_table_equals_the_report() -> None:
         ismpc, ablation = _results_row(name, "IS-MPC"), _results_row(name, "no (13)")
         assert (status, rms, violations) == (ismpc[3], ismpc[4], ismpc[9])
         assert ablation[3] == f"fell at {fall} s"
+
+
+def test_readme_python_example_runs(tmp_path: Path, monkeypatch) -> None:
+    block = README.split("## From Python", 1)[1].split("```python", 1)[1].split("```", 1)[0]
+    monkeypatch.chdir(tmp_path)
+    scope: dict = {}
+    exec(compile(block, "README.md", "exec"), scope)
+    run = scope["run"]
+    assert run.summary.status in ("ok", "off-track") and (tmp_path / "out" / "ns" / "summary.json").is_file()
+    assert run.summary.to_dict()["horizon"] == 30
