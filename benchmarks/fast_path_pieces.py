@@ -1,4 +1,4 @@
-"""What each piece of the fast path buys: the reference route and the fast route of one step's parts.
+"""What each piece of the controller buys: the per-stage route (tests/oracles.py) and the batched route.
 
 Runs a scenario's closed loop for a few steps, then times, on that state and auxiliary trajectory,
 each piece both ways (best of several repeats, one BLAS thread):
@@ -17,19 +17,23 @@ from __future__ import annotations
 import dataclasses
 import sys
 import timeit
+from pathlib import Path
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
 from wipmpc.ismpc.condensed import StageData
 from wipmpc.ismpc.controller import ISMPC
-from wipmpc.ismpc.cost import CondensedCost, arm_cost, input_cost, task_cost
+from wipmpc.ismpc.cost import CondensedCost, arm_cost, input_cost
 from wipmpc.ismpc.prediction import Trajectory, auxiliary_trajectory, horizon_model, zoh_closed_form, zoh_discretize
 from wipmpc.ismpc.stability import terminal_pitch_closed_form
 from wipmpc.plants.reduced import ReducedModelPlant
 from wipmpc.problem import build_problem
 from wipmpc.scenarios.schema import load_scenario
 from wipmpc.solvers.registry import solve_qp
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from oracles import task_cost
 
 
 def best_us(fn, number: int = 20, repeat: int = 7) -> float:

@@ -1,4 +1,7 @@
-"""The fast path computes what the reference path computes (issue 4): piece by piece and end to end.
+"""The controller computes what the straightforward construction of ``oracles.py`` computes.
+
+Piece by piece ("batched equals per-sample", "update equals rebuild") and end to end (the same
+QP solutions on the same states).
 
 No timing is asserted here; the figures live in ``wipmpc bench`` and docs/PERFORMANCE.md.
 """
@@ -11,19 +14,21 @@ import numpy as np
 import pytest
 import scipy.linalg
 from conftest import random_state
+from oracles import ReferenceISMPC, task_cost
+from oracles import rollout as rollout_per_stage
+from oracles import stability_row as stability_row_per_stage
 
 from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics, PitchDynamics
 from wipmpc.ismpc.controller import ISMPC
-from wipmpc.ismpc.cost import CondensedCost, arm_cost, input_cost, task_cost
+from wipmpc.ismpc.cost import CondensedCost, arm_cost, input_cost
 from wipmpc.ismpc.prediction import (
     HorizonModel,
     rollout,
-    rollout_fast,
     zoh_closed_form,
     zoh_discretize,
 )
 from wipmpc.ismpc.qp import QP, SoftRows, solve_with_soft_rows, with_soft_rows
-from wipmpc.ismpc.stability import stability_row, stability_row_fast, terminal_pitch, terminal_pitch_closed_form
+from wipmpc.ismpc.stability import stability_row, terminal_pitch, terminal_pitch_closed_form
 from wipmpc.ismpc.state_limits import LimitRowsBuilder, limit_rows
 from wipmpc.plants.reduced import ReducedModelPlant
 from wipmpc.problem import build_problem
@@ -96,13 +101,13 @@ def test_fast_rollout_and_stability_row_equal_reference(robot):
     model = _model(rng, N, robot.n_u)
     q0, nu0 = random_state(rng, robot)
     U = rng.normal(size=(N, robot.n_u))
-    ref, fast = rollout(q0, nu0, U, model, 0.02), rollout_fast(q0, nu0, U, model, 0.02)
+    ref, fast = rollout_per_stage(q0, nu0, U, model, 0.02), rollout(q0, nu0, U, model, 0.02)
     np.testing.assert_allclose(fast.q, ref.q, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(fast.nu, ref.nu, rtol=1e-12, atol=1e-12)
     pitch = BatchPitchDynamics(robot)
     tail = terminal_pitch(pitch, q0)
-    row, rhs = stability_row(model, np.array([q0[3], nu0[2]]), tail)
-    row_f, rhs_f = stability_row_fast(model, np.array([q0[3], nu0[2]]), tail)
+    row, rhs = stability_row_per_stage(model, np.array([q0[3], nu0[2]]), tail)
+    row_f, rhs_f = stability_row(model, np.array([q0[3], nu0[2]]), tail)
     np.testing.assert_allclose(row_f, row, rtol=1e-12, atol=1e-12)
     assert rhs_f == pytest.approx(rhs, rel=1e-12, abs=1e-12)
 
@@ -221,7 +226,10 @@ def test_slack_screening_is_exact():
 
 def _lockstep(problem, configs: dict[str, object], steps: int):
     """Controllers on the same states (the reference's torques drive the plant); their plans per step."""
-    ctrls = {k: ISMPC(problem.robot, problem.task, problem.reference, c) for k, c in configs.items()}
+    ctrls = {
+        k: (ReferenceISMPC if k == "reference" else ISMPC)(problem.robot, problem.task, problem.reference, c)
+        for k, c in configs.items()
+    }
     plant = ReducedModelPlant(problem.robot)
     plant.reset(problem.initial_state)
     state = plant.state
@@ -244,8 +252,8 @@ FAST_VARIANTS = {
 @pytest.mark.parametrize("variant", sorted(FAST_VARIANTS))
 def test_fast_path_equals_reference_path(problem, variant):
     """Same states, same auxiliary trajectories: the same QP solutions, so the same torques."""
-    ref_cfg = dataclasses.replace(problem.config, fast=False, solver="quadprog")
-    fast_cfg = dataclasses.replace(problem.config, fast=True, **FAST_VARIANTS[variant])
+    ref_cfg = dataclasses.replace(problem.config, solver="quadprog")
+    fast_cfg = dataclasses.replace(problem.config, **FAST_VARIANTS[variant])
     plans = _lockstep(problem, {"reference": ref_cfg, "fast": fast_cfg}, steps=40)
     for ref, fast in zip(plans["reference"], plans["fast"]):
         assert ref.qp_ok and fast.qp_ok
@@ -265,7 +273,7 @@ def test_sparse_formulation_equals_condensed(problem):
     """The non-condensed QP has the same minimizer (PIQP is an interior-point solver: its tolerance)."""
     if "piqp" not in available_solvers():
         pytest.skip("piqp not installed")
-    ref_cfg = dataclasses.replace(problem.config, fast=False, solver="quadprog")
+    ref_cfg = dataclasses.replace(problem.config, solver="quadprog")
     sparse_cfg = dataclasses.replace(problem.config, formulation="sparse", solver="piqp")
     plans = _lockstep(problem, {"reference": ref_cfg, "sparse": sparse_cfg}, steps=30)
     for ref, sp in zip(plans["reference"], plans["sparse"]):
@@ -284,7 +292,7 @@ def test_binding_state_limits_same_on_every_path():
     base = dataclasses.replace(problem.config, state_limits=limits)
     problem = dataclasses.replace(problem, config=base)
     configs = {
-        "reference": dataclasses.replace(base, fast=False, solver="quadprog"),
+        "reference": dataclasses.replace(base, solver="quadprog"),
         "fast": dataclasses.replace(base, solver="daqp"),
     }
     if "piqp" in available_solvers():
@@ -300,7 +308,7 @@ def test_binding_state_limits_same_on_every_path():
 
 
 def test_default_config_is_the_fast_path(problem):
-    assert problem.config.fast and problem.config.formulation == "condensed"
+    assert problem.config.formulation == "condensed" and problem.config.lazy_rows
 
 
 def test_block_diagonal_change_of_variables(problem):
@@ -359,7 +367,7 @@ def test_pitch_regulation_cost_on_every_path(problem):
     base = dataclasses.replace(problem.config, W_pitch=2.0)
     problem = dataclasses.replace(problem, config=base)
     configs = {
-        "reference": dataclasses.replace(base, fast=False, solver="quadprog"),
+        "reference": dataclasses.replace(base, solver="quadprog"),
         "fast": dataclasses.replace(base, solver="daqp"),
     }
     if "piqp" in available_solvers():

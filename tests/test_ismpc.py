@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.integrate
+from oracles import task_cost
 
 from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.ismpc.controller import ISMPC
-from wipmpc.ismpc.cost import arm_cost, task_cost
+from wipmpc.ismpc.cost import arm_cost
 from wipmpc.ismpc.pitch_cost import pitch_cost
 from wipmpc.ismpc.prediction import rollout, zoh_discretize
 from wipmpc.problem import build_problem

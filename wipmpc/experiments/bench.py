@@ -3,13 +3,14 @@
 Every case runs the scenario's closed loop (the reduced-model plant) for a number of steps and
 records :attr:`Plan.timing_ms` of every step but the first (one-off set-up work), split into
 linearization / QP build / solve / total. The baseline of each (scenario, horizon) is measured in
-the same run: the straightforward reference path (``ISMPCConfig.fast = False``) with quadprog on
-the condensed QP, torque limits as general inequality rows — the paper's formulation and solver
-family. BLAS is pinned to one thread and garbage collection is kept out of the timed steps (both
-by :func:`~wipmpc.simulation.simulate`).
+the same run: the paper's formulation and solver family — the condensed QP with the torque limits
+as general inequality rows and the slacks of the soft limits, handed whole to quadprog through
+qpsolvers once per step (no workspace, no constraint generation, no warm start). It is a backend
+choice of the same controller, not a second controller. BLAS is pinned to one thread and garbage
+collection is kept out of the timed steps (both by :func:`~wipmpc.simulation.simulate`).
 
 Accuracy is checked, not assumed: every ``check_every`` steps, outside the timed step, an exact
-controller (the fast condensed path with quadprog, an active-set solver) plans from the same state
+controller (the condensed QP with quadprog, an active-set solver, every row) plans from the same state
 along the same auxiliary trajectory, and the largest difference of the first torque is reported.
 """
 
@@ -48,7 +49,7 @@ class BenchCase:
         solver: QP backend.
         formulation: "condensed" or "sparse".
         horizon: N.
-        baseline: The reference path with quadprog (the ratio's denominator).
+        baseline: The whole condensed QP to quadprog through qpsolvers (the ratio's denominator).
         lazy_rows: Constraint generation on the fast condensed path.
     """
 
@@ -117,12 +118,12 @@ def run_case(case: BenchCase, steps: int | None = None, check_every: int = 10) -
     from wipmpc.simulation import make_plant, simulate
 
     problem = make_problem(case)
-    config = dataclasses.replace(problem.config, fast=not case.baseline, lazy_rows=case.lazy_rows)
-    controller = ISMPC(problem.robot, problem.task, problem.reference, config)
+    config = dataclasses.replace(problem.config, lazy_rows=case.lazy_rows and not case.baseline)
+    controller = ISMPC(problem.robot, problem.task, problem.reference, config, workspace=_baseline_workspace(case))
     exact = None
     if not case.baseline:
         exact_config = dataclasses.replace(
-            problem.config, fast=True, formulation="condensed", solver=BASELINE_SOLVER, lazy_rows=False
+            problem.config, formulation="condensed", solver=BASELINE_SOLVER, lazy_rows=False
         )
         exact = ISMPC(problem.robot, problem.task, problem.reference, exact_config)
     recorder = _Recorder(controller, exact, check_every)
@@ -136,7 +137,7 @@ def run_case(case: BenchCase, steps: int | None = None, check_every: int = 10) -
         "formulation": case.formulation,
         "horizon": case.horizon,
         "baseline": case.baseline,
-        "path": "reference" if case.baseline else "fast",
+        "backend": "whole QP via qpsolvers" if case.baseline else "workspace",
         "lazy_rows": bool(case.lazy_rows and not case.baseline and case.formulation == "condensed"),
         "steps_timed": len(timing),
     }
@@ -155,6 +156,15 @@ def run_case(case: BenchCase, steps: int | None = None, check_every: int = 10) -
     row["torque_limit_violations"] = summary["torque_limit_violations"]
     row["qp_failures"] = summary["qp_failures"]
     return row
+
+
+def _baseline_workspace(case: BenchCase) -> object | None:
+    """The baseline's backend: the whole QP to ``case.solver`` through qpsolvers (None otherwise)."""
+    if not case.baseline:
+        return None
+    from wipmpc.solvers.registry import FunctionWorkspace, _qpsolvers_backend
+
+    return FunctionWorkspace(f"{case.solver} (qpsolvers)", _qpsolvers_backend(case.solver))
 
 
 def default_cases(
@@ -248,7 +258,7 @@ def machine() -> dict[str, Any]:
 
 def _label(r: dict[str, Any]) -> str:
     if r["baseline"]:
-        return f"{r['solver']} (reference path)"
+        return f"{r['solver']} via qpsolvers, whole QP (baseline)"
     if r["formulation"] == "condensed" and not r["lazy_rows"]:
         return f"{r['solver']} (all rows)"
     return r["solver"]

@@ -1,4 +1,4 @@
-"""The condensed IS-MPC QP of Sect. IV-D for the fast path: built once, updated per step.
+"""The condensed IS-MPC QP of Sect. IV-D: built once per controller, updated per step.
 
 Decision variables are the inputs U = (u^k, ..., u^{k+N−1}), or, for backends with native simple
 bounds, the equivalent w_i = Ψ̄_i⁻¹ u_i (so u_i = Ψ̄_i w_i): with the block-diagonal
@@ -20,7 +20,7 @@ from wipmpc.ismpc.cost import CondensedCost
 from wipmpc.ismpc.pitch_cost import pitch_cost
 from wipmpc.ismpc.prediction import HorizonModel
 from wipmpc.ismpc.qp import QP, SoftRows, solve_with_soft_rows, with_soft_rows
-from wipmpc.ismpc.stability import TerminalPitch, stability_row_fast
+from wipmpc.ismpc.stability import TerminalPitch, stability_row
 from wipmpc.ismpc.state_limits import LimitRowsBuilder
 
 if TYPE_CHECKING:
@@ -210,7 +210,7 @@ class CondensedQPBuilder:
             g += g_p
         A = b = None
         if cfg.stability_constraint:
-            row, rhs = stability_row_fast(s.model, np.array([q[3], nu[2]]), s.tail)  # eq. (13)
+            row, rhs = stability_row(s.model, np.array([q[3], nu[2]]), s.tail)  # eq. (13)
             A, b = row[None, :], np.array([rhs])
         Psi_inv, Psi_inv_alpha = s.model.Psi_inv, s.model.Psi_inv_alpha
         upper = (Psi_inv_alpha + self.tau_limit).reshape(-1)  # eq. (15)

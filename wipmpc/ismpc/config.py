@@ -31,10 +31,7 @@ class ISMPCConfig:
         state_limits: Soft joint and velocity limits along the horizon, or None.
         formulation: "condensed" (decision variables: the inputs, or their torque-like image w)
             or "sparse" (inputs and predicted states, a multistage QP for long horizons).
-        fast: The fast path (batched linearization, QP built once and updated per step, solver
-            workspaces). False selects the straightforward reference path (condensed only), kept
-            to check the fast one against.
-        lazy_rows: On the fast condensed path, hand inequality rows to the solver lazily
+        lazy_rows: On the condensed formulation, hand inequality rows to the solver lazily
             (constraint generation, :mod:`wipmpc.solvers.lazy`): the same solution, fewer rows.
         W_pitch: Weight of the optional pitch-regulation cost Σ ‖η^{k+i} − η*‖² along the horizon
             (:mod:`wipmpc.ismpc.pitch_cost`); 0, the default, is the paper's cost.
@@ -53,17 +50,12 @@ class ISMPCConfig:
     state_limits: StateLimits | None = None
     W_pitch: float = 0.0
     formulation: str = "condensed"
-    fast: bool = True
     lazy_rows: bool = True
 
     def __post_init__(self) -> None:
         if self.formulation not in FORMULATIONS:
             raise ConfigError(
                 "ISMPCConfig.formulation", f"'{self.formulation}' is not one of: {', '.join(FORMULATIONS)}"
-            )
-        if not self.fast and self.formulation != "condensed":
-            raise ConfigError(
-                "ISMPCConfig.fast", "the reference path (fast = False) has the condensed formulation only"
             )
 
     @staticmethod
@@ -82,7 +74,6 @@ class ISMPCConfig:
         solver: str = DEFAULT_SOLVER,
         state_limits: StateLimits | None = None,
         formulation: str = "condensed",
-        fast: bool = True,
         lazy_rows: bool = True,
         W_pitch: float = 0.0,
     ) -> ISMPCConfig:
@@ -105,7 +96,6 @@ class ISMPCConfig:
             solver=solver,
             state_limits=state_limits,
             formulation=formulation,
-            fast=bool(fast),
             lazy_rows=bool(lazy_rows),
             W_pitch=float(W_pitch),
         )

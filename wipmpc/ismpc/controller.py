@@ -5,10 +5,10 @@
 
 No simulator is needed: a user's real-time loop calls :meth:`ISMPC.step` every δ seconds.
 
-Two paths compute the same QP (``tests/test_fast_path.py``): the *fast* one (the default) evaluates
-eq. (9) for all stages in one batch (:class:`BatchPitchDynamics`), builds the QP with a builder made
-once per controller (:mod:`condensed` or :mod:`sparse`) and solves it in a solver workspace; the
-*reference* one (``ISMPCConfig.fast = False``) is the straightforward per-stage construction.
+One path: eq. (9) is evaluated for all stages in one batch (:class:`BatchPitchDynamics`), the QP
+is built with a builder made once per controller (:mod:`condensed` or :mod:`sparse`) and updated
+per step, and solved in a solver workspace. The straightforward per-stage construction is the
+oracle of the tests (``tests/oracles.py``), which check that both give the same QP and solution.
 See docs/PERFORMANCE.md.
 """
 
@@ -28,29 +28,22 @@ from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.condensed import CondensedQPBuilder, StageData
 from wipmpc.ismpc.config import ISMPCConfig
-from wipmpc.ismpc.constraints import torque_limit_rows
-from wipmpc.ismpc.cost import arm_cost, input_cost, task_cost
-from wipmpc.ismpc.pitch_cost import pitch_cost
 from wipmpc.ismpc.prediction import (
     HorizonModel,
     Trajectory,
     auxiliary_trajectory,
     horizon_model,
-    initial_auxiliary,
-    linearize_horizon,
     rollout,
-    rollout_fast,
     zoh_closed_form,
 )
-from wipmpc.ismpc.qp import QP, with_soft_rows
+from wipmpc.ismpc.qp import QP
 from wipmpc.ismpc.sparse import SparseQPBuilder
-from wipmpc.ismpc.stability import TerminalPitch, stability_row, terminal_pitch, terminal_pitch_closed_form
-from wipmpc.ismpc.state_limits import limit_rows
+from wipmpc.ismpc.stability import TerminalPitch, terminal_pitch_closed_form
 from wipmpc.references.trajectories import Reference
 from wipmpc.robot.description import Robot
 from wipmpc.solvers import make_workspace, sparse_solvers
 from wipmpc.solvers.lazy import LazyRowsWorkspace
-from wipmpc.solvers.registry import check_solver, solve_qp
+from wipmpc.solvers.registry import check_solver
 from wipmpc.tasks.task import Task
 
 logger = logging.getLogger(__name__)
@@ -93,10 +86,10 @@ class Plan:
 
     @functools.cached_property
     def qp(self) -> QP:
-        """The step's QP, for checks and diagnostics (built on first access on the fast path).
+        """The step's QP, for checks and diagnostics (built on first access).
 
-        Condensed formulation: over x = (U, slacks), in the layout of the reference path (torque
-        rows (15), stability row (13), soft state-limit rows), whatever variables the solver saw.
+        Condensed formulation: over x = (U, slacks) with every row (torque rows (15), stability
+        row (13), soft state-limit rows), whatever variables the solver saw.
         Sparse formulation: the multistage QP over the stage variables and slacks.
         :attr:`qp_solution` is the solution in the same variables.
         """
@@ -111,31 +104,31 @@ class ISMPC:
         task: The task function h, J (eq. 7).
         reference: The desired task trajectory r_d(t).
         config: Horizon, sampling time, weights, stability constraint switch, QP solver.
+        workspace: A QP backend workspace to use instead of the one of ``config.solver`` (e.g. a
+            benchmark's baseline backend).
     """
 
-    def __init__(self, robot: Robot, task: Task, reference: Reference, config: ISMPCConfig) -> None:
+    def __init__(
+        self, robot: Robot, task: Task, reference: Reference, config: ISMPCConfig, workspace: object | None = None
+    ) -> None:
         check_solver(config.solver)
         self.robot = robot
         self.task = task
         self.reference = reference
         self.config = config
         self.pitch = BatchPitchDynamics(robot)
-        self._H_u = input_cost(config.horizon, config)
-        self._workspace = None
-        self._builder = None
-        if config.fast:
-            self._workspace = make_workspace(config.solver)
-            if config.formulation == "sparse" and not self._workspace.sparse:
-                raise ConfigError(
-                    "ISMPCConfig.solver",
-                    f"'{config.solver}' takes dense matrices only; the sparse formulation needs one of: "
-                    + ", ".join(sparse_solvers()),
-                )
-            # only solvers that start from a guess get one (quadprog and DAQP's workspace do not)
-            self._uses_warm_start = getattr(self._workspace, "uses_warm_start", True)
-            if config.formulation == "condensed" and config.lazy_rows and not getattr(self._workspace, "opaque", False):
-                self._workspace = LazyRowsWorkspace(self._workspace)
-            self._builder = make_builder(robot, config, self._workspace)
+        self._workspace = make_workspace(config.solver) if workspace is None else workspace
+        if config.formulation == "sparse" and not self._workspace.sparse:
+            raise ConfigError(
+                "ISMPCConfig.solver",
+                f"'{config.solver}' takes dense matrices only; the sparse formulation needs one of: "
+                + ", ".join(sparse_solvers()),
+            )
+        # only solvers that start from a guess get one (quadprog and DAQP's workspace do not)
+        self._uses_warm_start = getattr(self._workspace, "uses_warm_start", True)
+        if config.formulation == "condensed" and config.lazy_rows and not getattr(self._workspace, "opaque", False):
+            self._workspace = LazyRowsWorkspace(self._workspace)
+        self._builder = make_builder(robot, config, self._workspace)
         self._previous: Trajectory | None = None
         self._qp_failures = 0
         self._last_plan: Plan | None = None
@@ -189,81 +182,8 @@ class ISMPC:
         return plan
 
     def _plan(self, t: float, state: RobotState) -> Plan:
-        if self.config.fast:
-            return self._plan_fast(t, state)
-        return self._plan_reference(t, state)
-
-    def _plan_reference(self, t: float, state: RobotState) -> Plan:
-        """The straightforward path: per-stage model evaluations, the QP assembled from scratch."""
-        cfg, robot = self.config, self.robot
-        N, dt = cfg.horizon, cfg.dt
-        q, nu = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
-        c0 = time.thread_time()
-        t0 = time.perf_counter()
-
-        # Auxiliary trajectory, eq. (8) (zero inputs at the first iteration).
-        if self._previous is None:
-            aux = initial_auxiliary(self.pitch, q, nu, N, dt)
-        else:
-            aux = auxiliary_trajectory(q, nu, self._previous)
-        model = linearize_horizon(self.pitch, aux, dt)  # eq. (9)
-        tail = terminal_pitch(self.pitch, aux.q[N])  # eqs. (10)-(12)
-        m = self.task.dim
-        h = np.empty((N, m))
-        J = np.empty((N, m, robot.nv))
-        for i in range(1, N + 1):
-            h[i - 1], J[i - 1] = self.task.value_and_jacobian(aux.q[i])
-        t1 = time.perf_counter()
-
-        r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(1, N + 1))
-        nu_lin0 = np.r_[nu[:2], nu[3:]]
-        H_r, g_r = task_cost(J, h, aux.nu[1:, 2], r_d, r_d_dot, nu_lin0, cfg)
-        H_a, g_a = arm_cost(q[4:], nu[3:], N, robot.n_u, cfg)
-        if cfg.W_pitch > 0:  # optional pitch regulation (a baseline, not the paper's cost)
-            H_p, g_p = pitch_cost(model, np.array([q[3], nu[2]]), tail.eta_star, cfg.W_pitch)
-            H_a, g_a = H_a + H_p, g_a + g_p
-        G, h_in = torque_limit_rows(model, robot.tau_limit)  # eq. (15)
-        A = b = None
-        if cfg.stability_constraint:
-            row, rhs = stability_row(model, np.array([q[3], nu[2]]), tail)  # eq. (13)
-            A, b = row[None, :], np.array([rhs])
-        qp = QP(H=self._H_u + H_r + H_a, g=g_r + g_a, G=G, h=h_in, A=A, b=b)
-        warm = aux.u.reshape(-1)
-        n_slack = 0
-        if cfg.state_limits is not None:
-            rows = limit_rows(cfg.state_limits, q, nu, N, dt, robot.actuated_names)
-            qp = with_soft_rows(
-                qp, rows.C, rows.P, rows.d, cfg.state_limits.slack_linear, cfg.state_limits.slack_quadratic
-            )
-            n_slack = rows.n_slack
-            warm = np.r_[warm, np.zeros(n_slack)]
-        t2 = time.perf_counter()
-
-        result = solve_qp(qp, cfg.solver, warm_start=warm)
-        t3 = time.perf_counter()
-        if result.ok:
-            U = result.x[: N * robot.n_u].reshape(N, robot.n_u)
-            slack = result.x[N * robot.n_u :]
-        else:
-            U, slack = self._fallback(t, aux, result, n_slack)
-        return self._finish(
-            t,
-            q,
-            nu,
-            U,
-            slack,
-            aux,
-            model,
-            tail,
-            result,
-            rollout,
-            (c0, t0, t1, t2, t3),
-            qp_factory=lambda: qp,
-            qp_solution=result.x if result.ok else None,
-        )
-
-    def _plan_fast(self, t: float, state: RobotState) -> Plan:
-        """The fast path: the same QP from batched evaluations and a builder made once (a test compares)."""
+        """Eqs. (8)-(17) from batched evaluations and the QP builder made once (tests compare it with
+        the straightforward per-stage construction of ``tests/oracles.py``)."""
         cfg, robot, pitch = self.config, self.robot, self.pitch
         N, dt = cfg.horizon, cfg.dt
         q, nu = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
@@ -272,7 +192,7 @@ class ISMPC:
 
         # Auxiliary trajectory, eq. (8) (zero inputs at the first iteration).
         if self._previous is None:
-            aux = self._initial_auxiliary(q, nu)
+            aux = self.initial_auxiliary(q, nu)
         else:
             aux = auxiliary_trajectory(q, nu, self._previous)
         # Eq. (9) at the N auxiliary samples and eq. (11) at x* = (q*, 0), u = 0, in one batch.
@@ -313,7 +233,6 @@ class ISMPC:
             model,
             tail,
             result,
-            rollout_fast,
             (c0, t0, t1, t2, t3),
             qp_factory=problem.full_qp,
             qp_solution=self._solution_of_full_qp(problem, result, U, slack),
@@ -336,7 +255,6 @@ class ISMPC:
         model: HorizonModel,
         tail: TerminalPitch,
         result: object,
-        rollout_fn: object,
         clocks: tuple[float, float, float, float, float],
         qp_factory: object,
         qp_solution: np.ndarray | None,
@@ -346,7 +264,7 @@ class ISMPC:
         c0, t0, t1, t2, t3 = clocks
         tau_cmd = model.Psi_inv[0] @ U[0] - model.Psi_inv_alpha[0]  # eq. (17): aux sample 0 is x^k
         tau = np.clip(tau_cmd, -robot.tau_limit, robot.tau_limit)
-        prediction = rollout_fn(q, nu, U, model, self.config.dt)
+        prediction = rollout(q, nu, U, model, self.config.dt)
         self._previous = prediction
         t4 = time.perf_counter()
         c4 = time.thread_time()
@@ -384,8 +302,8 @@ class ISMPC:
             return np.r_[U.reshape(-1), slack]
         return result.x if result.x.size == problem.full_qp_size else np.r_[result.x, np.zeros(problem.n_slack)]
 
-    def _initial_auxiliary(self, q: np.ndarray, nu: np.ndarray) -> Trajectory:
-        """:func:`initial_auxiliary` from the batched linearization (zero inputs, eq. (9) frozen at x^k)."""
+    def initial_auxiliary(self, q: np.ndarray, nu: np.ndarray) -> Trajectory:
+        """The first auxiliary trajectory (footnote 2): zero inputs rolled out through eq. (9) frozen at x^k."""
         N, dt, n_u = self.config.horizon, self.config.dt, self.robot.n_u
         lin = self.pitch.linearize_many(q[None], nu[None], np.zeros((1, n_u)))
         Phi, Gamma = zoh_closed_form(lin.A, dt)
@@ -398,7 +316,7 @@ class ISMPC:
             Psi_inv=np.repeat(lin.Psi_inv, N, 0),
             Psi_inv_alpha=np.repeat(lin.Psi_inv_alpha, N, 0),
         )
-        return rollout_fast(q, nu, np.zeros((N, n_u)), model, dt)
+        return rollout(q, nu, np.zeros((N, n_u)), model, dt)
 
 
 def make_builder(robot: Robot, config: ISMPCConfig, workspace: object) -> CondensedQPBuilder | SparseQPBuilder:

@@ -22,45 +22,6 @@ def _lower_sum(N: int, weights: np.ndarray) -> np.ndarray:
     return S
 
 
-def task_cost(
-    J: np.ndarray,
-    h: np.ndarray,
-    v_phi_bar: np.ndarray,
-    r_d: np.ndarray,
-    r_d_dot: np.ndarray,
-    nu_lin0: np.ndarray,
-    cfg: ISMPCConfig,
-) -> tuple[np.ndarray, np.ndarray]:
-    """L_r = Σ_{i=1..N} ‖J(q̄^{k+i}) ν^{k+i} − ṙ_r^{k+i}‖²_{W_r}, with ṙ_r = ṙ_d + K (r_d − h(q̄)) (16).
-
-    v_φ is not linear in U and is taken from the auxiliary trajectory, as in the paper.
-
-    Args:
-        J: Task Jacobians at q̄^{k+i}, i = 1..N, shape (N, m, 3 + n_a).
-        h: Task values at q̄^{k+i}, shape (N, m).
-        v_phi_bar: v̄_φ^{k+i}, shape (N,).
-        r_d, r_d_dot: Reference at t_{k+i}, shape (N, m).
-        nu_lin0: (v, ω, v_a) at t_k.
-        cfg: Weights.
-
-    Returns:
-        (H, g) of this term.
-    """
-    N, m, nv = J.shape
-    lin = np.r_[0, 1, 3:nv]
-    J_lin = J[:, :, lin]  # (N, m, n_u)
-    n_u = lin.size
-    r_dot_r = r_d_dot + cfg.K * (r_d - h)  # eq. (16)
-    b = r_dot_r - np.einsum("imk,k->im", J_lin, nu_lin0) - J[:, :, 2] * v_phi_bar[:, None]
-    # stage i (1..N) depends on u_j for j ≤ i − 1
-    mask = np.tril(np.ones((N, N)))
-    A = (cfg.dt * mask[:, None, :, None]) * J_lin[:, :, None, :]  # (N, m, N, n_u)
-    A = A.reshape(N * m, N * n_u)
-    w = np.tile(cfg.W_r, N)
-    Aw = A * w[:, None]
-    return A.T @ Aw, -Aw.T @ b.reshape(-1)
-
-
 def input_cost(N: int, cfg: ISMPCConfig) -> np.ndarray:
     """L_u = Σ_{i=0..N−1} ‖u^{k+i}‖²_{W_u}: a constant diagonal H."""
     return np.diag(np.tile(cfg.W_u, N))
@@ -90,12 +51,12 @@ def arm_cost(q_a0: np.ndarray, v_a0: np.ndarray, N: int, n_u: int, cfg: ISMPCCon
 
 
 class CondensedCost:
-    """L_r + L_u + L_a over U, built once per controller and updated per step (the fast path).
+    """L_r + L_u + L_a over U, built once per controller and updated per step.
 
     L_u and L_a have a constant Hessian (built here once); L_a's gradient is affine in (q_a^k, v_a^k).
     L_r's Hessian has the structure δ² Σ_{r ≥ max(j, l)} J_rᵀ W_r J_r in block (j, l), so a reverse
     cumulative sum over the stages gives every block at once. The result equals
-    ``input_cost + task_cost + arm_cost`` (a test checks it).
+    ``input_cost + arm_cost`` plus the stage-by-stage L_r of ``tests/oracles.py`` (a test checks it).
 
     Args:
         N: Horizon.
@@ -133,7 +94,16 @@ class CondensedCost:
         q_a0: np.ndarray,
         v_a0: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """(H, g) of the whole cost; arguments as in :func:`task_cost` and :func:`arm_cost`."""
+        """(H, g) of the whole cost.
+
+        Args:
+            J: Task Jacobians at q̄^{k+i}, i = 1..N, shape (N, m, 3 + n_a).
+            h: Task values at q̄^{k+i}, shape (N, m).
+            v_phi_bar: v̄_φ^{k+i}, shape (N,) (v_φ is not linear in U: taken from the auxiliary trajectory).
+            r_d, r_d_dot: Reference at t_{k+i}, shape (N, m).
+            nu_lin0: (v, ω, v_a) at t_k.
+            q_a0, v_a0: Arm posture and speeds at t_k.
+        """
         cfg = self.cfg
         nv = J.shape[2]
         if self._lin is None:

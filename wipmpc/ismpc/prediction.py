@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from wipmpc.dynamics.feedback_linearization import PitchDynamics, StackedLinearization
+from wipmpc.dynamics.feedback_linearization import StackedLinearization
 
 
 @dataclass
@@ -50,54 +50,6 @@ def zoh_discretize(A: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return E[..., :n, :n], E[..., :n, n:]
 
 
-def linearize_horizon(pitch: PitchDynamics, aux: Trajectory, dt: float) -> HorizonModel:
-    """Eq. (9) at every auxiliary sample i = 0..N−1 (the paper's piecewise time-invariant model)."""
-    N = aux.u.shape[0]
-    n_u = aux.u.shape[1]
-    A = np.empty((N, 2, 2))
-    B = np.empty((N, 2, n_u))
-    f_bar = np.empty((N, 2))
-    Psi_inv = np.empty((N, n_u, n_u))
-    Psi_inv_alpha = np.empty((N, n_u))
-    for i in range(N):
-        lin = pitch.linearize(aux.q[i], aux.nu[i], aux.u[i])
-        A[i], B[i], f_bar[i] = lin.A, lin.B, lin.f_bar
-        Psi_inv[i], Psi_inv_alpha[i] = lin.Psi_inv, lin.Psi_inv_alpha
-    Phi, Gamma = zoh_discretize(A, dt)
-    return HorizonModel(A=A, B=B, f_bar=f_bar, Phi=Phi, Gamma=Gamma, Psi_inv=Psi_inv, Psi_inv_alpha=Psi_inv_alpha)
-
-
-def rollout(q0: np.ndarray, nu0: np.ndarray, U: np.ndarray, model: HorizonModel, dt: float) -> Trajectory:
-    """Predicted states x^{k+i|k}, i = 0..N, from the current state and inputs U (shape (N, n_u)).
-
-    v, ω, v_a, q_a follow the double integrator exactly; η follows the discretized eq. (9);
-    (x, y, θ) follow eq. (1) with a midpoint rule.
-    """
-    N = U.shape[0]
-    q = np.empty((N + 1, q0.size))
-    nu = np.empty((N + 1, nu0.size))
-    q[0], nu[0] = q0, nu0
-    for i in range(N):
-        u = U[i]
-        qi, vi = q[i], nu[i]
-        nxt_q, nxt_v = q[i + 1], nu[i + 1]
-        # linear part: (v, ω, v_a) += δ u; q_a += δ v_a + δ²/2 u_a
-        nxt_v[0] = vi[0] + dt * u[0]
-        nxt_v[1] = vi[1] + dt * u[1]
-        nxt_v[3:] = vi[3:] + dt * u[2:]
-        nxt_q[4:] = qi[4:] + dt * vi[3:] + 0.5 * dt * dt * u[2:]
-        nxt_q[2] = qi[2] + dt * vi[1] + 0.5 * dt * dt * u[1]
-        v_mid = vi[0] + 0.5 * dt * u[0]
-        th_mid = qi[2] + 0.5 * dt * vi[1] + 0.125 * dt * dt * u[1]
-        nxt_q[0] = qi[0] + dt * v_mid * np.cos(th_mid)
-        nxt_q[1] = qi[1] + dt * v_mid * np.sin(th_mid)
-        # pitch, eq. (9) discretized
-        eta = np.array([qi[3], vi[2]])
-        eta_next = model.Phi[i] @ eta + model.Gamma[i] @ (model.B[i] @ u + model.f_bar[i])
-        nxt_q[3], nxt_v[2] = eta_next
-    return Trajectory(q=q, nu=nu, u=U.copy())
-
-
 def auxiliary_trajectory(q: np.ndarray, nu: np.ndarray, previous: Trajectory) -> Trajectory:
     """Eq. (8): the current state, then the previous prediction shifted by one, its last sample repeated.
 
@@ -115,24 +67,6 @@ def auxiliary_trajectory(q: np.ndarray, nu: np.ndarray, previous: Trajectory) ->
     u[:-1] = previous.u[1:]
     u[-1] = previous.u[-1]
     return Trajectory(q=aux_q, nu=aux_nu, u=u)
-
-
-def initial_auxiliary(pitch: PitchDynamics, q: np.ndarray, nu: np.ndarray, N: int, dt: float) -> Trajectory:
-    """First iteration: no previous solution, so zero inputs rolled out through eq. (9) at x^k."""
-    n_u = nu.size - 1
-    U = np.zeros((N, n_u))
-    lin = pitch.linearize(q, nu, U[0])
-    Phi, Gamma = zoh_discretize(lin.A[None], dt)
-    model = HorizonModel(
-        A=np.repeat(lin.A[None], N, 0),
-        B=np.repeat(lin.B[None], N, 0),
-        f_bar=np.repeat(lin.f_bar[None], N, 0),
-        Phi=np.repeat(Phi, N, 0),
-        Gamma=np.repeat(Gamma, N, 0),
-        Psi_inv=np.repeat(lin.Psi_inv[None], N, 0),
-        Psi_inv_alpha=np.repeat(lin.Psi_inv_alpha[None], N, 0),
-    )
-    return rollout(q, nu, U, model, dt)
 
 
 # --- Fast path: the same quantities from stacked arrays (see BatchPitchDynamics) -----------------
@@ -187,7 +121,8 @@ def _phi1(z: np.ndarray) -> np.ndarray:
 
 
 def horizon_model(lin: StackedLinearization, dt: float, N: int) -> HorizonModel:
-    """Eq. (9) discretized from the first N stacked linearizations (the fast twin of linearize_horizon)."""
+    """Eq. (9) at the auxiliary samples i = 0..N−1 (the paper's piecewise time-invariant model), discretized
+    exactly (zero-order hold), from the first N stacked linearizations."""
     Phi, Gamma = zoh_closed_form(lin.A[:N], dt)
     return HorizonModel(
         A=lin.A[:N],
@@ -200,8 +135,11 @@ def horizon_model(lin: StackedLinearization, dt: float, N: int) -> HorizonModel:
     )
 
 
-def rollout_fast(q0: np.ndarray, nu0: np.ndarray, U: np.ndarray, model: HorizonModel, dt: float) -> Trajectory:
-    """:func:`rollout` with the linear part as cumulative sums and the pitch recursion on Python floats."""
+def rollout(q0: np.ndarray, nu0: np.ndarray, U: np.ndarray, model: HorizonModel, dt: float) -> Trajectory:
+    """Predicted states x^{k+i|k}, i = 0..N, from the current state and inputs U (shape (N, n_u)).
+
+    v, ω, v_a, q_a follow the double integrator exactly (cumulative sums); η follows the discretized
+    eq. (9) (a recursion on Python floats); (x, y, θ) follow eq. (1) with a midpoint rule."""
     N = U.shape[0]
     q = np.empty((N + 1, q0.size))
     nu = np.empty((N + 1, nu0.size))

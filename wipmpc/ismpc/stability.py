@@ -73,29 +73,10 @@ def terminal_pitch(pitch: PitchDynamics, q_last: np.ndarray) -> TerminalPitch:
     )
 
 
-def stability_row(model: HorizonModel, eta0: np.ndarray, tail: TerminalPitch) -> tuple[np.ndarray, float]:
-    """Eq. (13) as a_s·U = b_s over U = (u^k, ..., u^{k+N−1}) stacked.
-
-    η^{k+N} = Φ_{N−1}⋯Φ_0 η^k + Σ_i Φ_{N−1}⋯Φ_{i+1} Γ_i (B_i u_i + f̄_i); propagating wᵀ
-    backwards gives each stage's row in O(N).
-    """
-    N, _, n_u = model.B.shape
-    row = np.empty((N, n_u))
-    p = tail.w.copy()
-    const = 0.0
-    for i in range(N - 1, -1, -1):
-        pG = p @ model.Gamma[i]
-        row[i] = pG @ model.B[i]
-        const += pG @ model.f_bar[i]
-        p = p @ model.Phi[i]
-    const += p @ eta0
-    return row.reshape(-1), float(tail.eta_u_target - const)
-
-
 def terminal_pitch_closed_form(
     pitch: PitchDynamics, phi_star: float, A_star: np.ndarray, f_value: np.ndarray, q_star: np.ndarray
 ) -> TerminalPitch:
-    """Eqs. (10)-(12) from A*_η and f_η(x*, 0) already evaluated (the fast path).
+    """Eqs. (10)-(12) from A*_η and f_η(x*, 0) already evaluated.
 
     A*_η = [[0, 1], [α, β]] (the first row of f_η is v_φ), so λ_u* = β/2 + √(β²/4 + α) and the
     left eigenvector with w[1] = 1 is w = (λ_u* − β, 1): the same T* row as :func:`terminal_pitch`.
@@ -119,8 +100,11 @@ def terminal_pitch_closed_form(
     )
 
 
-def stability_row_fast(model: HorizonModel, eta0: np.ndarray, tail: TerminalPitch) -> tuple[np.ndarray, float]:
-    """:func:`stability_row` with the backward recursion pᵢ = pᵢ₊₁ Φᵢ on Python floats.
+def stability_row(model: HorizonModel, eta0: np.ndarray, tail: TerminalPitch) -> tuple[np.ndarray, float]:
+    """Eq. (13) as a_s·U = b_s over U = (u^k, ..., u^{k+N−1}) stacked.
+
+    η^{k+N} = Φ_{N−1}⋯Φ_0 η^k + Σ_i Φ_{N−1}⋯Φ_{i+1} Γ_i (B_i u_i + f̄_i): the backward recursion
+    pᵢ = pᵢ₊₁ Φᵢ of wᵀ gives each stage's row in O(N), on Python floats.
 
     Only the second row of B_i is nonzero (u enters η̇ through v̇_φ), so row_i = (pᵢ₊₁Γᵢ)₁ B_i[1].
     """

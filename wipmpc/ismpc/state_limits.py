@@ -136,7 +136,7 @@ class LimitRowsBuilder:
     """:func:`limit_rows` built once: C and P do not depend on the state, d is affine in (q, ν).
 
     Reads C, P and the affine map of d off :func:`limit_rows` itself (at the zero state and at unit
-    states), so the fast path follows any change of the reference rows; a state dependence of C or P
+    states), so the builder follows any change of the rows; a state dependence of C or P
     would be caught here.
 
     Args:

@@ -1,0 +1,205 @@
+"""The straightforward constructions the library's controller is checked against.
+
+Each function here builds one piece of the IS-MPC QP the plain way, stage by stage, as the paper
+writes it; :class:`ReferenceISMPC` assembles the whole QP from them every step and solves it in one
+call. The library has one path (batched evaluations, a builder made once, updated per step); the
+tests assert that it computes the same (qpmpc's "update equals rebuild").
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from wipmpc.dynamics.feedback_linearization import PitchDynamics
+from wipmpc.dynamics.reduced_model import RobotState
+from wipmpc.ismpc.config import ISMPCConfig
+from wipmpc.ismpc.controller import ISMPC, Plan
+from wipmpc.ismpc.cost import arm_cost, input_cost
+from wipmpc.ismpc.pitch_cost import pitch_cost
+from wipmpc.ismpc.prediction import HorizonModel, Trajectory, auxiliary_trajectory, zoh_discretize
+from wipmpc.ismpc.qp import QP, with_soft_rows
+from wipmpc.ismpc.stability import TerminalPitch, terminal_pitch
+from wipmpc.ismpc.state_limits import limit_rows
+from wipmpc.solvers.registry import solve_qp
+
+
+def linearize_horizon(pitch: PitchDynamics, aux: Trajectory, dt: float) -> HorizonModel:
+    """Eq. (9) at every auxiliary sample i = 0..N−1 (the paper's piecewise time-invariant model)."""
+    N, n_u = aux.u.shape
+    A = np.empty((N, 2, 2))
+    B = np.empty((N, 2, n_u))
+    f_bar = np.empty((N, 2))
+    Psi_inv = np.empty((N, n_u, n_u))
+    Psi_inv_alpha = np.empty((N, n_u))
+    for i in range(N):
+        lin = pitch.linearize(aux.q[i], aux.nu[i], aux.u[i])
+        A[i], B[i], f_bar[i] = lin.A, lin.B, lin.f_bar
+        Psi_inv[i], Psi_inv_alpha[i] = lin.Psi_inv, lin.Psi_inv_alpha
+    Phi, Gamma = zoh_discretize(A, dt)
+    return HorizonModel(A=A, B=B, f_bar=f_bar, Phi=Phi, Gamma=Gamma, Psi_inv=Psi_inv, Psi_inv_alpha=Psi_inv_alpha)
+
+
+def rollout(q0: np.ndarray, nu0: np.ndarray, U: np.ndarray, model: HorizonModel, dt: float) -> Trajectory:
+    """Predicted states x^{k+i|k}, i = 0..N, stage by stage.
+
+    v, ω, v_a, q_a follow the double integrator exactly; η follows the discretized eq. (9);
+    (x, y, θ) follow eq. (1) with a midpoint rule.
+    """
+    N = U.shape[0]
+    q = np.empty((N + 1, q0.size))
+    nu = np.empty((N + 1, nu0.size))
+    q[0], nu[0] = q0, nu0
+    for i in range(N):
+        u = U[i]
+        qi, vi = q[i], nu[i]
+        nxt_q, nxt_v = q[i + 1], nu[i + 1]
+        nxt_v[0] = vi[0] + dt * u[0]
+        nxt_v[1] = vi[1] + dt * u[1]
+        nxt_v[3:] = vi[3:] + dt * u[2:]
+        nxt_q[4:] = qi[4:] + dt * vi[3:] + 0.5 * dt * dt * u[2:]
+        nxt_q[2] = qi[2] + dt * vi[1] + 0.5 * dt * dt * u[1]
+        v_mid = vi[0] + 0.5 * dt * u[0]
+        th_mid = qi[2] + 0.5 * dt * vi[1] + 0.125 * dt * dt * u[1]
+        nxt_q[0] = qi[0] + dt * v_mid * np.cos(th_mid)
+        nxt_q[1] = qi[1] + dt * v_mid * np.sin(th_mid)
+        eta = np.array([qi[3], vi[2]])
+        eta_next = model.Phi[i] @ eta + model.Gamma[i] @ (model.B[i] @ u + model.f_bar[i])
+        nxt_q[3], nxt_v[2] = eta_next
+    return Trajectory(q=q, nu=nu, u=U.copy())
+
+
+def initial_auxiliary(pitch: PitchDynamics, q: np.ndarray, nu: np.ndarray, N: int, dt: float) -> Trajectory:
+    """First iteration (footnote 2): zero inputs rolled out through eq. (9) frozen at x^k."""
+    n_u = nu.size - 1
+    U = np.zeros((N, n_u))
+    lin = pitch.linearize(q, nu, U[0])
+    Phi, Gamma = zoh_discretize(lin.A[None], dt)
+    model = HorizonModel(
+        A=np.repeat(lin.A[None], N, 0),
+        B=np.repeat(lin.B[None], N, 0),
+        f_bar=np.repeat(lin.f_bar[None], N, 0),
+        Phi=np.repeat(Phi, N, 0),
+        Gamma=np.repeat(Gamma, N, 0),
+        Psi_inv=np.repeat(lin.Psi_inv[None], N, 0),
+        Psi_inv_alpha=np.repeat(lin.Psi_inv_alpha[None], N, 0),
+    )
+    return rollout(q, nu, U, model, dt)
+
+
+def stability_row(model: HorizonModel, eta0: np.ndarray, tail: TerminalPitch) -> tuple[np.ndarray, float]:
+    """Eq. (13) as a_s·U = b_s: η^{k+N} = Φ_{N−1}⋯Φ_0 η^k + Σ_i Φ_{N−1}⋯Φ_{i+1} Γ_i (B_i u_i + f̄_i)."""
+    N, _, n_u = model.B.shape
+    row = np.empty((N, n_u))
+    p = tail.w.copy()
+    const = 0.0
+    for i in range(N - 1, -1, -1):
+        pG = p @ model.Gamma[i]
+        row[i] = pG @ model.B[i]
+        const += pG @ model.f_bar[i]
+        p = p @ model.Phi[i]
+    const += p @ eta0
+    return row.reshape(-1), float(tail.eta_u_target - const)
+
+
+def torque_limit_rows(model: HorizonModel, tau_limit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. (15) as G U ≤ h: Ψ̄⁻¹ u ≤ Ψ̄⁻¹ᾱ + τ_M and −Ψ̄⁻¹ u ≤ τ_M − Ψ̄⁻¹ᾱ, block-diagonal."""
+    N, n_u, _ = model.Psi_inv.shape
+    blocks = np.zeros((N, n_u, N, n_u))
+    idx = np.arange(N)
+    blocks[idx, :, idx, :] = model.Psi_inv
+    D = blocks.reshape(N * n_u, N * n_u)
+    upper = (model.Psi_inv_alpha + tau_limit).reshape(-1)
+    lower = (model.Psi_inv_alpha - tau_limit).reshape(-1)
+    return np.vstack([D, -D]), np.concatenate([upper, -lower])
+
+
+def task_cost(
+    J: np.ndarray,
+    h: np.ndarray,
+    v_phi_bar: np.ndarray,
+    r_d: np.ndarray,
+    r_d_dot: np.ndarray,
+    nu_lin0: np.ndarray,
+    cfg: ISMPCConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    """L_r = Σ_{i=1..N} ‖J(q̄^{k+i}) ν^{k+i} − ṙ_r^{k+i}‖²_{W_r}, ṙ_r = ṙ_d + K (r_d − h(q̄)) (16).
+
+    Built as the stacked least-squares residual A U − b; v_φ is taken from the auxiliary trajectory.
+    """
+    N, m, nv = J.shape
+    lin = np.r_[0, 1, 3:nv]
+    J_lin = J[:, :, lin]
+    n_u = lin.size
+    r_dot_r = r_d_dot + cfg.K * (r_d - h)  # eq. (16)
+    b = r_dot_r - np.einsum("imk,k->im", J_lin, nu_lin0) - J[:, :, 2] * v_phi_bar[:, None]
+    mask = np.tril(np.ones((N, N)))  # stage i (1..N) depends on u_j for j ≤ i − 1
+    A = (cfg.dt * mask[:, None, :, None]) * J_lin[:, :, None, :]
+    A = A.reshape(N * m, N * n_u)
+    w = np.tile(cfg.W_r, N)
+    Aw = A * w[:, None]
+    return A.T @ Aw, -Aw.T @ b.reshape(-1)
+
+
+class ReferenceISMPC(ISMPC):
+    """The controller with every step's QP assembled from scratch from the functions above.
+
+    The QP is over (U, slacks) with every row (torque rows (15), the stability row (13), the soft
+    state-limit rows), solved in one backend call (``config.solver`` through qpsolvers or a
+    direct backend); eq. (17), the fallback and the prediction are the library's.
+    """
+
+    def __init__(self, robot, task, reference, config: ISMPCConfig) -> None:
+        super().__init__(robot, task, reference, config)
+        self._plain = PitchDynamics(robot)
+
+    def _plan(self, t: float, state: RobotState) -> Plan:
+        cfg, robot = self.config, self.robot
+        N, dt = cfg.horizon, cfg.dt
+        q, nu = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
+        c0, t0 = time.thread_time(), time.perf_counter()
+        if self.previous is None:
+            aux = initial_auxiliary(self._plain, q, nu, N, dt)  # eq. (8), first iteration
+        else:
+            aux = auxiliary_trajectory(q, nu, self.previous)  # eq. (8)
+        model = linearize_horizon(self._plain, aux, dt)  # eq. (9)
+        tail = terminal_pitch(self._plain, aux.q[N])  # eqs. (10)-(12)
+        m = self.task.dim
+        h = np.empty((N, m))
+        J = np.empty((N, m, robot.nv))
+        for i in range(1, N + 1):
+            h[i - 1], J[i - 1] = self.task.value_and_jacobian(aux.q[i])
+        t1 = time.perf_counter()
+        r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(1, N + 1))
+        H_r, g_r = task_cost(J, h, aux.nu[1:, 2], r_d, r_d_dot, np.r_[nu[:2], nu[3:]], cfg)
+        H_a, g_a = arm_cost(q[4:], nu[3:], N, robot.n_u, cfg)
+        if cfg.W_pitch > 0:
+            H_p, g_p = pitch_cost(model, np.array([q[3], nu[2]]), tail.eta_star, cfg.W_pitch)
+            H_a, g_a = H_a + H_p, g_a + g_p
+        G, h_in = torque_limit_rows(model, robot.tau_limit)  # eq. (15)
+        A = b = None
+        if cfg.stability_constraint:
+            row, rhs = stability_row(model, np.array([q[3], nu[2]]), tail)  # eq. (13)
+            A, b = row[None, :], np.array([rhs])
+        qp = QP(H=input_cost(N, cfg) + H_r + H_a, g=g_r + g_a, G=G, h=h_in, A=A, b=b)
+        warm = aux.u.reshape(-1)
+        n_slack = 0
+        if cfg.state_limits is not None:
+            rows = limit_rows(cfg.state_limits, q, nu, N, dt, robot.actuated_names)
+            qp = with_soft_rows(
+                qp, rows.C, rows.P, rows.d, cfg.state_limits.slack_linear, cfg.state_limits.slack_quadratic
+            )
+            n_slack = rows.n_slack
+            warm = np.r_[warm, np.zeros(n_slack)]
+        t2 = time.perf_counter()
+        result = solve_qp(qp, cfg.solver, warm_start=warm)
+        t3 = time.perf_counter()
+        if result.ok:
+            U, slack = result.x[: N * robot.n_u].reshape(N, robot.n_u), result.x[N * robot.n_u :]
+        else:
+            U, slack = self._fallback(t, aux, result, n_slack)
+        return self._finish(
+            t, q, nu, U, slack, aux, model, tail, result, (c0, t0, t1, t2, t3),
+            qp_factory=lambda: qp, qp_solution=result.x if result.ok else None,
+        )  # fmt: skip
