@@ -65,9 +65,9 @@ import numpy as np
 
 from wipmpc.disturbances import DIRECTIONS, Disturbances, Push, SensorNoise
 from wipmpc.errors import ConfigError
+from wipmpc.plants import PLANTS
 from wipmpc.robot.perturbation import ModelPerturbation
 
-PLANTS = ("reduced", "mujoco")
 PUSH_DIRECTIONS = ("random", "forward_backward", "any", *DIRECTIONS)
 _RUN_FILE = "run-{:05d}.json"
 
@@ -265,7 +265,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
     scenarios = tuple(_resolve_scenario(s, path, top) for s in scen)
     runs = top.number("runs", positive=True, integer=True)
     seed = top.number("seed", 0, nonnegative=True, integer=True)
-    plant = top.string("plant", "reduced", choices=PLANTS)
+    plant = top.string("plant", "reduced", choices=tuple(PLANTS))
     duration = top.number("duration", None, positive=True)
     transient = top.number("transient", None, nonnegative=True)
     max_err = top.number("max_tracking_error", None, positive=True)

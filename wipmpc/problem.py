@@ -11,12 +11,12 @@ from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.state_limits import StateLimits
-from wipmpc.references import REFERENCE_TYPES, Reference
+from wipmpc.references import REFERENCES, Reference
 from wipmpc.robot.description import Robot, load_robot
 from wipmpc.scenarios.schema import Scenario
 from wipmpc.solvers import sparse_solvers
 from wipmpc.solvers.registry import check_solver
-from wipmpc.tasks import HandPositionTask, NavigationTask, Task
+from wipmpc.tasks import TASKS, Task
 
 
 @dataclass(frozen=True)
@@ -34,9 +34,9 @@ class Problem:
 def make_task(robot: Robot, scenario: Scenario) -> Task:
     """The task function of the scenario's [task] section."""
     spec = scenario.task
-    if spec.type == "navigation":
-        return NavigationTask(spec.d)
-    return HandPositionTask(robot, spec.frame, f"{scenario.source}: [task] frame")
+    return TASKS.get(spec.type, f"{scenario.source}: [task] type").from_params(
+        robot, spec.params, f"{scenario.source}: [task]"
+    )
 
 
 def initial_state(robot: Robot, scenario: Scenario) -> RobotState:
@@ -97,7 +97,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     where = str(scenario.source)
     robot = robot or load_robot(scenario.robot, relative_to=scenario.source.parent)
     task = make_task(robot, scenario)
-    reference = REFERENCE_TYPES[scenario.reference.type](**scenario.reference.params)
+    reference = REFERENCES.get(scenario.reference.type, f"{where}: [reference] type")(**scenario.reference.params)
     if reference.dim != task.dim:
         raise ConfigError(
             where,

@@ -15,8 +15,7 @@ from wipmpc.disturbances import Disturbances, Push
 from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.ismpc.controller import ISMPC
 from wipmpc.log import SimulationLog
-from wipmpc.plants.plant import Plant
-from wipmpc.plants.reduced import ReducedModelPlant
+from wipmpc.plants import PLANTS, Plant
 from wipmpc.problem import Problem
 from wipmpc.robot.skeleton import Skeleton
 
@@ -47,25 +46,12 @@ class SimulationResult:
 def make_plant(problem: Problem, name: str | None = None) -> Plant:
     """The plant of the scenario (or ``name``), built on the robot of its model mismatch and payload.
 
-    The controller keeps ``problem.robot``; the reduced-model plant integrates the perturbed copy of
-    :func:`~wipmpc.robot.perturb.perturb_robot`, the MuJoCo plant applies the perturbation itself.
+    Plants are looked up in :data:`wipmpc.plants.PLANTS`. The controller keeps ``problem.robot``;
+    the reduced-model plant integrates the perturbed copy of :func:`~wipmpc.robot.perturb.perturb_robot`,
+    the MuJoCo plant applies the perturbation itself.
     """
-    name = name or problem.scenario.simulation.plant
-    perturbation = problem.scenario.disturbances.perturbation
-    where = f"{problem.scenario.source}: [disturbances]"
-    if name == "mujoco":
-        from wipmpc.plants.mujoco import MujocoPlant  # optional dependency
-
-        if perturbation.is_identity:
-            return MujocoPlant(problem.robot, problem.scenario)
-        from wipmpc.robot.perturb import check_perturbation
-
-        check_perturbation(perturbation, where)
-        return MujocoPlant(problem.robot, problem.scenario, perturbation=perturbation)
-    from wipmpc.robot.perturb import perturb_robot
-
-    robot = perturb_robot(problem.robot, perturbation, where)
-    return ReducedModelPlant(robot, substep_s=problem.scenario.simulation.substep)
+    where = f"{problem.scenario.source}: [simulation] plant" if name is None else "plant"
+    return PLANTS.get(name or problem.scenario.simulation.plant, where)(problem)
 
 
 def _push_segments(pushes: tuple[Push, ...], t: float, dt: float) -> list[tuple[float, list[int]]]:

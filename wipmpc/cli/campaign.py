@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from wipmpc.cli.choices import plant_choice
 from wipmpc.errors import ConfigError
 
 
@@ -22,7 +23,7 @@ from wipmpc.errors import ConfigError
 )
 @click.option("--workers", type=int, help="Local worker processes [default: CPU count].")
 @click.option("--runs", type=int, help="Override the number of runs (run i keeps its parameters).")
-@click.option("--plant", type=click.Choice(["reduced", "mujoco"]), help="Override the campaign's plant.")
+@click.option("--plant", type=plant_choice(), help="Override the campaign's plant.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar or table.")
 def campaign(
     campaign_file: Path,

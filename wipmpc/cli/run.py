@@ -9,6 +9,7 @@ from pathlib import Path
 
 import click
 
+from wipmpc.cli.choices import plant_choice
 from wipmpc.errors import ConfigError
 
 
@@ -238,7 +239,7 @@ def format_summary(s: dict) -> str:
 @click.option("--solver", help="QP backend (see `wipmpc list`).")
 @click.option("--duration", type=float, help="Simulated time [s].")
 @click.option("--horizon", type=int, help="MPC horizon N.")
-@click.option("--plant", type=click.Choice(["reduced", "mujoco"]), help="Physics behind the simulation.")
+@click.option("--plant", type=plant_choice(), help="Physics behind the simulation.")
 @click.option(
     "--formulation",
     type=click.Choice(["condensed", "sparse"]),
@@ -309,13 +310,19 @@ def run(
 
 @click.command("list")
 def list_scenarios() -> None:
-    """List the built-in scenarios, robots and the installed QP solvers."""
+    """List the built-in scenarios and robots, and the registered tasks, references, plants and QP solvers."""
+    from wipmpc.plants import PLANTS
+    from wipmpc.references import REFERENCES
     from wipmpc.robot.description import builtin_robots
     from wipmpc.scenarios.schema import builtin_scenarios, load_scenario
     from wipmpc.solvers.registry import available_solvers
+    from wipmpc.tasks import TASKS
 
     click.echo("Scenarios:")
     for name in builtin_scenarios():
         click.echo(f"  {name:22s} {load_scenario(name).description}")
-    click.echo("Robots:  " + ", ".join(builtin_robots()))
-    click.echo("Solvers: " + ", ".join(available_solvers()))
+    click.echo("Robots:     " + ", ".join(builtin_robots()))
+    click.echo("Tasks:      " + ", ".join(TASKS))
+    click.echo("References: " + ", ".join(REFERENCES))
+    click.echo("Plants:     " + ", ".join(PLANTS))
+    click.echo("Solvers:    " + ", ".join(available_solvers()))

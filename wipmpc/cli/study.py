@@ -10,6 +10,7 @@ from pathlib import Path
 
 import click
 
+from wipmpc.cli.choices import plant_choice
 from wipmpc.cli.horizon import horizon
 
 
@@ -23,7 +24,7 @@ study.add_command(horizon)
 
 @study.command("push")
 @click.argument("scenario")
-@click.option("--plant", type=click.Choice(["reduced", "mujoco"]), default="reduced", show_default=True)
+@click.option("--plant", type=plant_choice(), default="reduced", show_default=True)
 @click.option("--duration-s", type=float, default=0.1, show_default=True, help="Push duration [s].")
 @click.option("--at", "at_s", type=float, default=3.0, show_default=True, help="Push start [s].")
 @click.option("--body", default="torso", show_default=True, help="Frame or body pushed (or a hand label).")

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Protocol
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from wipmpc.dynamics.reduced_model import RobotState
+from wipmpc.registry import Registry
+
+if TYPE_CHECKING:
+    from wipmpc.problem import Problem
 
 
 class Plant(Protocol):
@@ -34,3 +39,16 @@ class Plant(Protocol):
 
     def close(self) -> None:
         """Frees resources."""
+
+
+PlantFactory = Callable[["Problem"], Plant]
+"""Builds the plant of a problem: the robot (with the scenario's model mismatch and payload) in it."""
+
+PLANTS: Registry[PlantFactory] = Registry("plant")
+"""Plant factories by the name used in scenario files (``[simulation] plant``) and ``--plant``.
+
+A new plant is one file with ``@wipmpc.plants.register("name")`` on its factory; a plant with an
+optional dependency imports it inside the factory, so that the name is listed without it.
+"""
+
+register = PLANTS.register

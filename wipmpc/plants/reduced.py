@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pinocchio as pin
 from scipy.linalg import lapack
 
 from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix, dynamics_terms, q_dot
+from wipmpc.plants.plant import register
 from wipmpc.robot.description import Robot
+
+if TYPE_CHECKING:
+    from wipmpc.problem import Problem
 
 
 class ReducedModelPlant:
@@ -113,3 +119,17 @@ class ReducedModelPlant:
 
     def close(self) -> None:
         """Nothing to free."""
+
+
+@register("reduced")
+def reduced_plant(problem: Problem) -> ReducedModelPlant:
+    """The reduced-model plant of a problem; it integrates the perturbed copy of the robot.
+
+    The controller keeps ``problem.robot``; the plant gets :func:`~wipmpc.robot.perturb.perturb_robot`
+    of the scenario's model mismatch and payload.
+    """
+    from wipmpc.robot.perturb import perturb_robot
+
+    where = f"{problem.scenario.source}: [disturbances]"
+    robot = perturb_robot(problem.robot, problem.scenario.disturbances.perturbation, where)
+    return ReducedModelPlant(robot, substep_s=problem.scenario.simulation.substep)

@@ -1,13 +1,12 @@
-"""Reference trajectories, by type name as used in scenario files."""
+"""Reference trajectories, by type name as used in scenario files.
 
-from wipmpc.references.trajectories import Circle, Helix, Line, Reference, SetPoint, Sine
+A new type registers itself with ``@wipmpc.references.register("name")`` (see
+:mod:`wipmpc.references.base` and ``examples/custom_reference.py``).
+"""
 
-REFERENCE_TYPES: dict[str, type[Reference]] = {
-    "sine": Sine,
-    "circle": Circle,
-    "helix": Helix,
-    "setpoint": SetPoint,
-    "line": Line,
-}
+from wipmpc.references.base import REFERENCES, Reference, register
+from wipmpc.references.trajectories import Circle, Helix, Line, SetPoint, Sine
 
-__all__ = ["REFERENCE_TYPES", "Circle", "Helix", "Line", "Reference", "SetPoint", "Sine"]
+REFERENCE_TYPES = REFERENCES  # the former name: a read-only mapping name -> class, kept up to date
+
+__all__ = ["REFERENCES", "REFERENCE_TYPES", "Circle", "Helix", "Line", "Reference", "SetPoint", "Sine", "register"]

@@ -2,22 +2,14 @@
 
 from __future__ import annotations
 
-import abc
 from dataclasses import dataclass, field
 
 import numpy as np
 
-
-class Reference(abc.ABC):
-    """A desired task trajectory; ``dim`` is its task dimension m."""
-
-    dim: int = 0
-
-    @abc.abstractmethod
-    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(r_d(t), ṙ_d(t)) for an array of times, each of shape (len(t), m)."""
+from wipmpc.references.base import Reference, register
 
 
+@register("sine")
 @dataclass(frozen=True)
 class Sine(Reference):
     """Ground sine (Sect. V-A): x_d = x0 + speed t, y_d = y0 + amplitude sin(2π (x_d − x0) / wavelength).
@@ -44,6 +36,7 @@ class Sine(Reference):
         return r, rd
 
 
+@register("circle")
 @dataclass(frozen=True)
 class Circle(Reference):
     """Circle at constant speed in a plane through ``center`` (ground circle when m = 2).
@@ -85,6 +78,7 @@ class Circle(Reference):
         return r, rd
 
 
+@register("helix")
 @dataclass(frozen=True)
 class Helix(Reference):
     """Helix about a vertical axis: a horizontal circle whose height rises steadily.
@@ -123,6 +117,7 @@ class Helix(Reference):
         return r, rd
 
 
+@register("setpoint")
 @dataclass(frozen=True)
 class SetPoint(Reference):
     """A fixed target (ground point or hand position), reached from wherever the robot starts.
@@ -143,6 +138,7 @@ class SetPoint(Reference):
         return r, np.zeros_like(r)
 
 
+@register("line")
 @dataclass(frozen=True)
 class Line(Reference):
     """A straight line at constant velocity, with an optional sinusoid superposed on it.

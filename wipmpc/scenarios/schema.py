@@ -15,11 +15,11 @@ from typing import Any
 
 from wipmpc.disturbances import Disturbances, disturbances_from_table
 from wipmpc.errors import ConfigError, UnknownNameError
+from wipmpc.plants import PLANTS
 from wipmpc.references import REFERENCE_TYPES
+from wipmpc.tasks import TASKS
 
 SCENARIO_DIR = Path(__file__).parent / "data"
-TASK_TYPES = ("navigation", "hand_position")
-PLANTS = ("reduced", "mujoco")
 
 
 class Table:
@@ -144,11 +144,23 @@ class Table:
 
 @dataclass(frozen=True)
 class TaskSpec:
-    """Task of eq. (7): ``navigation`` (displacement d [m]) or ``hand_position`` (frame)."""
+    """Task of eq. (7): a registered task type (:data:`wipmpc.tasks.TASKS`) and its parameters.
+
+    The built-in types are ``navigation`` (displacement ``d`` [m]) and ``hand_position`` (``frame``).
+    """
 
     type: str
-    d: float = 0.2
-    frame: str = "right"
+    params: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def d(self) -> float:
+        """The navigation task's displacement d [m] (0.2 when not given)."""
+        return float(self.params.get("d", 0.2))
+
+    @property
+    def frame(self) -> str:
+        """The hand-position task's frame ("right" when not given)."""
+        return str(self.params.get("frame", "right"))
 
 
 @dataclass(frozen=True)
@@ -284,6 +296,8 @@ def _reference(tab: Table) -> ReferenceSpec:
             continue
         if f.name == "normal":
             params[f.name] = tab.string(f.name, choices=("x", "y", "z"))
+        elif isinstance(f.default, str):
+            params[f.name] = tab.string(f.name)
         elif isinstance(f.default, tuple):
             params[f.name] = tuple(tab.numbers(f.name, allow_scalar=False))
         else:
@@ -310,6 +324,7 @@ def _reference(tab: Table) -> ReferenceSpec:
         for key in ("velocity", "amplitude"):
             if key in params and len(params[key]) != n:
                 raise tab.error(key, f"needs {n} entries, as many as start")
+    cls.check_params(params, tab.error)
     tab.finish()
     return ReferenceSpec(type=kind, params=params)
 
@@ -326,14 +341,8 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
     rob.finish()
 
     t = top.table("task", required=True)
-    kind = t.string("type", choices=TASK_TYPES)
-    if kind == "navigation":
-        d = t.number("d", 0.2)
-        if d == 0:
-            raise t.error("d", "must be nonzero (J(q) loses rank at d = 0, footnote 1)")
-        task = TaskSpec(type=kind, d=d)
-    else:
-        task = TaskSpec(type=kind, frame=t.string("frame", "right"))
+    kind = t.string("type", choices=tuple(TASKS))
+    task = TaskSpec(type=kind, params=TASKS[kind].params_from_table(t))
     t.finish()
 
     reference = _reference(top.table("reference", required=True))
@@ -362,7 +371,7 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         duration=s.number("duration", 10.0, positive=True),
         transient=s.number("transient", 5.0, nonnegative=True),
         fall_pitch=s.number("fall_pitch", 1.0, positive=True),
-        plant=s.string("plant", "reduced", choices=PLANTS),
+        plant=s.string("plant", "reduced", choices=tuple(PLANTS)),
         substep=s.number("substep", 0.005, positive=True),
     )
     s.finish()

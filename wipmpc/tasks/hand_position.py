@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 import pinocchio as pin
 
 from wipmpc.robot.description import Robot
-from wipmpc.tasks.task import Task
+from wipmpc.tasks.task import Task, register
+
+if TYPE_CHECKING:
+    from wipmpc.scenarios.schema import Table
 
 
+@register("hand_position")
 class HandPositionTask(Task):
     """h(q) = world position of a frame; J(q) = J_frame(q_pin) G_pin.
 
@@ -26,6 +32,16 @@ class HandPositionTask(Task):
         self.frame = robot.hand_frame(frame, where)
         self.frame_id = robot.frame_id(self.frame)
         self.data = robot.model.createData()
+
+    @classmethod
+    def params_from_table(cls, table: Table) -> dict[str, Any]:
+        """``frame``: a hand label or URDF frame, default "right" (checked against the robot later)."""
+        return {"frame": table.string("frame", "right")}
+
+    @classmethod
+    def from_params(cls, robot: Robot, params: dict[str, Any], where: str) -> HandPositionTask:
+        """The task on ``params["frame"]`` (default "right"); an unknown frame is a ConfigError at ``where``."""
+        return cls(robot, params.get("frame", "right"), f"{where} frame")
 
     def value(self, q: np.ndarray) -> np.ndarray:
         """Frame position in the world [m]."""

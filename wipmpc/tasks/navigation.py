@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
-from wipmpc.tasks.task import Task
+from wipmpc.tasks.task import Task, register
+
+if TYPE_CHECKING:
+    from wipmpc.robot.description import Robot
+    from wipmpc.scenarios.schema import Table
 
 
+@register("navigation")
 class NavigationTask(Task):
     """h(q) = (x + d cos θ, y + d sin θ).
 
@@ -19,6 +26,19 @@ class NavigationTask(Task):
 
     def __init__(self, d: float) -> None:
         self.d = float(d)
+
+    @classmethod
+    def params_from_table(cls, table: Table) -> dict[str, Any]:
+        """``d`` [m], default 0.2, nonzero."""
+        d = table.number("d", 0.2)
+        if d == 0:
+            raise table.error("d", "must be nonzero (J(q) loses rank at d = 0, footnote 1)")
+        return {"d": d}
+
+    @classmethod
+    def from_params(cls, robot: Robot, params: dict[str, Any], where: str) -> NavigationTask:
+        """P at ``params["d"]`` (default 0.2 m) ahead of the axle."""
+        return cls(params.get("d", 0.2))
 
     def value(self, q: np.ndarray) -> np.ndarray:
         """(x_P, y_P) [m], eq. (7)."""

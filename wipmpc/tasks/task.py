@@ -1,16 +1,26 @@
-"""Base class of task functions, eq. (7): r = h(q), ṙ = J(q) ν."""
+"""Base class of task functions, eq. (7): r = h(q), ṙ = J(q) ν; the registry of task types."""
 
 from __future__ import annotations
 
 import abc
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
+
+from wipmpc.registry import Registry
+
+if TYPE_CHECKING:
+    from wipmpc.robot.description import Robot
+    from wipmpc.scenarios.schema import Table
 
 
 class Task(abc.ABC):
     """A task function of the reduced configuration q = (x, y, θ, φ, q_a).
 
-    A new task type is a subclass that implements :meth:`value` and :meth:`jacobian`.
+    A new task type is a subclass that implements :meth:`value` and :meth:`jacobian`, registered
+    with ``@wipmpc.tasks.register("name")``. Its keys in the scenario's ``[task]`` table are read
+    and checked by :meth:`params_from_table`; :meth:`from_params` builds it for a robot.
 
     Attributes:
         kind: Short name used in logs and plots.
@@ -39,3 +49,46 @@ class Task(abc.ABC):
         """
         pairs = [self.value_and_jacobian(qk) for qk in q]
         return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+
+    @classmethod
+    def params_from_table(cls, table: Table) -> dict[str, Any]:
+        """The task's parameters from the scenario's ``[task]`` table (default: it takes none).
+
+        Read keys with the table's typed getters (``table.number``, ``table.string``, ...) and
+        raise ``table.error(key, message)`` on a bad value; keys never read are rejected after.
+        """
+        return {}
+
+    @classmethod
+    def from_params(cls, robot: Robot, params: dict[str, Any], where: str) -> Task:
+        """The task for ``robot`` from the parameters of :meth:`params_from_table` (default: ``cls(**params)``).
+
+        Args:
+            robot: The robot model.
+            params: The parameters.
+            where: Context for error messages (the scenario file and ``[task]``).
+        """
+        return cls(**params)
+
+
+T = TypeVar("T", bound=type[Task])
+
+TASKS: Registry[type[Task]] = Registry("task type")
+
+
+def register(name: str) -> Callable[[T], T]:
+    """Class decorator: registers a :class:`Task` subclass as task type ``name`` (its ``kind`` if unset).
+
+    Raises:
+        TypeError: If the class is not a subclass of :class:`Task`.
+    """
+
+    def decorate(cls: T) -> T:
+        if not (isinstance(cls, type) and issubclass(cls, Task)):
+            raise TypeError(f"task type '{name}' must be a subclass of Task, got {cls!r}")
+        if cls.kind == Task.kind:
+            cls.kind = name
+        TASKS.add(name, cls)
+        return cls
+
+    return decorate
