@@ -130,7 +130,7 @@ class CondensedProblem:
 
         An opaque workspace (a user's backend function) gets :meth:`full_qp`, as on the reference path.
         """
-        if getattr(workspace, "opaque", False):
+        if workspace.capabilities.opaque:
             full = self.full_qp()
             warm = None if warm_start is None else np.r_[self._in_inputs(warm_start), np.zeros(self.n_slack)]
             return workspace.solve(full, warm), full

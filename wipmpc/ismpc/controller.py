@@ -49,6 +49,7 @@ from wipmpc.ismpc.state_limits import limit_rows
 from wipmpc.references.trajectories import Reference
 from wipmpc.robot.description import Robot
 from wipmpc.solvers import make_workspace, sparse_solvers
+from wipmpc.solvers.backend import QPBackend
 from wipmpc.solvers.lazy import LazyRowsWorkspace
 from wipmpc.solvers.registry import check_solver, solve_qp
 from wipmpc.tasks.task import Task
@@ -125,15 +126,15 @@ class ISMPC:
         self._builder = None
         if config.fast:
             self._workspace = make_workspace(config.solver)
-            if config.formulation == "sparse" and not self._workspace.sparse:
+            if config.formulation == "sparse" and not self._workspace.capabilities.sparse:
                 raise ConfigError(
                     "ISMPCConfig.solver",
                     f"'{config.solver}' takes dense matrices only; the sparse formulation needs one of: "
                     + ", ".join(sparse_solvers()),
                 )
             # only solvers that start from a guess get one (quadprog and DAQP's workspace do not)
-            self._uses_warm_start = getattr(self._workspace, "uses_warm_start", True)
-            if config.formulation == "condensed" and config.lazy_rows and not getattr(self._workspace, "opaque", False):
+            self._uses_warm_start = self._workspace.capabilities.warm_start
+            if config.formulation == "condensed" and config.lazy_rows and not self._workspace.capabilities.opaque:
                 self._workspace = LazyRowsWorkspace(self._workspace)
             self._builder = make_builder(robot, config, self._workspace)
         self._previous: Trajectory | None = None
@@ -401,13 +402,13 @@ class ISMPC:
         return rollout_fast(q, nu, np.zeros((N, n_u)), model, dt)
 
 
-def make_builder(robot: Robot, config: ISMPCConfig, workspace: object) -> CondensedQPBuilder | SparseQPBuilder:
+def make_builder(robot: Robot, config: ISMPCConfig, workspace: QPBackend) -> CondensedQPBuilder | SparseQPBuilder:
     """The QP builder of the configured formulation, in the variables that suit the backend."""
     if config.formulation == "sparse":
         return SparseQPBuilder(robot, config)
     # w-variables pay off for solvers with native bounds that see every row; with lazy rows the
     # torque limits are better left as rows, which can stay out of the solver (bounds cannot).
-    bounds = bool(getattr(workspace, "prefers_bounds", False)) and not config.lazy_rows
+    bounds = workspace.capabilities.native_bounds and not config.lazy_rows
     return CondensedQPBuilder(
         robot.n_u, robot.nq, robot.nv, robot.tau_limit, config, bounds=bounds, actuated_names=robot.actuated_names
     )

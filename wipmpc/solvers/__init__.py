@@ -1,10 +1,11 @@
-"""QP backends behind one small contract: solve(QP, name) -> QPResult, or a reusable workspace.
+"""QP backends behind one contract (:class:`QPBackend` with explicit :class:`Capabilities`).
 
 Direct backends (one file each) register on import; a missing package only removes its backend.
 """
 
+from wipmpc.solvers.backend import Capabilities, QPBackend, QPResult
 from wipmpc.solvers.registry import (
-    QPResult,
+    BACKENDS,
     Workspace,
     available_solvers,
     make_workspace,
@@ -18,4 +19,14 @@ for _module in ("quadprog_direct", "daqp_direct", "piqp_direct"):
     except ImportError:  # the solver package is not installed
         pass
 
-__all__ = ["QPResult", "Workspace", "available_solvers", "make_workspace", "solve_qp", "sparse_solvers"]
+__all__ = [
+    "BACKENDS",
+    "Capabilities",
+    "QPBackend",
+    "QPResult",
+    "Workspace",
+    "available_solvers",
+    "make_workspace",
+    "solve_qp",
+    "sparse_solvers",
+]

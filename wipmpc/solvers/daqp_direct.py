@@ -11,19 +11,20 @@ import daqp
 import numpy as np
 
 from wipmpc.ismpc.qp import QP
-from wipmpc.solvers.registry import QPResult, dense, register_workspace
+from wipmpc.solvers.backend import Capabilities, QPBackend, QPResult
+from wipmpc.solvers.registry import dense, register_workspace
 
 _INF = 1e30  # DAQP's infinity
 _EQUALITY = 5
 
 
-class DaqpWorkspace:
+@register_workspace("daqp")
+class DaqpWorkspace(QPBackend):
     """One ``daqp.Model`` per QP shape (hard and soft variants of the same controller QP alternate)."""
 
     name = "daqp"
-    uses_warm_start = False
-    prefers_bounds = True
-    sparse = False
+    # the working set of the previous solve is its warm start, not a primal guess
+    capabilities = Capabilities(native_bounds=True)
 
     def __init__(self) -> None:
         self._models: dict[tuple[int, int, int], daqp.Model] = {}
@@ -71,6 +72,3 @@ class DaqpWorkspace:
             return QPResult(None, f"exitflag {exitflag}")
         lam = np.asarray(info["lam"], dtype=float)
         return QPResult(np.asarray(x, dtype=float), "solved", z=lam[n + me :].copy(), y=lam[n : n + me].copy())
-
-
-register_workspace("daqp", DaqpWorkspace)

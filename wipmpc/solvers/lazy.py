@@ -22,13 +22,14 @@ import scipy.sparse
 from scipy.linalg import lapack
 
 from wipmpc.ismpc.qp import QP
-from wipmpc.solvers.registry import QPResult, Workspace, dense
+from wipmpc.solvers.backend import QPBackend, QPResult
+from wipmpc.solvers.registry import dense
 
 _FEASIBILITY_TOL = 1e-9
 
 
-class LazyRowsWorkspace:
-    """Wraps a dense :class:`Workspace`; same answers (to solver tolerance), fewer rows per solve.
+class LazyRowsWorkspace(QPBackend):
+    """Wraps a dense :class:`QPBackend`; same answers (to solver tolerance), fewer rows per solve.
 
     G may be a scipy.sparse matrix (the rows are checked sparse, handed over dense).
 
@@ -36,12 +37,10 @@ class LazyRowsWorkspace:
         inner: The workspace that solves the reduced QPs.
     """
 
-    def __init__(self, inner: Workspace) -> None:
+    def __init__(self, inner: QPBackend) -> None:
         self.inner = inner
         self.name = inner.name
-        self.prefers_bounds = inner.prefers_bounds
-        self.sparse = inner.sparse
-        self.uses_warm_start = getattr(inner, "uses_warm_start", True)
+        self.capabilities = inner.capabilities
         self._active: dict[tuple[int, int], np.ndarray] = {}
         self.rounds = 0  # reduced QPs solved in the last call
         self.backend_calls = 0  # calls of the inner backend since construction
@@ -116,7 +115,7 @@ class LazyRowsWorkspace:
         return self.inner.solve(qp, warm_start)
 
 
-def dual_of_reduced(qp: QP, R: np.ndarray, inner: Workspace) -> QPResult:
+def dual_of_reduced(qp: QP, R: np.ndarray, inner: QPBackend) -> QPResult:
     """min ½ xᵀHx + gᵀx s.t. A x = b, G x ≤ h (a few rows, no bounds) through its dual.
 
     With H = RᵀR, C = [A; G], d = [b; h], Y = R⁻ᵀCᵀ and ĝ = R⁻ᵀg, the minimizer for multipliers λ

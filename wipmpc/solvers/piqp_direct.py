@@ -13,7 +13,8 @@ import piqp
 import scipy.sparse
 
 from wipmpc.ismpc.qp import QP
-from wipmpc.solvers.registry import QPResult, register_workspace
+from wipmpc.solvers.backend import Capabilities, QPBackend, QPResult
+from wipmpc.solvers.registry import register_workspace
 
 
 class _UpperTriangle:
@@ -39,7 +40,8 @@ class _UpperTriangle:
         return self.matrix
 
 
-class PiqpSparseWorkspace:
+@register_workspace("piqp")
+class PiqpSparseWorkspace(QPBackend):
     """One ``piqp.SparseSolver`` per QP shape; ``update`` keeps its symbolic factorization.
 
     Args:
@@ -48,9 +50,7 @@ class PiqpSparseWorkspace:
     """
 
     name = "piqp"
-    uses_warm_start = False
-    prefers_bounds = True
-    sparse = True
+    capabilities = Capabilities(sparse=True, native_bounds=True)
 
     def __init__(self, kkt_solver: str = "sparse_multistage", preconditioner_iter: int = 0) -> None:
         self.kkt_solver = kkt_solver
@@ -107,6 +107,3 @@ class PiqpSparseWorkspace:
             y=np.array(r.y),
             z_box=z_box,
         )
-
-
-register_workspace("piqp", PiqpSparseWorkspace)

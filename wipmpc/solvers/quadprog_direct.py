@@ -12,16 +12,16 @@ import quadprog
 from scipy.linalg import lapack
 
 from wipmpc.ismpc.qp import QP
-from wipmpc.solvers.registry import QPResult, dense, register_workspace
+from wipmpc.solvers.backend import Capabilities, QPBackend, QPResult
+from wipmpc.solvers.registry import dense, register_workspace
 
 
-class QuadprogWorkspace:
+@register_workspace("quadprog")
+class QuadprogWorkspace(QPBackend):
     """quadprog with a LAPACK factorization of H; keeps the constraint buffer between solves."""
 
     name = "quadprog"
-    uses_warm_start = False
-    prefers_bounds = False
-    sparse = False
+    capabilities = Capabilities()  # dense; bounds become rows; Goldfarb-Idnani starts unconstrained
 
     def __init__(self) -> None:
         self._buffers: dict[tuple[int, int], np.ndarray] = {}
@@ -76,6 +76,3 @@ class QuadprogWorkspace:
         except ValueError as e:  # "constraints are inconsistent, no solution"
             return QPResult(None, f"infeasible ({e})")
         return QPResult(np.asarray(x), "solved", z=np.asarray(lagrangian[me : me + mg]), y=np.asarray(lagrangian[:me]))
-
-
-register_workspace("quadprog", QuadprogWorkspace)

@@ -2,9 +2,10 @@
 
 Two contracts:
 
-* a *backend* is a function ``(qp: QP, warm_start: np.ndarray | None) -> QPResult``, stateless, the
-  route of the reference controller path (:func:`solve_qp`);
-* a *workspace* (:class:`Workspace`) is an object made once per controller by :func:`make_workspace`
+* a *backend function* ``(qp: QP, warm_start: np.ndarray | None) -> QPResult``, stateless, the
+  route of the reference controller path (:func:`solve_qp`), registered with :func:`register_backend`;
+* a *workspace*, a :class:`~wipmpc.solvers.backend.QPBackend` with explicit
+  :class:`~wipmpc.solvers.backend.Capabilities`, made once per controller by :func:`make_workspace`,
   that may keep solver memory between the solves of a closed loop (factorizations, a DAQP model,
   a PIQP KKT structure). Direct workspaces live one file per solver in this package and register
   with :func:`register_workspace` from a guarded import; every other installed qpsolvers backend
@@ -14,65 +15,24 @@ Two contracts:
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, TypeVar, overload
 
 import numpy as np
 
 from wipmpc.errors import UnknownNameError
 from wipmpc.ismpc.qp import QP
-
-
-@dataclass(frozen=True)
-class QPResult:
-    """A backend's answer.
-
-    Attributes:
-        x: The solution, or None when the solver failed or found the QP infeasible.
-        status: A short word from the backend ("solved", "infeasible", ...).
-        z: Multipliers of G x ≤ h (≥ 0), when the backend reports them.
-        y: Multipliers of A x = b, when the backend reports them.
-        z_box: Multipliers of lb ≤ x ≤ ub (> 0 at an active upper bound, < 0 at a lower one).
-    """
-
-    x: np.ndarray | None
-    status: str
-    z: np.ndarray | None = None
-    y: np.ndarray | None = None
-    z_box: np.ndarray | None = None
-
-    @property
-    def ok(self) -> bool:
-        """True when a finite solution came back."""
-        return self.x is not None and bool(np.all(np.isfinite(self.x)))
-
+from wipmpc.registry import Registry
+from wipmpc.solvers.backend import Capabilities, QPBackend, QPResult, check_backend
 
 Backend = Callable[[QP, "np.ndarray | None"], QPResult]
 _DIRECT: dict[str, Backend] = {}
 
+Workspace = QPBackend  # the former name of the contract
 
-class Workspace(Protocol):
-    """A QP backend that may keep memory between solves.
+BACKENDS: Registry[Callable[[], QPBackend]] = Registry("QP solver")
+"""Direct workspace factories by solver name (used by :func:`make_workspace` before qpsolvers)."""
 
-    Attributes:
-        name: The solver name.
-        prefers_bounds: True when simple bounds are cheaper for it than general rows (so the
-            condensed QP is better posed in the torque-like variables w, see :mod:`wipmpc.ismpc.condensed`).
-        sparse: True when it takes scipy.sparse matrices (the non-condensed formulation).
-        uses_warm_start: Whether an initial guess helps it (optional, True if absent).
-        opaque: Whether it must see the reference path's QP whole (optional, False if absent).
-    """
-
-    name: str
-    prefers_bounds: bool
-    sparse: bool
-
-    def solve(self, qp: QP, warm_start: np.ndarray | None = None) -> QPResult:
-        """Solves ``qp``; never raises on a numerical failure (the result says so)."""
-        ...
-
-
-_WORKSPACES: dict[str, Callable[[], Workspace]] = {}
+F = TypeVar("F", bound=Callable[[], QPBackend])
 
 
 def dense(M: Any) -> np.ndarray | None:
@@ -87,16 +47,27 @@ def register_backend(name: str, backend: Backend) -> None:
     _DIRECT[name] = backend
 
 
-def register_workspace(name: str, factory: Callable[[], Workspace]) -> None:
-    """Adds a direct workspace factory (used by :func:`make_workspace` before the qpsolvers route)."""
-    _WORKSPACES[name] = factory
+@overload
+def register_workspace(name: str) -> Callable[[F], F]: ...
+@overload
+def register_workspace(name: str, factory: F) -> F: ...
+def register_workspace(name: str, factory: F | None = None) -> F | Callable[[F], F]:
+    """Adds a direct workspace factory (a :class:`QPBackend` class, or a function returning one).
+
+    Used by :func:`make_workspace` before the qpsolvers route. Call it with the factory, or use it
+    as a class decorator: ``@register_workspace("name")``.
+    """
+    if factory is None:
+        return BACKENDS.register(name)  # type: ignore[return-value]
+    BACKENDS.add(name, factory)
+    return factory
 
 
 def available_solvers() -> list[str]:
     """Names accepted by :func:`solve_qp` and :func:`make_workspace`."""
     import qpsolvers
 
-    return sorted(set(qpsolvers.available_solvers) | set(_DIRECT) | set(_WORKSPACES))
+    return sorted(set(qpsolvers.available_solvers) | set(_DIRECT) | set(BACKENDS))
 
 
 def check_solver(name: str, where: str = "") -> str:
@@ -141,20 +112,19 @@ def _qpsolvers_backend(name: str) -> Backend:
     return solve
 
 
-class QpsolversWorkspace:
+class QpsolversWorkspace(QPBackend):
     """Any installed qpsolvers backend behind the workspace contract (no memory kept).
 
     Args:
         name: A qpsolvers solver name.
     """
 
-    prefers_bounds = False
-
     def __init__(self, name: str) -> None:
         import qpsolvers
 
         self.name = name
-        self.sparse = name in qpsolvers.sparse_solvers
+        # qpsolvers' interior-point and ADMM backends take an initial guess
+        self.capabilities = Capabilities(sparse=name in qpsolvers.sparse_solvers, warm_start=True)
 
     def solve(self, qp: QP, warm_start: np.ndarray | None = None) -> QPResult:
         """Solves through ``qpsolvers.solve_problem``."""
@@ -166,14 +136,14 @@ def sparse_solvers() -> list[str]:
     names = []
     for name in available_solvers():
         try:
-            if make_workspace(name).sparse:
+            if make_workspace(name).capabilities.sparse:
                 names.append(name)
         except Exception:  # a backend that cannot even be made is not offered
             continue
     return names
 
 
-class FunctionWorkspace:
+class FunctionWorkspace(QPBackend):
     """A backend function registered with :func:`register_backend`, behind the workspace contract.
 
     Nothing is assumed about it (``opaque``): it is handed the QP of the reference path whole, over
@@ -184,9 +154,7 @@ class FunctionWorkspace:
         backend: The function.
     """
 
-    prefers_bounds = False
-    sparse = False
-    opaque = True
+    capabilities = Capabilities(warm_start=True, opaque=True)
 
     def __init__(self, name: str, backend: Backend) -> None:
         self.name = name
@@ -202,8 +170,8 @@ def make_workspace(name: str, where: str = "") -> Workspace:
     check_solver(name, where)
     if name in _DIRECT:
         return FunctionWorkspace(name, _DIRECT[name])
-    factory = _WORKSPACES.get(name)
-    return factory() if factory is not None else QpsolversWorkspace(name)
+    factory = BACKENDS.get(name) if name in BACKENDS else None
+    return check_backend(factory(), name) if factory is not None else QpsolversWorkspace(name)
 
 
 def solve_qp(qp: QP, name: str, warm_start: np.ndarray | None = None) -> QPResult:
