@@ -59,6 +59,10 @@ class Registry(Mapping[str, T], Generic[T]):
             raise ValueError(f"{self.kind} '{name}' is already registered ({_qualname(current)})")
         self._entries[name] = entry  # the same class re-defined (a module run twice) replaces it
 
+    def remove(self, name: str) -> None:
+        """Unregisters ``name`` (nothing happens if it is not registered), e.g. after a test."""
+        self._entries.pop(name, None)
+
     def get(self, name: str, where: str = "") -> T:  # type: ignore[override]
         """The entry registered under ``name``.
 
