@@ -55,8 +55,8 @@ class Registry(Mapping[str, T], Generic[T]):
         if not isinstance(name, str) or not name:
             raise ValueError(f"a {self.kind} needs a non-empty name, got {name!r}")
         current = self._entries.get(name)
-        if current is not None and current is not entry and _qualname(current) != _qualname(entry):
-            raise ValueError(f"{self.kind} '{name}' is already registered ({_qualname(current)})")
+        if current is not None and current is not entry and not _same_definition(current, entry):
+            raise ValueError(f"{self.kind} '{name}' is already registered ({current!r})")
         self._entries[name] = entry  # the same class re-defined (a module run twice) replaces it
 
     def remove(self, name: str) -> None:
@@ -98,5 +98,7 @@ class Registry(Mapping[str, T], Generic[T]):
         return f"Registry({self.kind!r}: {', '.join(self._entries)})"
 
 
-def _qualname(entry: object) -> str:
-    return f"{getattr(entry, '__module__', '?')}.{getattr(entry, '__qualname__', type(entry).__qualname__)}"
+def _same_definition(a: object, b: object) -> bool:
+    """Whether two classes or functions have the same module and qualified name."""
+    names = [(getattr(x, "__module__", None), getattr(x, "__qualname__", None)) for x in (a, b)]
+    return names[0][1] is not None and names[0] == names[1]
