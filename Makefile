@@ -22,6 +22,7 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check wipmpc tests benchmarks
 	$(BIN)/ruff format --check wipmpc tests benchmarks
+	$(BIN)/mypy wipmpc
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)

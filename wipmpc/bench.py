@@ -345,7 +345,9 @@ def conditioning(scenario: str, horizons: Iterable[int], at_step: int = 100) -> 
             row["cond_KKT_condensed_scaled"] = _equilibrated_cond(kkt)
             norms = np.linalg.norm(a.reshape(N, n_u), axis=1)
             row["stability_row_spread"] = float(norms.max() / norms[norms > 0].min())
-        P, A = sq.H.toarray(), sq.A.toarray()
+        H_sparse: Any = sq.H  # scipy.sparse
+        A_sparse: Any = sq.A
+        P, A = H_sparse.toarray(), A_sparse.toarray()
         kkt = np.block([[P, A.T], [A, np.zeros((A.shape[0], A.shape[0]))]])
         row["cond_KKT_sparse"] = float(np.linalg.cond(kkt))
         row["cond_KKT_sparse_scaled"] = _equilibrated_cond(kkt)

@@ -294,7 +294,7 @@ def parse_push_option(text: str) -> Push:
     if len(components) == 2:
         if len(parts) == 5:
             raise ConfigError(where, "give a DIRECTION or a vector FX,FY, not both")
-        return Push(time_s, float(np.hypot(*components)), duration, (components[0], components[1]), body)
+        return Push(time_s, math.hypot(*components), duration, (components[0], components[1]), body)
     force = components[0]
     if len(parts) == 5:
         if parts[4] not in DIRECTIONS:
@@ -362,7 +362,7 @@ def with_overrides(
     for option, (value, ok) in checks.items():
         if value is not None and not (math.isfinite(value) and ok(value)):
             raise ConfigError(option, f"out of range: {value}")
-    changes = {
+    changes: dict[str, Any] = {
         "mass_scale": mass_scale,
         "inertia_scale": inertia_scale,
         "com_offset": com_offset,

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -55,7 +56,7 @@ class SimulationLog:
     skeleton_names: list[str]
     skeleton_edges: list[tuple[int, int]]
     wheel_radius: float
-    wheel_point_indices: tuple[int, int]
+    wheel_point_indices: tuple[int, ...]
     mpc_ms: np.ndarray
     qp_ok: np.ndarray
     extra: dict[str, np.ndarray] = field(default_factory=dict)
@@ -67,6 +68,7 @@ class SimulationLog:
 
     def save_npz(self, path: Path) -> None:
         """Writes every field to one compressed npz file (strings as arrays)."""
+        extra: dict[str, Any] = {f"extra_{k}": v for k, v in self.extra.items()}
         np.savez_compressed(
             path,
             t=self.t,
@@ -89,7 +91,7 @@ class SimulationLog:
             wheel_point_indices=np.array(self.wheel_point_indices, dtype=int),
             mpc_ms=self.mpc_ms,
             qp_ok=self.qp_ok,
-            **{f"extra_{k}": v for k, v in self.extra.items()},
+            **extra,
         )
 
     @classmethod

@@ -409,7 +409,7 @@ def static_gravity_torque(robot, samples: int = 41) -> list[float]:
     data = robot.model.createData()
     worst = np.zeros(robot.n_a)
     # the arms are independent chains: sweep joints pairwise (shoulder, elbow) per arm
-    pairs = [(j, j + 1) for j in range(0, robot.n_a - 1, 2)] or [(0,)]
+    pairs: list[tuple[int, ...]] = [(j, j + 1) for j in range(0, robot.n_a - 1, 2)] or [(0,)]
     for pair in pairs:
         for values in itertools.product(*(grids[j] for j in pair)):
             q = np.zeros(robot.nq)

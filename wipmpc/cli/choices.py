@@ -23,7 +23,7 @@ class RegistryChoice(click.Choice):
         self._source = (module, attribute)
         super().__init__((), case_sensitive=True)
 
-    @property  # type: ignore[override]
+    @property
     def choices(self) -> tuple[Any, ...]:
         """The names registered now."""
         module, attribute = self._source

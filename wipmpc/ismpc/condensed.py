@@ -66,7 +66,7 @@ class _InputsQP:
 
     def build(self) -> QP:
         N, n_u, _ = self.Psi_inv.shape
-        D_inv = np.zeros((N, n_u, N, n_u))
+        D_inv: np.ndarray = np.zeros((N, n_u, N, n_u))
         idx = np.arange(N)
         D_inv[idx, :, idx, :] = self.Psi_inv
         D_inv = D_inv.reshape(N * n_u, N * n_u)

@@ -224,7 +224,7 @@ def rollout_fast(q0: np.ndarray, nu0: np.ndarray, U: np.ndarray, model: HorizonM
     phi = model.Phi.reshape(N, 4).tolist()
     drv = drive.tolist()
     e0, e1 = float(q0[3]), float(nu0[2])
-    out = [None] * N
+    out: list[tuple[float, float]] = [(0.0, 0.0)] * N
     for i in range(N):
         p00, p01, p10, p11 = phi[i]
         d0, d1 = drv[i]

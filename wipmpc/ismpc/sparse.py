@@ -214,7 +214,7 @@ class SparseProblem:
         n0 = self.builder.n_stage_vars
         return x[n0:].copy() if x.size > n0 else np.zeros(self.n_slack)
 
-    def solve(self, workspace: Workspace, warm_start: None = None) -> tuple[QPResult, QP]:
+    def solve(self, workspace: Workspace, warm_start: np.ndarray | None = None) -> tuple[QPResult, QP]:
         """Hard variant first; the soft one if a limit binds harder than its penalty allows.
 
         The bound multipliers of every quantity's rows (both sides, all stages) must sum to at

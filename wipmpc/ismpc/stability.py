@@ -127,7 +127,7 @@ def stability_row_fast(model: HorizonModel, eta0: np.ndarray, tail: TerminalPitc
     N = model.B.shape[0]
     phi = model.Phi.reshape(N, 4).tolist()
     p0, p1 = float(tail.w[0]), float(tail.w[1])
-    p_next = [None] * N  # p_{i+1}: the row that multiplies η^{k+i+1}
+    p_next: list[tuple[float, float]] = [(0.0, 0.0)] * N  # p_{i+1}: the row that multiplies η^{k+i+1}
     for i in range(N - 1, -1, -1):
         p_next[i] = (p0, p1)
         a00, a01, a10, a11 = phi[i]

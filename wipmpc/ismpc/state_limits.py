@@ -99,12 +99,13 @@ def limit_rows(
     n_u = 2 + n_a
     S_v, S_p = _sums(N, dt)
     steps = dt * np.arange(1, N + 1)
-    rows_C, rows_d, slack_of_row, names = [], [], [], []
+    rows_C, rows_d, slack_of_row = [], [], []
+    names: list[str] = []
 
     def add(S: np.ndarray, k: int, const: np.ndarray, lower: float, upper: float, name: str) -> None:
         if not (np.isfinite(lower) or np.isfinite(upper)):
             return
-        C = np.zeros((N, N, n_u))
+        C: np.ndarray = np.zeros((N, N, n_u))
         C[:, :, k] = S
         C = C.reshape(N, N * n_u)
         s = len(names)

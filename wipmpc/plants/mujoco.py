@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -148,7 +149,7 @@ class _FrameResolver:
         raise UnknownNameError("frame", frame, list(dict.fromkeys(valid)), where)
 
 
-def _joint_of(spec: mujoco.MjSpec, name: str) -> object:
+def _joint_of(spec: mujoco.MjSpec, name: str) -> Any:
     for joint in spec.joints:
         if joint.name == name:
             return joint
@@ -219,7 +220,7 @@ def build_spec(
     opt.impratio = float(settings.impratio)
     opt.noslip_iterations = int(settings.noslip_iterations)
 
-    roots = list(spec.worldbody.bodies)
+    roots: list[Any] = list(spec.worldbody.bodies)
     if len(roots) != 1:
         raise ConfigError(str(robot.urdf_path), f"expected one root link, MuJoCo found {[b.name for b in roots]}")
     root = roots[0]
@@ -236,7 +237,7 @@ def build_spec(
         geom.group = 1
     floor = spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 0.05])
     wheel_radius = robot.R * pert.wheel_radius_scale
-    contact = {
+    contact: dict[str, Any] = {
         "contype": 0,
         "conaffinity": 1,
         "condim": 3,
@@ -277,7 +278,7 @@ def build_spec(
     return spec
 
 
-def _apply_perturbation(spec: mujoco.MjSpec, robot: Robot, root: object, pert: ModelPerturbation) -> None:
+def _apply_perturbation(spec: mujoco.MjSpec, robot: Robot, root: Any, pert: ModelPerturbation) -> None:
     """Mass and inertia scales, body CoM offset and hand payload (the wheel radius is set above)."""
     if pert.is_identity:
         return

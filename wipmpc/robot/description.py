@@ -12,6 +12,7 @@ import tomllib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -195,7 +196,7 @@ class Robot:
         locked: Every locked joint of the URDF with its value [rad or m].
     """
 
-    model: object
+    model: Any  # pinocchio.Model (pinocchio has no type information)
     name: str
     R: float
     a: float

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -97,7 +98,7 @@ def perturb_robot(robot: Robot, perturbation: ModelPerturbation, where: str = "p
     return dataclasses.replace(robot, model=model)
 
 
-def _move_point_mass(inertia: object, mass: float, old: np.ndarray, new: np.ndarray) -> object:
+def _move_point_mass(inertia: Any, mass: float, old: np.ndarray, new: np.ndarray) -> Any:
     """``inertia`` with a part of mass ``mass`` moved from point ``old`` to ``new`` (parallel axes)."""
     import pinocchio as pin
 

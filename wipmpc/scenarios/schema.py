@@ -291,7 +291,7 @@ def _reference(tab: Table) -> ReferenceSpec:
     kind = tab.string("type", choices=tuple(REFERENCE_TYPES))
     cls = REFERENCE_TYPES[kind]
     params: dict[str, Any] = {}
-    for f in dataclasses.fields(cls):
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]  # registered references are dataclasses
         if not f.init or not tab.has(f.name):
             continue
         if f.name == "normal":

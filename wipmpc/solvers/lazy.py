@@ -45,6 +45,7 @@ class LazyRowsWorkspace(QPBackend):
         self.rounds = 0  # reduced QPs solved in the last call
         self.backend_calls = 0  # calls of the inner backend since construction
         self.solves = 0  # calls of solve() since construction
+        self._factor: tuple[np.ndarray | None] | None = None
 
     def solve(self, qp: QP, warm_start: np.ndarray | None = None) -> QPResult:
         """Solves ``qp`` by constraint generation over the rows of G."""
@@ -73,7 +74,7 @@ class LazyRowsWorkspace(QPBackend):
                     return result
                 self._active.pop(key, None)
                 self.rounds += 1
-                full = qp if not sparse else QP(qp.H, qp.g, qp.G.toarray(), qp.h, qp.A, qp.b, qp.lb, qp.ub)
+                full = qp if not sparse else QP(qp.H, qp.g, dense(qp.G), qp.h, qp.A, qp.b, qp.lb, qp.ub)
                 self.backend_calls += 1
                 return self.inner.solve(full, warm_start)  # let the solver see everything
             violated = np.flatnonzero(qp.G @ result.x - qp.h > tol)

@@ -35,6 +35,10 @@ BACKENDS: Registry[Callable[[], QPBackend]] = Registry("QP solver")
 F = TypeVar("F", bound=Callable[[], QPBackend])
 
 
+@overload
+def dense(M: None) -> None: ...
+@overload
+def dense(M: Any) -> np.ndarray: ...
 def dense(M: Any) -> np.ndarray | None:
     """A dense array of a matrix that may be scipy.sparse (None stays None)."""
     if M is None:

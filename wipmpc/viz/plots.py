@@ -8,7 +8,7 @@ function has a ``build_*`` twin that returns the figure unsaved (for tests or fu
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from wipmpc.log import SimulationLog
 
 N_WHEELS = 2
-LIMIT_STYLE = {"ls": "--", "lw": 1.0, "alpha": 0.8}
+LIMIT_STYLE: dict[str, Any] = {"ls": "--", "lw": 1.0, "alpha": 0.8}
 
 
 def _new_figure(figsize: tuple[float, float], dpi: float) -> Figure:
@@ -68,7 +68,7 @@ def _torque_panel(
     for lim, members in groups.items():
         g = len(members)
         for n, j in enumerate(members):
-            style = {
+            style: dict[str, Any] = {
                 "ls": (n * dash, (dash, (g - 1) * dash + 1e-9)) if g > 1 else "--",
                 "lw": LIMIT_STYLE["lw"],
                 "alpha": LIMIT_STYLE["alpha"],

@@ -335,7 +335,7 @@ def fit_equal_views(fig: Figure, axes: dict[str, Axes], bounds: np.ndarray, shar
         final[view] = np.array([x0, y0, x1 - x0, y1 - y0])
     fig.set_layout_engine("none")
     for view, ax in axes.items():
-        ax.set_position(final[view])
+        ax.set_position(tuple(final[view]))
     apply_limits(final)
 
 

@@ -120,7 +120,7 @@ class _Animator:
         if title:
             self.fig.suptitle(title)
         strobe.fit_equal_views(self.fig, self.axes, bounds, shared_x=layout == "column")
-        canvas = self.fig.canvas
+        canvas: Any = self.fig.canvas  # an Agg canvas (blitting, RGBA buffer)
         canvas.draw()  # renders the static content once
         self.background = canvas.copy_from_bbox(self.fig.bbox)
 
@@ -143,7 +143,7 @@ class _Animator:
             m_act.set_data(self.r[k : k + 1, i], self.r[k : k + 1, j])
             m_des.set_data(self.rd[k : k + 1, i], self.rd[k : k + 1, j])
         self.time_text.set_text(f"t = {float(log.t[k]):6.2f} s")
-        canvas = self.fig.canvas
+        canvas: Any = self.fig.canvas
         canvas.restore_region(self.background)
         for a in self._animated():
             self.fig.draw_artist(a)
@@ -209,7 +209,8 @@ def write_animation(
                 for k in rows:
                     writer.append_data(anim.render(int(k)))
         else:
-            with iio3.imopen(path, "w", plugin="pillow") as f:
+            f: Any
+            with iio3.imopen(path, "w", plugin="pillow") as f:  # the pillow plugin takes duration and loop
                 for k in rows:
                     f.write(anim.render(int(k)), duration=1000.0 / fps, loop=0)
     finally:
