@@ -20,14 +20,14 @@ demo: $(STAMP)
 	@echo "Plots, summary.json and time series are in out/navigation-sine/ and out/helix/"
 
 test: $(STAMP)
-	$(BIN)/ruff check wipmpc tests benchmarks
-	$(BIN)/ruff format --check wipmpc tests benchmarks
+	$(BIN)/ruff check wipmpc tests benchmarks examples
+	$(BIN)/ruff format --check wipmpc tests benchmarks examples
 	$(BIN)/mypy wipmpc
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
-	$(BIN)/ruff check --fix wipmpc tests benchmarks
-	$(BIN)/ruff format wipmpc tests benchmarks
+	$(BIN)/ruff check --fix wipmpc tests benchmarks examples
+	$(BIN)/ruff format wipmpc tests benchmarks examples
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache

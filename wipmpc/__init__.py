@@ -1,0 +1,1 @@
+"""wipmpc: the IS-MPC whole-body controller for wheeled inverted pendulum robots with arms."""

@@ -78,7 +78,8 @@ def joint_limit_summary(
     Args:
         log: The run's :class:`~wipmpc.log.SimulationLog`.
         names: Arm joint names, in q_a order.
-        q_lower, q_upper: Position limits [rad], shape (n_a,).
+        q_lower: Lower position limits [rad], shape (n_a,).
+        q_upper: Upper position limits [rad], shape (n_a,).
         v_max: Speed limits [rad/s], shape (n_a,).
         enforced: Whether the controller had the soft state limits on.
         tolerance_rad: Excursion beyond a position limit that still counts as holding [rad].

@@ -262,7 +262,7 @@ def command_line(
 
 
 def short_actuator(name: str) -> str:
-    """ "right_shoulder_pitch_joint" -> "R shoulder"."""
+    """A short actuator label: "right_shoulder_pitch_joint" -> "R shoulder"."""
     words = [w for w in name.split("_") if w not in ("joint", "pitch")]
     side = {"right": "R", "left": "L"}
     if words and words[0] in side:
@@ -427,8 +427,10 @@ def _blocks(
     studies: Sequence[HorizonStudy] = (),
     static_loads: tuple[list[str], list[float], list[float]] | None = None,
 ) -> list[tuple[str, Any]]:
-    """The report as blocks: ("h1"/"h2"/"h3", text), ("p", text), ("table", (header, rows)),
-    ("img", (path, alt)), ("video", path); without the per-scenario figure sections if not ``figures``.
+    """The report as blocks, to be rendered as Markdown or HTML.
+
+    Blocks are ("h1"/"h2"/"h3", text), ("p", text), ("table", (header, rows)), ("img", (path, alt)),
+    ("video", path); without the per-scenario figure sections if not ``figures``.
     """
     n_met = sum(e.met for e in entries)
     blocks: list[tuple[str, Any]] = [

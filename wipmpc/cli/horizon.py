@@ -33,8 +33,10 @@ from wipmpc.errors import ConfigError
 def horizon(
     scenario: str, horizons: str, duration: float | None, pitch_weight: float, out: Path | None, quiet: bool
 ) -> None:
-    """Run SCENARIO at each horizon N: IS-MPC, MPC without the stability constraint (13), and MPC
-    with pitch regulation (W_pitch Σ ‖η^{k+i} − η*‖² in the cost) without (13).
+    """Run SCENARIO at each horizon N, with and without the stability constraint (13).
+
+    Three controllers: IS-MPC, MPC without the stability constraint (13), and MPC with pitch
+    regulation (W_pitch Σ ‖η^{k+i} − η*‖² in the cost) without (13).
 
     Writes horizon.md (table), horizon.json and horizon.png: whether each run fell, its tracking
     error after the transient and the controller's step time.

@@ -144,8 +144,10 @@ def run_scenario(
 
 
 def reported_limits(problem):
-    """The joint and speed limits a run is measured against: the scenario's [state_limits] values
-    (URDF limits unless overridden), also when the controller runs without them (``enabled = false``).
+    """The joint and speed limits a run is measured against.
+
+    These are the scenario's [state_limits] values (URDF limits unless overridden), also when the
+    controller runs without them (``enabled = false``).
     """
     import dataclasses
 

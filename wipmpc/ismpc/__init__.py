@@ -1,0 +1,1 @@
+"""The IS-MPC controller (Sect. IV): prediction, stability constraint, cost, constraints, QP."""

@@ -8,7 +8,7 @@ from wipmpc.ismpc.prediction import HorizonModel
 
 
 def torque_limit_rows(model: HorizonModel, tau_limit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. (15) as G U ≤ h for i = 0..N−1:
+    """Eq. (15) as G U ≤ h for i = 0..N−1.
 
     Ψ̄⁻¹ u ≤ Ψ̄⁻¹ᾱ + τ_M and −Ψ̄⁻¹ u ≤ τ_M − Ψ̄⁻¹ᾱ, block-diagonal over the stages.
     """

@@ -39,7 +39,8 @@ def task_cost(
         J: Task Jacobians at q̄^{k+i}, i = 1..N, shape (N, m, 3 + n_a).
         h: Task values at q̄^{k+i}, shape (N, m).
         v_phi_bar: v̄_φ^{k+i}, shape (N,).
-        r_d, r_d_dot: Reference at t_{k+i}, shape (N, m).
+        r_d: Reference r_d at t_{k+i}, shape (N, m).
+        r_d_dot: Its derivative ṙ_d at t_{k+i}, shape (N, m).
         nu_lin0: (v, ω, v_a) at t_k.
         cfg: Weights.
 

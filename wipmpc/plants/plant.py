@@ -34,8 +34,11 @@ class Plant(Protocol):
         """The current state."""
 
     def set_external_force(self, frame: str, force_world: np.ndarray) -> None:
-        """Applies a force [N] in world axes at the origin of ``frame`` (a frame or body name of the
-        URDF, or a hand label), held over the following steps until set again (zero removes it)."""
+        """Applies a force [N] in world axes at the origin of ``frame``, held until set again.
+
+        ``frame`` is a frame or body name of the URDF, or a hand label; the force acts over the
+        following steps until set again (zero removes it).
+        """
 
     def close(self) -> None:
         """Frees resources."""

@@ -28,6 +28,7 @@ class Sine(Reference):
     dim: int = field(default=2, init=False)
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r_d(t), ṙ_d(t)), each of shape (len(t), m)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         k = 2 * np.pi / self.wavelength
         s = self.speed * t
@@ -57,6 +58,7 @@ class Circle(Reference):
 
     @property
     def dim(self) -> int:  # type: ignore[override]
+        """The task dimension m: that of the centre (2 on the ground, 3 for a hand)."""
         return len(self.center)
 
     def _axes(self) -> tuple[int, int]:
@@ -65,6 +67,7 @@ class Circle(Reference):
         return {"x": (1, 2), "y": (0, 2), "z": (0, 1)}[self.normal]
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r_d(t), ṙ_d(t)), each of shape (len(t), m)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         w = 2 * np.pi / self.period
         ang = self.phase + w * t
@@ -101,6 +104,7 @@ class Helix(Reference):
     dim: int = field(default=3, init=False)
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r_d(t), ṙ_d(t)), each of shape (len(t), m)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         w = 2 * np.pi / self.period
         ang = self.phase + w * t
@@ -130,9 +134,11 @@ class SetPoint(Reference):
 
     @property
     def dim(self) -> int:  # type: ignore[override]
+        """The task dimension m: that of the target (2 on the ground, 3 for a hand)."""
         return len(self.target)
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r_d(t), ṙ_d(t)), each of shape (len(t), m)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         r = np.tile(np.asarray(self.target, dtype=float), (t.size, 1))
         return r, np.zeros_like(r)
@@ -163,9 +169,11 @@ class Line(Reference):
 
     @property
     def dim(self) -> int:  # type: ignore[override]
+        """The task dimension m: that of the start (2 on the ground, 3 for a hand)."""
         return len(self.start)
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r_d(t), ṙ_d(t)), each of shape (len(t), m)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         v = np.asarray(self.velocity, dtype=float)
         r = np.asarray(self.start, dtype=float)[None, :] + t[:, None] * v[None, :]

@@ -1,0 +1,1 @@
+"""Scenario files (TOML) and their validation; the built-in scenarios live in ``data/``."""
