@@ -8,6 +8,7 @@ import tomllib
 import numpy as np
 import pytest
 
+import wipmpc.solvers
 from wipmpc.errors import ConfigError, UnknownNameError
 from wipmpc.ismpc.controller import ISMPC
 from wipmpc.plants import PLANTS, ReducedModelPlant
@@ -34,6 +35,20 @@ def test_registry_lists_valid_names_and_refuses_a_second_entry():
         reg.add("a", 3)
     reg.remove("a")
     assert reg.names() == ["b"]
+
+
+def test_list_shows_every_registry(counting_plant):
+    from click.testing import CliRunner
+
+    from wipmpc.cli import main
+
+    res = CliRunner().invoke(main, ["list"])
+    assert res.exit_code == 0, res.output
+    lines = {line.split(":")[0].strip(): line for line in res.output.splitlines() if ":" in line}
+    assert "navigation" in lines["Tasks"] and "hand_position" in lines["Tasks"]
+    assert all(name in lines["References"] for name in ("sine", "circle", "helix", "setpoint", "line"))
+    assert "counting" in lines["Plants"] and "mujoco" in lines["Plants"]
+    assert "daqp" in lines["Solvers"] and "quadprog" in lines["Solvers"]
 
 
 def test_scenario_errors_list_the_registered_types():
@@ -168,7 +183,7 @@ def test_a_backend_must_declare_capabilities():
         def solve(self, qp, warm_start=None):
             raise AssertionError("never called")
 
-    register_workspace("bare", NoCapabilities)
+    wipmpc.solvers.register("bare")(NoCapabilities)
     try:
         with pytest.raises(TypeError, match="Capabilities"):
             make_workspace("bare")

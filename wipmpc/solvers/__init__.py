@@ -1,6 +1,8 @@
 """QP backends behind one contract (:class:`QPBackend` with explicit :class:`Capabilities`).
 
 Direct backends (one file each) register on import; a missing package only removes its backend.
+A new backend is one file: a :class:`QPBackend` subclass decorated with
+``@wipmpc.solvers.register("name")``.
 """
 
 from wipmpc.solvers.backend import Capabilities, QPBackend, QPResult
@@ -9,6 +11,7 @@ from wipmpc.solvers.registry import (
     Workspace,
     available_solvers,
     make_workspace,
+    register_workspace,
     solve_qp,
     sparse_solvers,
 )
@@ -19,6 +22,8 @@ for _module in ("quadprog_direct", "daqp_direct", "piqp_direct"):
     except ImportError:  # the solver package is not installed
         pass
 
+register = register_workspace
+
 __all__ = [
     "BACKENDS",
     "Capabilities",
@@ -27,6 +32,8 @@ __all__ = [
     "Workspace",
     "available_solvers",
     "make_workspace",
+    "register",
+    "register_workspace",
     "solve_qp",
     "sparse_solvers",
 ]

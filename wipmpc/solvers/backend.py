@@ -4,7 +4,7 @@ The controller chooses the QP it builds from a backend's :class:`Capabilities` (
 the condensed QP in w-variables; sparse: the multistage formulation; opaque: the whole reference
 QP, once per step; warm start: an initial guess from the previous plan), never from the backend's
 name. A new backend is one file: a :class:`QPBackend` subclass registered with
-``@wipmpc.solvers.registry.register_workspace("name")``.
+``@wipmpc.solvers.register("name")``.
 """
 
 from __future__ import annotations
