@@ -1,2 +1,4 @@
-"""Experiments built on :func:`wipmpc.run.run_scenario`: the report, the horizon and push studies,
-randomized campaigns and the step-time benchmark."""
+"""Experiments built on :func:`wipmpc.run.run_scenario`.
+
+The report, the horizon and push studies, randomized campaigns and the step-time benchmark.
+"""

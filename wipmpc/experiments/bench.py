@@ -33,6 +33,7 @@ from wipmpc.ismpc.config import DEFAULT_SOLVER
 from wipmpc.ismpc.controller import ISMPC, Plan
 from wipmpc.problem import Problem, build_problem
 from wipmpc.scenarios.schema import load_scenario
+from wipmpc.solvers.backend import QPBackend
 from wipmpc.summary import jsonable
 
 BASELINE_SOLVER = "quadprog"
@@ -158,13 +159,16 @@ def run_case(case: BenchCase, steps: int | None = None, check_every: int = 10) -
     return row
 
 
-def _baseline_workspace(case: BenchCase) -> object | None:
+def _baseline_workspace(case: BenchCase) -> QPBackend | None:
     """The baseline's backend: the whole QP to ``case.solver`` through qpsolvers (None otherwise)."""
     if not case.baseline:
         return None
+    from wipmpc.solvers.backend import Capabilities
     from wipmpc.solvers.registry import FunctionWorkspace, _qpsolvers_backend
 
-    return FunctionWorkspace(f"{case.solver} (qpsolvers)", _qpsolvers_backend(case.solver))
+    workspace = FunctionWorkspace(f"{case.solver} (qpsolvers)", _qpsolvers_backend(case.solver))
+    workspace.capabilities = Capabilities(opaque=True)  # no warm start: quadprog takes none
+    return workspace
 
 
 def default_cases(
@@ -354,7 +358,9 @@ def conditioning(scenario: str, horizons: Iterable[int], at_step: int = 100) -> 
             row["cond_KKT_condensed_scaled"] = _equilibrated_cond(kkt)
             norms = np.linalg.norm(a.reshape(N, n_u), axis=1)
             row["stability_row_spread"] = float(norms.max() / norms[norms > 0].min())
-        P, A = sq.H.toarray(), sq.A.toarray()
+        H_sparse: Any = sq.H  # scipy.sparse
+        A_sparse: Any = sq.A
+        P, A = H_sparse.toarray(), A_sparse.toarray()
         kkt = np.block([[P, A.T], [A, np.zeros((A.shape[0], A.shape[0]))]])
         row["cond_KKT_sparse"] = float(np.linalg.cond(kkt))
         row["cond_KKT_sparse_scaled"] = _equilibrated_cond(kkt)

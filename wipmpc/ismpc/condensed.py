@@ -66,7 +66,7 @@ class _InputsQP:
 
     def build(self) -> QP:
         N, n_u, _ = self.Psi_inv.shape
-        D_inv = np.zeros((N, n_u, N, n_u))
+        D_inv: np.ndarray = np.zeros((N, n_u, N, n_u))
         idx = np.arange(N)
         D_inv[idx, :, idx, :] = self.Psi_inv
         D_inv = D_inv.reshape(N * n_u, N * n_u)
@@ -130,7 +130,7 @@ class CondensedProblem:
 
         An opaque workspace (a user's backend function) gets :meth:`full_qp`, as on the reference path.
         """
-        if getattr(workspace, "opaque", False):
+        if workspace.capabilities.opaque:
             full = self.full_qp()
             warm = None if warm_start is None else np.r_[self._in_inputs(warm_start), np.zeros(self.n_slack)]
             return workspace.solve(full, warm), full

@@ -42,6 +42,7 @@ from wipmpc.ismpc.stability import TerminalPitch, terminal_pitch_closed_form
 from wipmpc.references.trajectories import Reference
 from wipmpc.robot.description import Robot
 from wipmpc.solvers import make_workspace, sparse_solvers
+from wipmpc.solvers.backend import QPBackend
 from wipmpc.solvers.lazy import LazyRowsWorkspace
 from wipmpc.solvers.registry import check_solver
 from wipmpc.tasks.task import Task
@@ -109,7 +110,7 @@ class ISMPC:
     """
 
     def __init__(
-        self, robot: Robot, task: Task, reference: Reference, config: ISMPCConfig, workspace: object | None = None
+        self, robot: Robot, task: Task, reference: Reference, config: ISMPCConfig, workspace: QPBackend | None = None
     ) -> None:
         check_solver(config.solver)
         self.robot = robot
@@ -118,15 +119,15 @@ class ISMPC:
         self.config = config
         self.pitch = BatchPitchDynamics(robot)
         self._workspace = make_workspace(config.solver) if workspace is None else workspace
-        if config.formulation == "sparse" and not self._workspace.sparse:
+        if config.formulation == "sparse" and not self._workspace.capabilities.sparse:
             raise ConfigError(
                 "ISMPCConfig.solver",
                 f"'{config.solver}' takes dense matrices only; the sparse formulation needs one of: "
                 + ", ".join(sparse_solvers()),
             )
         # only solvers that start from a guess get one (quadprog and DAQP's workspace do not)
-        self._uses_warm_start = getattr(self._workspace, "uses_warm_start", True)
-        if config.formulation == "condensed" and config.lazy_rows and not getattr(self._workspace, "opaque", False):
+        self._uses_warm_start = self._workspace.capabilities.warm_start
+        if config.formulation == "condensed" and config.lazy_rows and not self._workspace.capabilities.opaque:
             self._workspace = LazyRowsWorkspace(self._workspace)
         self._builder = make_builder(robot, config, self._workspace)
         self._previous: Trajectory | None = None
@@ -182,8 +183,10 @@ class ISMPC:
         return plan
 
     def _plan(self, t: float, state: RobotState) -> Plan:
-        """Eqs. (8)-(17) from batched evaluations and the QP builder made once (tests compare it with
-        the straightforward per-stage construction of ``tests/oracles.py``)."""
+        """Eqs. (8)-(17) from batched evaluations and the QP builder made once.
+
+        The tests compare it with the straightforward per-stage construction of ``tests/oracles.py``.
+        """
         cfg, robot, pitch = self.config, self.robot, self.pitch
         N, dt = cfg.horizon, cfg.dt
         q, nu = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
@@ -319,13 +322,13 @@ class ISMPC:
         return rollout(q, nu, np.zeros((N, n_u)), model, dt)
 
 
-def make_builder(robot: Robot, config: ISMPCConfig, workspace: object) -> CondensedQPBuilder | SparseQPBuilder:
+def make_builder(robot: Robot, config: ISMPCConfig, workspace: QPBackend) -> CondensedQPBuilder | SparseQPBuilder:
     """The QP builder of the configured formulation, in the variables that suit the backend."""
     if config.formulation == "sparse":
         return SparseQPBuilder(robot, config)
     # w-variables pay off for solvers with native bounds that see every row; with lazy rows the
     # torque limits are better left as rows, which can stay out of the solver (bounds cannot).
-    bounds = bool(getattr(workspace, "prefers_bounds", False)) and not config.lazy_rows
+    bounds = workspace.capabilities.native_bounds and not config.lazy_rows
     return CondensedQPBuilder(
         robot.n_u, robot.nq, robot.nv, robot.tau_limit, config, bounds=bounds, actuated_names=robot.actuated_names
     )

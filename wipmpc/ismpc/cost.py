@@ -100,9 +100,11 @@ class CondensedCost:
             J: Task Jacobians at q̄^{k+i}, i = 1..N, shape (N, m, 3 + n_a).
             h: Task values at q̄^{k+i}, shape (N, m).
             v_phi_bar: v̄_φ^{k+i}, shape (N,) (v_φ is not linear in U: taken from the auxiliary trajectory).
-            r_d, r_d_dot: Reference at t_{k+i}, shape (N, m).
+            r_d: Reference at t_{k+i}, shape (N, m).
+            r_d_dot: Its derivative, shape (N, m).
             nu_lin0: (v, ω, v_a) at t_k.
-            q_a0, v_a0: Arm posture and speeds at t_k.
+            q_a0: Arm posture at t_k.
+            v_a0: Arm speeds at t_k.
         """
         cfg = self.cfg
         nv = J.shape[2]

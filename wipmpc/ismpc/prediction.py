@@ -121,8 +121,10 @@ def _phi1(z: np.ndarray) -> np.ndarray:
 
 
 def horizon_model(lin: StackedLinearization, dt: float, N: int) -> HorizonModel:
-    """Eq. (9) at the auxiliary samples i = 0..N−1 (the paper's piecewise time-invariant model), discretized
-    exactly (zero-order hold), from the first N stacked linearizations."""
+    """Eq. (9) at the auxiliary samples i = 0..N−1, discretized exactly (zero-order hold).
+
+    The paper's piecewise time-invariant model, from the first N stacked linearizations.
+    """
     Phi, Gamma = zoh_closed_form(lin.A[:N], dt)
     return HorizonModel(
         A=lin.A[:N],
@@ -139,7 +141,8 @@ def rollout(q0: np.ndarray, nu0: np.ndarray, U: np.ndarray, model: HorizonModel,
     """Predicted states x^{k+i|k}, i = 0..N, from the current state and inputs U (shape (N, n_u)).
 
     v, ω, v_a, q_a follow the double integrator exactly (cumulative sums); η follows the discretized
-    eq. (9) (a recursion on Python floats); (x, y, θ) follow eq. (1) with a midpoint rule."""
+    eq. (9) (a recursion on Python floats); (x, y, θ) follow eq. (1) with a midpoint rule.
+    """
     N = U.shape[0]
     q = np.empty((N + 1, q0.size))
     nu = np.empty((N + 1, nu0.size))
@@ -162,7 +165,7 @@ def rollout(q0: np.ndarray, nu0: np.ndarray, U: np.ndarray, model: HorizonModel,
     phi = model.Phi.reshape(N, 4).tolist()
     drv = drive.tolist()
     e0, e1 = float(q0[3]), float(nu0[2])
-    out = [None] * N
+    out: list[tuple[float, float]] = [(0.0, 0.0)] * N
     for i in range(N):
         p00, p01, p10, p11 = phi[i]
         d0, d1 = drv[i]

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Protocol
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from wipmpc.dynamics.reduced_model import RobotState
+from wipmpc.registry import Registry
+
+if TYPE_CHECKING:
+    from wipmpc.problem import Problem
 
 
 class Plant(Protocol):
@@ -29,8 +34,24 @@ class Plant(Protocol):
         """The current state."""
 
     def set_external_force(self, frame: str, force_world: np.ndarray) -> None:
-        """Applies a force [N] in world axes at the origin of ``frame`` (a frame or body name of the
-        URDF, or a hand label), held over the following steps until set again (zero removes it)."""
+        """Applies a force [N] in world axes at the origin of ``frame``, held until set again.
+
+        ``frame`` is a frame or body name of the URDF, or a hand label; the force acts over the
+        following steps until set again (zero removes it).
+        """
 
     def close(self) -> None:
         """Frees resources."""
+
+
+PlantFactory = Callable[["Problem"], Plant]
+"""Builds the plant of a problem: the robot (with the scenario's model mismatch and payload) in it."""
+
+PLANTS: Registry[PlantFactory] = Registry("plant")
+"""Plant factories by the name used in scenario files (``[simulation] plant``) and ``--plant``.
+
+A new plant is one file with ``@wipmpc.plants.register("name")`` on its factory; a plant with an
+optional dependency imports it inside the factory, so that the name is listed without it.
+"""
+
+register = PLANTS.register

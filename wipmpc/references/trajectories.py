@@ -2,22 +2,14 @@
 
 from __future__ import annotations
 
-import abc
 from dataclasses import dataclass, field
 
 import numpy as np
 
-
-class Reference(abc.ABC):
-    """A desired task trajectory; ``dim`` is its task dimension m."""
-
-    dim: int = 0
-
-    @abc.abstractmethod
-    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(r_d(t), ṙ_d(t)) for an array of times, each of shape (len(t), m)."""
+from wipmpc.references.base import Reference, register
 
 
+@register("sine")
 @dataclass(frozen=True)
 class Sine(Reference):
     """Ground sine (Sect. V-A): x_d = x0 + speed t, y_d = y0 + amplitude sin(2π (x_d − x0) / wavelength).
@@ -36,6 +28,7 @@ class Sine(Reference):
     dim: int = field(default=2, init=False)
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r_d(t), ṙ_d(t)), each of shape (len(t), m)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         k = 2 * np.pi / self.wavelength
         s = self.speed * t
@@ -44,6 +37,7 @@ class Sine(Reference):
         return r, rd
 
 
+@register("circle")
 @dataclass(frozen=True)
 class Circle(Reference):
     """Circle at constant speed in a plane through ``center`` (ground circle when m = 2).
@@ -64,6 +58,7 @@ class Circle(Reference):
 
     @property
     def dim(self) -> int:  # type: ignore[override]
+        """The task dimension m: that of the centre (2 on the ground, 3 for a hand)."""
         return len(self.center)
 
     def _axes(self) -> tuple[int, int]:
@@ -72,6 +67,7 @@ class Circle(Reference):
         return {"x": (1, 2), "y": (0, 2), "z": (0, 1)}[self.normal]
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r_d(t), ṙ_d(t)), each of shape (len(t), m)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         w = 2 * np.pi / self.period
         ang = self.phase + w * t
@@ -85,6 +81,7 @@ class Circle(Reference):
         return r, rd
 
 
+@register("helix")
 @dataclass(frozen=True)
 class Helix(Reference):
     """Helix about a vertical axis: a horizontal circle whose height rises steadily.
@@ -107,6 +104,7 @@ class Helix(Reference):
     dim: int = field(default=3, init=False)
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r_d(t), ṙ_d(t)), each of shape (len(t), m)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         w = 2 * np.pi / self.period
         ang = self.phase + w * t
@@ -123,6 +121,7 @@ class Helix(Reference):
         return r, rd
 
 
+@register("setpoint")
 @dataclass(frozen=True)
 class SetPoint(Reference):
     """A fixed target (ground point or hand position), reached from wherever the robot starts.
@@ -135,14 +134,17 @@ class SetPoint(Reference):
 
     @property
     def dim(self) -> int:  # type: ignore[override]
+        """The task dimension m: that of the target (2 on the ground, 3 for a hand)."""
         return len(self.target)
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r_d(t), ṙ_d(t)), each of shape (len(t), m)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         r = np.tile(np.asarray(self.target, dtype=float), (t.size, 1))
         return r, np.zeros_like(r)
 
 
+@register("line")
 @dataclass(frozen=True)
 class Line(Reference):
     """A straight line at constant velocity, with an optional sinusoid superposed on it.
@@ -167,9 +169,11 @@ class Line(Reference):
 
     @property
     def dim(self) -> int:  # type: ignore[override]
+        """The task dimension m: that of the start (2 on the ground, 3 for a hand)."""
         return len(self.start)
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r_d(t), ṙ_d(t)), each of shape (len(t), m)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         v = np.asarray(self.velocity, dtype=float)
         r = np.asarray(self.start, dtype=float)[None, :] + t[:, None] * v[None, :]

@@ -1,6 +1,7 @@
-"""Randomized robustness campaigns: a campaign file (:mod:`.spec`), run i drawn from its seed
-(:mod:`.sampling`), runs executed on a process pool or a Dask cluster (:mod:`.execute`), and the
-table of results (:mod:`.aggregate`). See :mod:`wipmpc.experiments.campaign.spec` for the file.
+"""Randomized robustness campaigns.
+
+A campaign file (:mod:`.spec`), run i drawn from its seed (:mod:`.sampling`), runs executed on a
+process pool or a Dask cluster (:mod:`.execute`), and the table of results (:mod:`.aggregate`).
 """
 
 from wipmpc.experiments.campaign.aggregate import aggregate, deterministic_view, format_markdown, format_table

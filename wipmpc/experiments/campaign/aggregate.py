@@ -10,13 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from wipmpc.disturbances import DIRECTIONS
 from wipmpc.experiments.campaign.spec import Campaign
 from wipmpc.experiments.files import write_json_atomic, write_text_atomic
-
-PLANTS = ("reduced", "mujoco")
-PUSH_DIRECTIONS = ("random", "forward_backward", "any", *DIRECTIONS)
-_RUN_FILE = "run-{:05d}.json"
 
 
 def _percentiles(values: list[float]) -> dict[str, float | None]:

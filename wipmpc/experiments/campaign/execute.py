@@ -1,5 +1,8 @@
-"""Executing a campaign's runs: one run through :func:`wipmpc.run.run_scenario`, a process pool or a Dask
-cluster, each record written atomically as it completes (resume skips the runs that are there)."""
+"""Executing a campaign's runs.
+
+One run through :func:`wipmpc.run.run_scenario`, on a process pool or a Dask cluster, each record
+written atomically as it completes (resume skips the runs that are there).
+"""
 
 from __future__ import annotations
 
@@ -12,7 +15,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from wipmpc.disturbances import DIRECTIONS
 from wipmpc.errors import ConfigError
 from wipmpc.experiments.campaign.aggregate import aggregate, write_tables
 from wipmpc.experiments.campaign.sampling import RunSpec, reproduce_command, sample_run
@@ -20,8 +22,6 @@ from wipmpc.experiments.campaign.spec import Campaign
 from wipmpc.experiments.files import load_done, write_json_atomic
 from wipmpc.summary import jsonable
 
-PLANTS = ("reduced", "mujoco")
-PUSH_DIRECTIONS = ("random", "forward_backward", "any", *DIRECTIONS)
 _RUN_FILE = "run-{:05d}.json"
 
 

@@ -13,10 +13,6 @@ from wipmpc.disturbances import DIRECTIONS, Disturbances, Push, SensorNoise
 from wipmpc.experiments.campaign.spec import Campaign
 from wipmpc.robot.perturbation import ModelPerturbation
 
-PLANTS = ("reduced", "mujoco")
-PUSH_DIRECTIONS = ("random", "forward_backward", "any", *DIRECTIONS)
-_RUN_FILE = "run-{:05d}.json"
-
 
 @dataclass(frozen=True)
 class RunSpec:
