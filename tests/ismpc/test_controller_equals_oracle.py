@@ -27,14 +27,11 @@ from wipmpc.ismpc.prediction import (
     zoh_closed_form,
     zoh_discretize,
 )
-from wipmpc.ismpc.qp import QP, SoftRows, solve_with_soft_rows, with_soft_rows
 from wipmpc.ismpc.stability import stability_row, terminal_pitch, terminal_pitch_closed_form
 from wipmpc.ismpc.state_limits import LimitRowsBuilder, limit_rows
 from wipmpc.plants.reduced import ReducedModelPlant
 from wipmpc.problem import build_problem
 from wipmpc.scenarios.schema import load_scenario
-from wipmpc.solvers import make_workspace
-from wipmpc.solvers.lazy import LazyRowsWorkspace, equality_constrained_minimizer
 from wipmpc.solvers.registry import available_solvers
 
 SCENARIOS = ["navigation-sine", "helix"]
@@ -95,7 +92,7 @@ def _model(rng: np.random.Generator, N: int, n_u: int) -> HorizonModel:
     return HorizonModel(A, B, f_bar, Phi, Gamma, Psi_inv, rng.normal(size=(N, n_u)))
 
 
-def test_fast_rollout_and_stability_row_equal_reference(robot):
+def test_rollout_and_stability_row_equal_the_per_stage_construction(robot):
     rng = np.random.default_rng(2)
     N = 25
     model = _model(rng, N, robot.n_u)
@@ -159,68 +156,6 @@ def test_limit_rows_builder_equals_limit_rows(problem, robot):
         assert builder.names == ref.names
 
 
-def _random_qp(rng: np.random.Generator, n: int, m: int, tight: float) -> QP:
-    """A feasible QP (x0 satisfies every row with margin ∝ tight) whose unconstrained optimum is far."""
-    M = rng.normal(size=(n, n))
-    G = rng.normal(size=(m, n))
-    A = rng.normal(size=(1, n))
-    x0 = rng.normal(size=n)
-    return QP(
-        H=M @ M.T + n * np.eye(n),
-        g=rng.normal(size=n) * 10 * n,
-        G=G,
-        h=G @ x0 + np.abs(rng.normal(size=m)) * tight,
-        A=A,
-        b=A @ x0,
-    )
-
-
-@pytest.mark.parametrize("solver", [s for s in ("quadprog", "daqp") if s in available_solvers()])
-def test_lazy_rows_give_the_full_solution(solver):
-    """Constraint generation returns the QP's solution and multipliers, active rows or none."""
-    rng = np.random.default_rng(6)
-    lazy = LazyRowsWorkspace(make_workspace(solver))
-    plain = make_workspace(solver)
-    for tight in (100.0, 1.0, 0.1):  # no active row, a few, many
-        for _ in range(4):
-            qp = _random_qp(rng, 30, 80, tight)
-            ref, got = plain.solve(qp), lazy.solve(qp)
-            assert ref.ok and got.ok
-            np.testing.assert_allclose(got.x, ref.x, rtol=1e-9, atol=1e-9)
-            np.testing.assert_allclose(got.z, ref.z, rtol=1e-6, atol=1e-7)
-            assert qp.max_violation(got.x) < 1e-9
-    lazy.solve(qp)
-    assert lazy.rounds == 1  # the same QP again: the remembered active rows are all it needs
-
-
-def test_equality_constrained_minimizer_satisfies_kkt():
-    rng = np.random.default_rng(7)
-    qp = _random_qp(rng, 20, 0, 1.0)
-    qp = QP(H=qp.H, g=qp.g, A=rng.normal(size=(3, 20)), b=rng.normal(size=3))
-    r = equality_constrained_minimizer(qp)
-    np.testing.assert_allclose(qp.H @ r.x + qp.g + qp.A.T @ r.y, 0.0, atol=1e-10)
-    np.testing.assert_allclose(qp.A @ r.x, qp.b, atol=1e-12)
-
-
-def test_slack_screening_is_exact():
-    """Slacks fixed at zero first: same solution as the soft QP, whether a limit binds or not."""
-    rng = np.random.default_rng(8)
-    ws = make_workspace("daqp")
-    n = 12
-    for rhs_scale, rho1 in ((5.0, 1e4), (-0.5, 1e4), (-0.5, 1e-2)):  # slack idle / binding hard / cheap slack
-        base = _random_qp(rng, n, 6, 5.0)
-        C = rng.normal(size=(8, n))
-        P = np.zeros((8, 2))
-        P[:4, 0] = P[4:, 1] = 1.0
-        soft = SoftRows(C, P, rhs_scale + 0.1 * rng.normal(size=8), rho1, 10.0)
-        full = with_soft_rows(base, C, P, soft.d, soft.rho1, soft.rho2)
-        ref = ws.solve(full)
-        hard = QP(base.H, base.g, np.vstack([base.G, C]), np.r_[base.h, soft.d], base.A, base.b)
-        got, _ = solve_with_soft_rows(ws, hard, soft, base.G.shape[0])
-        assert ref.ok and got.ok
-        np.testing.assert_allclose(got.x, ref.x, rtol=1e-8, atol=1e-8)
-
-
 # --- end to end ---------------------------------------------------------------------------------
 
 
@@ -250,7 +185,7 @@ FAST_VARIANTS = {
 
 
 @pytest.mark.parametrize("variant", sorted(FAST_VARIANTS))
-def test_fast_path_equals_reference_path(problem, variant):
+def test_controller_plans_equal_the_oracle_on_the_same_states(problem, variant):
     """Same states, same auxiliary trajectories: the same QP solutions, so the same torques."""
     ref_cfg = dataclasses.replace(problem.config, solver="quadprog")
     fast_cfg = dataclasses.replace(problem.config, **FAST_VARIANTS[variant])
@@ -307,7 +242,7 @@ def test_binding_state_limits_same_on_every_path():
             np.testing.assert_allclose(plans["sparse"][k].slack, ref.slack, atol=1e-6)
 
 
-def test_default_config_is_the_fast_path(problem):
+def test_default_config_is_condensed_with_constraint_generation(problem):
     assert problem.config.formulation == "condensed" and problem.config.lazy_rows
 
 
@@ -350,18 +285,6 @@ def test_sparse_formulation_closed_loop(name, bound):
     assert s.torque_limit_violations == 0
 
 
-def test_fast_plant_dynamics_equal_reference(robot):
-    """The plant's eq. (2) evaluation (fewer copies, Cholesky solve) is the same function."""
-    rng = np.random.default_rng(9)
-    plant = ReducedModelPlant(robot)
-    for _ in range(20):
-        q, nu = random_state(rng, robot)
-        tau = rng.normal(size=robot.n_u)
-        fast, ref = plant._deriv(q, nu, tau), plant._deriv_reference(q, nu, tau)
-        np.testing.assert_allclose(fast[0], ref[0], rtol=1e-14, atol=1e-15)
-        np.testing.assert_allclose(fast[1], ref[1], rtol=1e-12, atol=1e-12)
-
-
 def test_pitch_regulation_cost_on_every_path(problem):
     """The optional W_pitch term (the horizon study's baseline) is in the fast and sparse QPs too."""
     base = dataclasses.replace(problem.config, W_pitch=2.0)
@@ -377,51 +300,3 @@ def test_pitch_regulation_cost_on_every_path(problem):
         np.testing.assert_allclose(plans["fast"][k].tau_commanded, ref.tau_commanded, atol=1e-9)
         if "sparse" in plans:
             np.testing.assert_allclose(plans["sparse"][k].tau_commanded, ref.tau_commanded, atol=1e-6)
-
-
-def test_bench_json_rows(tmp_path):
-    """`wipmpc bench --json` writes one row per case with the fields of issue 4 (no timing asserted)."""
-    import json
-
-    from click.testing import CliRunner
-
-    from wipmpc.cli import main
-
-    out = tmp_path / "bench.json"
-    res = CliRunner().invoke(
-        main, ["bench", "navigation-sine", "--steps", "4", "--horizon", "10", "--check-every", "2", "--json", str(out)]
-    )
-    assert res.exit_code == 0, res.output
-    rows = json.loads(out.read_text())["rows"]
-    assert [r["baseline"] for r in rows].count(True) == 1
-    assert {(r["solver"], r["formulation"]) for r in rows} >= {("quadprog", "condensed"), ("piqp", "sparse")}
-    for r in rows:
-        for key in ("scenario", "solver", "formulation", "horizon", "baseline", "ratio_to_baseline"):
-            assert key in r
-        for key in ("total_ms", "linearization_ms", "build_ms", "solve_ms"):
-            assert set(r[key]) == {"median", "p99", "max"}
-            assert r["status"] in ("ok", "off-track")  # balanced; 4 steps end before the transient
-        if not r["baseline"]:
-            assert r["tau_error_max_nm"] < 1e-6
-
-
-def test_reduced_qp_through_its_dual():
-    """The dual route (backend on the multipliers, the LAPACK factor of H reused) gives the primal answer."""
-    from scipy.linalg import lapack
-
-    from wipmpc.solvers.lazy import dual_of_reduced
-
-    rng = np.random.default_rng(10)
-    ws = make_workspace("daqp")
-    for tight in (1.0, 0.01):
-        qp = _random_qp(rng, 25, 6, tight)
-        R = lapack.dpotrf(qp.H, lower=0, clean=1)[0]
-        got, ref = dual_of_reduced(qp, R, ws), ws.solve(qp)
-        assert got.ok and ref.ok
-        np.testing.assert_allclose(got.x, ref.x, rtol=1e-8, atol=1e-8)
-        np.testing.assert_allclose(got.z, ref.z, rtol=1e-6, atol=1e-7)
-    # dependent rows: the dual has no unique answer and is refused (the primal route takes over)
-    qp = _random_qp(rng, 25, 3, 1.0)
-    qp = QP(qp.H, qp.g, np.vstack([qp.G, qp.G[:1]]), np.r_[qp.h, qp.h[:1]], qp.A, qp.b)
-    R = lapack.dpotrf(qp.H, lower=0, clean=1)[0]
-    assert not dual_of_reduced(qp, R, ws).ok

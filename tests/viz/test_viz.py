@@ -14,7 +14,7 @@ from wipmpc.log import SimulationLog
 from wipmpc.viz import plots, strobe, video
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def read_png(path: Path) -> np.ndarray:
