@@ -24,7 +24,7 @@ def _invoke(*args: str):
 
 def test_run_writes_summary_series_and_plots(tmp_path: Path):
     out = tmp_path / "nav"
-    res = _invoke("run", "navigation-sine", "--duration", "1.0", "--out", str(out), "--quiet")
+    res = _invoke("run", "navigation-sine", "--duration", "1.0", "--transient", "0.5", "--out", str(out), "--quiet")
     assert res.exit_code == 0, res.output
     s = json.loads((out / "summary.json").read_text())
     for key in (
@@ -54,7 +54,9 @@ def test_run_writes_summary_series_and_plots(tmp_path: Path):
 
 
 def test_no_stability_constraint_reports_fell(tmp_path: Path):
-    res = _invoke("run", "helix", "--no-stability-constraint", "--duration", "3", "--out", str(tmp_path), "-q")
+    res = _invoke(
+        "run", "helix", "--no-stability-constraint", "--duration", "3", "--transient", "0", "--out", str(tmp_path), "-q"
+    )
     assert res.exit_code == 0
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["status"] == "fell" and s["fell"] and not s["stability_constraint"]
@@ -114,7 +116,7 @@ BAD_INPUTS = {
 @pytest.mark.parametrize("case", sorted(BAD_INPUTS))
 def test_bad_input_gives_one_line(tmp_path: Path, case: str):
     make, expected = BAD_INPUTS[case]
-    res = _invoke("run", make(tmp_path), "--duration", "0.1", "--out", str(tmp_path / "out"), "-q")
+    res = _invoke("run", make(tmp_path), "--duration", "0.1", "--transient", "0", "--out", str(tmp_path / "out"), "-q")
     assert res.exit_code == 2, res.output
     lines = [line for line in res.output.strip().splitlines() if line]
     assert len(lines) == 1, res.output

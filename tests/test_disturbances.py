@@ -121,7 +121,20 @@ def test_push_option_parsing():
 
 def test_unknown_push_body_is_one_line_error(tmp_path):
     result = CliRunner().invoke(
-        main, ["run", "navigation-sine", "--duration", "0.1", "-q", "--out", str(tmp_path), "--push", "0:5:0.1:nose"]
+        main,
+        [
+            "run",
+            "navigation-sine",
+            "--duration",
+            "0.1",
+            "--transient",
+            "0",
+            "-q",
+            "--out",
+            str(tmp_path),
+            "--push",
+            "0:5:0.1:nose",
+        ],
     )
     assert result.exit_code == 2
     assert "Traceback" not in result.output
@@ -353,7 +366,9 @@ def test_disturbances_section_is_parsed(tmp_path):
 )
 def test_bad_disturbances_section_is_one_line_error(tmp_path, extra, expected):
     path = _scenario_file(tmp_path, "\n" + extra)
-    result = CliRunner().invoke(main, ["run", str(path), "--duration", "0.1", "-q", "--out", str(tmp_path / "o")])
+    result = CliRunner().invoke(
+        main, ["run", str(path), "--duration", "0.1", "--transient", "0", "-q", "--out", str(tmp_path / "o")]
+    )
     assert result.exit_code == 2, result.output
     assert "Traceback" not in result.output
     lines = result.output.strip().splitlines()
@@ -373,7 +388,7 @@ def test_bad_disturbances_section_is_one_line_error(tmp_path, extra, expected):
 )
 def test_bad_run_options_are_one_line_errors(tmp_path, args):
     result = CliRunner().invoke(
-        main, ["run", "navigation-sine", "--duration", "0.1", "-q", "--out", str(tmp_path), *args]
+        main, ["run", "navigation-sine", "--duration", "0.1", "--transient", "0", "-q", "--out", str(tmp_path), *args]
     )
     assert result.exit_code == 2, result.output
     assert "Traceback" not in result.output
@@ -390,6 +405,8 @@ def test_run_options_reach_the_summary(tmp_path):
             "navigation-sine",
             "--duration",
             "0.2",
+            "--transient",
+            "0",
             "-q",
             "--out",
             str(tmp_path),

@@ -48,6 +48,10 @@ if TYPE_CHECKING:
     from wipmpc.scenarios.schema import Table
 
 DIRECTIONS = ("forward", "backward", "left", "right")
+NOISE_WHY = "standard deviations [m, rad, m/s, rad/s] or their scale"
+COM_WHY = "a shift of the centre of mass [m], within the robot"
+SCALE_WHY = "a factor on the model"
+FORCE_WHY = "beyond any push a ~50 kg robot can meet [N]"
 
 #: Standard deviations of the measurement noise at ``noise = 1``, per component of
 #: q = (x [m], y [m], θ, φ, q_a... [rad]): odometry-grade position, IMU-grade pitch, encoder-grade joints.
@@ -74,6 +78,7 @@ class Push:
     duration_s: float
     direction: str | tuple[float, float] = "forward"
     body: str = "torso"
+    origin: str = field(default="", compare=False, repr=False)  # the file key or option, for messages
 
     @property
     def impulse_ns(self) -> float:
@@ -194,31 +199,32 @@ class Disturbances:
 
 def disturbances_from_table(tab: Table) -> Disturbances:
     """Validates a ``[disturbances]`` table (see the module docstring); unknown keys are errors."""
-    seed = tab.number("seed", 0, integer=True, nonnegative=True)
-    delay = tab.number("delay_steps", 0, integer=True, nonnegative=True)
+    from wipmpc.scenarios import checks as ck
+
+    seed = ck.bounded(tab, "seed", 0, 0, ck.MAX_SEED, "a 64-bit seed", integer=True, nonnegative=True)
+    delay = ck.bounded(tab, "delay_steps", 0, 0, ck.MAX_DELAY_STEPS, "whole control steps", integer=True)
     noise = SensorNoise()
     if tab.has("noise"):
         if isinstance(tab.raw["noise"], dict):
             nt = tab.table("noise")
             noise = SensorNoise(
-                scale=nt.number("scale", 0.0, nonnegative=True),
-                q_std=_tuple_or_number(nt.numbers("q", None, nonnegative=True)),
-                nu_std=_tuple_or_number(nt.numbers("nu", None, nonnegative=True)),
+                scale=ck.bounded(nt, "scale", 0.0, 0, ck.MAX_SCALE, NOISE_WHY, nonnegative=True),
+                q_std=_tuple_or_number(ck.bounded(nt, "q", None, 0, 10.0, NOISE_WHY, many=True, nonnegative=True)),
+                nu_std=_tuple_or_number(ck.bounded(nt, "nu", None, 0, 10.0, NOISE_WHY, many=True, nonnegative=True)),
             )
             nt.finish()
         else:
-            noise = SensorNoise(scale=tab.number("noise", nonnegative=True))
+            noise = SensorNoise(scale=ck.bounded(tab, "noise", None, 0, ck.MAX_SCALE, NOISE_WHY, nonnegative=True))
     mm = tab.table("mismatch")
-    com = mm.numbers("com_offset", [0.0, 0.0, 0.0], size=3, allow_scalar=False)
+    com = ck.bounded(mm, "com_offset", [0.0, 0.0, 0.0], -1.0, 1.0, COM_WHY, many=True, size=3, allow_scalar=False)
     mismatch = {
-        "mass_scale": mm.number("mass_scale", 1.0, positive=True),
-        "inertia_scale": mm.number("inertia_scale", 1.0, positive=True),
-        "com_offset": tuple(com),
-        "wheel_radius_scale": mm.number("wheel_radius_scale", 1.0, positive=True),
+        key: ck.bounded(mm, key, 1.0, 0, ck.MAX_SCALE, SCALE_WHY, positive=True)
+        for key in ("mass_scale", "inertia_scale", "wheel_radius_scale")
     }
+    mismatch["com_offset"] = tuple(com)
     mm.finish()
     pl = tab.table("payload")
-    payload_mass = pl.number("mass", 0.0, nonnegative=True)
+    payload_mass = ck.bounded(pl, "mass", 0.0, 0, ck.MAX_MASS, "a payload [kg]", nonnegative=True)
     payload_frame = pl.string("frame", "right")
     pl.finish()
     raw_pushes = tab.get("push", [])
@@ -226,7 +232,8 @@ def disturbances_from_table(tab: Table) -> Disturbances:
         raise tab.error("push", "must be an array of tables ([[disturbances.push]])")
     pushes = []
     for k, raw in enumerate(raw_pushes):
-        pushes.append(_push_from_table(_sub(tab, raw, f"push[{k}]")))
+        sub = _sub(tab, raw, f"push[{k}]")
+        pushes.append(dataclasses.replace(_push_from_table(sub), origin=f"{sub.where}: [{sub.name}]"))
     tab.finish()
     return Disturbances(
         pushes=tuple(pushes),
@@ -248,11 +255,17 @@ def _tuple_or_number(value: Any) -> Any:
 
 
 def _push_from_table(t: Table) -> Push:
-    time_s = t.number("time", nonnegative=True)
-    duration = t.number("duration", 0.1, positive=True)
+    from wipmpc.scenarios import checks as ck
+
+    time_s = ck.bounded(t, "time", None, 0, 1e7, "a time in the run [s]", nonnegative=True)
+    duration = ck.bounded(t, "duration", 0.1, 0, 1e7, "a time in the run [s]", positive=True)
     if t.has("force") == t.has("impulse"):
         raise t.error("force", "give exactly one of force [N] and impulse [N·s]")
-    force = t.number("force", positive=True) if t.has("force") else t.number("impulse", positive=True) / duration
+    if t.has("force"):
+        force = ck.bounded(t, "force", None, 0, ck.MAX_FORCE, FORCE_WHY, positive=True)
+    else:
+        force = ck.bounded(t, "impulse", None, 0, ck.MAX_FORCE, FORCE_WHY, positive=True) / duration
+        ck.in_range(t._loc("impulse"), force, hi=ck.MAX_FORCE, why=f"impulse / duration is a force; {FORCE_WHY}")
     direction = t.get("direction", "forward")
     if isinstance(direction, str):
         direction = t.string("direction", "forward", choices=DIRECTIONS)
@@ -286,15 +299,17 @@ def parse_push_option(text: str) -> Push:
         raise ConfigError(where, f"TIME, FORCE_N and DURATION_S must be numbers ({e})") from e
     if not (math.isfinite(time_s) and time_s >= 0):
         raise ConfigError(where, f"TIME must be ≥ 0, got {parts[0]}")
-    if not (math.isfinite(duration) and duration > 0):
-        raise ConfigError(where, f"DURATION_S must be > 0, got {parts[2]}")
+    if not (math.isfinite(duration) and 0 < duration <= 1e7):
+        raise ConfigError(where, f"DURATION_S must be > 0 and ≤ 1e7 s, got {parts[2]}")
     if len(components) not in (1, 2) or not all(math.isfinite(c) for c in components) or not any(components):
         raise ConfigError(where, f"FORCE_N must be a nonzero number or FX,FY, got {parts[1]}")
+    if math.hypot(*components) > 1e5:
+        raise ConfigError(where, f"FORCE_N must be ≤ 1e5 N (beyond any push a ~50 kg robot can meet), got {parts[1]}")
     body = parts[3] if len(parts) > 3 and parts[3] else "torso"
     if len(components) == 2:
         if len(parts) == 5:
             raise ConfigError(where, "give a DIRECTION or a vector FX,FY, not both")
-        return Push(time_s, float(np.hypot(*components)), duration, (components[0], components[1]), body)
+        return Push(time_s, float(np.hypot(*components)), duration, (components[0], components[1]), body, where)
     force = components[0]
     if len(parts) == 5:
         if parts[4] not in DIRECTIONS:
@@ -302,7 +317,7 @@ def parse_push_option(text: str) -> Push:
         direction = parts[4] if force > 0 else _opposite(parts[4])
     else:
         direction = "forward" if force > 0 else "backward"
-    return Push(time_s, abs(force), duration, direction, body)
+    return Push(time_s, abs(force), duration, direction, body, where)
 
 
 def _opposite(direction: str) -> str:
@@ -325,8 +340,8 @@ def parse_noise_option(text: str, where: str = "--noise") -> SensorNoise:
             values = (float(text),)
     except ValueError as e:
         raise ConfigError(where, f"expected SCALE or Q_1,...,Q_nq/NU_1,...,NU_nv, got '{text}'") from e
-    if not all(math.isfinite(v) and v >= 0 for v in values):
-        raise ConfigError(where, f"standard deviations must be ≥ 0, got '{text}'")
+    if not all(math.isfinite(v) and 0 <= v <= 100 for v in values):
+        raise ConfigError(where, f"standard deviations (or their scale) must be in [0, 100], got '{text}'")
     if "/" in text:
         return SensorNoise(q_std=q, nu_std=nu)
     return SensorNoise(scale=values[0])
@@ -352,16 +367,18 @@ def with_overrides(
         ConfigError: A value is out of range (named by its command-line option).
     """
     checks = {
-        "--payload": (payload_kg, lambda v: v >= 0),
-        "--mass-scale": (mass_scale, lambda v: v > 0),
-        "--inertia-scale": (inertia_scale, lambda v: v > 0),
-        "--wheel-radius-scale": (wheel_radius_scale, lambda v: v > 0),
-        "--delay": (delay_steps, lambda v: v >= 0),
-        "--seed": (seed, lambda v: v >= 0),
+        "--payload": (payload_kg, lambda v: 0 <= v <= 1e3, "a mass in [0, 1000] kg"),
+        "--mass-scale": (mass_scale, lambda v: 0 < v <= 100, "a factor in (0, 100]"),
+        "--inertia-scale": (inertia_scale, lambda v: 0 < v <= 100, "a factor in (0, 100]"),
+        "--wheel-radius-scale": (wheel_radius_scale, lambda v: 0 < v <= 100, "a factor in (0, 100]"),
+        "--delay": (delay_steps, lambda v: 0 <= v <= 10_000, "whole control steps in [0, 10000]"),
+        "--seed": (seed, lambda v: 0 <= v <= 2**63 - 1, "a 64-bit seed ≥ 0"),
     }
-    for option, (value, ok) in checks.items():
+    for option, (value, ok, valid) in checks.items():
         if value is not None and not (math.isfinite(value) and ok(value)):
-            raise ConfigError(option, f"out of range: {value}")
+            raise ConfigError(option, f"out of range: {value} (valid: {valid})")
+    if com_offset is not None and not all(abs(v) <= 1.0 for v in com_offset):
+        raise ConfigError("--com-offset", f"each component must be within ±1 m, got {list(com_offset)}")
     changes = {
         "mass_scale": mass_scale,
         "inertia_scale": inertia_scale,

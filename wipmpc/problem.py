@@ -13,6 +13,7 @@ from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.state_limits import StateLimits
 from wipmpc.references import REFERENCE_TYPES, Reference
 from wipmpc.robot.description import Robot, load_robot
+from wipmpc.scenarios import checks
 from wipmpc.scenarios.schema import Scenario
 from wipmpc.solvers import sparse_solvers
 from wipmpc.solvers.registry import check_solver
@@ -95,7 +96,9 @@ def state_limits(robot: Robot, scenario: Scenario) -> StateLimits | None:
 def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     """Loads the robot and checks every size against it (weights, posture, reference dimension)."""
     where = str(scenario.source)
-    robot = robot or load_robot(scenario.robot, relative_to=scenario.source.parent)
+    robot = robot or load_robot(
+        scenario.robot, relative_to=scenario.source.parent, where=f"{where}: [robot] description"
+    )
     task = make_task(robot, scenario)
     reference = REFERENCE_TYPES[scenario.reference.type](**scenario.reference.params)
     if reference.dim != task.dim:
@@ -119,13 +122,19 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
             raise ConfigError(
                 where, f"[{section}] {key} needs {size} entries for this robot and task, got {len(value)}"
             )
-    check_solver(mpc.solver, f"{where}: [mpc] solver")
+    check_solver(mpc.solver, checks.where_of(scenario, "mpc.solver"))
     if mpc.formulation == "sparse" and mpc.solver not in sparse_solvers():
+        cli = [o for o in (scenario.origins.get(k) for k in ("mpc.formulation", "mpc.solver")) if o]
         raise ConfigError(
-            where,
-            f"[mpc] solver '{mpc.solver}' takes dense matrices only; formulation = \"sparse\" needs one of: "
+            " ".join(cli) if cli else where,
+            ("" if cli else "[mpc] ")
+            + f"solver '{mpc.solver}' takes dense matrices only; the sparse formulation needs one of: "
             + ", ".join(sparse_solvers()),
         )
+    checks.check_timing(scenario)
+    checks.check_horizon(scenario, robot.n_u)
+    for push in scenario.disturbances.pushes:  # bad names fail here, before the run
+        robot.frame_id(robot.hands.get(push.body, push.body), push.origin or f"{where}: [disturbances] push body")
     config = ISMPCConfig.make(
         task_dim=task.dim,
         n_a=robot.n_a,
@@ -143,4 +152,14 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         formulation=mpc.formulation,
         W_pitch=mpc.W_pitch,
     )
-    return Problem(scenario, robot, task, reference, config, initial_state(robot, scenario))
+    start = initial_state(robot, scenario)
+    checks.check_initial_pitch(scenario, float(start.q[3]))
+    limits = config.state_limits or state_limits(robot, _limits_on(scenario))
+    checks.check_posture(scenario, robot.actuated_names, start.q[4:], limits.q_a_lower, limits.q_a_upper)
+    return Problem(scenario, robot, task, reference, config, start)
+
+
+def _limits_on(scenario: Scenario) -> Scenario:
+    import dataclasses
+
+    return dataclasses.replace(scenario, state_limits=dataclasses.replace(scenario.state_limits, enabled=True))

@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from wipmpc.errors import ConfigError
+from wipmpc.scenarios.checks import MAX_STEPS
 
 
 def write_outputs(
@@ -75,6 +76,8 @@ def run_scenario(
     formulation: str | None = None,
     plots: bool = True,
     disturbances: dict | None = None,
+    transient: float | None = None,
+    max_steps: int | None = None,
 ) -> dict:
     """Loads, simulates, summarizes and writes one scenario; returns the summary.
 
@@ -106,7 +109,12 @@ def run_scenario(
         sim["duration"] = duration
     if plant is not None:
         sim["plant"] = plant
+    if transient is not None:
+        sim["transient"] = transient
+    if max_steps is not None:
+        sim["max_steps"] = max_steps
     scenario = scenario.with_overrides(mpc=mpc, simulation=sim)
+    scenario = _blame_options(scenario, solver is None, disturbances or {})
     if disturbances:
         import dataclasses
 
@@ -140,6 +148,30 @@ def run_scenario(
     if not quiet:
         click.echo(format_summary(summary))
     return summary
+
+
+_OPTIONS = {
+    "mpc.stability_constraint": "--no-stability-constraint",
+    "mpc.solver": "--solver",
+    "mpc.horizon": "--horizon",
+    "mpc.formulation": "--formulation",
+    "simulation.duration": "--duration",
+    "simulation.plant": "--plant",
+    "simulation.transient": "--transient",
+    "simulation.max_steps": "--max-steps",
+}
+
+
+def _blame_options(scenario, solver_implied: bool, disturbances: dict):
+    """Records which values the command line set, so that messages name the option."""
+    import dataclasses
+
+    origins = {key: option for key, option in _OPTIONS.items() if key in scenario.origins}
+    if solver_implied and "mpc.solver" in origins:
+        origins["mpc.solver"] = "--formulation"  # the sparse formulation picked the solver
+    if "delay_steps" in disturbances:
+        origins["disturbances.delay_steps"] = "--delay"
+    return dataclasses.replace(scenario, origins={**scenario.origins, **origins})
 
 
 def reported_limits(problem):
@@ -238,6 +270,8 @@ def format_summary(s: dict) -> str:
 @click.option("--solver", help="QP backend (see `wipmpc list`).")
 @click.option("--duration", type=float, help="Simulated time [s].")
 @click.option("--horizon", type=int, help="MPC horizon N.")
+@click.option("--transient", type=float, help="Time excluded from the tracking metrics [s] (< the duration).")
+@click.option("--max-steps", type=int, help=f"Largest number of control steps a run may take [default: {MAX_STEPS}].")
 @click.option("--plant", type=click.Choice(["reduced", "mujoco"]), help="Physics behind the simulation.")
 @click.option(
     "--formulation",
@@ -275,6 +309,8 @@ def run(
     solver: str | None,
     duration: float | None,
     horizon: int | None,
+    transient: float | None,
+    max_steps: int | None,
     plant: str | None,
     formulation: str | None,
     video: bool,
@@ -285,8 +321,12 @@ def run(
     """Simulate SCENARIO (a built-in name or a .toml file) and write results and plots."""
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise ConfigError("--duration", f"must be > 0, got {duration}")
-    if horizon is not None and horizon < 1:
-        raise ConfigError("--horizon", f"must be ≥ 1, got {horizon}")
+    if horizon is not None and not 1 <= horizon <= 1_000_000:
+        raise ConfigError("--horizon", f"must be ≥ 1 (and a QP that fits in memory), got {horizon}")
+    if transient is not None and not (math.isfinite(transient) and transient >= 0):
+        raise ConfigError("--transient", f"must be ≥ 0 s, got {transient}")
+    if max_steps is not None and not 1 <= max_steps <= 10**9:
+        raise ConfigError("--max-steps", f"must be in [1, 1e9], got {max_steps}")
     from wipmpc.disturbances import cli_overrides
 
     summary = run_scenario(
@@ -302,6 +342,8 @@ def run(
         formulation=formulation,
         plots=not no_plots,
         disturbances=cli_overrides(**disturbance_options),
+        transient=transient,
+        max_steps=max_steps,
     )
     if summary["status"] == "failed":
         raise SystemExit(1)

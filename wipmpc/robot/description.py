@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from wipmpc.errors import ConfigError, UnknownNameError
+from wipmpc.robot.urdf_quirks import UrdfInfo, parse_quietly, warn_quirks
 
 DATA_DIR = Path(__file__).parent / "data"
 
@@ -33,7 +34,8 @@ class JointMap:
         locked: Values [rad or m] of joints to lock; unnamed joints are locked at 0.
         wheel_radius: Override of R [m], or None to read the wheel's collision geometry.
         half_track: Override of a [m], or None to use the wheel joint origins.
-        torque_limits: Overrides of τ_M by joint name [N·m].
+        torque_limits: Overrides of τ_M by joint name [N·m] (the fix for a URDF's placeholder efforts).
+        velocity_limits: Overrides of the URDF's <limit velocity> by joint name [rad/s].
         source: The map file, for messages.
     """
 
@@ -47,6 +49,7 @@ class JointMap:
     half_track: float | None = None
     torque_limits: dict[str, float] | None = None
     source: str = "<code>"
+    velocity_limits: dict[str, float] | None = None
 
 
 def builtin_robots() -> list[str]:
@@ -54,11 +57,17 @@ def builtin_robots() -> list[str]:
     return sorted(p.stem for p in DATA_DIR.glob("*.toml"))
 
 
-def resolve_robot_file(name_or_path: str, relative_to: Path | None = None) -> Path:
+def resolve_robot_file(name_or_path: str, relative_to: Path | None = None, where: str = "") -> Path:
     """Returns the joint-map file of a built-in robot name or of a path.
+
+    Args:
+        name_or_path: A built-in robot name or a joint-map path.
+        relative_to: The folder a relative path is resolved from (the scenario file's).
+        where: Who named it (the scenario file and key), for messages.
 
     Raises:
         UnknownNameError: Neither a built-in name nor an existing file.
+        ConfigError: A path (with a folder or a .toml suffix) that does not exist.
     """
     if name_or_path in builtin_robots():
         return DATA_DIR / f"{name_or_path}.toml"
@@ -67,7 +76,16 @@ def resolve_robot_file(name_or_path: str, relative_to: Path | None = None) -> Pa
         path = relative_to / path
     if path.is_file():
         return path
-    raise UnknownNameError("robot", name_or_path, builtin_robots() + ["<path to a joint-map .toml>"])
+    if path.suffix == ".toml" or "/" in name_or_path or path.is_dir():
+        folder = (
+            f" (resolved from {relative_to})"
+            if relative_to is not None and not Path(name_or_path).is_absolute()
+            else ""
+        )
+        raise ConfigError(
+            where or name_or_path, f"no joint-map file {path}{folder}; built-in robots: {', '.join(builtin_robots())}"
+        )
+    raise UnknownNameError("robot", name_or_path, builtin_robots() + ["<path to a joint-map .toml>"], where)
 
 
 def _positive(where: str, key: str, value: object) -> float:
@@ -94,7 +112,8 @@ def load_joint_map(path: Path) -> JointMap:
 
 def joint_map_from_dict(raw: dict, base_dir: Path, where: str) -> JointMap:
     """Validates a joint map given as a dictionary (a TOML table)."""
-    known = {"urdf", "wheels", "actuated", "hands", "locked", "wheel_radius", "half_track", "torque_limits"}
+    known = {"urdf", "wheels", "actuated", "hands", "locked", "wheel_radius", "half_track"}
+    known |= {"torque_limits", "velocity_limits"}
     for key in raw:
         if key not in known:
             raise ConfigError(where, f"unknown key '{key}'; valid: {', '.join(sorted(known))}")
@@ -128,6 +147,13 @@ def joint_map_from_dict(raw: dict, base_dir: Path, where: str) -> JointMap:
         if not isinstance(limits, dict):
             raise ConfigError(where, "[torque_limits] must map joint names to numbers")
         limits = {k: _positive(where, f"torque_limits.{k}", v) for k, v in limits.items()}
+    speeds = raw.get("velocity_limits")
+    if speeds is not None:
+        if not isinstance(speeds, dict):
+            raise ConfigError(where, "[velocity_limits] must map joint names to numbers [rad/s]")
+        speeds = {k: _positive(where, f"velocity_limits.{k}", v) for k, v in speeds.items()}
+    if not all(isinstance(v, (int, float)) and np.isfinite(v) and abs(v) <= 100 for v in locked.values()):
+        raise ConfigError(where, "[locked] values must be finite joint positions within ±100 [rad or m]")
     radius = raw.get("wheel_radius")
     track = raw.get("half_track")
     return JointMap(
@@ -141,6 +167,7 @@ def joint_map_from_dict(raw: dict, base_dir: Path, where: str) -> JointMap:
         half_track=None if track is None else _positive(where, "half_track", track),
         torque_limits=limits,
         source=where,
+        velocity_limits=speeds,
     )
 
 
@@ -158,7 +185,12 @@ def _wheel_radius_from_urdf(urdf: Path, child_link: str, where: str) -> float:
                 for shape in ("cylinder", "sphere"):
                     geom = elem.find(f"geometry/{shape}")
                     if geom is not None and geom.get("radius") is not None:
-                        return float(geom.get("radius"))
+                        try:
+                            return float(geom.get("radius"))
+                        except ValueError as e:
+                            raise ConfigError(
+                                f"{urdf}: link '{child_link}'", f"{shape} radius '{geom.get('radius')}' is not a number"
+                            ) from e
     raise ConfigError(
         where, f"no cylinder or sphere geometry on wheel link '{child_link}' in {urdf.name}: set 'wheel_radius'"
     )
@@ -267,14 +299,14 @@ class Robot:
         return frame
 
 
-def load_robot(map_file: str | Path, relative_to: Path | None = None) -> Robot:
-    """Loads a robot from a built-in name or a joint-map file.
+def load_robot(map_file: str | Path, relative_to: Path | None = None, where: str = "") -> Robot:
+    """Loads a robot from a built-in name or a joint-map file (``where``: who named it, for messages).
 
     Raises:
         ConfigError: The map or the URDF is malformed, or names a joint/frame that is absent.
         UnknownNameError: The robot name is not built in and no such file exists.
     """
-    path = resolve_robot_file(str(map_file), relative_to)
+    path = resolve_robot_file(str(map_file), relative_to, where)
     return build_robot(load_joint_map(path))
 
 
@@ -286,30 +318,60 @@ def build_robot(jm: JointMap) -> Robot:
     if not jm.urdf_path.is_file():
         raise ConfigError(where, f"URDF file not found: {jm.urdf_path}")
     check_urdf_inertias(jm.urdf_path)
-    try:
-        fixed = pin.buildModelFromUrdf(str(jm.urdf_path))
-    except (ValueError, RuntimeError) as e:
-        raise ConfigError(str(jm.urdf_path), f"unreadable URDF ({str(e).splitlines()[0] if str(e) else e})") from e
+    info = UrdfInfo(jm.urdf_path)
+    fixed = parse_quietly(jm.urdf_path)
     joint_names = list(fixed.names)[1:]
 
     def joint_id(name: str) -> int:
         if name not in joint_names:
-            raise UnknownNameError("joint", name, joint_names, f"{where} ({jm.urdf_path.name})")
+            raise info.unknown_joint(name, joint_names, where)
         return int(fixed.getJointId(name))
 
     for name in list(jm.locked) + list(jm.actuated) + [jm.wheel_right, jm.wheel_left]:
         joint_id(name)
     if jm.wheel_right in jm.actuated or jm.wheel_left in jm.actuated or jm.wheel_right == jm.wheel_left:
         raise ConfigError(where, "the two wheels must be distinct joints, not listed in 'actuated'")
+    for name in (jm.wheel_right, jm.wheel_left):
+        info.check_wheel(name, where)
+    info.check_limits(jm.actuated)
 
-    # Wheel geometry in the root-link (body) frame at the neutral configuration.
+    # Lock every joint the map does not keep *before* any data is made: the data of a model with
+    # hundreds of joints takes gigabytes (500 extra links: 8.4 GB, 23 s); the reduced one is small.
+    keep = {jm.wheel_right, jm.wheel_left, *jm.actuated}
+    q_ref = pin.neutral(fixed)
+    lock_ids = []
+    locked_values: dict[str, float] = {}
+    for jid in range(1, fixed.njoints):
+        name = fixed.names[jid]
+        if name in keep:
+            continue
+        lock_ids.append(jid)
+        value = jm.locked.get(name, 0.0)
+        locked_values[name] = float(value)
+        j = fixed.joints[jid]
+        if j.nq == 1:
+            q_ref[j.idx_q] = value
+        elif j.nq == 2:  # continuous joint: (cos, sin)
+            q_ref[j.idx_q : j.idx_q + 2] = (np.cos(value), np.sin(value))
+        elif value != 0.0:
+            raise ConfigError(where, f"locked joint '{name}' has {j.nq} coordinates; only 1-dof joints take a value")
+    if lock_ids:
+        fixed = pin.buildReducedModel(fixed, lock_ids, q_ref)
+
+    # Wheel geometry in the root-link (body) frame with the locked joints at their values.
     data = fixed.createData()
     pin.forwardKinematics(fixed, data, pin.neutral(fixed))
     centres, axes = [], []
     for name in (jm.wheel_right, jm.wheel_left):
-        jid = joint_id(name)
+        jid = int(fixed.getJointId(name))
         if fixed.joints[jid].nv != 1:
             raise ConfigError(where, f"wheel joint '{name}' must be revolute or continuous")
+        if fixed.parents[jid] != 0:
+            raise ConfigError(
+                where,
+                f"wheel joint '{name}' hangs off the moving joint '{fixed.names[fixed.parents[jid]]}'; "
+                "a wheel must be attached to the root link through fixed or locked joints",
+            )
         oMi = data.oMi[jid]
         J = pin.computeJointJacobian(fixed, data, pin.neutral(fixed), jid)  # LOCAL
         axis_local = J[3:, fixed.joints[jid].idx_v]
@@ -352,26 +414,7 @@ def build_robot(jm: JointMap) -> Robot:
     body = base.addFrame(pin.Frame("wip_axle", j_pitch, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
     full = pin.appendModel(base, fixed, body, pin.SE3(np.eye(3), -p_axle))
     full.name = fixed.name
-
-    keep = {jm.wheel_right, jm.wheel_left, *jm.actuated}
-    q_ref = pin.neutral(full)
-    lock_ids = []
-    locked_values: dict[str, float] = {}
-    for jid in range(3, full.njoints):
-        name = full.names[jid]
-        if name in keep:
-            continue
-        lock_ids.append(jid)
-        value = jm.locked.get(name, 0.0)
-        locked_values[name] = float(value)
-        j = full.joints[jid]
-        if j.nq == 1:
-            q_ref[j.idx_q] = value
-        elif j.nq == 2:  # continuous joint: (cos, sin)
-            q_ref[j.idx_q : j.idx_q + 2] = (np.cos(value), np.sin(value))
-        elif value != 0.0:
-            raise ConfigError(where, f"locked joint '{name}' has {j.nq} coordinates; only 1-dof joints take a value")
-    model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
+    model = full
     q_pin_reference = pin.neutral(model)
 
     for name in jm.actuated:
@@ -415,6 +458,15 @@ def build_robot(jm: JointMap) -> Robot:
                 where, f"torque limit of '{name}' is {value}; set a positive <limit effort> or [torque_limits]"
             )
         tau_limit[k] = value
+    speeds = jm.velocity_limits or {}
+    unknown = [n for n in speeds if n not in actuator_joints]
+    if unknown:
+        raise UnknownNameError("actuated joint in [velocity_limits]", unknown[0], list(actuator_joints), where)
+    velocity_limit = model.velocityLimit.copy()
+    for name, value in speeds.items():
+        velocity_limit[model.joints[model.getJointId(name)].idx_v] = value
+    model.velocityLimit = velocity_limit
+    warn_quirks(info, actuator_joints, set(overrides), set(speeds))
     for label, frame in jm.hands.items():
         if not model.existFrame(frame):
             raise UnknownNameError("frame", frame, [f.name for f in model.frames], f"{where} [hands] {label}")

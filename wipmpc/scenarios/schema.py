@@ -16,10 +16,13 @@ from typing import Any
 from wipmpc.disturbances import Disturbances, disturbances_from_table
 from wipmpc.errors import ConfigError, UnknownNameError
 from wipmpc.references import REFERENCE_TYPES
+from wipmpc.scenarios import checks as ck
 
 SCENARIO_DIR = Path(__file__).parent / "data"
 TASK_TYPES = ("navigation", "hand_position")
 PLANTS = ("reduced", "mujoco")
+FALL_WHY = "below it noise or the static pitch alone end the run; beyond π/2 the body lies on the floor"
+WEIGHT_WHY = "a larger weight makes the QP too ill-conditioned"
 
 
 class Table:
@@ -190,6 +193,7 @@ class SimulationSpec:
     fall_pitch: float = 1.0
     plant: str = "reduced"
     substep: float = 0.005
+    max_steps: int = ck.MAX_STEPS
 
 
 @dataclass(frozen=True)
@@ -233,14 +237,18 @@ class Scenario:
     initial_state: InitialStateSpec
     state_limits: StateLimitsSpec = StateLimitsSpec()
     disturbances: Disturbances = field(default_factory=Disturbances)
+    #: Who set a value other than the file ("mpc.horizon" -> "--horizon"), for messages.
+    origins: dict[str, str] = field(default_factory=dict, compare=False)
 
     def with_overrides(self, **sections: dict[str, Any]) -> Scenario:
         """A copy with fields of the mpc / simulation sections replaced, e.g. ``mpc={"horizon": 50}``."""
         changes: dict[str, Any] = {}
+        origins = dict(self.origins)
         for section, values in sections.items():
             if values:
                 changes[section] = dataclasses.replace(getattr(self, section), **values)
-        return dataclasses.replace(self, **changes)
+                origins.update({f"{section}.{key}": ck.OVERRIDE for key in values if f"{section}.{key}" not in origins})
+        return dataclasses.replace(self, **changes, origins=origins)
 
 
 def builtin_scenarios() -> list[str]:
@@ -253,6 +261,8 @@ def resolve_scenario(name_or_path: str) -> Path:
     if name_or_path in builtin_scenarios():
         return SCENARIO_DIR / f"{name_or_path}.toml"
     path = Path(name_or_path)
+    if not name_or_path.strip():
+        raise ConfigError("SCENARIO", "empty scenario name; give a built-in name (see `wipmpc list`) or a .toml file")
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():
             raise ConfigError(str(path), "no such scenario file")
@@ -288,6 +298,9 @@ def _reference(tab: Table) -> ReferenceSpec:
             params[f.name] = tuple(tab.numbers(f.name, allow_scalar=False))
         else:
             params[f.name] = tab.number(f.name)
+        for value in params[f.name] if isinstance(params[f.name], tuple) else [params[f.name]]:
+            if isinstance(value, float):
+                ck.in_range(tab._loc(f.name), abs(value), hi=ck.MAX_LENGTH, why="beyond any floor the robot is on")
     for key in ("wavelength", "radius"):
         if key in params and params[key] <= 0:
             raise tab.error(key, f"must be > 0, got {params[key]}")
@@ -328,8 +341,8 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
     t = top.table("task", required=True)
     kind = t.string("type", choices=TASK_TYPES)
     if kind == "navigation":
-        d = t.number("d", 0.2)
-        if d == 0:
+        d = ck.bounded(t, "d", 0.2, -10.0, 10.0, "a point P 10 m off the axle is not on the robot")
+        if abs(d) < 1e-3:
             raise t.error("d", "must be nonzero (J(q) loses rank at d = 0, footnote 1)")
         task = TaskSpec(type=kind, d=d)
     else:
@@ -341,42 +354,43 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
     m = top.table("mpc")
     w = top.table("weights")
     mpc = MPCSpec(
-        horizon=m.number("horizon", 25, positive=True, integer=True),
-        dt=m.number("dt", 0.02, positive=True),
-        K=m.numbers("K", 1.0, positive=True),
+        horizon=ck.bounded(m, "horizon", 25, 1, 1e6, "see the memory check", positive=True, integer=True),
+        dt=ck.bounded(m, "dt", 0.02, ck.MIN_DT, ck.MAX_DT, "the plants integrate at 1-5 ms", positive=True),
+        K=ck.bounded(m, "K", 1.0, 0, ck.MAX_GAIN, "a time constant below 1 ms", many=True, positive=True),
         stability_constraint=m.boolean("stability_constraint", True),
         solver=m.string("solver", "daqp"),
         formulation=m.string("formulation", "condensed", choices=("condensed", "sparse")),
-        W_r=w.numbers("W_r", 1.0, nonnegative=True),
-        W_u=w.numbers("W_u", 1.0, positive=True),
-        W_p=w.numbers("W_p", 1.0, nonnegative=True),
-        W_v=w.numbers("W_v", 1.0, nonnegative=True),
-        q_a_preferred=w.numbers("q_a_preferred", 0.0),
-        W_pitch=w.number("W_pitch", 0.0, nonnegative=True),
+        W_r=ck.weight(w, "W_r", 1.0),
+        W_u=ck.weight(w, "W_u", 1.0, positive=True),
+        W_p=ck.weight(w, "W_p", 1.0),
+        W_v=ck.weight(w, "W_v", 1.0),
+        q_a_preferred=ck.bounded(w, "q_a_preferred", 0.0, -100.0, 100.0, "joint angles [rad]", many=True),
+        W_pitch=ck.weight(w, "W_pitch", 0.0, scalar=True),
     )
     m.finish()
     w.finish()
 
     s = top.table("simulation")
     sim = SimulationSpec(
-        duration=s.number("duration", 10.0, positive=True),
+        duration=ck.bounded(s, "duration", 10.0, 0, 1e7, "more than 100 days", positive=True),
         transient=s.number("transient", 5.0, nonnegative=True),
-        fall_pitch=s.number("fall_pitch", 1.0, positive=True),
+        fall_pitch=ck.bounded(s, "fall_pitch", 1.0, ck.MIN_FALL_PITCH, ck.MAX_FALL_PITCH, FALL_WHY),
         plant=s.string("plant", "reduced", choices=PLANTS),
-        substep=s.number("substep", 0.005, positive=True),
+        substep=ck.bounded(s, "substep", 0.005, ck.MIN_DT, 0.1, "an RK4 step [s]", positive=True),
+        max_steps=s.number("max_steps", ck.MAX_STEPS, positive=True, integer=True),
     )
     s.finish()
 
     i = top.table("initial_state")
     phi = i.get("phi", "equilibrium")
     if phi != "equilibrium":
-        phi = i.number("phi")
-    q_a = i.numbers("q_a", None, allow_scalar=False)
-    nu = i.numbers("nu", None, allow_scalar=False)
+        phi = ck.bounded(i, "phi", None, -ck.MAX_FALL_PITCH, ck.MAX_FALL_PITCH, 'a pitch [rad], or "equilibrium"')
+    q_a = ck.bounded(i, "q_a", None, -100.0, 100.0, "joint angles [rad]", many=True, allow_scalar=False)
+    nu = ck.bounded(i, "nu", None, -ck.MAX_SPEED, ck.MAX_SPEED, "beyond any robot", many=True, allow_scalar=False)
     init = InitialStateSpec(
-        x=i.number("x", 0.0),
-        y=i.number("y", 0.0),
-        theta=i.number("theta", 0.0),
+        x=ck.bounded(i, "x", 0.0, -ck.MAX_LENGTH, ck.MAX_LENGTH, "beyond any floor"),
+        y=ck.bounded(i, "y", 0.0, -ck.MAX_LENGTH, ck.MAX_LENGTH, "beyond any floor"),
+        theta=ck.bounded(i, "theta", 0.0, -100.0, 100.0, "a heading [rad]"),
         phi=None if phi == "equilibrium" else float(phi),
         q_a=None if q_a is None else tuple(q_a),
         nu=None if nu is None else tuple(nu),
@@ -386,7 +400,9 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
     sl = top.table("state_limits")
 
     def opt_tuple(key: str, **kw: Any) -> tuple[float, ...] | None:
-        value = sl.numbers(key, None, allow_scalar=False, **kw)
+        value = ck.bounded(
+            sl, key, None, -100.0, 100.0, "joint limits [rad], speeds [rad/s]", many=True, allow_scalar=False, **kw
+        )
         return None if value is None else tuple(value)
 
     limits = StateLimitsSpec(
@@ -394,10 +410,10 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         q_a_lower=opt_tuple("q_a_lower"),
         q_a_upper=opt_tuple("q_a_upper"),
         v_a_max=opt_tuple("v_a_max", positive=True),
-        v_max=sl.number("v_max", None, positive=True),
-        omega_max=sl.number("omega_max", None, positive=True),
-        slack_linear=sl.number("slack_linear", 1e4, positive=True),
-        slack_quadratic=sl.number("slack_quadratic", 1e3, positive=True),
+        v_max=ck.bounded(sl, "v_max", None, 0, ck.MAX_SPEED, "beyond any robot", positive=True),
+        omega_max=ck.bounded(sl, "omega_max", None, 0, ck.MAX_SPEED, "beyond any robot", positive=True),
+        slack_linear=ck.bounded(sl, "slack_linear", 1e4, 0, ck.MAX_WEIGHT, WEIGHT_WHY, positive=True),
+        slack_quadratic=ck.bounded(sl, "slack_quadratic", 1e3, 0, ck.MAX_WEIGHT, WEIGHT_WHY, positive=True),
     )
     if limits.q_a_lower and limits.q_a_upper and len(limits.q_a_lower) == len(limits.q_a_upper):
         for k, (lo, hi) in enumerate(zip(limits.q_a_lower, limits.q_a_upper)):

@@ -1,0 +1,273 @@
+"""Makers' URDFs as published: quiet parsing, clear messages, warnings for placeholders, a cleaned copy.
+
+* :func:`parse_quietly` runs Pinocchio's URDF parser with file descriptor 2 redirected, so that
+  urdfdom's own C++ console lines are folded into our one-line error instead of printed before it.
+* :class:`UrdfInfo` reads the XML once (joint types, limits, links) for messages Pinocchio cannot
+  give: a joint named in the map that is ``fixed`` in the URDF (Pinocchio drops those), a prismatic
+  wheel, inverted ``<limit>``\\ s.
+* :func:`warn_quirks` logs one warning line per kind (never an error) for placeholder limits
+  (effort ≥ :data:`PLACEHOLDER_EFFORT` N·m, velocity ≥ :data:`PLACEHOLDER_VELOCITY` rad/s),
+  virtual joints (floating, planar) and massless links on moving joints. The fix for a placeholder
+  is an override in the joint map: ``[torque_limits]`` and ``[velocity_limits]`` (by joint name).
+* :func:`cleaned_urdf_text` gives the URDF as urdfdom reads it, for MuJoCo's importer: a repeated
+  element (two ``<origin>`` in a joint) keeps its first, as urdfdom does; ``package://NAME/...`` mesh
+  files are resolved through the folders of ``WIPMPC_PACKAGE_PATH`` then ``ROS_PACKAGE_PATH``
+  (``os.pathsep``-separated, each holding package folders ``NAME/``) and relative ones against the
+  URDF's folder; a mesh that is not found is dropped with a warning (collision and visual).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import os
+import sys
+import tempfile
+import xml.etree.ElementTree as ET
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from wipmpc.errors import ConfigError, UnknownNameError
+
+log = logging.getLogger(__name__)
+
+PLACEHOLDER_EFFORT = 1000.0  # [N·m] no motor of a robot of this size gives this; makers' "unlimited"
+PLACEHOLDER_VELOCITY = 1e4  # [rad/s] ~100 000 rpm
+#: Elements urdfdom reads once per parent (it keeps the first).
+SINGLE = {
+    "joint": ("origin", "axis", "parent", "child", "limit", "dynamics", "calibration", "mimic", "safety_controller"),
+    "link": ("inertial",),
+    "inertial": ("origin", "mass", "inertia"),
+    "visual": ("origin", "geometry", "material"),
+    "collision": ("origin", "geometry"),
+}
+_warned: set[tuple[str, str]] = set()  # (file, kind): each warning once per process
+
+
+@contextlib.contextmanager
+def captured_fd2() -> Iterator[list[str]]:
+    """Collects what native code writes on file descriptor 2 while the block runs (lines, after it)."""
+    lines: list[str] = []
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no real fd 2 (embedded): nothing to capture
+        yield lines
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            lines.extend(line.strip() for line in tmp.read().decode(errors="replace").splitlines() if line.strip())
+
+
+def parse_quietly(urdf: Path):
+    """Pinocchio's model of ``urdf``; urdfdom's console output becomes part of the one-line error."""
+    import pinocchio as pin
+
+    with captured_fd2() as lines:
+        try:
+            model = pin.buildModelFromUrdf(str(urdf))
+            error = None
+        except (ValueError, RuntimeError) as e:
+            model, error = None, e
+    if error is not None:
+        first = str(error).splitlines()[0] if str(error) else type(error).__name__
+        said = "; ".join(lines[:3])
+        raise ConfigError(str(urdf), f"unreadable URDF ({first}{'; urdfdom: ' + said if said else ''})") from error
+    for line in lines:
+        log.debug("urdfdom: %s", line)
+    return model
+
+
+@dataclass(frozen=True)
+class JointInfo:
+    """A URDF joint as written: type, links and the first <limit>'s attributes (None if absent)."""
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    lower: float | None
+    upper: float | None
+    effort: float | None
+    velocity: float | None
+
+
+class UrdfInfo:
+    """What the URDF's XML says about joints and links (read once)."""
+
+    def __init__(self, urdf: Path) -> None:
+        self.path = Path(urdf)
+        try:
+            self.root = ET.parse(urdf).getroot()
+        except (ET.ParseError, OSError) as e:
+            raise ConfigError(str(urdf), f"unreadable URDF ({e})") from e
+        self.joints: dict[str, JointInfo] = {}
+        for j in self.root.findall("joint"):
+            name = j.get("name", "")
+            lim = j.find("limit")
+            parent, child = j.find("parent"), j.find("child")
+            self.joints.setdefault(
+                name,
+                JointInfo(
+                    name=name,
+                    type=j.get("type", ""),
+                    parent="" if parent is None else parent.get("link", ""),
+                    child="" if child is None else child.get("link", ""),
+                    lower=self._attr(lim, "lower", name),
+                    upper=self._attr(lim, "upper", name),
+                    effort=self._attr(lim, "effort", name),
+                    velocity=self._attr(lim, "velocity", name),
+                ),
+            )
+        self.links = {link.get("name", ""): link for link in self.root.findall("link")}
+
+    def _attr(self, elem: ET.Element | None, key: str, joint: str) -> float | None:
+        if elem is None or elem.get(key) is None:
+            return None
+        try:
+            return float(elem.get(key, ""))
+        except ValueError as e:
+            raise ConfigError(
+                f"{self.path}: joint '{joint}'", f'<limit {key}="{elem.get(key)}"> is not a number'
+            ) from e
+
+    def unknown_joint(self, name: str, joint_names: list[str], where: str) -> Exception:
+        """The error for a map's joint Pinocchio does not have: fixed in the URDF, or not there at all."""
+        info = self.joints.get(name)
+        if info is not None and info.type == "fixed":
+            return ConfigError(
+                where,
+                f"joint '{name}' is fixed in {self.path.name}; only moving joints can be wheels, actuated or "
+                "locked (remove it from the map; a fixed joint needs nothing)",
+            )
+        return UnknownNameError("joint", name, joint_names, f"{where} ({self.path.name})")
+
+    def check_wheel(self, name: str, where: str) -> None:
+        """A wheel must turn: revolute or continuous."""
+        kind = self.joints[name].type if name in self.joints else ""
+        if kind and kind not in ("revolute", "continuous"):
+            raise ConfigError(
+                where, f"wheel joint '{name}' is {kind} in {self.path.name}; a wheel must be revolute or continuous"
+            )
+
+    def check_limits(self, names: tuple[str, ...]) -> None:
+        """The <limit>s of these joints are not inverted."""
+        for name in names:
+            info = self.joints.get(name)
+            if info is None or info.type not in ("revolute", "prismatic"):
+                continue
+            if info.lower is not None and info.upper is not None and info.lower > info.upper:
+                raise ConfigError(
+                    f"{self.path}: joint '{name}'",
+                    f'<limit lower="{info.lower:g}" upper="{info.upper:g}"> is inverted (lower > upper); fix the URDF',
+                )
+
+    def mass(self, link: str) -> float:
+        """The link's <inertial><mass> (0 when absent)."""
+        elem = self.links.get(link)
+        mass = None if elem is None else elem.find("inertial/mass")
+        try:
+            return float(mass.get("value", 0.0)) if mass is not None else 0.0
+        except ValueError:
+            return math.nan
+
+
+def _once(path: Path, kind: str, message: str) -> None:
+    key = (str(path), kind)
+    if key not in _warned:
+        _warned.add(key)
+        log.warning("%s: %s", path.name, message)
+
+
+def _names(names: list[str]) -> str:
+    return ", ".join(names[:4]) + (f" and {len(names) - 4} more" if len(names) > 4 else "")
+
+
+def warn_quirks(info: UrdfInfo, used: tuple[str, ...], torque_set: set[str], velocity_set: set[str]) -> None:
+    """One warning line per kind: placeholder limits of the joints used, virtual joints, massless links."""
+    effort = [n for n in used if n not in torque_set and (info.joints[n].effort or 0.0) >= PLACEHOLDER_EFFORT]
+    if effort:
+        _once(
+            info.path,
+            "effort",
+            f"placeholder <limit effort> ≥ {PLACEHOLDER_EFFORT:g} N·m on {_names(effort)}; "
+            "set the real ones in the joint map's [torque_limits]",
+        )
+    speed = [n for n in used if n not in velocity_set and (info.joints[n].velocity or 0.0) >= PLACEHOLDER_VELOCITY]
+    if speed:
+        _once(
+            info.path,
+            "velocity",
+            f"placeholder <limit velocity> ≥ {PLACEHOLDER_VELOCITY:g} rad/s on {_names(speed)}; "
+            "set the real ones in the joint map's [velocity_limits]",
+        )
+    virtual = [j.name for j in info.joints.values() if j.type in ("floating", "planar")]
+    if virtual:
+        _once(
+            info.path,
+            "virtual",
+            f"virtual joint(s) {_names(virtual)} (floating/planar) are locked; wipmpc adds its own base joints",
+        )
+    massless = [j.child for j in info.joints.values() if j.type != "fixed" and not info.mass(j.child) > 0.0]
+    if massless:
+        _once(info.path, "massless", f"massless link(s) on moving joints: {_names(massless)}")
+
+
+def _package_roots() -> list[Path]:
+    roots = []
+    for var in ("WIPMPC_PACKAGE_PATH", "ROS_PACKAGE_PATH"):
+        roots += [Path(p) for p in os.environ.get(var, "").split(os.pathsep) if p]
+    return roots
+
+
+def resolve_mesh(filename: str, urdf_dir: Path) -> Path | None:
+    """The file of a mesh's ``filename`` (``package://``, ``file://`` or a path), or None if not found."""
+    if filename.startswith("package://"):
+        rest = filename[len("package://") :]
+        for root in _package_roots():
+            if (root / rest).is_file():
+                return (root / rest).resolve()
+        return None
+    path = Path(filename[len("file://") :] if filename.startswith("file://") else filename)
+    path = path if path.is_absolute() else urdf_dir / path
+    return path.resolve() if path.is_file() else None
+
+
+def cleaned_urdf_text(urdf: Path) -> str:
+    """The URDF as urdfdom reads it (first of repeated elements), meshes resolved or dropped (see module)."""
+    info = UrdfInfo(urdf)
+    root = info.root
+    for parent_tag, singles in SINGLE.items():
+        for parent in root.iter(parent_tag):
+            for tag in singles:
+                for extra in parent.findall(tag)[1:]:
+                    parent.remove(extra)
+    missing = []
+    for link in root.iter("link"):
+        for tag in ("visual", "collision"):
+            for elem in link.findall(tag):
+                mesh = elem.find("geometry/mesh")
+                if mesh is None:
+                    continue
+                found = resolve_mesh(mesh.get("filename", ""), info.path.parent)
+                if found is None:
+                    missing.append(mesh.get("filename", ""))
+                    link.remove(elem)
+                else:
+                    mesh.set("filename", str(found))
+    if missing:
+        _once(
+            info.path,
+            "mesh",
+            f"{len(missing)} mesh file(s) not found, skipped ({_names(missing)}); "
+            "set WIPMPC_PACKAGE_PATH to the folder holding the package folders",
+        )
+    return ET.tostring(root, encoding="unicode")

@@ -1,0 +1,213 @@
+"""Range checks of scenario values, shared by the scenario schema, the command line and campaigns.
+
+Every value is checked against a stated range before any computation, and the message gives the
+reason of the bound. A value set on the command line is blamed on its option (``--horizon``), one
+from a file on the file and key: :func:`where_of` reads :attr:`Scenario.origins`, which the
+command line fills for the values it overrides.
+
+The bounds and why:
+
+* weights (W_r, W_u, W_p, W_v, W_pitch, slack weights) ≤ :data:`MAX_WEIGHT` = 1e8: the QP's
+  Hessian is a sum of these weights times O(1) matrices; with the smallest weights of the
+  shipped scenarios (~1e-2) a weight of 1e8 already gives a condition number of ~1e10, past which
+  the double-precision QP backends stop converging (``W_r = 1e300`` fails every QP).
+* the run's step count duration / δ ≤ ``[simulation] max_steps`` (default :data:`MAX_STEPS`,
+  ``--max-steps`` on the command line): a run of more steps takes hours at ~1-5 ms a step.
+* the horizon: the memory of the QP, :func:`qp_bytes` ≤ :data:`MAX_QP_BYTES` (measured:
+  the condensed QP holds ~17 dense (N n_u)² arrays, the sparse one ~2.5).
+* the fall threshold in [:data:`MIN_FALL_PITCH`, π/2]: below it sensor noise and the static
+  pitch of an arm posture alone end the run; beyond π/2 the body lies on the ground.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+from wipmpc.errors import ConfigError
+
+if TYPE_CHECKING:
+    from wipmpc.scenarios.schema import Scenario, Table
+
+MAX_WEIGHT = 1e8
+MAX_STEPS = 100_000
+MAX_QP_BYTES = 1 << 30
+MIN_FALL_PITCH = 0.05
+MAX_FALL_PITCH = math.pi / 2
+MAX_GAIN = 1e3  # [1/s] K of eq. (16): a time constant below 1 ms is shorter than any control period
+MAX_DT = 1.0  # [s] one control decision a second cannot balance a pendulum of ~1 m
+MIN_DT = 1e-5  # [s] below the plants' integration steps (RK4 5 ms, MuJoCo 1 ms) by 100
+MAX_LENGTH = 1e4  # [m] positions, displacements, radii: 10 km is beyond any floor the robot is on
+MAX_SPEED = 100.0  # [m/s or rad/s] beyond any wheeled robot
+MAX_FORCE = 1e5  # [N] 10 t-force: beyond any push a robot of ~50 kg can meet
+MAX_SCALE = 100.0  # mass, inertia and wheel-radius scales, noise scale
+MAX_MASS = 1e3  # [kg] payload
+MAX_SEED = 2**63 - 1  # numpy's seeds are 64-bit
+MAX_DELAY_STEPS = 10_000
+QP_ARRAYS = {"condensed": 17.0, "sparse": 2.5}
+
+
+#: The origin :meth:`Scenario.with_overrides` records for a value set by code (trusted, see check_timing).
+OVERRIDE = "(override)"
+
+
+def where_of(scenario: Scenario, key: str) -> str:
+    """Who set ``key`` ("mpc.horizon"): a command-line option, or the scenario file and key."""
+    origin = getattr(scenario, "origins", {}).get(key)
+    section, _, name = key.rpartition(".")
+    if origin and origin != OVERRIDE:
+        return origin
+    return f"{scenario.source}: [{section}] {name}" + (" (overridden)" if origin else "")
+
+
+def name_of(scenario: Scenario, key: str) -> str:
+    """``key`` as named inside a message: its option, or "[section] name"."""
+    origin = getattr(scenario, "origins", {}).get(key)
+    section, _, name = key.rpartition(".")
+    return origin if origin and origin != OVERRIDE else f"[{section}] {name}"
+
+
+def _fail(where: str, what: str) -> ConfigError:
+    file, sep, rest = where.partition(": ")
+    return ConfigError(file, f"{rest}: {what}") if sep else ConfigError(where, what)
+
+
+def in_range(where: str, value: float, lo: float | None = None, hi: float | None = None, why: str = "") -> float:
+    """``value`` if finite and within [lo, hi]; otherwise a ConfigError located at ``where``."""
+    reason = f" ({why})" if why else ""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise _fail(where, f"must be a finite number, got {value!r}")
+    if lo is not None and value < lo:
+        raise _fail(where, f"must be ≥ {lo:g}, got {value!r}{reason}")
+    if hi is not None and value > hi:
+        raise _fail(where, f"must be ≤ {hi:g}, got {value!r}{reason}")
+    return value
+
+
+def _loc(tab: Table, key: str) -> str:
+    return tab._loc(key)
+
+
+def bounded(tab: Table, key: str, default: Any, lo: float | None, hi: float | None, why: str, **kw: Any) -> Any:
+    """``tab.number`` (or ``tab.numbers`` if ``many``) with every entry in [lo, hi]."""
+    many = kw.pop("many", False)
+    value = tab.numbers(key, default, **kw) if many else tab.number(key, default, **kw)
+    if value is not None:
+        for item in value if isinstance(value, list) else [value]:
+            in_range(_loc(tab, key), item, lo, hi, why)
+    return value
+
+
+def weight(tab: Table, key: str, default: Any, *, positive: bool = False, scalar: bool = False) -> Any:
+    """A weight (a number or a diagonal) in [0, MAX_WEIGHT], > 0 when ``positive``."""
+    why = "a larger weight makes the QP too ill-conditioned for double precision"
+    if scalar:
+        return bounded(tab, key, default, 0.0, MAX_WEIGHT, why, positive=positive, nonnegative=True)
+    return bounded(tab, key, default, 0.0, MAX_WEIGHT, why, many=True, positive=positive, nonnegative=True)
+
+
+def qp_bytes(horizon: int, n_u: int, formulation: str) -> float:
+    """Estimated memory of the IS-MPC QP [bytes]: ~k dense (N n_u)² arrays of doubles (measured k)."""
+    return QP_ARRAYS.get(formulation, QP_ARRAYS["condensed"]) * 8.0 * float(horizon * n_u) ** 2
+
+
+def max_horizon(n_u: int, formulation: str) -> int:
+    """The largest horizon whose QP fits in :data:`MAX_QP_BYTES`."""
+    return int(math.sqrt(MAX_QP_BYTES / (8.0 * QP_ARRAYS.get(formulation, 17.0))) / n_u)
+
+
+def _size(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024 or unit == "PiB":
+            return f"{n:.3g} {unit}"
+        n /= 1024
+    return f"{n:.3g} B"
+
+
+def check_horizon(scenario: Scenario, n_u: int) -> None:
+    """The QP of this horizon fits in :data:`MAX_QP_BYTES`."""
+    mpc = scenario.mpc
+    need = qp_bytes(mpc.horizon, n_u, mpc.formulation)
+    if need > MAX_QP_BYTES:
+        raise _fail(
+            where_of(scenario, "mpc.horizon"),
+            f"N = {mpc.horizon} needs about {_size(need)} for the {mpc.formulation} QP ({n_u} inputs a step), "
+            f"more than the {_size(MAX_QP_BYTES)} allowed; at most N = {max_horizon(n_u, mpc.formulation)}"
+            + (', or formulation = "sparse"' if mpc.formulation == "condensed" else ""),
+        )
+
+
+def step_count(scenario: Scenario) -> int:
+    """duration / δ, rounded, after :func:`check_timing` said it is in range."""
+    return int(round(scenario.simulation.duration / scenario.mpc.dt))
+
+
+def check_timing(scenario: Scenario) -> None:
+    """δ ≤ duration, the step count within ``max_steps``, the transient shorter than the run.
+
+    Computed in floating point first, so ``dt = 5e-324`` or ``duration = 1e308`` cannot overflow.
+    """
+    sim, dt = scenario.simulation, scenario.mpc.dt
+    duration = sim.duration
+    if dt > duration:
+        raise _fail(
+            where_of(scenario, "mpc.dt"),
+            f"δ = {dt:g} s is longer than the run ({name_of(scenario, 'simulation.duration')} = {duration:g} s): "
+            "not one control step would be simulated",
+        )
+    steps = duration / dt
+    limit = getattr(sim, "max_steps", MAX_STEPS)
+    if not steps <= limit:
+        raise _fail(
+            where_of(scenario, "simulation.duration"),
+            f"{duration:g} s at δ = {dt:g} s is {steps:.3g} control steps, more than max_steps = {limit} "
+            "(hours of computation); shorten the run, lengthen δ or raise [simulation] max_steps / --max-steps",
+        )
+    code_override = scenario.origins.get("simulation.duration") == OVERRIDE  # library callers shorten runs
+    if sim.transient >= duration and not code_override:
+        duration_set = scenario.origins.get("simulation.duration") and "simulation.transient" not in scenario.origins
+        key, other = ("simulation.duration", "simulation.transient") if duration_set else ("simulation.transient", "")
+        value = duration if duration_set else sim.transient
+        raise _fail(
+            where_of(scenario, key),
+            f"{value:g} s leaves no sample for the tracking metrics: the transient "
+            f"({name_of(scenario, 'simulation.transient')} = {sim.transient:g} s) must be shorter than the run "
+            f"({name_of(scenario, 'simulation.duration')} = {duration:g} s)"
+            + ("; add --transient T with T below the duration" if other else ""),
+        )
+    delay = scenario.disturbances.delay_steps
+    if delay > step_count(scenario):
+        raise _fail(
+            where_of(scenario, "disturbances.delay_steps"),
+            f"{delay} steps is longer than the run ({step_count(scenario)} steps)",
+        )
+    for push in scenario.disturbances.pushes:
+        origin = getattr(push, "origin", "") or where_of(scenario, "disturbances.push")
+        if push.time_s >= duration:
+            raise _fail(
+                origin,
+                f"starts at {push.time_s:g} s, not before the end of the run "
+                f"({name_of(scenario, 'simulation.duration')} = {duration:g} s): it would never be applied",
+            )
+
+
+def check_initial_pitch(scenario: Scenario, phi: float) -> None:
+    """The initial pitch (given or the equilibrium φ*) is inside the fall threshold."""
+    fall = scenario.simulation.fall_pitch
+    if abs(phi) >= fall:
+        key = "initial_state.phi" if scenario.initial_state.phi is not None else "initial_state.q_a"
+        what = "φ" if scenario.initial_state.phi is not None else "the static pitch φ* of this arm posture"
+        raise _fail(
+            where_of(scenario, key),
+            f"{what} = {phi:.3g} rad is already beyond fall_pitch = {fall:g} rad: the run would end at t = 0",
+        )
+
+
+def check_posture(scenario: Scenario, names: tuple[str, ...], q_a: Any, lower: Any, upper: Any) -> None:
+    """The initial arm posture is inside the joint limits the run is held to."""
+    for name, value, lo, hi in zip(names, q_a, lower, upper):
+        if not lo - 1e-9 <= value <= hi + 1e-9:
+            raise _fail(
+                where_of(scenario, "initial_state.q_a"),
+                f"{name} = {value:g} rad is outside its joint limits [{lo:g}, {hi:g}]",
+            )
