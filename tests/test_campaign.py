@@ -136,6 +136,7 @@ def test_results_folder_of_another_campaign_is_refused(pool_run, tmp_path):
 
 def test_cli_campaign_prints_the_table(tmp_path):
     text = CAMPAIGN.replace("runs = 4", "runs = 2").replace("duration = 1.0", "duration = 0.3")
+    text = text.replace("transient = 0.5", "transient = 0.1")  # shorter than the run
     path = _write(tmp_path, text)
     result = CliRunner().invoke(main, ["campaign", str(path), "--out", str(tmp_path / "o"), "--workers", "2", "-q"])
     assert result.exit_code == 0, result.output

@@ -66,6 +66,7 @@ import numpy as np
 from wipmpc.disturbances import DIRECTIONS, Disturbances, Push, SensorNoise
 from wipmpc.errors import ConfigError
 from wipmpc.robot.perturbation import ModelPerturbation
+from wipmpc.scenarios import checks as ck
 
 PLANTS = ("reduced", "mujoco")
 PUSH_DIRECTIONS = ("random", "forward_backward", "any", *DIRECTIONS)
@@ -204,9 +205,18 @@ def load_campaign(path: str | Path) -> Campaign:
 
 
 def _distribution(
-    tab: Any, key: str, default: float, *, minimum: float = -math.inf, strict: bool = False
+    tab: Any,
+    key: str,
+    default: float,
+    *,
+    minimum: float = -math.inf,
+    strict: bool = False,
+    maximum: float = math.inf,
+    integer: bool = False,
 ) -> Distribution:
-    """A distribution key: a number or one of {uniform, normal, choice}; values must be ≥ (or >) minimum."""
+    """A distribution key: a number or one of {uniform, normal, choice}; values must be ≥ (or >) minimum
+    and ≤ maximum; ``integer``: whole numbers only (a constant or a choice), never rounded.
+    """
     from wipmpc.scenarios.schema import Table
 
     raw = tab.get(key, default)
@@ -214,6 +224,10 @@ def _distribution(
     def check(value: float, what: str) -> None:
         if value < minimum or (strict and value == minimum):
             raise tab.error(key, f"{what} must be {'>' if strict else '≥'} {minimum:g}, got {value!r}")
+        if value > maximum:
+            raise tab.error(key, f"{what} must be ≤ {maximum:g}, got {value!r}")
+        if integer and not float(value).is_integer():
+            raise tab.error(key, f"{what} must be a whole number, got {value!r} (it is never rounded)")
 
     if not isinstance(raw, dict):
         value = tab.number(key, default)
@@ -224,17 +238,22 @@ def _distribution(
     if len(kinds) != 1:
         raise tab.error(key, "needs exactly one of uniform = [lo, hi], normal = std (and mean), choice = [...]")
     kind = kinds[0]
+    if integer and kind in ("uniform", "normal"):
+        raise tab.error(key, f"takes whole numbers: a number or {{ choice = [...] }}, not {kind} (never rounded)")
     floor = minimum + (1e-6 if strict else 0.0)
     if kind == "uniform":
         lo, hi = sub.numbers("uniform", size=2, allow_scalar=False)
         if lo > hi:
             raise sub.error("uniform", f"needs lo ≤ hi, got [{lo:g}, {hi:g}]")
         check(lo, "the lower bound")
+        check(hi, "the upper bound")
         dist = Distribution("uniform", lo, hi, minimum=floor)
     elif kind == "normal":
         std = sub.number("normal", nonnegative=True)
         mean = sub.number("mean", default)
         check(mean, "the mean")
+        if std > maximum - minimum or mean + 4 * std > maximum:
+            raise sub.error("normal", f"mean + 4 std = {mean + 4 * std:g} must be ≤ {maximum:g}")
         dist = Distribution("normal", mean, std, minimum=floor)
     else:
         values = sub.numbers("choice", allow_scalar=False)
@@ -263,47 +282,49 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
     if not isinstance(scen, list) or not scen or not all(isinstance(s, str) for s in scen):
         raise top.error("scenarios", f"must be a non-empty list of scenario names or paths, got {scen!r}")
     scenarios = tuple(_resolve_scenario(s, path, top) for s in scen)
-    runs = top.number("runs", positive=True, integer=True)
-    seed = top.number("seed", 0, nonnegative=True, integer=True)
+    runs = ck.bounded(top, "runs", None, 1, 1e6, "a million runs is days of computation", positive=True, integer=True)
+    seed = ck.bounded(top, "seed", 0, 0, ck.MAX_SEED, "a 64-bit seed", nonnegative=True, integer=True)
     plant = top.string("plant", "reduced", choices=PLANTS)
-    duration = top.number("duration", None, positive=True)
-    transient = top.number("transient", None, nonnegative=True)
-    max_err = top.number("max_tracking_error", None, positive=True)
+    duration = ck.bounded(top, "duration", None, 0, 1e7, "more than 100 days", positive=True)
+    transient = ck.bounded(top, "transient", None, 0, 1e7, "more than 100 days", nonnegative=True)
+    if duration is not None and transient is not None and transient >= duration:
+        raise top.error("transient", f"{transient:g} s must be shorter than duration = {duration:g} s")
+    max_err = ck.bounded(top, "max_tracking_error", None, 0, ck.MAX_LENGTH, "beyond any floor", positive=True)
 
     mm = top.table("mismatch")
-    mass_scale = _distribution(mm, "mass_scale", 1.0, minimum=0.0, strict=True)
-    inertia_scale = _distribution(mm, "inertia_scale", 1.0, minimum=0.0, strict=True)
-    wheel_radius_scale = _distribution(mm, "wheel_radius_scale", 1.0, minimum=0.0, strict=True)
+    mass_scale = _distribution(mm, "mass_scale", 1.0, minimum=0.0, strict=True, maximum=ck.MAX_SCALE)
+    inertia_scale = _distribution(mm, "inertia_scale", 1.0, minimum=0.0, strict=True, maximum=ck.MAX_SCALE)
+    wheel_radius_scale = _distribution(mm, "wheel_radius_scale", 1.0, minimum=0.0, strict=True, maximum=ck.MAX_SCALE)
     if isinstance(mm.raw.get("com_offset"), list):
         items = mm.raw["com_offset"]
         if len(items) != 3:
             raise mm.error("com_offset", f"needs 3 distributions (x, y, z), got {len(items)}")
         mm.get("com_offset")
         com = tuple(
-            _distribution(Table({"xyz"[k]: v}, where, "mismatch.com_offset"), "xyz"[k], 0.0)
+            _distribution(Table({"xyz"[k]: v}, where, "mismatch.com_offset"), "xyz"[k], 0.0, minimum=-1, maximum=1)
             for k, v in enumerate(items)
         )
     else:
-        one = _distribution(mm, "com_offset", 0.0)
+        one = _distribution(mm, "com_offset", 0.0, minimum=-1.0, maximum=1.0)
         com = (one, one, one)
     mm.finish()
 
     pl = top.table("payload")
-    payload_mass = _distribution(pl, "mass", 0.0, minimum=0.0)
+    payload_mass = _distribution(pl, "mass", 0.0, minimum=0.0, maximum=ck.MAX_MASS)
     payload_frame = pl.string("frame", "right")
     pl.finish()
 
     se = top.table("sensing")
-    noise_scale = _distribution(se, "noise", 0.0, minimum=0.0)
-    delay_steps = _distribution(se, "delay_steps", 0.0, minimum=0.0)
+    noise_scale = _distribution(se, "noise", 0.0, minimum=0.0, maximum=ck.MAX_SCALE)
+    delay_steps = _distribution(se, "delay_steps", 0.0, minimum=0.0, maximum=ck.MAX_DELAY_STEPS, integer=True)
     se.finish()
 
     pu = top.table("push")
     push = PushDistribution(
-        count=pu.number("count", 1 if pu.raw else 0, nonnegative=True, integer=True),
-        impulse_ns=_distribution(pu, "impulse", 0.0, minimum=0.0),
-        duration_s=_distribution(pu, "duration", 0.1, minimum=0.0, strict=True),
-        time_s=_distribution(pu, "time", 1.0, minimum=0.0),
+        count=ck.bounded(pu, "count", 1 if pu.raw else 0, 0, 100, "pushes per run", nonnegative=True, integer=True),
+        impulse_ns=_distribution(pu, "impulse", 0.0, minimum=0.0, maximum=1e4),
+        duration_s=_distribution(pu, "duration", 0.1, minimum=0.0, strict=True, maximum=1e4),
+        time_s=_distribution(pu, "time", 1.0, minimum=0.0, maximum=1e7),
         direction=pu.string("direction", "random", choices=PUSH_DIRECTIONS),
         body=pu.string("body", "torso"),
     )
@@ -544,6 +565,8 @@ def reproduce_command(spec: RunSpec) -> str:
     parts = ["wipmpc run", spec.scenario, f"--plant {spec.plant}"]
     if spec.duration_s is not None:
         parts.append(f"--duration {spec.duration_s!r}")
+    if spec.transient_s is not None:
+        parts.append(f"--transient {spec.transient_s!r}")
     for push in d.pushes:
         if isinstance(push.direction, str):
             parts.append(f"--push {push.time_s!r}:{push.force_n!r}:{push.duration_s!r}:{push.body}:{push.direction}")
@@ -642,11 +665,28 @@ def _check_campaign(campaign: Campaign) -> None:
         except ImportError as e:
             raise ConfigError(where, f"plant: the MuJoCo plant is not available ({e})") from e
     for name in campaign.scenarios:
-        problem = build_problem(load_scenario(name))
+        problem = build_problem(_with_campaign_timing(load_scenario(name), campaign))
         robot = problem.robot
         if campaign.push.count:
             robot.frame_id(robot.hands.get(campaign.push.body, campaign.push.body), f"{where}: [push] body")
         robot.hand_frame(campaign.payload_frame, f"{where}: [payload] frame")
+
+
+def _with_campaign_timing(scenario: Any, campaign: Campaign) -> Any:
+    """The scenario with the campaign's duration and transient, blamed on the campaign file."""
+    where = str(campaign.source)
+    sim = {k: v for k, v in (("duration", campaign.duration_s), ("transient", campaign.transient_s)) if v is not None}
+    scenario = scenario.with_overrides(simulation=sim)
+    origins = {f"simulation.{k}": f"{where}: {k}" for k in sim}
+    scenario = dataclasses.replace(scenario, origins={**scenario.origins, **origins})
+    duration = scenario.simulation.duration
+    t = campaign.push.time_s
+    latest = {"constant": t.a, "uniform": t.b, "normal": t.a + 4 * t.b}.get(t.kind, max(t.choices or (0.0,)))
+    if campaign.push.count and latest >= duration:
+        raise ConfigError(
+            where, f"[push] time: pushes up to {latest:g} s, not before the end of the run ({duration:g} s)"
+        )
+    return scenario
 
 
 def run_campaign(
@@ -739,12 +779,12 @@ def _execute(
     if cluster is not None:
         yield from _execute_dask(specs, cluster, timeout_s)
         return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import as_completed
+
+    from wipmpc.pool import process_pool
 
     n = max(1, min(workers or os.cpu_count() or 1, len(specs)))
-    # spawn: workers start clean (no copied threads or locks of the parent)
-    pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
+    pool = process_pool(n)  # spawn (workers start clean); they end if this process is killed
     try:
         futures = [pool.submit(execute_run, spec) for spec in specs]
         for future in as_completed(futures):

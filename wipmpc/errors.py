@@ -21,6 +21,19 @@ class ConfigError(WipmpcError, ValueError):
         super().__init__(f"{where}: {what}")
 
 
+def summarize_names(name: str, valid: list[str], shown: int = 12) -> str:
+    """ "valid: a, b, c" for a short list; for a long one the closest matches, a few names and a count."""
+    if len(valid) <= shown:
+        return f"valid: {', '.join(valid) or '(none)'}"
+    import difflib
+
+    close = difflib.get_close_matches(name, valid, n=5, cutoff=0.5)
+    head = [v for v in valid if v not in close][: shown // 2]
+    rest = len(valid) - len(close) - len(head)
+    text = f"did you mean: {', '.join(close)}; " if close else ""
+    return text + f"valid: {', '.join(head)} and {rest} more"
+
+
 class UnknownNameError(WipmpcError, KeyError):
     """A name (scenario, solver, joint, frame, reference type) is not known.
 
@@ -32,8 +45,7 @@ class UnknownNameError(WipmpcError, KeyError):
         self.name = name
         self.valid = list(valid)
         prefix = f"{where}: " if where else ""
-        shown = ", ".join(self.valid[:30]) + (", ..." if len(self.valid) > 30 else "")
-        self.message = f"{prefix}unknown {kind} '{name}'; valid: {shown or '(none)'}"
+        self.message = f"{prefix}unknown {kind} '{name}'; {summarize_names(name, self.valid)}"
         super().__init__(self.message)
 
     def __str__(self) -> str:  # KeyError would quote the message

@@ -11,6 +11,7 @@ in F; every evaluation is kept in the result so that this can be checked.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,6 +19,9 @@ import numpy as np
 
 from wipmpc.disturbances import DIRECTIONS, Push
 from wipmpc.errors import ConfigError
+
+#: [N·s] the finest bracket `study push` bisects to (see PushStudy)
+MIN_TOLERANCE_NS = 1e-3
 
 
 @dataclass(frozen=True)
@@ -50,14 +54,31 @@ class PushStudy:
 
     def __post_init__(self) -> None:
         if self.direction not in DIRECTIONS:
-            raise ConfigError("--direction", f"'{self.direction}' is not one of: {', '.join(DIRECTIONS)}")
-        for key in ("duration_s", "settle_s", "tolerance_ns", "first_force_n", "max_force_n"):
-            if not getattr(self, key) > 0:
-                raise ConfigError(
-                    f"--{key.rsplit('_', 1)[0].replace('_', '-')}", f"must be > 0, got {getattr(self, key)}"
-                )
-        if not self.at_s >= 0:
+            raise ConfigError("--directions", f"'{self.direction}' is not one of: {', '.join(DIRECTIONS)}")
+        options = {
+            "duration_s": "--duration-s",
+            "settle_s": "--settle-s",
+            "tolerance_ns": "--tolerance",
+            "first_force_n": "first_force_n",
+            "max_force_n": "max_force_n",
+        }
+        for key, option in options.items():
+            value = getattr(self, key)
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError(option, f"must be a finite number > 0, got {value}")
+        if not (math.isfinite(self.at_s) and self.at_s >= 0):
             raise ConfigError("--at", f"must be ≥ 0, got {self.at_s}")
+        for key in ("duration_s", "settle_s", "at_s"):
+            if getattr(self, key) > 1e4:
+                raise ConfigError(
+                    options.get(key, "--at"), f"must be ≤ 1e4 s (hours of simulation), got {getattr(self, key)}"
+                )
+        if self.tolerance_ns < MIN_TOLERANCE_NS:
+            raise ConfigError(
+                "--tolerance",
+                f"must be ≥ {MIN_TOLERANCE_NS:g} N·s, got {self.tolerance_ns:g}: every halving of the bracket is a "
+                "whole simulated run, and below that the outcome is decided by the integration error",
+            )
 
 
 @dataclass
@@ -96,16 +117,24 @@ class PushLimit:
         }
 
 
-def _survives(study: PushStudy, force_n: float) -> tuple[bool, str]:
-    from wipmpc.problem import build_problem
+def study_scenario(study: PushStudy, force_n: float) -> Any:
+    """The scenario of one trial: the study's plant, duration at + push + settle, and the push."""
     from wipmpc.scenarios.schema import load_scenario
-    from wipmpc.simulation import make_plant, simulate
 
     scenario = load_scenario(study.scenario)
     duration = study.at_s + study.duration_s + study.settle_s
-    scenario = scenario.with_overrides(simulation={"plant": study.plant, "duration": duration})
-    push = Push(study.at_s, force_n, study.duration_s, study.direction, study.body)
-    scenario = dataclasses.replace(scenario, disturbances=dataclasses.replace(scenario.disturbances, pushes=(push,)))
+    # the transient does not matter here: survival is the only outcome
+    scenario = scenario.with_overrides(simulation={"plant": study.plant, "duration": duration, "transient": 0.0})
+    scenario.origins.update({"simulation.duration": "--at/--duration-s/--settle-s"})
+    push = Push(study.at_s, force_n, study.duration_s, study.direction, study.body, "--at/--body")
+    return dataclasses.replace(scenario, disturbances=dataclasses.replace(scenario.disturbances, pushes=(push,)))
+
+
+def _survives(study: PushStudy, force_n: float) -> tuple[bool, str]:
+    from wipmpc.problem import build_problem
+    from wipmpc.simulation import make_plant, simulate
+
+    scenario = study_scenario(study, force_n)
     problem = build_problem(scenario)
     plant = make_plant(problem)
     try:

@@ -15,11 +15,30 @@ from wipmpc.errors import WipmpcError
 
 
 class _Group(click.Group):
+    """The command group: one line on stderr and exit status 2 for every bad input, click's included."""
+
+    def main(self, *args, **kwargs):
+        kwargs["standalone_mode"] = False
+        try:
+            result = super().main(*args, **kwargs)
+        except click.UsageError as e:
+            cmd = e.ctx.command_path if e.ctx is not None else "wipmpc"
+            message = " ".join(e.format_message().split())
+            click.echo(f"wipmpc: error: {cmd}: {message} (see `{cmd} --help`)", err=True)
+            sys.exit(2)
+        except click.ClickException as e:
+            click.echo(f"wipmpc: error: {' '.join(e.format_message().split())}", err=True)
+            sys.exit(e.exit_code)
+        except click.Abort:
+            click.echo("wipmpc: interrupted", err=True)
+            sys.exit(130)
+        sys.exit(result if isinstance(result, int) else 0)
+
     def invoke(self, ctx: click.Context):
         try:
             return super().invoke(ctx)
         except WipmpcError as e:
-            click.echo(f"wipmpc: error: {e}", err=True)
+            click.echo(f"wipmpc: error: {' '.join(str(e).split())}", err=True)
             sys.exit(2)
         except KeyboardInterrupt:
             click.echo("wipmpc: interrupted", err=True)

@@ -49,13 +49,11 @@ def push(
     out: Path | None,
 ) -> None:
     """Largest push impulse SCENARIO survives in each direction (one process per direction)."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
     from wipmpc.campaign import write_json_atomic, write_text_atomic
+    from wipmpc.pool import process_pool
     from wipmpc.problem import build_problem
     from wipmpc.scenarios.schema import load_scenario
-    from wipmpc.study import PushStudy, format_markdown, largest_push
+    from wipmpc.study import PushStudy, format_markdown, largest_push, study_scenario
 
     problem = build_problem(load_scenario(scenario))  # bad names fail here, in one line
     problem.robot.frame_id(problem.robot.hands.get(body, body), "--body")
@@ -67,8 +65,8 @@ def push(
         PushStudy(scenario, plant, d.strip(), at_s, duration_s, body, settle_s, tolerance_ns)
         for d in directions.split(",")
     ]
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=len(studies), mp_context=ctx) as pool:
+    build_problem(study_scenario(studies[0], studies[0].first_force_n))  # ranges (run length), before the pool
+    with process_pool(len(studies)) as pool:
         limits = list(pool.map(largest_push, studies))
     out = out or Path("out") / f"study-push-{problem.scenario.name}-{plant}"
     out.mkdir(parents=True, exist_ok=True)

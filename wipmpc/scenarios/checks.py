@@ -173,7 +173,11 @@ def check_timing(scenario: Scenario) -> None:
             f"{value:g} s leaves no sample for the tracking metrics: the transient "
             f"({name_of(scenario, 'simulation.transient')} = {sim.transient:g} s) must be shorter than the run "
             f"({name_of(scenario, 'simulation.duration')} = {duration:g} s)"
-            + ("; add --transient T with T below the duration" if other else ""),
+            + (
+                f"; {'add --transient T' if where_of(scenario, key).startswith('--') else 'set transient'} below it"
+                if other
+                else ""
+            ),
         )
     delay = scenario.disturbances.delay_steps
     if delay > step_count(scenario):
