@@ -1,0 +1,77 @@
+"""A campaign killed with SIGKILL leaves no process behind within 5 s, and running it again resumes."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from wipmpc.campaign import load_campaign, run_campaign
+
+CAMPAIGN = """
+name = "orphans"
+scenarios = ["navigation-sine"]
+runs = 4
+seed = 3
+duration = 1.5
+transient = 0.5
+
+[mismatch]
+mass_scale = { uniform = [0.9, 1.1] }
+"""
+
+
+def _children(pid: int) -> list[int]:
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                found.append(int(entry.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    """Running (a zombie waiting for a reaper has ended)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_sigkilled_campaign_leaves_no_worker_and_resumes(tmp_path: Path):
+    path = tmp_path / "c.toml"
+    path.write_text(CAMPAIGN)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "wipmpc", "campaign", str(path), "--out", str(out), "--workers", "2", "-q"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while not list((out / "runs").glob("run-*.json")) and time.monotonic() < deadline:
+            assert proc.poll() is None, "the campaign ended before it could be killed"
+            time.sleep(0.05)
+        workers = _children(proc.pid)
+        done_before = len(list((out / "runs").glob("run-*.json")))
+        assert workers and 1 <= done_before < 4
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    killed = time.monotonic()
+    while any(_alive(p) for p in workers) and time.monotonic() - killed < 5.0:
+        time.sleep(0.05)
+    left = [p for p in workers if _alive(p)]
+    assert not left, f"processes left {time.monotonic() - killed:.1f} s after SIGKILL: {left}"
+
+    result = run_campaign(load_campaign(path), out, workers=2, progress=False)
+    assert len(result.skipped) >= done_before and len(result.records) == 4
+    assert sorted(result.skipped + result.executed) == [0, 1, 2, 3]
