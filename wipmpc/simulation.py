@@ -179,6 +179,9 @@ def simulate(
                         f"|φ| = {abs(state.q[3]):.2f} rad > {scenario.simulation.fall_pitch} at t = {t:.2f} s",
                     )
                     break
+                if getattr(plant, "touched_ground", None):  # MuJoCo: a body other than the wheels
+                    status, message = "fell", f"body touched the ground ({plant.touched_ground}) at t = {t:.2f} s"
+                    break
                 seen = state if disturbances.ideal_sensing else sensor.measure(state)
                 if not disturbances.ideal_sensing:
                     measured["q"].append(seen.q)

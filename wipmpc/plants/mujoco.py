@@ -54,6 +54,7 @@ from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.errors import ConfigError, UnknownNameError
 from wipmpc.robot.description import Robot
 from wipmpc.robot.perturbation import ModelPerturbation
+from wipmpc.robot.urdf_quirks import cleaned_urdf_text
 
 try:
     import mujoco
@@ -84,6 +85,7 @@ class MujocoSettings:
     noslip_iterations: int = 0
 
 
+GROUND_TOUCH = 2  # contype bit of the collision geometry that must not touch the floor
 _INTEGRATORS = {
     "RK4": "mjINT_RK4",
     "implicitfast": "mjINT_IMPLICITFAST",
@@ -197,7 +199,8 @@ def build_spec(
     settings = settings or MujocoSettings()
     pert = perturbation or ModelPerturbation()
     try:
-        spec = mujoco.MjSpec.from_file(str(robot.urdf_path))
+        # as urdfdom reads it (first of repeated elements), meshes resolved through the package path
+        spec = mujoco.MjSpec.from_string(cleaned_urdf_text(robot.urdf_path))
     except (ValueError, RuntimeError) as e:
         raise ConfigError(str(robot.urdf_path), f"MuJoCo cannot import the URDF ({e})") from e
     spec.compiler.fusestatic = False  # keep massless links (hands) as bodies
@@ -229,16 +232,19 @@ def build_spec(
     for name, value in robot.locked.items():
         _lock_joint(spec, name, value)
 
-    # Contacts: only the wheel spheres against the floor.
+    # Contacts: the wheel spheres against the floor; any other collision geometry touching the floor
+    # (contype 2) ends the run as a fall (MujocoPlant.touched_ground); the wheels' own geometry none.
+    wheel_bodies = {_joint_of(spec, name).parent.name for name in robot.actuator_names[:2]}
     for geom in spec.geoms:
-        geom.contype = 0
+        on_wheel = geom.parent.name in wheel_bodies
+        geom.contype = 0 if on_wheel else GROUND_TOUCH
         geom.conaffinity = 0
         geom.group = 1
     floor = spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 0.05])
     wheel_radius = robot.R * pert.wheel_radius_scale
     contact = {
         "contype": 0,
-        "conaffinity": 1,
+        "conaffinity": 1 | GROUND_TOUCH,
         "condim": 3,
         "friction": [settings.friction, 0.0, 0.0],
         "solref": list(settings.contact_solref),
@@ -345,6 +351,9 @@ class MujocoPlant:
             raise ConfigError(str(robot.urdf_path), f"MuJoCo cannot compile the robot ({e})") from e
         self.data = mujoco.MjData(self.model)
         m = self.model
+        self._touch_geoms = {i for i in range(m.ngeom) if m.geom_contype[i] == GROUND_TOUCH}
+        #: Name of a body (not a wheel) that touched the floor in the last step, else None.
+        self.touched_ground: str | None = None
         self.wheel_radius = robot.R * self.perturbation.wheel_radius_scale
 
         def jid(name: str) -> int:
@@ -381,6 +390,7 @@ class MujocoPlant:
         x, y, theta, phi = q[:4]
         v, omega, v_phi = nu[:3]
         mujoco.mj_resetData(m, d)
+        self.touched_ground = None
         R_wb = _rot_z(theta) @ _rot_y(phi)
         lever = R_wb @ self.axle_in_body
         axle = np.array([x, y, self.wheel_radius])
@@ -497,8 +507,18 @@ class MujocoPlant:
         d.ctrl[tau.size :] = 1.0  # the external-force actuators (their gear is the force)
         for _ in range(n):
             mujoco.mj_step(m, d)
+            if self._touch_geoms:
+                self._check_ground_touch()
         self._theta_ref = float(self.state.q[2])
         return self.state
+
+    def _check_ground_touch(self) -> None:
+        d = self.data
+        for i in range(d.ncon):
+            for g in (int(d.contact[i].geom1), int(d.contact[i].geom2)):
+                if g in self._touch_geoms:
+                    self.touched_ground = self.model.body(int(self.model.geom_bodyid[g])).name
+                    return
 
     def close(self) -> None:
         """Drops the MuJoCo model and data."""
