@@ -257,7 +257,7 @@ def _tuple_or_number(value: Any) -> Any:
 def _push_from_table(t: Table) -> Push:
     from wipmpc.scenarios import checks as ck
 
-    time_s = ck.bounded(t, "time", None, 0, 1e7, "a time in the run [s]", nonnegative=True)
+    time_s = ck.bounded(t, "time", dataclasses.MISSING, 0, 1e7, "a time in the run [s]", nonnegative=True)
     duration = ck.bounded(t, "duration", 0.1, 0, 1e7, "a time in the run [s]", positive=True)
     if t.has("force") == t.has("impulse"):
         raise t.error("force", "give exactly one of force [N] and impulse [N·s]")

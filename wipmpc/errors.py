@@ -21,14 +21,14 @@ class ConfigError(WipmpcError, ValueError):
         super().__init__(f"{where}: {what}")
 
 
-def summarize_names(name: str, valid: list[str], shown: int = 12) -> str:
+def summarize_names(name: str, valid: list[str], shown: int = 24) -> str:
     """ "valid: a, b, c" for a short list; for a long one the closest matches, a few names and a count."""
     if len(valid) <= shown:
         return f"valid: {', '.join(valid) or '(none)'}"
     import difflib
 
     close = difflib.get_close_matches(name, valid, n=5, cutoff=0.5)
-    head = [v for v in valid if v not in close][: shown // 2]
+    head = [v for v in valid if v not in close][: shown // 3]
     rest = len(valid) - len(close) - len(head)
     text = f"did you mean: {', '.join(close)}; " if close else ""
     return text + f"valid: {', '.join(head)} and {rest} more"

@@ -133,6 +133,10 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         )
     checks.check_timing(scenario)
     checks.check_horizon(scenario, robot.n_u)
+    checks.check_noise(scenario, robot.n_a)
+    payload = scenario.disturbances.perturbation
+    if payload.payload_mass > 0:
+        robot.hand_frame(payload.payload_frame, checks.where_of(scenario, "disturbances.payload.frame"))
     for push in scenario.disturbances.pushes:  # bad names fail here, before the run
         robot.frame_id(robot.hands.get(push.body, push.body), push.origin or f"{where}: [disturbances] push body")
     config = ISMPCConfig.make(

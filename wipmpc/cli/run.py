@@ -171,6 +171,10 @@ def _blame_options(scenario, solver_implied: bool, disturbances: dict):
         origins["mpc.solver"] = "--formulation"  # the sparse formulation picked the solver
     if "delay_steps" in disturbances:
         origins["disturbances.delay_steps"] = "--delay"
+    if "noise" in disturbances:
+        origins["disturbances.noise"] = "--noise"
+    if "payload_kg" in disturbances:
+        origins["disturbances.payload.frame"] = "--payload"
     return dataclasses.replace(scenario, origins={**scenario.origins, **origins})
 
 

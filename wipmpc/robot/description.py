@@ -322,13 +322,18 @@ def build_robot(jm: JointMap) -> Robot:
     fixed = parse_quietly(jm.urdf_path)
     joint_names = list(fixed.names)[1:]
 
-    def joint_id(name: str) -> int:
+    def joint_id(name: str, section: str) -> int:
         if name not in joint_names:
-            raise info.unknown_joint(name, joint_names, where)
+            raise info.unknown_joint(name, joint_names, f"{where}: {section}")
         return int(fixed.getJointId(name))
 
-    for name in list(jm.locked) + list(jm.actuated) + [jm.wheel_right, jm.wheel_left]:
-        joint_id(name)
+    for section, names in (
+        ("[locked]", jm.locked),
+        ("actuated", jm.actuated),
+        ("[wheels]", (jm.wheel_right, jm.wheel_left)),
+    ):
+        for name in names:
+            joint_id(name, section)
     if jm.wheel_right in jm.actuated or jm.wheel_left in jm.actuated or jm.wheel_right == jm.wheel_left:
         raise ConfigError(where, "the two wheels must be distinct joints, not listed in 'actuated'")
     for name in (jm.wheel_right, jm.wheel_left):

@@ -60,6 +60,11 @@ def where_of(scenario: Scenario, key: str) -> str:
     return f"{scenario.source}: [{section}] {name}" + (" (overridden)" if origin else "")
 
 
+def _set_by_option(scenario: Scenario, key: str) -> bool:
+    origin = getattr(scenario, "origins", {}).get(key)
+    return bool(origin) and origin != OVERRIDE
+
+
 def name_of(scenario: Scenario, key: str) -> str:
     """``key`` as named inside a message: its option, or "[section] name"."""
     origin = getattr(scenario, "origins", {}).get(key)
@@ -150,29 +155,33 @@ def check_timing(scenario: Scenario) -> None:
     sim, dt = scenario.simulation, scenario.mpc.dt
     duration = sim.duration
     if dt > duration:
+        blame_duration = _set_by_option(scenario, "simulation.duration") and not _set_by_option(scenario, "mpc.dt")
         raise _fail(
-            where_of(scenario, "mpc.dt"),
+            where_of(scenario, "simulation.duration" if blame_duration else "mpc.dt"),
             f"δ = {dt:g} s is longer than the run ({name_of(scenario, 'simulation.duration')} = {duration:g} s): "
             "not one control step would be simulated",
         )
     steps = duration / dt
     limit = getattr(sim, "max_steps", MAX_STEPS)
     if not steps <= limit:
+        key = "simulation.max_steps" if "simulation.max_steps" in scenario.origins else "simulation.duration"
         raise _fail(
-            where_of(scenario, "simulation.duration"),
-            f"{duration:g} s at δ = {dt:g} s is {steps:.3g} control steps, more than max_steps = {limit} "
-            "(hours of computation); shorten the run, lengthen δ or raise [simulation] max_steps / --max-steps",
+            where_of(scenario, key),
+            f"{duration:g} s at δ = {dt:g} s is {steps:.3g} control steps, more than "
+            f"{name_of(scenario, 'simulation.max_steps')} = {limit}; shorten the run, lengthen δ or raise "
+            "[simulation] max_steps (--max-steps)",
         )
     code_override = scenario.origins.get("simulation.duration") == OVERRIDE  # library callers shorten runs
     if sim.transient >= duration and not code_override:
         duration_set = scenario.origins.get("simulation.duration") and "simulation.transient" not in scenario.origins
         key, other = ("simulation.duration", "simulation.transient") if duration_set else ("simulation.transient", "")
         value = duration if duration_set else sim.transient
+        other_name = name_of(scenario, "simulation.transient" if duration_set else "simulation.duration")
+        relation = "is not longer than" if duration_set else "is not shorter than"
         raise _fail(
             where_of(scenario, key),
-            f"{value:g} s leaves no sample for the tracking metrics: the transient "
-            f"({name_of(scenario, 'simulation.transient')} = {sim.transient:g} s) must be shorter than the run "
-            f"({name_of(scenario, 'simulation.duration')} = {duration:g} s)"
+            f"{value:g} s {relation} {other_name} = {sim.transient if duration_set else duration:g} s: "
+            "no sample would be left for the tracking metrics"
             + (
                 f"; {'add --transient T' if where_of(scenario, key).startswith('--') else 'set transient'} below it"
                 if other
@@ -215,3 +224,11 @@ def check_posture(scenario: Scenario, names: tuple[str, ...], q_a: Any, lower: A
                 where_of(scenario, "initial_state.q_a"),
                 f"{name} = {value:g} rad is outside its joint limits [{lo:g}, {hi:g}]",
             )
+
+
+def check_noise(scenario: Scenario, n_a: int) -> None:
+    """The noise's standard deviations have one entry per component of q and ν of this robot."""
+    try:
+        scenario.disturbances.noise.std(n_a)
+    except ConfigError as e:
+        raise _fail(where_of(scenario, "disturbances.noise"), e.what) from e

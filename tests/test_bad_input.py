@@ -1,0 +1,535 @@
+"""Fuzz suite of bad inputs: scenario files, joint maps and URDFs, command-line options, campaign files.
+
+Every case must give exit status 2, exactly one line on stderr starting ``wipmpc: error:``, naming
+the source (the file and key, or the option), no traceback, nothing on stdout, within seconds.
+The cases run in-process through click's CliRunner (stderr kept apart) for speed; a few run
+through a real process to see what native code (urdfdom) writes on file descriptor 2.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import time
+from collections import Counter
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from wipmpc.cli import main
+from wipmpc.robot.description import DATA_DIR
+from wipmpc.scenarios.schema import SCENARIO_DIR
+
+NAV = (SCENARIO_DIR / "navigation-sine.toml").read_text()
+URDF = (DATA_DIR / "alter_ego.urdf").read_text()
+MAP = (DATA_DIR / "alter_ego.toml").read_text().replace('urdf = "alter_ego.urdf"', 'urdf = "robot.urdf"')
+SECONDS = 5.0  # "within a few seconds", per case
+
+Args = Callable[[Path], list[str]]
+CASES: list[tuple[str, str, Args, str]] = []  # (kind, name, args of `wipmpc`, expected source in the line)
+
+
+def _sub(text: str, old: str, new: str) -> str:
+    assert old in text, old
+    return text.replace(old, new, 1)
+
+
+def _file(tmp: Path, text: str | bytes, name: str = "s.toml") -> str:
+    path = tmp / name
+    path.write_bytes(text if isinstance(text, bytes) else text.encode())
+    return str(path)
+
+
+def scenario(name: str, expected: str, old: str = "", new: str = "", *, text: str | bytes | None = None) -> None:
+    """A scenario file: NAV with ``old`` replaced by ``new`` (or ``text``); the message names s.toml and the key."""
+
+    def args(tmp: Path) -> list[str]:
+        body = text if text is not None else (_sub(NAV, old, new) if old else NAV + new)
+        return ["run", _file(tmp, body), "-q", "--out", str(tmp / "out")]
+
+    CASES.append(("scenario file", name, args, expected))
+
+
+def robot(name: str, expected: str, urdf: Callable[[str], str] | None = None, rmap: Callable[[str], str] | None = None):
+    """A joint map and URDF next to a scenario that uses them."""
+
+    def args(tmp: Path) -> list[str]:
+        (tmp / "robot.urdf").write_text(urdf(URDF) if urdf else URDF)
+        (tmp / "robot.toml").write_text(rmap(MAP) if rmap else MAP)
+        body = _sub(NAV, 'description = "alter_ego"', 'description = "robot.toml"')
+        return ["run", _file(tmp, body), "-q", "--out", str(tmp / "out")]
+
+    CASES.append(("joint map / URDF", name, args, expected))
+
+
+def cli(name: str, expected: str, *argv: str) -> None:
+    """Command-line options (the scenario, when needed, is the built-in navigation-sine)."""
+    CASES.append(("CLI option", name, lambda tmp: [a.replace("{tmp}", str(tmp)) for a in argv], expected))
+
+
+CAMPAIGN = """
+name = "fuzz"
+scenarios = ["navigation-sine"]
+runs = 2
+seed = 1
+duration = 6.0
+transient = 2.0
+
+[mismatch]
+mass_scale = { uniform = [0.9, 1.1] }
+
+[payload]
+mass = 0.1
+frame = "right"
+
+[sensing]
+noise = 1.0
+delay_steps = { choice = [0, 1] }
+
+[push]
+impulse = { uniform = [0.0, 2.0] }
+duration = 0.1
+time = { uniform = [1.0, 4.0] }
+direction = "random"
+body = "torso"
+"""
+
+
+def campaign(name: str, expected: str, old: str = "", new: str = "", *, text: str | None = None) -> None:
+    """A campaign file: CAMPAIGN with ``old`` replaced by ``new`` (or ``text``)."""
+
+    def args(tmp: Path) -> list[str]:
+        body = text if text is not None else (_sub(CAMPAIGN, old, new) if old else CAMPAIGN + new)
+        return ["campaign", _file(tmp, body, "c.toml"), "-q", "--out", str(tmp / "out"), "--workers", "1"]
+
+    CASES.append(("campaign file", name, args, expected))
+
+
+# --- scenario files ---------------------------------------------------------------------------
+H, DT, DUR = "horizon = 25", "dt = 0.02", "duration = 10.0"
+for value in ("100000", "0", "-3", "2.5", "1e20", '"long"', "inf", "nan", "true", "[25]"):
+    scenario(f"horizon {value}", "[mpc] horizon", H, f"horizon = {value}")
+for value in ("0.0", "-0.02", "5e-324", "1e-7", "inf", "nan", "20.0", '"fast"'):
+    scenario(f"dt {value}", "[mpc] dt", DT, f"dt = {value}")
+scenario("dt longer than the run", "[mpc] dt", DUR, "duration = 0.01")
+for value in ("1e308", "1e9", "1e6", "0", "-1", "inf", "-inf", "nan", '"10"'):
+    scenario(f"duration {value}", "[simulation] duration", DUR, f"duration = {value}")
+for value in ("20.0", "10.0", "-1.0", "inf", "nan"):
+    scenario(f"transient {value}", "[simulation] transient", "transient = 5.0", f"transient = {value}")
+for value in ("1e-9", "0", "3.5", "-1", "nan", "1e300"):
+    scenario(f"fall_pitch {value}", "[simulation] fall_pitch", "fall_pitch = 1.0", f"fall_pitch = {value}")
+for value in ("0", "-5", "2.5", "100"):
+    scenario(f"max_steps {value}", "max_steps", DUR, f"{DUR}\nmax_steps = {value}")
+scenario("substep 0", "[simulation] substep", DUR, f"{DUR}\nsubstep = 0.0")
+scenario("substep 1", "[simulation] substep", DUR, f"{DUR}\nsubstep = 1.0")
+scenario("plant bullet", "[simulation] plant", DUR, f'{DUR}\nplant = "bullet"')
+PHI = 'phi = "equilibrium"'
+for value in ("1.2", "5.0", '"upright"', "nan", "-1.0"):
+    scenario(f"phi {value}", "[initial_state] phi", PHI, f"phi = {value}")
+scenario("phi inside a low fall_pitch", "[initial_state] phi", PHI, "phi = 0.3", text=None)
+CASES[-1] = (
+    "scenario file",
+    "phi beyond a low fall_pitch",
+    lambda tmp: [
+        "run",
+        _file(tmp, _sub(_sub(NAV, PHI, "phi = 0.3"), "fall_pitch = 1.0", "fall_pitch = 0.2")),
+        "-q",
+        "--out",
+        str(tmp / "o"),
+    ],
+    "[initial_state] phi",
+)
+QA = "q_a = [0.0, 0.0, 0.0, 0.0]"
+for value in ("[5.0, 0.0, 0.0, 0.0]", "[0.0, -1.0, 0.0, 0.0]", "[0.0, 0.0, 0.0]", "[1e300, 0.0, 0.0, 0.0]", "0.5"):
+    scenario(f"q_a {value}", "q_a", QA, f"q_a = {value}")
+scenario("q_a with a string", "q_a", QA, 'q_a = [0.0, "a", 0.0, 0.0]')
+for value in ("[0.0, 0.0, 0.0]", "[1e6, 0, 0, 0, 0, 0, 0]", "[nan, 0, 0, 0, 0, 0, 0]"):
+    scenario(f"nu {value}", "nu", QA, f"{QA}\nnu = {value}")
+for key, value in (("x", "1e300"), ("y", "inf"), ("theta", "1e9"), ("x", '"0"')):
+    scenario(f"{key} {value}", f"[initial_state] {key}", f"{key} = 0.0", f"{key} = {value}")
+W_R, W_U = "W_r = 50.0", "W_u = [0.05, 0.05, 1.0, 1.0, 1.0, 1.0]"
+for value in ("1e300", "1e9", "-1.0", "nan", "inf", "[50.0, 50.0, 50.0]", "[]"):
+    scenario(f"W_r {value}", "W_r", W_R, f"W_r = {value}")
+for value in ("0.0", "1e300", "[1, 2]", "[0.05, 0.05, 1.0, 1.0, 1.0, -1.0]"):
+    scenario(f"W_u {value}", "W_u", W_U, f"W_u = {value}")
+for key, value in (
+    ("W_p", "inf"),
+    ("W_v", "1e12"),
+    ("W_pitch", "1e200"),
+    ("W_pitch", "[1.0]"),
+    ("q_a_preferred", "1e9"),
+):
+    old = f"{key} = 1.0" if key in ("W_p", "W_v") else W_R
+    scenario(f"{key} {value}", key, old, f"{key} = {value}" if key in ("W_p", "W_v") else f"{W_R}\n{key} = {value}")
+for value in ("0.0", "1e9", "[1.0, 2.0, 3.0]", "-1.0"):
+    scenario(f"K {value}", "K", "K = 1.0", f"K = {value}")
+SOLVER = 'solver = "daqp"'
+scenario("solver gurobi", "[mpc] solver", SOLVER, 'solver = "gurobi"')
+scenario("solver number", "[mpc] solver", SOLVER, "solver = 3")
+scenario("formulation dense", "[mpc] formulation", SOLVER, f'{SOLVER}\nformulation = "dense"')
+scenario("sparse with a dense solver", "[mpc] solver", SOLVER, f'{SOLVER}\nformulation = "sparse"')
+scenario(
+    "stability_constraint yes", "stability_constraint", "stability_constraint = true", 'stability_constraint = "yes"'
+)
+scenario("d 0", "[task] d", "d = 0.2   ", "d = 0.0   ")
+scenario("d 1e9", "[task] d", "d = 0.2   ", "d = 1e9   ")
+scenario("task walk", "[task] type", 'type = "navigation"', 'type = "walk"')
+scenario("hand frame claw", "[task] frame", 'type = "navigation"\nd = 0.2', 'type = "hand_position"\nframe = "claw"')
+scenario("reference zigzag", "[reference] type", 'type = "sine"', 'type = "zigzag"')
+for key, value in (("speed", "1e300"), ("wavelength", "0.0"), ("amplitude", "inf"), ("start", "[1.0, 2.0, 3.0]")):
+    old = {"speed": "speed = 0.3", "wavelength": "wavelength = 1.0", "amplitude": "amplitude = 0.2"}.get(key)
+    scenario(f"reference {key} {value}", f"[reference] {key}", old or "start = [0.1, 0.0]", f"{key} = {value}")
+scenario("reference unknown key", "[reference] speeed", "speed = 0.3", "speed = 0.3\nspeeed = 1")
+scenario("missing [task]", "[task]", "[task]", "[tusk]")
+scenario("missing [reference]", "[reference]", "[reference]", "[referenc]")
+scenario("missing [robot]", "[robot]", "[robot]", "[robo]")
+scenario("unknown top-level key", "colour", 'name = "navigation-sine"', 'name = "navigation-sine"\ncolour = 1')
+scenario("unknown [mpc] key", "[mpc] horizn", H, f"{H}\nhorizn = 3")
+scenario("[mpc] not a table", "[mpc]", "[mpc]", "[mpc_old]", text=None)
+CASES[-1] = (
+    "scenario file",
+    "[mpc] not a table",
+    lambda tmp: ["run", _file(tmp, "mpc = 3\n" + NAV.replace("[mpc]", "[mpc_x]")), "-q"],
+    "s.toml",
+)
+scenario("malformed TOML", "malformed TOML", text=NAV + "\n[mpc\n")
+scenario("not a text file", "not a text file", text=b"\xff\xfe\x00garbage\x81")
+scenario("empty file", "[robot]", text="")
+scenario("name not a string", "name", 'name = "navigation-sine"', "name = 5")
+DIST = "\n[disturbances]\n"
+for key, value in (
+    ("delay_steps", "1.5"),
+    ("delay_steps", "-1"),
+    ("delay_steps", "100000"),
+    ("delay_steps", "600"),
+    ("seed", "-1"),
+    ("seed", "1.5"),
+    ("noise", "-1.0"),
+    ("noise", "1e9"),
+    ("noise", '"loud"'),
+    ("noise", "{ q = [1e9] }"),
+    ("noise", "{ scale = 1.0, volume = 2 }"),
+):
+    scenario(f"disturbances {key} {value}", key if key != "noise" else "noise", new=f"{DIST}{key} = {value}\n")
+PUSH = "\n[[disturbances.push]]\n"
+for name, body in (
+    ("after the end", "time = 12.0\nforce = 10.0"),
+    ("at the end", "time = 10.0\nforce = 10.0"),
+    ("force 1e300", "time = 1.0\nforce = 1e300"),
+    ("force negative", "time = 1.0\nforce = -5.0"),
+    ("force and impulse", "time = 1.0\nforce = 5.0\nimpulse = 1.0"),
+    ("neither force nor impulse", "time = 1.0"),
+    ("duration 0", "time = 1.0\nforce = 5.0\nduration = 0.0"),
+    ("impulse too large", "time = 1.0\nimpulse = 1e5\nduration = 0.01"),
+    ("unknown body", 'time = 1.0\nforce = 5.0\nbody = "nosuchbody"'),
+    ("direction up", 'time = 1.0\nforce = 5.0\ndirection = "up"'),
+    ("direction zero", "time = 1.0\nforce = 5.0\ndirection = [0.0, 0.0]"),
+    ("time missing", "force = 5.0"),
+    ("time nan", "time = nan\nforce = 5.0"),
+):
+    scenario(f"push {name}", "[disturbances.push[0]]", new=PUSH + body + "\n")
+scenario("push not an array", "[disturbances] push", new=DIST + "push = 3\n")
+for key, value in (
+    ("mass_scale", "0.0"),
+    ("mass_scale", "1e9"),
+    ("inertia_scale", "-1.0"),
+    ("wheel_radius_scale", "inf"),
+    ("com_offset", "[1.0, 2.0]"),
+    ("com_offset", "[5.0, 0.0, 0.0]"),
+):
+    scenario(
+        f"mismatch {key} {value}",
+        f"[disturbances.mismatch] {key}",
+        new=f"{DIST}[disturbances.mismatch]\n{key} = {value}\n",
+    )
+for value in ("-1.0", "1e9"):
+    scenario(
+        f"payload mass {value}", "[disturbances.payload] mass", new=f"{DIST}[disturbances.payload]\nmass = {value}\n"
+    )
+scenario(
+    "payload frame claw",
+    "[disturbances.payload] frame",
+    new=f'{DIST}[disturbances.payload]\nmass = 1.0\nframe = "claw"\n',
+)
+SL = "\n[state_limits]\n"
+for name, body, key in (
+    ("q_a_lower above upper", "q_a_lower = [1, 0, 0, 0]\nq_a_upper = [0, 1, 1, 1]", "q_a_lower"),
+    ("v_max 0", "v_max = 0.0", "v_max"),
+    ("v_max 1e9", "v_max = 1e9", "v_max"),
+    ("slack 1e300", "slack_linear = 1e300", "slack_linear"),
+    ("q_a_lower size", "q_a_lower = [0.0, 0.0]", "q_a_lower"),
+    ("enabled 1", "enabled = 1", "enabled"),
+    ("v_a_max negative", "v_a_max = [1, 1, 1, -1]", "v_a_max"),
+):
+    scenario(
+        f"state_limits {name}", f"[state_limits]{'' if key in ('q_a_lower',) else ' ' + key}", new=SL + body + "\n"
+    )
+CASES.append(
+    ("scenario file", "scenario path is a folder", lambda tmp: ["run", str(tmp) + "/", "-q"], str(Path("/tmp")))
+)
+CASES.append(("scenario file", "no such .toml", lambda tmp: ["run", str(tmp / "missing.toml"), "-q"], "missing.toml"))
+scenario(
+    "robot file missing", "[robot] description", 'description = "alter_ego"', 'description = "robots/nothere.toml"'
+)
+scenario("robot unknown", "[robot] description", 'description = "alter_ego"', 'description = "r2d2"')
+scenario("robot not a string", "[robot] description", 'description = "alter_ego"', "description = 3")
+
+# --- joint maps and URDFs ----------------------------------------------------------------------
+ELBOW = '"right_elbow_joint"'
+robot("map unknown key", "wheel_count", rmap=lambda m: "wheel_count = 2\n" + m)
+robot("map key in [locked] not a joint", "[locked]", rmap=lambda m: m + "\nwheel_count = 2\n")
+robot("map without urdf", "robot.toml", rmap=lambda m: m.replace('urdf = "robot.urdf"', ""))
+robot("map urdf missing", "robot.toml", rmap=lambda m: m.replace('"robot.urdf"', '"nothere.urdf"'))
+robot("map without wheels", "robot.toml", rmap=lambda m: m.replace("[wheels]", "[wheelz]"))
+robot("wheel is a fixed joint", "is fixed", rmap=lambda m: m.replace('"right_wheel_joint"', '"right_hand_joint"'))
+robot("actuated fixed joint", "is fixed", rmap=lambda m: m.replace(ELBOW, '"right_hand_joint"'))
+robot("actuated unknown joint", "unknown joint 'right_knee'", rmap=lambda m: m.replace(ELBOW, '"right_knee"'))
+robot("actuated twice", "robot.toml", rmap=lambda m: m.replace(ELBOW, '"right_shoulder_pitch_joint"'))
+robot(
+    "actuated not a list",
+    "'actuated'",
+    rmap=lambda m: re.sub(r"actuated = \[[^\]]*\]", 'actuated = "right_elbow_joint"', m, flags=re.S),
+)
+robot("wheel in actuated", "robot.toml", rmap=lambda m: m.replace(ELBOW, '"left_wheel_joint"'))
+robot("same wheel twice", "robot.toml", rmap=lambda m: m.replace('"left_wheel_joint"', '"right_wheel_joint"'))
+robot("locked unknown joint", "unknown joint", rmap=lambda m: m.replace("neck_yaw_joint = 0.0", "tail_joint = 0.0"))
+robot("locked not a number", "[locked]", rmap=lambda m: m.replace("neck_yaw_joint = 0.0", 'neck_yaw_joint = "x"'))
+robot("locked 1e300", "[locked]", rmap=lambda m: m.replace("neck_yaw_joint = 0.0", "neck_yaw_joint = 1e300"))
+for section, value in (
+    ("torque_limits", "0"),
+    ("torque_limits", "-1.0"),
+    ("torque_limits", "inf"),
+    ("velocity_limits", "0"),
+):
+    robot(
+        f"{section} {value}",
+        f"{section}.right_elbow_joint",
+        rmap=lambda m, s=section, v=value: m + f"\n[{s}]\nright_elbow_joint = {v}\n",
+    )
+robot("torque_limits unknown joint", "torque_limits", rmap=lambda m: m + "\n[torque_limits]\nneck_yaw_joint = 1.0\n")
+robot("velocity_limits unknown joint", "velocity_limits", rmap=lambda m: m + "\n[velocity_limits]\nknee = 1.0\n")
+robot("velocity_limits not a table", "velocity_limits", rmap=lambda m: "velocity_limits = 3\n" + m)
+robot("hand frame unknown", "[hands] right", rmap=lambda m: m.replace('right = "right_hand"', 'right = "right_claw"'))
+robot("wheel_radius negative", "wheel_radius", rmap=lambda m: "wheel_radius = -0.1\n" + m)
+robot("half_track 0", "half_track", rmap=lambda m: "half_track = 0\n" + m)
+robot("map malformed", "robot.toml", rmap=lambda m: m + "\n[wheels\n")
+robot(
+    "prismatic wheel",
+    "prismatic",
+    urdf=lambda u: u.replace('name="right_wheel_joint" type="continuous"', 'name="right_wheel_joint" type="prismatic"'),
+)
+robot(
+    "inverted limit",
+    "joint 'right_elbow_joint'",
+    urdf=lambda u: u.replace('lower="-0.2" upper="2.4"', 'lower="2.4" upper="-0.2"', 1),
+)
+robot("radius not a number", "radius", urdf=lambda u: u.replace('radius="0.13"', 'radius="big"', 1))
+robot("limit not a number", "<limit", urdf=lambda u: u.replace('effort="1.1"', 'effort="lots"', 1))
+robot("negative mass", "right_upper_arm", urdf=lambda u: u.replace('value="1.8"', 'value="-1.8"', 1))
+robot("inertia not PSD", "inertia", urdf=lambda u: u.replace('ixx="0.7517"', 'ixx="-5"', 1))
+robot("truncated URDF", "robot.urdf", urdf=lambda u: u[: len(u) // 2])
+robot("URDF not XML", "robot.urdf", urdf=lambda u: "this is not xml at all")
+robot(
+    "joint to a missing link",
+    "robot.urdf",
+    urdf=lambda u: u.replace('<child link="right_forearm"/>', '<child link="nolink"/>', 1),
+)
+robot("wheel axis x", "right_wheel_joint", urdf=lambda u: u.replace('<axis xyz="0 0 1"/>', '<axis xyz="1 0 0"/>', 2))
+robot(
+    "wheel off an arm",
+    "hangs off",
+    urdf=lambda u: u.replace(
+        '<parent link="torso"/>\n    <child link="right_wheel"/>',
+        '<parent link="right_forearm"/>\n    <child link="right_wheel"/>',
+    ),
+)
+robot(
+    "wheel without geometry",
+    "wheel_radius",
+    urdf=lambda u: u.replace('<cylinder radius="0.13" length="0.05"/>', "<box size='1 1 1'/>", 1),
+)
+robot("zero effort", "torque limit", urdf=lambda u: u.replace('effort="1.1"', 'effort="0"', 1))
+robot(
+    "wheels swapped",
+    "negative body y",
+    rmap=lambda m: (
+        m.replace('right = "right_wheel_joint"', 'right = "TMP"')
+        .replace('left = "left_wheel_joint"', 'left = "right_wheel_joint"')
+        .replace('"TMP"', '"left_wheel_joint"')
+    ),
+)
+
+FRAMES = "".join(
+    f'<link name="sensor_{i}"/><joint name="sensor_{i}_joint" type="fixed"><parent link="torso"/>'
+    f'<child link="sensor_{i}"/></joint>'
+    for i in range(300)
+)
+robot(
+    "long frame list summarized",
+    "did you mean: sensor_17",
+    urdf=lambda u: u.replace("</robot>", FRAMES + "</robot>"),
+    rmap=lambda m: m.replace('right = "right_hand"', 'right = "sensor_17x"'),
+)
+
+# --- command-line options ----------------------------------------------------------------------
+RUN = ("run", "navigation-sine", "-q", "--out", "{tmp}/o")
+cli("--solver gurobi", "--solver", *RUN, "--solver", "gurobi")
+cli("--solver empty", "--solver", *RUN, "--solver", "")
+cli("--push nosuchbody", "--push", *RUN, "--push", "1:5:0.1:nosuchbody")
+cli("--formulation sparse --solver daqp", "--formulation --solver", *RUN, "--formulation", "sparse", "--solver", "daqp")
+for value in ("0", "-5", "100000", "2000", "abc", "1e3"):
+    cli(f"--horizon {value}", "--horizon", *RUN, "--horizon", value)
+for value in ("0", "-1", "inf", "nan", "1e9", "1e308", "2", "abc"):
+    cli(f"--duration {value}", "--duration", *RUN, "--duration", value)
+cli("--duration below δ", "--duration", *RUN, "--duration", "0.001", "--transient", "0")
+for value in ("-1", "inf", "20", "x"):
+    cli(f"--transient {value}", "--transient", *RUN, "--transient", value)
+for value in ("0", "10", "-1", "1.5"):
+    cli(f"--max-steps {value}", "--max-steps", *RUN, "--max-steps", value)
+cli("--plant bullet", "--plant", *RUN, "--plant", "bullet")
+cli("--formulation dense", "--formulation", *RUN, "--formulation", "dense")
+for value in (
+    "abc",
+    "1:2",
+    "-1:5:0.1",
+    "1:0:0.1",
+    "1:5:0",
+    "1:1e300:0.1",
+    "1:5:0.1:torso:up",
+    "1:5,5:0.1:torso:left",
+    "20:5:0.1",
+    "1:nan:0.1",
+    "1:5:0.1:a:b:c",
+):
+    cli(f"--push {value}", "--push", *RUN, "--push", value)
+for value in ("abc", "-1", "1e9", "1:claw", "nan"):
+    cli(f"--payload {value}", "--payload", *RUN, "--payload", value)
+for option, value in (
+    ("--mass-scale", "0"),
+    ("--mass-scale", "inf"),
+    ("--inertia-scale", "-1"),
+    ("--wheel-radius-scale", "1e9"),
+    ("--mass-scale", "x"),
+):
+    cli(f"{option} {value}", option, *RUN, option, value)
+for value in ("1,2", "5,0,0", "a,b,c", "nan,0,0"):
+    cli(f"--com-offset {value}", "--com-offset", *RUN, "--com-offset", value)
+for value in ("-1", "abc", "1e9", "1,2/3"):
+    cli(f"--noise {value}", "--noise", *RUN, "--noise", value)
+for value in ("-1", "1.5", "100000", "600"):
+    cli(f"--delay {value}", "--delay", *RUN, "--delay", value)
+for value in ("-1", "x", str(2**64)):
+    cli(f"--seed {value}", "--seed", *RUN, "--seed", value)
+cli("unknown option", "--colour", *RUN, "--colour", "red")
+cli("run ''", "empty scenario name", "run", "")
+cli("run without scenario", "SCENARIO", "run")
+cli("unknown command", "walk", "walk")
+cli("unknown scenario", "no-such-scenario", "run", "no-such-scenario", "-q")
+STUDY = ("study", "push", "navigation-sine", "--out", "{tmp}/o")
+for option, value in (
+    ("--tolerance", "1e-300"),
+    ("--tolerance", "0"),
+    ("--tolerance", "nan"),
+    ("--at", "-1"),
+    ("--at", "1e9"),
+    ("--directions", "up"),
+    ("--body", "nosuch"),
+    ("--duration-s", "0"),
+    ("--settle-s", "inf"),
+    ("--plant", "bullet"),
+):
+    cli(f"study push {option} {value}", option, *STUDY, option, value)
+cli("campaign --workers 0", "--workers", "campaign", str(SCENARIO_DIR / "helix.toml"), "--workers", "0")
+cli("campaign --runs 0", "--runs", "campaign", str(SCENARIO_DIR / "helix.toml"), "--runs", "0")
+cli("campaign missing file", "nothere.toml", "campaign", "{tmp}/nothere.toml", "-q", "--out", "{tmp}/o")
+
+# --- campaign files ----------------------------------------------------------------------------
+for value in ("0", "1.5", "1e9", '"many"'):
+    campaign(f"runs {value}", "runs", "runs = 2", f"runs = {value}")
+campaign("seed -1", "seed", "seed = 1", "seed = -1")
+for value in ("inf", "-1.0", "1e9"):
+    campaign(f"duration {value}", "duration", "duration = 6.0", f"duration = {value}")
+campaign("transient beyond duration", "transient", "transient = 2.0", "transient = 7.0")
+campaign("duration below the scenario transient", "duration", "duration = 6.0\ntransient = 2.0", "duration = 4.5")
+campaign("scenarios empty", "scenarios", 'scenarios = ["navigation-sine"]', "scenarios = []")
+campaign("scenario unknown", "scenarios", 'scenarios = ["navigation-sine"]', 'scenarios = ["nosuch"]')
+campaign("scenario missing", "scenario", 'scenarios = ["navigation-sine"]', "")
+campaign("plant x", "plant", "runs = 2", 'runs = 2\nplant = "x"')
+MS = "mass_scale = { uniform = [0.9, 1.1] }"
+for value in (
+    "{ uniform = [1.2, 0.8] }",
+    "{ uniform = [0.0, 1.0] }",
+    "1e9",
+    "{ uniform = [0.9, 1.1], normal = 0.1 }",
+    "{ normal = -1 }",
+    "{ choice = [] }",
+    "{ lognormal = 1 }",
+):
+    campaign(f"mass_scale {value}", "mass_scale", MS, f"mass_scale = {value}")
+campaign("com_offset of 2", "com_offset", MS, f"{MS}\ncom_offset = [0.0, 0.0]")
+campaign("com_offset 5", "com_offset", MS, f"{MS}\ncom_offset = 5.0")
+campaign("payload mass -1", "[payload] mass", "mass = 0.1", "mass = -1.0")
+campaign("payload frame claw", "[payload] frame", 'frame = "right"', 'frame = "claw"')
+DELAY = "delay_steps = { choice = [0, 1] }"
+for value in ("{ uniform = [0, 2] }", "1.5", "{ choice = [0, 0.5] }", "{ normal = 1.0 }", "-1", "1e9"):
+    campaign(f"delay_steps {value}", "delay_steps", DELAY, f"delay_steps = {value}")
+campaign("noise -1", "[sensing] noise", "noise = 1.0", "noise = -1.0")
+campaign("push count -1", "[push] count", "[push]", "[push]\ncount = -1")
+campaign("push after the end", "[push] time", "time = { uniform = [1.0, 4.0] }", "time = { uniform = [1.0, 20.0] }")
+campaign("push body nosuch", "[push] body", 'body = "torso"', 'body = "nosuch"')
+campaign("push direction up", "[push] direction", 'direction = "random"', 'direction = "up"')
+campaign("push impulse 1e9", "[push] impulse", "impulse = { uniform = [0.0, 2.0] }", "impulse = 1e9")
+campaign("unknown key", "colour", "runs = 2", "runs = 2\ncolour = 1")
+campaign("unknown section key", "[sensing] volume", "noise = 1.0", "noise = 1.0\nvolume = 2")
+campaign("malformed TOML", "malformed TOML", text=CAMPAIGN + "\n[push\n")
+campaign("max_tracking_error 0", "max_tracking_error", "runs = 2", "runs = 2\nmax_tracking_error = 0.0")
+
+
+@pytest.mark.parametrize("kind,name,args,expected", CASES, ids=[f"{k}: {n}" for k, n, _, _ in CASES])
+def test_bad_input_is_one_clear_line(tmp_path: Path, kind: str, name: str, args: Args, expected: str):
+    argv = args(tmp_path)
+    start = time.perf_counter()
+    result = CliRunner().invoke(main, argv)
+    elapsed = time.perf_counter() - start
+    err = result.stderr
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert result.exit_code == 2, f"exit {result.exit_code}: {err or result.output} {result.exception!r}"
+    assert result.exception is None or isinstance(result.exception, SystemExit), repr(result.exception)
+    assert "Traceback" not in err and "Traceback" not in result.stdout
+    assert len(lines) == 1 and lines[0].startswith("wipmpc: error:"), err
+    assert expected in lines[0], lines[0]
+    assert not result.stdout.strip(), result.stdout
+    assert elapsed < SECONDS, f"{elapsed:.1f} s"
+    assert len(lines[0]) < 600, f"{len(lines[0])} characters"  # long name lists are summarized
+
+
+def test_the_suite_covers_the_four_kinds():
+    counts = Counter(kind for kind, *_ in CASES)
+    print(dict(counts), "total", len(CASES))
+    assert len(CASES) >= 150 and len(counts) == 4 and min(counts.values()) >= 20
+
+
+URDFDOM = [
+    ("joint to a missing link", lambda u: u.replace('<child link="right_forearm"/>', '<child link="nolink"/>', 1)),
+    ("two root links", lambda u: u.replace("</robot>", '<link name="floating_extra"/></robot>')),
+]
+
+
+@pytest.mark.parametrize("name,edit", URDFDOM, ids=[n for n, _ in URDFDOM])
+def test_urdfdom_output_is_folded_into_the_one_line(tmp_path: Path, name: str, edit):
+    """In a real process: urdfdom's own C++ lines on fd 2 must not come before ours."""
+    (tmp_path / "robot.urdf").write_text(edit(URDF))
+    (tmp_path / "robot.toml").write_text(MAP)
+    scen = _file(tmp_path, _sub(NAV, 'description = "alter_ego"', 'description = "robot.toml"'))
+    proc = subprocess.run(
+        [sys.executable, "-m", "wipmpc", "run", scen, "-q", "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert lines[0].startswith("wipmpc: error:") and "robot.urdf" in lines[0] and "Traceback" not in proc.stderr
