@@ -362,6 +362,18 @@ robot(
     ),
 )
 
+ON_HEAD = (
+    '<origin xyz="0.0 -0.248 0.0" rpy="-1.5707963267948966 0 0"/>\n    <parent link="torso"/>\n'
+    '    <child link="right_wheel"/>',
+    '<origin xyz="0.0 -0.248 -0.76" rpy="-1.5707963267948966 0 0"/>\n    <parent link="head"/>\n'
+    '    <child link="right_wheel"/>',
+)
+robot(
+    "wheel under a joint locked at a nonzero value",
+    "right_wheel_joint",
+    urdf=lambda u: _sub(u, *ON_HEAD),
+    rmap=lambda m: m.replace("neck_yaw_joint = 0.0", "neck_yaw_joint = 0.5"),
+)
 FRAMES = "".join(
     f'<link name="sensor_{i}"/><joint name="sensor_{i}_joint" type="fixed"><parent link="torso"/>'
     f'<child link="sensor_{i}"/></joint>'

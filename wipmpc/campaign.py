@@ -682,7 +682,8 @@ def _with_campaign_timing(scenario: Any, campaign: Campaign) -> Any:
     duration = scenario.simulation.duration
     t = campaign.push.time_s
     latest = {"constant": t.a, "uniform": t.b, "normal": t.a + 4 * t.b}.get(t.kind, max(t.choices or (0.0,)))
-    if campaign.push.count and latest >= duration:
+    exact = t.kind in ("constant", "choice")  # a uniform's upper end is never drawn
+    if campaign.push.count and (latest >= duration if exact else latest > duration):
         raise ConfigError(
             where, f"[push] time: pushes up to {latest:g} s, not before the end of the run ({duration:g} s)"
         )

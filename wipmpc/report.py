@@ -155,7 +155,8 @@ def run_report(
 
     Args:
         out: Report folder; each run writes into a sub-folder.
-        duration_s: Simulated time per run [s] (default: each scenario's).
+        duration_s: Simulated time per run [s] (default: each scenario's); one not longer than a
+            scenario's transient measures its tracking error from t = 0.
         scenarios: Scenario names or files (default: every built-in scenario).
         video: Also write animation.mp4 for the IS-MPC runs.
         ablation: Also run each scenario without the stability constraint.
@@ -190,6 +191,8 @@ def run_report(
                     duration=duration_s,
                     video=video and stable,
                     quiet=True,
+                    # a preview shorter than the transient measures from t = 0 (summary: transient_s)
+                    transient=0.0 if duration_s and duration_s <= scenario.simulation.transient else None,
                 )
             summary.pop("out", None)
             entry = Entry(

@@ -18,7 +18,12 @@ from wipmpc.errors import ConfigError
     show_default=True,
     help="Report folder.",
 )
-@click.option("--duration", type=float, help="Simulated time per run [s] [default: each scenario's].")
+@click.option(
+    "--duration",
+    type=float,
+    help="Simulated time per run [s] [default: each scenario's]; "
+    "one not longer than a scenario's transient measures from t = 0.",
+)
 @click.option("--scenario", "scenarios", multiple=True, help="Only this scenario (repeatable) [default: all built-in].")
 @click.option("--video", is_flag=True, help="Also write an animation of each IS-MPC run.")
 @click.option("--no-ablation", is_flag=True, help="Skip the runs without the stability constraint.")

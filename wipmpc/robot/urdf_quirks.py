@@ -29,6 +29,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from wipmpc.errors import ConfigError, UnknownNameError
 
 log = logging.getLogger(__name__)
@@ -271,3 +273,72 @@ def cleaned_urdf_text(urdf: Path) -> str:
             "set WIPMPC_PACKAGE_PATH to the folder holding the package folders",
         )
     return ET.tostring(root, encoding="unicode")
+
+
+def check_urdf_inertias(urdf: Path) -> None:
+    """Every link's mass is finite and ≥ 0 and its inertia is symmetric positive semidefinite.
+
+    Pinocchio accepts a negative mass silently; the dynamics would then be meaningless.
+    """
+    try:
+        root = ET.parse(urdf).getroot()
+    except (ET.ParseError, OSError) as e:
+        raise ConfigError(str(urdf), f"unreadable URDF ({e})") from e
+    for link in root.iter("link"):
+        name = link.get("name")
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        try:
+            mass_elem = inertial.find("mass")
+            mass = float(mass_elem.get("value")) if mass_elem is not None else 0.0
+            ie = inertial.find("inertia")
+            keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+            ixx, ixy, ixz, iyy, iyz, izz = (float(ie.get(k, 0.0)) for k in keys) if ie is not None else (0.0,) * 6
+        except (TypeError, ValueError) as e:
+            raise ConfigError(str(urdf), f"link '{name}': unreadable mass or inertia ({e})") from e
+        if not np.isfinite(mass) or mass < 0:
+            raise ConfigError(str(urdf), f"link '{name}': mass must be a number ≥ 0, got {mass}")
+        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        if not np.all(np.isfinite(inertia)) or np.linalg.eigvalsh(inertia).min() < -1e-12:
+            raise ConfigError(
+                str(urdf), f"link '{name}': inertia must be positive semidefinite, got {inertia.tolist()}"
+            )
+
+
+def child_link_of(urdf: Path, joint_name: str) -> str:
+    try:
+        root = ET.parse(urdf).getroot()
+    except (ET.ParseError, OSError) as e:
+        raise ConfigError(str(urdf), f"unreadable URDF ({e})") from e
+    for joint in root.iter("joint"):
+        if joint.get("name") == joint_name:
+            child = joint.find("child")
+            if child is not None and child.get("link"):
+                return str(child.get("link"))
+    raise ConfigError(str(urdf), f"joint '{joint_name}' has no child link")
+
+
+def wheel_radius_from_urdf(urdf: Path, child_link: str, where: str) -> float:
+    """The radius of the wheel link's collision cylinder or sphere."""
+    try:
+        root = ET.parse(urdf).getroot()
+    except (ET.ParseError, OSError) as e:
+        raise ConfigError(str(urdf), f"unreadable URDF ({e})") from e
+    for link in root.iter("link"):
+        if link.get("name") != child_link:
+            continue
+        for tag in ("collision", "visual"):
+            for elem in link.iter(tag):
+                for shape in ("cylinder", "sphere"):
+                    geom = elem.find(f"geometry/{shape}")
+                    if geom is not None and geom.get("radius") is not None:
+                        try:
+                            return float(geom.get("radius"))
+                        except ValueError as e:
+                            raise ConfigError(
+                                f"{urdf}: link '{child_link}'", f"{shape} radius '{geom.get('radius')}' is not a number"
+                            ) from e
+    raise ConfigError(
+        where, f"no cylinder or sphere geometry on wheel link '{child_link}' in {urdf.name}: set 'wheel_radius'"
+    )
