@@ -277,6 +277,11 @@ scenario(
 scenario("robot unknown", "[robot] description", 'description = "alter_ego"', 'description = "r2d2"')
 scenario("robot not a string", "[robot] description", 'description = "alter_ego"', "description = 3")
 
+HUGE = "9" * 400  # TOML integers have no size limit
+scenario("horizon of 400 digits", "[mpc] horizon", H, f"horizon = {HUGE}")
+scenario("x of 400 digits", "[initial_state] x", "x = 0.0", f"x = {HUGE}")
+scenario("W_u entry of 400 digits", "W_u", W_U, f"W_u = [1, 1, 1, 1, 1, {HUGE}]")
+
 # --- joint maps and URDFs ----------------------------------------------------------------------
 ELBOW = '"right_elbow_joint"'
 robot("map unknown key", "wheel_count", rmap=lambda m: "wheel_count = 2\n" + m)
@@ -309,6 +314,12 @@ for section, value in (
         f"{section}.right_elbow_joint",
         rmap=lambda m, s=section, v=value: m + f"\n[{s}]\nright_elbow_joint = {v}\n",
     )
+robot(
+    "torque_limits of 400 digits",
+    "torque_limits",
+    rmap=lambda m: m + f"\n[torque_limits]\nright_elbow_joint = {HUGE}\n",
+)
+robot("locked of 400 digits", "[locked]", rmap=lambda m: m.replace("neck_yaw_joint = 0.0", f"neck_yaw_joint = {HUGE}"))
 robot("torque_limits unknown joint", "torque_limits", rmap=lambda m: m + "\n[torque_limits]\nneck_yaw_joint = 1.0\n")
 robot("velocity_limits unknown joint", "velocity_limits", rmap=lambda m: m + "\n[velocity_limits]\nknee = 1.0\n")
 robot("velocity_limits not a table", "velocity_limits", rmap=lambda m: "velocity_limits = 3\n" + m)
@@ -435,6 +446,8 @@ for value in ("-1", "1.5", "100000", "600"):
     cli(f"--delay {value}", "--delay", *RUN, "--delay", value)
 for value in ("-1", "x", str(2**64)):
     cli(f"--seed {value}", "--seed", *RUN, "--seed", value)
+for option in ("--seed", "--delay", "--horizon", "--max-steps"):
+    cli(f"{option} of 400 digits", option, *RUN, option, HUGE)
 cli("unknown option", "--colour", *RUN, "--colour", "red")
 cli("run ''", "empty scenario name", "run", "")
 cli("run without scenario", "SCENARIO", "run")
@@ -458,10 +471,13 @@ cli("campaign --workers 0", "--workers", "campaign", str(SCENARIO_DIR / "helix.t
 cli("campaign --runs 0", "--runs", "campaign", str(SCENARIO_DIR / "helix.toml"), "--runs", "0")
 cli("campaign missing file", "nothere.toml", "campaign", "{tmp}/nothere.toml", "-q", "--out", "{tmp}/o")
 
+MS_ = "mass_scale = { uniform = [0.9, 1.1] }"
 # --- campaign files ----------------------------------------------------------------------------
 for value in ("0", "1.5", "1e9", '"many"'):
     campaign(f"runs {value}", "runs", "runs = 2", f"runs = {value}")
 campaign("seed -1", "seed", "seed = 1", "seed = -1")
+campaign("runs of 400 digits", "runs", "runs = 2", f"runs = {HUGE}")
+campaign("mass_scale of 400 digits", "mass_scale", MS_, f"mass_scale = {{ uniform = [1, {HUGE}] }}")
 for value in ("inf", "-1.0", "1e9"):
     campaign(f"duration {value}", "duration", "duration = 6.0", f"duration = {value}")
 campaign("transient beyond duration", "transient", "transient = 2.0", "transient = 7.0")

@@ -374,9 +374,11 @@ def with_overrides(
         "--delay": (delay_steps, lambda v: 0 <= v <= 10_000, "whole control steps in [0, 10000]"),
         "--seed": (seed, lambda v: 0 <= v <= 2**63 - 1, "a 64-bit seed ≥ 0"),
     }
+    from wipmpc.scenarios import checks as ck
+
     for option, (value, ok, valid) in checks.items():
-        if value is not None and not (math.isfinite(value) and ok(value)):
-            raise ConfigError(option, f"out of range: {value} (valid: {valid})")
+        if value is not None and not (ck.is_finite_number(value) and ok(value)):
+            raise ConfigError(option, f"out of range: {ck.shown(value)} (valid: {valid})")
     if com_offset is not None and not all(abs(v) <= 1.0 for v in com_offset):
         raise ConfigError("--com-offset", f"each component must be within ±1 m, got {list(com_offset)}")
     changes = {

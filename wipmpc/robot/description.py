@@ -23,6 +23,7 @@ from wipmpc.robot.urdf_quirks import (
     warn_quirks,
     wheel_radius_from_urdf,
 )
+from wipmpc.scenarios.checks import is_finite_number, shown
 
 DATA_DIR = Path(__file__).parent / "data"
 
@@ -95,8 +96,8 @@ def resolve_robot_file(name_or_path: str, relative_to: Path | None = None, where
 
 
 def _positive(where: str, key: str, value: object) -> float:
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not np.isfinite(value) or value <= 0:
-        raise ConfigError(where, f"'{key}' must be a positive number, got {value!r}")
+    if not is_finite_number(value) or value <= 0:
+        raise ConfigError(where, f"'{key}' must be a positive number, got {shown(value)}")
     return float(value)
 
 
@@ -158,7 +159,7 @@ def joint_map_from_dict(raw: dict, base_dir: Path, where: str) -> JointMap:
         if not isinstance(speeds, dict):
             raise ConfigError(where, "[velocity_limits] must map joint names to numbers [rad/s]")
         speeds = {k: _positive(where, f"velocity_limits.{k}", v) for k, v in speeds.items()}
-    if not all(isinstance(v, (int, float)) and np.isfinite(v) and abs(v) <= 100 for v in locked.values()):
+    if not all(is_finite_number(v) and abs(v) <= 100 for v in locked.values()):
         raise ConfigError(where, "[locked] values must be finite joint positions within ±100 [rad or m]")
     radius = raw.get("wheel_radius")
     track = raw.get("half_track")

@@ -72,6 +72,21 @@ def name_of(scenario: Scenario, key: str) -> str:
     return origin if origin and origin != OVERRIDE else f"[{section}] {name}"
 
 
+def is_finite_number(value: object) -> bool:
+    """A real number that a float holds: not bool, not inf/nan, no integer beyond 64 bits."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    return abs(value) < 2**63 if isinstance(value, int) else math.isfinite(value)
+
+
+def shown(value: object) -> str:
+    """``repr(value)``, with a huge integer given by its number of digits."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 2**63:
+        return f"an integer of {len(str(abs(value)))} digits"
+    text = repr(value)
+    return text if len(text) <= 200 else text[:200] + f"... ({len(text)} characters)"
+
+
 def _fail(where: str, what: str) -> ConfigError:
     file, sep, rest = where.partition(": ")
     return ConfigError(file, f"{rest}: {what}") if sep else ConfigError(where, what)
@@ -80,8 +95,8 @@ def _fail(where: str, what: str) -> ConfigError:
 def in_range(where: str, value: float, lo: float | None = None, hi: float | None = None, why: str = "") -> float:
     """``value`` if finite and within [lo, hi]; otherwise a ConfigError located at ``where``."""
     reason = f" ({why})" if why else ""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise _fail(where, f"must be a finite number, got {value!r}")
+    if not is_finite_number(value):
+        raise _fail(where, f"must be a finite number, got {shown(value)}")
     if lo is not None and value < lo:
         raise _fail(where, f"must be ≥ {lo:g}, got {value!r}{reason}")
     if hi is not None and value > hi:

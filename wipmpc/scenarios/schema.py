@@ -7,7 +7,6 @@ transient used by the metrics. See ``wipmpc/scenarios/data/*.toml`` for commente
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -71,8 +70,8 @@ class Table:
         value = self.get(key, default)
         if value is None:
             return None
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise self.error(key, f"must be a number, got {value!r}")
+        if not ck.is_finite_number(value):
+            raise self.error(key, f"must be a number, got {ck.shown(value)}")
         if integer and not float(value).is_integer():
             raise self.error(key, f"must be a whole number, got {value!r}")
         if positive and value <= 0:
@@ -99,8 +98,8 @@ class Table:
         if not isinstance(value, list) and not allow_scalar:
             raise self.error(key, f"must be a list of numbers, got {value!r}")
         for item in items:
-            if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
-                raise self.error(key, f"must be a number or a list of numbers, got {value!r}")
+            if not ck.is_finite_number(item):
+                raise self.error(key, f"must be a number or a list of numbers, got {ck.shown(value)}")
             if positive and item <= 0:
                 raise self.error(key, f"entries must be > 0, got {value!r}")
             if nonnegative and item < 0:
