@@ -467,6 +467,7 @@ for option, value in (
     ("--plant", "bullet"),
 ):
     cli(f"study push {option} {value}", option, *STUDY, option, value)
+cli("study horizon --horizons too long", "--horizons", "study", "horizon", "navigation-sine", "--horizons", "5,100000")
 cli("campaign --workers 0", "--workers", "campaign", str(SCENARIO_DIR / "helix.toml"), "--workers", "0")
 cli("campaign --runs 0", "--runs", "campaign", str(SCENARIO_DIR / "helix.toml"), "--runs", "0")
 cli("campaign missing file", "nothere.toml", "campaign", "{tmp}/nothere.toml", "-q", "--out", "{tmp}/o")
@@ -538,6 +539,17 @@ def test_the_suite_covers_the_four_kinds():
     counts = Counter(kind for kind, *_ in CASES)
     print(dict(counts), "total", len(CASES))
     assert len(CASES) >= 150 and len(counts) == 4 and min(counts.values()) >= 20
+
+
+def test_errors_cross_a_process_pool_whole():
+    """A worker's ConfigError / UnknownNameError reaches the parent with its message (no remote traceback)."""
+    import pickle
+
+    from wipmpc.errors import ConfigError, UnknownNameError
+
+    for error in (ConfigError("s.toml: [mpc] horizon", "too long"), UnknownNameError("frame", "x", ["a"], "w")):
+        again = pickle.loads(pickle.dumps(error))
+        assert type(again) is type(error) and str(again) == str(error)
 
 
 URDFDOM = [

@@ -20,6 +20,9 @@ class ConfigError(WipmpcError, ValueError):
         self.what = what
         super().__init__(f"{where}: {what}")
 
+    def __reduce__(self):  # pickled from a pool worker to its parent with both fields
+        return (type(self), (self.where, self.what))
+
 
 def summarize_names(name: str, valid: list[str], shown: int = 24) -> str:
     """ "valid: a, b, c" for a short list; for a long one the closest matches, a few names and a count."""
@@ -44,12 +47,16 @@ class UnknownNameError(WipmpcError, KeyError):
         self.kind = kind
         self.name = name
         self.valid = list(valid)
+        self._where = where
         prefix = f"{where}: " if where else ""
         self.message = f"{prefix}unknown {kind} '{name}'; {summarize_names(name, self.valid)}"
         super().__init__(self.message)
 
     def __str__(self) -> str:  # KeyError would quote the message
         return self.message
+
+    def __reduce__(self):  # pickled from a pool worker to its parent with every field
+        return (type(self), (self.kind, self.name, self.valid, self._where))
 
 
 class SolverError(WipmpcError, RuntimeError):

@@ -183,6 +183,10 @@ def run_horizon_study(
     horizons = tuple(sorted({int(n) for n in horizons}))
     if not horizons or horizons[0] < 1:
         raise ConfigError("horizons", f"needs horizons ≥ 1, got {list(horizons)}")
+    for n in horizons:  # every range check (the QP's memory at N) before the first run
+        scenario = base.with_overrides(mpc={"horizon": n}, simulation=sim)
+        scenario.origins["mpc.horizon"] = "--horizons"
+        build_problem(scenario)
     runs: list[HorizonRun] = []
     for n in horizons:
         for stable, w_pitch in variants:
