@@ -130,3 +130,22 @@ def test_body_touching_the_floor_is_flagged_by_the_mujoco_plant(tmp_path: Path, 
         if plant.touched_ground:
             break
     assert plant.touched_ground == ("torso" if collision else None)
+
+
+def test_virtual_joint_and_massless_link_warn_and_are_locked(tmp_path: Path, caplog):
+    """A massless world link above the body on a floating joint (as ROS URDFs have): locked, one warning each."""
+    urdf = URDF.replace(
+        '<robot name="alter_ego">',
+        '<robot name="alter_ego"><link name="world"/><joint name="virtual_joint" type="floating">'
+        '<parent link="world"/><child link="torso"/></joint><link name="odom"/><joint name="odom_joint" '
+        'type="continuous"><parent link="torso"/><child link="odom"/><axis xyz="0 0 1"/></joint>',
+        1,
+    )
+    with caplog.at_level(logging.WARNING, logger="wipmpc.robot.urdf_quirks"):
+        robot = load_robot(_robot(tmp_path, urdf))
+    lines = [r.getMessage() for r in caplog.records]
+    assert len([m for m in lines if "virtual joint(s) virtual_joint" in m]) == 1
+    assert len([m for m in lines if "massless link(s) on moving joints: odom" in m]) == 1
+    base = load_robot("alter_ego")
+    assert {"virtual_joint", "odom_joint"} <= set(robot.locked)
+    assert robot.model.nv == base.model.nv and robot.total_mass == pytest.approx(base.total_mass)
