@@ -11,8 +11,13 @@ is no second hand-written robot model:
   (``inertiafromgeom`` false, no ``balanceinertia``: MuJoCo must not change what Pinocchio reads);
 * each wheel gets a contact *sphere* of radius R centred on its axle point: a cylinder lying on the
   floor touches it along its two rims and resists turning; ``condim`` 3 gives a point contact with
-  sliding friction only, no torsional or rolling friction. The URDF's own collision geometry is kept
-  for display only (no contacts), and the two spheres collide with the floor only;
+  sliding friction only, no torsional or rolling friction. The wheels' own URDF collision geometry
+  has no contacts, and the two spheres collide with the floor only; every other collision geometry
+  of the URDF may touch the floor only to end the run: the first such contact sets
+  ``touched_ground`` and the simulation ends as ``fell`` ("body touched the ground"). No
+  self-collision;
+* the URDF is read as urdfdom reads it (:func:`~wipmpc.robot.urdf_quirks.cleaned_urdf_text`: the
+  first of repeated elements, ``package://`` meshes through ``WIPMPC_PACKAGE_PATH``);
 * motors on the wheel joints and on q_a, with ``ctrlrange`` and ``forcerange`` at ±τ_M in τ order;
   the wheel gear is the sign of the joint axis along the body's y, so positive τ rolls forward as
   in eq. (3);

@@ -22,6 +22,7 @@ TASK_TYPES = ("navigation", "hand_position")
 PLANTS = ("reduced", "mujoco")
 FALL_WHY = "below it noise or the static pitch alone end the run; beyond π/2 the body lies on the floor"
 WEIGHT_WHY = "a larger weight makes the QP too ill-conditioned"
+DT_WHY = "from 100 times finer than the plants' 1-5 ms steps to 1 s, too slow to balance"
 
 
 class Table:
@@ -299,7 +300,7 @@ def _reference(tab: Table) -> ReferenceSpec:
             params[f.name] = tab.number(f.name)
         for value in params[f.name] if isinstance(params[f.name], tuple) else [params[f.name]]:
             if isinstance(value, float):
-                ck.in_range(tab._loc(f.name), abs(value), hi=ck.MAX_LENGTH, why="beyond any floor the robot is on")
+                ck.in_range(tab._loc(f.name), value, -ck.MAX_LENGTH, ck.MAX_LENGTH, "beyond any floor the robot is on")
     for key in ("wavelength", "radius"):
         if key in params and params[key] <= 0:
             raise tab.error(key, f"must be > 0, got {params[key]}")
@@ -354,7 +355,7 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
     w = top.table("weights")
     mpc = MPCSpec(
         horizon=ck.bounded(m, "horizon", 25, 1, 1e6, "see the memory check", positive=True, integer=True),
-        dt=ck.bounded(m, "dt", 0.02, ck.MIN_DT, ck.MAX_DT, "the plants integrate at 1-5 ms", positive=True),
+        dt=ck.bounded(m, "dt", 0.02, ck.MIN_DT, ck.MAX_DT, DT_WHY, positive=True),
         K=ck.bounded(m, "K", 1.0, 0, ck.MAX_GAIN, "a time constant below 1 ms", many=True, positive=True),
         stability_constraint=m.boolean("stability_constraint", True),
         solver=m.string("solver", "daqp"),
