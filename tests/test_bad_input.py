@@ -385,6 +385,29 @@ robot(
     urdf=lambda u: _sub(u, *ON_HEAD),
     rmap=lambda m: m.replace("neck_yaw_joint = 0.0", "neck_yaw_joint = 0.5"),
 )
+WHEEL_ORIGIN = '<origin xyz="0.0 -0.248 0.0"'
+robot("wheel radius 1e400", "wheel radius", urdf=lambda u: u.replace('radius="0.13"', 'radius="1e400"', 1))
+robot("wheel_radius 100 m in the map", "wheel radius", rmap=lambda m: "wheel_radius = 100.0\n" + m)
+robot("origin nan", "robot.urdf", urdf=lambda u: _sub(u, WHEEL_ORIGIN, '<origin xyz="nan -0.248 0.0"'))
+robot("origin 1e400", "robot.urdf", urdf=lambda u: _sub(u, WHEEL_ORIGIN, '<origin xyz="1e400 -0.248 0.0"'))
+robot("half track 1e300", "half track", urdf=lambda u: _sub(u, WHEEL_ORIGIN, '<origin xyz="0.0 -1e300 0.0"'))
+robot("mass nan", "right_upper_arm", urdf=lambda u: u.replace('value="1.8"', 'value="nan"', 1))
+CASES.append(
+    (
+        "joint map / URDF",
+        "joint map not a text file",
+        lambda tmp: (
+            [
+                "run",
+                _file(tmp, _sub(NAV, 'description = "alter_ego"', 'description = "robot.toml"')),
+                "-q",
+            ]
+            if (tmp / "robot.toml").write_bytes(b"\xff\xfe\x81") or True
+            else []
+        ),
+        "robot.toml",
+    )
+)
 FRAMES = "".join(
     f'<link name="sensor_{i}"/><joint name="sensor_{i}_joint" type="fixed"><parent link="torso"/>'
     f'<child link="sensor_{i}"/></joint>'

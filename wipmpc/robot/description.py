@@ -17,6 +17,7 @@ import numpy as np
 from wipmpc.errors import ConfigError, UnknownNameError
 from wipmpc.robot.urdf_quirks import (
     UrdfInfo,
+    check_finite_model,
     check_urdf_inertias,
     child_link_of,
     parse_quietly,
@@ -112,6 +113,8 @@ def load_joint_map(path: Path) -> JointMap:
         raw = tomllib.loads(Path(path).read_text())
     except OSError as e:
         raise ConfigError(where, f"cannot read robot joint map ({e.strerror})") from e
+    except UnicodeDecodeError as e:
+        raise ConfigError(where, "not a text file") from e
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(where, f"malformed TOML ({e})") from e
     return joint_map_from_dict(raw, base_dir=Path(path).parent, where=where)
@@ -344,6 +347,7 @@ def build_robot(jm: JointMap) -> Robot:
             raise ConfigError(where, f"locked joint '{name}' has {j.nq} coordinates; only 1-dof joints take a value")
     if lock_ids:
         fixed = pin.buildReducedModel(fixed, lock_ids, q_ref)
+    check_finite_model(fixed, jm.urdf_path)
 
     # Wheel geometry in the root-link (body) frame with the locked joints at their values.
     data = fixed.createData()
@@ -385,8 +389,9 @@ def build_robot(jm: JointMap) -> Robot:
     else:
         link = child_link_of(jm.urdf_path, jm.wheel_right)
         R = wheel_radius_from_urdf(jm.urdf_path, link, where)
-    if not R > 0:
-        raise ConfigError(where, f"wheel radius must be positive, got {R}")
+    for name, value in (("wheel radius R", R), ("half track a", a)):
+        if not (np.isfinite(value) and 1e-3 <= value <= 10.0):
+            raise ConfigError(where, f"{name} = {value:g} m is not in [1 mm, 10 m] (from the URDF unless set here)")
 
     # Root joints: planar (x, y, θ; velocity in the local frame, so G_pin is constant), then the
     # pitch about the axle, R above the ground; the URDF's root link is appended at -p_axle.

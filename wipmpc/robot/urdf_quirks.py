@@ -342,3 +342,18 @@ def wheel_radius_from_urdf(urdf: Path, child_link: str, where: str) -> float:
     raise ConfigError(
         where, f"no cylinder or sphere geometry on wheel link '{child_link}' in {urdf.name}: set 'wheel_radius'"
     )
+
+
+def check_finite_model(model, urdf: Path) -> None:
+    """Every joint placement and inertia of a Pinocchio model is finite (urdfdom reads "nan" and "1e400")."""
+    for jid in range(1, model.njoints):
+        placement = model.jointPlacements[jid]
+        if not (np.all(np.isfinite(placement.translation)) and np.all(np.isfinite(placement.rotation))):
+            raise ConfigError(f"{urdf}: joint '{model.names[jid]}'", "<origin> is not finite (nan or inf)")
+        inertia = model.inertias[jid]
+        if not (
+            np.isfinite(inertia.mass) and np.all(np.isfinite(inertia.lever)) and np.all(np.isfinite(inertia.inertia))
+        ):
+            raise ConfigError(
+                f"{urdf}: joint '{model.names[jid]}'", "the inertia of its links is not finite (nan or inf)"
+            )
