@@ -124,7 +124,8 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
             )
     check_solver(mpc.solver, checks.where_of(scenario, "mpc.solver"))
     if mpc.formulation == "sparse" and mpc.solver not in sparse_solvers():
-        cli = [o for o in (scenario.origins.get(k) for k in ("mpc.formulation", "mpc.solver")) if o]
+        options = (scenario.origins.get(k) for k in ("mpc.formulation", "mpc.solver"))
+        cli = [o for o in options if o and o != checks.OVERRIDE]
         raise ConfigError(
             " ".join(cli) if cli else where,
             ("" if cli else "[mpc] ")

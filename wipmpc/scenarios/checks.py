@@ -227,7 +227,7 @@ def check_initial_pitch(scenario: Scenario, phi: float) -> None:
         what = "φ" if scenario.initial_state.phi is not None else "the static pitch φ* of this arm posture"
         raise _fail(
             where_of(scenario, key),
-            f"{what} = {phi:.3g} rad is already beyond fall_pitch = {fall:g} rad: the run would end at t = 0",
+            f"{what} = {phi:.3g} rad is already at or beyond fall_pitch = {fall:g} rad: the run would end at t = 0",
         )
 
 
