@@ -129,19 +129,8 @@ scenario("plant bullet", "[simulation] plant", DUR, f'{DUR}\nplant = "bullet"')
 PHI = 'phi = "equilibrium"'
 for value in ("1.2", "5.0", '"upright"', "nan", "-1.0"):
     scenario(f"phi {value}", "[initial_state] phi", PHI, f"phi = {value}")
-scenario("phi inside a low fall_pitch", "[initial_state] phi", PHI, "phi = 0.3", text=None)
-CASES[-1] = (
-    "scenario file",
-    "phi beyond a low fall_pitch",
-    lambda tmp: [
-        "run",
-        _file(tmp, _sub(_sub(NAV, PHI, "phi = 0.3"), "fall_pitch = 1.0", "fall_pitch = 0.2")),
-        "-q",
-        "--out",
-        str(tmp / "o"),
-    ],
-    "[initial_state] phi",
-)
+LOW_FALL = _sub(_sub(NAV, PHI, "phi = 0.3"), "fall_pitch = 1.0", "fall_pitch = 0.2")
+scenario("phi beyond a low fall_pitch", "[initial_state] phi", text=LOW_FALL)
 QA = "q_a = [0.0, 0.0, 0.0, 0.0]"
 for value in ("[5.0, 0.0, 0.0, 0.0]", "[0.0, -1.0, 0.0, 0.0]", "[0.0, 0.0, 0.0]", "[1e300, 0.0, 0.0, 0.0]", "0.5"):
     scenario(f"q_a {value}", "q_a", QA, f"q_a = {value}")
@@ -188,13 +177,7 @@ scenario("missing [reference]", "[reference]", "[reference]", "[referenc]")
 scenario("missing [robot]", "[robot]", "[robot]", "[robo]")
 scenario("unknown top-level key", "colour", 'name = "navigation-sine"', 'name = "navigation-sine"\ncolour = 1')
 scenario("unknown [mpc] key", "[mpc] horizn", H, f"{H}\nhorizn = 3")
-scenario("[mpc] not a table", "[mpc]", "[mpc]", "[mpc_old]", text=None)
-CASES[-1] = (
-    "scenario file",
-    "[mpc] not a table",
-    lambda tmp: ["run", _file(tmp, "mpc = 3\n" + NAV.replace("[mpc]", "[mpc_x]")), "-q"],
-    "s.toml",
-)
+scenario("[mpc] not a table", "[mpc] must be a table", text="mpc = 3\n" + _sub(NAV, "[mpc]", "[mpc_x]"))
 scenario("malformed TOML", "malformed TOML", text=NAV + "\n[mpc\n")
 scenario("not a text file", "not a text file", text=b"\xff\xfe\x00garbage\x81")
 scenario("empty file", "[robot]", text="")
