@@ -94,7 +94,7 @@ def test_registered_plant_is_chosen_by_the_scenario_and_offered_by_the_cli(count
 
     assert counting_plant in plant_choice().choices
     raw = tomllib.loads((SCENARIO_DIR / "navigation-sine.toml").read_text())
-    raw["simulation"] = {**raw["simulation"], "plant": counting_plant, "duration": 0.4}
+    raw["simulation"] = {**raw["simulation"], "plant": counting_plant, "duration": 0.4, "transient": 0.2}
     problem = build_problem(scenario_from_dict(raw, SCENARIO_DIR / "counting.toml"))
     plant = make_plant(problem)
     result = simulate(problem, plant=plant)

@@ -20,6 +20,22 @@ class ConfigError(WipmpcError, ValueError):
         self.what = what
         super().__init__(f"{where}: {what}")
 
+    def __reduce__(self):  # pickled from a pool worker to its parent with both fields
+        return (type(self), (self.where, self.what))
+
+
+def summarize_names(name: str, valid: list[str], shown: int = 24) -> str:
+    """The valid names: all of a short list; the closest matches, a few names and a count of a long one."""
+    if len(valid) <= shown:
+        return f"valid: {', '.join(valid) or '(none)'}"
+    import difflib
+
+    close = difflib.get_close_matches(name, valid, n=5, cutoff=0.5)
+    head = [v for v in valid if v not in close][: shown // 3]
+    rest = len(valid) - len(close) - len(head)
+    text = f"did you mean: {', '.join(close)}; " if close else ""
+    return text + f"valid: {', '.join(head)} and {rest} more"
+
 
 class UnknownNameError(WipmpcError, KeyError):
     """A name (scenario, solver, joint, frame, reference type) is not known.
@@ -31,13 +47,16 @@ class UnknownNameError(WipmpcError, KeyError):
         self.kind = kind
         self.name = name
         self.valid = list(valid)
+        self._where = where
         prefix = f"{where}: " if where else ""
-        shown = ", ".join(self.valid[:30]) + (", ..." if len(self.valid) > 30 else "")
-        self.message = f"{prefix}unknown {kind} '{name}'; valid: {shown or '(none)'}"
+        self.message = f"{prefix}unknown {kind} '{name}'; {summarize_names(name, self.valid)}"
         super().__init__(self.message)
 
     def __str__(self) -> str:  # KeyError would quote the message
         return self.message
+
+    def __reduce__(self):  # pickled from a pool worker to its parent with every field
+        return (type(self), (self.kind, self.name, self.valid, self._where))
 
 
 class SolverError(WipmpcError, RuntimeError):

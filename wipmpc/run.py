@@ -7,7 +7,7 @@ This is the one pipeline every front end uses (the CLI, the report, the studies,
 
 Overrides are the command line's options as keyword arguments: ``duration``, ``transient``,
 ``horizon``, ``dt``, ``solver``, ``formulation``, ``stability_constraint``, ``W_pitch``, ``plant``,
-``fall_pitch``, ``criterion`` (a :class:`~wipmpc.criterion.Criterion`) and the disturbances
+``fall_pitch``, ``max_steps``, ``criterion`` (a :class:`~wipmpc.criterion.Criterion`) and the disturbances
 ``pushes``, ``payload_kg``, ``payload_frame``, ``mass_scale``, ``inertia_scale``, ``com_offset``,
 ``wheel_radius_scale``, ``noise``, ``delay_steps``, ``seed``.
 """
@@ -45,6 +45,13 @@ SCENARIO_OVERRIDES = {
     "transient": ("simulation", "transient"),
     "plant": ("simulation", "plant"),
     "fall_pitch": ("simulation", "fall_pitch"),
+    "max_steps": ("simulation", "max_steps"),
+}
+#: Where a disturbance override lands in the scenario (for messages that name the option).
+_DISTURBANCE_KEYS = {
+    "delay_steps": "disturbances.delay_steps",
+    "noise": "disturbances.noise",
+    "payload_kg": "disturbances.payload.frame",
 }
 #: Overrides of the disturbances (keywords of :func:`wipmpc.disturbances.with_overrides`).
 DISTURBANCE_OVERRIDES = (
@@ -92,12 +99,14 @@ class RunResult:
         return self.summary.status
 
 
-def apply_overrides(scenario: Scenario, label: Callable[[str], str] = lambda key: key, **overrides: Any) -> Scenario:
+def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = None, **overrides: Any) -> Scenario:
     """``scenario`` with the given overrides (keywords of :func:`run_scenario`); None values are skipped.
 
     Args:
         scenario: The scenario.
-        label: Names an override in error messages (the CLI passes its option names).
+        label: The command-line option of each override (the CLI's): recorded in
+            ``scenario.origins`` so that range errors name the option, not the file. None: the
+            overrides are the library caller's (e.g. a run shortened below its transient is fine).
         **overrides: See the module docstring.
 
     Raises:
@@ -116,9 +125,18 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] = lambda key
         if key in SCENARIO_OVERRIDES:
             section, name = SCENARIO_OVERRIDES[key]
             sections[section][name] = value
-    if given.get("formulation") == "sparse" and "solver" not in given and scenario.mpc.solver not in sparse_solvers():
+    implied_solver = (
+        given.get("formulation") == "sparse" and "solver" not in given and scenario.mpc.solver not in sparse_solvers()
+    )
+    if implied_solver:
         sections["mpc"]["solver"] = "piqp"  # the scenario's solver takes dense matrices only
     scenario = scenario.with_overrides(**sections)
+    if label is not None:
+        origins = {".".join(SCENARIO_OVERRIDES[k]): label(k) for k in given if k in SCENARIO_OVERRIDES}
+        origins.update({_DISTURBANCE_KEYS[k]: label(k) for k in given if k in _DISTURBANCE_KEYS})
+        if implied_solver:
+            origins["mpc.solver"] = label("formulation")
+        scenario = dataclasses.replace(scenario, origins={**scenario.origins, **origins})
     if "criterion" in given:
         scenario = dataclasses.replace(scenario, criterion=given["criterion"])
     rest = {k: v for k, v in given.items() if k in DISTURBANCE_OVERRIDES}
@@ -135,7 +153,7 @@ def run_scenario(
     video: bool = False,
     progress: Callable[[int, int], None] | None = None,
     handle_signals: bool = False,
-    label: Callable[[str], str] = lambda key: key,
+    label: Callable[[str], str] | None = None,
     **overrides: Any,
 ) -> RunResult:
     """Loads, simulates and summarizes one scenario; writes its files when ``out`` is given.
@@ -150,7 +168,7 @@ def run_scenario(
         handle_signals: Turn SIGINT/SIGTERM into a stop at the next step (status
             "interrupted", results kept); only from the main thread. Without it a
             KeyboardInterrupt still ends the run as "interrupted".
-        label: Names an override in error messages.
+        label: The command-line option of each override (see :func:`apply_overrides`).
         **overrides: The command line's options (see the module docstring).
 
     Returns:
@@ -164,7 +182,7 @@ def run_scenario(
         scenario = load_scenario(str(scenario))
     scenario = apply_overrides(scenario, label, **overrides)
     problem = build_problem(scenario)
-    folder = None if out is None else prepare_out(Path(out), label("out"))
+    folder = None if out is None else prepare_out(Path(out), "out" if label is None else label("out"))
     plant = make_plant(problem)
     start = time.perf_counter()
     try:

@@ -168,6 +168,10 @@ def simulate(
                         f"|φ| = {abs(state.q[3]):.2f} rad > {scenario.simulation.fall_pitch} at t = {t:.2f} s",
                     )
                     break
+                touched = getattr(plant, "touched_ground", None)  # MuJoCo: a body other than the wheels
+                if touched:
+                    status, message = "fell", f"body touched the ground ({touched}) at t = {t:.2f} s"
+                    break
                 reason = stop() if stop is not None else ""
                 if reason:
                     status, message = "interrupted", f"{reason} at t = {t:.2f} s"

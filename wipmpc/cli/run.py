@@ -4,36 +4,54 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import click
 
 from wipmpc.cli.choices import plant_choice
 from wipmpc.errors import ConfigError
+from wipmpc.scenarios.checks import MAX_STEPS
 
 if TYPE_CHECKING:
     from wipmpc.summary import Summary
 
 
 class _Progress:
-    """A tqdm bar (or nothing when quiet)."""
+    """Progress of a run: a tqdm bar on a terminal; off a terminal a line every ``every_s`` of wall time.
 
-    def __init__(self, total: int, desc: str, quiet: bool) -> None:
-        self.total, self.desc, self.quiet = total, desc, quiet
+    Call :meth:`update` with (step, steps) after each control step; nothing when quiet.
+    """
 
-    def __enter__(self):
-        if self.quiet:
-            self.bar = None
-            return self
-        from tqdm import tqdm
+    def __init__(self, desc: str, quiet: bool, every_s: float = 10.0) -> None:
+        self.desc, self.quiet, self.every_s = desc, quiet, every_s
+        self.bar: Any = None
+        self.next_line = 0.0
 
-        # disable=None: no bar when stderr is not a terminal (CI logs, pipes)
-        self.bar = tqdm(total=self.total, desc=self.desc, unit="step", leave=False, dynamic_ncols=True, disable=None)
+    def __enter__(self) -> _Progress:
+        import sys
+        import time
+
+        self.next_line = time.monotonic() + self.every_s
+        if not self.quiet and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(desc=self.desc, unit="step", leave=False, dynamic_ncols=True)
         return self
 
-    def update(self, n: int) -> None:
+    def update(self, k: int, steps: int) -> None:
+        if self.quiet:
+            return
         if self.bar is not None:
-            self.bar.update(n)
+            if self.bar.total is None:
+                self.bar.total = steps + 1
+            self.bar.update(1)
+            return
+        import time
+
+        now = time.monotonic()
+        if now >= self.next_line:
+            self.next_line = now + self.every_s
+            click.echo(f"{self.desc}: step {k}/{steps} ({100 * k / max(steps, 1):.0f} %)", err=True)
 
     def __exit__(self, *exc: object) -> None:
         if self.bar is not None:
@@ -119,7 +137,8 @@ def option_label(key: str) -> str:
 @click.option("--solver", help="QP backend (see `wipmpc list`).")
 @click.option("--duration", type=float, help="Simulated time [s].")
 @click.option("--horizon", type=int, help="MPC horizon N.")
-@click.option("--transient", type=float, help="Start of the tracking metrics [s].")
+@click.option("--transient", type=float, help="Time excluded from the tracking metrics [s] (< the duration).")
+@click.option("--max-steps", type=int, help=f"Largest number of control steps a run may take [default: {MAX_STEPS}].")
 @click.option(
     "--criterion",
     metavar="KIND:BOUND",
@@ -164,6 +183,7 @@ def run(
     horizon: int | None,
     transient: float | None,
     criterion: str | None,
+    max_steps: int | None,
     plant: str | None,
     formulation: str | None,
     video: bool,
@@ -174,8 +194,12 @@ def run(
     """Simulate SCENARIO (a built-in name or a .toml file) and write results and plots."""
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise ConfigError("--duration", f"must be > 0, got {duration}")
-    if horizon is not None and horizon < 1:
-        raise ConfigError("--horizon", f"must be ≥ 1, got {horizon}")
+    if horizon is not None and not 1 <= horizon <= 1_000_000:
+        raise ConfigError("--horizon", f"must be ≥ 1 (and a QP that fits in memory), got {horizon}")
+    if transient is not None and not (math.isfinite(transient) and transient >= 0):
+        raise ConfigError("--transient", f"must be ≥ 0 s, got {transient}")
+    if max_steps is not None and not 1 <= max_steps <= 10**9:
+        raise ConfigError("--max-steps", f"must be in [1, 1e9], got {max_steps}")
     from wipmpc.criterion import parse_criterion
     from wipmpc.disturbances import cli_overrides
     from wipmpc.run import run_scenario
@@ -184,14 +208,13 @@ def run(
     base = load_scenario(scenario)
     stable = not no_stability_constraint and base.mpc.stability_constraint
     out = out or Path("out") / (base.name + ("" if stable else "-no-stability"))
-    steps = int(round((duration or base.simulation.duration) / base.mpc.dt))
-    with _Progress(steps + 1, base.name, quiet) as bar:
+    with _Progress(base.name, quiet) as bar:
         result = run_scenario(
             base,
             out=out,
             plots=not no_plots,
             video=video,
-            progress=lambda k, n: bar.update(1),
+            progress=bar.update,
             handle_signals=True,
             label=option_label,
             stability_constraint=False if no_stability_constraint else None,
@@ -199,6 +222,7 @@ def run(
             duration=duration,
             horizon=horizon,
             transient=transient,
+            max_steps=max_steps,
             criterion=None if criterion is None else parse_criterion(criterion, "--criterion"),
             plant=plant,
             formulation=formulation,

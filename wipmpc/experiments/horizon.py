@@ -174,6 +174,7 @@ def run_horizon_study(
     Returns:
         The study, runs ordered by N, then IS-MPC, no (13), pitch regulation.
     """
+    from wipmpc.problem import build_problem
     from wipmpc.run import run_scenario
     from wipmpc.scenarios.schema import load_scenario
 
@@ -187,6 +188,12 @@ def run_horizon_study(
     horizons = tuple(sorted({int(n) for n in horizons}))
     if not horizons or horizons[0] < 1:
         raise ConfigError("horizons", f"needs horizons ≥ 1, got {list(horizons)}")
+    for n in horizons:  # every range check (the QP's memory at N) before the first run
+        scenario = base.with_overrides(
+            mpc={"horizon": n}, simulation={} if duration is None else {"duration": duration}
+        )
+        scenario.origins["mpc.horizon"] = "--horizons"
+        build_problem(scenario)
     runs: list[HorizonRun] = []
     for n in horizons:
         for stable, w_pitch in variants:

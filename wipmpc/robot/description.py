@@ -9,7 +9,6 @@ Every joint the map does not name is locked (Pinocchio's reduced model).
 from __future__ import annotations
 
 import tomllib
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,6 +16,16 @@ from typing import Any
 import numpy as np
 
 from wipmpc.errors import ConfigError, UnknownNameError
+from wipmpc.robot.urdf_quirks import (
+    UrdfInfo,
+    check_finite_model,
+    check_urdf_inertias,
+    child_link_of,
+    parse_quietly,
+    warn_quirks,
+    wheel_radius_from_urdf,
+)
+from wipmpc.scenarios.checks import is_finite_number, shown
 
 DATA_DIR = Path(__file__).parent / "data"
 
@@ -34,7 +43,8 @@ class JointMap:
         locked: Values [rad or m] of joints to lock; unnamed joints are locked at 0.
         wheel_radius: Override of R [m], or None to read the wheel's collision geometry.
         half_track: Override of a [m], or None to use the wheel joint origins.
-        torque_limits: Overrides of τ_M by joint name [N·m].
+        torque_limits: Overrides of τ_M by joint name [N·m] (the fix for a URDF's placeholder efforts).
+        velocity_limits: Overrides of the URDF's <limit velocity> by joint name [rad/s].
         source: The map file, for messages.
     """
 
@@ -48,6 +58,7 @@ class JointMap:
     half_track: float | None = None
     torque_limits: dict[str, float] | None = None
     source: str = "<code>"
+    velocity_limits: dict[str, float] | None = None
 
 
 def builtin_robots() -> list[str]:
@@ -55,11 +66,17 @@ def builtin_robots() -> list[str]:
     return sorted(p.stem for p in DATA_DIR.glob("*.toml"))
 
 
-def resolve_robot_file(name_or_path: str, relative_to: Path | None = None) -> Path:
+def resolve_robot_file(name_or_path: str, relative_to: Path | None = None, where: str = "") -> Path:
     """Returns the joint-map file of a built-in robot name or of a path.
+
+    Args:
+        name_or_path: A built-in robot name or a joint-map path.
+        relative_to: The folder a relative path is resolved from (the scenario file's).
+        where: Who named it (the scenario file and key), for messages.
 
     Raises:
         UnknownNameError: Neither a built-in name nor an existing file.
+        ConfigError: A path (with a folder or a .toml suffix) that does not exist.
     """
     if name_or_path in builtin_robots():
         return DATA_DIR / f"{name_or_path}.toml"
@@ -68,13 +85,22 @@ def resolve_robot_file(name_or_path: str, relative_to: Path | None = None) -> Pa
         path = relative_to / path
     if path.is_file():
         return path
-    raise UnknownNameError("robot", name_or_path, builtin_robots() + ["<path to a joint-map .toml>"])
+    if path.suffix == ".toml" or "/" in name_or_path or path.is_dir():
+        folder = (
+            f" (resolved from {relative_to})"
+            if relative_to is not None and not Path(name_or_path).is_absolute()
+            else ""
+        )
+        raise ConfigError(
+            where or name_or_path, f"no joint-map file {path}{folder}; built-in robots: {', '.join(builtin_robots())}"
+        )
+    raise UnknownNameError("robot", name_or_path, builtin_robots() + ["<path to a joint-map .toml>"], where)
 
 
 def _positive(where: str, key: str, value: object) -> float:
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not np.isfinite(value) or value <= 0:
-        raise ConfigError(where, f"'{key}' must be a positive number, got {value!r}")
-    return float(value)
+    if not is_finite_number(value) or float(value) <= 0:  # type: ignore[arg-type]
+        raise ConfigError(where, f"'{key}' must be a positive number, got {shown(value)}")
+    return float(value)  # type: ignore[arg-type]
 
 
 def load_joint_map(path: Path) -> JointMap:
@@ -88,6 +114,8 @@ def load_joint_map(path: Path) -> JointMap:
         raw = tomllib.loads(Path(path).read_text())
     except OSError as e:
         raise ConfigError(where, f"cannot read robot joint map ({e.strerror})") from e
+    except UnicodeDecodeError as e:
+        raise ConfigError(where, "not a text file") from e
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(where, f"malformed TOML ({e})") from e
     return joint_map_from_dict(raw, base_dir=Path(path).parent, where=where)
@@ -95,7 +123,8 @@ def load_joint_map(path: Path) -> JointMap:
 
 def joint_map_from_dict(raw: dict, base_dir: Path, where: str) -> JointMap:
     """Validates a joint map given as a dictionary (a TOML table)."""
-    known = {"urdf", "wheels", "actuated", "hands", "locked", "wheel_radius", "half_track", "torque_limits"}
+    known = {"urdf", "wheels", "actuated", "hands", "locked", "wheel_radius", "half_track"}
+    known |= {"torque_limits", "velocity_limits"}
     for key in raw:
         if key not in known:
             raise ConfigError(where, f"unknown key '{key}'; valid: {', '.join(sorted(known))}")
@@ -129,6 +158,13 @@ def joint_map_from_dict(raw: dict, base_dir: Path, where: str) -> JointMap:
         if not isinstance(limits, dict):
             raise ConfigError(where, "[torque_limits] must map joint names to numbers")
         limits = {k: _positive(where, f"torque_limits.{k}", v) for k, v in limits.items()}
+    speeds = raw.get("velocity_limits")
+    if speeds is not None:
+        if not isinstance(speeds, dict):
+            raise ConfigError(where, "[velocity_limits] must map joint names to numbers [rad/s]")
+        speeds = {k: _positive(where, f"velocity_limits.{k}", v) for k, v in speeds.items()}
+    if not all(is_finite_number(v) and abs(v) <= 100 for v in locked.values()):
+        raise ConfigError(where, "[locked] values must be finite joint positions within ±100 [rad or m]")
     radius = raw.get("wheel_radius")
     track = raw.get("half_track")
     return JointMap(
@@ -142,26 +178,7 @@ def joint_map_from_dict(raw: dict, base_dir: Path, where: str) -> JointMap:
         half_track=None if track is None else _positive(where, "half_track", track),
         torque_limits=limits,
         source=where,
-    )
-
-
-def _wheel_radius_from_urdf(urdf: Path, child_link: str, where: str) -> float:
-    """The radius of the wheel link's collision cylinder or sphere."""
-    try:
-        root = ET.parse(urdf).getroot()
-    except (ET.ParseError, OSError) as e:
-        raise ConfigError(str(urdf), f"unreadable URDF ({e})") from e
-    for link in root.iter("link"):
-        if link.get("name") != child_link:
-            continue
-        for tag in ("collision", "visual"):
-            for elem in link.iter(tag):
-                for shape in ("cylinder", "sphere"):
-                    geom = elem.find(f"geometry/{shape}")
-                    if geom is not None and geom.get("radius") is not None:
-                        return float(geom.get("radius"))
-    raise ConfigError(
-        where, f"no cylinder or sphere geometry on wheel link '{child_link}' in {urdf.name}: set 'wheel_radius'"
+        velocity_limits=speeds,
     )
 
 
@@ -268,14 +285,14 @@ class Robot:
         return frame
 
 
-def load_robot(map_file: str | Path, relative_to: Path | None = None) -> Robot:
-    """Loads a robot from a built-in name or a joint-map file.
+def load_robot(map_file: str | Path, relative_to: Path | None = None, where: str = "") -> Robot:
+    """Loads a robot from a built-in name or a joint-map file (``where``: who named it, for messages).
 
     Raises:
         ConfigError: The map or the URDF is malformed, or names a joint/frame that is absent.
         UnknownNameError: The robot name is not built in and no such file exists.
     """
-    path = resolve_robot_file(str(map_file), relative_to)
+    path = resolve_robot_file(str(map_file), relative_to, where)
     return build_robot(load_joint_map(path))
 
 
@@ -287,30 +304,66 @@ def build_robot(jm: JointMap) -> Robot:
     if not jm.urdf_path.is_file():
         raise ConfigError(where, f"URDF file not found: {jm.urdf_path}")
     check_urdf_inertias(jm.urdf_path)
-    try:
-        fixed = pin.buildModelFromUrdf(str(jm.urdf_path))
-    except (ValueError, RuntimeError) as e:
-        raise ConfigError(str(jm.urdf_path), f"unreadable URDF ({str(e).splitlines()[0] if str(e) else e})") from e
+    info = UrdfInfo(jm.urdf_path)
+    fixed = parse_quietly(jm.urdf_path)
     joint_names = list(fixed.names)[1:]
 
-    def joint_id(name: str) -> int:
+    def joint_id(name: str, section: str) -> int:
         if name not in joint_names:
-            raise UnknownNameError("joint", name, joint_names, f"{where} ({jm.urdf_path.name})")
+            raise info.unknown_joint(name, joint_names, f"{where}: {section}")
         return int(fixed.getJointId(name))
 
-    for name in list(jm.locked) + list(jm.actuated) + [jm.wheel_right, jm.wheel_left]:
-        joint_id(name)
+    for section, names in (
+        ("[locked]", jm.locked),
+        ("actuated", jm.actuated),
+        ("[wheels]", (jm.wheel_right, jm.wheel_left)),
+    ):
+        for name in names:
+            joint_id(name, section)
     if jm.wheel_right in jm.actuated or jm.wheel_left in jm.actuated or jm.wheel_right == jm.wheel_left:
         raise ConfigError(where, "the two wheels must be distinct joints, not listed in 'actuated'")
+    for name in (jm.wheel_right, jm.wheel_left):
+        info.check_wheel(name, where)
+    info.check_limits(jm.actuated)
 
-    # Wheel geometry in the root-link (body) frame at the neutral configuration.
+    # Lock every joint the map does not keep *before* any data is made: the data of a model with
+    # hundreds of joints takes gigabytes (500 extra links: 8.4 GB, 23 s); the reduced one is small.
+    keep = {jm.wheel_right, jm.wheel_left, *jm.actuated}
+    q_ref = pin.neutral(fixed)
+    lock_ids = []
+    locked_values: dict[str, float] = {}
+    for jid in range(1, fixed.njoints):
+        name = fixed.names[jid]
+        if name in keep:
+            continue
+        lock_ids.append(jid)
+        value = jm.locked.get(name, 0.0)
+        locked_values[name] = float(value)
+        j = fixed.joints[jid]
+        if j.nq == 1:
+            q_ref[j.idx_q] = value
+        elif j.nq == 2:  # continuous joint: (cos, sin)
+            q_ref[j.idx_q : j.idx_q + 2] = (np.cos(value), np.sin(value))
+        elif value != 0.0:
+            raise ConfigError(where, f"locked joint '{name}' has {j.nq} coordinates; only 1-dof joints take a value")
+    if lock_ids:
+        fixed = pin.buildReducedModel(fixed, lock_ids, q_ref)
+    check_finite_model(fixed, jm.urdf_path)
+
+    # Wheel geometry in the root-link (body) frame with the locked joints at their values.
     data = fixed.createData()
     pin.forwardKinematics(fixed, data, pin.neutral(fixed))
     centres, axes = [], []
     for name in (jm.wheel_right, jm.wheel_left):
-        jid = joint_id(name)
+        jid = int(fixed.getJointId(name))
         if fixed.joints[jid].nv != 1:
             raise ConfigError(where, f"wheel joint '{name}' must be revolute or continuous")
+        if fixed.parents[jid] != 0:
+            raise ConfigError(
+                where,
+                f"wheel joint '{name}' hangs off the moving joint '{fixed.names[fixed.parents[jid]]}'; "
+                "a wheel must be attached to the root link through fixed or locked joints",
+            )
         oMi = data.oMi[jid]
         J = pin.computeJointJacobian(fixed, data, pin.neutral(fixed), jid)  # LOCAL
         axis_local = J[3:, fixed.joints[jid].idx_v]
@@ -335,10 +388,11 @@ def build_robot(jm: JointMap) -> Robot:
     if jm.wheel_radius is not None:
         R = jm.wheel_radius
     else:
-        link = _child_link_of(jm.urdf_path, jm.wheel_right)
-        R = _wheel_radius_from_urdf(jm.urdf_path, link, where)
-    if not R > 0:
-        raise ConfigError(where, f"wheel radius must be positive, got {R}")
+        link = child_link_of(jm.urdf_path, jm.wheel_right)
+        R = wheel_radius_from_urdf(jm.urdf_path, link, where)
+    for name, value in (("wheel radius R", R), ("half track a", a)):
+        if not (np.isfinite(value) and 1e-3 <= value <= 10.0):
+            raise ConfigError(where, f"{name} = {value:g} m is not in [1 mm, 10 m] (from the URDF unless set here)")
 
     # Root joints: planar (x, y, θ; velocity in the local frame, so G_pin is constant), then the
     # pitch about the axle, R above the ground; the URDF's root link is appended at -p_axle.
@@ -353,26 +407,7 @@ def build_robot(jm: JointMap) -> Robot:
     body = base.addFrame(pin.Frame("wip_axle", j_pitch, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
     full = pin.appendModel(base, fixed, body, pin.SE3(np.eye(3), -p_axle))
     full.name = fixed.name
-
-    keep = {jm.wheel_right, jm.wheel_left, *jm.actuated}
-    q_ref = pin.neutral(full)
-    lock_ids = []
-    locked_values: dict[str, float] = {}
-    for jid in range(3, full.njoints):
-        name = full.names[jid]
-        if name in keep:
-            continue
-        lock_ids.append(jid)
-        value = jm.locked.get(name, 0.0)
-        locked_values[name] = float(value)
-        j = full.joints[jid]
-        if j.nq == 1:
-            q_ref[j.idx_q] = value
-        elif j.nq == 2:  # continuous joint: (cos, sin)
-            q_ref[j.idx_q : j.idx_q + 2] = (np.cos(value), np.sin(value))
-        elif value != 0.0:
-            raise ConfigError(where, f"locked joint '{name}' has {j.nq} coordinates; only 1-dof joints take a value")
-    model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
+    model = full
     q_pin_reference = pin.neutral(model)
 
     for name in jm.actuated:
@@ -416,6 +451,15 @@ def build_robot(jm: JointMap) -> Robot:
                 where, f"torque limit of '{name}' is {value}; set a positive <limit effort> or [torque_limits]"
             )
         tau_limit[k] = value
+    speeds = jm.velocity_limits or {}
+    unknown = [n for n in speeds if n not in actuator_joints]
+    if unknown:
+        raise UnknownNameError("actuated joint in [velocity_limits]", unknown[0], list(actuator_joints), where)
+    velocity_limit = model.velocityLimit.copy()
+    for name, value in speeds.items():
+        velocity_limit[model.joints[model.getJointId(name)].idx_v] = value
+    model.velocityLimit = velocity_limit
+    warn_quirks(info, actuator_joints, set(overrides), set(speeds))
     for label, frame in jm.hands.items():
         if not model.existFrame(frame):
             raise UnknownNameError("frame", frame, [f.name for f in model.frames], f"{where} [hands] {label}")
@@ -447,47 +491,3 @@ def build_robot(jm: JointMap) -> Robot:
         urdf_path=jm.urdf_path,
         locked=locked_values,
     )
-
-
-def check_urdf_inertias(urdf: Path) -> None:
-    """Every link's mass is finite and ≥ 0 and its inertia is symmetric positive semidefinite.
-
-    Pinocchio accepts a negative mass silently; the dynamics would then be meaningless.
-    """
-    try:
-        root = ET.parse(urdf).getroot()
-    except (ET.ParseError, OSError) as e:
-        raise ConfigError(str(urdf), f"unreadable URDF ({e})") from e
-    for link in root.iter("link"):
-        name = link.get("name")
-        inertial = link.find("inertial")
-        if inertial is None:
-            continue
-        try:
-            mass_elem = inertial.find("mass")
-            mass = float(mass_elem.get("value")) if mass_elem is not None else 0.0
-            ie = inertial.find("inertia")
-            keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
-            ixx, ixy, ixz, iyy, iyz, izz = (float(ie.get(k, 0.0)) for k in keys) if ie is not None else (0.0,) * 6
-        except (TypeError, ValueError) as e:
-            raise ConfigError(str(urdf), f"link '{name}': unreadable mass or inertia ({e})") from e
-        if not np.isfinite(mass) or mass < 0:
-            raise ConfigError(str(urdf), f"link '{name}': mass must be a number ≥ 0, got {mass}")
-        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-        if not np.all(np.isfinite(inertia)) or np.linalg.eigvalsh(inertia).min() < -1e-12:
-            raise ConfigError(
-                str(urdf), f"link '{name}': inertia must be positive semidefinite, got {inertia.tolist()}"
-            )
-
-
-def _child_link_of(urdf: Path, joint_name: str) -> str:
-    try:
-        root = ET.parse(urdf).getroot()
-    except (ET.ParseError, OSError) as e:
-        raise ConfigError(str(urdf), f"unreadable URDF ({e})") from e
-    for joint in root.iter("joint"):
-        if joint.get("name") == joint_name:
-            child = joint.find("child")
-            if child is not None and child.get("link"):
-                return str(child.get("link"))
-    raise ConfigError(str(urdf), f"joint '{joint_name}' has no child link")

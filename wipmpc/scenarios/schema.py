@@ -7,7 +7,6 @@ transient used by the metrics. See ``wipmpc/scenarios/data/*.toml`` for commente
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,9 +17,13 @@ from wipmpc.disturbances import Disturbances, disturbances_from_table
 from wipmpc.errors import ConfigError, UnknownNameError
 from wipmpc.plants import PLANTS
 from wipmpc.references import REFERENCE_TYPES
+from wipmpc.scenarios import checks as ck
 from wipmpc.tasks import TASKS
 
 SCENARIO_DIR = Path(__file__).parent / "data"
+FALL_WHY = "below it noise or the static pitch alone end the run; beyond π/2 the body lies on the floor"
+WEIGHT_WHY = "a larger weight makes the QP too ill-conditioned"
+DT_WHY = "from 100 times finer than the plants' 1-5 ms steps to 1 s, too slow to balance"
 
 
 class Table:
@@ -69,8 +72,8 @@ class Table:
         value = self.get(key, default)
         if value is None:
             return None
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise self.error(key, f"must be a number, got {value!r}")
+        if not ck.is_finite_number(value):
+            raise self.error(key, f"must be a number, got {ck.shown(value)}")
         if integer and not float(value).is_integer():
             raise self.error(key, f"must be a whole number, got {value!r}")
         if positive and value <= 0:
@@ -97,8 +100,8 @@ class Table:
         if not isinstance(value, list) and not allow_scalar:
             raise self.error(key, f"must be a list of numbers, got {value!r}")
         for item in items:
-            if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
-                raise self.error(key, f"must be a number or a list of numbers, got {value!r}")
+            if not ck.is_finite_number(item):
+                raise self.error(key, f"must be a number or a list of numbers, got {ck.shown(value)}")
             if positive and item <= 0:
                 raise self.error(key, f"entries must be > 0, got {value!r}")
             if nonnegative and item < 0:
@@ -203,6 +206,7 @@ class SimulationSpec:
     fall_pitch: float = 1.0
     plant: str = "reduced"
     substep: float = 0.005
+    max_steps: int = ck.MAX_STEPS
 
 
 @dataclass(frozen=True)
@@ -252,13 +256,18 @@ class Scenario:
         """The ``[criterion]`` of the file, or the default of its task and reference."""
         return self.criterion or default_criterion(self.task.type, self.reference.type)
 
+    #: Who set a value other than the file ("mpc.horizon" -> "--horizon"), for messages.
+    origins: dict[str, str] = field(default_factory=dict, compare=False)
+
     def with_overrides(self, **sections: dict[str, Any]) -> Scenario:
         """A copy with fields of the mpc / simulation sections replaced, e.g. ``mpc={"horizon": 50}``."""
         changes: dict[str, Any] = {}
+        origins = dict(self.origins)
         for section, values in sections.items():
             if values:
                 changes[section] = dataclasses.replace(getattr(self, section), **values)
-        return dataclasses.replace(self, **changes)
+                origins.update({f"{section}.{key}": ck.OVERRIDE for key in values if f"{section}.{key}" not in origins})
+        return dataclasses.replace(self, **changes, origins=origins)
 
 
 def builtin_scenarios() -> list[str]:
@@ -271,6 +280,8 @@ def resolve_scenario(name_or_path: str) -> Path:
     if name_or_path in builtin_scenarios():
         return SCENARIO_DIR / f"{name_or_path}.toml"
     path = Path(name_or_path)
+    if not name_or_path.strip():
+        raise ConfigError("SCENARIO", "empty scenario name; give a built-in name (see `wipmpc list`) or a .toml file")
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():
             raise ConfigError(str(path), "no such scenario file")
@@ -308,6 +319,9 @@ def _reference(tab: Table) -> ReferenceSpec:
             params[f.name] = tuple(tab.numbers(f.name, allow_scalar=False))
         else:
             params[f.name] = tab.number(f.name)
+        for value in params[f.name] if isinstance(params[f.name], tuple) else [params[f.name]]:
+            if isinstance(value, float):
+                ck.in_range(tab._loc(f.name), value, -ck.MAX_LENGTH, ck.MAX_LENGTH, "beyond any floor the robot is on")
     for key in ("wavelength", "radius"):
         if key in params and params[key] <= 0:
             raise tab.error(key, f"must be > 0, got {params[key]}")
@@ -356,42 +370,43 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
     m = top.table("mpc")
     w = top.table("weights")
     mpc = MPCSpec(
-        horizon=m.number("horizon", 25, positive=True, integer=True),
-        dt=m.number("dt", 0.02, positive=True),
-        K=m.numbers("K", 1.0, positive=True),
+        horizon=ck.bounded(m, "horizon", 25, 1, 1e6, "see the memory check", positive=True, integer=True),
+        dt=ck.bounded(m, "dt", 0.02, ck.MIN_DT, ck.MAX_DT, DT_WHY, positive=True),
+        K=ck.bounded(m, "K", 1.0, 0, ck.MAX_GAIN, "a time constant below 1 ms", many=True, positive=True),
         stability_constraint=m.boolean("stability_constraint", True),
         solver=m.string("solver", "daqp"),
         formulation=m.string("formulation", "condensed", choices=("condensed", "sparse")),
-        W_r=w.numbers("W_r", 1.0, nonnegative=True),
-        W_u=w.numbers("W_u", 1.0, positive=True),
-        W_p=w.numbers("W_p", 1.0, nonnegative=True),
-        W_v=w.numbers("W_v", 1.0, nonnegative=True),
-        q_a_preferred=w.numbers("q_a_preferred", 0.0),
-        W_pitch=w.number("W_pitch", 0.0, nonnegative=True),
+        W_r=ck.weight(w, "W_r", 1.0),
+        W_u=ck.weight(w, "W_u", 1.0, positive=True),
+        W_p=ck.weight(w, "W_p", 1.0),
+        W_v=ck.weight(w, "W_v", 1.0),
+        q_a_preferred=ck.bounded(w, "q_a_preferred", 0.0, -100.0, 100.0, "joint angles [rad]", many=True),
+        W_pitch=ck.weight(w, "W_pitch", 0.0, scalar=True),
     )
     m.finish()
     w.finish()
 
     s = top.table("simulation")
     sim = SimulationSpec(
-        duration=s.number("duration", 10.0, positive=True),
+        duration=ck.bounded(s, "duration", 10.0, 0, 1e7, "more than 100 days", positive=True),
         transient=s.number("transient", 5.0, nonnegative=True),
-        fall_pitch=s.number("fall_pitch", 1.0, positive=True),
+        fall_pitch=ck.bounded(s, "fall_pitch", 1.0, ck.MIN_FALL_PITCH, ck.MAX_FALL_PITCH, FALL_WHY),
         plant=s.string("plant", "reduced", choices=tuple(PLANTS)),
-        substep=s.number("substep", 0.005, positive=True),
+        substep=ck.bounded(s, "substep", 0.005, ck.MIN_DT, 0.1, "an RK4 step [s]", positive=True),
+        max_steps=s.number("max_steps", ck.MAX_STEPS, positive=True, integer=True),
     )
     s.finish()
 
     i = top.table("initial_state")
     phi = i.get("phi", "equilibrium")
     if phi != "equilibrium":
-        phi = i.number("phi")
-    q_a = i.numbers("q_a", None, allow_scalar=False)
-    nu = i.numbers("nu", None, allow_scalar=False)
+        phi = ck.bounded(i, "phi", None, -ck.MAX_FALL_PITCH, ck.MAX_FALL_PITCH, 'a pitch [rad], or "equilibrium"')
+    q_a = ck.bounded(i, "q_a", None, -100.0, 100.0, "joint angles [rad]", many=True, allow_scalar=False)
+    nu = ck.bounded(i, "nu", None, -ck.MAX_SPEED, ck.MAX_SPEED, "beyond any robot", many=True, allow_scalar=False)
     init = InitialStateSpec(
-        x=i.number("x", 0.0),
-        y=i.number("y", 0.0),
-        theta=i.number("theta", 0.0),
+        x=ck.bounded(i, "x", 0.0, -ck.MAX_LENGTH, ck.MAX_LENGTH, "beyond any floor"),
+        y=ck.bounded(i, "y", 0.0, -ck.MAX_LENGTH, ck.MAX_LENGTH, "beyond any floor"),
+        theta=ck.bounded(i, "theta", 0.0, -100.0, 100.0, "a heading [rad]"),
         phi=None if phi == "equilibrium" else float(phi),
         q_a=None if q_a is None else tuple(q_a),
         nu=None if nu is None else tuple(nu),
@@ -401,7 +416,9 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
     sl = top.table("state_limits")
 
     def opt_tuple(key: str, **kw: Any) -> tuple[float, ...] | None:
-        value = sl.numbers(key, None, allow_scalar=False, **kw)
+        value = ck.bounded(
+            sl, key, None, -100.0, 100.0, "joint limits [rad], speeds [rad/s]", many=True, allow_scalar=False, **kw
+        )
         return None if value is None else tuple(value)
 
     limits = StateLimitsSpec(
@@ -409,10 +426,10 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         q_a_lower=opt_tuple("q_a_lower"),
         q_a_upper=opt_tuple("q_a_upper"),
         v_a_max=opt_tuple("v_a_max", positive=True),
-        v_max=sl.number("v_max", None, positive=True),
-        omega_max=sl.number("omega_max", None, positive=True),
-        slack_linear=sl.number("slack_linear", 1e4, positive=True),
-        slack_quadratic=sl.number("slack_quadratic", 1e3, positive=True),
+        v_max=ck.bounded(sl, "v_max", None, 0, ck.MAX_SPEED, "beyond any robot", positive=True),
+        omega_max=ck.bounded(sl, "omega_max", None, 0, ck.MAX_SPEED, "beyond any robot", positive=True),
+        slack_linear=ck.bounded(sl, "slack_linear", 1e4, 0, ck.MAX_WEIGHT, WEIGHT_WHY, positive=True),
+        slack_quadratic=ck.bounded(sl, "slack_quadratic", 1e3, 0, ck.MAX_WEIGHT, WEIGHT_WHY, positive=True),
     )
     if limits.q_a_lower and limits.q_a_upper and len(limits.q_a_lower) == len(limits.q_a_upper):
         for k, (lo, hi) in enumerate(zip(limits.q_a_lower, limits.q_a_upper)):

@@ -30,8 +30,10 @@ class NavigationTask(Task):
     @classmethod
     def params_from_table(cls, table: Table) -> dict[str, Any]:
         """``d`` [m], default 0.2, nonzero."""
-        d = table.number("d", 0.2)
-        if d == 0:
+        from wipmpc.scenarios import checks as ck
+
+        d = ck.bounded(table, "d", 0.2, -10.0, 10.0, "a point P 10 m off the axle is not on the robot")
+        if abs(d) < 1e-3:
             raise table.error("d", "must be nonzero (J(q) loses rank at d = 0, footnote 1)")
         return {"d": d}
 

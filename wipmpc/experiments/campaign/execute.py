@@ -114,11 +114,29 @@ def _check_campaign(campaign: Campaign) -> None:
         except ImportError as e:
             raise ConfigError(where, f"plant: the MuJoCo plant is not available ({e})") from e
     for name in campaign.scenarios:
-        problem = build_problem(load_scenario(name))
+        problem = build_problem(_with_campaign_timing(load_scenario(name), campaign))
         robot = problem.robot
         if campaign.push.count:
             robot.frame_id(robot.hands.get(campaign.push.body, campaign.push.body), f"{where}: [push] body")
         robot.hand_frame(campaign.payload_frame, f"{where}: [payload] frame")
+
+
+def _with_campaign_timing(scenario: Any, campaign: Campaign) -> Any:
+    """The scenario with the campaign's duration and transient, blamed on the campaign file."""
+    where = str(campaign.source)
+    sim = {k: v for k, v in (("duration", campaign.duration_s), ("transient", campaign.transient_s)) if v is not None}
+    scenario = scenario.with_overrides(simulation=sim)
+    origins = {f"simulation.{k}": f"{where}: {k}" for k in sim}
+    scenario = dataclasses.replace(scenario, origins={**scenario.origins, **origins})
+    duration = scenario.simulation.duration
+    t = campaign.push.time_s
+    latest = {"constant": t.a, "uniform": t.b, "normal": t.a + 4 * t.b}.get(t.kind, max(t.choices or (0.0,)))
+    exact = t.kind in ("constant", "choice")  # a uniform's upper end is never drawn
+    if campaign.push.count and (latest >= duration if exact else latest > duration):
+        raise ConfigError(
+            where, f"[push] time: pushes up to {latest:g} s, not before the end of the run ({duration:g} s)"
+        )
+    return scenario
 
 
 def run_campaign(
@@ -211,12 +229,12 @@ def _execute(
     if cluster is not None:
         yield from _execute_dask(specs, cluster, timeout_s)
         return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import as_completed
+
+    from wipmpc.pool import process_pool
 
     n = max(1, min(workers or os.cpu_count() or 1, len(specs)))
-    # spawn: workers start clean (no copied threads or locks of the parent)
-    pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
+    pool = process_pool(n)  # spawn (workers start clean); they end if this process is killed
     try:
         futures = [pool.submit(execute_run, spec) for spec in specs]
         for future in as_completed(futures):

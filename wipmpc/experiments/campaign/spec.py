@@ -65,6 +65,7 @@ from wipmpc.criterion import Criterion, criterion_from_table
 from wipmpc.disturbances import DIRECTIONS
 from wipmpc.errors import ConfigError
 from wipmpc.plants import PLANTS
+from wipmpc.scenarios import checks as ck
 
 PUSH_DIRECTIONS = ("random", "forward_backward", "any", *DIRECTIONS)
 
@@ -198,9 +199,20 @@ def load_campaign(path: str | Path) -> Campaign:
 
 
 def _distribution(
-    tab: Any, key: str, default: float, *, minimum: float = -math.inf, strict: bool = False
+    tab: Any,
+    key: str,
+    default: float,
+    *,
+    minimum: float = -math.inf,
+    strict: bool = False,
+    maximum: float = math.inf,
+    integer: bool = False,
 ) -> Distribution:
-    """A distribution key: a number or one of {uniform, normal, choice}; values must be ≥ (or >) minimum."""
+    """A distribution key: a number or one of {uniform, normal, choice}.
+
+    Values must be ≥ (or >, ``strict``) minimum and ≤ maximum; ``integer``: whole numbers only (a
+    constant or a choice), never rounded.
+    """
     from wipmpc.scenarios.schema import Table
 
     raw = tab.get(key, default)
@@ -208,6 +220,10 @@ def _distribution(
     def check(value: float, what: str) -> None:
         if value < minimum or (strict and value == minimum):
             raise tab.error(key, f"{what} must be {'>' if strict else '≥'} {minimum:g}, got {value!r}")
+        if value > maximum:
+            raise tab.error(key, f"{what} must be ≤ {maximum:g}, got {value!r}")
+        if integer and not float(value).is_integer():
+            raise tab.error(key, f"{what} must be a whole number, got {value!r} (it is never rounded)")
 
     if not isinstance(raw, dict):
         value = tab.number(key, default)
@@ -218,17 +234,22 @@ def _distribution(
     if len(kinds) != 1:
         raise tab.error(key, "needs exactly one of uniform = [lo, hi], normal = std (and mean), choice = [...]")
     kind = kinds[0]
+    if integer and kind in ("uniform", "normal"):
+        raise tab.error(key, f"takes whole numbers: a number or {{ choice = [...] }}, not {kind} (never rounded)")
     floor = minimum + (1e-6 if strict else 0.0)
     if kind == "uniform":
         lo, hi = sub.numbers("uniform", size=2, allow_scalar=False)
         if lo > hi:
             raise sub.error("uniform", f"needs lo ≤ hi, got [{lo:g}, {hi:g}]")
         check(lo, "the lower bound")
+        check(hi, "the upper bound")
         dist = Distribution("uniform", lo, hi, minimum=floor)
     elif kind == "normal":
         std = sub.number("normal", nonnegative=True)
         mean = sub.number("mean", default)
         check(mean, "the mean")
+        if std > maximum - minimum or mean + 4 * std > maximum:
+            raise sub.error("normal", f"mean + 4 std = {mean + 4 * std:g} must be ≤ {maximum:g}")
         dist = Distribution("normal", mean, std, minimum=floor)
     else:
         values = sub.numbers("choice", allow_scalar=False)
@@ -257,48 +278,50 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
     if not isinstance(scen, list) or not scen or not all(isinstance(s, str) for s in scen):
         raise top.error("scenarios", f"must be a non-empty list of scenario names or paths, got {scen!r}")
     scenarios = tuple(_resolve_scenario(s, path, top) for s in scen)
-    runs = top.number("runs", positive=True, integer=True)
-    seed = top.number("seed", 0, nonnegative=True, integer=True)
+    runs = ck.bounded(top, "runs", None, 1, 1e6, "a million runs is days of computation", positive=True, integer=True)
+    seed = ck.bounded(top, "seed", 0, 0, ck.MAX_SEED, "a 64-bit seed", nonnegative=True, integer=True)
     plant = top.string("plant", "reduced", choices=tuple(PLANTS))
-    duration = top.number("duration", None, positive=True)
-    transient = top.number("transient", None, nonnegative=True)
-    max_err = top.number("max_tracking_error", None, positive=True)
+    duration = ck.bounded(top, "duration", None, 0, 1e7, "more than 100 days", positive=True)
+    transient = ck.bounded(top, "transient", None, 0, 1e7, "more than 100 days", nonnegative=True)
+    if duration is not None and transient is not None and transient >= duration:
+        raise top.error("transient", f"{transient:g} s must be shorter than duration = {duration:g} s")
+    max_err = ck.bounded(top, "max_tracking_error", None, 0, ck.MAX_LENGTH, "beyond any floor", positive=True)
     criterion = criterion_from_table(top.table("criterion"), None)
 
     mm = top.table("mismatch")
-    mass_scale = _distribution(mm, "mass_scale", 1.0, minimum=0.0, strict=True)
-    inertia_scale = _distribution(mm, "inertia_scale", 1.0, minimum=0.0, strict=True)
-    wheel_radius_scale = _distribution(mm, "wheel_radius_scale", 1.0, minimum=0.0, strict=True)
+    mass_scale = _distribution(mm, "mass_scale", 1.0, minimum=0.0, strict=True, maximum=ck.MAX_SCALE)
+    inertia_scale = _distribution(mm, "inertia_scale", 1.0, minimum=0.0, strict=True, maximum=ck.MAX_SCALE)
+    wheel_radius_scale = _distribution(mm, "wheel_radius_scale", 1.0, minimum=0.0, strict=True, maximum=ck.MAX_SCALE)
     if isinstance(mm.raw.get("com_offset"), list):
         items = mm.raw["com_offset"]
         if len(items) != 3:
             raise mm.error("com_offset", f"needs 3 distributions (x, y, z), got {len(items)}")
         mm.get("com_offset")
         com = tuple(
-            _distribution(Table({"xyz"[k]: v}, where, "mismatch.com_offset"), "xyz"[k], 0.0)
+            _distribution(Table({"xyz"[k]: v}, where, "mismatch.com_offset"), "xyz"[k], 0.0, minimum=-1, maximum=1)
             for k, v in enumerate(items)
         )
     else:
-        one = _distribution(mm, "com_offset", 0.0)
+        one = _distribution(mm, "com_offset", 0.0, minimum=-1.0, maximum=1.0)
         com = (one, one, one)
     mm.finish()
 
     pl = top.table("payload")
-    payload_mass = _distribution(pl, "mass", 0.0, minimum=0.0)
+    payload_mass = _distribution(pl, "mass", 0.0, minimum=0.0, maximum=ck.MAX_MASS)
     payload_frame = pl.string("frame", "right")
     pl.finish()
 
     se = top.table("sensing")
-    noise_scale = _distribution(se, "noise", 0.0, minimum=0.0)
-    delay_steps = _distribution(se, "delay_steps", 0.0, minimum=0.0)
+    noise_scale = _distribution(se, "noise", 0.0, minimum=0.0, maximum=ck.MAX_SCALE)
+    delay_steps = _distribution(se, "delay_steps", 0.0, minimum=0.0, maximum=ck.MAX_DELAY_STEPS, integer=True)
     se.finish()
 
     pu = top.table("push")
     push = PushDistribution(
-        count=pu.number("count", 1 if pu.raw else 0, nonnegative=True, integer=True),
-        impulse_ns=_distribution(pu, "impulse", 0.0, minimum=0.0),
-        duration_s=_distribution(pu, "duration", 0.1, minimum=0.0, strict=True),
-        time_s=_distribution(pu, "time", 1.0, minimum=0.0),
+        count=ck.bounded(pu, "count", 1 if pu.raw else 0, 0, 100, "pushes per run", nonnegative=True, integer=True),
+        impulse_ns=_distribution(pu, "impulse", 0.0, minimum=0.0, maximum=1e4),
+        duration_s=_distribution(pu, "duration", 0.1, minimum=0.0, strict=True, maximum=1e4),
+        time_s=_distribution(pu, "time", 1.0, minimum=0.0, maximum=1e7),
         direction=pu.string("direction", "random", choices=PUSH_DIRECTIONS),
         body=pu.string("body", "torso"),
     )
