@@ -183,7 +183,7 @@ def test_joints_figure_draws_limits_and_reports_excursions(tmp_path: Path) -> No
 
 
 def test_static_gravity_torque_is_the_horizontal_arm_load() -> None:
-    from wipmpc.experiments.report import arm_static_loads
+    from wipmpc.dynamics.static_loads import arm_static_loads
 
     names, loads, limits = arm_static_loads()
     assert names[:2] == ["right_shoulder_pitch_joint", "right_elbow_joint"]

@@ -1,0 +1,38 @@
+"""Static gravity torques of the arm joints: what holding an arm horizontal costs each actuator."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pinocchio as pin
+
+from wipmpc.robot.description import Robot
+
+
+def arm_static_loads(robot_name: str = "alter_ego") -> tuple[list[str], list[float], list[float]]:
+    """(arm actuator names, largest static gravity torques, torque limits) of a robot [N·m]."""
+    from wipmpc.robot.description import load_robot
+
+    robot = load_robot(robot_name)
+    return list(robot.actuated_names), static_gravity_torque(robot), robot.tau_limit[2:].tolist()
+
+
+def static_gravity_torque(robot: Robot, samples: int = 41) -> list[float]:
+    """Largest gravity torque each arm joint must hold at rest anywhere in its joint range [N·m].
+
+    Gravity on the links beyond each joint, over a grid of arm postures (body upright, φ = 0):
+    an arm actuator whose limit is above this value reaches its limit only through dynamic loads.
+    """
+    grids = [np.linspace(lo, hi, samples) for lo, hi in zip(robot.q_a_lower, robot.q_a_upper, strict=True)]
+    data = robot.model.createData()
+    worst = np.zeros(robot.n_a)
+    # the arms are independent chains: sweep joints pairwise (shoulder, elbow) per arm
+    pairs: list[tuple[int, ...]] = [(j, j + 1) for j in range(0, robot.n_a - 1, 2)] or [(0,)]
+    for pair in pairs:
+        for values in itertools.product(*(grids[j] for j in pair)):
+            q = np.zeros(robot.nq)
+            q[[4 + j for j in pair]] = values
+            g = pin.computeGeneralizedGravity(robot.model, data, robot.pin_configuration(q))
+            worst[list(pair)] = np.maximum(worst[list(pair)], np.abs(g[robot.idx_v_a][list(pair)]))
+    return worst.tolist()
