@@ -11,9 +11,11 @@ from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.state_limits import StateLimits
+from wipmpc.ismpc.trust_region import DEFAULT_TRUST_REGION
+from wipmpc.ismpc.task_reference import ReferenceLimits, default_reference_limits
 from wipmpc.references import REFERENCE_TYPES, Reference
 from wipmpc.robot.description import Robot, load_robot
-from wipmpc.scenarios.schema import Scenario
+from wipmpc.scenarios.schema import MPCSpec, Scenario
 from wipmpc.solvers import sparse_solvers
 from wipmpc.solvers.registry import check_solver
 from wipmpc.tasks import HandPositionTask, NavigationTask, Task
@@ -92,6 +94,11 @@ def state_limits(robot: Robot, scenario: Scenario) -> StateLimits | None:
     )
 
 
+def reference_limits(robot: Robot, task: Task, mpc: MPCSpec) -> ReferenceLimits:
+    """Bounds on the velocity reference (16): the scenario's, else the defaults of :mod:`task_reference`."""
+    return default_reference_limits(robot, task, mpc.reference_speed, mpc.reference_accel)
+
+
 def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     """Loads the robot and checks every size against it (weights, posture, reference dimension)."""
     where = str(scenario.source)
@@ -142,5 +149,8 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         state_limits=state_limits(robot, scenario),
         formulation=mpc.formulation,
         W_pitch=mpc.W_pitch,
+        reference_limits=reference_limits(robot, task, mpc),
+        trust_region=DEFAULT_TRUST_REGION if mpc.trust_region is None else mpc.trust_region,
+        trust_region_adaptive=mpc.trust_region_adaptive,
     )
     return Problem(scenario, robot, task, reference, config, initial_state(robot, scenario))

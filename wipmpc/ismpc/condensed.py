@@ -22,6 +22,7 @@ from wipmpc.ismpc.prediction import HorizonModel
 from wipmpc.ismpc.qp import QP, SoftRows, solve_with_soft_rows, with_soft_rows
 from wipmpc.ismpc.stability import TerminalPitch, stability_row_fast
 from wipmpc.ismpc.state_limits import LimitRowsBuilder
+from wipmpc.ismpc.trust_region import add_trust_region
 
 if TYPE_CHECKING:
     from wipmpc.solvers.registry import QPResult, Workspace
@@ -38,6 +39,8 @@ class StageData:
         v_phi_bar: v̄_φ^{k+i}, i = 1..N.
         r_d, r_d_dot: Reference at t_{k+i}, i = 1..N.
         q, nu: The current state x^k.
+        u_bar: The auxiliary inputs ū^{k+i} (eq. 8), the centre of the optional trust region.
+        rho: Its weight ρ (0: none; :mod:`wipmpc.ismpc.trust_region`).
     """
 
     model: HorizonModel
@@ -49,6 +52,8 @@ class StageData:
     r_d_dot: np.ndarray
     q: np.ndarray
     nu: np.ndarray
+    u_bar: np.ndarray | None = None
+    rho: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -204,6 +209,7 @@ class CondensedQPBuilder:
         n = N * n_u
         q, nu = s.q, s.nu
         H, g = self.cost.update(s.J, s.h, s.v_phi_bar, s.r_d, s.r_d_dot, np.r_[nu[:2], nu[3:]], q[4:], nu[3:])
+        add_trust_region(H, g, s.u_bar, cfg.W_u, s.rho)
         if cfg.W_pitch > 0:  # optional pitch regulation (a baseline, not the paper's cost)
             H_p, g_p = pitch_cost(s.model, np.array([q[3], nu[2]]), s.tail.eta_star, cfg.W_pitch)
             H += H_p

@@ -8,6 +8,7 @@ import numpy as np
 
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.state_limits import StateLimits
+from wipmpc.ismpc.task_reference import ReferenceLimits
 
 FORMULATIONS = ("condensed", "sparse")
 DEFAULT_SOLVER = "daqp"  # exact, iteration-limited (quadprog can cycle on degenerate QPs); docs/PERFORMANCE.md
@@ -38,6 +39,10 @@ class ISMPCConfig:
             (constraint generation, :mod:`wipmpc.solvers.lazy`): the same solution, fewer rows.
         W_pitch: Weight of the optional pitch-regulation cost Σ ‖η^{k+i} − η*‖² along the horizon
             (:mod:`wipmpc.ismpc.pitch_cost`); 0, the default, is the paper's cost.
+        reference_limits: Bounds on the velocity reference (16) (:mod:`wipmpc.ismpc.task_reference`).
+        trust_region: Weight ρ of the trust region ρ ‖U − Ū‖²_{W_u} about the auxiliary inputs Ū
+            (:mod:`wipmpc.ismpc.trust_region`); 0 leaves the paper's cost. With
+            ``trust_region_adaptive`` it is the largest ρ, used only while successive plans cycle.
     """
 
     horizon: int = 25
@@ -55,6 +60,9 @@ class ISMPCConfig:
     formulation: str = "condensed"
     fast: bool = True
     lazy_rows: bool = True
+    reference_limits: ReferenceLimits = ReferenceLimits()
+    trust_region: float = 0.0
+    trust_region_adaptive: bool = True
 
     def __post_init__(self) -> None:
         if self.formulation not in FORMULATIONS:
@@ -85,6 +93,9 @@ class ISMPCConfig:
         fast: bool = True,
         lazy_rows: bool = True,
         W_pitch: float = 0.0,
+        reference_limits: ReferenceLimits | None = None,
+        trust_region: float = 0.0,
+        trust_region_adaptive: bool = True,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -108,4 +119,7 @@ class ISMPCConfig:
             fast=bool(fast),
             lazy_rows=bool(lazy_rows),
             W_pitch=float(W_pitch),
+            reference_limits=reference_limits or ReferenceLimits(),
+            trust_region=float(trust_region),
+            trust_region_adaptive=bool(trust_region_adaptive),
         )

@@ -46,6 +46,8 @@ from wipmpc.ismpc.qp import QP, with_soft_rows
 from wipmpc.ismpc.sparse import SparseQPBuilder
 from wipmpc.ismpc.stability import TerminalPitch, stability_row, terminal_pitch, terminal_pitch_closed_form
 from wipmpc.ismpc.state_limits import limit_rows
+from wipmpc.ismpc.task_reference import ShapedReference
+from wipmpc.ismpc.trust_region import TrustRegion, add_trust_region
 from wipmpc.references.trajectories import Reference
 from wipmpc.robot.description import Robot
 from wipmpc.solvers import make_workspace, sparse_solvers
@@ -139,6 +141,8 @@ class ISMPC:
         self._previous: Trajectory | None = None
         self._qp_failures = 0
         self._last_plan: Plan | None = None
+        self._trust = TrustRegion(config.trust_region, config.trust_region_adaptive, config.W_u)
+        self._shaper = ShapedReference(config.K, config.dt, config.reference_limits)
 
     @property
     def qp_failures(self) -> int:
@@ -164,6 +168,8 @@ class ISMPC:
         self._previous = None
         self._qp_failures = 0
         self._last_plan = None
+        self._trust.reset()
+        self._shaper.reset()
 
     def step(self, t: float, state: RobotState) -> np.ndarray:
         """Computes the torques to apply over [t, t + δ) [N·m], in τ order (wheels, then q_a)."""
@@ -216,6 +222,7 @@ class ISMPC:
         t1 = time.perf_counter()
 
         r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(1, N + 1))
+        r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu)
         nu_lin0 = np.r_[nu[:2], nu[3:]]
         H_r, g_r = task_cost(J, h, aux.nu[1:, 2], r_d, r_d_dot, nu_lin0, cfg)
         H_a, g_a = arm_cost(q[4:], nu[3:], N, robot.n_u, cfg)
@@ -227,7 +234,9 @@ class ISMPC:
         if cfg.stability_constraint:
             row, rhs = stability_row(model, np.array([q[3], nu[2]]), tail)  # eq. (13)
             A, b = row[None, :], np.array([rhs])
-        qp = QP(H=self._H_u + H_r + H_a, g=g_r + g_a, G=G, h=h_in, A=A, b=b)
+        H, g = self._H_u + H_r + H_a, g_r + g_a
+        add_trust_region(H, g, aux.u, cfg.W_u, self._trust.rho)
+        qp = QP(H=H, g=g, G=G, h=h_in, A=A, b=b)
         warm = aux.u.reshape(-1)
         n_slack = 0
         if cfg.state_limits is not None:
@@ -289,8 +298,9 @@ class ISMPC:
         t1 = time.perf_counter()
 
         r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(1, N + 1))
+        r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu)
         problem = self._builder.build(
-            StageData(model=model, tail=tail, J=J, h=h, v_phi_bar=aux.nu[1:, 2], r_d=r_d, r_d_dot=r_d_dot, q=q, nu=nu)
+            StageData(model=model, tail=tail, J=J, h=h, v_phi_bar=aux.nu[1:, 2], r_d=r_d, r_d_dot=r_d_dot, q=q, nu=nu, u_bar=aux.u, rho=self._trust.rho)
         )
         t2 = time.perf_counter()
 
@@ -348,6 +358,7 @@ class ISMPC:
         tau = np.clip(tau_cmd, -robot.tau_limit, robot.tau_limit)
         prediction = rollout_fn(q, nu, U, model, self.config.dt)
         self._previous = prediction
+        self._trust.update(U, aux.u if result.ok else None)
         t4 = time.perf_counter()
         c4 = time.thread_time()
         plan = Plan(

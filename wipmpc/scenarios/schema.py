@@ -179,6 +179,10 @@ class MPCSpec:
     solver: str = "daqp"
     formulation: str = "condensed"
     W_pitch: float = 0.0
+    reference_speed: float | None = None  # [m/s] bound on ṙ_r (16); None: the robot's default, 0: none
+    reference_accel: float | None = None  # [m/s²] bound on its change along the horizon; as above
+    trust_region: float | None = None  # ρ of ρ ‖U − Ū‖²_{W_u}; None: the default
+    trust_region_adaptive: bool = True  # ρ adapts up to trust_region (else fixed)
 
 
 @dataclass(frozen=True)
@@ -353,6 +357,10 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         W_v=w.numbers("W_v", 1.0, nonnegative=True),
         q_a_preferred=w.numbers("q_a_preferred", 0.0),
         W_pitch=w.number("W_pitch", 0.0, nonnegative=True),
+        reference_speed=m.number("reference_speed", None, nonnegative=True),
+        reference_accel=m.number("reference_accel", None, nonnegative=True),
+        trust_region=m.number("trust_region", None, nonnegative=True),
+        trust_region_adaptive=m.boolean("trust_region_adaptive", True),
     )
     m.finish()
     w.finish()
