@@ -28,7 +28,10 @@ from wipmpc.simulation import simulate
 
 # controller options: [mpc] keys layered on the scenario (``baseline`` = the paper's IS-MPC)
 OPTIONS: dict[str, dict] = {
-    "baseline": {},
+    "baseline": {"reference_speed": 0, "reference_accel": 0, "trust_region": 0},
+    "ref-limits": {"trust_region": 0},
+    "trust-fixed": {"reference_speed": 0, "reference_accel": 0, "trust_region": 1, "trust_region_adaptive": False},
+    "trust-adapt": {"reference_speed": 0, "reference_accel": 0},
     "default": {},
 }
 
@@ -57,7 +60,7 @@ def cases(quick: bool) -> list[Case]:
         acc = A * (2 * math.pi * v / lam) ** 2
         ref = {"type": "sine", "speed": v, "amplitude": A, "wavelength": lam, "start": [0.1, 0.0]}
         out.append(Case(f"sine {v} m/s A={A} λ={lam} ({acc:.1f} m/s²)", "navigation-sine", ref, "rms", 10.0))
-    for target in ([-0.45, -0.2, 0.9], [-0.3, 0.3, 0.8]):
+    for target in ([-0.45, -0.2, 0.9], [-0.6, 0.0, 0.9], [-0.5, 0.4, 0.9], [0.0, 0.6, 0.9], [-1.0, -0.5, 0.85], [-0.3, 0.3, 0.8]):
         ref = {"type": "setpoint", "target": target}
         out.append(Case(f"hand behind {target}", "hand-posture", ref, "final", 10.0))
     return out

@@ -10,6 +10,7 @@ from wipmpc.dynamics.feedback_linearization import PitchDynamics
 from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.config import ISMPCConfig
+from wipmpc.ismpc.heading import HeadingSettings
 from wipmpc.ismpc.state_limits import StateLimits
 from wipmpc.ismpc.trust_region import DEFAULT_TRUST_REGION
 from wipmpc.ismpc.task_reference import ReferenceLimits, default_reference_limits
@@ -99,6 +100,15 @@ def reference_limits(robot: Robot, task: Task, mpc: MPCSpec) -> ReferenceLimits:
     return default_reference_limits(robot, task, mpc.reference_speed, mpc.reference_accel)
 
 
+def heading_settings(task: Task, mpc: MPCSpec) -> HeadingSettings:
+    """The heading-aware term (:mod:`wipmpc.ismpc.heading`): W_θ = mean(W_r) (0.5 m)² unless the scenario sets it."""
+    if mpc.heading_weight is not None:
+        return HeadingSettings(weight=mpc.heading_weight)
+    if task.kind not in ("navigation", "hand_position"):
+        return HeadingSettings()  # a user's task need not have a ground point first
+    return HeadingSettings(weight=float(np.mean(mpc.W_r)) * 0.25)
+
+
 def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     """Loads the robot and checks every size against it (weights, posture, reference dimension)."""
     where = str(scenario.source)
@@ -152,5 +162,6 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         reference_limits=reference_limits(robot, task, mpc),
         trust_region=DEFAULT_TRUST_REGION if mpc.trust_region is None else mpc.trust_region,
         trust_region_adaptive=mpc.trust_region_adaptive,
+        heading=heading_settings(task, mpc),
     )
     return Problem(scenario, robot, task, reference, config, initial_state(robot, scenario))

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from wipmpc.errors import ConfigError
+from wipmpc.ismpc.heading import HeadingSettings
 from wipmpc.ismpc.state_limits import StateLimits
 from wipmpc.ismpc.task_reference import ReferenceLimits
 
@@ -43,6 +44,7 @@ class ISMPCConfig:
         trust_region: Weight ρ of the trust region ρ ‖U − Ū‖²_{W_u} about the auxiliary inputs Ū
             (:mod:`wipmpc.ismpc.trust_region`); 0 leaves the paper's cost. With
             ``trust_region_adaptive`` it is the largest ρ, used only while successive plans cycle.
+        heading: The heading-aware term for targets behind (:mod:`wipmpc.ismpc.heading`).
     """
 
     horizon: int = 25
@@ -63,6 +65,7 @@ class ISMPCConfig:
     reference_limits: ReferenceLimits = ReferenceLimits()
     trust_region: float = 0.0
     trust_region_adaptive: bool = True
+    heading: HeadingSettings = HeadingSettings()
 
     def __post_init__(self) -> None:
         if self.formulation not in FORMULATIONS:
@@ -96,6 +99,7 @@ class ISMPCConfig:
         reference_limits: ReferenceLimits | None = None,
         trust_region: float = 0.0,
         trust_region_adaptive: bool = True,
+        heading: HeadingSettings | None = None,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -122,4 +126,5 @@ class ISMPCConfig:
             reference_limits=reference_limits or ReferenceLimits(),
             trust_region=float(trust_region),
             trust_region_adaptive=bool(trust_region_adaptive),
+            heading=heading or HeadingSettings(),
         )

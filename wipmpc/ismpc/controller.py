@@ -27,6 +27,7 @@ from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics
 from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.condensed import CondensedQPBuilder, StageData
+from wipmpc.ismpc.heading import heading_cost_of
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.constraints import torque_limit_rows
 from wipmpc.ismpc.cost import arm_cost, input_cost, task_cost
@@ -222,7 +223,8 @@ class ISMPC:
         t1 = time.perf_counter()
 
         r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(1, N + 1))
-        r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu)
+        extra, turn = heading_cost_of(q, nu, aux, r_d, h, cfg, robot.n_u)
+        r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu, turn)
         nu_lin0 = np.r_[nu[:2], nu[3:]]
         H_r, g_r = task_cost(J, h, aux.nu[1:, 2], r_d, r_d_dot, nu_lin0, cfg)
         H_a, g_a = arm_cost(q[4:], nu[3:], N, robot.n_u, cfg)
@@ -236,6 +238,8 @@ class ISMPC:
             A, b = row[None, :], np.array([rhs])
         H, g = self._H_u + H_r + H_a, g_r + g_a
         add_trust_region(H, g, aux.u, cfg.W_u, self._trust.rho)
+        if extra is not None:
+            H, g = H + extra[0], g + extra[1]
         qp = QP(H=H, g=g, G=G, h=h_in, A=A, b=b)
         warm = aux.u.reshape(-1)
         n_slack = 0
@@ -298,9 +302,10 @@ class ISMPC:
         t1 = time.perf_counter()
 
         r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(1, N + 1))
-        r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu)
+        extra, turn = heading_cost_of(q, nu, aux, r_d, h, cfg, robot.n_u)
+        r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu, turn)
         problem = self._builder.build(
-            StageData(model=model, tail=tail, J=J, h=h, v_phi_bar=aux.nu[1:, 2], r_d=r_d, r_d_dot=r_d_dot, q=q, nu=nu, u_bar=aux.u, rho=self._trust.rho)
+            StageData(model=model, tail=tail, J=J, h=h, v_phi_bar=aux.nu[1:, 2], r_d=r_d, r_d_dot=r_d_dot, q=q, nu=nu, u_bar=aux.u, rho=self._trust.rho, extra_cost=extra)
         )
         t2 = time.perf_counter()
 

@@ -118,7 +118,13 @@ class ShapedReference:
         self._feedback = None
 
     def __call__(
-        self, r_d: np.ndarray, r_d_dot: np.ndarray, h: np.ndarray, J: np.ndarray, nu: np.ndarray
+        self,
+        r_d: np.ndarray,
+        r_d_dot: np.ndarray,
+        h: np.ndarray,
+        J: np.ndarray,
+        nu: np.ndarray,
+        turn: tuple[float, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(r_d, ṙ_d) to hand to the cost so that eq. (16) gives the bounded ṙ_r (unchanged if no bound).
 
@@ -126,13 +132,19 @@ class ShapedReference:
             r_d, r_d_dot: Reference at t_{k+i}, i = 1..N, shape (N, m).
             h, J: Task values and Jacobians at q̄^{k+i}, shapes (N, m) and (N, m, nv).
             nu: ν^k.
+            turn: (β, ω_r) of :mod:`wipmpc.ismpc.heading`: the share β of ṙ_r replaced by the task
+                velocity of a turn at ω_r^{k+i}, J(q̄^{k+i}) (0, ω_r, 0, ...); None for none.
         """
-        if not self.limits.active:
+        if not self.limits.active and turn is None:
+            self._feedback = None
             return r_d, r_d_dot
         ff = np.asarray(r_d_dot, dtype=float)
         fb0 = J[0] @ nu - ff[0] if self._feedback is None else self._feedback
         r_dot_r = bounded_velocity_reference(r_d, r_d_dot, h, self.K, fb0 + ff[0], self.dt, self.limits)
         self._feedback = r_dot_r[0] - ff[0]
+        if turn is not None:
+            beta, omega_r = turn
+            r_dot_r = (1.0 - beta) * r_dot_r + beta * J[:, :, 1] * omega_r[:, None]
         return np.array(h, dtype=float), r_dot_r
 
 

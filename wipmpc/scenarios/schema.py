@@ -183,6 +183,7 @@ class MPCSpec:
     reference_accel: float | None = None  # [m/s²] bound on its change along the horizon; as above
     trust_region: float | None = None  # ρ of ρ ‖U − Ū‖²_{W_u}; None: the default
     trust_region_adaptive: bool = True  # ρ adapts up to trust_region (else fixed)
+    heading_weight: float | None = None  # W_θ of the heading-aware term; None: the default, 0: off
 
 
 @dataclass(frozen=True)
@@ -361,6 +362,7 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         reference_accel=m.number("reference_accel", None, nonnegative=True),
         trust_region=m.number("trust_region", None, nonnegative=True),
         trust_region_adaptive=m.boolean("trust_region_adaptive", True),
+        heading_weight=m.number("heading_weight", None, nonnegative=True),
     )
     m.finish()
     w.finish()
