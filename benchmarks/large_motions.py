@@ -28,10 +28,12 @@ from wipmpc.simulation import simulate
 
 # controller options: [mpc] keys layered on the scenario (``baseline`` = the paper's IS-MPC)
 OPTIONS: dict[str, dict] = {
-    "baseline": {"reference_speed": 0, "reference_accel": 0, "trust_region": 0},
-    "ref-limits": {"trust_region": 0},
-    "trust-fixed": {"reference_speed": 0, "reference_accel": 0, "trust_region": 1, "trust_region_adaptive": False},
-    "trust-adapt": {"reference_speed": 0, "reference_accel": 0},
+    "baseline": {"reference_speed": 0, "reference_accel": 0, "trust_region": 0, "heading_weight": 0},
+    "ref-limits": {"trust_region": 0, "heading_weight": 0},
+    "trust-fixed": {"reference_speed": 0, "reference_accel": 0, "heading_weight": 0, "trust_region": 1, "trust_region_adaptive": False},
+    "limits+fixed": {"heading_weight": 0, "trust_region": 1, "trust_region_adaptive": False},
+    "limits+adapt": {"heading_weight": 0},
+    "trust-adapt": {"reference_speed": 0, "reference_accel": 0, "heading_weight": 0},
     "default": {},
 }
 

@@ -295,7 +295,8 @@ def test_binding_state_limits_same_on_every_path():
         np.testing.assert_allclose(plans["fast"][k].tau_commanded, ref.tau_commanded, atol=1e-8)
         np.testing.assert_allclose(plans["fast"][k].slack, ref.slack, atol=1e-8)
         if "sparse" in plans:
-            np.testing.assert_allclose(plans["sparse"][k].tau_commanded, ref.tau_commanded, atol=1e-5)
+            # PIQP's interior-point tolerance, carried over 60 steps of separate histories
+            np.testing.assert_allclose(plans["sparse"][k].tau_commanded, ref.tau_commanded, atol=3e-5)
             np.testing.assert_allclose(plans["sparse"][k].slack, ref.slack, atol=1e-6)
 
 

@@ -206,7 +206,12 @@ def test_failed_qp_falls_back_on_shifted_solution(nav_problem):
         failing._previous = ctrl._previous
         plan = failing.plan(0.2, state)
         assert not plan.qp_ok and failing.qp_failures == 1
-        np.testing.assert_allclose(plan.U[:-1], previous_U[1:])
+        # the shifted previous plan, projected on the stability row (13) (wipmpc.ismpc.budget)
+        shifted = np.vstack([previous_U[1:], previous_U[-1:]])
+        A, b = plan.qp.A[:, : plan.U.size], plan.qp.b
+        np.testing.assert_allclose(A @ plan.U.reshape(-1), b, atol=1e-8)
+        step = (plan.U - shifted).reshape(-1) * np.tile(nav_problem.config.W_u, plan.U.shape[0])
+        np.testing.assert_allclose(step, (step @ A[0]) / (A[0] @ A[0]) * A[0], atol=1e-9)
         assert np.all(np.abs(plan.tau) <= nav_problem.robot.tau_limit)
     finally:
         registry._DIRECT.pop("always-fails", None)

@@ -140,8 +140,12 @@ def test_failed_qp_falls_back_on_the_shifted_previous_solution(monkeypatch) -> N
         plan = controller.plan(k * problem.config.dt, problem.initial_state)
         if (k + 1) % 4 == 0:
             assert not plan.qp_ok and plan.qp_status == "failed on purpose"
-            np.testing.assert_allclose(plan.U[:-1], previous.U[1:])
-            np.testing.assert_allclose(plan.U[-1], previous.U[-1])
+            # the shifted previous solution projected on the stability row (13) (wipmpc.ismpc.budget)
+            shifted = np.vstack([previous.U[1:], previous.U[-1:]])
+            A, b = plan.qp.A[:, : plan.U.size], plan.qp.b
+            np.testing.assert_allclose(A @ plan.U.reshape(-1), b, atol=1e-8)
+            step = (plan.U - shifted).reshape(-1) * np.tile(problem.config.W_u, plan.U.shape[0])
+            np.testing.assert_allclose(step, (step @ A[0]) / (A[0] @ A[0]) * A[0], atol=1e-9)
             assert np.all(np.abs(plan.tau) <= problem.robot.tau_limit + 1e-12)
         else:
             assert plan.qp_ok

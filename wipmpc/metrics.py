@@ -57,6 +57,7 @@ def summarize(
         "torque_limit_violations": int(np.count_nonzero(over)),
         "mpc_ms": _stats(timing),
         "qp_failures": int(result.qp_failures),
+        "overruns": int(result.overruns),
         "stability_constraint": bool(stability_constraint),
         "steps": int(log.t.size),
         "disturbances": result.disturbances,

@@ -9,6 +9,7 @@ import numpy as np
 from wipmpc.dynamics.feedback_linearization import PitchDynamics
 from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.errors import ConfigError
+from wipmpc.ismpc.budget import DEFAULT_SOLVER_ITERATIONS, StepBudget
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.heading import HeadingSettings
 from wipmpc.ismpc.state_limits import StateLimits
@@ -109,6 +110,13 @@ def heading_settings(task: Task, mpc: MPCSpec) -> HeadingSettings:
     return HeadingSettings(weight=float(np.mean(mpc.W_r)) * 0.25)
 
 
+def step_budget(mpc: MPCSpec) -> StepBudget:
+    """The per-step budget: δ/2 of CPU time unless the scenario sets it (0: none)."""
+    ms = 0.5e3 * mpc.dt if mpc.step_budget_ms is None else mpc.step_budget_ms
+    iterations = DEFAULT_SOLVER_ITERATIONS if mpc.solver_iterations is None else mpc.solver_iterations
+    return StepBudget(budget_ms=ms if ms > 0 else np.inf, solver_iterations=iterations)
+
+
 def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     """Loads the robot and checks every size against it (weights, posture, reference dimension)."""
     where = str(scenario.source)
@@ -163,5 +171,6 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         trust_region=DEFAULT_TRUST_REGION if mpc.trust_region is None else mpc.trust_region,
         trust_region_adaptive=mpc.trust_region_adaptive,
         heading=heading_settings(task, mpc),
+        step_budget=step_budget(mpc),
     )
     return Problem(scenario, robot, task, reference, config, initial_state(robot, scenario))

@@ -34,6 +34,7 @@ class SimulationResult:
         qp_failures: QPs that failed (each fell back on the shifted previous solution).
         plant: The plant's name.
         disturbances: The ``disturbances`` block of the summary (pushes with the impulse applied).
+        overruns: Controller steps over their time budget (``ISMPC.overruns``).
     """
 
     log: SimulationLog
@@ -42,6 +43,7 @@ class SimulationResult:
     qp_failures: int
     plant: str
     disturbances: dict[str, Any] = field(default_factory=dict)
+    overruns: int = 0
 
 
 def make_plant(problem: Problem, name: str | None = None) -> Plant:
@@ -263,4 +265,5 @@ def simulate(
         qp_failures=controller.qp_failures,
         plant=getattr(plant, "name", type(plant).__name__),
         disturbances=block,
+        overruns=getattr(controller, "overruns", 0),
     )

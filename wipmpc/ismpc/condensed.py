@@ -17,6 +17,7 @@ import scipy.sparse
 
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.cost import CondensedCost
+from wipmpc.ismpc.heading import heading_cost
 from wipmpc.ismpc.pitch_cost import pitch_cost
 from wipmpc.ismpc.prediction import HorizonModel
 from wipmpc.ismpc.qp import QP, SoftRows, solve_with_soft_rows, with_soft_rows
@@ -41,7 +42,7 @@ class StageData:
         q, nu: The current state x^k.
         u_bar: The auxiliary inputs ū^{k+i} (eq. 8), the centre of the optional trust region.
         rho: Its weight ρ (0: none; :mod:`wipmpc.ismpc.trust_region`).
-        extra_cost: (H, g) of further cost terms over U (e.g. :mod:`wipmpc.ismpc.heading`), or None.
+        heading: (w, ω_r) per stage of the heading-aware term L_θ (:mod:`wipmpc.ismpc.heading`), or None.
     """
 
     model: HorizonModel
@@ -55,7 +56,7 @@ class StageData:
     nu: np.ndarray
     u_bar: np.ndarray | None = None
     rho: float = 0.0
-    extra_cost: tuple[np.ndarray, np.ndarray] | None = None
+    heading: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)
@@ -212,9 +213,10 @@ class CondensedQPBuilder:
         q, nu = s.q, s.nu
         H, g = self.cost.update(s.J, s.h, s.v_phi_bar, s.r_d, s.r_d_dot, np.r_[nu[:2], nu[3:]], q[4:], nu[3:])
         add_trust_region(H, g, s.u_bar, cfg.W_u, s.rho)
-        if s.extra_cost is not None:
-            H += s.extra_cost[0]
-            g += s.extra_cost[1]
+        if s.heading is not None:
+            H_t, g_t = heading_cost(float(nu[1]), s.heading[0], s.heading[1], N, n_u, cfg.dt)
+            H += H_t
+            g += g_t
         if cfg.W_pitch > 0:  # optional pitch regulation (a baseline, not the paper's cost)
             H_p, g_p = pitch_cost(s.model, np.array([q[3], nu[2]]), s.tail.eta_star, cfg.W_pitch)
             H += H_p

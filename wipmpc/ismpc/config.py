@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from wipmpc.errors import ConfigError
+from wipmpc.ismpc.budget import StepBudget
 from wipmpc.ismpc.heading import HeadingSettings
 from wipmpc.ismpc.state_limits import StateLimits
 from wipmpc.ismpc.task_reference import ReferenceLimits
@@ -45,6 +46,8 @@ class ISMPCConfig:
             (:mod:`wipmpc.ismpc.trust_region`); 0 leaves the paper's cost. With
             ``trust_region_adaptive`` it is the largest ρ, used only while successive plans cycle.
         heading: The heading-aware term for targets behind (:mod:`wipmpc.ismpc.heading`).
+        step_budget: Per-step CPU-time budget and solver iteration limit (:mod:`wipmpc.ismpc.budget`;
+            the fast path only: the reference path is the unbounded oracle).
     """
 
     horizon: int = 25
@@ -66,6 +69,7 @@ class ISMPCConfig:
     trust_region: float = 0.0
     trust_region_adaptive: bool = True
     heading: HeadingSettings = HeadingSettings()
+    step_budget: StepBudget = StepBudget()
 
     def __post_init__(self) -> None:
         if self.formulation not in FORMULATIONS:
@@ -100,6 +104,7 @@ class ISMPCConfig:
         trust_region: float = 0.0,
         trust_region_adaptive: bool = True,
         heading: HeadingSettings | None = None,
+        step_budget: StepBudget | None = None,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -127,4 +132,5 @@ class ISMPCConfig:
             trust_region=float(trust_region),
             trust_region_adaptive=bool(trust_region_adaptive),
             heading=heading or HeadingSettings(),
+            step_budget=step_budget or StepBudget(),
         )

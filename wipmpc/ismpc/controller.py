@@ -26,8 +26,9 @@ import numpy as np
 from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics
 from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.errors import ConfigError
+from wipmpc.ismpc.budget import set_iteration_limit, stability_projection
 from wipmpc.ismpc.condensed import CondensedQPBuilder, StageData
-from wipmpc.ismpc.heading import heading_cost_of
+from wipmpc.ismpc.heading import heading_cost, heading_of_step
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.constraints import torque_limit_rows
 from wipmpc.ismpc.cost import arm_cost, input_cost, task_cost
@@ -45,7 +46,13 @@ from wipmpc.ismpc.prediction import (
 )
 from wipmpc.ismpc.qp import QP, with_soft_rows
 from wipmpc.ismpc.sparse import SparseQPBuilder
-from wipmpc.ismpc.stability import TerminalPitch, stability_row, terminal_pitch, terminal_pitch_closed_form
+from wipmpc.ismpc.stability import (
+    TerminalPitch,
+    stability_row,
+    stability_row_fast,
+    terminal_pitch,
+    terminal_pitch_closed_form,
+)
 from wipmpc.ismpc.state_limits import limit_rows
 from wipmpc.ismpc.task_reference import ShapedReference
 from wipmpc.ismpc.trust_region import TrustRegion, add_trust_region
@@ -53,7 +60,7 @@ from wipmpc.references.trajectories import Reference
 from wipmpc.robot.description import Robot
 from wipmpc.solvers import make_workspace, sparse_solvers
 from wipmpc.solvers.lazy import LazyRowsWorkspace
-from wipmpc.solvers.registry import check_solver, solve_qp
+from wipmpc.solvers.registry import QPResult, check_solver, solve_qp
 from wipmpc.tasks.task import Task
 
 logger = logging.getLogger(__name__)
@@ -139,8 +146,10 @@ class ISMPC:
             if config.formulation == "condensed" and config.lazy_rows and not getattr(self._workspace, "opaque", False):
                 self._workspace = LazyRowsWorkspace(self._workspace)
             self._builder = make_builder(robot, config, self._workspace)
+            set_iteration_limit(self._workspace, config.step_budget.solver_iterations)
         self._previous: Trajectory | None = None
         self._qp_failures = 0
+        self._overruns = 0
         self._last_plan: Plan | None = None
         self._trust = TrustRegion(config.trust_region, config.trust_region_adaptive, config.W_u)
         self._shaper = ShapedReference(config.K, config.dt, config.reference_limits)
@@ -149,6 +158,15 @@ class ISMPC:
     def qp_failures(self) -> int:
         """How many QPs failed since the last reset (each fell back on the shifted previous solution)."""
         return self._qp_failures
+
+    @property
+    def overruns(self) -> int:
+        """How many steps since the last reset used up their time budget (``ISMPCConfig.step_budget``).
+
+        A step over budget before its solve skips the solve; one whose solve fails or ends over
+        budget falls back on the shifted previous plan projected on the stability row (13).
+        """
+        return self._overruns
 
     @property
     def last_plan(self) -> Plan | None:
@@ -168,9 +186,8 @@ class ISMPC:
         """Forgets the previous solution: the next step starts from zero inputs (footnote 2)."""
         self._previous = None
         self._qp_failures = 0
+        self._overruns = 0
         self._last_plan = None
-        self._trust.reset()
-        self._shaper.reset()
 
     def step(self, t: float, state: RobotState) -> np.ndarray:
         """Computes the torques to apply over [t, t + δ) [N·m], in τ order (wheels, then q_a)."""
@@ -183,6 +200,9 @@ class ISMPC:
         prediction is no linearization point, so the next step restarts from zero inputs
         (footnote 2), and a non-finite torque is replaced by zero and counted as a QP failure.
         """
+        memory = {} if self._previous is None else self._previous.memory
+        self._trust.load(memory.get("trust_region"))
+        self._shaper.load(memory.get("shaped_reference"))
         with np.errstate(over="ignore", invalid="ignore"):
             plan = self._plan(t, state)
         if not np.all(np.isfinite(plan.tau_commanded)):
@@ -223,8 +243,8 @@ class ISMPC:
         t1 = time.perf_counter()
 
         r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(1, N + 1))
-        extra, turn = heading_cost_of(q, nu, aux, r_d, h, cfg, robot.n_u)
-        r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu, turn)
+        heading = heading_of_step(q, aux, r_d, h, cfg)
+        r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu, heading)
         nu_lin0 = np.r_[nu[:2], nu[3:]]
         H_r, g_r = task_cost(J, h, aux.nu[1:, 2], r_d, r_d_dot, nu_lin0, cfg)
         H_a, g_a = arm_cost(q[4:], nu[3:], N, robot.n_u, cfg)
@@ -238,8 +258,9 @@ class ISMPC:
             A, b = row[None, :], np.array([rhs])
         H, g = self._H_u + H_r + H_a, g_r + g_a
         add_trust_region(H, g, aux.u, cfg.W_u, self._trust.rho)
-        if extra is not None:
-            H, g = H + extra[0], g + extra[1]
+        if heading is not None:
+            H_t, g_t = heading_cost(float(nu[1]), heading[0], heading[1], N, robot.n_u, dt)
+            H, g = H + H_t, g + g_t
         qp = QP(H=H, g=g, G=G, h=h_in, A=A, b=b)
         warm = aux.u.reshape(-1)
         n_slack = 0
@@ -258,7 +279,7 @@ class ISMPC:
             U = result.x[: N * robot.n_u].reshape(N, robot.n_u)
             slack = result.x[N * robot.n_u :]
         else:
-            U, slack = self._fallback(t, aux, result, n_slack)
+            U, slack = self._fallback(t, aux, result, n_slack, (model, q, nu, tail))
         return self._finish(
             t,
             q,
@@ -302,22 +323,28 @@ class ISMPC:
         t1 = time.perf_counter()
 
         r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(1, N + 1))
-        extra, turn = heading_cost_of(q, nu, aux, r_d, h, cfg, robot.n_u)
-        r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu, turn)
+        heading = heading_of_step(q, aux, r_d, h, cfg)
+        r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu, heading)
         problem = self._builder.build(
-            StageData(model=model, tail=tail, J=J, h=h, v_phi_bar=aux.nu[1:, 2], r_d=r_d, r_d_dot=r_d_dot, q=q, nu=nu, u_bar=aux.u, rho=self._trust.rho, extra_cost=extra)
+            StageData(model=model, tail=tail, J=J, h=h, v_phi_bar=aux.nu[1:, 2], r_d=r_d, r_d_dot=r_d_dot, q=q, nu=nu, u_bar=aux.u, rho=self._trust.rho, heading=None if heading is None else heading[:2])
         )
         t2 = time.perf_counter()
 
-        warm = problem.warm_start(aux.u) if self._uses_warm_start else None
-        result, _ = problem.solve(self._workspace, warm)
+        budget = cfg.step_budget
+        if budget.spent(c0, time.thread_time()):  # no time left to solve
+            result = QPResult(None, "over budget")
+        else:
+            warm = problem.warm_start(aux.u) if self._uses_warm_start else None
+            result, _ = problem.solve(self._workspace, warm)
         t3 = time.perf_counter()
         n_slack = problem.n_slack
+        overrun = budget.spent(c0, time.thread_time())
+        self._overruns += int(overrun)
         if result.ok:
             U = problem.inputs(result.x)
             slack = problem.slack(result.x)
         else:
-            U, slack = self._fallback(t, aux, result, n_slack)
+            U, slack = self._fallback(t, aux, result, n_slack, (model, q, nu, tail), count=not overrun)
         return self._finish(
             t,
             q,
@@ -334,11 +361,21 @@ class ISMPC:
             qp_solution=self._solution_of_full_qp(problem, result, U, slack),
         )
 
-    def _fallback(self, t: float, aux: Trajectory, result: object, n_slack: int) -> tuple[np.ndarray, np.ndarray]:
-        """A failed QP: count it and reuse the shifted previous solution (zero slacks)."""
-        self._qp_failures += 1
+    def _fallback(
+        self, t: float, aux: Trajectory, result: object, n_slack: int, linear: tuple, count: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """A failed (``count``: counted) or skipped QP: the shifted previous solution, zero slacks.
+
+        With the stability constraint on, the shifted solution is projected on its row (13) at this
+        step's linearization ``linear`` = (model, q, ν, tail) (:func:`budget.stability_projection`).
+        """
+        self._qp_failures += int(count)
         logger.debug("QP at t=%.3f s: %s; using the shifted previous solution", t, result.status)
-        return aux.u.copy(), np.zeros(n_slack)
+        row = rhs = None
+        if self.config.stability_constraint:
+            model, q, nu, tail = linear
+            row, rhs = stability_row_fast(model, np.array([q[3], nu[2]]), tail)  # eq. (13)
+        return stability_projection(aux.u, row, rhs, self.config.W_u), np.zeros(n_slack)
 
     def _finish(
         self,
@@ -364,6 +401,7 @@ class ISMPC:
         prediction = rollout_fn(q, nu, U, model, self.config.dt)
         self._previous = prediction
         self._trust.update(U, aux.u if result.ok else None)
+        prediction.memory.update(trust_region=self._trust.state(), shaped_reference=self._shaper.state())
         t4 = time.perf_counter()
         c4 = time.thread_time()
         plan = Plan(

@@ -98,26 +98,27 @@ def heading_cost(
     return A.T @ Aw, -Aw.T @ (omega_r - omega0)
 
 
-def heading_cost_of(
-    q: np.ndarray, nu: np.ndarray, aux: object, r_d: np.ndarray, h: np.ndarray, cfg: object, n_u: int
-) -> tuple[tuple[np.ndarray, np.ndarray], tuple[float, np.ndarray]] | tuple[None, None]:
-    """L_θ of one controller step as (H, g) over U, and (β, ω_r) for the reference; Nones when off.
+def heading_of_step(
+    q: np.ndarray, aux: object, r_d: np.ndarray, h: np.ndarray, cfg: object
+) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """The heading-aware term of one controller step: (w, ω_r, β), or None when it is off.
 
     Args:
-        q, nu: The state x^k.
+        q: q^k.
         aux: The auxiliary trajectory (8) (its θ̄^{k+i}, i = 1..N).
         r_d: The reference at t_{k+i} (before any shaping), shape (N, m).
         h: Task values at q̄^{k+i}; h(q̄^{k+1}) stands for h(q^k).
         cfg: The :class:`~wipmpc.ismpc.config.ISMPCConfig` (its ``heading`` settings).
-        n_u: Size of u.
+
+    Returns:
+        The weights w and ω_r per stage (for L_θ, :func:`heading_cost`), and β for the reference.
     """
     settings = cfg.heading
     if settings.weight <= 0 or r_d.shape[1] < 2:
-        return None, None
+        return None
     theta_bar = np.asarray(aux.q[1:, 2], dtype=float)
     terms = heading_terms(q, theta_bar, r_d, h[0], settings)
     if terms is None:
-        return None, None
+        return None
     beta, omega_r = terms
-    w = np.full(theta_bar.shape, settings.weight * beta)
-    return heading_cost(float(nu[1]), w, omega_r, theta_bar.shape[0], n_u, cfg.dt), terms
+    return np.full(theta_bar.shape, settings.weight * beta), omega_r, beta

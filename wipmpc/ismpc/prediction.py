@@ -7,7 +7,7 @@ double integrator (exact) and the pitch model (9) is discretized exactly (zero-o
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
@@ -17,11 +17,17 @@ from wipmpc.dynamics.feedback_linearization import PitchDynamics, StackedLineari
 
 @dataclass
 class Trajectory:
-    """States x^{k+i} = (q, ν) for i = 0..N (rows), and inputs u^{k+i} for i = 0..N−1."""
+    """States x^{k+i} = (q, ν) for i = 0..N (rows), and inputs u^{k+i} for i = 0..N−1.
+
+    ``memory`` holds what the controller carries from the step that planned it to the next one
+    besides the prediction (trust-region weight, shaped-reference state), so that restoring a
+    previous prediction restores the whole controller memory.
+    """
 
     q: np.ndarray  # (N + 1, 4 + n_a)
     nu: np.ndarray  # (N + 1, 3 + n_a)
     u: np.ndarray  # (N, 2 + n_a)
+    memory: dict = field(default_factory=dict, repr=False, compare=False)
 
 
 @dataclass

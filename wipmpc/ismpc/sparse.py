@@ -288,6 +288,9 @@ class SparseQPBuilder:
         values: dict[str, np.ndarray] = {"Psi": Psi}
         # cost: ‖Ψ w‖²_{W_u}
         values["P_ww"] = np.matmul(Psi.transpose(0, 2, 1), Psi * W_u[None, :, None])
+        if s.rho > 0 and s.u_bar is not None:  # trust region ρ ‖Ψ w − ū‖²_{W_u} (:mod:`trust_region`)
+            values["c_w"] = -s.rho * np.einsum("kji,kj->ki", Psi, W_u * s.u_bar)
+            values["P_ww"] *= 1.0 + s.rho
         # L_r on ν_lin_i (i = 1..N), plus W_v on v_a (i = 1..N−1)
         J = s.J
         J_lin = J[:, :, self._lin]
@@ -300,6 +303,9 @@ class SparseQPBuilder:
         values["P_qq"] = np.vstack([np.tile(cfg.W_p, (N - 1, 1)), np.zeros((1, n_a))])
         b_r = s.r_d_dot + cfg.K * (s.r_d - s.h) - J[:, :, 2] * s.v_phi_bar[:, None]  # eq. (16), v_φ from aux
         c_nu = -np.einsum("rmk,rm->rk", WJ, b_r)
+        if s.heading is not None:  # L_θ on ω_i (:mod:`heading`)
+            P_nn[:, 1, 1] += s.heading[0]
+            c_nu[:, 1] -= s.heading[0] * s.heading[1]
         c_qa = np.vstack([np.tile(-cfg.W_p * cfg.q_a_preferred, (N - 1, 1)), np.zeros((1, n_a))])
         # optional pitch regulation ‖η_i − η*‖²_{W_pitch}, i = 1..N (a baseline, not the paper's cost)
         w_eta = np.broadcast_to(np.asarray(cfg.W_pitch, dtype=float), (2,))
@@ -360,6 +366,8 @@ class SparseQPBuilder:
             c[self.n_stage_vars :] = self.rho1
         lb, ub = v.lb.copy(), v.ub.copy()
         w_cols = self.w_idx[:, None] + np.arange(n_u)[None]
+        if "c_w" in values:
+            c[w_cols] = values["c_w"]
         lb[w_cols] = values["lb_w"].reshape(N, n_u)
         ub[w_cols] = values["ub_w"].reshape(N, n_u)
         return QP(

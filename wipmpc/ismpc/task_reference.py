@@ -117,6 +117,14 @@ class ShapedReference:
         """Forgets the previous reference."""
         self._feedback = None
 
+    def state(self) -> np.ndarray | None:
+        """What the next step needs (see :meth:`load`)."""
+        return self._feedback
+
+    def load(self, state: np.ndarray | None) -> None:
+        """Sets the state saved by :meth:`state` (None: :meth:`reset`)."""
+        self._feedback = state
+
     def __call__(
         self,
         r_d: np.ndarray,
@@ -124,7 +132,7 @@ class ShapedReference:
         h: np.ndarray,
         J: np.ndarray,
         nu: np.ndarray,
-        turn: tuple[float, np.ndarray] | None = None,
+        turn: tuple[np.ndarray, np.ndarray, float] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(r_d, ṙ_d) to hand to the cost so that eq. (16) gives the bounded ṙ_r (unchanged if no bound).
 
@@ -132,8 +140,8 @@ class ShapedReference:
             r_d, r_d_dot: Reference at t_{k+i}, i = 1..N, shape (N, m).
             h, J: Task values and Jacobians at q̄^{k+i}, shapes (N, m) and (N, m, nv).
             nu: ν^k.
-            turn: (β, ω_r) of :mod:`wipmpc.ismpc.heading`: the share β of ṙ_r replaced by the task
-                velocity of a turn at ω_r^{k+i}, J(q̄^{k+i}) (0, ω_r, 0, ...); None for none.
+            turn: (w, ω_r, β) of :func:`wipmpc.ismpc.heading.heading_of_step`: the share β of ṙ_r is
+                replaced by the task velocity of a turn at ω_r^{k+i}, J(q̄^{k+i}) (0, ω_r, 0, ...).
         """
         if not self.limits.active and turn is None:
             self._feedback = None
@@ -143,7 +151,7 @@ class ShapedReference:
         r_dot_r = bounded_velocity_reference(r_d, r_d_dot, h, self.K, fb0 + ff[0], self.dt, self.limits)
         self._feedback = r_dot_r[0] - ff[0]
         if turn is not None:
-            beta, omega_r = turn
+            _, omega_r, beta = turn
             r_dot_r = (1.0 - beta) * r_dot_r + beta * J[:, :, 1] * omega_r[:, None]
         return np.array(h, dtype=float), r_dot_r
 

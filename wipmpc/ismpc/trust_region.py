@@ -62,6 +62,17 @@ class TrustRegion:
         self._rho = 0.0 if self.adaptive else self.rho_max
         self._previous: np.ndarray | None = None
 
+    def state(self) -> tuple[float, np.ndarray | None]:
+        """What the next step needs (see :meth:`load`)."""
+        return self._rho, self._previous
+
+    def load(self, state: tuple[float, np.ndarray | None] | None) -> None:
+        """Sets the state saved by :meth:`state` (None: :meth:`reset`)."""
+        if state is None:
+            self.reset()
+        else:
+            self._rho, self._previous = state
+
     @property
     def rho(self) -> float:
         """ρ for the next QP."""

@@ -184,6 +184,8 @@ class MPCSpec:
     trust_region: float | None = None  # ρ of ρ ‖U − Ū‖²_{W_u}; None: the default
     trust_region_adaptive: bool = True  # ρ adapts up to trust_region (else fixed)
     heading_weight: float | None = None  # W_θ of the heading-aware term; None: the default, 0: off
+    step_budget_ms: float | None = None  # CPU time per step [ms]; None: δ/2, 0: none
+    solver_iterations: int | None = None  # QP iteration limit; None: the default
 
 
 @dataclass(frozen=True)
@@ -363,6 +365,8 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         trust_region=m.number("trust_region", None, nonnegative=True),
         trust_region_adaptive=m.boolean("trust_region_adaptive", True),
         heading_weight=m.number("heading_weight", None, nonnegative=True),
+        step_budget_ms=m.number("step_budget_ms", None, nonnegative=True),
+        solver_iterations=m.number("solver_iterations", None, positive=True, integer=True),
     )
     m.finish()
     w.finish()

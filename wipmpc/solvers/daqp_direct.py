@@ -27,6 +27,7 @@ class DaqpWorkspace:
 
     def __init__(self) -> None:
         self._models: dict[tuple[int, int, int], daqp.Model] = {}
+        self.iteration_limit: int | None = None  # DAQP's iter_limit (None: its default)
 
     def solve(self, qp: QP, warm_start: np.ndarray | None = None) -> QPResult:
         """Solves ``qp`` (dense)."""
@@ -58,6 +59,8 @@ class DaqpWorkspace:
                 flag, _ = model.setup(H, np.asarray(qp.g, dtype=float), A, bu, bl, s)
                 if flag < 0:
                     return QPResult(None, f"setup failed ({flag})")
+                if self.iteration_limit is not None:
+                    model.settings = {"iter_limit": int(self.iteration_limit)}
                 self._models[key] = model
             else:
                 # (daqp 0.11's update raises IndexError on an A without rows: leave it out then)

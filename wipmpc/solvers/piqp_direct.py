@@ -55,6 +55,7 @@ class PiqpSparseWorkspace:
     def __init__(self, kkt_solver: str = "sparse_multistage", preconditioner_iter: int = 0) -> None:
         self.kkt_solver = kkt_solver
         self.preconditioner_iter = preconditioner_iter
+        self.iteration_limit: int | None = None  # PIQP's max_iter (None: its default)
         self._solvers: dict[tuple, tuple[piqp.SparseSolver, _UpperTriangle]] = {}
 
     def solve(self, qp: QP, warm_start: np.ndarray | None = None) -> QPResult:
@@ -84,6 +85,8 @@ class PiqpSparseWorkspace:
                 # Measured on the IS-MPC QPs (N = 25..100): without Ruiz scaling PIQP needs 8-10
                 # interior-point iterations instead of 10-13, for the same solution (1e-10).
                 solver.settings.preconditioner_iter = self.preconditioner_iter
+                if self.iteration_limit is not None:
+                    solver.settings.max_iter = int(self.iteration_limit)
                 upper = _UpperTriangle(H, getattr(qp.H, "indices", None))
                 solver.setup(upper.matrix, g, A, b, G, None, h, lb, ub)
                 self._solvers[key] = (solver, upper)
