@@ -23,6 +23,7 @@ DEFAULT_ADAPTIVE = True
 _REVERSAL_COSINE = -0.3  # successive corrections this opposed count as a cycle
 _GROW, _DECAY = 4.0, 0.9  # LM-style factors
 _FLOOR = 1e-3  # below ρ_max times this, ρ is zero
+_FIRST = 0.25  # share of ρ_max at the first sign of a cycle
 
 
 def add_trust_region(H: np.ndarray, g: np.ndarray, u_bar: np.ndarray | None, W_u: np.ndarray, rho: float) -> None:
@@ -97,7 +98,7 @@ class TrustRegion:
         denom = np.linalg.norm(a) * np.linalg.norm(b)
         cosine = float(a @ b / denom) if denom > 0 else 0.0
         if cosine < _REVERSAL_COSINE:
-            self._rho = min(self.rho_max, max(self._rho * _GROW, _FLOOR * _GROW * self.rho_max))
+            self._rho = min(self.rho_max, max(self._rho * _GROW, _FIRST * self.rho_max))
         else:
             self._rho *= _DECAY
             if self._rho < _FLOOR * self.rho_max:
