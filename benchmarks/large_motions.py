@@ -17,7 +17,6 @@ import sys
 import time
 import tomllib
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -30,7 +29,13 @@ from wipmpc.simulation import simulate
 OPTIONS: dict[str, dict] = {
     "baseline": {"reference_speed": 0, "reference_accel": 0, "trust_region": 0, "heading_weight": 0},
     "ref-limits": {"trust_region": 0, "heading_weight": 0},
-    "trust-fixed": {"reference_speed": 0, "reference_accel": 0, "heading_weight": 0, "trust_region": 1, "trust_region_adaptive": False},
+    "trust-fixed": {
+        "reference_speed": 0,
+        "reference_accel": 0,
+        "heading_weight": 0,
+        "trust_region": 1,
+        "trust_region_adaptive": False,
+    },
     "limits+fixed": {"heading_weight": 0, "trust_region": 1, "trust_region_adaptive": False},
     "limits+adapt": {"heading_weight": 0},
     "trust-adapt": {"reference_speed": 0, "reference_accel": 0, "heading_weight": 0},
@@ -56,13 +61,27 @@ def cases(quick: bool) -> list[Case]:
             a = math.radians(hd)
             # P starts at (0.2, 0): the target is `dist` from P in direction `hd`
             target = [round(0.2 + dist * math.cos(a), 4), round(dist * math.sin(a), 4)]
-            out.append(Case(f"setpoint {dist:.0f}m {hd:+d}°", "navigation-setpoint", {"type": "setpoint", "target": target}, "final"))
+            out.append(
+                Case(
+                    f"setpoint {dist:.0f}m {hd:+d}°",
+                    "navigation-setpoint",
+                    {"type": "setpoint", "target": target},
+                    "final",
+                )
+            )
     sines = [(0.8, 0.3, 1.5), (1.0, 0.2, 2.0), (1.2, 0.3, 3.0), (1.2, 0.2, 2.0)] if not quick else [(1.2, 0.3, 3.0)]
     for v, A, lam in sines:
         acc = A * (2 * math.pi * v / lam) ** 2
         ref = {"type": "sine", "speed": v, "amplitude": A, "wavelength": lam, "start": [0.1, 0.0]}
         out.append(Case(f"sine {v} m/s A={A} λ={lam} ({acc:.1f} m/s²)", "navigation-sine", ref, "rms", 10.0))
-    for target in ([-0.45, -0.2, 0.9], [-0.6, 0.0, 0.9], [-0.5, 0.4, 0.9], [0.0, 0.6, 0.9], [-1.0, -0.5, 0.85], [-0.3, 0.3, 0.8]):
+    for target in (
+        [-0.45, -0.2, 0.9],
+        [-0.6, 0.0, 0.9],
+        [-0.5, 0.4, 0.9],
+        [0.0, 0.6, 0.9],
+        [-1.0, -0.5, 0.85],
+        [-0.3, 0.3, 0.8],
+    ):
         ref = {"type": "setpoint", "target": target}
         out.append(Case(f"hand behind {target}", "hand-posture", ref, "final", 10.0))
     return out
@@ -108,8 +127,10 @@ def main(argv: list[str] | None = None) -> int:
     for kv in args.set:
         k, v = kv.split("=", 1)
         extra[k] = tomllib.loads(f"x = {v}")["x"]
-    print(f"{'case':44s} {'option':10s} {'status':6s} {'error mm':>9s} {'alt %':>6s} {'viol':>5s} "
-          f"{'med ms':>7s} {'p99 ms':>7s} {'max ms':>7s}")
+    print(
+        f"{'case':44s} {'option':10s} {'status':6s} {'error mm':>9s} {'alt %':>6s} {'viol':>5s} "
+        f"{'med ms':>7s} {'p99 ms':>7s} {'max ms':>7s}"
+    )
     for case in cases(args.quick):
         if args.cases not in case.name:
             continue
@@ -117,8 +138,11 @@ def main(argv: list[str] | None = None) -> int:
             r = run(case, {**OPTIONS[name], **extra}, args.duration)
             e = r["final_mm"] if case.criterion == "final" else r["rms_mm"]
             kind = "final" if case.criterion == "final" else "rms"
-            print(f"{case.name:44s} {name:10s} {r['status']:6s} {e:7.1f}{kind[0]:>2s} {r['alt_pct']:6.1f} {r['viol']:5d} "
-                  f"{r['med']:7.2f} {r['p99']:7.2f} {r['max']:7.1f}", flush=True)
+            print(
+                f"{case.name:44s} {name:10s} {r['status']:6s} {e:7.1f}{kind[0]:>2s} {r['alt_pct']:6.1f} {r['viol']:5d} "
+                f"{r['med']:7.2f} {r['p99']:7.2f} {r['max']:7.1f}",
+                flush=True,
+            )
     return 0
 
 

@@ -13,8 +13,8 @@ from wipmpc.ismpc.budget import DEFAULT_SOLVER_ITERATIONS, StepBudget
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.heading import HeadingSettings
 from wipmpc.ismpc.state_limits import StateLimits
-from wipmpc.ismpc.trust_region import DEFAULT_TRUST_REGION
 from wipmpc.ismpc.task_reference import ReferenceLimits, default_reference_limits
+from wipmpc.ismpc.trust_region import DEFAULT_TRUST_REGION
 from wipmpc.references import REFERENCE_TYPES, Reference
 from wipmpc.robot.description import Robot, load_robot
 from wipmpc.scenarios.schema import MPCSpec, Scenario

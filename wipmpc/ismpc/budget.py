@@ -45,9 +45,7 @@ def set_iteration_limit(workspace: object, iterations: int) -> None:
         workspace = getattr(workspace, "inner", None)
 
 
-def stability_projection(
-    u_bar: np.ndarray, row: np.ndarray | None, rhs: float | None, W_u: np.ndarray
-) -> np.ndarray:
+def stability_projection(u_bar: np.ndarray, row: np.ndarray | None, rhs: float | None, W_u: np.ndarray) -> np.ndarray:
     """The inputs closest to Ū in the W_u metric that meet the stability row a·U = b (13).
 
     U = Ū + W⁻¹aᵀ (b − a·Ū) / (a W⁻¹ aᵀ), W = diag(W_u) over the horizon.

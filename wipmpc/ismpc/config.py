@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -65,11 +65,11 @@ class ISMPCConfig:
     formulation: str = "condensed"
     fast: bool = True
     lazy_rows: bool = True
-    reference_limits: ReferenceLimits = ReferenceLimits()
+    reference_limits: ReferenceLimits = field(default_factory=ReferenceLimits)
     trust_region: float = 0.0
     trust_region_adaptive: bool = True
-    heading: HeadingSettings = HeadingSettings()
-    step_budget: StepBudget = StepBudget()
+    heading: HeadingSettings = field(default_factory=HeadingSettings)
+    step_budget: StepBudget = field(default_factory=StepBudget)
 
     def __post_init__(self) -> None:
         if self.formulation not in FORMULATIONS:

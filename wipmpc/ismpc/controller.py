@@ -28,10 +28,10 @@ from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.budget import set_iteration_limit, stability_projection
 from wipmpc.ismpc.condensed import CondensedQPBuilder, StageData
-from wipmpc.ismpc.heading import heading_cost, heading_of_step
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.constraints import torque_limit_rows
 from wipmpc.ismpc.cost import arm_cost, input_cost, task_cost
+from wipmpc.ismpc.heading import heading_cost, heading_of_step
 from wipmpc.ismpc.pitch_cost import pitch_cost
 from wipmpc.ismpc.prediction import (
     HorizonModel,
@@ -326,7 +326,20 @@ class ISMPC:
         heading = heading_of_step(q, aux, r_d, h, cfg)
         r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu, heading)
         problem = self._builder.build(
-            StageData(model=model, tail=tail, J=J, h=h, v_phi_bar=aux.nu[1:, 2], r_d=r_d, r_d_dot=r_d_dot, q=q, nu=nu, u_bar=aux.u, rho=self._trust.rho, heading=None if heading is None else heading[:2])
+            StageData(
+                model=model,
+                tail=tail,
+                J=J,
+                h=h,
+                v_phi_bar=aux.nu[1:, 2],
+                r_d=r_d,
+                r_d_dot=r_d_dot,
+                q=q,
+                nu=nu,
+                u_bar=aux.u,
+                rho=self._trust.rho,
+                heading=None if heading is None else heading[:2],
+            )
         )
         t2 = time.perf_counter()
 

@@ -11,12 +11,13 @@ a large yaw rate. This term asks the base to turn towards the target as well:
 the heading (the front is where P is and where the arms reach; the hand's own position would
 not do: an arm swung back to its limit makes a target behind look in front). The weight
 w = W_θ β, β = S(|Δ|) · clip(‖r_d − h(q^k)‖ / e_0 − 1, 0, 1) with S a smoothstep from 0 at
-|Δ| = 35° to 1 at 75°, is zero for targets in front and for targets near the task point (within e_0), so tracking a nearby reference is
-the paper's; it is W_θ for a far target straight behind. The same share β of the velocity
-reference (16) is replaced by the task velocity the turn would give, J(q̄) (0, ω_r, 0, ...), so
-that L_r does not fight the turn (:class:`~wipmpc.ismpc.task_reference.ShapedReference`): the
-robot turns first and reaches as the target comes round to its front. ω^{k+i} = ω^k + δ Σ_{j<i} u_ω^{k+j}
-is linear in U; the term is returned as (H, g) over U like those of :mod:`wipmpc.ismpc.cost`.
+|Δ| = 35° to 1 at 75°, is zero for targets in front and for targets near the task point
+(within e_0 = 0.15 m), so tracking a nearby reference is the paper's; it is W_θ for a far
+target straight behind. The same share β of the velocity reference (16) is replaced by the
+task velocity the turn would give, J(q̄) (0, ω_r, 0, ...), so that L_r does not fight the turn
+(:class:`~wipmpc.ismpc.task_reference.ShapedReference`): the robot turns first and reaches as
+the target comes round to its front. ω^{k+i} = ω^k + δ Σ_{j<i} u_ω^{k+j} is linear in U; the
+term is returned as (H, g) over U like those of :mod:`wipmpc.ismpc.cost`.
 """
 
 from __future__ import annotations

@@ -16,10 +16,10 @@ The shaped reference enters the cost as (r_d, ṙ_d) = (h, ṙ_r), so that eq. (
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
-
 
 GRAVITY = 9.81  # [m/s²]
 SPEED_SHARE = 0.5  # default speed bound: this share of R ψ̇_max
@@ -75,7 +75,7 @@ def bounded_velocity_reference(
     """
     ff = np.asarray(r_d_dot, dtype=float)
     fb = K * (np.asarray(r_d, dtype=float) - h)  # eq. (16)
-    if np.isfinite(limits.speed):
+    if np.isfinite(limits.speed) and np.max(np.einsum("im,im->i", ff + fb, ff + fb)) > limits.speed**2:
         ff = _clip_norm(ff, limits.speed)
         # the largest s ∈ [0, 1] with ‖ff + s fb‖ ≤ speed (ff already within it)
         a = np.einsum("im,im->i", fb, fb)
@@ -87,12 +87,18 @@ def bounded_velocity_reference(
     if np.isfinite(limits.accel):
         # the feedback part starts from what it is now, ṙ^k − ṙ_d, and changes by ≤ accel δ a stage
         step = limits.accel * dt
-        prev = np.asarray(r_dot0, dtype=float) - ff[0]
-        out = np.empty_like(fb)
-        for i in range(fb.shape[0]):
-            prev = prev + _clip_norm(fb[i] - prev, step)
-            out[i] = prev
-        fb = out
+        start = np.asarray(r_dot0, dtype=float) - ff[0]
+        d = np.diff(np.vstack([start, fb]), axis=0)
+        if np.max(np.einsum("im,im->i", d, d)) > step * step:  # else within the bound already
+            prev = start.tolist()
+            rows = fb.tolist()
+            for i, row in enumerate(rows):
+                delta = [x - p for x, p in zip(row, prev)]
+                norm = math.sqrt(sum(x * x for x in delta))
+                scale = min(1.0, step / norm) if norm > 0 else 1.0
+                prev = [p + scale * x for p, x in zip(prev, delta)]
+                rows[i] = prev
+            fb = np.array(rows)
     return ff + fb
 
 
