@@ -12,7 +12,8 @@ the heading (the front is where P is and where the arms reach; the hand's own po
 not do: an arm swung back to its limit makes a target behind look in front). The weight
 w = W_θ β, β = S(|Δ|) · clip(‖r_d − h(q^k)‖ / e_0 − 1, 0, 1) with S a smoothstep from 0 at
 |Δ| = 35° to 1 at 75°, is zero for targets in front and for targets near the task point
-(within e_0 = 0.15 m), so tracking a nearby reference is the paper's; it is W_θ for a far
+(within e_0 = 0.15 m) or over the axle (within r_0 = 0.15 m, where the bearing means nothing
+and turning cannot help), so tracking a nearby reference is the paper's; it is W_θ for a far
 target straight behind. The same share β of the velocity reference (16) is replaced by the
 task velocity the turn would give, J(q̄) (0, ω_r, 0, ...), so that L_r does not fight the turn
 (:class:`~wipmpc.ismpc.task_reference.ShapedReference`): the robot turns first and reaches as
@@ -22,6 +23,7 @@ term is returned as (H, g) over U like those of :mod:`wipmpc.ismpc.cost`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +38,7 @@ class HeadingSettings:
         gain: K_θ [1/s].
         omega_max: Bound on ω_r [rad/s].
         engage_error: e_0 [m]: below it the term is off, at 2 e_0 fully on.
+        engage_distance: r_0 [m]: the same for the target's ground distance from the axle.
         side_angles: (Δ_0, Δ_1) [rad]: the term is off for |Δ| ≤ Δ_0, fully on for |Δ| ≥ Δ_1.
     """
 
@@ -43,6 +46,7 @@ class HeadingSettings:
     gain: float = 2.0
     omega_max: float = 1.5
     engage_error: float = 0.15
+    engage_distance: float = 0.15
     side_angles: tuple[float, float] = (np.radians(35.0), np.radians(75.0))
 
 
@@ -64,8 +68,13 @@ def heading_terms(
     engage = np.clip(error / settings.engage_error - 1.0, 0.0, 1.0)
     if engage <= 0:
         return None
-    # the target's bearing from the wheel axle, relative to the heading
-    target = np.arctan2(r_d[0, 1] - q[1], r_d[0, 0] - q[0])
+    # the target's bearing from the wheel axle, relative to the heading; meaningless (and turning
+    # pointless) for a target over the axle: off within r_0 of it, fully on beyond 2 r_0
+    dx, dy = float(r_d[0, 0] - q[0]), float(r_d[0, 1] - q[1])
+    engage *= np.clip(math.hypot(dx, dy) / settings.engage_distance - 1.0, 0.0, 1.0)
+    if engage <= 0:
+        return None
+    target = math.atan2(dy, dx)
     delta = float(np.angle(np.exp(1j * (target - q[2]))))
     goal = q[2] + delta
     lo, hi = settings.side_angles
