@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-DEFAULT_TRUST_REGION = 4.0  # ρ_max
+DEFAULT_TRUST_REGION = 8.0  # ρ_max
 DEFAULT_ADAPTIVE = True
 _REVERSAL_COSINE = -0.3  # successive corrections this opposed count as a cycle
 _GROW, _DECAY = 4.0, 0.9  # LM-style factors
