@@ -4,11 +4,12 @@ Each step of :class:`~wipmpc.ismpc.controller.ISMPC` has a budget (``ISMPCConfig
 default δ/2). The QP solver gets an iteration limit (``solver_iterations``), which bounds its
 work. The budget is measured on the step's CPU time (``time.thread_time``): what the controller
 itself computed, without the preemption of a loaded machine, which no controller can prevent.
-If the budget is spent before the solve (linearization and build took it) the solve is skipped;
-if the solve ends over the budget or fails, the step falls back on the previous plan shifted by
-one sample (eq. 8's auxiliary inputs) projected on the stability constraint (13), so the
-applied input still keeps the pitch bounded (the row holds exactly; torque limits are then
-only met through the saturation of eq. 17). Overruns are counted (``ISMPC.overruns``).
+If the budget is spent before the solve (linearization and build took it) the solve is skipped
+and the step falls back on the previous plan shifted by one sample (eq. 8's auxiliary inputs)
+projected on the stability constraint (13), so the applied input still keeps the pitch bounded
+(the row holds exactly; torque limits are then only met through the saturation of eq. 17), as
+does a failed solve. A solve that ends over the budget keeps its solution: the time is spent
+either way. Every step over budget is counted (``ISMPC.overruns``).
 """
 
 from __future__ import annotations

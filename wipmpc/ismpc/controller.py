@@ -77,7 +77,8 @@ class Plan:
         U: The inputs u^k..u^{k+N−1}, shape (N, 2 + n_a).
         prediction: Predicted states x^{k+i|k}, i = 0..N.
         tail: The terminal pitch model and its unstable mode (eqs. 10-12).
-        qp_ok: Whether the QP was solved (else U is the shifted previous solution).
+        qp_ok: Whether the QP was solved (else U is the shifted previous solution, projected on
+            the stability row (13)).
         qp_status: The backend's word.
         timing_ms: Wall time per phase: "linearization", "build", "solve", "total"; and
             "total_cpu", the CPU time of the step's thread (what the step cost without preemption).
@@ -163,8 +164,10 @@ class ISMPC:
     def overruns(self) -> int:
         """How many steps since the last reset used up their time budget (``ISMPCConfig.step_budget``).
 
-        A step over budget before its solve skips the solve; one whose solve fails or ends over
-        budget falls back on the shifted previous plan projected on the stability row (13).
+        A step over budget before its solve skips it and falls back on the shifted previous plan
+        projected on the stability row (13); one whose solve ends over budget keeps its solution
+        (the time is spent either way), or falls back if the solve failed (counted here, not in
+        :attr:`qp_failures`).
         """
         return self._overruns
 
