@@ -17,6 +17,7 @@ from wipmpc.ismpc.controller import ISMPC
 from wipmpc.ismpc.heading import HeadingSettings, heading_cost, heading_terms
 from wipmpc.ismpc.task_reference import ReferenceLimits, bounded_velocity_reference
 from wipmpc.ismpc.trust_region import TrustRegion
+from wipmpc.metrics import summarize
 from wipmpc.plants.reduced import ReducedModelPlant
 from wipmpc.problem import build_problem
 from wipmpc.scenarios.schema import resolve_scenario, scenario_from_dict
@@ -210,6 +211,10 @@ def test_over_budget_steps_fall_back_and_keep_the_stability_row():
         state = plant.step(plan.tau, config.dt)
     assert ctrl.overruns == 10 and ctrl.qp_failures == 0
     assert abs(state.q[3]) < 0.5
+    budget_problem = dataclasses.replace(problem, config=config)
+    result = simulate(budget_problem, duration_s=0.2)
+    summary = summarize(result, "budget", 0.0, True)
+    assert summary["overruns"] == result.log.t.size and summary["qp_failures"] == 0
 
 
 def test_stability_projection_is_the_closest_point_on_the_row():

@@ -20,6 +20,10 @@ DEFAULT_SOLVER = "daqp"  # exact, iteration-limited (quadprog can cycle on degen
 class ISMPCConfig:
     """IS-MPC parameters.
 
+    The options for large motions (``reference_limits``, ``trust_region``, ``heading``,
+    ``step_budget``) default to off here, the paper's controller; a scenario built by
+    :func:`wipmpc.problem.build_problem` gets the robust defaults of docs/LARGE_MOTIONS.md.
+
     Attributes:
         horizon: N, number of control samples [-] (the paper: 25).
         dt: δ, sampling interval [s] (the paper: 0.02).
