@@ -17,11 +17,13 @@ from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.controller import ISMPC, Plan
 from wipmpc.ismpc.cost import arm_cost, input_cost
+from wipmpc.ismpc.heading import heading_cost, heading_of_step
 from wipmpc.ismpc.pitch_cost import pitch_cost
 from wipmpc.ismpc.prediction import HorizonModel, Trajectory, auxiliary_trajectory, zoh_discretize
 from wipmpc.ismpc.qp import QP, with_soft_rows
 from wipmpc.ismpc.stability import TerminalPitch, terminal_pitch
 from wipmpc.ismpc.state_limits import limit_rows
+from wipmpc.ismpc.trust_region import add_trust_region
 from wipmpc.solvers.registry import solve_qp
 
 
@@ -172,6 +174,8 @@ class ReferenceISMPC(ISMPC):
             h[i - 1], J[i - 1] = self.task.value_and_jacobian(aux.q[i])
         t1 = time.perf_counter()
         r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(1, N + 1))
+        heading = heading_of_step(q, aux, r_d, h, cfg)
+        r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu, heading)  # (16) bounded by what the robot can do
         H_r, g_r = task_cost(J, h, aux.nu[1:, 2], r_d, r_d_dot, np.r_[nu[:2], nu[3:]], cfg)
         H_a, g_a = arm_cost(q[4:], nu[3:], N, robot.n_u, cfg)
         if cfg.W_pitch > 0:
@@ -182,7 +186,12 @@ class ReferenceISMPC(ISMPC):
         if cfg.stability_constraint:
             row, rhs = stability_row(model, np.array([q[3], nu[2]]), tail)  # eq. (13)
             A, b = row[None, :], np.array([rhs])
-        qp = QP(H=input_cost(N, cfg) + H_r + H_a, g=g_r + g_a, G=G, h=h_in, A=A, b=b)
+        H, g = input_cost(N, cfg) + H_r + H_a, g_r + g_a
+        add_trust_region(H, g, aux.u, cfg.W_u, self._trust.rho)
+        if heading is not None:
+            H_t, g_t = heading_cost(float(nu[1]), heading[0], heading[1], N, robot.n_u, dt)
+            H, g = H + H_t, g + g_t
+        qp = QP(H=H, g=g, G=G, h=h_in, A=A, b=b)
         warm = aux.u.reshape(-1)
         n_slack = 0
         if cfg.state_limits is not None:
@@ -198,7 +207,7 @@ class ReferenceISMPC(ISMPC):
         if result.ok:
             U, slack = result.x[: N * robot.n_u].reshape(N, robot.n_u), result.x[N * robot.n_u :]
         else:
-            U, slack = self._fallback(t, aux, result, n_slack)
+            U, slack = self._fallback(t, aux, result, n_slack, (model, q, nu, tail))
         return self._finish(
             t, q, nu, U, slack, aux, model, tail, result, (c0, t0, t1, t2, t3),
             qp_factory=lambda: qp, qp_solution=result.x if result.ok else None,

@@ -90,6 +90,7 @@ def summarize(result: SimulationResult, problem: Problem, wall_s: float = math.n
         torque_limit_violations=violations,
         mpc_ms=StepTimes.of(timing),
         qp_failures=int(result.qp_failures),
+        overruns=int(result.overruns),
         stability_constraint=bool(scenario.mpc.stability_constraint),
         steps=int(log.t.size),
         disturbances=result.disturbances,

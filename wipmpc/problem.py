@@ -9,12 +9,16 @@ import numpy as np
 from wipmpc.dynamics.feedback_linearization import PitchDynamics
 from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.errors import ConfigError
+from wipmpc.ismpc.budget import DEFAULT_SOLVER_ITERATIONS, StepBudget
 from wipmpc.ismpc.config import ISMPCConfig
+from wipmpc.ismpc.heading import HeadingSettings
 from wipmpc.ismpc.state_limits import StateLimits
+from wipmpc.ismpc.task_reference import ReferenceLimits, default_reference_limits
+from wipmpc.ismpc.trust_region import DEFAULT_TRUST_REGION
 from wipmpc.references import REFERENCES, Reference
 from wipmpc.robot.description import Robot, load_robot
 from wipmpc.scenarios import checks
-from wipmpc.scenarios.schema import Scenario
+from wipmpc.scenarios.schema import MPCSpec, Scenario
 from wipmpc.solvers import sparse_solvers
 from wipmpc.solvers.registry import check_solver
 from wipmpc.tasks import TASKS, Task
@@ -93,6 +97,27 @@ def state_limits(robot: Robot, scenario: Scenario) -> StateLimits | None:
     )
 
 
+def reference_limits(robot: Robot, task: Task, mpc: MPCSpec) -> ReferenceLimits:
+    """Bounds on the velocity reference (16): the scenario's, else the defaults of :mod:`task_reference`."""
+    return default_reference_limits(robot, task, mpc.reference_speed, mpc.reference_accel)
+
+
+def heading_settings(task: Task, mpc: MPCSpec) -> HeadingSettings:
+    """The heading-aware term (:mod:`wipmpc.ismpc.heading`): W_θ = mean(W_r) (0.5 m)² unless the scenario sets it."""
+    if mpc.heading_weight is not None:
+        return HeadingSettings(weight=mpc.heading_weight)
+    if task.kind not in ("navigation", "hand_position"):
+        return HeadingSettings()  # a user's task need not have a ground point first
+    return HeadingSettings(weight=float(np.mean(mpc.W_r)) * 0.25)
+
+
+def step_budget(mpc: MPCSpec) -> StepBudget:
+    """The per-step budget: δ/2 of CPU time unless the scenario sets it (0: none)."""
+    ms = 0.5e3 * mpc.dt if mpc.step_budget_ms is None else mpc.step_budget_ms
+    iterations = DEFAULT_SOLVER_ITERATIONS if mpc.solver_iterations is None else mpc.solver_iterations
+    return StepBudget(budget_ms=ms if ms > 0 else np.inf, solver_iterations=iterations)
+
+
 def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     """Loads the robot and checks every size against it (weights, posture, reference dimension)."""
     where = str(scenario.source)
@@ -156,6 +181,11 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         state_limits=state_limits(robot, scenario),
         formulation=mpc.formulation,
         W_pitch=mpc.W_pitch,
+        reference_limits=reference_limits(robot, task, mpc),
+        trust_region=DEFAULT_TRUST_REGION if mpc.trust_region is None else mpc.trust_region,
+        trust_region_adaptive=mpc.trust_region_adaptive,
+        heading=heading_settings(task, mpc),
+        step_budget=step_budget(mpc),
     )
     start = initial_state(robot, scenario)
     checks.check_initial_pitch(scenario, float(start.q[3]))

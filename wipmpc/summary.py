@@ -82,7 +82,9 @@ class Summary:
         torque_nm: Torques.
         torque_limit_violations: Steps × actuators whose commanded torque exceeded τ_M.
         mpc_ms: Controller step times.
-        qp_failures: QPs that failed (each fell back on the shifted previous solution).
+        qp_failures: QPs that failed (each fell back on the shifted previous plan, projected onto
+            the stability row (13)).
+        overruns: Steps over their time budget (``[mpc] step_budget_ms``; see :mod:`wipmpc.ismpc.budget`).
         stability_constraint: Whether eq. (13) was in the QP.
         steps: Control steps logged.
         disturbances: Pushes, mismatch, sensing (see :mod:`wipmpc.disturbances`).
@@ -107,6 +109,7 @@ class Summary:
     torque_limit_violations: int
     mpc_ms: StepTimes
     qp_failures: int
+    overruns: int
     stability_constraint: bool
     steps: int
     disturbances: dict[str, Any]

@@ -96,7 +96,8 @@ def format_summary(summary: Summary, out: Path | None = None) -> str:
         )
     m = s.mpc_ms
     lines.append(
-        f"  controller step: median {ms(m.median)}, p99 {ms(m.p99)}, max {ms(m.max)}; QP failures {s.qp_failures}"
+        f"  controller step: median {ms(m.median)}, p99 {ms(m.p99)}, max {ms(m.max)}; QP failures {s.qp_failures}, "
+        f"over budget {s.overruns}"
     )
     pushes = (s.disturbances or {}).get("pushes")
     if pushes:

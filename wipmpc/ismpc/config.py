@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from wipmpc.errors import ConfigError
+from wipmpc.ismpc.budget import StepBudget
+from wipmpc.ismpc.heading import HeadingSettings
 from wipmpc.ismpc.state_limits import StateLimits
+from wipmpc.ismpc.task_reference import ReferenceLimits
 
 FORMULATIONS = ("condensed", "sparse")
 DEFAULT_SOLVER = "daqp"  # exact, iteration-limited (quadprog can cycle on degenerate QPs); docs/PERFORMANCE.md
@@ -16,6 +19,10 @@ DEFAULT_SOLVER = "daqp"  # exact, iteration-limited (quadprog can cycle on degen
 @dataclass(frozen=True)
 class ISMPCConfig:
     """IS-MPC parameters.
+
+    The options for large motions (``reference_limits``, ``trust_region``, ``heading``,
+    ``step_budget``) default to off here, the paper's controller; a scenario built by
+    :func:`wipmpc.problem.build_problem` gets the robust defaults of docs/LARGE_MOTIONS.md.
 
     Attributes:
         horizon: N, number of control samples [-] (the paper: 25).
@@ -35,6 +42,13 @@ class ISMPCConfig:
             (constraint generation, :mod:`wipmpc.solvers.lazy`): the same solution, fewer rows.
         W_pitch: Weight of the optional pitch-regulation cost Σ ‖η^{k+i} − η*‖² along the horizon
             (:mod:`wipmpc.ismpc.pitch_cost`); 0, the default, is the paper's cost.
+        reference_limits: Bounds on the velocity reference (16) (:mod:`wipmpc.ismpc.task_reference`).
+        trust_region: Weight ρ of the trust region ρ ‖U − Ū‖²_{W_u} about the auxiliary inputs Ū
+            (:mod:`wipmpc.ismpc.trust_region`); 0 leaves the paper's cost. With
+            ``trust_region_adaptive`` it is the largest ρ, used only while successive plans cycle.
+        heading: The heading-aware term for targets behind (:mod:`wipmpc.ismpc.heading`).
+        step_budget: Per-step CPU-time budget and solver iteration limit (:mod:`wipmpc.ismpc.budget`;
+            the fast path only: the reference path is the unbounded oracle).
     """
 
     horizon: int = 25
@@ -51,6 +65,11 @@ class ISMPCConfig:
     W_pitch: float = 0.0
     formulation: str = "condensed"
     lazy_rows: bool = True
+    reference_limits: ReferenceLimits = field(default_factory=ReferenceLimits)
+    trust_region: float = 0.0
+    trust_region_adaptive: bool = True
+    heading: HeadingSettings = field(default_factory=HeadingSettings)
+    step_budget: StepBudget = field(default_factory=StepBudget)
 
     def __post_init__(self) -> None:
         if self.formulation not in FORMULATIONS:
@@ -76,6 +95,11 @@ class ISMPCConfig:
         formulation: str = "condensed",
         lazy_rows: bool = True,
         W_pitch: float = 0.0,
+        reference_limits: ReferenceLimits | None = None,
+        trust_region: float = 0.0,
+        trust_region_adaptive: bool = True,
+        heading: HeadingSettings | None = None,
+        step_budget: StepBudget | None = None,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -98,4 +122,9 @@ class ISMPCConfig:
             formulation=formulation,
             lazy_rows=bool(lazy_rows),
             W_pitch=float(W_pitch),
+            reference_limits=reference_limits or ReferenceLimits(),
+            trust_region=float(trust_region),
+            trust_region_adaptive=bool(trust_region_adaptive),
+            heading=heading or HeadingSettings(),
+            step_budget=step_budget or StepBudget(),
         )

@@ -195,6 +195,13 @@ class MPCSpec:
     solver: str = "daqp"
     formulation: str = "condensed"
     W_pitch: float = 0.0
+    reference_speed: float | None = None  # [m/s] bound on ṙ_r (16); None: the robot's default, 0: none
+    reference_accel: float | None = None  # [m/s²] bound on its change along the horizon; as above
+    trust_region: float | None = None  # ρ of ρ ‖U − Ū‖²_{W_u}; None: the default
+    trust_region_adaptive: bool = True  # ρ adapts up to trust_region (else fixed)
+    heading_weight: float | None = None  # W_θ of the heading-aware term; None: the default, 0: off
+    step_budget_ms: float | None = None  # CPU time per step [ms]; None: δ/2, 0: none
+    solver_iterations: int | None = None  # QP iteration limit; None: the default
 
 
 @dataclass(frozen=True)
@@ -382,6 +389,15 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         W_v=ck.weight(w, "W_v", 1.0),
         q_a_preferred=ck.bounded(w, "q_a_preferred", 0.0, -100.0, 100.0, "joint angles [rad]", many=True),
         W_pitch=ck.weight(w, "W_pitch", 0.0, scalar=True),
+        reference_speed=ck.bounded(m, "reference_speed", None, 0.0, 100.0, "speeds [m/s]", nonnegative=True),
+        reference_accel=ck.bounded(m, "reference_accel", None, 0.0, 1000.0, "accelerations [m/s²]", nonnegative=True),
+        trust_region=ck.weight(m, "trust_region", None, scalar=True),
+        trust_region_adaptive=m.boolean("trust_region_adaptive", True),
+        heading_weight=ck.weight(m, "heading_weight", None, scalar=True),
+        step_budget_ms=ck.bounded(m, "step_budget_ms", None, 0.0, 1e5, "a step budget [ms]", nonnegative=True),
+        solver_iterations=ck.bounded(
+            m, "solver_iterations", None, 1, 1e7, "solver iterations", positive=True, integer=True
+        ),
     )
     m.finish()
     w.finish()
