@@ -139,3 +139,19 @@ def test_a_signal_stops_the_run_and_keeps_its_results(tmp_path: Path, sig: int, 
     steps = np.load(out / "timeseries.npz")["t"].size
     assert 10 < steps < 3000 and data["steps"] == steps
     assert "Traceback" not in stderr
+
+
+def test_a_hand_target_out_of_reach_is_off_track_and_balanced(tmp_path: Path) -> None:
+    """arm-limit's shelf is beyond reach: judged by the final error, the run is off-track, exit 3."""
+    from click.testing import CliRunner
+
+    from wipmpc.cli.main import main
+
+    out = tmp_path / "reach"
+    args = ["run", "arm-limit", "--criterion", "final:0.005", "--duration", "6", "--transient", "3"]
+    res = CliRunner().invoke(main, [*args, "--no-plots", "-q", "--out", str(out)])
+    assert res.exit_code == 3, res.output
+    data = json.loads((out / "summary.json").read_text())
+    assert data["status"] == "off-track" and not data["fell"]
+    assert data["criterion"]["kind"] == "final" and data["criterion"]["value"] > 0.03  # the shelf is ~6 cm away
+    assert data["sim_time_s"] == pytest.approx(6.0)
