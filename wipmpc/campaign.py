@@ -18,6 +18,7 @@ Example (every section optional)::
     duration = 6.0                    # [s] overrides the scenarios' (optional)
     transient = 2.0                   # [s] excluded from the tracking metrics (optional)
     max_tracking_error = 0.3          # [m] success also needs max error after the transient ≤ this (optional)
+    max_tracking_rms = 0.05           # [m] success needs RMS after the transient ≤ this (default 0.05)
 
     # each value: a number, { uniform = [lo, hi] }, { normal = std, mean = m } or { choice = [...] }
     [mismatch]
@@ -148,6 +149,8 @@ class Campaign:
         transient_s: Start of the tracking metrics [s], or None for the scenario's.
         max_tracking_error_m: Success also requires the max tracking error after the transient
             to stay below this [m]; None: surviving (no fall, no failure) is success.
+        max_tracking_rms_m: Success requires the RMS tracking error after the transient ≤ this [m]
+            (:func:`wipmpc.robustness.criterion_met`; None: its default).
         mass_scale, inertia_scale, wheel_radius_scale: Distributions of the mismatch factors.
         com_offset: Distributions of the body CoM shift x, y, z [m].
         payload_mass: Distribution of the hand payload [kg]; payload_frame: where.
@@ -179,6 +182,7 @@ class Campaign:
     delay_steps: Distribution = field(default_factory=lambda: constant(0.0))
     push: PushDistribution = field(default_factory=PushDistribution)
     fingerprint: str = ""
+    max_tracking_rms_m: float | None = None
 
 
 def load_campaign(path: str | Path) -> Campaign:
@@ -269,6 +273,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
     duration = top.number("duration", None, positive=True)
     transient = top.number("transient", None, nonnegative=True)
     max_err = top.number("max_tracking_error", None, positive=True)
+    max_rms = top.number("max_tracking_rms", None, positive=True)
 
     mm = top.table("mismatch")
     mass_scale = _distribution(mm, "mass_scale", 1.0, minimum=0.0, strict=True)
@@ -320,6 +325,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
         duration_s=duration,
         transient_s=transient,
         max_tracking_error_m=max_err,
+        max_tracking_rms_m=max_rms,
         mass_scale=mass_scale,
         inertia_scale=inertia_scale,
         com_offset=com,  # type: ignore[arg-type]
@@ -388,6 +394,7 @@ class RunSpec:
     max_tracking_error_m: float | None
     disturbances: Disturbances
     sampled: dict[str, Any]
+    max_tracking_rms_m: float | None = None
 
 
 def sample_run(campaign: Campaign, index: int) -> RunSpec:
@@ -455,6 +462,7 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
         duration_s=c.duration_s,
         transient_s=c.transient_s,
         max_tracking_error_m=c.max_tracking_error_m,
+        max_tracking_rms_m=c.max_tracking_rms_m,
         disturbances=disturbances,
         sampled=sampled,
     )
@@ -486,6 +494,8 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
     """
     from wipmpc.metrics import summarize
     from wipmpc.problem import build_problem
+    from wipmpc.robustness import DEFAULT_MAX_TRACKING_RMS_M as DEFAULT_RMS
+    from wipmpc.robustness import criterion_met
     from wipmpc.simulation import make_plant, simulate
     from wipmpc.study import rolled_over
 
@@ -519,6 +529,11 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
             if max_err > spec.max_tracking_error_m:
                 success = False
                 message = f"max tracking error {max_err:.3f} m > {spec.max_tracking_error_m:g} m"
+        if success and not criterion_met(summary, spec.max_tracking_rms_m):  # the tracking criterion
+            success, status = False, "off-track"
+            message = (
+                f"RMS tracking error {err['rms_after_transient']:.3f} m > {spec.max_tracking_rms_m or DEFAULT_RMS:g} m"
+            )
         record.update(
             status=status,
             success=success,

@@ -19,6 +19,7 @@ A scenario file may hold, every key optional::
     inertia_scale = 0.8
     com_offset = [0.01, 0.0, 0.0]   # [m] body frame
     wheel_radius_scale = 1.0
+    friction_scale = 1.0     # x the URDF's joint damping and friction (<dynamics>) in the plant
 
     [disturbances.payload]   # a mass in a hand that the controller does not know
     mass = 0.5               # [kg]
@@ -180,6 +181,7 @@ class Disturbances:
                 "inertia_scale": p.inertia_scale,
                 "com_offset_m": list(p.com_offset),
                 "wheel_radius_scale": p.wheel_radius_scale,
+                "friction_scale": p.friction_scale,
             },
             "noise": {"q_std": q_std.tolist(), "nu_std": nu_std.tolist()},
             "delay_steps": self.delay_steps,
@@ -215,6 +217,7 @@ def disturbances_from_table(tab: Table) -> Disturbances:
         "inertia_scale": mm.number("inertia_scale", 1.0, positive=True),
         "com_offset": tuple(com),
         "wheel_radius_scale": mm.number("wheel_radius_scale", 1.0, positive=True),
+        "friction_scale": mm.number("friction_scale", 1.0, nonnegative=True),
     }
     mm.finish()
     pl = tab.table("payload")
@@ -342,6 +345,7 @@ def with_overrides(
     inertia_scale: float | None = None,
     com_offset: tuple[float, float, float] | None = None,
     wheel_radius_scale: float | None = None,
+    friction_scale: float | None = None,
     noise: SensorNoise | None = None,
     delay_steps: int | None = None,
     seed: int | None = None,
@@ -356,6 +360,7 @@ def with_overrides(
         "--mass-scale": (mass_scale, lambda v: v > 0),
         "--inertia-scale": (inertia_scale, lambda v: v > 0),
         "--wheel-radius-scale": (wheel_radius_scale, lambda v: v > 0),
+        "--friction-scale": (friction_scale, lambda v: v >= 0),
         "--delay": (delay_steps, lambda v: v >= 0),
         "--seed": (seed, lambda v: v >= 0),
     }
@@ -367,6 +372,7 @@ def with_overrides(
         "inertia_scale": inertia_scale,
         "com_offset": com_offset,
         "wheel_radius_scale": wheel_radius_scale,
+        "friction_scale": friction_scale,
         "payload_mass": payload_kg,
         "payload_frame": payload_frame,
     }
@@ -387,6 +393,7 @@ def cli_overrides(
     inertia_scale: float | None = None,
     com_offset: str | None = None,
     wheel_radius_scale: float | None = None,
+    friction_scale: float | None = None,
     noise: str | None = None,
     delay: int | None = None,
     seed: int | None = None,
@@ -421,6 +428,7 @@ def cli_overrides(
         "mass_scale": mass_scale,
         "inertia_scale": inertia_scale,
         "wheel_radius_scale": wheel_radius_scale,
+        "friction_scale": friction_scale,
         "delay_steps": delay,
         "seed": seed,
     }

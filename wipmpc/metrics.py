@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from wipmpc.robustness import estimate_summary
 from wipmpc.simulation import SimulationResult
 
 
@@ -60,6 +61,7 @@ def summarize(
         "stability_constraint": bool(stability_constraint),
         "steps": int(log.t.size),
         "disturbances": result.disturbances,
+        "disturbance_estimate": estimate_summary(log),
     }
 
 

@@ -13,6 +13,7 @@ from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.state_limits import StateLimits
 from wipmpc.references import REFERENCE_TYPES, Reference
 from wipmpc.robot.description import Robot, load_robot
+from wipmpc.scenarios.estimator_schema import check_sizes as check_estimator_sizes
 from wipmpc.scenarios.schema import Scenario
 from wipmpc.solvers import sparse_solvers
 from wipmpc.solvers.registry import check_solver
@@ -120,6 +121,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
                 where, f"[{section}] {key} needs {size} entries for this robot and task, got {len(value)}"
             )
     check_solver(mpc.solver, f"{where}: [mpc] solver")
+    check_estimator_sizes(scenario.estimator, robot.nv, where)
     if mpc.formulation == "sparse" and mpc.solver not in sparse_solvers():
         raise ConfigError(
             where,
@@ -142,5 +144,6 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         state_limits=state_limits(robot, scenario),
         formulation=mpc.formulation,
         W_pitch=mpc.W_pitch,
+        estimator=scenario.estimator,
     )
     return Problem(scenario, robot, task, reference, config, initial_state(robot, scenario))

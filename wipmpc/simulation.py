@@ -19,6 +19,7 @@ from wipmpc.plants.plant import Plant
 from wipmpc.plants.reduced import ReducedModelPlant
 from wipmpc.problem import Problem
 from wipmpc.robot.skeleton import Skeleton
+from wipmpc.robustness import model_assumptions
 
 logger = logging.getLogger(__name__)
 
@@ -162,6 +163,7 @@ def simulate(
     push_bodies = sorted({push.body for push in pushes})
     sensor = _Sensor(disturbances, robot.n_a, rng or np.random.default_rng(disturbances.seed))
     measured: dict[str, list] = {"q": [], "nu": []}
+    estimates: list[np.ndarray] = []  # ŵ of the disturbance estimator, per step
     plant.reset(problem.initial_state)
     state: RobotState = plant.state
     gc_was_enabled = gc.isenabled()
@@ -184,6 +186,8 @@ def simulate(
                     measured["q"].append(seen.q)
                     measured["nu"].append(seen.nu)
                 plan = controller.plan(t, seen)
+                if plan.disturbance is not None:
+                    estimates.append(plan.disturbance)
                 r_d, _ = problem.reference.evaluate(np.array([t]))
                 eta = np.array([state.q[3], state.nu[2]])
                 rows["t"].append(t)
@@ -253,7 +257,11 @@ def simulate(
     if measured["q"]:
         log.extra["q_measured"] = np.array(measured["q"][:n], dtype=float).reshape(n, nq)
         log.extra["nu_measured"] = np.array(measured["nu"][:n], dtype=float).reshape(n, nv)
+    if estimates:
+        log.extra["disturbance"] = np.array(estimates[:n], dtype=float).reshape(-1, nv)
     block = disturbances.summary(robot.n_a, heading, dt)
+    scale = disturbances.perturbation.friction_scale
+    block["model"] = model_assumptions(robot, scale, getattr(controller, "estimator", None) is not None)
     for entry, impulse in zip(block["pushes"], applied):
         entry["applied_impulse_ns"] = impulse
     return SimulationResult(

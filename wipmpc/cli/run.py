@@ -32,6 +32,10 @@ def write_outputs(
         written.append(plots.plot_tracking_and_torques(log, out / "tracking_torques.png", title))
         written.append(plots.plot_pitch(log, out / "pitch.png", title))
         written.append(strobe.plot_stroboscopic(log, out / "strobe.png", title))
+        if "disturbance" in log.extra:
+            from wipmpc.viz.estimate import plot_estimate
+
+            written.append(plot_estimate(log, out / "estimate.png", f"{title}: disturbance estimate"))
         if limits is not None:
             from wipmpc.viz import joints
 
@@ -75,6 +79,7 @@ def run_scenario(
     formulation: str | None = None,
     plots: bool = True,
     disturbances: dict | None = None,
+    estimator: bool | None = None,
 ) -> dict:
     """Loads, simulates, summarizes and writes one scenario; returns the summary.
 
@@ -113,6 +118,10 @@ def run_scenario(
         from wipmpc.disturbances import with_overrides
 
         scenario = dataclasses.replace(scenario, disturbances=with_overrides(scenario.disturbances, **disturbances))
+    if estimator is not None:
+        import dataclasses
+
+        scenario = dataclasses.replace(scenario, estimator=dataclasses.replace(scenario.estimator, enabled=estimator))
     problem = build_problem(scenario)
     out = out or Path("out") / (scenario.name + ("" if scenario.mpc.stability_constraint else "-no-stability"))
     steps = int(round(scenario.simulation.duration / scenario.mpc.dt))
@@ -245,6 +254,9 @@ def format_summary(s: dict) -> str:
     help="QP formulation [default: the scenario's]; sparse uses piqp unless --solver (or the scenario) names another.",
 )
 @click.option("--video", is_flag=True, help="Also write animation.mp4.")
+@click.option(
+    "--estimator/--no-estimator", default=None, help="Disturbance estimation (offset-free) [default: the scenario's]."
+)
 @click.option("--no-plots", is_flag=True, help="Write the data only (summary, time series).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar or summary.")
 @click.option(
@@ -260,6 +272,7 @@ def format_summary(s: dict) -> str:
 @click.option("--inertia-scale", type=float, help="Plant link inertias = this x the controller's.")
 @click.option("--com-offset", metavar="X,Y,Z", help="Shift of the plant's body centre of mass [m], body frame.")
 @click.option("--wheel-radius-scale", type=float, help="Plant wheel radius = this x the controller's.")
+@click.option("--friction-scale", type=float, help="Plant joint damping and friction = this x the URDF's.")
 @click.option(
     "--noise",
     metavar="SCALE|Q,../NU,..",
@@ -278,6 +291,7 @@ def run(
     plant: str | None,
     formulation: str | None,
     video: bool,
+    estimator: bool | None,
     no_plots: bool,
     quiet: bool,
     **disturbance_options: object,
@@ -302,6 +316,7 @@ def run(
         formulation=formulation,
         plots=not no_plots,
         disturbances=cli_overrides(**disturbance_options),
+        estimator=estimator,
     )
     if summary["status"] == "failed":
         raise SystemExit(1)

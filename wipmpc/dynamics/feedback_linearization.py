@@ -8,6 +8,12 @@ Computationally the pitch acceleration follows from the one combination of eq. (
 enters: E has a one-dimensional left null space spanned by n (nᵀE = 0; for eq. (3)
 n ∝ (R, 0, 1, 0)), so nᵀ(M ν̇ + c) = 0 gives v̇_φ as an affine function of u. Both routes are the
 same function (a test checks it); the null-space one needs no inverse of M or Ψ.
+
+Two terms extend eq. (2) to M ν̇ + c + c_f = E τ + w: the URDF's joint damping and friction c_f(ν)
+(:mod:`wipmpc.robot.joint_dynamics`, when the joint map models it) and a constant generalized
+disturbance force w that the controller's estimator sets every step (:meth:`PitchDynamics.set_disturbance`,
+:mod:`wipmpc.ismpc.estimator`). Both enter every evaluation below through c ← c + c_f − w, so
+α, f̄_η, φ* and the torque map (15) all compensate them.
 """
 
 from __future__ import annotations
@@ -19,6 +25,9 @@ import pinocchio as pin
 
 from wipmpc.dynamics.reduced_model import actuation_matrix, dynamics_terms
 from wipmpc.robot.description import Robot
+
+#: Largest lean of φ* away from the gravity-only equilibrium that a disturbance estimate may ask for [rad].
+MAX_LEAN_RAD = np.pi / 4
 
 
 @dataclass(frozen=True)
@@ -102,6 +111,20 @@ class PitchDynamics:
         self.E_pinv = np.linalg.pinv(self.E)
         self.rows = actuated_rows(robot.n_a)
         self._G_nT = self.robot.G_pin @ self.n  # so that nᵀ G_pinᵀ x = (G_pin n) · x
+        friction = robot.friction
+        self.friction = friction if friction is not None and friction.modeled and not friction.is_zero else None
+        self.w = np.zeros(robot.nv)
+        self._gravity_moment = None
+
+    def set_disturbance(self, w: np.ndarray | None) -> None:
+        """Sets the generalized disturbance force w of M ν̇ + c = E τ + w [N or N·m per ν entry] (None: 0)."""
+        self.w = np.zeros(self.robot.nv) if w is None else np.asarray(w, dtype=float).copy()
+
+    def _extra_c(self, nu: np.ndarray) -> np.ndarray:
+        """c_f(ν) − w: what joint friction and the disturbance add to c (eq. 2)."""
+        if self.friction is None:
+            return -self.w
+        return self.robot.G_pin.T @ self.friction.torque_pin(self.robot.G_pin @ nu) - self.w
 
     def _pin_terms(self, q: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         robot = self.robot
@@ -109,7 +132,7 @@ class PitchDynamics:
         v_pin = robot.G_pin @ nu
         M_pin = pin.crba(robot.model, self.data, q_pin)
         M_pin = np.triu(M_pin) + np.triu(M_pin, 1).T
-        c = robot.G_pin.T @ pin.nonLinearEffects(robot.model, self.data, q_pin, v_pin)
+        c = robot.G_pin.T @ pin.nonLinearEffects(robot.model, self.data, q_pin, v_pin) + self._extra_c(nu)
         M = robot.G_pin.T @ M_pin @ robot.G_pin
         return q_pin, v_pin, M, c
 
@@ -141,7 +164,10 @@ class PitchDynamics:
         # Implicit differentiation of g(φ, v_φ, v̇_φ) = nᵀ G_pinᵀ rnea(q, G_pin ν, G_pin ν̇) = 0.
         g_a = self.n @ M[:, 2]
         g_phi = self._G_nT @ self.data.dtau_dq[:, robot.pitch_v_index]
-        g_vphi = self._G_nT @ (self.data.dtau_dv @ robot.G_pin[:, 2])
+        dtau_dv = self.data.dtau_dv
+        if self.friction is not None:
+            dtau_dv = dtau_dv + np.diag(self.friction.torque_pin_derivative(v_pin))
+        g_vphi = self._G_nT @ (dtau_dv @ robot.G_pin[:, 2])
         A = np.array([[0.0, 1.0], [-g_phi / g_a, -g_vphi / g_a]])
         B = np.zeros((2, self.rows.size))
         B[1] = b
@@ -179,7 +205,24 @@ class PitchDynamics:
         q0 = np.array(q, dtype=float).copy()
         q0[:4] = 0.0
         com = pin.centerOfMass(robot.model, self.data, robot.pin_configuration(q0))
-        return float(np.arctan2(-com[0], com[2] - robot.R))
+        return self._tilted(float(np.arctan2(-com[0], com[2] - robot.R)), com)
+
+    def _tilted(self, phi0: float, com: np.ndarray) -> float:
+        """φ* with the disturbance: gravity's moment m g ρ sin(φ0 − φ) about the axle balances nᵀw.
+
+        At rest nᵀ(c(q) − w) = 0 and nᵀc = ∂V/∂φ = m g ρ sin(φ0 − φ), with ρ the CoM's distance
+        from the axle; so φ* = φ0 − asin(nᵀw / (m g ρ)). The lean is bounded by MAX_LEAN_RAD: a
+        moment that would need more (a push seen by the estimator) is no steady disturbance, and
+        near ±π/2 the tail (11) would lose its unstable mode.
+        """
+        moment = float(self.n @ self.w)
+        if moment == 0.0:
+            return phi0
+        if self._gravity_moment is None:
+            self._gravity_moment = self.robot.total_mass * float(np.linalg.norm(self.robot.model.gravity.linear))
+        rho = float(np.hypot(com[0], com[2] - self.robot.R))
+        bound = np.sin(MAX_LEAN_RAD)
+        return phi0 - float(np.arcsin(np.clip(moment / (self._gravity_moment * rho), -bound, bound)))
 
 
 def pin_configurations(robot: Robot, q: np.ndarray) -> np.ndarray:
@@ -257,7 +300,10 @@ class BatchPitchDynamics(PitchDynamics):
             M_pin += M_pin.transpose(0, 2, 1)
             M_pin[:, self._diag_pin, self._diag_pin] *= 0.5
         M = self._GT @ M_pin @ self._G  # eq. (2): G_pinᵀ M_pin G_pin
-        c = h_pin @ self._G
+        c = h_pin @ self._G - self.w
+        friction = self.friction
+        if friction is not None:
+            c += friction.torque_pin(v_pin) @ self._G
         # v̇_φ = a0 + b·u from nᵀ(M ν̇ + c) = 0 (M symmetric, so nᵀM = M n)
         nM = M @ self.n
         g_a = nM[:, 2]
@@ -272,6 +318,8 @@ class BatchPitchDynamics(PitchDynamics):
             d_q, d_v, _ = derivatives(model, data, q_pin[k], v_pin[k], a_pin[k])
             dq_phi[k] = d_q[:, pv]
             dv[k] = d_v
+        if friction is not None:
+            dv[:, self._diag_pin, self._diag_pin] += friction.torque_pin_derivative(v_pin)
         # implicit differentiation of nᵀ G_pinᵀ rnea(q, G_pin ν, G_pin ν̇) = 0, as in linearize()
         g_phi = dq_phi @ self._G_nT
         g_vphi = dv @ self._G2 @ self._G_nT
@@ -301,4 +349,4 @@ class BatchPitchDynamics(PitchDynamics):
         q0 = np.asarray(q, dtype=float).copy()
         q0[:4] = 0.0
         com = pin.centerOfMass(self.robot.model, self.data, pin_configurations(self.robot, q0[None])[0])
-        return float(np.arctan2(-com[0], com[2] - self.robot.R))
+        return self._tilted(float(np.arctan2(-com[0], com[2] - self.robot.R)), com)

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from wipmpc.errors import ConfigError
+from wipmpc.ismpc.estimator import EstimatorConfig
 from wipmpc.ismpc.state_limits import StateLimits
 
 FORMULATIONS = ("condensed", "sparse")
@@ -38,6 +39,8 @@ class ISMPCConfig:
             (constraint generation, :mod:`wipmpc.solvers.lazy`): the same solution, fewer rows.
         W_pitch: Weight of the optional pitch-regulation cost Σ ‖η^{k+i} − η*‖² along the horizon
             (:mod:`wipmpc.ismpc.pitch_cost`); 0, the default, is the paper's cost.
+        estimator: The disturbance estimator for offset-free tracking (:mod:`wipmpc.ismpc.estimator`),
+            or None for the model as it is.
     """
 
     horizon: int = 25
@@ -55,6 +58,7 @@ class ISMPCConfig:
     formulation: str = "condensed"
     fast: bool = True
     lazy_rows: bool = True
+    estimator: EstimatorConfig | None = None
 
     def __post_init__(self) -> None:
         if self.formulation not in FORMULATIONS:
@@ -85,6 +89,7 @@ class ISMPCConfig:
         fast: bool = True,
         lazy_rows: bool = True,
         W_pitch: float = 0.0,
+        estimator: EstimatorConfig | None = None,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -108,4 +113,5 @@ class ISMPCConfig:
             fast=bool(fast),
             lazy_rows=bool(lazy_rows),
             W_pitch=float(W_pitch),
+            estimator=estimator,
         )

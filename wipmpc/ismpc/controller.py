@@ -30,6 +30,7 @@ from wipmpc.ismpc.condensed import CondensedQPBuilder, StageData
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.constraints import torque_limit_rows
 from wipmpc.ismpc.cost import arm_cost, input_cost, task_cost
+from wipmpc.ismpc.estimator import make_estimator
 from wipmpc.ismpc.pitch_cost import pitch_cost
 from wipmpc.ismpc.prediction import (
     HorizonModel,
@@ -75,6 +76,8 @@ class Plan:
         slack: Slacks of the soft state limits (zero when every limit holds in the prediction).
         qp_factory: Returns the step's QP (see :attr:`qp`).
         qp_solution: The solution in :attr:`qp`'s variables.
+        disturbance: The estimate ŵ of the generalized disturbance force in the model of this step
+            (:mod:`wipmpc.ismpc.estimator`), or None without the estimator.
     """
 
     t: float
@@ -90,6 +93,7 @@ class Plan:
     slack: np.ndarray
     qp_factory: Callable[[], QP] = field(repr=False, compare=False)
     qp_solution: np.ndarray | None = field(default=None, repr=False, compare=False)
+    disturbance: np.ndarray | None = field(default=None, compare=False)
 
     @functools.cached_property
     def qp(self) -> QP:
@@ -139,6 +143,7 @@ class ISMPC:
         self._previous: Trajectory | None = None
         self._qp_failures = 0
         self._last_plan: Plan | None = None
+        self.estimator = make_estimator(robot, config.estimator)  # offset-free: ŵ enters self.pitch
 
     @property
     def qp_failures(self) -> int:
@@ -164,6 +169,9 @@ class ISMPC:
         self._previous = None
         self._qp_failures = 0
         self._last_plan = None
+        if self.estimator is not None:
+            self.estimator.reset()
+            self.pitch.set_disturbance(None)
 
     def step(self, t: float, state: RobotState) -> np.ndarray:
         """Computes the torques to apply over [t, t + δ) [N·m], in τ order (wheels, then q_a)."""
@@ -176,6 +184,8 @@ class ISMPC:
         prediction is no linearization point, so the next step restarts from zero inputs
         (footnote 2), and a non-finite torque is replaced by zero and counted as a QP failure.
         """
+        if self.estimator is not None:  # ŵ from the last interval, into eqs. (9), (10)-(13), (15), (17)
+            self.pitch.set_disturbance(self.estimator.update(t, state, self._last_plan))
         with np.errstate(over="ignore", invalid="ignore"):
             plan = self._plan(t, state)
         if not np.all(np.isfinite(plan.tau_commanded)):
@@ -370,6 +380,7 @@ class ISMPC:
             qp_solution=qp_solution,
             model=model,
             slack=slack,
+            disturbance=None if self.estimator is None else self.pitch.w.copy(),
         )
         self._last_plan = plan
         return plan

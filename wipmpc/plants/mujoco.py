@@ -278,7 +278,7 @@ def build_spec(
 
 
 def _apply_perturbation(spec: mujoco.MjSpec, robot: Robot, root: object, pert: ModelPerturbation) -> None:
-    """Mass and inertia scales, body CoM offset and hand payload (the wheel radius is set above)."""
+    """Mass and inertia scales, body CoM offset, joint friction and hand payload (the wheel radius is set above)."""
     if pert.is_identity:
         return
     for body in spec.bodies:
@@ -289,6 +289,10 @@ def _apply_perturbation(spec: mujoco.MjSpec, robot: Robot, root: object, pert: M
         if not np.all(np.isnan(body.fullinertia)):
             body.fullinertia = np.array(body.fullinertia) * pert.inertia_scale
     root.ipos = np.array(root.ipos) + np.asarray(pert.com_offset, dtype=float)
+    if pert.friction_scale != 1.0:  # the URDF's <dynamics damping friction>, read by MuJoCo's importer
+        for joint in spec.joints:
+            joint.damping = np.asarray(joint.damping) * pert.friction_scale
+            joint.frictionloss = float(joint.frictionloss) * pert.friction_scale
     if pert.payload_mass > 0.0:
         resolver = _FrameResolver(robot, {b.name for b in spec.bodies})
         body_name, point = resolver.resolve(pert.payload_frame, "ModelPerturbation.payload_frame")

@@ -1,4 +1,9 @@
-"""The robot's own full nonlinear model (1)-(2), integrated by fixed-step RK4."""
+"""The robot's own full nonlinear model (1)-(2), integrated by fixed-step RK4.
+
+The plant applies the URDF's joint damping and Coulomb friction exactly as the robot carries them
+(whatever the joint map's ``model_joint_friction`` says about the controller): the smooth model
+τ_f = −b q̇ − τ_c tanh(q̇/ε), ε = 0.05 rad/s, of :mod:`wipmpc.robot.joint_dynamics`.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +13,7 @@ from scipy.linalg import lapack
 
 from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix, dynamics_terms, q_dot
 from wipmpc.robot.description import Robot
+from wipmpc.robot.joint_dynamics import friction_in_reduced
 
 
 class ReducedModelPlant:
@@ -36,6 +42,8 @@ class ReducedModelPlant:
         self._data_M = robot.model.createData()  # CRBA only: its lower triangle is never written
         M = pin.crba(robot.model, robot.model.createData(), pin.neutral(robot.model) + 0.1)
         self._crba_fills_lower = bool(np.any(np.tril(M, -1) != 0.0))
+        friction = robot.friction
+        self._friction = None if friction is None or friction.is_zero else friction
 
     def reset(self, state: RobotState) -> None:
         """Places the robot in ``state``."""
@@ -68,7 +76,7 @@ class ReducedModelPlant:
     def _deriv_reference(self, q: np.ndarray, nu: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(q̇, ν̇) of eqs. (1)-(2) through :func:`dynamics_terms` (the straightforward route)."""
         M, c = dynamics_terms(self.robot, self.data, q, nu)
-        rhs = self.E @ tau - c  # eq. (2)
+        rhs = self.E @ tau - c - friction_in_reduced(self._friction, self.robot.G_pin, nu)  # eq. (2)
         if self._forces:
             rhs = rhs + self._generalized_external_force(q)
         return q_dot(q, nu), np.linalg.solve(M, rhs)
@@ -86,7 +94,10 @@ class ReducedModelPlant:
         M_pin = pin.crba(model, self._data_M, q_pin)
         if not self._crba_fills_lower:
             M_pin = M_pin + M_pin.T - np.diag(np.diag(M_pin))
-        h_pin = pin.nonLinearEffects(model, self.data, q_pin, self._G @ nu)
+        v_pin = self._G @ nu
+        h_pin = pin.nonLinearEffects(model, self.data, q_pin, v_pin)
+        if self._friction is not None:
+            h_pin = h_pin + self._friction.torque_pin(v_pin)
         rhs = self.E @ tau - self._GT @ h_pin  # eq. (2)
         if self._forces:
             rhs = rhs + self._generalized_external_force(q)

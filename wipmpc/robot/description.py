@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from wipmpc.errors import ConfigError, UnknownNameError
+from wipmpc.robot.joint_dynamics import JointFriction, joint_friction
 
 DATA_DIR = Path(__file__).parent / "data"
 
@@ -35,6 +36,8 @@ class JointMap:
         half_track: Override of a [m], or None to use the wheel joint origins.
         torque_limits: Overrides of τ_M by joint name [N·m].
         source: The map file, for messages.
+        model_joint_friction: Whether the controller models the URDF's joint damping and friction
+            (else only the plants apply them and the disturbance estimator must absorb them).
     """
 
     urdf_path: Path
@@ -47,6 +50,7 @@ class JointMap:
     half_track: float | None = None
     torque_limits: dict[str, float] | None = None
     source: str = "<code>"
+    model_joint_friction: bool = True
 
 
 def builtin_robots() -> list[str]:
@@ -76,6 +80,13 @@ def _positive(where: str, key: str, value: object) -> float:
     return float(value)
 
 
+def _flag(where: str, raw: dict, key: str) -> bool:
+    value = raw.get(key, True)
+    if not isinstance(value, bool):
+        raise ConfigError(where, f"'{key}' must be true or false, got {value!r}")
+    return value
+
+
 def load_joint_map(path: Path) -> JointMap:
     """Reads and validates a joint-map TOML file.
 
@@ -95,6 +106,7 @@ def load_joint_map(path: Path) -> JointMap:
 def joint_map_from_dict(raw: dict, base_dir: Path, where: str) -> JointMap:
     """Validates a joint map given as a dictionary (a TOML table)."""
     known = {"urdf", "wheels", "actuated", "hands", "locked", "wheel_radius", "half_track", "torque_limits"}
+    known |= {"model_joint_friction"}
     for key in raw:
         if key not in known:
             raise ConfigError(where, f"unknown key '{key}'; valid: {', '.join(sorted(known))}")
@@ -141,6 +153,7 @@ def joint_map_from_dict(raw: dict, base_dir: Path, where: str) -> JointMap:
         half_track=None if track is None else _positive(where, "half_track", track),
         torque_limits=limits,
         source=where,
+        model_joint_friction=_flag(where, raw, "model_joint_friction"),
     )
 
 
@@ -193,6 +206,8 @@ class Robot:
         source: The joint-map file.
         urdf_path: The URDF file the model was built from.
         locked: Every locked joint of the URDF with its value [rad or m].
+        friction: Damping and Coulomb friction of the wheels and q_a from the URDF
+            (:mod:`wipmpc.robot.joint_dynamics`), or None for none.
     """
 
     model: object
@@ -218,6 +233,7 @@ class Robot:
     source: str
     urdf_path: Path
     locked: dict[str, float]
+    friction: JointFriction | None = None
 
     @property
     def nq(self) -> int:
@@ -445,6 +461,7 @@ def build_robot(jm: JointMap) -> Robot:
         source=where,
         urdf_path=jm.urdf_path,
         locked=locked_values,
+        friction=joint_friction(model, jm.urdf_path, list(actuator_joints), jm.model_joint_friction),
     )
 
 

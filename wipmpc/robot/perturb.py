@@ -30,6 +30,8 @@ def check_perturbation(perturbation: ModelPerturbation, where: str = "perturbati
         value = getattr(perturbation, key)
         if not (math.isfinite(value) and value > 0):
             raise ConfigError(where, f"{key} must be > 0, got {value!r}")
+    if not (math.isfinite(perturbation.friction_scale) and perturbation.friction_scale >= 0):
+        raise ConfigError(where, f"friction_scale must be ≥ 0, got {perturbation.friction_scale!r}")
     if not (math.isfinite(perturbation.payload_mass) and perturbation.payload_mass >= 0):
         raise ConfigError(where, f"payload_mass must be ≥ 0, got {perturbation.payload_mass!r}")
     if len(perturbation.com_offset) != 3 or not all(math.isfinite(v) for v in perturbation.com_offset):
@@ -45,7 +47,8 @@ def perturb_robot(robot: Robot, perturbation: ModelPerturbation, where: str = "p
     ``inertia_scale``; the centre of mass of the URDF's root link (the body) moves by ``com_offset``
     in its frame (the links locked to it stay where they are); and a point mass
     ``payload_mass`` is appended to the parent joint of the payload frame at that frame's origin
-    (not scaled). The identity perturbation returns ``robot`` itself.
+    (not scaled); the joint damping and friction are multiplied by ``friction_scale``.
+    The identity perturbation returns ``robot`` itself.
 
     Args:
         robot: The nominal robot (left unchanged).
@@ -94,7 +97,10 @@ def perturb_robot(robot: Robot, perturbation: ModelPerturbation, where: str = "p
         frame = model.frames[model.getFrameId(robot.hand_frame(p.payload_frame))]
         point = pin.Inertia(p.payload_mass, np.array(frame.placement.translation), np.zeros((3, 3)))
         model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + point
-    return dataclasses.replace(robot, model=model)
+    friction = robot.friction
+    if friction is not None and p.friction_scale != 1.0:
+        friction = friction.scaled(p.friction_scale)
+    return dataclasses.replace(robot, model=model, friction=friction)
 
 
 def _move_point_mass(inertia: object, mass: float, old: np.ndarray, new: np.ndarray) -> object:

@@ -20,6 +20,7 @@ class ModelPerturbation:
         wheel_radius_scale: Factor on the wheel radius of the plant.
         payload_mass: Extra point mass held in a hand, unknown to the controller [kg].
         payload_frame: Frame (hand label or frame name) where the payload sits.
+        friction_scale: Factor on the URDF's joint damping and friction that the plant applies.
     """
 
     mass_scale: float = 1.0
@@ -28,6 +29,7 @@ class ModelPerturbation:
     wheel_radius_scale: float = 1.0
     payload_mass: float = 0.0
     payload_frame: str = "right"
+    friction_scale: float = 1.0
 
     @property
     def is_identity(self) -> bool:

@@ -15,7 +15,9 @@ from typing import Any
 
 from wipmpc.disturbances import Disturbances, disturbances_from_table
 from wipmpc.errors import ConfigError, UnknownNameError
+from wipmpc.ismpc.estimator import EstimatorConfig
 from wipmpc.references import REFERENCE_TYPES
+from wipmpc.scenarios.estimator_schema import estimator_from_table
 
 SCENARIO_DIR = Path(__file__).parent / "data"
 TASK_TYPES = ("navigation", "hand_position")
@@ -233,6 +235,7 @@ class Scenario:
     initial_state: InitialStateSpec
     state_limits: StateLimitsSpec = StateLimitsSpec()
     disturbances: Disturbances = field(default_factory=Disturbances)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
 
     def with_overrides(self, **sections: dict[str, Any]) -> Scenario:
         """A copy with fields of the mpc / simulation sections replaced, e.g. ``mpc={"horizon": 50}``."""
@@ -406,6 +409,7 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
     sl.finish()
 
     disturbances = disturbances_from_table(top.table("disturbances"))
+    estimator = estimator_from_table(top.table("estimator"))
 
     top.finish()
     return Scenario(
@@ -420,4 +424,5 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         initial_state=init,
         state_limits=limits,
         disturbances=disturbances,
+        estimator=estimator,
     )

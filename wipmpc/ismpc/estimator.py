@@ -1,0 +1,151 @@
+"""Disturbance estimation for offset-free IS-MPC (Pannocchia & Rawlings 2003; Maeder, Borrelli & Morari 2009).
+
+The controller's model (2) is extended with a constant generalized force w (one entry per ν
+coordinate: [N] on v, [N·m] on ω, v_φ and v_a):
+
+    M(q) ν̇ + c(q, ν) = E τ + w                                          (2')
+
+w collects whatever the model lacks: a CoM offset or an unknown payload (gravity moments on the
+pitch and the arm joints), friction, a mass error. A random-walk Kalman filter estimates it from
+the measured state; the controller puts the estimate into its model (:meth:`PitchDynamics.set_disturbance`),
+hence into α and f̄_η of the prediction (9), the pitch equilibrium φ* and the target of the
+stability constraint (13), and the torque map τ = Ψ⁻¹(u − α) of eqs. (15)/(17): the part of w
+that E can cancel (the actuated rows) is compensated by the torques, the part it cannot (nᵀw,
+the moment about the axle) tilts φ*. A constant w then leaves no steady tracking error.
+
+The measurement over a control interval [t_k, t_{k+1}) with τ_k held is the residual of (2')
+integrated by the trapezoidal rule,
+
+    y_k = M̄ (ν_{k+1} − ν_k)/Δt + c̄ − E τ_k,   M̄ = (M_k + M_{k+1})/2,   c̄ = (c_k + c_{k+1})/2,
+
+with c including the modelled joint friction. Each entry of w is an independent random walk
+(variance Q per step) measured with noise R: P⁻ = P + Q, K = P⁻/(P⁻ + R), ŵ ← ŵ + K (y − ŵ),
+P ← (1 − K) P⁻. The steady gain is K∞ ≈ √(Q/R) for Q ≪ R: the defaults give K∞ ≈ 0.07, a time
+constant δ/K∞ ≈ 0.3 s at δ = 0.02 s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix
+from wipmpc.robot.description import Robot
+from wipmpc.robot.joint_dynamics import friction_in_reduced
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Settings of the disturbance estimator (the ``[estimator]`` section of a scenario).
+
+    Attributes:
+        enabled: Whether the controller estimates and compensates w.
+        process_noise: Q, variance of each entry's random walk per control step
+            ([N²] or [(N·m)²]), one number or one per ν entry.
+        measurement_noise: R, variance of the measured residual y, one number or one per ν entry.
+        initial_covariance: P₀, variance of the initial estimate ŵ = 0, one number or one per ν entry.
+    """
+
+    enabled: bool = True
+    process_noise: float | tuple[float, ...] = 5e-3
+    measurement_noise: float | tuple[float, ...] = 1.0
+    initial_covariance: float | tuple[float, ...] = 0.05
+
+    def arrays(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Q, R, P₀) as arrays of size ``nv`` (scalars broadcast)."""
+        return tuple(np.broadcast_to(np.asarray(v, dtype=float), (nv,)).copy() for v in self._values())
+
+    def _values(self) -> tuple:
+        return self.process_noise, self.measurement_noise, self.initial_covariance
+
+
+def kalman_random_walk(
+    w: np.ndarray, P: np.ndarray, y: np.ndarray, Q: np.ndarray, R: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """One step of the elementwise Kalman filter of a random walk measured directly: (ŵ⁺, P⁺)."""
+    P_prior = P + Q
+    K = P_prior / (P_prior + R)
+    return w + K * (y - w), (1.0 - K) * P_prior
+
+
+def steady_gain(Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """K∞ of :func:`kalman_random_walk`: the root of K² R = Q (1 − K), elementwise."""
+    Q, R = np.asarray(Q, dtype=float), np.asarray(R, dtype=float)
+    P_prior = 0.5 * (Q + np.sqrt(Q * Q + 4.0 * Q * R))  # P⁻ = P + Q with P = (1 − K) P⁻
+    return P_prior / (P_prior + R)
+
+
+class DisturbanceEstimator:
+    """Estimates the generalized disturbance force w of eq. (2') from consecutive measured states.
+
+    Args:
+        robot: The controller's robot model (friction included when the joint map models it).
+        config: Q, R, P₀.
+    """
+
+    def __init__(self, robot: Robot, config: EstimatorConfig) -> None:
+        self.robot = robot
+        self.config = config
+        self.Q, self.R, self.P0 = config.arrays(robot.nv)
+        self.E = actuation_matrix(robot)
+        friction = robot.friction
+        self._friction = friction if friction is not None and friction.modeled and not friction.is_zero else None
+        self._data = robot.model.createData()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forgets the estimate: ŵ = 0, P = P₀."""
+        self.w = np.zeros(self.robot.nv)
+        self.P = self.P0.copy()
+        self.updates = 0
+        self._cache: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def _terms(self, q: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(M, c) of eq. (2) at (q, ν), c with the modelled friction; reused for the same state."""
+        if self._cache is not None and np.array_equal(self._cache[0], q) and np.array_equal(self._cache[1], nu):
+            return self._cache[2], self._cache[3]
+        robot = self.robot
+        q_pin = robot.pin_configuration(q)
+        M_pin = pin.crba(robot.model, self._data, q_pin)
+        M_pin = np.triu(M_pin) + np.triu(M_pin, 1).T
+        M = robot.G_pin.T @ M_pin @ robot.G_pin
+        c = robot.G_pin.T @ pin.nonLinearEffects(robot.model, self._data, q_pin, robot.G_pin @ nu)
+        c = c + friction_in_reduced(self._friction, robot.G_pin, nu)
+        self._cache = (q.copy(), nu.copy(), M, c)
+        return M, c
+
+    def residual(self, q0: np.ndarray, nu0: np.ndarray, tau: np.ndarray, q1: np.ndarray, nu1: np.ndarray, dt: float):
+        """y = M̄ (ν₁ − ν₀)/Δt + c̄ − E τ: the generalized force the model missed over the interval."""
+        M0, c0 = self._terms(q0, nu0)
+        M1, c1 = self._terms(q1, nu1)
+        return 0.5 * (M0 + M1) @ ((nu1 - nu0) / dt) + 0.5 * (c0 + c1) - self.E @ tau
+
+    def update(self, t: float, state: RobotState, previous_plan: object | None) -> np.ndarray:
+        """Folds in the interval since ``previous_plan`` (its state x^k, torque and time); returns ŵ.
+
+        Without a previous plan (first step, after a reset), or when a state is not finite, the
+        estimate is kept as it is.
+        """
+        if previous_plan is None:
+            return self.w
+        q1, nu1 = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
+        q0, nu0 = previous_plan.prediction.q[0], previous_plan.prediction.nu[0]
+        dt = float(t) - float(previous_plan.t)
+        finite = np.all(np.isfinite(q1)) and np.all(np.isfinite(nu1)) and np.all(np.isfinite(q0))
+        if not (dt > 0.0 and finite and np.all(np.isfinite(nu0))):
+            return self.w
+        y = self.residual(q0, nu0, np.asarray(previous_plan.tau, dtype=float), q1, nu1, dt)
+        if not np.all(np.isfinite(y)):
+            return self.w
+        self.w, self.P = kalman_random_walk(self.w, self.P, y, self.Q, self.R)
+        self.updates += 1
+        return self.w
+
+
+def make_estimator(robot: Robot, config: EstimatorConfig | None) -> DisturbanceEstimator | None:
+    """The estimator of ``config``, or None when it is absent or disabled."""
+    if config is None or not config.enabled:
+        return None
+    return DisturbanceEstimator(robot, config)

@@ -1,0 +1,105 @@
+"""Robustness figures: the tracking criterion of a run, what the plant and the controller assumed,
+and the disturbance estimate in the summary (issue 9).
+
+Pure functions on summaries and logs, so that ``metrics.summarize`` and the campaign aggregation
+call them with one line each.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+#: Bound on the RMS tracking error after the transient when a campaign names none [m].
+DEFAULT_MAX_TRACKING_RMS_M = 0.05
+
+
+def criterion_met(summary: dict[str, Any], bound_m: float | None) -> bool:
+    """Whether a run met its tracking criterion: RMS error after the transient ≤ ``bound_m``.
+
+    A run without samples after the transient (NaN) does not meet it; ``bound_m`` None uses
+    :data:`DEFAULT_MAX_TRACKING_RMS_M`.
+    """
+    bound = DEFAULT_MAX_TRACKING_RMS_M if bound_m is None else float(bound_m)
+    rms = summary.get("tracking_error_m", {}).get("rms_after_transient")
+    return rms is not None and math.isfinite(rms) and rms <= bound
+
+
+def model_assumptions(robot: object, friction_scale: float, estimator_on: bool) -> dict[str, Any]:
+    """What the plant applied and what the controller's model held: joint friction and the estimator.
+
+    Args:
+        robot: The controller's robot (its ``friction`` is the URDF's).
+        friction_scale: The plant's factor on the URDF's damping and friction (the mismatch).
+        estimator_on: Whether the controller estimated a disturbance.
+    """
+    f = getattr(robot, "friction", None)
+    urdf = None if f is None else f.summary()
+    plant = None if f is None else f.scaled(friction_scale).summary()
+    modeled = bool(f is not None and f.modeled and not f.is_zero)
+    return {
+        "plant_joint_friction": plant["joints"] if plant else {},
+        "controller_joint_friction": urdf["joints"] if modeled else {},
+        "friction_smoothing_rad_s": None if f is None else f.smoothing_rad_s,
+        "disturbance_estimator": bool(estimator_on),
+    }
+
+
+def estimate_summary(log: object) -> dict[str, Any] | None:
+    """The final disturbance estimate ŵ and when it settled, from ``log.extra["disturbance"]``.
+
+    ``settled_s`` is the first time after which every entry stays within 10 % of its final value
+    (or 0.05 in its unit, whichever is larger); None without the estimator.
+    """
+    w = getattr(log, "extra", {}).get("disturbance")
+    if w is None or len(w) == 0:
+        return None
+    w = np.asarray(w, dtype=float)
+    t = np.asarray(log.t, dtype=float)[: w.shape[0]]
+    return {
+        "final": w[-1].tolist(),
+        "units": "generalized force per ν entry: [N] on v, [N·m] on ω, v_φ, v_a",
+        "settled_s": settling_time(t, w),
+    }
+
+
+def settling_time(t: np.ndarray, w: np.ndarray, rel: float = 0.1, floor: float = 0.05) -> float | None:
+    """First time after which every column of ``w`` stays within max(rel·|final|, floor) of its final value."""
+    if w.shape[0] == 0:
+        return None
+    tol = np.maximum(rel * np.abs(w[-1]), floor)
+    outside = np.any(np.abs(w - w[-1]) > tol, axis=1)
+    idx = np.flatnonzero(outside)
+    if idx.size == 0:
+        return float(t[0])
+    return float(t[min(idx[-1] + 1, t.size - 1)])
+
+
+def true_disturbance(controller_robot: object, plant_robot: object, log: object) -> np.ndarray:
+    """The generalized force the controller's model misses at each logged step, shape (T, nv).
+
+    With the plant integrating M_p ν̇ + c_p = E τ (its own robot, friction included), the model
+    M ν̇ + c = E τ + w holds along the plant's motion iff w = M ν̇_p + c − E τ with
+    ν̇_p = M_p⁻¹(E τ − c_p): evaluated at each logged state and applied torque. Pushes are not in it.
+    """
+    from wipmpc.dynamics.reduced_model import actuation_matrix, dynamics_terms
+    from wipmpc.robot.joint_dynamics import friction_in_reduced
+
+    def model_friction(robot: object, nu: np.ndarray, plant: bool) -> np.ndarray:
+        f = robot.friction
+        if f is None or (not plant and not f.modeled):
+            return np.zeros(robot.nv)
+        return friction_in_reduced(f, robot.G_pin, nu)
+
+    E = actuation_matrix(controller_robot)
+    dc, dp = controller_robot.model.createData(), plant_robot.model.createData()
+    out = np.empty((log.t.size, controller_robot.nv))
+    for k in range(log.t.size):
+        q, nu, tau = log.q[k], log.nu[k], log.tau[k]
+        Mp, cp = dynamics_terms(plant_robot, dp, q, nu)
+        nu_dot = np.linalg.solve(Mp, E @ tau - cp - model_friction(plant_robot, nu, True))
+        Mc, cc = dynamics_terms(controller_robot, dc, q, nu)
+        out[k] = Mc @ nu_dot + cc + model_friction(controller_robot, nu, False) - E @ tau
+    return out
