@@ -22,6 +22,7 @@ seed = 16
 plant = "reduced"
 duration = 1.0
 transient = 0.5
+max_tracking_rms = 0.5    # a 1-s run still converging: this checks the bookkeeping, not the tracking
 
 [mismatch]
 mass_scale = { uniform = [0.8, 1.2] }

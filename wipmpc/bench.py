@@ -74,6 +74,10 @@ class _Recorder:
     def qp_failures(self) -> int:
         return self.controller.qp_failures
 
+    @property
+    def estimator(self) -> object:
+        return self.controller.estimator
+
     def plan(self, t: float, state: RobotState) -> Plan:
         previous = self.controller.previous
         plan = self.controller.plan(t, state)
@@ -81,6 +85,7 @@ class _Recorder:
         k = len(self.timing) - 1
         if self.exact is not None and k % self.check_every == 0 and plan.qp_ok:
             self.exact.restore(previous)
+            self.exact.pitch.set_disturbance(self.controller.pitch.w)
             reference = self.exact.plan(t, state)
             if reference.qp_ok:
                 self.tau_errors.append(float(np.max(np.abs(reference.tau_commanded - plan.tau_commanded))))
@@ -121,8 +126,8 @@ def run_case(case: BenchCase, steps: int | None = None, check_every: int = 10) -
     exact = None
     if not case.baseline:
         exact_config = dataclasses.replace(
-            problem.config, fast=True, formulation="condensed", solver=BASELINE_SOLVER, lazy_rows=False
-        )
+            problem.config, fast=True, formulation="condensed", solver=BASELINE_SOLVER, lazy_rows=False, estimator=None
+        )  # it takes the controller's disturbance estimate at each check
         exact = ISMPC(problem.robot, problem.task, problem.reference, exact_config)
     recorder = _Recorder(controller, exact, check_every)
     duration = None if steps is None else steps * config.dt

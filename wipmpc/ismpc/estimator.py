@@ -20,12 +20,14 @@ integrated by the trapezoidal rule,
 
 with c including the modelled joint friction. Each entry of w is an independent random walk
 (variance Q per step) measured with noise R: P⁻ = P + Q, K = P⁻/(P⁻ + R), ŵ ← ŵ + K (y − ŵ),
-P ← (1 − K) P⁻. The steady gain is K∞ ≈ √(Q/R) for Q ≪ R: the defaults give K∞ ≈ 0.07, a time
-constant δ/K∞ ≈ 0.3 s at δ = 0.02 s.
+P ← (1 − K) P⁻. The steady gain is K∞ ≈ √(Q/R) for Q ≪ R: the defaults give K∞ ≈ 0.095, a time
+constant δ/K∞ ≈ 0.2 s at δ = 0.02 s. With a measurement latency of d steps the measured states
+lag the torques; ``delay_steps = d`` pairs them with the torque applied d steps earlier.
 """
 
 from __future__ import annotations
 
+import collections
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,12 +48,15 @@ class EstimatorConfig:
             ([N²] or [(N·m)²]), one number or one per ν entry.
         measurement_noise: R, variance of the measured residual y, one number or one per ν entry.
         initial_covariance: P₀, variance of the initial estimate ŵ = 0, one number or one per ν entry.
+        delay_steps: The measurement latency in control steps, if known: the residual of an
+            interval then pairs the measured states with the torque applied that many steps before.
     """
 
     enabled: bool = True
-    process_noise: float | tuple[float, ...] = 5e-3
+    process_noise: float | tuple[float, ...] = 1e-2
     measurement_noise: float | tuple[float, ...] = 1.0
     initial_covariance: float | tuple[float, ...] = 0.05
+    delay_steps: int = 0
 
     def arrays(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(Q, R, P₀) as arrays of size ``nv`` (scalars broadcast)."""
@@ -101,6 +106,7 @@ class DisturbanceEstimator:
         self.P = self.P0.copy()
         self.updates = 0
         self._cache: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._torques: collections.deque = collections.deque(maxlen=self.config.delay_steps + 1)
 
     def _terms(self, q: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(M, c) of eq. (2) at (q, ν), c with the modelled friction; reused for the same state."""
@@ -136,7 +142,10 @@ class DisturbanceEstimator:
         finite = np.all(np.isfinite(q1)) and np.all(np.isfinite(nu1)) and np.all(np.isfinite(q0))
         if not (dt > 0.0 and finite and np.all(np.isfinite(nu0))):
             return self.w
-        y = self.residual(q0, nu0, np.asarray(previous_plan.tau, dtype=float), q1, nu1, dt)
+        self._torques.append(np.asarray(previous_plan.tau, dtype=float))
+        if len(self._torques) < self._torques.maxlen:  # the torque behind these states is not known yet
+            return self.w
+        y = self.residual(q0, nu0, self._torques[0], q1, nu1, dt)
         if not np.all(np.isfinite(y)):
             return self.w
         self.w, self.P = kalman_random_walk(self.w, self.P, y, self.Q, self.R)

@@ -4,9 +4,10 @@ Every key is optional::
 
     [estimator]
     enabled = true                # offset-free IS-MPC: estimate and compensate w
-    process_noise = 5e-3          # Q [N², (N·m)²] per control step: one number or one per ν entry
+    process_noise = 1e-2          # Q [N², (N·m)²] per control step: one number or one per ν entry
     measurement_noise = 1.0       # R, the same shapes (> 0)
     initial_covariance = 0.05     # P₀, the same shapes
+    delay_steps = 0               # the sensor latency [control steps], if known
 
 The sizes of lists are checked against the robot (ν has 3 + n_a entries) by :func:`check_sizes`.
 """
@@ -34,8 +35,9 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
         )
         values[key] = tuple(value) if isinstance(value, list) else value
     enabled = tab.boolean("enabled", True)
+    delay = tab.number("delay_steps", 0, integer=True, nonnegative=True)
     tab.finish()
-    return EstimatorConfig(enabled=enabled, **values)
+    return EstimatorConfig(enabled=enabled, delay_steps=delay, **values)
 
 
 def check_sizes(config: EstimatorConfig, nv: int, where: str) -> None:

@@ -1,0 +1,280 @@
+"""Offset-free IS-MPC (issue 9): the disturbance estimate, its place in the model, joint friction."""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+
+import numpy as np
+import pytest
+from conftest import random_state
+
+from wipmpc.disturbances import with_overrides
+from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics, PitchDynamics
+from wipmpc.dynamics.reduced_model import actuation_matrix, dynamics_terms
+from wipmpc.errors import ConfigError
+from wipmpc.ismpc.estimator import EstimatorConfig, kalman_random_walk, steady_gain
+from wipmpc.metrics import summarize
+from wipmpc.plants.reduced import ReducedModelPlant
+from wipmpc.problem import build_problem
+from wipmpc.robot.description import DATA_DIR, load_robot
+from wipmpc.robot.joint_dynamics import write_with_joint_dynamics
+from wipmpc.robot.perturb import perturb_robot
+from wipmpc.robot.perturbation import ModelPerturbation
+from wipmpc.robustness import criterion_met, true_disturbance
+from wipmpc.scenarios.schema import SCENARIO_DIR, load_scenario, scenario_from_dict
+from wipmpc.simulation import simulate
+
+WHEELS = ("right_wheel_joint", "left_wheel_joint")
+ARMS = ("right_shoulder_pitch_joint", "right_elbow_joint", "left_shoulder_pitch_joint", "left_elbow_joint")
+
+
+def _friction_robot(tmp_path, damping=1.5, friction=0.8, modeled=True):
+    """ALTER-EGO with wheel damping/friction and a tenth of it on the arm joints."""
+    values = {j: (damping, friction) for j in WHEELS} | {j: (0.1 * damping, 0.1 * friction) for j in ARMS}
+    return write_with_joint_dynamics(DATA_DIR / "alter_ego.toml", tmp_path, values, model_joint_friction=modeled)
+
+
+def _run(name="navigation-sine", duration=8.0, estimator=True, robot_file=None, **mismatch):
+    scenario = load_scenario(name).with_overrides(simulation={"duration": duration, "transient": 5.0})
+    scenario = dataclasses.replace(
+        scenario,
+        estimator=dataclasses.replace(scenario.estimator, enabled=estimator),
+        disturbances=with_overrides(scenario.disturbances, **mismatch),
+    )
+    if robot_file is not None:
+        scenario = dataclasses.replace(scenario, robot=str(robot_file))
+    problem = build_problem(scenario)
+    result = simulate(problem)
+    return problem, result, summarize(result, scenario.name, 5.0, True)
+
+
+# --- the filter ---------------------------------------------------------------------------------
+
+
+def test_random_walk_filter_reaches_its_steady_gain_and_a_constant():
+    cfg = EstimatorConfig()
+    Q, R, P0 = cfg.arrays(3)
+    w, P = np.zeros(3), P0
+    target = np.array([2.0, -1.0, 0.5])
+    for _ in range(100):  # 2 s at δ = 0.02 s
+        w, P = kalman_random_walk(w, P, target, Q, R)
+    np.testing.assert_allclose(w, target, rtol=0.02)
+    P_prior = P + Q
+    np.testing.assert_allclose(P_prior / (P_prior + R), steady_gain(Q, R), rtol=1e-3)
+
+
+# --- the estimate in the model ------------------------------------------------------------------
+
+
+def test_disturbance_enters_torque_map_pitch_and_equilibrium(robot):
+    """With w set, τ = Ψ⁻¹u − Ψ⁻¹α gives u in M ν̇ + c = Eτ + w, f_η is its pitch row, φ* its rest."""
+    rng = np.random.default_rng(5)
+    data = robot.model.createData()
+    E = actuation_matrix(robot)
+    single, batch = PitchDynamics(robot), BatchPitchDynamics(robot)
+    rows = np.r_[0, 1, 3 : robot.nv]
+    for _ in range(8):
+        q, nu = random_state(rng, robot)
+        u = rng.normal(0, 1, robot.n_u)
+        w = rng.normal(0, 3, robot.nv)
+        single.set_disturbance(w)
+        batch.set_disturbance(w)
+        lin = single.linearize(q, nu, u)
+        tau = lin.Psi_inv @ u - lin.Psi_inv_alpha  # eq. (17)
+        M, c = dynamics_terms(robot, data, q, nu)
+        nu_dot = np.linalg.solve(M, E @ tau - c + w)
+        np.testing.assert_allclose(nu_dot[rows], u, atol=1e-9)
+        np.testing.assert_allclose(nu_dot[2], lin.f_value[1], atol=1e-9)
+        stacked = batch.linearize_many(q[None], nu[None], u[None])
+        for name in ("A", "f_bar", "Psi_inv_alpha"):
+            np.testing.assert_allclose(getattr(stacked, name)[0], getattr(lin, name), atol=1e-10)
+        # φ*: at rest the pitch acceleration vanishes
+        q_star = q.copy()
+        q_star[3] = batch.equilibrium_pitch_fast(q)
+        assert q_star[3] == pytest.approx(single.equilibrium_pitch(q), abs=1e-12)
+        rest = single.f_eta(q_star, np.zeros(robot.nv), np.zeros(robot.n_u))
+        assert abs(rest[1]) < 1e-9
+
+
+def test_estimate_converges_within_two_seconds_on_a_constant_disturbance():
+    """Robot holding still (set-point) with its torso CoM 3 cm forward: ŵ → the true w in < 2 s."""
+    problem, result, s = _run("navigation-setpoint", duration=3.0, com_offset=(0.03, 0.0, 0.0))
+    assert s["status"] == "ok"
+    w = result.log.extra["disturbance"]
+    plant_robot = perturb_robot(problem.robot, problem.scenario.disturbances.perturbation)
+    true = true_disturbance(problem.robot, plant_robot, result.log)
+    k2 = int(round(2.0 / problem.config.dt))
+    # the pitch moment of the offset: 12.5 kg x g x 3 cm ≈ 3.7 N·m; within 5 % of it from t = 2 s on
+    assert true[k2, 2] > 3.0
+    assert np.max(np.abs(w[k2:, 2] - true[k2:, 2])) < 0.05 * abs(true[k2, 2])
+    assert s["disturbance_estimate"]["settled_s"] <= 2.0
+
+
+# --- closed loop: offset-free -------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def nominal_rms():
+    return _run()[2]["tracking_error_m"]["rms_after_transient"]
+
+
+@pytest.mark.parametrize(
+    "mismatch",
+    [
+        {"com_offset": (0.02, 0.0, 0.0)},
+        {"com_offset": (-0.04, 0.0, 0.0)},
+        {"payload_kg": 1.0},
+        {"mass_scale": 1.3, "inertia_scale": 0.7},
+    ],
+    ids=["com+2cm", "com-4cm", "payload1kg", "mass1.3"],
+)
+def test_model_error_leaves_no_offset(nominal_rms, mismatch):
+    _, _, s = _run(**mismatch)
+    assert s["status"] == "ok"
+    assert s["tracking_error_m"]["rms_after_transient"] <= nominal_rms + 0.005
+
+
+def test_without_the_estimator_a_com_offset_drifts(nominal_rms):
+    """The same CoM offset without the estimator: tens of mm off (the criterion tells them apart)."""
+    _, _, s = _run(estimator=False, com_offset=(0.02, 0.0, 0.0))
+    rms = s["tracking_error_m"]["rms_after_transient"]
+    assert rms > nominal_rms + 0.05
+    assert not criterion_met(s, nominal_rms + 0.005) and criterion_met(s, rms + 1e-6)
+
+
+# --- joint friction -----------------------------------------------------------------------------
+
+
+def test_friction_is_what_the_urdf_says(tmp_path):
+    robot = load_robot(str(_friction_robot(tmp_path)))
+    f = robot.friction
+    assert f.by_joint["right_wheel_joint"] == (1.5, 0.8) and f.by_joint["left_elbow_joint"] == pytest.approx(
+        (0.15, 0.08)
+    )
+    # Pinocchio's own URDF reader agrees, coordinate by coordinate
+    np.testing.assert_allclose(f.damping, robot.model.damping)
+    np.testing.assert_allclose(f.coulomb, robot.model.friction)
+    assert load_robot("alter_ego").friction.is_zero
+
+
+def test_reduced_plant_applies_the_friction(tmp_path, robot):
+    """ν̇ with friction − ν̇ without = −M⁻¹ G_pinᵀ (b v + τ_c tanh(v/ε)), v = G_pin ν."""
+    fric = load_robot(str(_friction_robot(tmp_path)))
+    rng = np.random.default_rng(6)
+    with_f, without = ReducedModelPlant(fric), ReducedModelPlant(robot)
+    data = robot.model.createData()
+    for _ in range(5):
+        q, nu = random_state(rng, robot)
+        tau = rng.normal(0, 1, robot.n_u)
+        v = robot.G_pin @ nu
+        expected = 1.5 * v + 0.8 * np.tanh(v / 0.05)
+        arm = [robot.model.joints[robot.model.getJointId(j)].idx_v for j in ARMS]
+        expected[arm] = 0.15 * v[arm] + 0.08 * np.tanh(v[arm] / 0.05)
+        wheel_or_arm = np.zeros(robot.model.nv, bool)
+        wheel_or_arm[[robot.model.joints[i].idx_v for i in robot.wheel_joint_ids] + arm] = True
+        expected[~wheel_or_arm] = 0.0
+        M, _ = dynamics_terms(robot, data, q, nu)
+        diff = with_f._deriv(q, nu, tau)[1] - without._deriv(q, nu, tau)[1]
+        np.testing.assert_allclose(diff, -np.linalg.solve(M, robot.G_pin.T @ expected), atol=1e-10)
+
+
+def test_model_joint_friction_switch(tmp_path):
+    """The controller models the URDF's friction unless the joint map says no; the estimator absorbs it then."""
+    modeled = load_robot(str(_friction_robot(tmp_path / "a")))
+    unmodeled = load_robot(str(_friction_robot(tmp_path / "b", modeled=False)))
+    assert PitchDynamics(modeled).friction is not None and PitchDynamics(unmodeled).friction is None
+    # eq. (17) with friction in α: the torque differs by the friction of the joints
+    q, nu = np.zeros(modeled.nq), np.r_[0.3, 0.0, 0.0, np.zeros(modeled.n_a)]
+    u = np.zeros(modeled.n_u)
+    tau_m = PitchDynamics(modeled).torque(q, nu, u)
+    tau_u = PitchDynamics(unmodeled).torque(q, nu, u)
+    assert np.all(np.abs(tau_m[:2] - tau_u[:2]) > 0.5)  # ≈ 1.5 · 0.3/R + 0.8 per wheel (signed)
+
+
+@pytest.mark.parametrize("modeled,estimator", [(True, False), (False, True)], ids=["modeled", "estimated"])
+def test_friction_modeled_or_estimated_tracks(tmp_path, nominal_rms, modeled, estimator):
+    """Wheel damping 0.5 N·m·s/rad and friction 0.5 N·m (arms a tenth): modelled in α, or absorbed by ŵ."""
+    robot_file = _friction_robot(tmp_path, damping=0.5, friction=0.5, modeled=modeled)
+    _, _, s = _run(estimator=estimator, robot_file=robot_file)
+    assert s["status"] == "ok"
+    assert s["tracking_error_m"]["rms_after_transient"] <= nominal_rms + 0.005
+    model = s["disturbances"]["model"]
+    assert model["plant_joint_friction"]["right_wheel_joint"] == {"damping": 0.5, "friction": 0.5}
+    assert bool(model["controller_joint_friction"]) == modeled
+
+
+def test_friction_scale_reaches_the_plant(tmp_path):
+    robot = load_robot(str(_friction_robot(tmp_path)))
+    plant_robot = perturb_robot(robot, ModelPerturbation(friction_scale=0.5))
+    assert plant_robot.friction.by_joint["right_wheel_joint"] == pytest.approx((0.75, 0.4))
+    assert robot.friction.by_joint["right_wheel_joint"] == (1.5, 0.8)
+
+
+# --- settings -----------------------------------------------------------------------------------
+
+
+BASE = tomllib.loads((SCENARIO_DIR / "navigation-sine.toml").read_text())
+
+
+@pytest.mark.parametrize(
+    "table,words",
+    [
+        ({"process_noise": -1.0}, ["process_noise", "≥ 0"]),
+        ({"measurement_noise": 0.0}, ["measurement_noise", "> 0"]),
+        ({"initial_covariance": [0.1, -0.1]}, ["initial_covariance", "≥ 0"]),
+        ({"gain": 0.1}, ["gain", "unknown key"]),
+        ({"enabled": "yes"}, ["enabled", "true or false"]),
+    ],
+)
+def test_bad_estimator_settings_are_one_line_errors(tmp_path, table, words):
+    with pytest.raises(ConfigError) as e:
+        scenario_from_dict(BASE | {"estimator": table}, tmp_path / "s.toml")
+    text = str(e.value)
+    assert "\n" not in text and "[estimator]" in text and all(w in text for w in words)
+
+
+def test_estimator_lists_need_one_entry_per_nu(tmp_path):
+    scenario = scenario_from_dict(BASE | {"estimator": {"process_noise": [1e-3] * 3}}, tmp_path / "s.toml")
+    with pytest.raises(ConfigError, match=r"process_noise needs 7 entries.*got 3"):
+        build_problem(scenario)
+    ok = scenario_from_dict(BASE | {"estimator": {"process_noise": [1e-3] * 7}}, tmp_path / "s.toml")
+    assert build_problem(ok).config.estimator.process_noise == (1e-3,) * 7
+
+
+def test_reset_clears_the_estimate():
+    from wipmpc.ismpc.controller import ISMPC
+
+    scenario = load_scenario("navigation-setpoint")
+    problem = build_problem(
+        dataclasses.replace(scenario, disturbances=with_overrides(scenario.disturbances, com_offset=(0.03, 0.0, 0.0)))
+    )
+
+    ctrl = ISMPC(problem.robot, problem.task, problem.reference, problem.config)
+    plant = ReducedModelPlant(perturb_robot(problem.robot, problem.scenario.disturbances.perturbation))
+    plant.reset(problem.initial_state)
+    for k in range(20):
+        plan = ctrl.plan(k * problem.config.dt, plant.state)
+        plant.step(plan.tau, problem.config.dt)
+    assert np.any(ctrl.last_plan.disturbance != 0)
+    ctrl.reset()
+    assert ctrl.last_plan is None and not np.any(ctrl.pitch.w)
+    assert not np.any(ctrl.plan(0.0, plant.state).disturbance)
+
+
+def test_campaign_success_needs_the_tracking_criterion(tmp_path):
+    """A run that stays up but misses its RMS bound is no success (status off-track)."""
+    from wipmpc.campaign import execute_run, load_campaign, sample_run
+
+    text = (
+        'name = "c"\nscenarios = ["navigation-sine"]\nruns = 1\nplant = "reduced"\nduration = 1.5\n'
+        "transient = 1.0\nmax_tracking_rms = {bound}\n[mismatch]\ncom_offset = [0.03, 0.0, 0.0]\n"
+    )
+    records = {}
+    for bound in (1e-4, 1.0):
+        path = tmp_path / f"c{bound}.toml"
+        path.write_text(text.format(bound=bound))
+        records[bound] = execute_run(sample_run(load_campaign(path), 0))
+    assert records[1e-4]["status"] == "off-track" and not records[1e-4]["success"]
+    assert "RMS tracking error" in records[1e-4]["message"]
+    assert records[1.0]["status"] == "ok" and records[1.0]["success"]
