@@ -278,3 +278,21 @@ def test_campaign_success_needs_the_tracking_criterion(tmp_path):
     assert records[1e-4]["status"] == "off-track" and not records[1e-4]["success"]
     assert "RMS tracking error" in records[1e-4]["message"]
     assert records[1.0]["status"] == "ok" and records[1.0]["success"]
+
+
+def test_friction_regressor_is_the_friction_model(tmp_path):
+    """H(ν)(0, b, τ_c) = −G_pinᵀ τ_f(G_pin ν): the estimated corrections mean what the URDF's values mean."""
+    from wipmpc.ismpc.estimator import DisturbanceEstimator
+    from wipmpc.robot.joint_dynamics import friction_in_reduced
+
+    robot = load_robot(str(_friction_robot(tmp_path, modeled=False)))
+    est = DisturbanceEstimator(robot, EstimatorConfig())
+    assert est.estimates_friction  # the joint map does not model it: estimated by default
+    assert not DisturbanceEstimator(load_robot("alter_ego"), EstimatorConfig()).estimates_friction
+    f = robot.friction
+    joints = [robot.model.joints[robot.model.getJointId(n)].idx_v for n in robot.actuator_names]
+    theta = np.r_[np.zeros(robot.nv), f.damping[joints], f.coulomb[joints]]
+    rng = np.random.default_rng(7)
+    for _ in range(4):
+        nu = rng.normal(0, 0.5, robot.nv)
+        np.testing.assert_allclose(est.regressor(nu) @ theta, -friction_in_reduced(f, robot.G_pin, nu), atol=1e-12)

@@ -25,6 +25,7 @@ import pinocchio as pin
 
 from wipmpc.dynamics.reduced_model import actuation_matrix, dynamics_terms
 from wipmpc.robot.description import Robot
+from wipmpc.robot.joint_dynamics import JointFriction
 
 #: Largest lean of φ* away from the gravity-only equilibrium that a disturbance estimate may ask for [rad].
 MAX_LEAN_RAD = np.pi / 4
@@ -113,12 +114,18 @@ class PitchDynamics:
         self._G_nT = self.robot.G_pin @ self.n  # so that nᵀ G_pinᵀ x = (G_pin n) · x
         friction = robot.friction
         self.friction = friction if friction is not None and friction.modeled and not friction.is_zero else None
+        self._modeled_friction = self.friction
         self.w = np.zeros(robot.nv)
         self._gravity_moment = None
 
-    def set_disturbance(self, w: np.ndarray | None) -> None:
-        """Sets the generalized disturbance force w of M ν̇ + c = E τ + w [N or N·m per ν entry] (None: 0)."""
+    def set_disturbance(self, w: np.ndarray | None, friction: JointFriction | None = None) -> None:
+        """Sets the generalized disturbance force w of M ν̇ + c = E τ + w [N or N·m per ν entry] (None: 0)
+        and the joint friction of the model (None: the URDF's, as the joint map says)."""
         self.w = np.zeros(self.robot.nv) if w is None else np.asarray(w, dtype=float).copy()
+        if friction is None:
+            self.friction = self._modeled_friction
+        else:
+            self.friction = None if friction.is_zero else friction
 
     def _extra_c(self, nu: np.ndarray) -> np.ndarray:
         """c_f(ν) − w: what joint friction and the disturbance add to c (eq. 2)."""

@@ -185,7 +185,8 @@ class ISMPC:
         (footnote 2), and a non-finite torque is replaced by zero and counted as a QP failure.
         """
         if self.estimator is not None:  # ŵ from the last interval, into eqs. (9), (10)-(13), (15), (17)
-            self.pitch.set_disturbance(self.estimator.update(t, state, self._last_plan))
+            w = self.estimator.update(t, state, self._last_plan)
+            self.pitch.set_disturbance(w, self.estimator.friction_estimate)
         with np.errstate(over="ignore", invalid="ignore"):
             plan = self._plan(t, state)
         if not np.all(np.isfinite(plan.tau_commanded)):

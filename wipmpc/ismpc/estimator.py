@@ -23,6 +23,20 @@ with c including the modelled joint friction. Each entry of w is an independent 
 P ← (1 − K) P⁻. The steady gain is K∞ ≈ √(Q/R) for Q ≪ R: the defaults give K∞ ≈ 0.095, a time
 constant δ/K∞ ≈ 0.2 s at δ = 0.02 s. With a measurement latency of d steps the measured states
 lag the torques; ``delay_steps = d`` pairs them with the torque applied d steps earlier.
+
+Joint friction that the model lacks (``model_joint_friction = false``, or a URDF that is wrong) is
+no constant: it follows the joint velocities. With ``friction = true`` (by default: when the joint
+map says ``model_joint_friction = false``) the filter
+also estimates a correction (Δb_j, Δτ_c,j) of each actuated joint's damping and Coulomb friction
+(:mod:`wipmpc.robot.joint_dynamics`): the residual is linear in θ = (w, Δb, Δτ_c),
+
+    y = H(ν̄) θ,   H = [I, −G_jᵀ diag(v_j), −G_jᵀ diag(tanh(v_j/ε))],   v_j = G_j ν̄,
+
+(G_j: the rows of G_pin of the wheels and q_a, ν̄ the interval's mean velocity), and a Kalman
+filter with the full covariance of θ estimates it. The corrected friction enters the model like
+the URDF's, so α follows the velocities along the horizon; w is what is left. It is not on
+otherwise: inertia errors and latency leak into Δb, Δτ_c (measured: a 2-kg payload or ×0.7 masses
+track 2-8 times worse with it), so a model that claims its friction keeps it.
 """
 
 from __future__ import annotations
@@ -35,7 +49,7 @@ import pinocchio as pin
 
 from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix
 from wipmpc.robot.description import Robot
-from wipmpc.robot.joint_dynamics import friction_in_reduced
+from wipmpc.robot.joint_dynamics import FRICTION_SMOOTHING_RAD_S, JointFriction, friction_in_reduced
 
 
 @dataclass(frozen=True)
@@ -50,6 +64,10 @@ class EstimatorConfig:
         initial_covariance: P₀, variance of the initial estimate ŵ = 0, one number or one per ν entry.
         delay_steps: The measurement latency in control steps, if known: the residual of an
             interval then pairs the measured states with the torque applied that many steps before.
+        friction: Whether to estimate corrections of the joints' damping and Coulomb friction too;
+            None: exactly when the joint map does not model the URDF's (``model_joint_friction = false``).
+        friction_process_noise: Variance of their random walk per step [(N·m·s/rad)², (N·m)²].
+        friction_initial_covariance: Variance of their initial value 0.
     """
 
     enabled: bool = True
@@ -57,6 +75,9 @@ class EstimatorConfig:
     measurement_noise: float | tuple[float, ...] = 1.0
     initial_covariance: float | tuple[float, ...] = 0.05
     delay_steps: int = 0
+    friction: bool | None = None
+    friction_process_noise: float = 1e-6
+    friction_initial_covariance: float = 0.25
 
     def arrays(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(Q, R, P₀) as arrays of size ``nv`` (scalars broadcast)."""
@@ -98,12 +119,23 @@ class DisturbanceEstimator:
         friction = robot.friction
         self._friction = friction if friction is not None and friction.modeled and not friction.is_zero else None
         self._data = robot.model.createData()
+        # the actuated joints (wheels, q_a): their Pinocchio velocity rows G_j of G_pin
+        self._joints = np.array([int(np.flatnonzero(robot.B_pin[:, k])[0]) for k in range(robot.n_u)])
+        self._G_j = robot.G_pin[self._joints]
+        self._eps = friction.smoothing_rad_s if friction is not None else FRICTION_SMOOTHING_RAD_S
+        f_on = config.friction if config.friction is not None else friction is not None and not friction.modeled
+        self.estimates_friction = bool(f_on)
+        n_f = 2 * robot.n_u if self.estimates_friction else 0
+        self._Q_theta = np.r_[self.Q, np.full(n_f, config.friction_process_noise)]
+        self._P0_theta = np.diag(np.r_[self.P0, np.full(n_f, config.friction_initial_covariance)])
         self.reset()
 
     def reset(self) -> None:
         """Forgets the estimate: ŵ = 0, P = P₀."""
         self.w = np.zeros(self.robot.nv)
         self.P = self.P0.copy()
+        self.theta = np.zeros(self._Q_theta.size)  # (w, Δb, Δτ_c) when friction is estimated
+        self.P_theta = self._P0_theta.copy()
         self.updates = 0
         self._cache: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._torques: collections.deque = collections.deque(maxlen=self.config.delay_steps + 1)
@@ -148,9 +180,45 @@ class DisturbanceEstimator:
         y = self.residual(q0, nu0, self._torques[0], q1, nu1, dt)
         if not np.all(np.isfinite(y)):
             return self.w
-        self.w, self.P = kalman_random_walk(self.w, self.P, y, self.Q, self.R)
+        if self.estimates_friction:
+            self._update_with_friction(y, 0.5 * (nu0 + nu1))
+        else:
+            self.w, self.P = kalman_random_walk(self.w, self.P, y, self.Q, self.R)
         self.updates += 1
         return self.w
+
+    def regressor(self, nu: np.ndarray) -> np.ndarray:
+        """H(ν) of y = H θ, θ = (w, Δb, Δτ_c), shape (nv, nv + 2 n_u)."""
+        v = self._G_j @ nu
+        GT = self._G_j.T
+        return np.hstack([np.eye(self.robot.nv), -GT * v, -GT * np.tanh(v / self._eps)])
+
+    def _update_with_friction(self, y: np.ndarray, nu_mean: np.ndarray) -> None:
+        H = self.regressor(nu_mean)
+        P = self.P_theta + np.diag(self._Q_theta)
+        PHt = P @ H.T
+        S = H @ PHt + np.diag(self.R)
+        K = np.linalg.solve(S, PHt.T).T
+        self.theta = self.theta + K @ (y - H @ self.theta)
+        P = P - K @ PHt.T
+        self.P_theta = 0.5 * (P + P.T)
+        self.w = self.theta[: self.robot.nv].copy()
+        self.P = np.diag(self.P_theta)[: self.robot.nv].copy()
+
+    @property
+    def friction_estimate(self) -> JointFriction | None:
+        """The joints' friction as estimated (the URDF's modelled values + the corrections, ≥ 0), or None
+        when friction is not estimated (the model keeps the URDF's)."""
+        if not self.estimates_friction:
+            return None
+        robot, n_u = self.robot, self.robot.n_u
+        damping = np.zeros(robot.model.nv) if self._friction is None else self._friction.damping.copy()
+        coulomb = np.zeros(robot.model.nv) if self._friction is None else self._friction.coulomb.copy()
+        damping[self._joints] = np.maximum(damping[self._joints] + self.theta[robot.nv : robot.nv + n_u], 0.0)
+        coulomb[self._joints] = np.maximum(coulomb[self._joints] + self.theta[robot.nv + n_u :], 0.0)
+        names = robot.actuator_names
+        by_joint = {n: (float(damping[j]), float(coulomb[j])) for n, j in zip(names, self._joints)}
+        return JointFriction(damping, coulomb, by_joint, modeled=True, smoothing_rad_s=self._eps)
 
 
 def make_estimator(robot: Robot, config: EstimatorConfig | None) -> DisturbanceEstimator | None:

@@ -8,6 +8,7 @@ Every key is optional::
     measurement_noise = 1.0       # R, the same shapes (> 0)
     initial_covariance = 0.05     # P₀, the same shapes
     delay_steps = 0               # the sensor latency [control steps], if known
+    friction = true               # also estimate joint damping/friction [default: iff model_joint_friction = false]
 
 The sizes of lists are checked against the robot (ν has 3 + n_a entries) by :func:`check_sizes`.
 """
@@ -36,8 +37,9 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
         values[key] = tuple(value) if isinstance(value, list) else value
     enabled = tab.boolean("enabled", True)
     delay = tab.number("delay_steps", 0, integer=True, nonnegative=True)
+    friction = tab.boolean("friction") if tab.has("friction") else None
     tab.finish()
-    return EstimatorConfig(enabled=enabled, delay_steps=delay, **values)
+    return EstimatorConfig(enabled=enabled, delay_steps=delay, friction=friction, **values)
 
 
 def check_sizes(config: EstimatorConfig, nv: int, where: str) -> None:
