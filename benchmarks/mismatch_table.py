@@ -40,6 +40,7 @@ MISMATCHES: dict[str, tuple[dict, tuple[float, float, bool] | None]] = {
     "CoM +3 cm z": ({"com_offset": (0.0, 0.0, 0.03)}, None),
     "payload 1 kg right": ({"payload_kg": 1.0}, None),
     "payload 2 kg right": ({"payload_kg": 2.0}, None),
+    "payload 2 kg left": ({"payload_kg": 2.0, "payload_frame": "left"}, None),
     "mass & inertia x1.3": ({"mass_scale": 1.3, "inertia_scale": 1.3}, None),
     "mass & inertia x0.7": ({"mass_scale": 0.7, "inertia_scale": 0.7}, None),
     "friction 0.5/0.5 not modelled": ({}, (0.5, 0.5, False)),

@@ -296,3 +296,23 @@ def test_friction_regressor_is_the_friction_model(tmp_path):
     for _ in range(4):
         nu = rng.normal(0, 0.5, robot.nv)
         np.testing.assert_allclose(est.regressor(nu) @ theta, -friction_in_reduced(f, robot.G_pin, nu), atol=1e-12)
+
+
+def test_run_options_switch_the_estimator_and_scale_friction(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from wipmpc.cli.main import main
+
+    base = ["run", "navigation-sine", "--duration", "0.2", "-q", "--no-plots"]
+    for flag, on in (("--no-estimator", False), ("--estimator", True)):
+        out = tmp_path / flag
+        run = CliRunner().invoke(main, [*base, flag, "--friction-scale", "0.5", "--out", str(out)])
+        assert run.exit_code == 0, run.output
+        s = json.loads((out / "summary.json").read_text())
+        assert (s["disturbance_estimate"] is not None) == on
+        assert s["disturbances"]["model"]["disturbance_estimator"] == on
+        assert s["disturbances"]["mismatch"]["friction_scale"] == 0.5
+    bad = CliRunner().invoke(main, [*base, "--friction-scale", "-1", "--out", str(tmp_path / "x")])
+    assert bad.exit_code == 2 and "--friction-scale" in bad.output and "Traceback" not in bad.output
