@@ -23,7 +23,7 @@ from wipmpc.robot.perturb import perturb_robot
 from wipmpc.robot.perturbation import ModelPerturbation
 from wipmpc.robustness import criterion_met, true_disturbance
 from wipmpc.scenarios.schema import SCENARIO_DIR, load_scenario, scenario_from_dict
-from wipmpc.simulation import simulate
+from wipmpc.simulation import make_plant, simulate
 
 WHEELS = ("right_wheel_joint", "left_wheel_joint")
 ARMS = ("right_shoulder_pitch_joint", "right_elbow_joint", "left_shoulder_pitch_joint", "left_elbow_joint")
@@ -35,8 +35,8 @@ def _friction_robot(tmp_path, damping=1.5, friction=0.8, modeled=True):
     return write_with_joint_dynamics(DATA_DIR / "alter_ego.toml", tmp_path, values, model_joint_friction=modeled)
 
 
-def _run(name="navigation-sine", duration=8.0, estimator=True, robot_file=None, **mismatch):
-    scenario = load_scenario(name).with_overrides(simulation={"duration": duration, "transient": 5.0})
+def _run(name="navigation-sine", duration=8.0, estimator=True, robot_file=None, plant="reduced", **mismatch):
+    scenario = load_scenario(name).with_overrides(simulation={"duration": duration, "transient": 5.0, "plant": plant})
     scenario = dataclasses.replace(
         scenario,
         estimator=dataclasses.replace(scenario.estimator, enabled=estimator),
@@ -45,7 +45,11 @@ def _run(name="navigation-sine", duration=8.0, estimator=True, robot_file=None, 
     if robot_file is not None:
         scenario = dataclasses.replace(scenario, robot=str(robot_file))
     problem = build_problem(scenario)
-    result = simulate(problem)
+    plant_obj = make_plant(problem)
+    try:
+        result = simulate(problem, plant=plant_obj)
+    finally:
+        plant_obj.close()
     return problem, result, summarize(result, scenario.name, 5.0, True)
 
 
@@ -316,3 +320,12 @@ def test_run_options_switch_the_estimator_and_scale_friction(tmp_path):
         assert s["disturbances"]["mismatch"]["friction_scale"] == 0.5
     bad = CliRunner().invoke(main, [*base, "--friction-scale", "-1", "--out", str(tmp_path / "x")])
     assert bad.exit_code == 2 and "--friction-scale" in bad.output and "Traceback" not in bad.output
+
+
+def test_offset_free_on_mujoco():
+    """The one MuJoCo closed loop: torso CoM 3 cm forward, within 5 mm of the nominal MuJoCo run."""
+    pytest.importorskip("mujoco")
+    nominal = _run(plant="mujoco")[2]
+    _, _, s = _run(plant="mujoco", com_offset=(0.03, 0.0, 0.0))
+    assert nominal["status"] == "ok" and s["status"] == "ok"
+    assert s["tracking_error_m"]["rms_after_transient"] <= nominal["tracking_error_m"]["rms_after_transient"] + 0.005
