@@ -133,7 +133,7 @@ def dual_of_reduced(qp: QP, R: np.ndarray, inner: Workspace) -> QPResult:
     g_hat = lapack.dtrtrs(R, np.asarray(qp.g, dtype=float), trans=1)[0]
     S = Y.T @ Y
     diag = np.diag(S)
-    if np.any(diag <= 0.0):
+    if not np.all(np.isfinite(S)) or np.any(diag <= 0.0):  # non-finite data: a diverged model, no dual
         return QPResult(None, "dual not positive definite")
     scale = 1.0 / np.sqrt(diag)  # rows of C normalized: the conditioning that measures dependence
     if np.linalg.cond(scale[:, None] * S * scale[None, :]) > 1e10:
