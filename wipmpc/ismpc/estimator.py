@@ -116,6 +116,10 @@ class DisturbanceEstimator:
         self.config = config
         self.Q, self.R, self.P0 = config.arrays(robot.nv)
         self.E = actuation_matrix(robot)
+        # |ŵ| ≤ |E| τ_M entrywise: the largest generalized force the motors could exert on each
+        # coordinate. A larger estimate could not be compensated anyway; the bound keeps a filter
+        # that a latency or a fall drives away from running off (measured: 550 N on v).
+        self.w_max = np.abs(self.E) @ robot.tau_limit
         friction = robot.friction
         self._friction = friction if friction is not None and friction.modeled and not friction.is_zero else None
         self._data = robot.model.createData()
@@ -184,6 +188,9 @@ class DisturbanceEstimator:
             self._update_with_friction(y, 0.5 * (nu0 + nu1))
         else:
             self.w, self.P = kalman_random_walk(self.w, self.P, y, self.Q, self.R)
+        self.w = np.clip(self.w, -self.w_max, self.w_max)
+        if self.estimates_friction:
+            self.theta[: self.robot.nv] = self.w
         self.updates += 1
         return self.w
 
