@@ -24,7 +24,7 @@ def main() -> None:
     config = ISMPCConfig.make(
         task_dim=task.dim, n_a=robot.n_a, horizon=25, dt=0.02, W_r=50.0, W_u=[0.05, 0.05, 1, 1, 1, 1]
     )
-    controller = ISMPC(robot, task, reference, config)
+    controller = ISMPC(robot, task, reference, config)  # estimates model errors (config.estimator=None: off)
 
     plant = ReducedModelPlant(robot)
     q0 = np.zeros(robot.nq)

@@ -11,6 +11,7 @@ from wipmpc.ismpc.estimator import EstimatorConfig
 from wipmpc.ismpc.state_limits import StateLimits
 
 FORMULATIONS = ("condensed", "sparse")
+DEFAULT_ESTIMATOR = EstimatorConfig()  # offset-free by default (docs/ROBUSTNESS.md)
 DEFAULT_SOLVER = "daqp"  # exact, iteration-limited (quadprog can cycle on degenerate QPs); docs/PERFORMANCE.md
 
 
@@ -39,8 +40,8 @@ class ISMPCConfig:
             (constraint generation, :mod:`wipmpc.solvers.lazy`): the same solution, fewer rows.
         W_pitch: Weight of the optional pitch-regulation cost Σ ‖η^{k+i} − η*‖² along the horizon
             (:mod:`wipmpc.ismpc.pitch_cost`); 0, the default, is the paper's cost.
-        estimator: The disturbance estimator for offset-free tracking (:mod:`wipmpc.ismpc.estimator`),
-            or None for the model as it is.
+        estimator: The disturbance estimator for offset-free tracking (:mod:`wipmpc.ismpc.estimator`,
+            on by default), or None for the model as it is.
     """
 
     horizon: int = 25
@@ -58,7 +59,7 @@ class ISMPCConfig:
     formulation: str = "condensed"
     fast: bool = True
     lazy_rows: bool = True
-    estimator: EstimatorConfig | None = None
+    estimator: EstimatorConfig | None = DEFAULT_ESTIMATOR
 
     def __post_init__(self) -> None:
         if self.formulation not in FORMULATIONS:
@@ -89,7 +90,7 @@ class ISMPCConfig:
         fast: bool = True,
         lazy_rows: bool = True,
         W_pitch: float = 0.0,
-        estimator: EstimatorConfig | None = None,
+        estimator: EstimatorConfig | None = DEFAULT_ESTIMATOR,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
