@@ -329,3 +329,18 @@ def test_offset_free_on_mujoco():
     _, _, s = _run(plant="mujoco", com_offset=(0.03, 0.0, 0.0))
     assert nominal["status"] == "ok" and s["status"] == "ok"
     assert s["tracking_error_m"]["rms_after_transient"] <= nominal["tracking_error_m"]["rms_after_transient"] + 0.005
+
+
+def test_bad_friction_inputs_are_one_line_errors(tmp_path):
+    from wipmpc.robot.description import load_joint_map
+
+    path = _friction_robot(tmp_path)
+    path.write_text(path.read_text().replace("model_joint_friction = true", 'model_joint_friction = "yes"'))
+    with pytest.raises(ConfigError, match="model_joint_friction' must be true or false") as e:
+        load_joint_map(path)
+    assert "\n" not in str(e.value)
+    urdf = tmp_path / "alter_ego.urdf"
+    urdf.write_text(urdf.read_text().replace('damping="1.5"', 'damping="-1"', 1))
+    path.write_text(path.read_text().replace('"yes"', "true"))
+    with pytest.raises(ConfigError, match="must be ≥ 0"):
+        load_robot(str(path))

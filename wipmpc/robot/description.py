@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from wipmpc.errors import ConfigError, UnknownNameError
-from wipmpc.robot.joint_dynamics import JointFriction, joint_friction
+from wipmpc.robot.joint_dynamics import JointFriction, joint_friction, model_friction_flag
 
 DATA_DIR = Path(__file__).parent / "data"
 
@@ -78,13 +78,6 @@ def _positive(where: str, key: str, value: object) -> float:
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not np.isfinite(value) or value <= 0:
         raise ConfigError(where, f"'{key}' must be a positive number, got {value!r}")
     return float(value)
-
-
-def _flag(where: str, raw: dict, key: str) -> bool:
-    value = raw.get(key, True)
-    if not isinstance(value, bool):
-        raise ConfigError(where, f"'{key}' must be true or false, got {value!r}")
-    return value
 
 
 def load_joint_map(path: Path) -> JointMap:
@@ -153,7 +146,7 @@ def joint_map_from_dict(raw: dict, base_dir: Path, where: str) -> JointMap:
         half_track=None if track is None else _positive(where, "half_track", track),
         torque_limits=limits,
         source=where,
-        model_joint_friction=_flag(where, raw, "model_joint_friction"),
+        model_joint_friction=model_friction_flag(raw, where),
     )
 
 

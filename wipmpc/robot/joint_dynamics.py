@@ -78,6 +78,18 @@ class JointFriction:
         }
 
 
+def model_friction_flag(raw: dict, where: str) -> bool:
+    """The joint map's ``model_joint_friction`` (default true).
+
+    Raises:
+        ConfigError: It is not true or false.
+    """
+    value = raw.get("model_joint_friction", True)
+    if not isinstance(value, bool):
+        raise ConfigError(where, f"'model_joint_friction' must be true or false, got {value!r}")
+    return value
+
+
 def read_urdf_dynamics(urdf: Path, joints: list[str]) -> dict[str, tuple[float, float]]:
     """(damping, friction) of each named joint's ``<dynamics>`` tag (0 when absent).
 
