@@ -149,12 +149,9 @@ class ReferenceISMPC(ISMPC):
 
     The QP is over (U, slacks) with every row (torque rows (15), the stability row (13), the soft
     state-limit rows), solved in one backend call (``config.solver`` through qpsolvers or a
-    direct backend); eq. (17), the fallback and the prediction are the library's.
+    direct backend); eq. (17), the fallback, the prediction and the disturbance estimate are the
+    library's (the per-sample evaluations of ``self.pitch`` see the same estimate ŵ).
     """
-
-    def __init__(self, robot, task, reference, config: ISMPCConfig) -> None:
-        super().__init__(robot, task, reference, config)
-        self._plain = PitchDynamics(robot)
 
     def _plan(self, t: float, state: RobotState) -> Plan:
         cfg, robot = self.config, self.robot
@@ -162,11 +159,11 @@ class ReferenceISMPC(ISMPC):
         q, nu = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
         c0, t0 = time.thread_time(), time.perf_counter()
         if self.previous is None:
-            aux = initial_auxiliary(self._plain, q, nu, N, dt)  # eq. (8), first iteration
+            aux = initial_auxiliary(self.pitch, q, nu, N, dt)  # eq. (8), first iteration
         else:
             aux = auxiliary_trajectory(q, nu, self.previous)  # eq. (8)
-        model = linearize_horizon(self._plain, aux, dt)  # eq. (9)
-        tail = terminal_pitch(self._plain, aux.q[N])  # eqs. (10)-(12)
+        model = linearize_horizon(self.pitch, aux, dt)  # eq. (9)
+        tail = terminal_pitch(self.pitch, aux.q[N])  # eqs. (10)-(12)
         m = self.task.dim
         h = np.empty((N, m))
         J = np.empty((N, m, robot.nv))

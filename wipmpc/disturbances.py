@@ -19,6 +19,7 @@ A scenario file may hold, every key optional::
     inertia_scale = 0.8
     com_offset = [0.01, 0.0, 0.0]   # [m] body frame
     wheel_radius_scale = 1.0
+    friction_scale = 1.0     # x the URDF's joint damping and friction (<dynamics>) in the plant
 
     [disturbances.payload]   # a mass in a hand that the controller does not know
     mass = 0.5               # [kg]
@@ -185,6 +186,7 @@ class Disturbances:
                 "inertia_scale": p.inertia_scale,
                 "com_offset_m": list(p.com_offset),
                 "wheel_radius_scale": p.wheel_radius_scale,
+                "friction_scale": p.friction_scale,
             },
             "noise": {"q_std": q_std.tolist(), "nu_std": nu_std.tolist()},
             "delay_steps": self.delay_steps,
@@ -222,6 +224,7 @@ def disturbances_from_table(tab: Table) -> Disturbances:
         for key in ("mass_scale", "inertia_scale", "wheel_radius_scale")
     }
     mismatch["com_offset"] = tuple(com)
+    mismatch["friction_scale"] = ck.bounded(mm, "friction_scale", 1.0, 0, ck.MAX_SCALE, SCALE_WHY, nonnegative=True)
     mm.finish()
     pl = tab.table("payload")
     payload_mass = ck.bounded(pl, "mass", 0.0, 0, ck.MAX_MASS, "a payload [kg]", nonnegative=True)
@@ -357,6 +360,7 @@ def with_overrides(
     inertia_scale: float | None = None,
     com_offset: tuple[float, float, float] | None = None,
     wheel_radius_scale: float | None = None,
+    friction_scale: float | None = None,
     noise: SensorNoise | None = None,
     delay_steps: int | None = None,
     seed: int | None = None,
@@ -373,6 +377,7 @@ def with_overrides(
         "--wheel-radius-scale": (wheel_radius_scale, lambda v: 0 < v <= 100, "a factor in (0, 100]"),
         "--delay": (delay_steps, lambda v: 0 <= v <= 10_000, "whole control steps in [0, 10000]"),
         "--seed": (seed, lambda v: 0 <= v <= 2**63 - 1, "a 64-bit seed ≥ 0"),
+        "--friction-scale": (friction_scale, lambda v: 0 <= v <= 100, "a factor in [0, 100]"),
     }
     from wipmpc.scenarios import checks as ck
 
@@ -386,6 +391,7 @@ def with_overrides(
         "inertia_scale": inertia_scale,
         "com_offset": com_offset,
         "wheel_radius_scale": wheel_radius_scale,
+        "friction_scale": friction_scale,
         "payload_mass": payload_kg,
         "payload_frame": payload_frame,
     }
@@ -406,6 +412,7 @@ def cli_overrides(
     inertia_scale: float | None = None,
     com_offset: str | None = None,
     wheel_radius_scale: float | None = None,
+    friction_scale: float | None = None,
     noise: str | None = None,
     delay: int | None = None,
     seed: int | None = None,
@@ -440,6 +447,7 @@ def cli_overrides(
         "mass_scale": mass_scale,
         "inertia_scale": inertia_scale,
         "wheel_radius_scale": wheel_radius_scale,
+        "friction_scale": friction_scale,
         "delay_steps": delay,
         "seed": seed,
     }

@@ -17,6 +17,7 @@ if TYPE_CHECKING:
     from wipmpc.ismpc.state_limits import StateLimits
     from wipmpc.problem import Problem
     from wipmpc.simulation import SimulationResult
+from wipmpc.robustness import estimate_summary
 
 
 def tracking_error(log: SimulationLog, transient_s: float) -> TrackingError:
@@ -100,6 +101,7 @@ def summarize(result: SimulationResult, problem: Problem, wall_s: float = math.n
         simulation_wall_s=float(wall_s),
         joint_limits=joints,
         criterion=verdict,
+        disturbance_estimate=estimate_summary(log),
     )
 
 

@@ -37,6 +37,10 @@ def write_outputs(run: RunResult, out: Path, plots: bool = True, video: bool = F
     written.append(figures.plot_tracking_and_torques(log, out / "tracking_torques.png", title))
     written.append(figures.plot_pitch(log, out / "pitch.png", title))
     written.append(strobe.plot_stroboscopic(log, out / "strobe.png", title))
+    if "disturbance" in log.extra:
+        from wipmpc.viz.estimate import plot_estimate
+
+        written.append(plot_estimate(log, out / "estimate.png", f"{title}: disturbance estimate"))
     limits = reported_limits(run.problem)
     written.append(
         joints.plot_joints(log, out / "joints.png", title, limits.q_a_lower, limits.q_a_upper, limits.v_a_max)

@@ -18,6 +18,7 @@ from wipmpc.ismpc.trust_region import DEFAULT_TRUST_REGION
 from wipmpc.references import REFERENCES, Reference
 from wipmpc.robot.description import Robot, load_robot
 from wipmpc.scenarios import checks
+from wipmpc.scenarios.estimator_schema import check_sizes as check_estimator_sizes
 from wipmpc.scenarios.schema import MPCSpec, Scenario
 from wipmpc.solvers import sparse_solvers
 from wipmpc.solvers.registry import check_solver
@@ -148,6 +149,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
                 where, f"[{section}] {key} needs {size} entries for this robot and task, got {len(value)}"
             )
     check_solver(mpc.solver, checks.where_of(scenario, "mpc.solver"))
+    check_estimator_sizes(scenario.estimator, robot.nv, where)
     if mpc.formulation == "sparse" and mpc.solver not in sparse_solvers():
         options = (scenario.origins.get(k) for k in ("mpc.formulation", "mpc.solver"))
         cli = [o for o in options if o and o != checks.OVERRIDE]
@@ -186,6 +188,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         trust_region_adaptive=mpc.trust_region_adaptive,
         heading=heading_settings(task, mpc),
         step_budget=step_budget(mpc),
+        estimator=scenario.estimator,
     )
     start = initial_state(robot, scenario)
     checks.check_initial_pitch(scenario, float(start.q[3]))

@@ -7,9 +7,10 @@ This is the one pipeline every front end uses (the CLI, the report, the studies,
 
 Overrides are the command line's options as keyword arguments: ``duration``, ``transient``,
 ``horizon``, ``dt``, ``solver``, ``formulation``, ``stability_constraint``, ``W_pitch``, ``plant``,
-``fall_pitch``, ``max_steps``, ``criterion`` (a :class:`~wipmpc.criterion.Criterion`) and the disturbances
+``fall_pitch``, ``max_steps``, ``criterion`` (a :class:`~wipmpc.criterion.Criterion`), ``estimator``
+(on/off) and the disturbances
 ``pushes``, ``payload_kg``, ``payload_frame``, ``mass_scale``, ``inertia_scale``, ``com_offset``,
-``wheel_radius_scale``, ``noise``, ``delay_steps``, ``seed``.
+``wheel_radius_scale``, ``friction_scale``, ``noise``, ``delay_steps``, ``seed``.
 """
 
 from __future__ import annotations
@@ -62,6 +63,7 @@ DISTURBANCE_OVERRIDES = (
     "inertia_scale",
     "com_offset",
     "wheel_radius_scale",
+    "friction_scale",
     "noise",
     "delay_steps",
     "seed",
@@ -116,7 +118,7 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = Non
     from wipmpc.solvers import sparse_solvers
 
     given = {k: v for k, v in overrides.items() if v is not None}
-    valid = {*SCENARIO_OVERRIDES, *DISTURBANCE_OVERRIDES, "criterion"}
+    valid = {*SCENARIO_OVERRIDES, *DISTURBANCE_OVERRIDES, "criterion", "estimator"}
     unknown = sorted(set(given) - valid)
     if unknown:
         raise UnknownNameError("override", unknown[0], sorted(valid))
@@ -139,6 +141,9 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = Non
         scenario = dataclasses.replace(scenario, origins={**scenario.origins, **origins})
     if "criterion" in given:
         scenario = dataclasses.replace(scenario, criterion=given["criterion"])
+    if "estimator" in given:  # on/off; the [estimator] section's other settings stay
+        estimator = dataclasses.replace(scenario.estimator, enabled=bool(given["estimator"]))
+        scenario = dataclasses.replace(scenario, estimator=estimator)
     rest = {k: v for k, v in given.items() if k in DISTURBANCE_OVERRIDES}
     if rest:
         scenario = dataclasses.replace(scenario, disturbances=with_overrides(scenario.disturbances, **rest))

@@ -95,6 +95,9 @@ class Summary:
         joint_limits: How the arm joints kept to their limits (see
             :func:`wipmpc.metrics.joint_limit_summary`).
         criterion: The acceptance criterion and its verdict.
+        disturbance_estimate: The controller's final estimate ŵ of the generalized disturbance
+            force and what it amounts to (:func:`wipmpc.robustness.estimate_summary`), or None
+            without the estimator.
         extra: Blocks added by extensions (written at the top level of summary.json).
     """
 
@@ -119,6 +122,7 @@ class Summary:
     simulation_wall_s: float
     joint_limits: dict[str, Any]
     criterion: Verdict
+    disturbance_estimate: dict[str, Any] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property

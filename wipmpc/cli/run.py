@@ -152,6 +152,9 @@ def option_label(key: str) -> str:
     help="QP formulation [default: the scenario's]; sparse uses piqp unless --solver (or the scenario) names another.",
 )
 @click.option("--video", is_flag=True, help="Also write animation.mp4.")
+@click.option(
+    "--estimator/--no-estimator", default=None, help="Disturbance estimation (offset-free) [default: the scenario's]."
+)
 @click.option("--no-plots", is_flag=True, help="Write the data only (summary, time series).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar or summary.")
 @click.option(
@@ -167,6 +170,7 @@ def option_label(key: str) -> str:
 @click.option("--inertia-scale", type=float, help="Plant link inertias = this x the controller's.")
 @click.option("--com-offset", metavar="X,Y,Z", help="Shift of the plant's body centre of mass [m], body frame.")
 @click.option("--wheel-radius-scale", type=float, help="Plant wheel radius = this x the controller's.")
+@click.option("--friction-scale", type=float, help="Plant joint damping and friction = this x the URDF's.")
 @click.option(
     "--noise",
     metavar="SCALE|Q,../NU,..",
@@ -188,6 +192,7 @@ def run(
     plant: str | None,
     formulation: str | None,
     video: bool,
+    estimator: bool | None,
     no_plots: bool,
     quiet: bool,
     **disturbance_options: object,
@@ -227,6 +232,7 @@ def run(
             criterion=None if criterion is None else parse_criterion(criterion, "--criterion"),
             plant=plant,
             formulation=formulation,
+            estimator=estimator,
             **cli_overrides(**disturbance_options),  # type: ignore[arg-type]
         )
     if not quiet:

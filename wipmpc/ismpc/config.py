@@ -8,11 +8,13 @@ import numpy as np
 
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.budget import StepBudget
+from wipmpc.ismpc.estimator import EstimatorConfig
 from wipmpc.ismpc.heading import HeadingSettings
 from wipmpc.ismpc.state_limits import StateLimits
 from wipmpc.ismpc.task_reference import ReferenceLimits
 
 FORMULATIONS = ("condensed", "sparse")
+DEFAULT_ESTIMATOR = EstimatorConfig()  # offset-free by default (docs/ROBUSTNESS.md)
 DEFAULT_SOLVER = "daqp"  # exact, iteration-limited (quadprog can cycle on degenerate QPs); docs/PERFORMANCE.md
 
 
@@ -49,6 +51,8 @@ class ISMPCConfig:
         heading: The heading-aware term for targets behind (:mod:`wipmpc.ismpc.heading`).
         step_budget: Per-step CPU-time budget and solver iteration limit (:mod:`wipmpc.ismpc.budget`;
             the fast path only: the reference path is the unbounded oracle).
+        estimator: The disturbance estimator for offset-free tracking (:mod:`wipmpc.ismpc.estimator`,
+            on by default), or None for the model as it is.
     """
 
     horizon: int = 25
@@ -70,6 +74,7 @@ class ISMPCConfig:
     trust_region_adaptive: bool = True
     heading: HeadingSettings = field(default_factory=HeadingSettings)
     step_budget: StepBudget = field(default_factory=StepBudget)
+    estimator: EstimatorConfig | None = DEFAULT_ESTIMATOR
 
     def __post_init__(self) -> None:
         if self.formulation not in FORMULATIONS:
@@ -100,6 +105,7 @@ class ISMPCConfig:
         trust_region_adaptive: bool = True,
         heading: HeadingSettings | None = None,
         step_budget: StepBudget | None = None,
+        estimator: EstimatorConfig | None = DEFAULT_ESTIMATOR,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -127,4 +133,5 @@ class ISMPCConfig:
             trust_region_adaptive=bool(trust_region_adaptive),
             heading=heading or HeadingSettings(),
             step_budget=step_budget or StepBudget(),
+            estimator=estimator,
         )

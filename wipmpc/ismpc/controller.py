@@ -29,6 +29,7 @@ from wipmpc.errors import ConfigError
 from wipmpc.ismpc.budget import set_iteration_limit, stability_projection
 from wipmpc.ismpc.condensed import CondensedQPBuilder, StageData
 from wipmpc.ismpc.config import ISMPCConfig
+from wipmpc.ismpc.estimator import make_estimator
 from wipmpc.ismpc.heading import heading_of_step
 from wipmpc.ismpc.prediction import (
     HorizonModel,
@@ -74,6 +75,8 @@ class Plan:
         slack: Slacks of the soft state limits (zero when every limit holds in the prediction).
         qp_factory: Returns the step's QP (see :attr:`qp`).
         qp_solution: The solution in :attr:`qp`'s variables.
+        disturbance: The estimate ŵ of the generalized disturbance force in the model of this step
+            (:mod:`wipmpc.ismpc.estimator`), or None without the estimator.
     """
 
     t: float
@@ -89,6 +92,7 @@ class Plan:
     slack: np.ndarray
     qp_factory: Callable[[], QP] = field(repr=False, compare=False)
     qp_solution: np.ndarray | None = field(default=None, repr=False, compare=False)
+    disturbance: np.ndarray | None = field(default=None, compare=False)
 
     @functools.cached_property
     def qp(self) -> QP:
@@ -142,6 +146,7 @@ class ISMPC:
         self._last_plan: Plan | None = None
         self._trust = TrustRegion(config.trust_region, config.trust_region_adaptive, config.W_u)
         self._shaper = ShapedReference(config.K, config.dt, config.reference_limits)
+        self.estimator = make_estimator(robot, config.estimator)  # offset-free: ŵ enters self.pitch
 
     @property
     def qp_failures(self) -> int:
@@ -179,6 +184,9 @@ class ISMPC:
         self._qp_failures = 0
         self._overruns = 0
         self._last_plan = None
+        if self.estimator is not None:
+            self.estimator.reset()
+            self.pitch.set_disturbance(None)
 
     def step(self, t: float, state: RobotState) -> np.ndarray:
         """Computes the torques to apply over [t, t + δ) [N·m], in τ order (wheels, then q_a)."""
@@ -191,6 +199,9 @@ class ISMPC:
         prediction is no linearization point, so the next step restarts from zero inputs
         (footnote 2), and a non-finite torque is replaced by zero and counted as a QP failure.
         """
+        if self.estimator is not None:  # ŵ from the last interval, into eqs. (9), (10)-(13), (15), (17)
+            w = self.estimator.update(t, state, self._last_plan)
+            self.pitch.set_disturbance(w, self.estimator.friction_estimate)
         memory = {} if self._previous is None else self._previous.memory
         self._trust.load(memory.get("trust_region"))
         self._shaper.load(memory.get("shaped_reference"))
@@ -348,6 +359,7 @@ class ISMPC:
             qp_solution=qp_solution,
             model=model,
             slack=slack,
+            disturbance=None if self.estimator is None else self.pitch.w.copy(),
         )
         self._last_plan = plan
         return plan

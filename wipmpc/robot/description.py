@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from wipmpc.errors import ConfigError, UnknownNameError
+from wipmpc.robot.joint_dynamics import JointFriction, joint_friction, model_friction_flag
 from wipmpc.robot.urdf_quirks import (
     UrdfInfo,
     check_finite_model,
@@ -46,6 +47,8 @@ class JointMap:
         torque_limits: Overrides of τ_M by joint name [N·m] (the fix for a URDF's placeholder efforts).
         velocity_limits: Overrides of the URDF's <limit velocity> by joint name [rad/s].
         source: The map file, for messages.
+        model_joint_friction: Whether the controller models the URDF's joint damping and friction
+            (else only the plants apply them and the disturbance estimator must absorb them).
     """
 
     urdf_path: Path
@@ -59,6 +62,7 @@ class JointMap:
     torque_limits: dict[str, float] | None = None
     source: str = "<code>"
     velocity_limits: dict[str, float] | None = None
+    model_joint_friction: bool = True
 
 
 def builtin_robots() -> list[str]:
@@ -125,6 +129,7 @@ def joint_map_from_dict(raw: dict, base_dir: Path, where: str) -> JointMap:
     """Validates a joint map given as a dictionary (a TOML table)."""
     known = {"urdf", "wheels", "actuated", "hands", "locked", "wheel_radius", "half_track"}
     known |= {"torque_limits", "velocity_limits"}
+    known |= {"model_joint_friction"}
     for key in raw:
         if key not in known:
             raise ConfigError(where, f"unknown key '{key}'; valid: {', '.join(sorted(known))}")
@@ -179,6 +184,7 @@ def joint_map_from_dict(raw: dict, base_dir: Path, where: str) -> JointMap:
         torque_limits=limits,
         source=where,
         velocity_limits=speeds,
+        model_joint_friction=model_friction_flag(raw, where),
     )
 
 
@@ -211,6 +217,8 @@ class Robot:
         source: The joint-map file.
         urdf_path: The URDF file the model was built from.
         locked: Every locked joint of the URDF with its value [rad or m].
+        friction: Damping and Coulomb friction of the wheels and q_a from the URDF
+            (:mod:`wipmpc.robot.joint_dynamics`), or None for none.
     """
 
     model: Any  # pinocchio.Model (pinocchio has no type information)
@@ -236,6 +244,7 @@ class Robot:
     source: str
     urdf_path: Path
     locked: dict[str, float]
+    friction: JointFriction | None = None
 
     @property
     def nq(self) -> int:
@@ -490,4 +499,5 @@ def build_robot(jm: JointMap) -> Robot:
         source=where,
         urdf_path=jm.urdf_path,
         locked=locked_values,
+        friction=joint_friction(model, jm.urdf_path, list(actuator_joints), jm.model_joint_friction),
     )

@@ -15,9 +15,11 @@ from typing import Any
 from wipmpc.criterion import Criterion, criterion_from_table, default_criterion
 from wipmpc.disturbances import Disturbances, disturbances_from_table
 from wipmpc.errors import ConfigError, UnknownNameError
+from wipmpc.ismpc.estimator import EstimatorConfig
 from wipmpc.plants import PLANTS
 from wipmpc.references import REFERENCE_TYPES
 from wipmpc.scenarios import checks as ck
+from wipmpc.scenarios.estimator_schema import estimator_from_table
 from wipmpc.tasks import TASKS
 
 SCENARIO_DIR = Path(__file__).parent / "data"
@@ -258,6 +260,7 @@ class Scenario:
     state_limits: StateLimitsSpec = StateLimitsSpec()
     disturbances: Disturbances = field(default_factory=Disturbances)
     criterion: Criterion | None = None
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
 
     def acceptance(self) -> Criterion:
         """The ``[criterion]`` of the file, or the default of its task and reference."""
@@ -455,6 +458,7 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
 
     disturbances = disturbances_from_table(top.table("disturbances"))
     criterion = criterion_from_table(top.table("criterion"), None)
+    estimator = estimator_from_table(top.table("estimator"))
 
     top.finish()
     return Scenario(
@@ -470,4 +474,5 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         state_limits=limits,
         disturbances=disturbances,
         criterion=criterion,
+        estimator=estimator,
     )

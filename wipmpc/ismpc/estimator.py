@@ -1,0 +1,239 @@
+"""Disturbance estimation for offset-free IS-MPC (Pannocchia & Rawlings 2003; Maeder, Borrelli & Morari 2009).
+
+The controller's model (2) is extended with a constant generalized force w (one entry per ν
+coordinate: [N] on v, [N·m] on ω, v_φ and v_a):
+
+    M(q) ν̇ + c(q, ν) = E τ + w                                          (2')
+
+w collects whatever the model lacks: a CoM offset or an unknown payload (gravity moments on the
+pitch and the arm joints), friction, a mass error. A random-walk Kalman filter estimates it from
+the measured state; the controller puts the estimate into its model (:meth:`PitchDynamics.set_disturbance`),
+hence into α and f̄_η of the prediction (9), the pitch equilibrium φ* and the target of the
+stability constraint (13), and the torque map τ = Ψ⁻¹(u − α) of eqs. (15)/(17): the part of w
+that E can cancel (the actuated rows) is compensated by the torques, the part it cannot (nᵀw,
+the moment about the axle) tilts φ*. A constant w then leaves no steady tracking error.
+
+The measurement over a control interval [t_k, t_{k+1}) with τ_k held is the residual of (2')
+integrated by the trapezoidal rule,
+
+    y_k = M̄ (ν_{k+1} − ν_k)/Δt + c̄ − E τ_k,   M̄ = (M_k + M_{k+1})/2,   c̄ = (c_k + c_{k+1})/2,
+
+with c including the modelled joint friction. Each entry of w is an independent random walk
+(variance Q per step) measured with noise R: P⁻ = P + Q, K = P⁻/(P⁻ + R), ŵ ← ŵ + K (y − ŵ),
+P ← (1 − K) P⁻. The steady gain is K∞ ≈ √(Q/R) for Q ≪ R: the defaults give K∞ ≈ 0.095, a time
+constant δ/K∞ ≈ 0.2 s at δ = 0.02 s. With a measurement latency of d steps the measured states
+lag the torques; ``delay_steps = d`` pairs them with the torque applied d steps earlier.
+
+Joint friction that the model lacks (``model_joint_friction = false``, or a URDF that is wrong) is
+no constant: it follows the joint velocities. With ``friction = true`` (by default: when the joint
+map says ``model_joint_friction = false``) the filter
+also estimates a correction (Δb_j, Δτ_c,j) of each actuated joint's damping and Coulomb friction
+(:mod:`wipmpc.robot.joint_dynamics`): the residual is linear in θ = (w, Δb, Δτ_c),
+
+    y = H(ν̄) θ,   H = [I, −G_jᵀ diag(v_j), −G_jᵀ diag(tanh(v_j/ε))],   v_j = G_j ν̄,
+
+(G_j: the rows of G_pin of the wheels and q_a, ν̄ the interval's mean velocity), and a Kalman
+filter with the full covariance of θ estimates it. The corrected friction enters the model like
+the URDF's, so α follows the velocities along the horizon; w is what is left. It is not on
+otherwise: inertia errors and latency leak into Δb, Δτ_c (measured: a 2-kg payload or ×0.7 masses
+track 2-8 times worse with it), so a model that claims its friction keeps it.
+"""
+
+from __future__ import annotations
+
+import collections
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix
+from wipmpc.robot.description import Robot
+from wipmpc.robot.joint_dynamics import FRICTION_SMOOTHING_RAD_S, JointFriction, friction_in_reduced
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Settings of the disturbance estimator (the ``[estimator]`` section of a scenario).
+
+    Attributes:
+        enabled: Whether the controller estimates and compensates w.
+        process_noise: Q, variance of each entry's random walk per control step
+            ([N²] or [(N·m)²]), one number or one per ν entry.
+        measurement_noise: R, variance of the measured residual y, one number or one per ν entry.
+        initial_covariance: P₀, variance of the initial estimate ŵ = 0, one number or one per ν entry.
+        delay_steps: The measurement latency in control steps, if known: the residual of an
+            interval then pairs the measured states with the torque applied that many steps before.
+        friction: Whether to estimate corrections of the joints' damping and Coulomb friction too;
+            None: exactly when the joint map does not model the URDF's (``model_joint_friction = false``).
+        friction_process_noise: Variance of their random walk per step [(N·m·s/rad)², (N·m)²].
+        friction_initial_covariance: Variance of their initial value 0.
+    """
+
+    enabled: bool = True
+    process_noise: float | tuple[float, ...] = 1e-2
+    measurement_noise: float | tuple[float, ...] = 1.0
+    initial_covariance: float | tuple[float, ...] = 0.05
+    delay_steps: int = 0
+    friction: bool | None = None
+    friction_process_noise: float = 1e-6
+    friction_initial_covariance: float = 0.25
+
+    def arrays(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Q, R, P₀) as arrays of size ``nv`` (scalars broadcast)."""
+        Q, R, P0 = (np.broadcast_to(np.asarray(v, dtype=float), (nv,)).copy() for v in self._values())
+        return Q, R, P0
+
+    def _values(self) -> tuple:
+        return self.process_noise, self.measurement_noise, self.initial_covariance
+
+
+def kalman_random_walk(
+    w: np.ndarray, P: np.ndarray, y: np.ndarray, Q: np.ndarray, R: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """One step of the elementwise Kalman filter of a random walk measured directly: (ŵ⁺, P⁺)."""
+    P_prior = P + Q
+    K = P_prior / (P_prior + R)
+    return w + K * (y - w), (1.0 - K) * P_prior
+
+
+def steady_gain(Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """K∞ of :func:`kalman_random_walk`: the root of K² R = Q (1 − K), elementwise."""
+    Q, R = np.asarray(Q, dtype=float), np.asarray(R, dtype=float)
+    P_prior = 0.5 * (Q + np.sqrt(Q * Q + 4.0 * Q * R))  # P⁻ = P + Q with P = (1 − K) P⁻
+    return P_prior / (P_prior + R)
+
+
+class DisturbanceEstimator:
+    """Estimates the generalized disturbance force w of eq. (2') from consecutive measured states.
+
+    Args:
+        robot: The controller's robot model (friction included when the joint map models it).
+        config: Q, R, P₀.
+    """
+
+    def __init__(self, robot: Robot, config: EstimatorConfig) -> None:
+        self.robot = robot
+        self.config = config
+        self.Q, self.R, self.P0 = config.arrays(robot.nv)
+        self.E = actuation_matrix(robot)
+        # |ŵ| ≤ |E| τ_M entrywise: the largest generalized force the motors could exert on each
+        # coordinate. A larger estimate could not be compensated anyway; the bound keeps a filter
+        # that a latency or a fall drives away from running off (measured: 550 N on v).
+        self.w_max = np.abs(self.E) @ robot.tau_limit
+        friction = robot.friction
+        self._friction = friction if friction is not None and friction.modeled and not friction.is_zero else None
+        self._data = robot.model.createData()
+        # the actuated joints (wheels, q_a): their Pinocchio velocity rows G_j of G_pin
+        self._joints = np.array([int(np.flatnonzero(robot.B_pin[:, k])[0]) for k in range(robot.n_u)])
+        self._G_j = robot.G_pin[self._joints]
+        self._eps = friction.smoothing_rad_s if friction is not None else FRICTION_SMOOTHING_RAD_S
+        f_on = config.friction if config.friction is not None else friction is not None and not friction.modeled
+        self.estimates_friction = bool(f_on)
+        n_f = 2 * robot.n_u if self.estimates_friction else 0
+        self._Q_theta = np.r_[self.Q, np.full(n_f, config.friction_process_noise)]
+        self._P0_theta = np.diag(np.r_[self.P0, np.full(n_f, config.friction_initial_covariance)])
+        self.reset()
+
+    def reset(self) -> None:
+        """Forgets the estimate: ŵ = 0, P = P₀."""
+        self.w = np.zeros(self.robot.nv)
+        self.P = self.P0.copy()
+        self.theta = np.zeros(self._Q_theta.size)  # (w, Δb, Δτ_c) when friction is estimated
+        self.P_theta = self._P0_theta.copy()
+        self.updates = 0
+        self._cache: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._torques: collections.deque = collections.deque(maxlen=self.config.delay_steps + 1)
+
+    def _terms(self, q: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(M, c) of eq. (2) at (q, ν), c with the modelled friction; reused for the same state."""
+        if self._cache is not None and np.array_equal(self._cache[0], q) and np.array_equal(self._cache[1], nu):
+            return self._cache[2], self._cache[3]
+        robot = self.robot
+        q_pin = robot.pin_configuration(q)
+        M_pin = pin.crba(robot.model, self._data, q_pin)
+        M_pin = np.triu(M_pin) + np.triu(M_pin, 1).T
+        M = robot.G_pin.T @ M_pin @ robot.G_pin
+        c = robot.G_pin.T @ pin.nonLinearEffects(robot.model, self._data, q_pin, robot.G_pin @ nu)
+        c = c + friction_in_reduced(self._friction, robot.G_pin, nu)
+        self._cache = (q.copy(), nu.copy(), M, c)
+        return M, c
+
+    def residual(self, q0: np.ndarray, nu0: np.ndarray, tau: np.ndarray, q1: np.ndarray, nu1: np.ndarray, dt: float):
+        """y = M̄ (ν₁ − ν₀)/Δt + c̄ − E τ: the generalized force the model missed over the interval."""
+        M0, c0 = self._terms(q0, nu0)
+        M1, c1 = self._terms(q1, nu1)
+        return 0.5 * (M0 + M1) @ ((nu1 - nu0) / dt) + 0.5 * (c0 + c1) - self.E @ tau
+
+    def update(self, t: float, state: RobotState, previous_plan: Any | None) -> np.ndarray:
+        """Folds in the interval since ``previous_plan`` (its state x^k, torque and time); returns ŵ.
+
+        Without a previous plan (first step, after a reset), or when a state is not finite, the
+        estimate is kept as it is.
+        """
+        if previous_plan is None:
+            return self.w
+        q1, nu1 = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
+        q0, nu0 = previous_plan.prediction.q[0], previous_plan.prediction.nu[0]
+        dt = float(t) - float(previous_plan.t)
+        finite = np.all(np.isfinite(q1)) and np.all(np.isfinite(nu1)) and np.all(np.isfinite(q0))
+        if not (dt > 0.0 and finite and np.all(np.isfinite(nu0))):
+            return self.w
+        self._torques.append(np.asarray(previous_plan.tau, dtype=float))
+        if len(self._torques) < self._torques.maxlen:  # the torque behind these states is not known yet
+            return self.w
+        y = self.residual(q0, nu0, self._torques[0], q1, nu1, dt)
+        if not np.all(np.isfinite(y)):
+            return self.w
+        if self.estimates_friction:
+            self._update_with_friction(y, 0.5 * (nu0 + nu1))
+        else:
+            self.w, self.P = kalman_random_walk(self.w, self.P, y, self.Q, self.R)
+        self.w = np.clip(self.w, -self.w_max, self.w_max)
+        if self.estimates_friction:
+            self.theta[: self.robot.nv] = self.w
+        self.updates += 1
+        return self.w
+
+    def regressor(self, nu: np.ndarray) -> np.ndarray:
+        """H(ν) of y = H θ, θ = (w, Δb, Δτ_c), shape (nv, nv + 2 n_u)."""
+        v = self._G_j @ nu
+        GT = self._G_j.T
+        return np.hstack([np.eye(self.robot.nv), -GT * v, -GT * np.tanh(v / self._eps)])
+
+    def _update_with_friction(self, y: np.ndarray, nu_mean: np.ndarray) -> None:
+        H = self.regressor(nu_mean)
+        P = self.P_theta + np.diag(self._Q_theta)
+        PHt = P @ H.T
+        S = H @ PHt + np.diag(self.R)
+        K = np.linalg.solve(S, PHt.T).T
+        self.theta = self.theta + K @ (y - H @ self.theta)
+        P = P - K @ PHt.T
+        self.P_theta = 0.5 * (P + P.T)
+        self.w = self.theta[: self.robot.nv].copy()
+        self.P = np.diag(self.P_theta)[: self.robot.nv].copy()
+
+    @property
+    def friction_estimate(self) -> JointFriction | None:
+        """The joints' friction as estimated (the URDF's modelled values + the corrections, ≥ 0).
+
+        None when friction is not estimated (the model keeps the URDF's).
+        """
+        if not self.estimates_friction:
+            return None
+        robot, n_u = self.robot, self.robot.n_u
+        damping = np.zeros(robot.model.nv) if self._friction is None else self._friction.damping.copy()
+        coulomb = np.zeros(robot.model.nv) if self._friction is None else self._friction.coulomb.copy()
+        damping[self._joints] = np.maximum(damping[self._joints] + self.theta[robot.nv : robot.nv + n_u], 0.0)
+        coulomb[self._joints] = np.maximum(coulomb[self._joints] + self.theta[robot.nv + n_u :], 0.0)
+        names = robot.actuator_names
+        by_joint = {n: (float(damping[j]), float(coulomb[j])) for n, j in zip(names, self._joints)}
+        return JointFriction(damping, coulomb, by_joint, modeled=True, smoothing_rad_s=self._eps)
+
+
+def make_estimator(robot: Robot, config: EstimatorConfig | None) -> DisturbanceEstimator | None:
+    """The estimator of ``config``, or None when it is absent or disabled."""
+    if config is None or not config.enabled:
+        return None
+    return DisturbanceEstimator(robot, config)
