@@ -17,15 +17,10 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
-from wipmpc.disturbances import with_overrides
-from wipmpc.metrics import summarize
-from wipmpc.problem import build_problem
 from wipmpc.robot.description import DATA_DIR
 from wipmpc.robot.joint_dynamics import write_with_joint_dynamics
+from wipmpc.run import run_scenario
 from wipmpc.scenarios.schema import load_scenario
-from wipmpc.simulation import make_plant, simulate
 
 WHEELS = ("right_wheel_joint", "left_wheel_joint")
 ARMS = ("right_shoulder_pitch_joint", "right_elbow_joint", "left_shoulder_pitch_joint", "left_elbow_joint")
@@ -51,22 +46,10 @@ MISMATCHES: dict[str, tuple[dict, tuple[float, float, bool] | None]] = {
 
 def run_one(scenario_name: str, plant: str, estimator: bool, mismatch: dict, robot_file: Path | None) -> dict:
     """One closed-loop run; returns status, RMS after the transient and the final estimate."""
-    scenario = load_scenario(scenario_name).with_overrides(simulation={"plant": plant})
-    scenario = dataclasses.replace(
-        scenario,
-        estimator=dataclasses.replace(scenario.estimator, enabled=estimator),
-        disturbances=with_overrides(scenario.disturbances, **mismatch),
-    )
+    scenario = load_scenario(scenario_name)
     if robot_file is not None:
         scenario = dataclasses.replace(scenario, robot=str(robot_file))
-    problem = build_problem(scenario)
-    plant_obj = make_plant(problem)
-    try:
-        with np.errstate(all="ignore"):
-            result = simulate(problem, plant=plant_obj)
-    finally:
-        plant_obj.close()
-    s = summarize(result, scenario.name, scenario.simulation.transient, True)
+    s = run_scenario(scenario, plant=plant, estimator=estimator, **mismatch).summary.to_dict()
     est = s.get("disturbance_estimate") or {}
     return {
         "status": s["status"],
@@ -121,7 +104,7 @@ def main() -> None:
 
 
 def _cell(r: dict, bound: float | None) -> str:
-    if r["status"] != "ok":
+    if r["status"] not in ("ok", "off-track"):  # the bound here is nominal + 5 mm, not the scenario's criterion
         return f"**{r['status']}**"
     mm = 1e3 * r["rms_m"]
     ok = bound is not None and r["rms_m"] <= bound

@@ -106,18 +106,10 @@ def summarize(result: SimulationResult, problem: Problem, wall_s: float = math.n
 
 
 def reported_limits(problem: Problem) -> StateLimits:
-    """The joint and speed limits a run is measured against.
+    """The joint and speed limits a run is measured against (:func:`wipmpc.problem.measured_limits`)."""
+    from wipmpc.problem import measured_limits
 
-    The scenario's [state_limits] values (URDF limits unless overridden), also when the controller
-    runs without them (``enabled = false``).
-    """
-    from wipmpc.problem import state_limits
-
-    scenario = problem.scenario
-    on = dataclasses.replace(scenario, state_limits=dataclasses.replace(scenario.state_limits, enabled=True))
-    limits = state_limits(problem.robot, on)
-    assert limits is not None  # enabled
-    return limits
+    return measured_limits(problem.robot, problem.scenario)
 
 
 def joint_limit_summary(

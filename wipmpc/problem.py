@@ -192,12 +192,20 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     )
     start = initial_state(robot, scenario)
     checks.check_initial_pitch(scenario, float(start.q[3]))
-    limits = config.state_limits or state_limits(robot, _limits_on(scenario))
+    limits = config.state_limits or measured_limits(robot, scenario)
     checks.check_posture(scenario, robot.actuated_names, start.q[4:], limits.q_a_lower, limits.q_a_upper)
     return Problem(scenario, robot, task, reference, config, start)
 
 
-def _limits_on(scenario: Scenario) -> Scenario:
+def measured_limits(robot: Robot, scenario: Scenario) -> StateLimits:
+    """The joint and speed limits a run is checked and measured against.
+
+    The scenario's [state_limits] values (URDF limits unless overridden), also when the controller
+    runs without them (``enabled = false``).
+    """
     import dataclasses
 
-    return dataclasses.replace(scenario, state_limits=dataclasses.replace(scenario.state_limits, enabled=True))
+    on = dataclasses.replace(scenario, state_limits=dataclasses.replace(scenario.state_limits, enabled=True))
+    limits = state_limits(robot, on)
+    assert limits is not None  # enabled
+    return limits

@@ -93,3 +93,17 @@ def test_reduced_qp_through_its_dual():
     qp = QP(qp.H, qp.g, np.vstack([qp.G, qp.G[:1]]), np.r_[qp.h, qp.h[:1]], qp.A, qp.b)
     R = lapack.dpotrf(qp.H, lower=0, clean=1)[0]
     assert not dual_of_reduced(qp, R, ws).ok
+
+
+def test_constraint_generation_starts_no_round_past_its_deadline():
+    """A QP that needs several rounds: with the deadline already passed the call stops, unanswered."""
+    import time
+
+    rng = np.random.default_rng(11)
+    qp = _random_qp(rng, 30, 80, 0.1)  # many active rows: more than one round
+    lazy = LazyRowsWorkspace(make_workspace("daqp"))
+    assert lazy.solve(qp).ok and lazy.rounds > 1
+    lazy = LazyRowsWorkspace(make_workspace("daqp"))
+    lazy.deadline_cpu_s = time.thread_time() - 1.0
+    result = lazy.solve(qp)
+    assert not result.ok and result.status == "over budget" and lazy.rounds == 1

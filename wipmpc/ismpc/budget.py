@@ -8,8 +8,12 @@ If the budget is spent before the solve (linearization and build took it) the so
 and the step falls back on the previous plan shifted by one sample (eq. 8's auxiliary inputs)
 projected on the stability constraint (13), so the applied input still keeps the pitch bounded
 (the row holds exactly; torque limits are then only met through the saturation of eq. 17), as
-does a failed solve. A solve that ends over the budget keeps its solution: the time is spent
-either way. Every step over budget is counted (``ISMPC.overruns``).
+does a failed solve. Constraint generation (:class:`~wipmpc.solvers.lazy.LazyRowsWorkspace`)
+starts no new round once the budget is spent, and the step falls back the same way (not on the
+first step after a reset, which carries one-off set-up work); a backend call already running is
+not interrupted, so a step can exceed its budget by one call (bounded by the iteration limit). A
+solve that ends over the budget keeps its solution. Every step over budget is counted
+(``ISMPC.overruns``).
 """
 
 from __future__ import annotations

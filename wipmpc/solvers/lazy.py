@@ -17,6 +17,8 @@ reduced QP itself. :attr:`LazyRowsWorkspace.backend_calls` counts the backend's 
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import scipy.sparse
 from scipy.linalg import lapack
@@ -26,6 +28,9 @@ from wipmpc.solvers.backend import QPBackend, QPResult
 from wipmpc.solvers.registry import dense
 
 _FEASIBILITY_TOL = 1e-9
+#: The dual route is taken up to max(this, n / 4) generated rows; beyond, the dual QP (dense,
+#: m × m) costs more than the reduced primal one.
+_DUAL_MIN_ROWS = 8
 
 
 class LazyRowsWorkspace(QPBackend):
@@ -46,6 +51,9 @@ class LazyRowsWorkspace(QPBackend):
         self.backend_calls = 0  # calls of the inner backend since construction
         self.solves = 0  # calls of solve() since construction
         self._factor: tuple[np.ndarray | None] | None = None
+        #: CPU time (``time.thread_time``) after which no further round is started: the caller's
+        #: step budget (None: none). A call stopped by it returns "over budget".
+        self.deadline_cpu_s: float | None = None
 
     def solve(self, qp: QP, warm_start: np.ndarray | None = None) -> QPResult:
         """Solves ``qp`` by constraint generation over the rows of G."""
@@ -70,7 +78,7 @@ class LazyRowsWorkspace(QPBackend):
             sub = QP(H=qp.H, g=qp.g, G=G_sub, h=qp.h[rows], A=qp.A, b=qp.b, lb=qp.lb, ub=qp.ub)
             result = self._solve_reduced(sub, warm_start)
             if not result.ok:
-                if rows.size == m:
+                if rows.size == m or result.status == "over budget":
                     return result
                 self._active.pop(key, None)
                 self.rounds += 1
@@ -81,6 +89,8 @@ class LazyRowsWorkspace(QPBackend):
             new = np.setdiff1d(violated, rows, assume_unique=True)
             if new.size == 0:  # feasible, or violating only rows the solver saw (its tolerance)
                 break
+            if self.deadline_cpu_s is not None and time.thread_time() > self.deadline_cpu_s:
+                return QPResult(None, "over budget")  # the candidate violates rows: not an answer
             rows = np.union1d(rows, new)
         z = np.zeros(m)
         if result.z is not None:
@@ -107,7 +117,7 @@ class LazyRowsWorkspace(QPBackend):
                 result = equality_constrained_minimizer(qp, R)
                 if result.ok:
                     return result
-            else:
+            elif qp.G.shape[0] <= max(_DUAL_MIN_ROWS, qp.H.shape[0] // 4):  # few rows: the dual is small
                 self.backend_calls += 1
                 result = dual_of_reduced(qp, R, self.inner)
                 if result.ok:
@@ -136,7 +146,12 @@ def dual_of_reduced(qp: QP, R: np.ndarray, inner: QPBackend) -> QPResult:
     if not np.all(np.isfinite(S)) or np.any(diag <= 0.0):  # non-finite data: a diverged model, no dual
         return QPResult(None, "dual not positive definite")
     scale = 1.0 / np.sqrt(diag)  # rows of C normalized: the conditioning that measures dependence
-    if np.linalg.cond(scale[:, None] * S * scale[None, :]) > 1e10:
+    S_n = scale[:, None] * S * scale[None, :]
+    L, info = lapack.dpotrf(S_n, lower=0, clean=1)
+    if info != 0:
+        return QPResult(None, "dual not positive definite")
+    rcond, info = lapack.dpocon(L, float(np.abs(S_n).sum(axis=0).max()))  # LAPACK's 1-norm estimate
+    if info != 0 or rcond < 1e-10:
         return QPResult(None, "dual not positive definite")
     m = C.shape[0]
     lb = np.r_[np.full(me, -np.inf), np.zeros(m - me)]
