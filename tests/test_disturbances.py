@@ -11,8 +11,9 @@ import pinocchio as pin
 import pytest
 from click.testing import CliRunner
 
+from wipmpc.cli.disturbance_options import parse_push_option
 from wipmpc.cli.main import main
-from wipmpc.disturbances import Disturbances, Push, SensorNoise, parse_push_option
+from wipmpc.disturbances import Disturbances, Push, SensorNoise
 from wipmpc.dynamics.reduced_model import dynamics_terms
 from wipmpc.errors import ConfigError
 from wipmpc.plants.reduced import ReducedModelPlant

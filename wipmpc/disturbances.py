@@ -1,8 +1,9 @@
 """Disturbances of a run: pushes, model mismatch and payload, sensor noise and delay (data only).
 
 A :class:`Disturbances` is part of a scenario (its ``[disturbances]`` section, read by
-:func:`disturbances_from_table`) and can be changed from the command line
-(:func:`with_overrides`). :func:`wipmpc.simulation.simulate` applies the pushes through
+:func:`wipmpc.scenarios.disturbances_schema.disturbances_from_table`) and can be changed from the
+command line (:mod:`wipmpc.cli.disturbance_options`, then :func:`with_overrides`).
+:func:`wipmpc.simulation.simulate` applies the pushes through
 ``Plant.set_external_force`` and the sensing between plant and controller; the plant is built on
 the perturbed model (:func:`wipmpc.simulation.make_plant`).
 
@@ -46,7 +47,7 @@ from wipmpc.errors import ConfigError
 from wipmpc.robot.perturbation import ModelPerturbation
 
 if TYPE_CHECKING:
-    from wipmpc.scenarios.schema import Table
+    pass
 
 DIRECTIONS = ("forward", "backward", "left", "right")
 NOISE_WHY = "standard deviations [m, rad, m/s, rad/s] or their scale"
@@ -199,157 +200,6 @@ class Disturbances:
 # Parsing: the [disturbances] section of a scenario file and the `wipmpc run` options.
 
 
-def disturbances_from_table(tab: Table) -> Disturbances:
-    """Validates a ``[disturbances]`` table (see the module docstring); unknown keys are errors."""
-    from wipmpc.scenarios import checks as ck
-
-    seed = ck.bounded(tab, "seed", 0, 0, ck.MAX_SEED, "a 64-bit seed", integer=True, nonnegative=True)
-    delay = ck.bounded(tab, "delay_steps", 0, 0, ck.MAX_DELAY_STEPS, "whole control steps", integer=True)
-    noise = SensorNoise()
-    if tab.has("noise"):
-        if isinstance(tab.raw["noise"], dict):
-            nt = tab.table("noise")
-            noise = SensorNoise(
-                scale=ck.bounded(nt, "scale", 0.0, 0, ck.MAX_SCALE, NOISE_WHY, nonnegative=True),
-                q_std=_tuple_or_number(ck.bounded(nt, "q", None, 0, 10.0, NOISE_WHY, many=True, nonnegative=True)),
-                nu_std=_tuple_or_number(ck.bounded(nt, "nu", None, 0, 10.0, NOISE_WHY, many=True, nonnegative=True)),
-            )
-            nt.finish()
-        else:
-            noise = SensorNoise(scale=ck.bounded(tab, "noise", None, 0, ck.MAX_SCALE, NOISE_WHY, nonnegative=True))
-    mm = tab.table("mismatch")
-    com = ck.bounded(mm, "com_offset", [0.0, 0.0, 0.0], -1.0, 1.0, COM_WHY, many=True, size=3, allow_scalar=False)
-    mismatch = {
-        key: ck.bounded(mm, key, 1.0, 0, ck.MAX_SCALE, SCALE_WHY, positive=True)
-        for key in ("mass_scale", "inertia_scale", "wheel_radius_scale")
-    }
-    mismatch["com_offset"] = tuple(com)
-    mismatch["friction_scale"] = ck.bounded(mm, "friction_scale", 1.0, 0, ck.MAX_SCALE, SCALE_WHY, nonnegative=True)
-    mm.finish()
-    pl = tab.table("payload")
-    payload_mass = ck.bounded(pl, "mass", 0.0, 0, ck.MAX_MASS, "a payload [kg]", nonnegative=True)
-    payload_frame = pl.string("frame", "right")
-    pl.finish()
-    raw_pushes = tab.get("push", [])
-    if not isinstance(raw_pushes, list):
-        raise tab.error("push", "must be an array of tables ([[disturbances.push]])")
-    pushes = []
-    for k, raw in enumerate(raw_pushes):
-        sub = _sub(tab, raw, f"push[{k}]")
-        pushes.append(dataclasses.replace(_push_from_table(sub), origin=f"{sub.where}: [{sub.name}]"))
-    tab.finish()
-    return Disturbances(
-        pushes=tuple(pushes),
-        perturbation=ModelPerturbation(payload_mass=payload_mass, payload_frame=payload_frame, **mismatch),
-        noise=noise,
-        delay_steps=delay,
-        seed=seed,
-    )
-
-
-def _sub(tab: Table, raw: Any, name: str) -> Table:
-    from wipmpc.scenarios.schema import Table
-
-    return Table(raw, tab.where, f"{tab.name}.{name}")
-
-
-def _tuple_or_number(value: Any) -> Any:
-    return tuple(value) if isinstance(value, list) else value
-
-
-def _push_from_table(t: Table) -> Push:
-    from wipmpc.scenarios import checks as ck
-
-    time_s = ck.bounded(t, "time", dataclasses.MISSING, 0, 1e7, "a time in the run [s]", nonnegative=True)
-    duration = ck.bounded(t, "duration", 0.1, 0, 1e7, "a time in the run [s]", positive=True)
-    if t.has("force") == t.has("impulse"):
-        raise t.error("force", "give exactly one of force [N] and impulse [N·s]")
-    if t.has("force"):
-        force = ck.bounded(t, "force", None, 0, ck.MAX_FORCE, FORCE_WHY, positive=True)
-    else:
-        force = ck.bounded(t, "impulse", None, 0, ck.MAX_FORCE, FORCE_WHY, positive=True) / duration
-        ck.in_range(t._loc("impulse"), force, hi=ck.MAX_FORCE, why=f"impulse / duration is a force; {FORCE_WHY}")
-    direction = t.get("direction", "forward")
-    if isinstance(direction, str):
-        direction = t.string("direction", "forward", choices=DIRECTIONS)
-    else:
-        vec = t.numbers("direction", size=2, allow_scalar=False)
-        if not any(vec):
-            raise t.error("direction", "the vector must be nonzero")
-        direction = (vec[0], vec[1])
-    body = t.string("body", "torso")
-    t.finish()
-    return Push(time_s=time_s, force_n=force, duration_s=duration, direction=direction, body=body)
-
-
-def parse_push_option(text: str) -> Push:
-    """Reads ``TIME:FORCE_N:DURATION_S[:BODY[:DIRECTION]]`` (the ``--push`` option).
-
-    FORCE_N is signed (positive: forward, negative: backward) or a world vector "FX,FY";
-    DIRECTION (forward/backward/left/right, of the initial heading) applies to |FORCE_N|.
-
-    Raises:
-        ConfigError: A field is missing or malformed.
-    """
-    where = f"--push {text}"
-    parts = text.split(":")
-    if not 3 <= len(parts) <= 5:
-        raise ConfigError(where, "expected TIME:FORCE_N:DURATION_S[:BODY[:DIRECTION]]")
-    try:
-        time_s, duration = float(parts[0]), float(parts[2])
-        components = [float(v) for v in parts[1].split(",")]
-    except ValueError as e:
-        raise ConfigError(where, f"TIME, FORCE_N and DURATION_S must be numbers ({e})") from e
-    if not (math.isfinite(time_s) and time_s >= 0):
-        raise ConfigError(where, f"TIME must be ≥ 0, got {parts[0]}")
-    if not (math.isfinite(duration) and 0 < duration <= 1e7):
-        raise ConfigError(where, f"DURATION_S must be > 0 and ≤ 1e7 s, got {parts[2]}")
-    if len(components) not in (1, 2) or not all(math.isfinite(c) for c in components) or not any(components):
-        raise ConfigError(where, f"FORCE_N must be a nonzero number or FX,FY, got {parts[1]}")
-    if math.hypot(*components) > 1e5:
-        raise ConfigError(where, f"FORCE_N must be ≤ 1e5 N (beyond any push a ~50 kg robot can meet), got {parts[1]}")
-    body = parts[3] if len(parts) > 3 and parts[3] else "torso"
-    if len(components) == 2:
-        if len(parts) == 5:
-            raise ConfigError(where, "give a DIRECTION or a vector FX,FY, not both")
-        return Push(time_s, math.hypot(*components), duration, (components[0], components[1]), body, where)
-    force = components[0]
-    if len(parts) == 5:
-        if parts[4] not in DIRECTIONS:
-            raise ConfigError(where, f"DIRECTION '{parts[4]}' is not one of: {', '.join(DIRECTIONS)}")
-        direction = parts[4] if force > 0 else _opposite(parts[4])
-    else:
-        direction = "forward" if force > 0 else "backward"
-    return Push(time_s, abs(force), duration, direction, body, where)
-
-
-def _opposite(direction: str) -> str:
-    return {"forward": "backward", "backward": "forward", "left": "right", "right": "left"}[direction]
-
-
-def parse_noise_option(text: str, where: str = "--noise") -> SensorNoise:
-    """Reads ``SCALE`` or ``Q_1,...,Q_nq/NU_1,...,NU_nv`` (standard deviations per component).
-
-    Raises:
-        ConfigError: Not numbers, or negative.
-    """
-    try:
-        if "/" in text:
-            q_text, nu_text = text.split("/", 1)
-            q = tuple(float(v) for v in q_text.split(","))
-            nu = tuple(float(v) for v in nu_text.split(","))
-            values = q + nu
-        else:
-            values = (float(text),)
-    except ValueError as e:
-        raise ConfigError(where, f"expected SCALE or Q_1,...,Q_nq/NU_1,...,NU_nv, got '{text}'") from e
-    if not all(math.isfinite(v) and 0 <= v <= 100 for v in values):
-        raise ConfigError(where, f"standard deviations (or their scale) must be in [0, 100], got '{text}'")
-    if "/" in text:
-        return SensorNoise(q_std=q, nu_std=nu)
-    return SensorNoise(scale=values[0])
-
-
 def with_overrides(
     base: Disturbances,
     *,
@@ -403,53 +253,3 @@ def with_overrides(
         delay_steps=base.delay_steps if delay_steps is None else int(delay_steps),
         seed=base.seed if seed is None else int(seed),
     )
-
-
-def cli_overrides(
-    pushes: tuple[str, ...] = (),
-    payload: str | None = None,
-    mass_scale: float | None = None,
-    inertia_scale: float | None = None,
-    com_offset: str | None = None,
-    wheel_radius_scale: float | None = None,
-    friction_scale: float | None = None,
-    noise: str | None = None,
-    delay: int | None = None,
-    seed: int | None = None,
-) -> dict[str, Any]:
-    """The keyword arguments of :func:`with_overrides` given by the ``wipmpc run`` options (as text).
-
-    Raises:
-        ConfigError: An option is malformed (named in the message).
-    """
-    out: dict[str, Any] = {}
-    if pushes:
-        out["pushes"] = tuple(parse_push_option(text) for text in pushes)
-    if payload is not None:
-        mass_text, _, frame = payload.partition(":")
-        try:
-            out["payload_kg"] = float(mass_text)
-        except ValueError as e:
-            raise ConfigError("--payload", f"expected KG[:FRAME], got '{payload}'") from e
-        if frame:
-            out["payload_frame"] = frame
-    if com_offset is not None:
-        try:
-            offset = tuple(float(v) for v in com_offset.split(","))
-        except ValueError as e:
-            raise ConfigError("--com-offset", f"expected X,Y,Z [m], got '{com_offset}'") from e
-        if len(offset) != 3 or not all(math.isfinite(v) for v in offset):
-            raise ConfigError("--com-offset", f"expected 3 finite numbers X,Y,Z [m], got '{com_offset}'")
-        out["com_offset"] = offset
-    if noise is not None:
-        out["noise"] = parse_noise_option(noise)
-    values = {
-        "mass_scale": mass_scale,
-        "inertia_scale": inertia_scale,
-        "wheel_radius_scale": wheel_radius_scale,
-        "friction_scale": friction_scale,
-        "delay_steps": delay,
-        "seed": seed,
-    }
-    out.update({k: v for k, v in values.items() if v is not None})
-    return out

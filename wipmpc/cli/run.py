@@ -206,8 +206,8 @@ def run(
         raise ConfigError("--transient", f"must be ≥ 0 s, got {transient}")
     if max_steps is not None and not 1 <= max_steps <= 10**9:
         raise ConfigError("--max-steps", f"must be in [1, 1e9], got {max_steps}")
+    from wipmpc.cli.disturbance_options import cli_overrides
     from wipmpc.criterion import parse_criterion
-    from wipmpc.disturbances import cli_overrides
     from wipmpc.run import run_scenario
     from wipmpc.scenarios.schema import load_scenario
 

@@ -1,0 +1,127 @@
+"""The disturbance options of ``wipmpc run`` (``--push``, ``--noise``, ``--payload``, ...) as text -> overrides."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from wipmpc.disturbances import DIRECTIONS, Push, SensorNoise
+from wipmpc.errors import ConfigError
+
+
+def parse_push_option(text: str) -> Push:
+    """Reads ``TIME:FORCE_N:DURATION_S[:BODY[:DIRECTION]]`` (the ``--push`` option).
+
+    FORCE_N is signed (positive: forward, negative: backward) or a world vector "FX,FY";
+    DIRECTION (forward/backward/left/right, of the initial heading) applies to |FORCE_N|.
+
+    Raises:
+        ConfigError: A field is missing or malformed.
+    """
+    where = f"--push {text}"
+    parts = text.split(":")
+    if not 3 <= len(parts) <= 5:
+        raise ConfigError(where, "expected TIME:FORCE_N:DURATION_S[:BODY[:DIRECTION]]")
+    try:
+        time_s, duration = float(parts[0]), float(parts[2])
+        components = [float(v) for v in parts[1].split(",")]
+    except ValueError as e:
+        raise ConfigError(where, f"TIME, FORCE_N and DURATION_S must be numbers ({e})") from e
+    if not (math.isfinite(time_s) and time_s >= 0):
+        raise ConfigError(where, f"TIME must be ≥ 0, got {parts[0]}")
+    if not (math.isfinite(duration) and 0 < duration <= 1e7):
+        raise ConfigError(where, f"DURATION_S must be > 0 and ≤ 1e7 s, got {parts[2]}")
+    if len(components) not in (1, 2) or not all(math.isfinite(c) for c in components) or not any(components):
+        raise ConfigError(where, f"FORCE_N must be a nonzero number or FX,FY, got {parts[1]}")
+    if math.hypot(*components) > 1e5:
+        raise ConfigError(where, f"FORCE_N must be ≤ 1e5 N (beyond any push a ~50 kg robot can meet), got {parts[1]}")
+    body = parts[3] if len(parts) > 3 and parts[3] else "torso"
+    if len(components) == 2:
+        if len(parts) == 5:
+            raise ConfigError(where, "give a DIRECTION or a vector FX,FY, not both")
+        return Push(time_s, math.hypot(*components), duration, (components[0], components[1]), body, where)
+    force = components[0]
+    if len(parts) == 5:
+        if parts[4] not in DIRECTIONS:
+            raise ConfigError(where, f"DIRECTION '{parts[4]}' is not one of: {', '.join(DIRECTIONS)}")
+        direction = parts[4] if force > 0 else _opposite(parts[4])
+    else:
+        direction = "forward" if force > 0 else "backward"
+    return Push(time_s, abs(force), duration, direction, body, where)
+
+
+def _opposite(direction: str) -> str:
+    return {"forward": "backward", "backward": "forward", "left": "right", "right": "left"}[direction]
+
+
+def parse_noise_option(text: str, where: str = "--noise") -> SensorNoise:
+    """Reads ``SCALE`` or ``Q_1,...,Q_nq/NU_1,...,NU_nv`` (standard deviations per component).
+
+    Raises:
+        ConfigError: Not numbers, or negative.
+    """
+    try:
+        if "/" in text:
+            q_text, nu_text = text.split("/", 1)
+            q = tuple(float(v) for v in q_text.split(","))
+            nu = tuple(float(v) for v in nu_text.split(","))
+            values = q + nu
+        else:
+            values = (float(text),)
+    except ValueError as e:
+        raise ConfigError(where, f"expected SCALE or Q_1,...,Q_nq/NU_1,...,NU_nv, got '{text}'") from e
+    if not all(math.isfinite(v) and 0 <= v <= 100 for v in values):
+        raise ConfigError(where, f"standard deviations (or their scale) must be in [0, 100], got '{text}'")
+    if "/" in text:
+        return SensorNoise(q_std=q, nu_std=nu)
+    return SensorNoise(scale=values[0])
+
+
+def cli_overrides(
+    pushes: tuple[str, ...] = (),
+    payload: str | None = None,
+    mass_scale: float | None = None,
+    inertia_scale: float | None = None,
+    com_offset: str | None = None,
+    wheel_radius_scale: float | None = None,
+    friction_scale: float | None = None,
+    noise: str | None = None,
+    delay: int | None = None,
+    seed: int | None = None,
+) -> dict[str, Any]:
+    """The keyword arguments of :func:`with_overrides` given by the ``wipmpc run`` options (as text).
+
+    Raises:
+        ConfigError: An option is malformed (named in the message).
+    """
+    out: dict[str, Any] = {}
+    if pushes:
+        out["pushes"] = tuple(parse_push_option(text) for text in pushes)
+    if payload is not None:
+        mass_text, _, frame = payload.partition(":")
+        try:
+            out["payload_kg"] = float(mass_text)
+        except ValueError as e:
+            raise ConfigError("--payload", f"expected KG[:FRAME], got '{payload}'") from e
+        if frame:
+            out["payload_frame"] = frame
+    if com_offset is not None:
+        try:
+            offset = tuple(float(v) for v in com_offset.split(","))
+        except ValueError as e:
+            raise ConfigError("--com-offset", f"expected X,Y,Z [m], got '{com_offset}'") from e
+        if len(offset) != 3 or not all(math.isfinite(v) for v in offset):
+            raise ConfigError("--com-offset", f"expected 3 finite numbers X,Y,Z [m], got '{com_offset}'")
+        out["com_offset"] = offset
+    if noise is not None:
+        out["noise"] = parse_noise_option(noise)
+    values = {
+        "mass_scale": mass_scale,
+        "inertia_scale": inertia_scale,
+        "wheel_radius_scale": wheel_radius_scale,
+        "friction_scale": friction_scale,
+        "delay_steps": delay,
+        "seed": seed,
+    }
+    out.update({k: v for k, v in values.items() if v is not None})
+    return out
