@@ -95,15 +95,24 @@ def test_reduced_qp_through_its_dual():
     assert not dual_of_reduced(qp, R, ws).ok
 
 
-def test_constraint_generation_starts_no_round_past_its_deadline():
-    """A QP that needs several rounds: with the deadline already passed the call stops, unanswered."""
-    import time
-
+def test_constraint_generation_stops_at_its_round_limit():
+    """A QP that needs several rounds: with a limit of one round the call gives up, unanswered."""
     rng = np.random.default_rng(11)
     qp = _random_qp(rng, 30, 80, 0.1)  # many active rows: more than one round
     lazy = LazyRowsWorkspace(make_workspace("daqp"))
     assert lazy.solve(qp).ok and lazy.rounds > 1
     lazy = LazyRowsWorkspace(make_workspace("daqp"))
-    lazy.deadline_cpu_s = time.thread_time() - 1.0
+    lazy.max_rounds = 1
+    result = lazy.solve(qp)
+    assert not result.ok and result.status == "round limit" and lazy.rounds == 1
+
+
+def test_constraint_generation_starts_no_round_past_a_hard_deadline():
+    import time
+
+    rng = np.random.default_rng(11)
+    qp = _random_qp(rng, 30, 80, 0.1)
+    lazy = LazyRowsWorkspace(make_workspace("daqp"))
+    lazy.deadline_cpu_s = time.thread_time() - 1.0  # already spent
     result = lazy.solve(qp)
     assert not result.ok and result.status == "over budget" and lazy.rounds == 1

@@ -8,12 +8,12 @@ If the budget is spent before the solve (linearization and build took it) the so
 and the step falls back on the previous plan shifted by one sample (eq. 8's auxiliary inputs)
 projected on the stability constraint (13), so the applied input still keeps the pitch bounded
 (the row holds exactly; torque limits are then only met through the saturation of eq. 17), as
-does a failed solve. Constraint generation (:class:`~wipmpc.solvers.lazy.LazyRowsWorkspace`)
-starts no new round once the budget is spent, and the step falls back the same way (not on the
-first step after a reset, which carries one-off set-up work); a backend call already running is
-not interrupted, so a step can exceed its budget by one call (bounded by the iteration limit). A
-solve that ends over the budget keeps its solution. Every step over budget is counted
-(``ISMPC.overruns``).
+does a failed solve. The work of a solve is bounded deterministically, so that a simulation gives
+the same result on a loaded machine: the iteration limit of the backend and the round limit of
+constraint generation (:attr:`~wipmpc.solvers.lazy.LazyRowsWorkspace.max_rounds`; past it the
+step falls back the same way). With ``hard`` (for a real-time loop) constraint generation also
+starts no new round once the CPU budget is spent. A solve that ends over the budget keeps its
+solution. Every step over budget is counted (``ISMPC.overruns``).
 """
 
 from __future__ import annotations
@@ -32,10 +32,13 @@ class StepBudget:
     Attributes:
         budget_ms: CPU time a step may take [ms]; inf: no budget.
         solver_iterations: Iteration limit handed to the QP backend (DAQP, PIQP; quadprog has none).
+        hard: Also start no new round of constraint generation once the budget is spent (for a
+            real-time loop; off by default so that a simulation does not depend on the machine).
     """
 
     budget_ms: float = np.inf
     solver_iterations: int = DEFAULT_SOLVER_ITERATIONS
+    hard: bool = False
 
     def spent(self, cpu_start_s: float, cpu_now_s: float) -> bool:
         """Whether the step that started at ``cpu_start_s`` has used its budget."""

@@ -229,8 +229,7 @@ class ISMPC:
         t0 = time.perf_counter()
 
         # Auxiliary trajectory, eq. (8) (zero inputs at the first iteration).
-        first = self._previous is None  # the first step after a reset: its solve is not cut short
-        if first:
+        if self._previous is None:
             aux = self.initial_auxiliary(q, nu)
         else:
             aux = auxiliary_trajectory(q, nu, self._previous)
@@ -273,9 +272,8 @@ class ISMPC:
             result = QPResult(None, "over budget")
         else:
             warm = problem.warm_start(aux.u) if self._uses_warm_start else None
-            if isinstance(self._workspace, LazyRowsWorkspace):  # no new round once the budget is spent
-                bounded = np.isfinite(budget.budget_ms) and not first  # (the first step has one-off set-up work)
-                self._workspace.deadline_cpu_s = c0 + 1e-3 * budget.budget_ms if bounded else None
+            if isinstance(self._workspace, LazyRowsWorkspace) and budget.hard:
+                self._workspace.deadline_cpu_s = c0 + 1e-3 * budget.budget_ms
             result, _ = problem.solve(self._workspace, warm)
         t3 = time.perf_counter()
         n_slack = problem.n_slack

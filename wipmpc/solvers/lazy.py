@@ -31,6 +31,8 @@ _FEASIBILITY_TOL = 1e-9
 #: The dual route is taken up to max(this, n / 4) generated rows; beyond, the dual QP (dense,
 #: m × m) costs more than the reduced primal one.
 _DUAL_MIN_ROWS = 8
+#: Default of :attr:`LazyRowsWorkspace.max_rounds`.
+DEFAULT_MAX_ROUNDS = 8
 
 
 class LazyRowsWorkspace(QPBackend):
@@ -51,8 +53,13 @@ class LazyRowsWorkspace(QPBackend):
         self.backend_calls = 0  # calls of the inner backend since construction
         self.solves = 0  # calls of solve() since construction
         self._factor: tuple[np.ndarray | None] | None = None
-        #: CPU time (``time.thread_time``) after which no further round is started: the caller's
-        #: step budget (None: none). A call stopped by it returns "over budget".
+        #: Rounds after which a call that still finds violated rows gives up ("round limit"): a
+        #: deterministic bound on the work of one call (the caller falls back, e.g. on the shifted
+        #: plan). Rows only get added, so a QP with r active rows needs at most r + 1 rounds.
+        self.max_rounds = DEFAULT_MAX_ROUNDS
+        #: CPU time (``time.thread_time``) after which no further round is started (None: none);
+        #: a call stopped by it returns "over budget". Set per step by a controller with a hard
+        #: budget (real-time use: the result then depends on the machine's speed).
         self.deadline_cpu_s: float | None = None
 
     def solve(self, qp: QP, warm_start: np.ndarray | None = None) -> QPResult:
@@ -78,7 +85,7 @@ class LazyRowsWorkspace(QPBackend):
             sub = QP(H=qp.H, g=qp.g, G=G_sub, h=qp.h[rows], A=qp.A, b=qp.b, lb=qp.lb, ub=qp.ub)
             result = self._solve_reduced(sub, warm_start)
             if not result.ok:
-                if rows.size == m or result.status == "over budget":
+                if rows.size == m:
                     return result
                 self._active.pop(key, None)
                 self.rounds += 1
@@ -89,8 +96,10 @@ class LazyRowsWorkspace(QPBackend):
             new = np.setdiff1d(violated, rows, assume_unique=True)
             if new.size == 0:  # feasible, or violating only rows the solver saw (its tolerance)
                 break
+            if self.rounds >= self.max_rounds:
+                return QPResult(None, "round limit")  # the candidate violates rows: not an answer
             if self.deadline_cpu_s is not None and time.thread_time() > self.deadline_cpu_s:
-                return QPResult(None, "over budget")  # the candidate violates rows: not an answer
+                return QPResult(None, "over budget")
             rows = np.union1d(rows, new)
         z = np.zeros(m)
         if result.z is not None:
