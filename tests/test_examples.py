@@ -122,3 +122,15 @@ def test_example_runs_as_a_script():
     )
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("carry-box: ok after 3.0 s, RMS tracking error")  # the criterion met
+
+
+def test_own_loop_example_balances_and_tracks():
+    """``examples/own_loop.py``: the controller alone in a user's loop (no simulator, no CLI)."""
+    import re
+
+    out = subprocess.run([sys.executable, str(EXAMPLES / "own_loop.py")], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    pitch, error = (
+        float(v) for v in re.search(r"pitch ([-+\d.]+) rad, tracking error ([\d.]+) mm", out.stdout).groups()
+    )
+    assert abs(pitch) < 0.3 and error < 30.0
