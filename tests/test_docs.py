@@ -67,3 +67,12 @@ def test_readme_python_example_runs(tmp_path: Path, monkeypatch) -> None:
     run = scope["run"]
     assert run.summary.status in ("ok", "off-track") and (tmp_path / "out" / "ns" / "summary.json").is_file()
     assert run.summary.to_dict()["horizon"] == 30
+
+
+def test_files_named_in_the_docs_exist() -> None:
+    """Every wipmpc/, tests/ and benchmarks/ file README.md and docs/*.md name is there."""
+    texts = [README, *(p.read_text() for p in (ROOT / "docs").glob("*.md"))]
+    named = {m for t in texts for m in re.findall(r"\b((?:wipmpc|tests|benchmarks|examples)/[\w/]+\.py)\b", t)}
+    assert named and not sorted(n for n in named if not (ROOT / n).is_file())
+    short = {m for m in re.findall(r"`((?:ismpc|dynamics|plants|robot|solvers|scenarios)/\w+\.py)`", README)}
+    assert short and not sorted(n for n in short if not (ROOT / "wipmpc" / n).is_file())
