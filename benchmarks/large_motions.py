@@ -7,6 +7,7 @@ violations, and the step time (median / p99 / max) [ms]. See docs/LARGE_MOTIONS.
     .venv/bin/python benchmarks/large_motions.py                    # default options, every case
     .venv/bin/python benchmarks/large_motions.py --options baseline default --cases setpoint
     .venv/bin/python benchmarks/large_motions.py --duration 10 --quick
+    .venv/bin/python benchmarks/large_motions.py --options default --plant mujoco --cases setpoint
 """
 
 from __future__ import annotations
@@ -87,11 +88,12 @@ def cases(quick: bool) -> list[Case]:
     return out
 
 
-def run(case: Case, option: dict, duration: float | None) -> dict:
+def run(case: Case, option: dict, duration: float | None, plant: str = "reduced") -> dict:
     path = resolve_scenario(case.base)
     raw = tomllib.loads(path.read_text())
     raw["reference"] = dict(case.reference)
     raw["mpc"] = {**raw.get("mpc", {}), **option}
+    raw["simulation"] = {**raw.get("simulation", {}), "plant": plant}
     scenario = scenario_from_dict(raw, path)
     problem = build_problem(scenario)
     t0 = time.perf_counter()
@@ -122,6 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=None, help="override every run's duration [s]")
     parser.add_argument("--quick", action="store_true", help="one distance (3 m), one sine")
     parser.add_argument("--set", nargs="*", default=[], help="extra [mpc] key=value for every option")
+    parser.add_argument("--plant", default="reduced", help="reduced or mujoco")
     args = parser.parse_args(argv)
     extra = {}
     for kv in args.set:
@@ -135,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.cases not in case.name:
             continue
         for name in args.options:
-            r = run(case, {**OPTIONS[name], **extra}, args.duration)
+            r = run(case, {**OPTIONS[name], **extra}, args.duration, args.plant)
             e = r["final_mm"] if case.criterion == "final" else r["rms_mm"]
             kind = "final" if case.criterion == "final" else "rms"
             print(
