@@ -14,7 +14,6 @@ from wipmpc.log import SimulationLog
 from wipmpc.summary import StepTimes, Summary, TorqueStats, TrackingError
 
 if TYPE_CHECKING:
-    from wipmpc.ismpc.state_limits import StateLimits
     from wipmpc.problem import Problem
     from wipmpc.simulation import SimulationResult
 from wipmpc.robustness import estimate_summary
@@ -57,10 +56,12 @@ def summarize(result: SimulationResult, problem: Problem, wall_s: float = math.n
     """
     scenario, log = problem.scenario, result.log
     transient = scenario.simulation.transient
+    from wipmpc.problem import measured_limits
+
     error = tracking_error(log, transient)
     # commanded torques of eq. (17), before the saturation: a violation is the QP's, not the plant's
     violations = int(np.count_nonzero(np.abs(log.tau_commanded) > log.tau_limit + 1e-6))
-    limits = reported_limits(problem)
+    limits = measured_limits(problem.robot, problem.scenario)
     joints = joint_limit_summary(
         log,
         list(problem.robot.actuated_names),
@@ -103,13 +104,6 @@ def summarize(result: SimulationResult, problem: Problem, wall_s: float = math.n
         criterion=verdict,
         disturbance_estimate=estimate_summary(log),
     )
-
-
-def reported_limits(problem: Problem) -> StateLimits:
-    """The joint and speed limits a run is measured against (:func:`wipmpc.problem.measured_limits`)."""
-    from wipmpc.problem import measured_limits
-
-    return measured_limits(problem.robot, problem.scenario)
 
 
 def joint_limit_summary(

@@ -19,7 +19,7 @@ def write_outputs(run: RunResult, out: Path, plots: bool = True, video: bool = F
     The data files come first, so a failure while plotting keeps them. joints.png shows the arm
     joints with the limits the run was measured against.
     """
-    from wipmpc.metrics import reported_limits
+    from wipmpc.problem import measured_limits
 
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(run.summary.to_json())
@@ -41,7 +41,7 @@ def write_outputs(run: RunResult, out: Path, plots: bool = True, video: bool = F
         from wipmpc.viz.estimate import plot_estimate
 
         written.append(plot_estimate(log, out / "estimate.png", f"{title}: disturbance estimate"))
-    limits = reported_limits(run.problem)
+    limits = measured_limits(run.problem.robot, run.problem.scenario)
     written.append(
         joints.plot_joints(log, out / "joints.png", title, limits.q_a_lower, limits.q_a_upper, limits.v_a_max)
     )

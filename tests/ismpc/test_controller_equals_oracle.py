@@ -159,6 +159,17 @@ def test_limit_rows_builder_equals_limit_rows(problem, robot):
 # --- end to end ---------------------------------------------------------------------------------
 
 
+def _every_path(base):
+    """The oracle (quadprog), the controller (daqp) and, if PIQP is there, the sparse formulation."""
+    configs = {
+        "reference": dataclasses.replace(base, solver="quadprog"),
+        "fast": dataclasses.replace(base, solver="daqp"),
+    }
+    if "piqp" in available_solvers():
+        configs["sparse"] = dataclasses.replace(base, formulation="sparse", solver="piqp")
+    return configs
+
+
 def _lockstep(problem, configs: dict[str, object], steps: int):
     """Controllers on the same states (the reference's torques drive the plant); their plans per step."""
     ctrls = {
@@ -226,12 +237,7 @@ def test_binding_state_limits_same_on_every_path():
     limits = dataclasses.replace(problem.config.state_limits, v_max=0.2, slack_linear=1.0)
     base = dataclasses.replace(problem.config, state_limits=limits)
     problem = dataclasses.replace(problem, config=base)
-    configs = {
-        "reference": dataclasses.replace(base, solver="quadprog"),
-        "fast": dataclasses.replace(base, solver="daqp"),
-    }
-    if "piqp" in available_solvers():
-        configs["sparse"] = dataclasses.replace(base, formulation="sparse", solver="piqp")
+    configs = _every_path(base)
     plans = _lockstep(problem, configs, steps=60)
     assert max(p.slack.max() for p in plans["reference"]) > 1e-3  # the soft path was taken
     for k, ref in enumerate(plans["reference"]):
@@ -290,12 +296,7 @@ def test_pitch_regulation_cost_on_every_path(problem):
     """The optional W_pitch term (the horizon study's baseline) is in the fast and sparse QPs too."""
     base = dataclasses.replace(problem.config, W_pitch=2.0)
     problem = dataclasses.replace(problem, config=base)
-    configs = {
-        "reference": dataclasses.replace(base, solver="quadprog"),
-        "fast": dataclasses.replace(base, solver="daqp"),
-    }
-    if "piqp" in available_solvers():
-        configs["sparse"] = dataclasses.replace(base, formulation="sparse", solver="piqp")
+    configs = _every_path(base)
     plans = _lockstep(problem, configs, steps=20)
     for k, ref in enumerate(plans["reference"]):
         np.testing.assert_allclose(plans["fast"][k].tau_commanded, ref.tau_commanded, atol=1e-9)

@@ -6,7 +6,6 @@ checked and resolved (built-in robot names, paths) here, before any model is bui
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -99,16 +98,10 @@ def load_joint_map(path: Path) -> JointMap:
     Raises:
         ConfigError: The file is unreadable, malformed or lacks a key.
     """
-    where = str(path)
-    try:
-        raw = tomllib.loads(Path(path).read_text())
-    except OSError as e:
-        raise ConfigError(where, f"cannot read robot joint map ({e.strerror})") from e
-    except UnicodeDecodeError as e:
-        raise ConfigError(where, "not a text file") from e
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(where, f"malformed TOML ({e})") from e
-    return joint_map_from_dict(raw, base_dir=Path(path).parent, where=where)
+    from wipmpc.scenarios.table import read_toml
+
+    raw = read_toml(Path(path), "robot joint map")
+    return joint_map_from_dict(raw, base_dir=Path(path).parent, where=str(path))
 
 
 def joint_map_from_dict(raw: dict, base_dir: Path, where: str) -> JointMap:

@@ -7,7 +7,6 @@ transient used by the metrics. See ``wipmpc/scenarios/data/*.toml`` for commente
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,7 +20,7 @@ from wipmpc.references import REFERENCE_TYPES
 from wipmpc.scenarios import checks as ck
 from wipmpc.scenarios.disturbances_schema import disturbances_from_table
 from wipmpc.scenarios.estimator_schema import estimator_from_table
-from wipmpc.scenarios.table import Table
+from wipmpc.scenarios.table import Table, read_toml
 from wipmpc.tasks import TASKS
 
 SCENARIO_DIR = Path(__file__).parent / "data"
@@ -184,16 +183,7 @@ def resolve_scenario(name_or_path: str) -> Path:
 def load_scenario(name_or_path: str) -> Scenario:
     """Reads and validates a scenario file (or built-in name)."""
     path = resolve_scenario(name_or_path)
-    where = str(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except OSError as e:
-        raise ConfigError(where, f"cannot read ({e.strerror})") from e
-    except UnicodeDecodeError as e:
-        raise ConfigError(where, "not a text file") from e
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(where, f"malformed TOML ({e})") from e
-    return scenario_from_dict(raw, path)
+    return scenario_from_dict(read_toml(path, "scenario file"), path)
 
 
 def _reference(tab: Table) -> ReferenceSpec:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import tomllib
+from pathlib import Path
 from typing import Any
 
 from wipmpc.errors import ConfigError
@@ -127,3 +129,20 @@ class Table:
         if unknown:
             valid = ", ".join(sorted(self.used)) or "(none)"
             raise self.error(unknown[0], f"unknown key; valid here: {valid}")
+
+
+def read_toml(path: Path, what: str) -> dict[str, Any]:
+    """The parsed TOML file ``path`` (a ``what``: "scenario file", "campaign file", ...).
+
+    Raises:
+        ConfigError: One line naming the file: unreadable, not text, or malformed TOML.
+    """
+    where = str(path)
+    try:
+        return tomllib.loads(Path(path).read_text())
+    except OSError as e:
+        raise ConfigError(where, f"cannot read {what} ({e.strerror})") from e
+    except UnicodeDecodeError as e:
+        raise ConfigError(where, "not a text file") from e
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(where, f"malformed TOML ({e})") from e

@@ -63,7 +63,6 @@ import numpy as np
 
 from wipmpc.criterion import Criterion, criterion_from_table
 from wipmpc.disturbances import DIRECTIONS
-from wipmpc.errors import ConfigError
 from wipmpc.plants import PLANTS
 from wipmpc.scenarios import checks as ck
 
@@ -183,19 +182,10 @@ def load_campaign(path: str | Path) -> Campaign:
         ConfigError: The file is unreadable or a key is missing, unknown or out of range (one line
             naming the file and key).
     """
-    import tomllib
+    from wipmpc.scenarios.table import read_toml
 
     path = Path(path)
-    where = str(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except OSError as e:
-        raise ConfigError(where, f"cannot read campaign file ({e.strerror})") from e
-    except UnicodeDecodeError as e:
-        raise ConfigError(where, "not a text file") from e
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(where, f"malformed TOML ({e})") from e
-    return campaign_from_dict(raw, path)
+    return campaign_from_dict(read_toml(path, "campaign file"), path)
 
 
 def _distribution(
