@@ -125,10 +125,13 @@ def task_cost(
     r_d_dot: np.ndarray,
     nu_lin0: np.ndarray,
     cfg: ISMPCConfig,
+    heading_lin: tuple[np.ndarray, np.ndarray, float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """L_r = Σ_{i=1..N} ‖J(q̄^{k+i}) ν^{k+i} − ṙ_r^{k+i}‖²_{W_r}, ṙ_r = ṙ_d + K (r_d − h(q̄)) (16).
 
     Built as the stacked least-squares residual A U − b; v_φ is taken from the auxiliary trajectory.
+    With ``heading_lin`` = (j_i = ∂(J ν̄)/∂θ, θ̄^{k+i}, θ^k) the stage velocity also has
+    j_i (θ^{k+i} − θ̄^{k+i}), θ^{k+i} = θ^k + i δ ω^k + δ² Σ_{j<i} (i − j − ½) ω̇^{k+j}, built entry by entry.
     """
     N, m, nv = J.shape
     lin = np.r_[0, 1, 3:nv]
@@ -138,6 +141,14 @@ def task_cost(
     b = r_dot_r - np.einsum("imk,k->im", J_lin, nu_lin0) - J[:, :, 2] * v_phi_bar[:, None]
     mask = np.tril(np.ones((N, N)))  # stage i (1..N) depends on u_j for j ≤ i − 1
     A = (cfg.dt * mask[:, None, :, None]) * J_lin[:, :, None, :]
+    if heading_lin is not None:
+        j_th, theta_bar, theta0 = heading_lin
+        dt = cfg.dt
+        for r in range(N):  # stage i = r + 1
+            i = r + 1
+            b[r] -= j_th[r] * (theta0 + i * dt * nu_lin0[1] - theta_bar[r])
+            for jj in range(i):
+                A[r, :, jj, 1] += dt * dt * (i - jj - 0.5) * j_th[r]
     A = A.reshape(N * m, N * n_u)
     w = np.tile(cfg.W_r, N)
     Aw = A * w[:, None]
@@ -173,7 +184,10 @@ class ReferenceISMPC(ISMPC):
         r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(1, N + 1))
         heading = heading_of_step(q, aux, r_d, h, cfg)
         r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu, heading)  # (16) bounded by what the robot can do
-        H_r, g_r = task_cost(J, h, aux.nu[1:, 2], r_d, r_d_dot, np.r_[nu[:2], nu[3:]], cfg)
+        heading_lin = None
+        if cfg.heading_linearization:
+            heading_lin = (self.task.heading_derivative(aux.q[1:], aux.nu[1:], J), aux.q[1:, 2], float(q[2]))
+        H_r, g_r = task_cost(J, h, aux.nu[1:, 2], r_d, r_d_dot, np.r_[nu[:2], nu[3:]], cfg, heading_lin)
         H_a, g_a = arm_cost(q[4:], nu[3:], N, robot.n_u, cfg)
         if cfg.W_pitch > 0:
             H_p, g_p = pitch_cost(model, np.array([q[3], nu[2]]), tail.eta_star, cfg.W_pitch)

@@ -187,6 +187,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         trust_region=DEFAULT_TRUST_REGION if mpc.trust_region is None else mpc.trust_region,
         trust_region_adaptive=mpc.trust_region_adaptive,
         heading=heading_settings(task, mpc),
+        heading_linearization=mpc.heading_linearization,
         step_budget=step_budget(mpc),
         estimator=scenario.estimator,
     )

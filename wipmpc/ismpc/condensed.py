@@ -43,6 +43,8 @@ class StageData:
         u_bar: The auxiliary inputs ū^{k+i} (eq. 8), the centre of the optional trust region.
         rho: Its weight ρ (0: none; :mod:`wipmpc.ismpc.trust_region`).
         heading: (w, ω_r) per stage of the heading-aware term L_θ (:mod:`wipmpc.ismpc.heading`), or None.
+        J_theta: ∂(J ν̄)/∂θ at (q̄^{k+i}, ν̄^{k+i}), shape (N, m), with ``theta_bar`` = θ̄^{k+i}: the
+            heading part of the linearized task velocity (``heading_linearization``), or None.
     """
 
     model: HorizonModel
@@ -57,6 +59,8 @@ class StageData:
     u_bar: np.ndarray | None = None
     rho: float = 0.0
     heading: tuple[np.ndarray, np.ndarray] | None = None
+    J_theta: np.ndarray | None = None
+    theta_bar: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -211,7 +215,10 @@ class CondensedQPBuilder:
         cfg, N, n_u = self.cfg, self.N, self.n_u
         n = N * n_u
         q, nu = s.q, s.nu
-        H, g = self.cost.update(s.J, s.h, s.v_phi_bar, s.r_d, s.r_d_dot, np.r_[nu[:2], nu[3:]], q[4:], nu[3:])
+        heading_lin = None if s.J_theta is None else (s.J_theta, q[2] - s.theta_bar)
+        H, g = self.cost.update(
+            s.J, s.h, s.v_phi_bar, s.r_d, s.r_d_dot, np.r_[nu[:2], nu[3:]], q[4:], nu[3:], heading_lin
+        )
         add_trust_region(H, g, s.u_bar, cfg.W_u, s.rho)
         if s.heading is not None:
             H_t, g_t = heading_cost(float(nu[1]), s.heading[0], s.heading[1], N, n_u, cfg.dt)

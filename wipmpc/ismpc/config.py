@@ -53,6 +53,9 @@ class ISMPCConfig:
             the fast path only: the reference path is the unbounded oracle).
         estimator: The disturbance estimator for offset-free tracking (:mod:`wipmpc.ismpc.estimator`,
             on by default), or None for the model as it is.
+        heading_linearization: Linearize the task velocity J(q)ν of L_r in the heading θ too,
+            J(q̄)ν + ∂(Jν̄)/∂θ (θ − θ̄), instead of J(q̄)ν alone (:mod:`wipmpc.ismpc.cost`;
+            docs/LARGE_MOTIONS.md: it removes the linearization cycles at their source).
     """
 
     horizon: int = 25
@@ -75,6 +78,7 @@ class ISMPCConfig:
     heading: HeadingSettings = field(default_factory=HeadingSettings)
     step_budget: StepBudget = field(default_factory=StepBudget)
     estimator: EstimatorConfig | None = DEFAULT_ESTIMATOR
+    heading_linearization: bool = False
 
     def __post_init__(self) -> None:
         if self.formulation not in FORMULATIONS:
@@ -106,6 +110,7 @@ class ISMPCConfig:
         heading: HeadingSettings | None = None,
         step_budget: StepBudget | None = None,
         estimator: EstimatorConfig | None = DEFAULT_ESTIMATOR,
+        heading_linearization: bool = False,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -134,4 +139,5 @@ class ISMPCConfig:
             heading=heading or HeadingSettings(),
             step_budget=step_budget or StepBudget(),
             estimator=estimator,
+            heading_linearization=bool(heading_linearization),
         )

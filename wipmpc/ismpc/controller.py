@@ -263,6 +263,8 @@ class ISMPC:
                 u_bar=aux.u,
                 rho=self._trust.rho,
                 heading=None if heading is None else heading[:2],
+                J_theta=self.task.heading_derivative(aux.q[1:], aux.nu[1:], J) if cfg.heading_linearization else None,
+                theta_bar=aux.q[1:, 2],
             )
         )
         t2 = time.perf_counter()

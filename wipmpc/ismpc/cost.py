@@ -93,6 +93,7 @@ class CondensedCost:
         nu_lin0: np.ndarray,
         q_a0: np.ndarray,
         v_a0: np.ndarray,
+        heading_lin: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(H, g) of the whole cost.
 
@@ -105,6 +106,9 @@ class CondensedCost:
             nu_lin0: (v, ω, v_a) at t_k.
             q_a0: Arm posture at t_k.
             v_a0: Arm speeds at t_k.
+            heading_lin: (∂(J ν̄)/∂θ per stage, shape (N, m); θ^k − θ̄^{k+i}, shape (N,)), or None.
+                With it the stage residual is J_r ν^{k+i} + j_r (θ^{k+i} − θ̄^{k+i}) − ṙ_r, where
+                θ^{k+i} = θ^k + i δ ω^k + δ² Σ_{j<i} (i − j − ½) ω̇^{k+j} (see the class docstring).
         """
         cfg = self.cfg
         nv = J.shape[2]
@@ -123,4 +127,46 @@ class CondensedCost:
         y = np.einsum("rmk,rm->rk", WJ, b)  # J_rᵀ W_r b_r
         g_r = -cfg.dt * np.cumsum(y[::-1], axis=0)[::-1].reshape(-1)
         g = g_r + self._K_q @ (q_a0 - cfg.q_a_preferred) + self._K_v @ v_a0
+        if heading_lin is not None:
+            H_h, g_h = self._heading_terms(J_lin, b, heading_lin, float(nu_lin0[1]))
+            H += H_h
+            g += g_h
+        return H, g
+
+    def _heading_terms(
+        self, J_lin: np.ndarray, b: np.ndarray, heading_lin: tuple[np.ndarray, np.ndarray], omega0: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """What the heading part j_r (θ^{k+i} − θ̄^{k+i}) of the task velocity adds to (H, g).
+
+        Stage r (i = r + 1) has the residual Σ_{j ≤ r} (δ M_r − δ² j Q_r) u_j − b'_r with
+        M_r = J_r + δ (r + ½) j_r e_ωᵀ, Q_r = j_r e_ωᵀ, b'_r = b_r − j_r (θ^k + i δ ω^k − θ̄^{k+i});
+        H block (j, l) is Σ_{r ≥ max(j, l)} (δ M_r − δ² j Q_r)ᵀ W_r (δ M_r − δ² l Q_r): four reverse
+        cumulative sums. Returned minus the plain terms :meth:`update` already added.
+        """
+        cfg, N, n_u = self.cfg, self.N, self.n_u
+        dt, W = cfg.dt, cfg.W_r
+        j_th, dtheta0 = heading_lin
+        i = np.arange(1, N + 1)
+        b2 = b - j_th * (dtheta0 + i * dt * omega0)[:, None]
+        Q = np.zeros_like(J_lin)
+        Q[:, :, 1] = j_th
+        M = J_lin + dt * (i - 0.5)[:, None, None] * Q
+        WM, WQ = M * W[None, :, None], Q * W[None, :, None]
+        WJ = J_lin * W[None, :, None]
+
+        def rsum(X: np.ndarray) -> np.ndarray:
+            return np.cumsum(X[::-1], axis=0)[::-1].reshape(-1)
+
+        S_MM = rsum(np.matmul(M.transpose(0, 2, 1), WM) - np.matmul(J_lin.transpose(0, 2, 1), WJ))
+        S_MQ = rsum(np.matmul(M.transpose(0, 2, 1), WQ))
+        S_QQ = rsum(np.matmul(Q.transpose(0, 2, 1), WQ))
+        stage = np.repeat(np.arange(N), n_u).astype(float)
+        j_row, l_col = stage[:, None], stage[None, :]
+        MQ = np.take(S_MQ, self._gather)
+        H = dt * dt * np.take(S_MM, self._gather)
+        H -= dt**3 * (MQ * l_col + MQ.T * j_row)
+        H += dt**4 * np.take(S_QQ, self._gather) * (j_row * l_col)
+        yM = rsum(np.einsum("rmk,rm->rk", WM, b2) - np.einsum("rmk,rm->rk", WJ, b))
+        yQ = rsum(np.einsum("rmk,rm->rk", WQ, b2))
+        g = -dt * yM + dt * dt * stage * yQ
         return H, g

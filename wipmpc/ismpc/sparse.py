@@ -8,15 +8,17 @@ structure-exploiting solver (PIQP's multistage KKT backend) works in O(N).
 
 Variables, in stage order (what PIQP's multistage detection expects): w_0, (x_1, w_1), ...,
 (x_{N−1}, w_{N−1}), x_N, then the slacks s of the soft state limits (global variables), with
-x_i = (ν_lin, q_a, η) at t_{k+i}, ν_lin = (v, ω, v_a), η = (φ, v_φ), and w_i = Ψ̄_i⁻¹ u_i (so
+x_i = (ν_lin, q_a, η, θ) at t_{k+i}, ν_lin = (v, ω, v_a), η = (φ, v_φ), and w_i = Ψ̄_i⁻¹ u_i (so
 u_i = Ψ̄_i w_i and the torque limits (15) are bounds on w_i). Prediction model, exact for inputs
 held over each interval (as in :mod:`cost` and :mod:`prediction`):
 
     ν_lin_{i+1} = ν_lin_i + δ u_i,   q_a_{i+1} = q_a_i + δ v_a_i + δ²/2 u_a_i,
+    θ_{i+1} = θ_i + δ ω_i + δ²/2 ω̇_i,
     η_{i+1} = Φ_i η_i + Γ_i (B_i u_i + f̄_i)                                          (9)
 
 Cost (the same L_r + L_u + L_a as the condensed QP, ½ of it as objective): ‖Ψ̄_i w_i‖²_{W_u},
-‖J_lin ν_lin_i − (ṙ_r − J_φ v̄_φ)‖²_{W_r} (i = 1..N), ‖q_a_i − q_pref‖²_{W_p} + ‖v_a_i‖²_{W_v}
+‖J_lin ν_lin_i [+ j_i θ_i] − (ṙ_r − J_φ v̄_φ [+ j_i θ̄_i])‖²_{W_r} (i = 1..N; the bracketed heading
+part with ``heading_linearization``), ‖q_a_i − q_pref‖²_{W_p} + ‖v_a_i‖²_{W_v}
 (i = 1..N−1), and the optional ‖η_i − η*‖²_{W_pitch} (i = 1..N) of :mod:`pitch_cost`.
 Stability (13): wᵀη_N = −f_u*/λ_u*. State limits on x_1..x_N: as bounds on the
 states when the slacks are fixed at zero, as rows x − s ≤ upper, −x − s ≤ −lower otherwise (see
@@ -107,6 +109,11 @@ class _Variant:
         self.P_qq = P.add(x_idx[:, None] + qa[None], x_idx[:, None] + qa[None])
         eta = n_u + n_a + np.arange(2)
         self.P_ee = P.add(x_idx[:, None] + eta[None], x_idx[:, None] + eta[None])  # optional W_pitch
+        th = b.theta
+        nu_c = np.arange(n_u)
+        self.P_nt = P.add(x_idx[:, None] + nu_c[None], x_idx[:, None] + th)  # (ν_lin, θ) and (θ, ν_lin)
+        self.P_tn = P.add(x_idx[:, None] + th, x_idx[:, None] + nu_c[None])
+        self.P_tt = P.add(x_idx + th, x_idx + th)
         self.P_ss = P.add(b.n_stage_vars + np.arange(ns), b.n_stage_vars + np.arange(ns))
         self.P, self.P_perm = P.finish()
         self._P_tri = tri
@@ -121,6 +128,8 @@ class _Variant:
         self.A_nu = A.add(r1 + np.arange(n_u)[None], xi + np.arange(n_u)[None])
         self.A_qa = A.add(r1 + qa[None], xi + qa[None])
         self.A_qv = A.add(r1 + qa[None], xi + (2 + np.arange(n_a))[None])
+        self.A_tt = A.add(r1 + th, xi + th)  # θ ← θ + δ ω
+        self.A_tw = A.add(r1 + th, xi + 1)
         eta_r, eta_c = np.meshgrid(n_u + n_a + np.arange(2), n_u + n_a + np.arange(2), indexing="ij")
         self.A_eta = A.add(
             r1[:, :, None] + eta_r.reshape(-1)[None, None], xi[:, :, None] + eta_c.reshape(-1)[None, None]
@@ -246,7 +255,8 @@ class SparseQPBuilder:
         self.N = N = cfg.horizon
         self.n_u = n_u = robot.n_u
         self.n_a = n_a = robot.n_a
-        self.n_x = n_x = n_u + n_a + 2
+        self.n_x = n_x = n_u + n_a + 3
+        self.theta = n_u + n_a + 2  # index of θ in x_i
         self.tau_limit = np.asarray(robot.tau_limit, dtype=float)
         self.n_stage_vars = N * (n_u + n_x)
         self.w_idx = np.r_[0, n_u + np.arange(N - 1) * (n_x + n_u) + n_x]
@@ -307,25 +317,40 @@ class SparseQPBuilder:
             P_nn[:, 1, 1] += s.heading[0]
             c_nu[:, 1] -= s.heading[0] * s.heading[1]
         c_qa = np.vstack([np.tile(-cfg.W_p * cfg.q_a_preferred, (N - 1, 1)), np.zeros((1, n_a))])
+        if s.J_theta is not None:  # heading part j_i (θ_i − θ̄_i) of the task velocity
+            Wj = s.J_theta * W[None, :]
+            b_r = b_r + s.J_theta * s.theta_bar[:, None]
+            c_nu = -np.einsum("rmk,rm->rk", WJ, b_r)
+            values["P_nt"] = np.einsum("rmk,rm->rk", J_lin, Wj)
+            values["P_tt"] = np.einsum("rm,rm->r", s.J_theta, Wj)
+            c_th = -np.einsum("rm,rm->r", Wj, b_r)
+            if s.heading is not None:
+                c_nu[:, 1] -= s.heading[0] * s.heading[1]
+        else:
+            values["P_nt"] = np.zeros((N, n_u))
+            values["P_tt"] = np.zeros(N)
+            c_th = np.zeros(N)
         # optional pitch regulation ‖η_i − η*‖²_{W_pitch}, i = 1..N (a baseline, not the paper's cost)
         w_eta = np.broadcast_to(np.asarray(cfg.W_pitch, dtype=float), (2,))
         values["P_ee"] = np.tile(w_eta, (N, 1))
         c_eta = np.tile(-w_eta * s.tail.eta_star, (N, 1))
-        values["c_x"] = np.hstack([c_nu, c_qa, c_eta])
+        values["c_x"] = np.hstack([c_nu, c_qa, c_eta, c_th[:, None]])
         # dynamics: B_d Ψ̄_i with B_d = [δ I; δ²/2 (0 | I); Γ_i B_i]
         Bd = np.zeros((N, n_x, n_u))
         Bd[:, np.arange(n_u), np.arange(n_u)] = dt
         Bd[:, n_u + np.arange(n_a), 2 + np.arange(n_a)] = 0.5 * dt * dt
-        Bd[:, n_u + n_a :, :] = m.Gamma @ m.B
+        Bd[:, n_u + n_a : n_u + n_a + 2, :] = m.Gamma @ m.B
+        Bd[:, self.theta, 1] = 0.5 * dt * dt
         values["BdPsi"] = Bd @ Psi
         values["Phi"] = m.Phi
         # right-hand sides: Γ_i f̄_i, and A_d x_0 for i = 0
         rhs = np.zeros((N, n_x))
-        rhs[:, n_u + n_a :] = np.einsum("kij,kj->ki", m.Gamma, m.f_bar)
+        rhs[:, n_u + n_a : n_u + n_a + 2] = np.einsum("kij,kj->ki", m.Gamma, m.f_bar)
         nu_lin0 = np.r_[nu[:2], nu[3:]]
         rhs[0, :n_u] += nu_lin0
         rhs[0, n_u : n_u + n_a] += q[4:] + dt * nu[3:]
-        rhs[0, n_u + n_a :] += m.Phi[0] @ np.array([q[3], nu[2]])
+        rhs[0, n_u + n_a : n_u + n_a + 2] += m.Phi[0] @ np.array([q[3], nu[2]])
+        rhs[0, self.theta] += q[2] + dt * nu[1]
         b_eq = rhs.reshape(-1)
         if cfg.stability_constraint:
             b_eq = np.r_[b_eq, s.tail.eta_u_target]  # eq. (13)
@@ -346,6 +371,9 @@ class SparseQPBuilder:
         pv[v.P_nn] = values["P_nn"][:, tri[0], tri[1]].reshape(-1)
         pv[v.P_qq] = values["P_qq"].reshape(-1)
         pv[v.P_ee] = values["P_ee"].reshape(-1)
+        pv[v.P_nt] = values["P_nt"].reshape(-1)
+        pv[v.P_tn] = values["P_nt"].reshape(-1)
+        pv[v.P_tt] = values["P_tt"]
         pv[v.P_ss] = 2.0 * self.rho2
         P = v.P.copy() if copy else v.P
         P.data[:] = pv[v.P_perm]
@@ -354,6 +382,8 @@ class SparseQPBuilder:
         av[v.A_nu] = -1.0
         av[v.A_qa] = -1.0
         av[v.A_qv] = -self.cfg.dt
+        av[v.A_tt] = -1.0
+        av[v.A_tw] = -self.cfg.dt
         av[v.A_eta] = -values["Phi"][1:].reshape(-1)
         av[v.A_w] = -values["BdPsi"].reshape(-1)
         if self.cfg.stability_constraint:

@@ -83,6 +83,7 @@ class MPCSpec:
     trust_region: float | None = None  # ρ of ρ ‖U − Ū‖²_{W_u}; None: the default
     trust_region_adaptive: bool = True  # ρ adapts up to trust_region (else fixed)
     heading_weight: float | None = None  # W_θ of the heading-aware term; None: the default, 0: off
+    heading_linearization: bool = True  # J(q)ν of L_r linearized in θ too (docs/LARGE_MOTIONS.md)
     step_budget_ms: float | None = None  # CPU time per step [ms]; None: δ/2, 0: none
     solver_iterations: int | None = None  # QP iteration limit; None: the default
 
@@ -269,6 +270,7 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         trust_region=ck.weight(m, "trust_region", None, scalar=True),
         trust_region_adaptive=m.boolean("trust_region_adaptive", True),
         heading_weight=ck.weight(m, "heading_weight", None, scalar=True),
+        heading_linearization=m.boolean("heading_linearization", True),
         step_budget_ms=ck.bounded(m, "step_budget_ms", None, 0.0, 1e5, "a step budget [ms]", nonnegative=True),
         solver_iterations=ck.bounded(
             m, "solver_iterations", None, 1, 1e7, "solver iterations", positive=True, integer=True

@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 
 from wipmpc.robot.description import Robot
-from wipmpc.tasks.task import Task, register
+from wipmpc.tasks.task import Task, register, world_point_heading_derivative
 
 if TYPE_CHECKING:
     from wipmpc.scenarios.schema import Table
@@ -74,3 +74,7 @@ class HandPositionTask(Task):
             J6[k] = pin.computeFrameJacobian(model, data, q_pin[k], fid, pin.LOCAL_WORLD_ALIGNED)[:3]
             h[k] = data.oMf[fid].translation
         return h, J6 @ self.robot.G_pin
+
+    def heading_derivative(self, q: np.ndarray, nu: np.ndarray, J: np.ndarray) -> np.ndarray:
+        """∂(J(q) ν)/∂θ in closed form: the task is the world position of a robot point."""
+        return world_point_heading_derivative(J, nu)

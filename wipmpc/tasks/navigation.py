@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from wipmpc.tasks.task import Task, register
+from wipmpc.tasks.task import Task, register, world_point_heading_derivative
 
 if TYPE_CHECKING:
     from wipmpc.robot.description import Robot
@@ -63,3 +63,7 @@ class NavigationTask(Task):
         J[:, 0, 0], J[:, 0, 1] = c, -self.d * s
         J[:, 1, 0], J[:, 1, 1] = s, self.d * c
         return h, J
+
+    def heading_derivative(self, q: np.ndarray, nu: np.ndarray, J: np.ndarray) -> np.ndarray:
+        """∂(J(q) ν)/∂θ in closed form: the task is the world position of a robot point."""
+        return world_point_heading_derivative(J, nu)

@@ -50,6 +50,27 @@ class Task(abc.ABC):
         pairs = [self.value_and_jacobian(qk) for qk in q]
         return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
 
+    def heading_derivative(self, q: np.ndarray, nu: np.ndarray, J: np.ndarray) -> np.ndarray:
+        """∂(J(q) ν)/∂θ at a stack of (q, ν), shape (K, m): how the task velocity turns with the heading.
+
+        The QP's task velocity is J(q̄) ν, linearized about the auxiliary trajectory; with this
+        term it is J(q̄) ν + ∂(J ν̄)/∂θ (θ − θ̄) (:mod:`wipmpc.ismpc.cost`). The default differentiates
+        :meth:`values_and_jacobians` in θ (central differences, two batched evaluations); a task
+        that is the world position of a robot point has it in closed form
+        (:func:`world_point_heading_derivative`).
+
+        Args:
+            q: Configurations, shape (K, 4 + n_a).
+            nu: Velocities, shape (K, 3 + n_a).
+            J: J(q), shape (K, m, 3 + n_a) (unused by the default).
+        """
+        eps = 1e-6
+        shift = np.zeros(q.shape[1])
+        shift[2] = eps
+        _, J_pm = self.values_and_jacobians(np.vstack([q + shift, q - shift]))
+        K = q.shape[0]
+        return np.einsum("kmn,kn->km", J_pm[:K] - J_pm[K:], nu) / (2 * eps)
+
     @classmethod
     def params_from_table(cls, table: Table) -> dict[str, Any]:
         """The task's parameters from the scenario's ``[task]`` table (default: it takes none).
@@ -92,3 +113,19 @@ def register(name: str) -> Callable[[T], T]:
         return cls
 
     return decorate
+
+
+def world_point_heading_derivative(J: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """∂(J(q) ν)/∂θ for the world position of a robot point: E J ν, E the yaw generator.
+
+    A change of heading rotates the whole robot about the vertical through its base, so the
+    velocity of any of its points rotates with it: ∂ṙ/∂θ = (−ṙ_y, ṙ_x[, 0]).
+
+    Args:
+        J: Task Jacobians, shape (K, m, 3 + n_a), m = 2 (ground point) or 3.
+        nu: Velocities, shape (K, 3 + n_a).
+    """
+    r_dot = np.einsum("kmn,kn->km", J, nu)
+    out = np.zeros_like(r_dot)
+    out[:, 0], out[:, 1] = -r_dot[:, 1], r_dot[:, 0]
+    return out
