@@ -152,9 +152,13 @@ def test_far_setpoint_behind_reached_without_alternation():
 
 def test_paper_controller_alternates_on_the_same_setpoint():
     """The same run without the bounded reference and trust region: the chatter the options remove."""
-    problem = _far_setpoint(45.0, 3.0, reference_speed=0, reference_accel=0, trust_region=0, heading_weight=0)
+    paper = {"reference_speed": 0, "reference_accel": 0, "trust_region": 0, "heading_weight": 0}
+    problem = _far_setpoint(45.0, 3.0, heading_linearization=False, **paper)
     log = simulate(problem, duration_s=4.0).log
     assert alternating_share(log.tau_commanded) > 0.3
+    # the heading linearization alone takes most of it away
+    log = simulate(_far_setpoint(45.0, 3.0, **paper), duration_s=4.0).log
+    assert alternating_share(log.tau_commanded) < 0.1
 
 
 def test_hand_target_behind_reached():
