@@ -128,45 +128,52 @@ class CondensedCost:
         g_r = -cfg.dt * np.cumsum(y[::-1], axis=0)[::-1].reshape(-1)
         g = g_r + self._K_q @ (q_a0 - cfg.q_a_preferred) + self._K_v @ v_a0
         if heading_lin is not None:
-            H_h, g_h = self._heading_terms(J_lin, b, heading_lin, float(nu_lin0[1]))
-            H += H_h
-            g += g_h
+            self._add_heading_terms(H, g, J_lin, b, heading_lin, float(nu_lin0[1]))
         return H, g
 
-    def _heading_terms(
-        self, J_lin: np.ndarray, b: np.ndarray, heading_lin: tuple[np.ndarray, np.ndarray], omega0: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """What the heading part j_r (θ^{k+i} − θ̄^{k+i}) of the task velocity adds to (H, g).
+    def _add_heading_terms(
+        self,
+        H: np.ndarray,
+        g: np.ndarray,
+        J_lin: np.ndarray,
+        b: np.ndarray,
+        heading_lin: tuple[np.ndarray, np.ndarray],
+        omega0: float,
+    ) -> None:
+        """Adds to (H, g) what the heading part j_r (θ^{k+i} − θ̄^{k+i}) of the task velocity brings.
 
-        Stage r (i = r + 1) has the residual Σ_{j ≤ r} (δ M_r − δ² j Q_r) u_j − b'_r with
-        M_r = J_r + δ (r + ½) j_r e_ωᵀ, Q_r = j_r e_ωᵀ, b'_r = b_r − j_r (θ^k + i δ ω^k − θ̄^{k+i});
-        H block (j, l) is Σ_{r ≥ max(j, l)} (δ M_r − δ² j Q_r)ᵀ W_r (δ M_r − δ² l Q_r): four reverse
-        cumulative sums. Returned minus the plain terms :meth:`update` already added.
+        Stage r (i = r + 1) has the residual A0_r U + E_r U − b'_r: A0_r has δ J_r in the blocks
+        j ≤ r (the plain L_r), E_r has j_r δ² (r + ½ − j) in the ω̇ column of block j ≤ r (θ^{k+i}
+        of the class docstring), and b'_r = b_r − j_r (θ^k − θ̄^{k+i} + i δ ω^k). E_r touches the ω̇
+        columns only, so the additions A0ᵀWE + EᵀWA0 + EᵀWE are an (N n_u) × N strip and its
+        transpose, each entry a reverse cumulative sum over the stages r ≥ max(j, l).
         """
         cfg, N, n_u = self.cfg, self.N, self.n_u
         dt, W = cfg.dt, cfg.W_r
         j_th, dtheta0 = heading_lin
-        i = np.arange(1, N + 1)
-        b2 = b - j_th * (dtheta0 + i * dt * omega0)[:, None]
-        Q = np.zeros_like(J_lin)
-        Q[:, :, 1] = j_th
-        M = J_lin + dt * (i - 0.5)[:, None, None] * Q
-        WM, WQ = M * W[None, :, None], Q * W[None, :, None]
-        WJ = J_lin * W[None, :, None]
+        r = np.arange(N)
+        half = r + 0.5
+        c = dtheta0 + (r + 1) * dt * omega0  # θ^{k+i} − θ̄^{k+i} at U = 0
+        Wj = j_th * W[None, :]
+        v0 = np.einsum("rmk,rm->rk", J_lin, Wj)  # J_rᵀ W j_r, (N, n_u)
+        s_r = np.einsum("rm,rm->r", j_th, Wj)  # j_rᵀ W j_r
+        z = np.einsum("rm,rm->r", Wj, b) - s_r * c  # j_rᵀ W b'_r
 
         def rsum(X: np.ndarray) -> np.ndarray:
-            return np.cumsum(X[::-1], axis=0)[::-1].reshape(-1)
+            return np.cumsum(X[::-1], axis=0)[::-1]
 
-        S_MM = rsum(np.matmul(M.transpose(0, 2, 1), WM) - np.matmul(J_lin.transpose(0, 2, 1), WJ))
-        S_MQ = rsum(np.matmul(M.transpose(0, 2, 1), WQ))
-        S_QQ = rsum(np.matmul(Q.transpose(0, 2, 1), WQ))
-        stage = np.repeat(np.arange(N), n_u).astype(float)
-        j_row, l_col = stage[:, None], stage[None, :]
-        MQ = np.take(S_MQ, self._gather)
-        H = dt * dt * np.take(S_MM, self._gather)
-        H -= dt**3 * (MQ * l_col + MQ.T * j_row)
-        H += dt**4 * np.take(S_QQ, self._gather) * (j_row * l_col)
-        yM = rsum(np.einsum("rmk,rm->rk", WM, b2) - np.einsum("rmk,rm->rk", WJ, b))
-        yQ = rsum(np.einsum("rmk,rm->rk", WQ, b2))
-        g = -dt * yM + dt * dt * stage * yQ
-        return H, g
+        S0, S1 = rsum(v0), rsum(half[:, None] * v0)
+        T0, T1, T2 = rsum(s_r), rsum(half * s_r), rsum(half * half * s_r)
+        later = (r[:, None] >= r[None, :])[:, :, None]  # l ≥ j: the sums start at l, else at j
+        jj = r.astype(float)
+        # C[l, j, a] = δ³ Σ_{r ≥ max(l, j)} v0_r[a] (r + ½ − j): H[(l, a), (j, ω̇)] and its transpose
+        C = dt**3 * np.where(later, S1[:, None, :] - jj[None, :, None] * S0[:, None, :], (S1 - jj[:, None] * S0)[None])
+        top = np.maximum.outer(r, r)
+        EE = dt**4 * (T2[top] - (jj[:, None] + jj[None, :]) * T1[top] + np.outer(jj, jj) * T0[top])
+        H4 = H.reshape(N, n_u, N, n_u)  # a view (H is the fresh C-contiguous array of update)
+        H4[:, :, :, 1] += C.transpose(0, 2, 1)
+        H4[:, 1, :, :] += C.transpose(1, 0, 2)
+        H4[:, 1, :, 1] += EE
+        w_cols = 1 + n_u * r  # the ω̇ entries of U
+        g += dt * rsum(v0 * c[:, None]).reshape(-1)
+        g[w_cols] -= dt * dt * (rsum(half * z) - jj * rsum(z))
