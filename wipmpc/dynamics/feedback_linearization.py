@@ -129,6 +129,10 @@ class PitchDynamics:
         else:
             self.friction = None if friction.is_zero else friction
 
+    def model_changed(self) -> None:
+        """Forgets what was derived from the model's inertias (after an adaptation rewrote them)."""
+        self._gravity_moment = None
+
     def _extra_c(self, nu: np.ndarray) -> np.ndarray:
         """c_f(ν) − w: what joint friction and the disturbance add to c (eq. 2)."""
         if self.friction is None:

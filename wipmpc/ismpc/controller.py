@@ -22,6 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics
 from wipmpc.dynamics.reduced_model import RobotState
@@ -77,6 +78,8 @@ class Plan:
         qp_solution: The solution in :attr:`qp`'s variables.
         disturbance: The estimate ŵ of the generalized disturbance force in the model of this step
             (:mod:`wipmpc.ismpc.estimator`), or None without the estimator.
+        inertial: The estimate θ̂ of the adapted inertial parameters (:mod:`wipmpc.ismpc.adaptation`;
+            names in ``controller.estimator.adaptation.parameters.names``), or None without adaptation.
     """
 
     t: float
@@ -93,6 +96,7 @@ class Plan:
     qp_factory: Callable[[], QP] = field(repr=False, compare=False)
     qp_solution: np.ndarray | None = field(default=None, repr=False, compare=False)
     disturbance: np.ndarray | None = field(default=None, compare=False)
+    inertial: np.ndarray | None = field(default=None, compare=False)
 
     @functools.cached_property
     def qp(self) -> QP:
@@ -122,6 +126,10 @@ class ISMPC:
         self, robot: Robot, task: Task, reference: Reference, config: ISMPCConfig, workspace: QPBackend | None = None
     ) -> None:
         check_solver(config.solver)
+        self.estimator = make_estimator(robot, config.estimator)  # offset-free: ŵ enters self.pitch
+        if self.estimator is not None and self.estimator.adaptation is not None:
+            # the adapted inertial parameters go into a copy: the caller's model (maybe the plant's) stays
+            robot = dataclasses.replace(robot, model=pin.Model(robot.model))
         self.robot = robot
         self.task = task
         self.reference = reference
@@ -146,7 +154,6 @@ class ISMPC:
         self._last_plan: Plan | None = None
         self._trust = TrustRegion(config.trust_region, config.trust_region_adaptive, config.W_u)
         self._shaper = ShapedReference(config.K, config.dt, config.reference_limits)
-        self.estimator = make_estimator(robot, config.estimator)  # offset-free: ŵ enters self.pitch
 
     @property
     def qp_failures(self) -> int:
@@ -187,6 +194,8 @@ class ISMPC:
         if self.estimator is not None:
             self.estimator.reset()
             self.pitch.set_disturbance(None)
+            if self.estimator.apply_adaptation(self.robot.model):  # back to the nominal π₀
+                self.pitch.model_changed()
 
     def step(self, t: float, state: RobotState) -> np.ndarray:
         """Computes the torques to apply over [t, t + δ) [N·m], in τ order (wheels, then q_a)."""
@@ -202,6 +211,8 @@ class ISMPC:
         if self.estimator is not None:  # ŵ from the last interval, into eqs. (9), (10)-(13), (15), (17)
             w = self.estimator.update(t, state, self._last_plan)
             self.pitch.set_disturbance(w, self.estimator.friction_estimate)
+            if self.estimator.apply_adaptation(self.robot.model):  # π₀ + C θ̂ into Ψ, α, φ*, (9)-(17)
+                self.pitch.model_changed()
         memory = {} if self._previous is None else self._previous.memory
         self._trust.load(memory.get("trust_region"))
         self._shaper.load(memory.get("shaped_reference"))
@@ -362,6 +373,7 @@ class ISMPC:
             model=model,
             slack=slack,
             disturbance=None if self.estimator is None else self.pitch.w.copy(),
+            inertial=None if self.estimator is None else self.estimator.inertial_estimate,
         )
         self._last_plan = plan
         return plan
