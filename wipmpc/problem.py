@@ -18,6 +18,7 @@ from wipmpc.ismpc.trust_region import DEFAULT_TRUST_REGION
 from wipmpc.references import REFERENCES, Reference
 from wipmpc.robot.description import Robot, load_robot
 from wipmpc.scenarios import checks
+from wipmpc.scenarios.estimator_schema import check_names as check_adaptation_names
 from wipmpc.scenarios.estimator_schema import check_sizes as check_estimator_sizes
 from wipmpc.scenarios.schema import MPCSpec, Scenario
 from wipmpc.solvers import sparse_solvers
@@ -150,6 +151,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
             )
     check_solver(mpc.solver, checks.where_of(scenario, "mpc.solver"))
     check_estimator_sizes(scenario.estimator, robot.nv, where)
+    check_adaptation_names(scenario.estimator.adaptation, robot, where)
     if mpc.formulation == "sparse" and mpc.solver not in sparse_solvers():
         options = (scenario.origins.get(k) for k in ("mpc.formulation", "mpc.solver"))
         cli = [o for o in options if o and o != checks.OVERRIDE]

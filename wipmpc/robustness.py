@@ -34,18 +34,30 @@ def estimate_summary(log: Any) -> dict[str, Any] | None:
     """The final disturbance estimate ŵ and when it settled, from ``log.extra["disturbance"]``.
 
     ``settled_s`` is the first time after which every entry stays within 10 % of its final value
-    (or 0.05 in its unit, whichever is larger); None without the estimator.
+    (or 0.05 in its unit, whichever is larger); None without the estimator. With the adaptation
+    (:mod:`wipmpc.ismpc.adaptation`) ``inertial`` holds the final θ̂ by name, its units and when it
+    settled (the same rule).
     """
     w = getattr(log, "extra", {}).get("disturbance")
     if w is None or len(w) == 0:
         return None
     w = np.asarray(w, dtype=float)
     t = np.asarray(log.t, dtype=float)[: w.shape[0]]
-    return {
+    out: dict[str, Any] = {
         "final": w[-1].tolist(),
         "units": "generalized force per ν entry: [N] on v, [N·m] on ω, v_φ, v_a",
         "settled_s": settling_time(t, w),
     }
+    theta = log.extra.get("inertial")
+    if theta is not None and len(theta) > 0:
+        theta = np.asarray(theta, dtype=float)
+        names = [str(n) for n in log.extra["inertial_names"]]
+        out["inertial"] = {
+            "final": dict(zip(names, theta[-1].tolist(), strict=True)),
+            "units": dict(zip(names, (str(u) for u in log.extra["inertial_units"]), strict=True)),
+            "settled_s": settling_time(t[: theta.shape[0]], theta, floor=0.01),
+        }
+    return out
 
 
 def settling_time(t: np.ndarray, w: np.ndarray, rel: float = 0.1, floor: float = 0.05) -> float | None:

@@ -8,7 +8,7 @@ This is the one pipeline every front end uses (the CLI, the report, the studies,
 Overrides are the command line's options as keyword arguments: ``duration``, ``transient``,
 ``horizon``, ``dt``, ``solver``, ``formulation``, ``stability_constraint``, ``W_pitch``, ``plant``,
 ``fall_pitch``, ``max_steps``, ``criterion`` (a :class:`~wipmpc.criterion.Criterion`), ``estimator``
-(on/off) and the disturbances
+(on/off), ``adaptation`` (the estimator's inertial-parameter adaptation on/off) and the disturbances
 ``pushes``, ``payload_kg``, ``payload_frame``, ``mass_scale``, ``inertia_scale``, ``com_offset``,
 ``wheel_radius_scale``, ``friction_scale``, ``noise``, ``delay_steps``, ``seed``.
 """
@@ -118,7 +118,7 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = Non
     from wipmpc.solvers import sparse_solvers
 
     given = {k: v for k, v in overrides.items() if v is not None}
-    valid = {*SCENARIO_OVERRIDES, *DISTURBANCE_OVERRIDES, "criterion", "estimator"}
+    valid = {*SCENARIO_OVERRIDES, *DISTURBANCE_OVERRIDES, "criterion", "estimator", "adaptation"}
     unknown = sorted(set(given) - valid)
     if unknown:
         raise UnknownNameError("override", unknown[0], sorted(valid))
@@ -144,6 +144,9 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = Non
     if "estimator" in given:  # on/off; the [estimator] section's other settings stay
         estimator = dataclasses.replace(scenario.estimator, enabled=bool(given["estimator"]))
         scenario = dataclasses.replace(scenario, estimator=estimator)
+    if "adaptation" in given:  # on/off; the [estimator.adaptation] section's other settings stay
+        adaptation = dataclasses.replace(scenario.estimator.adaptation, enabled=bool(given["adaptation"]))
+        scenario = dataclasses.replace(scenario, estimator=dataclasses.replace(scenario.estimator, adaptation=adaptation))
     rest = {k: v for k, v in given.items() if k in DISTURBANCE_OVERRIDES}
     if rest:
         scenario = dataclasses.replace(scenario, disturbances=with_overrides(scenario.disturbances, **rest))

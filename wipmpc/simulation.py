@@ -155,6 +155,7 @@ def simulate(
     sensor = _Sensor(disturbances, robot.n_a, rng or np.random.default_rng(disturbances.seed))
     measured: dict[str, list] = {"q": [], "nu": []}
     estimates: list[np.ndarray] = []  # ŵ of the disturbance estimator, per step
+    inertial: list[np.ndarray] = []  # θ̂ of the inertial-parameter adaptation, per step
     plant.reset(problem.initial_state)
     state: RobotState = plant.state
     gc_was_enabled = gc.isenabled()
@@ -187,6 +188,8 @@ def simulate(
                 plan = controller.plan(t, seen)
                 if plan.disturbance is not None:
                     estimates.append(plan.disturbance)
+                if plan.inertial is not None:
+                    inertial.append(plan.inertial)
                 r_d, _ = problem.reference.evaluate(np.array([t]))
                 eta = np.array([state.q[3], state.nu[2]])
                 rows["t"].append(t)
@@ -260,6 +263,12 @@ def simulate(
         log.extra["nu_measured"] = np.array(measured["nu"][:n], dtype=float).reshape(n, nv)
     if estimates:
         log.extra["disturbance"] = np.array(estimates[:n], dtype=float).reshape(-1, nv)
+    adaptation = getattr(getattr(controller, "estimator", None), "adaptation", None)
+    if inertial and adaptation is not None:
+        names = adaptation.parameters.names
+        log.extra["inertial"] = np.array(inertial[:n], dtype=float).reshape(-1, len(names))
+        log.extra["inertial_names"] = np.array(names)
+        log.extra["inertial_units"] = np.array(adaptation.parameters.units)
     block = disturbances.summary(robot.n_a, heading, dt)
     scale = disturbances.perturbation.friction_scale
     block["model"] = model_assumptions(robot, scale, getattr(controller, "estimator", None) is not None)

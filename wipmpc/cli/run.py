@@ -155,6 +155,12 @@ def option_label(key: str) -> str:
 @click.option(
     "--estimator/--no-estimator", default=None, help="Disturbance estimation (offset-free) [default: the scenario's]."
 )
+@click.option(
+    "--adaptation/--no-adaptation",
+    default=None,
+    help="Online estimate of the body's mass and CoM, hand payloads and a mass scale, with the "
+    "estimator [default: the scenario's].",
+)
 @click.option("--no-plots", is_flag=True, help="Write the data only (summary, time series).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar or summary.")
 @click.option(
@@ -193,6 +199,7 @@ def run(
     formulation: str | None,
     video: bool,
     estimator: bool | None,
+    adaptation: bool | None,
     no_plots: bool,
     quiet: bool,
     **disturbance_options: object,
@@ -233,6 +240,7 @@ def run(
             plant=plant,
             formulation=formulation,
             estimator=estimator,
+            adaptation=adaptation,
             **cli_overrides(**disturbance_options),  # type: ignore[arg-type]
         )
     if not quiet:

@@ -10,6 +10,15 @@ Every key is optional::
     delay_steps = 0               # the sensor latency [control steps], if known
     friction = true               # also estimate joint damping/friction [default: iff model_joint_friction = false]
 
+    [estimator.adaptation]        # online inertial parameters (wipmpc.ismpc.adaptation), every key optional
+    enabled = true
+    bodies = ["body"]             # mass and first moment of each ("body": the root link; or frame names)
+    payloads = ["left", "right"]  # a point mass at each frame (hand labels or frame names)
+    scale = true                  # one factor on all the model's inertial parameters
+    process_noise = 1e-5          # random walk of θ per step, in units of θ's typical size (≥ 0)
+    initial_covariance = 1.0      # prior variance of θ = 0, same units (> 0)
+    refresh_threshold = 0.01      # rewrite the model when θ̂ moved by more (≥ 0)
+
 The sizes of lists are checked against the robot (ν has 3 + n_a entries) by :func:`check_sizes`.
 """
 
@@ -18,9 +27,11 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from wipmpc.errors import ConfigError
+from wipmpc.ismpc.adaptation import AdaptationConfig
 from wipmpc.ismpc.estimator import EstimatorConfig
 
 if TYPE_CHECKING:
+    from wipmpc.robot.description import Robot
     from wipmpc.scenarios.schema import Table
 
 KEYS = ("process_noise", "measurement_noise", "initial_covariance")
@@ -38,8 +49,50 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
     enabled = tab.boolean("enabled", True)
     delay = tab.number("delay_steps", 0, integer=True, nonnegative=True)
     friction = tab.boolean("friction") if tab.has("friction") else None
+    adaptation = adaptation_from_table(tab.table("adaptation"))
     tab.finish()
-    return EstimatorConfig(enabled=enabled, delay_steps=delay, friction=friction, **values)  # type: ignore[arg-type]
+    return EstimatorConfig(
+        enabled=enabled,
+        delay_steps=delay,
+        friction=friction,
+        adaptation=adaptation,
+        **values,  # type: ignore[arg-type]
+    )
+
+
+def adaptation_from_table(tab: Table) -> AdaptationConfig:
+    """Validates an ``[estimator.adaptation]`` table; frame names are checked with the robot (:func:`check_names`)."""
+    default = AdaptationConfig()
+    names = {}
+    for key in ("bodies", "payloads"):
+        value = tab.get(key, list(getattr(default, key)))
+        if not isinstance(value, list) or not all(isinstance(v, str) and v for v in value):
+            raise tab.error(key, f"must be a list of frame names, got {value!r}")
+        if len(set(value)) != len(value):
+            raise tab.error(key, f"names a frame twice: {value!r}")
+        names[key] = tuple(value)
+    config = AdaptationConfig(
+        enabled=tab.boolean("enabled", default.enabled),
+        scale=tab.boolean("scale", default.scale),
+        process_noise=tab.number("process_noise", default.process_noise, nonnegative=True),
+        initial_covariance=tab.number("initial_covariance", default.initial_covariance, positive=True),
+        refresh_threshold=tab.number("refresh_threshold", default.refresh_threshold, nonnegative=True),
+        **names,
+    )
+    tab.finish()
+    return config
+
+
+def check_names(config: AdaptationConfig, robot: Robot, where: str) -> None:
+    """Every frame ``[estimator.adaptation]`` names exists ("body", a hand label or a frame of the model).
+
+    Raises:
+        UnknownNameError: A name is none of them (the valid frames listed).
+    """
+    for key, names in (("bodies", config.bodies), ("payloads", config.payloads)):
+        for name in names:
+            if not (key == "bodies" and name == "body"):
+                robot.hand_frame(name, f"{where}: [estimator.adaptation] {key}")
 
 
 def check_sizes(config: EstimatorConfig, nv: int, where: str) -> None:
