@@ -177,6 +177,21 @@ scenario("missing [reference]", "[reference]", "[reference]", "[referenc]")
 scenario("missing [robot]", "[robot]", "[robot]", "[robo]")
 scenario("unknown top-level key", "colour", 'name = "navigation-sine"', 'name = "navigation-sine"\ncolour = 1')
 scenario("unknown [mpc] key", "[mpc] horizn", H, f"{H}\nhorizn = 3")
+AD = "\n[estimator.adaptation]\n"
+for key, value in (
+    ("process_noise", "-1e-5"),
+    ("initial_covariance", "0"),
+    ("refresh_threshold", "nan"),
+    ("enabled", '"yes"'),
+    ("scale", "2"),
+    ("bodies", '"body"'),
+    ("payloads", '["left", "left"]'),
+    ("payloads", "[1, 2]"),
+    ("rate", "0.1"),
+):
+    scenario(f"adaptation {key} {value}", f"[estimator.adaptation] {key}", new=f"{AD}{key} = {value}\n")
+scenario("adaptation frame unknown", "lefty", new=f'{AD}payloads = ["lefty"]\n')
+cli("--adaptation with a value", "--adaptation", "run", "navigation-sine", "--adaptation=3", "-q")
 scenario("[mpc] not a table", "[mpc] must be a table", text="mpc = 3\n" + _sub(NAV, "[mpc]", "[mpc_x]"))
 scenario("malformed TOML", "malformed TOML", text=NAV + "\n[mpc\n")
 scenario("not a text file", "not a text file", text=b"\xff\xfe\x00garbage\x81")

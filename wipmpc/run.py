@@ -146,7 +146,9 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = Non
         scenario = dataclasses.replace(scenario, estimator=estimator)
     if "adaptation" in given:  # on/off; the [estimator.adaptation] section's other settings stay
         adaptation = dataclasses.replace(scenario.estimator.adaptation, enabled=bool(given["adaptation"]))
-        scenario = dataclasses.replace(scenario, estimator=dataclasses.replace(scenario.estimator, adaptation=adaptation))
+        scenario = dataclasses.replace(
+            scenario, estimator=dataclasses.replace(scenario.estimator, adaptation=adaptation)
+        )
     rest = {k: v for k, v in given.items() if k in DISTURBANCE_OVERRIDES}
     if rest:
         scenario = dataclasses.replace(scenario, disturbances=with_overrides(scenario.disturbances, **rest))

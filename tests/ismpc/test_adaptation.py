@@ -66,7 +66,9 @@ def test_body_columns_hold_the_mass_and_first_moment_of_a_com_offset(robot):
     j = robot.model.getJointId("base_pitch")
     delta = dynamic_parameters(plant.model) - params.pi_nominal
     root = next(f for f in robot.model.frames if f.parentJoint == j and f.type == pin.FrameType.BODY)
-    np.testing.assert_allclose(delta[10 * (j - 1) : 10 * (j - 1) + 4], np.r_[0.0, root.inertia.mass * offset], atol=1e-9)
+    np.testing.assert_allclose(
+        delta[10 * (j - 1) : 10 * (j - 1) + 4], np.r_[0.0, root.inertia.mass * offset], atol=1e-9
+    )
     assert params.names == ("body.mass", "body.mc_x", "body.mc_y", "body.mc_z")
 
 
@@ -156,7 +158,7 @@ def test_com_offset_estimate_converges_to_the_true_first_moment():
 
 
 def test_reset_restores_the_nominal_model_and_the_caller_model_is_untouched():
-    ctrl, robot, theta, _ = _closed_loop({"payload_kg": 2.0, "payload_frame": "left"}, 1.0)
+    ctrl, robot, _, _ = _closed_loop({"payload_kg": 2.0, "payload_frame": "left"}, 1.0)
     nominal = dynamic_parameters(robot.model)
     assert ctrl.robot.model is not robot.model
     assert np.any(np.abs(dynamic_parameters(ctrl.robot.model) - nominal) > 0.1)  # the payload is in it
@@ -210,7 +212,7 @@ def test_bad_adaptation_settings_are_one_line_errors(tmp_path, table, words):
 
 def test_an_unknown_adaptation_frame_lists_the_valid_ones(tmp_path):
     scenario = scenario_from_dict(BASE | {"estimator": {"adaptation": {"payloads": ["lefty"]}}}, tmp_path / "s.toml")
-    with pytest.raises(UnknownNameError, match="lefty.*left_hand"):
+    with pytest.raises(UnknownNameError, match=r"lefty.*left_hand"):
         build_problem(scenario)
 
 
@@ -220,7 +222,11 @@ def test_adaptation_settings_reach_the_controller(tmp_path):
     problem = build_problem(scenario)
     ctrl = ISMPC(problem.robot, problem.task, problem.reference, problem.config)
     assert ctrl.estimator.adaptation.parameters.names == ("payload[right_hand].mass",)
-    off = build_problem(dataclasses.replace(scenario, estimator=dataclasses.replace(scenario.estimator, adaptation=AdaptationConfig(enabled=False))))
+    off = build_problem(
+        dataclasses.replace(
+            scenario, estimator=dataclasses.replace(scenario.estimator, adaptation=AdaptationConfig(enabled=False))
+        )
+    )
     assert ISMPC(off.robot, off.task, off.reference, off.config).estimator.adaptation is None
 
 

@@ -25,6 +25,7 @@ covariance setting fits kilograms and kilogram-metres alike.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -64,7 +65,7 @@ class InertialParameterSet:
         return len(self.names)
 
 
-def dynamic_parameters(model: object) -> np.ndarray:
+def dynamic_parameters(model: Any) -> np.ndarray:
     """π of every joint but the universe, stacked (Pinocchio's regressor order), shape (10 (njoints − 1),)."""
     return np.concatenate([np.asarray(model.inertias[j].toDynamicParameters()) for j in range(1, model.njoints)])
 
@@ -84,7 +85,7 @@ def inertia_is_physical(pi_j: np.ndarray) -> bool:
     return bool(np.linalg.eigvalsh(np.asarray(inertia.inertia)).min() > 0.0)
 
 
-def set_dynamic_parameters(model: object, pi: np.ndarray, joints: tuple[int, ...] | None = None) -> None:
+def set_dynamic_parameters(model: Any, pi: np.ndarray, joints: tuple[int, ...] | None = None) -> None:
     """Writes the stacked π into ``model.inertias`` (of ``joints``; None: every joint but the universe).
 
     A joint whose π is zero gets ``Inertia.Zero()`` (its CoM m c / m is undefined).

@@ -94,7 +94,8 @@ class InertialAdaptation:
         """
         a = (nu1 - nu0) / dt
         Y = 0.5 * (
-            reduced_regressor(self.robot, self._data, q0, nu0, a) + reduced_regressor(self.robot, self._data, q1, nu1, a)
+            reduced_regressor(self.robot, self._data, q0, nu0, a)
+            + reduced_regressor(self.robot, self._data, q1, nu1, a)
         )
         return Y @ self.parameters.pi_nominal, Y @ self._CS
 
@@ -113,7 +114,10 @@ class InertialAdaptation:
         A θ̂ that would make a body unphysical (its inertia at the CoM not positive definite) is
         not written.
         """
-        if self._applied is not None and np.max(np.abs(xi - self._applied), initial=0.0) <= self.config.refresh_threshold:
+        if (
+            self._applied is not None
+            and np.max(np.abs(xi - self._applied), initial=0.0) <= self.config.refresh_threshold
+        ):
             return False
         pi = self.parameters.pi_nominal + self._CS @ xi
         joints = self.parameters.joints

@@ -42,7 +42,7 @@ track 2-8 times worse with it), so a model that claims its friction keeps it.
 from __future__ import annotations
 
 import collections
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -82,7 +82,7 @@ class EstimatorConfig:
     friction: bool | None = None
     friction_process_noise: float = 1e-6
     friction_initial_covariance: float = 0.25
-    adaptation: AdaptationConfig = AdaptationConfig()
+    adaptation: AdaptationConfig = field(default_factory=AdaptationConfig)
 
     def arrays(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(Q, R, P₀) as arrays of size ``nv`` (scalars broadcast)."""
@@ -201,9 +201,10 @@ class DisturbanceEstimator:
             y = self.residual(q0, nu0, self._torques[0], q1, nu1, dt)
         else:  # the same residual through the regressor (2''), with θ's columns Φ S
             Y_pi, columns = self.adaptation.residual_and_columns(q0, nu0, q1, nu1, dt)
-            c_f = 0.5 * (friction_in_reduced(self._friction, self.robot.G_pin, nu0) + friction_in_reduced(
-                self._friction, self.robot.G_pin, nu1
-            ))
+            c_f = 0.5 * (
+                friction_in_reduced(self._friction, self.robot.G_pin, nu0)
+                + friction_in_reduced(self._friction, self.robot.G_pin, nu1)
+            )
             y = Y_pi + c_f - self.E @ self._torques[0]
         if not (np.all(np.isfinite(y)) and (columns is None or np.all(np.isfinite(columns)))):
             return self.w
