@@ -77,7 +77,7 @@ def test_written_parameters_reach_every_evaluation_of_the_controller_model(robot
     model = pin.Model(robot.model)
     adapted = dataclasses.replace(robot, model=model)
     old = BatchPitchDynamics(adapted)
-    adaptation = InertialAdaptation(robot, AdaptationConfig())
+    adaptation = InertialAdaptation(robot, AdaptationConfig(enabled=True, scale=True))
     xi = np.array([0.3, 1.0, -0.5, 0.4, 1.2, 0.6, 0.2])
     assert adaptation.apply(model, xi)
     assert not adaptation.apply(model, xi + 0.5 * adaptation.config.refresh_threshold)  # below the threshold
@@ -101,7 +101,7 @@ def test_written_parameters_reach_every_evaluation_of_the_controller_model(robot
 
 def test_regressor_residual_equals_the_estimator_residual(robot):
     """The residual through the regressor is the estimator's own (CRBA, bias forces) one."""
-    est = DisturbanceEstimator(robot, EstimatorConfig())
+    est = DisturbanceEstimator(robot, EstimatorConfig(adaptation=AdaptationConfig(enabled=True)))
     rng = np.random.default_rng(8)
     for _ in range(5):
         q0, nu0 = random_state(rng, robot)
@@ -119,6 +119,8 @@ def _closed_loop(perturbation: dict, seconds: float, name: str = "navigation-sin
     """(controller, plant robot, θ̂ per step, times) on the reduced plant."""
     scenario = load_scenario(name)
     scenario = dataclasses.replace(scenario, disturbances=with_overrides(scenario.disturbances, **perturbation))
+    adaptation = dataclasses.replace(scenario.estimator.adaptation, enabled=True)
+    scenario = dataclasses.replace(scenario, estimator=dataclasses.replace(scenario.estimator, adaptation=adaptation))
     problem = build_problem(scenario)
     ctrl = ISMPC(problem.robot, problem.task, problem.reference, problem.config)
     plant_robot = perturb_robot(problem.robot, scenario.disturbances.perturbation)
@@ -217,17 +219,15 @@ def test_an_unknown_adaptation_frame_lists_the_valid_ones(tmp_path):
 
 
 def test_adaptation_settings_reach_the_controller(tmp_path):
-    table = {"adaptation": {"bodies": [], "payloads": ["right"], "scale": False, "process_noise": 0.0}}
+    table = {"adaptation": {"enabled": True, "bodies": [], "payloads": ["right"], "process_noise": 0.0}}
     scenario = scenario_from_dict(BASE | {"estimator": table}, tmp_path / "s.toml")
     problem = build_problem(scenario)
     ctrl = ISMPC(problem.robot, problem.task, problem.reference, problem.config)
     assert ctrl.estimator.adaptation.parameters.names == ("payload[right_hand].mass",)
     off = build_problem(
-        dataclasses.replace(
-            scenario, estimator=dataclasses.replace(scenario.estimator, adaptation=AdaptationConfig(enabled=False))
-        )
+        dataclasses.replace(scenario, estimator=dataclasses.replace(scenario.estimator, adaptation=AdaptationConfig()))
     )
-    assert ISMPC(off.robot, off.task, off.reference, off.config).estimator.adaptation is None
+    assert ISMPC(off.robot, off.task, off.reference, off.config).estimator.adaptation is None  # off by default
 
 
 def test_set_dynamic_parameters_round_trips(robot):

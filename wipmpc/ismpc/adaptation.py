@@ -9,9 +9,16 @@ residual of eq. (2) over the last interval is too:
     y₀ = M̄₀ (ν₁ − ν₀)/Δt + c̄₀ − E τ = G_pinᵀ Ȳ π₀ − E τ = w − Φ θ,   Φ = G_pinᵀ Ȳ C,
 
 with the subscript 0 for the *nominal* model, Ȳ the mean of the regressor at the interval's two
-states (the trapezoidal rule of the estimator) and w what θ does not explain. The estimator's
-Kalman filter estimates (w, θ) jointly: θ a slow random walk (a forgetting factor) from a prior
-θ ~ N(0, P_θ) (a regularization toward the URDF), w the fast one it was. The controller writes
+states (the trapezoidal rule of the estimator) and w what θ does not explain.
+
+y₀ and Φ hold the measured acceleration (ν₁ − ν₀)/Δt, whose sensor noise is large and enters
+both: fitted as they are, the noise pulls θ toward the values that cancel it (errors in
+variables: a mass scale toward −1). Both are passed through the same first-order low-pass
+filter (time constant ``filter_s``), which keeps y₀,f = b − Φ_f θ exact for a constant θ and
+a constant b, and averages the noise. A Kalman filter on (b, θ) — b a random walk like ŵ's,
+θ a slow one (a forgetting factor) from a prior θ ~ N(0, P_θ) (a regularization toward the
+URDF) — estimates θ; the estimator's ŵ filter then runs on the residual of the adapted model,
+y₀ + Φ θ̂, as it did on y₀ (so that with θ̂ = 0 nothing changes). The controller writes
 π₀ + C θ̂ into its own copy of the Pinocchio model whenever θ̂ has moved by more than a
 threshold, so that everything downstream — Ψ, α, f̄_η of (9), φ*, the tail (11) and the target
 of (13), the torque rows (15) and eq. (17) — uses the adapted model; ŵ keeps only the rest.
@@ -49,15 +56,23 @@ class AdaptationConfig:
         initial_covariance: Prior variance of θ = 0 in the same units: the regularization.
         refresh_threshold: The model is rewritten when an entry of θ̂ has moved by more than this
             (same units) since it last was.
+        measurement_noise: R of the filtered residual [N², (N·m)²] per ν entry.
+        filter_s: Time constant of the low-pass filter on the residual and the regressor [s].
+        static: θ's columns from the gravity part of the regressor alone, Y(q, 0, 0) (no measured
+            velocity or acceleration in them: sensor noise and latency do not bias θ̂); False: the
+            full Y(q, ν, ν̇).
     """
 
-    enabled: bool = True
+    enabled: bool = False
     bodies: tuple[str, ...] = ("body",)
     payloads: tuple[str, ...] = ("left", "right")
-    scale: bool = True
+    scale: bool = False
     process_noise: float = 1e-5
     initial_covariance: float = 1.0
     refresh_threshold: float = 0.01
+    measurement_noise: float = 1.0
+    filter_s: float = 0.2
+    static: bool = False
 
 
 class InertialAdaptation:
@@ -66,14 +81,21 @@ class InertialAdaptation:
     Args:
         robot: The nominal robot (π₀, and the Pinocchio data of the regressor).
         config: Which parameters, their covariances, the refresh threshold.
+        bias_process_noise: Variance of b's random walk per step, per ν entry (the estimator's Q).
     """
 
-    def __init__(self, robot: Robot, config: AdaptationConfig) -> None:
+    def __init__(self, robot: Robot, config: AdaptationConfig, bias_process_noise: np.ndarray | None = None) -> None:
         self.robot = robot
         self.config = config
+        nv = robot.nv
         self.parameters: InertialParameterSet = parameter_set(robot, config.bodies, config.payloads, config.scale)
         self._data = robot.model.createData()
         self._CS = self.parameters.C * self.parameters.size  # π = π₀ + C S ξ, ξ = θ / size
+        Q_b = np.full(nv, 1e-2) if bias_process_noise is None else np.asarray(bias_process_noise, dtype=float)
+        self._Q = np.r_[Q_b, np.full(self.parameters.p, config.process_noise)]
+        self._P0 = np.diag(np.r_[np.full(nv, 1.0), np.full(self.parameters.p, config.initial_covariance)])
+        self._R = np.full(nv, config.measurement_noise)
+        self._lo, self._hi = self.bounds()
         self.reset()
 
     @property
@@ -82,8 +104,37 @@ class InertialAdaptation:
         return self.parameters.p
 
     def reset(self) -> None:
-        """Forgets what was written: the next :meth:`apply` writes the current estimate."""
+        """Forgets the estimate (θ̂ = 0, b̂ = 0, P = P₀) and what was written: the next :meth:`apply` writes."""
         self._applied: np.ndarray | None = None
+        nv = self.robot.nv
+        self.state = np.zeros(nv + self.p)  # (b, ξ)
+        self.P = self._P0.copy()
+        self._y_f: np.ndarray | None = None
+        self._Phi_f = np.zeros((nv, self.p))
+
+    @property
+    def xi(self) -> np.ndarray:
+        """ξ̂ = θ̂ / size."""
+        return self.state[self.robot.nv :]
+
+    def update(self, y0: np.ndarray, columns: np.ndarray, dt: float) -> None:
+        """Folds in one interval: the nominal residual y₀ and θ's columns Φ S (both low-pass filtered)."""
+        if self._y_f is None:
+            self._y_f, self._Phi_f = y0.copy(), columns.copy()
+        else:
+            beta = dt / (self.config.filter_s + dt)
+            self._y_f += beta * (y0 - self._y_f)
+            self._Phi_f += beta * (columns - self._Phi_f)
+        H = np.hstack([np.eye(self.robot.nv), -self._Phi_f])  # y₀,f = b − Φ_f S ξ
+        P = self.P + np.diag(self._Q)
+        PHt = P @ H.T
+        S = H @ PHt + np.diag(self._R)
+        K = np.linalg.solve(S, PHt.T).T
+        self.state = self.state + K @ (self._y_f - H @ self.state)
+        P = P - K @ PHt.T
+        self.P = 0.5 * (P + P.T)
+        nv = self.robot.nv
+        self.state[nv:] = np.clip(self.state[nv:], self._lo, self._hi)  # a payload's mass ≥ 0, ...
 
     def residual_and_columns(
         self, q0: np.ndarray, nu0: np.ndarray, q1: np.ndarray, nu1: np.ndarray, dt: float
@@ -93,11 +144,13 @@ class InertialAdaptation:
         Ȳ = (Y(q₀, ν₀, ν̇) + Y(q₁, ν₁, ν̇))/2 with ν̇ = (ν₁ − ν₀)/Δt: the trapezoidal rule of the residual.
         """
         a = (nu1 - nu0) / dt
-        Y = 0.5 * (
-            reduced_regressor(self.robot, self._data, q0, nu0, a)
-            + reduced_regressor(self.robot, self._data, q1, nu1, a)
-        )
-        return Y @ self.parameters.pi_nominal, Y @ self._CS
+        robot, data = self.robot, self._data
+        Y0, Y1 = reduced_regressor(robot, data, q0, nu0, a), reduced_regressor(robot, data, q1, nu1, a)
+        Y_pi = 0.5 * (Y0 + Y1) @ self.parameters.pi_nominal
+        if self.config.static:
+            zero = np.zeros(robot.nv)
+            Y0, Y1 = reduced_regressor(robot, data, q0, zero, zero), reduced_regressor(robot, data, q1, zero, zero)
+        return Y_pi, 0.5 * (Y0 + Y1) @ self._CS
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """The physical bounds of ξ = θ / size."""
@@ -132,9 +185,11 @@ class InertialAdaptation:
         return {name: float(v) for name, v in zip(self.parameters.names, self.physical(xi), strict=True)}
 
 
-def make_adaptation(robot: Robot, config: AdaptationConfig | None) -> InertialAdaptation | None:
+def make_adaptation(
+    robot: Robot, config: AdaptationConfig | None, bias_process_noise: np.ndarray | None = None
+) -> InertialAdaptation | None:
     """The adaptation of ``config``, or None when it is absent, disabled or adapts nothing."""
     if config is None or not config.enabled:
         return None
-    adaptation = InertialAdaptation(robot, config)
+    adaptation = InertialAdaptation(robot, config, bias_process_noise)
     return adaptation if adaptation.p > 0 else None

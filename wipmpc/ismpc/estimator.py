@@ -136,22 +136,16 @@ class DisturbanceEstimator:
         f_on = config.friction if config.friction is not None else friction is not None and not friction.modeled
         self.estimates_friction = bool(f_on)
         n_f = 2 * robot.n_u if self.estimates_friction else 0
-        self.adaptation: InertialAdaptation | None = make_adaptation(robot, config.adaptation)
-        n_p = 0 if self.adaptation is None else self.adaptation.p
-        self._n_f = n_f
-        ad = config.adaptation
-        self._Q_theta = np.r_[self.Q, np.full(n_f, config.friction_process_noise), np.full(n_p, ad.process_noise)]
-        self._P0_theta = np.diag(
-            np.r_[self.P0, np.full(n_f, config.friction_initial_covariance), np.full(n_p, ad.initial_covariance)]
-        )
-        self._joint = self.estimates_friction or self.adaptation is not None  # one filter on θ, full covariance
+        self.adaptation: InertialAdaptation | None = make_adaptation(robot, config.adaptation, self.Q)
+        self._Q_theta = np.r_[self.Q, np.full(n_f, config.friction_process_noise)]
+        self._P0_theta = np.diag(np.r_[self.P0, np.full(n_f, config.friction_initial_covariance)])
         self.reset()
 
     def reset(self) -> None:
         """Forgets the estimate: ŵ = 0, P = P₀."""
         self.w = np.zeros(self.robot.nv)
         self.P = self.P0.copy()
-        self.theta = np.zeros(self._Q_theta.size)  # (w, Δb, Δτ_c, ξ) as far as they are estimated
+        self.theta = np.zeros(self._Q_theta.size)  # (w, Δb, Δτ_c) when friction is estimated
         self.P_theta = self._P0_theta.copy()
         self.updates = 0
         self._cache: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -196,24 +190,27 @@ class DisturbanceEstimator:
         self._torques.append(np.asarray(previous_plan.tau, dtype=float))
         if len(self._torques) < self._torques.maxlen:  # the torque behind these states is not known yet
             return self.w
-        columns = None
         if self.adaptation is None:
             y = self.residual(q0, nu0, self._torques[0], q1, nu1, dt)
-        else:  # the same residual through the regressor (2''), with θ's columns Φ S
+        else:  # the same residual through the regressor (2''): θ̂ from it, and ŵ from what θ̂ leaves
             Y_pi, columns = self.adaptation.residual_and_columns(q0, nu0, q1, nu1, dt)
             c_f = 0.5 * (
                 friction_in_reduced(self._friction, self.robot.G_pin, nu0)
                 + friction_in_reduced(self._friction, self.robot.G_pin, nu1)
             )
-            y = Y_pi + c_f - self.E @ self._torques[0]
-        if not (np.all(np.isfinite(y)) and (columns is None or np.all(np.isfinite(columns)))):
+            y = Y_pi + c_f - self.E @ self._torques[0]  # y₀ of the nominal model
+            if not (np.all(np.isfinite(y)) and np.all(np.isfinite(columns))):
+                return self.w
+            self.adaptation.update(y, columns, dt)
+            y = y + columns @ self.adaptation.xi  # the residual of the adapted model
+        if not np.all(np.isfinite(y)):
             return self.w
-        if self._joint:
-            self._update_joint(y, 0.5 * (nu0 + nu1), columns)
+        if self.estimates_friction:
+            self._update_with_friction(y, 0.5 * (nu0 + nu1))
         else:
             self.w, self.P = kalman_random_walk(self.w, self.P, y, self.Q, self.R)
         self.w = np.clip(self.w, -self.w_max, self.w_max)
-        if self._joint:
+        if self.estimates_friction:
             self.theta[: self.robot.nv] = self.w
         self.updates += 1
         return self.w
@@ -224,11 +221,8 @@ class DisturbanceEstimator:
         GT = self._G_j.T
         return np.hstack([np.eye(self.robot.nv), -GT * v, -GT * np.tanh(v / self._eps)])
 
-    def _update_joint(self, y: np.ndarray, nu_mean: np.ndarray, columns: np.ndarray | None) -> None:
-        """The Kalman filter on θ = (w, Δb, Δτ_c, ξ) with y = H θ, H = [I, friction columns, −Φ S]."""
-        H = self.regressor(nu_mean) if self.estimates_friction else np.eye(self.robot.nv)
-        if columns is not None:
-            H = np.hstack([H, -columns])
+    def _update_with_friction(self, y: np.ndarray, nu_mean: np.ndarray) -> None:
+        H = self.regressor(nu_mean)
         P = self.P_theta + np.diag(self._Q_theta)
         PHt = P @ H.T
         S = H @ PHt + np.diag(self.R)
@@ -236,28 +230,21 @@ class DisturbanceEstimator:
         self.theta = self.theta + K @ (y - H @ self.theta)
         P = P - K @ PHt.T
         self.P_theta = 0.5 * (P + P.T)
-        if self.adaptation is not None:  # the physical bounds (a payload's mass ≥ 0, ...)
-            lo, hi = self.adaptation.bounds()
-            self.theta[self._xi_slice] = np.clip(self.theta[self._xi_slice], lo, hi)
         self.w = self.theta[: self.robot.nv].copy()
         self.P = np.diag(self.P_theta)[: self.robot.nv].copy()
-
-    @property
-    def _xi_slice(self) -> slice:
-        return slice(self.robot.nv + self._n_f, self.theta.size)
 
     @property
     def inertial_estimate(self) -> np.ndarray | None:
         """θ̂ of the adapted inertial parameters in their units (names: ``adaptation.parameters.names``), or None."""
         if self.adaptation is None:
             return None
-        return self.adaptation.physical(self.theta[self._xi_slice])
+        return self.adaptation.physical(self.adaptation.xi)
 
     def apply_adaptation(self, model: object) -> bool:
         """Writes π₀ + C θ̂ into ``model`` (the controller's copy) if θ̂ moved enough; whether it did."""
         if self.adaptation is None:
             return False
-        return self.adaptation.apply(model, self.theta[self._xi_slice])
+        return self.adaptation.apply(model, self.adaptation.xi)
 
     @property
     def friction_estimate(self) -> JointFriction | None:
@@ -271,7 +258,7 @@ class DisturbanceEstimator:
         damping = np.zeros(robot.model.nv) if self._friction is None else self._friction.damping.copy()
         coulomb = np.zeros(robot.model.nv) if self._friction is None else self._friction.coulomb.copy()
         damping[self._joints] = np.maximum(damping[self._joints] + self.theta[robot.nv : robot.nv + n_u], 0.0)
-        coulomb[self._joints] = np.maximum(coulomb[self._joints] + self.theta[robot.nv + n_u : robot.nv + 2 * n_u], 0.0)
+        coulomb[self._joints] = np.maximum(coulomb[self._joints] + self.theta[robot.nv + n_u :], 0.0)
         names = robot.actuator_names
         by_joint = {n: (float(damping[j]), float(coulomb[j])) for n, j in zip(names, self._joints)}
         return JointFriction(damping, coulomb, by_joint, modeled=True, smoothing_rad_s=self._eps)

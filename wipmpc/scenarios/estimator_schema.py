@@ -11,13 +11,16 @@ Every key is optional::
     friction = true               # also estimate joint damping/friction [default: iff model_joint_friction = false]
 
     [estimator.adaptation]        # online inertial parameters (wipmpc.ismpc.adaptation), every key optional
-    enabled = true
+    enabled = false               # off by default: an unknown sensor latency biases θ̂ (docs/ROBUSTNESS.md)
     bodies = ["body"]             # mass and first moment of each ("body": the root link; or frame names)
     payloads = ["left", "right"]  # a point mass at each frame (hand labels or frame names)
-    scale = true                  # one factor on all the model's inertial parameters
+    scale = false                 # one factor on all the model's inertial parameters
     process_noise = 1e-5          # random walk of θ per step, in units of θ's typical size (≥ 0)
     initial_covariance = 1.0      # prior variance of θ = 0, same units (> 0)
     refresh_threshold = 0.01      # rewrite the model when θ̂ moved by more (≥ 0)
+    measurement_noise = 1.0       # R of the low-pass filtered residual (> 0)
+    filter_s = 0.2                # time constant of that low-pass filter [s] (≥ 0)
+    static = false                # θ's columns from gravity alone, Y(q, 0, 0)
 
 The sizes of lists are checked against the robot (ν has 3 + n_a entries) by :func:`check_sizes`.
 """
@@ -77,6 +80,9 @@ def adaptation_from_table(tab: Table) -> AdaptationConfig:
         process_noise=tab.number("process_noise", default.process_noise, nonnegative=True),
         initial_covariance=tab.number("initial_covariance", default.initial_covariance, positive=True),
         refresh_threshold=tab.number("refresh_threshold", default.refresh_threshold, nonnegative=True),
+        measurement_noise=tab.number("measurement_noise", default.measurement_noise, positive=True),
+        filter_s=tab.number("filter_s", default.filter_s, nonnegative=True),
+        static=tab.boolean("static", default.static),
         **names,
     )
     tab.finish()
