@@ -42,13 +42,14 @@ track 2-8 times worse with it), so a model that claims its friction keeps it.
 from __future__ import annotations
 
 import collections
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix
+from wipmpc.ismpc.adaptation import AdaptationConfig, InertialAdaptation, make_adaptation
 from wipmpc.robot.description import Robot
 from wipmpc.robot.joint_dynamics import FRICTION_SMOOTHING_RAD_S, JointFriction, friction_in_reduced
 
@@ -69,6 +70,8 @@ class EstimatorConfig:
             None: exactly when the joint map does not model the URDF's (``model_joint_friction = false``).
         friction_process_noise: Variance of their random walk per step [(N·m·s/rad)², (N·m)²].
         friction_initial_covariance: Variance of their initial value 0.
+        adaptation: The online adaptation of inertial parameters (:mod:`wipmpc.ismpc.adaptation`),
+            estimated jointly with w.
     """
 
     enabled: bool = True
@@ -79,6 +82,7 @@ class EstimatorConfig:
     friction: bool | None = None
     friction_process_noise: float = 1e-6
     friction_initial_covariance: float = 0.25
+    adaptation: AdaptationConfig = field(default_factory=AdaptationConfig)
 
     def arrays(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(Q, R, P₀) as arrays of size ``nv`` (scalars broadcast)."""
@@ -132,6 +136,7 @@ class DisturbanceEstimator:
         f_on = config.friction if config.friction is not None else friction is not None and not friction.modeled
         self.estimates_friction = bool(f_on)
         n_f = 2 * robot.n_u if self.estimates_friction else 0
+        self.adaptation: InertialAdaptation | None = make_adaptation(robot, config.adaptation, self.Q)
         self._Q_theta = np.r_[self.Q, np.full(n_f, config.friction_process_noise)]
         self._P0_theta = np.diag(np.r_[self.P0, np.full(n_f, config.friction_initial_covariance)])
         self.reset()
@@ -145,6 +150,8 @@ class DisturbanceEstimator:
         self.updates = 0
         self._cache: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._torques: collections.deque = collections.deque(maxlen=self.config.delay_steps + 1)
+        if self.adaptation is not None:
+            self.adaptation.reset()
 
     def _terms(self, q: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(M, c) of eq. (2) at (q, ν), c with the modelled friction; reused for the same state."""
@@ -183,7 +190,19 @@ class DisturbanceEstimator:
         self._torques.append(np.asarray(previous_plan.tau, dtype=float))
         if len(self._torques) < self._torques.maxlen:  # the torque behind these states is not known yet
             return self.w
-        y = self.residual(q0, nu0, self._torques[0], q1, nu1, dt)
+        if self.adaptation is None:
+            y = self.residual(q0, nu0, self._torques[0], q1, nu1, dt)
+        else:  # the same residual through the regressor (2''): θ̂ from it, and ŵ from what θ̂ leaves
+            Y_pi, columns = self.adaptation.residual_and_columns(q0, nu0, q1, nu1, dt)
+            c_f = 0.5 * (
+                friction_in_reduced(self._friction, self.robot.G_pin, nu0)
+                + friction_in_reduced(self._friction, self.robot.G_pin, nu1)
+            )
+            y = Y_pi + c_f - self.E @ self._torques[0]  # y₀ of the nominal model
+            if not (np.all(np.isfinite(y)) and np.all(np.isfinite(columns))):
+                return self.w
+            self.adaptation.update(y, columns, dt)
+            y = y + columns @ self.adaptation.xi  # the residual of the adapted model
         if not np.all(np.isfinite(y)):
             return self.w
         if self.estimates_friction:
@@ -213,6 +232,19 @@ class DisturbanceEstimator:
         self.P_theta = 0.5 * (P + P.T)
         self.w = self.theta[: self.robot.nv].copy()
         self.P = np.diag(self.P_theta)[: self.robot.nv].copy()
+
+    @property
+    def inertial_estimate(self) -> np.ndarray | None:
+        """θ̂ of the adapted inertial parameters in their units (names: ``adaptation.parameters.names``), or None."""
+        if self.adaptation is None:
+            return None
+        return self.adaptation.physical(self.adaptation.xi)
+
+    def apply_adaptation(self, model: object) -> bool:
+        """Writes π₀ + C θ̂ into ``model`` (the controller's copy) if θ̂ moved enough; whether it did."""
+        if self.adaptation is None:
+            return False
+        return self.adaptation.apply(model, self.adaptation.xi)
 
     @property
     def friction_estimate(self) -> JointFriction | None:
