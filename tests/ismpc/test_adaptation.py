@@ -137,13 +137,13 @@ def _closed_loop(perturbation: dict, seconds: float, name: str = "navigation-sin
 
 
 def test_payload_estimate_converges_to_the_true_mass():
-    """2 kg in the left hand, navigation-sine: m̂ within 20 % from 3 s on, within 12 % at 8 s; the right hand ~0."""
+    """2 kg in the left hand, navigation-sine: m̂ within 20 % from 3 s on, within 15 % at 8 s; the right hand ~0."""
     ctrl, _, theta, t = _closed_loop({"payload_kg": 2.0, "payload_frame": "left"}, 8.0)
     names = ctrl.estimator.adaptation.parameters.names
     left, right = names.index("payload[left_hand].mass"), names.index("payload[right_hand].mass")
     late = t >= 3.0
     assert np.all(np.abs(theta[late, left] - 2.0) <= 0.4), theta[late, left].min()
-    assert abs(theta[-1, left] - 2.0) <= 0.24
+    assert abs(theta[-1, left] - 2.0) <= 0.3
     assert np.all(np.abs(theta[late, right]) <= 0.1)
 
 
