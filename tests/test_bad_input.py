@@ -177,6 +177,13 @@ scenario("missing [reference]", "[reference]", "[reference]", "[referenc]")
 scenario("missing [robot]", "[robot]", "[robot]", "[robo]")
 scenario("unknown top-level key", "colour", 'name = "navigation-sine"', 'name = "navigation-sine"\ncolour = 1')
 scenario("unknown [mpc] key", "[mpc] horizn", H, f"{H}\nhorizn = 3")
+for value in ("-1", "1.5", "26", "100000", '"two"', "true", "nan"):  # known latency: whole steps in [0, N]
+    scenario(f"latency_steps {value}", "[mpc] latency_steps", H, f"{H}\nlatency_steps = {value}")
+scenario(
+    "latency_steps contradicts [estimator] delay_steps",
+    "[mpc] latency_steps",
+    text=_sub(NAV, H, f"{H}\nlatency_steps = 2") + "\n[estimator]\ndelay_steps = 1\n",
+)
 scenario("[mpc] not a table", "[mpc] must be a table", text="mpc = 3\n" + _sub(NAV, "[mpc]", "[mpc_x]"))
 scenario("malformed TOML", "malformed TOML", text=NAV + "\n[mpc\n")
 scenario("not a text file", "not a text file", text=b"\xff\xfe\x00garbage\x81")
@@ -452,6 +459,9 @@ for value in ("-1", "1.5", "100000", "600"):
     cli(f"--delay {value}", "--delay", *RUN, "--delay", value)
 for value in ("-1", "x", str(2**64)):
     cli(f"--seed {value}", "--seed", *RUN, "--seed", value)
+for value in ("-1", "1.5", "x", "26", "100000"):  # beyond the horizon N = 25 of navigation-sine
+    cli(f"--latency {value}", "--latency", *RUN, "--latency", value)
+cli("--latency beyond --horizon", "--latency", *RUN, "--horizon", "10", "--latency", "12")
 for option in ("--seed", "--delay", "--horizon", "--max-steps"):
     cli(f"{option} of 400 digits", option, *RUN, option, HUGE)
 cli("unknown option", "--colour", *RUN, "--colour", "red")
@@ -512,6 +522,8 @@ DELAY = "delay_steps = { choice = [0, 1] }"
 for value in ("{ uniform = [0, 2] }", "1.5", "{ choice = [0, 0.5] }", "{ normal = 1.0 }", "-1", "1e9"):
     campaign(f"delay_steps {value}", "delay_steps", DELAY, f"delay_steps = {value}")
 campaign("noise -1", "[sensing] noise", "noise = 1.0", "noise = -1.0")
+for value in ("1", '"yes"', "[true]"):
+    campaign(f"latency_known {value}", "[sensing] latency_known", "noise = 1.0", f"noise = 1.0\nlatency_known={value}")
 campaign("push count -1", "[push] count", "[push]", "[push]\ncount = -1")
 campaign("push after the end", "[push] time", "time = { uniform = [1.0, 4.0] }", "time = { uniform = [1.0, 20.0] }")
 campaign("push body nosuch", "[push] body", 'body = "torso"', 'body = "nosuch"')

@@ -103,6 +103,7 @@ def summarize(result: SimulationResult, problem: Problem, wall_s: float = math.n
         joint_limits=joints,
         criterion=verdict,
         disturbance_estimate=estimate_summary(log),
+        latency_steps=int(scenario.mpc.latency_steps),
     )
 
 

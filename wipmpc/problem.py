@@ -160,6 +160,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
             + ", ".join(sparse_solvers()),
         )
     checks.check_timing(scenario)
+    checks.check_latency(scenario)
     checks.check_horizon(scenario, robot.n_u)
     checks.check_noise(scenario, robot.n_a)
     payload = scenario.disturbances.perturbation
@@ -189,6 +190,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         heading=heading_settings(task, mpc),
         step_budget=step_budget(mpc),
         estimator=scenario.estimator,
+        latency_steps=mpc.latency_steps,
     )
     start = initial_state(robot, scenario)
     checks.check_initial_pitch(scenario, float(start.q[3]))

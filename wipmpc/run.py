@@ -7,7 +7,8 @@ This is the one pipeline every front end uses (the CLI, the report, the studies,
 
 Overrides are the command line's options as keyword arguments: ``duration``, ``transient``,
 ``horizon``, ``dt``, ``solver``, ``formulation``, ``stability_constraint``, ``W_pitch``, ``plant``,
-``fall_pitch``, ``max_steps``, ``criterion`` (a :class:`~wipmpc.criterion.Criterion`), ``estimator``
+``fall_pitch``, ``max_steps``, ``latency_steps`` (the known latency, :mod:`wipmpc.ismpc.latency`),
+``criterion`` (a :class:`~wipmpc.criterion.Criterion`), ``estimator``
 (on/off) and the disturbances
 ``pushes``, ``payload_kg``, ``payload_frame``, ``mass_scale``, ``inertia_scale``, ``com_offset``,
 ``wheel_radius_scale``, ``friction_scale``, ``noise``, ``delay_steps``, ``seed``.
@@ -42,6 +43,7 @@ SCENARIO_OVERRIDES = {
     "formulation": ("mpc", "formulation"),
     "stability_constraint": ("mpc", "stability_constraint"),
     "W_pitch": ("mpc", "W_pitch"),
+    "latency_steps": ("mpc", "latency_steps"),
     "duration": ("simulation", "duration"),
     "transient": ("simulation", "transient"),
     "plant": ("simulation", "plant"),

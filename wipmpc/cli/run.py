@@ -76,7 +76,8 @@ def format_summary(summary: Summary, out: Path | None = None) -> str:
         f"wheel torques alternate on {100 * tq.alternating_share:.1f} % of the steps",
         f"  simulated {s.sim_time_s:.2f} s on the {s.plant} plant, stability constraint "
         f"{'on' if s.stability_constraint else 'off'}, solver {s.solver}, N = {s.horizon}, {s.formulation} QP, "
-        f"{s.simulation_wall_s:.2f} s wall",
+        f"{s.simulation_wall_s:.2f} s wall"
+        + (f", known latency {s.latency_steps} steps compensated" if s.latency_steps else ""),
         f"  tracking error after {s.transient_s:.1f} s: RMS {mm(e.rms_after_transient)}, "
         f"max {mm(e.max_after_transient)}, final {mm(e.final)}",
     ]
@@ -127,6 +128,7 @@ def option_label(key: str) -> str:
         "payload_kg": "--payload",
         "payload_frame": "--payload",
         "delay_steps": "--delay",
+        "latency_steps": "--latency",
         "pushes": "--push",
     }.get(key, "--" + key.replace("_", "-"))
 
@@ -179,6 +181,13 @@ def option_label(key: str) -> str:
 )
 @click.option("--delay", type=int, metavar="STEPS", help="Measurement delay in control steps.")
 @click.option("--seed", type=int, help="Seed of the sensor-noise generator.")
+@click.option(
+    "--latency",
+    type=int,
+    metavar="STEPS",
+    help="The measurement latency the controller knows, in control steps: it predicts each measured "
+    "state forward through the torques it applied since [default: the scenario's [mpc] latency_steps].",
+)
 def run(
     scenario: str,
     out: Path | None,
@@ -195,6 +204,7 @@ def run(
     estimator: bool | None,
     no_plots: bool,
     quiet: bool,
+    latency: int | None,
     **disturbance_options: object,
 ) -> None:
     """Simulate SCENARIO (a built-in name or a .toml file) and write results and plots."""
@@ -233,6 +243,7 @@ def run(
             plant=plant,
             formulation=formulation,
             estimator=estimator,
+            latency_steps=latency,
             **cli_overrides(**disturbance_options),  # type: ignore[arg-type]
         )
     if not quiet:

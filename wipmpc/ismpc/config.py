@@ -53,6 +53,10 @@ class ISMPCConfig:
             the fast path only: the reference path is the unbounded oracle).
         estimator: The disturbance estimator for offset-free tracking (:mod:`wipmpc.ismpc.estimator`,
             on by default), or None for the model as it is.
+        latency_steps: The known measurement latency d [control steps]: the controller predicts
+            each measured state forward through the d torques it applied since
+            (:mod:`wipmpc.ismpc.latency`) and the estimator pairs its states with the torque d
+            steps earlier. 0 (the default): the measurement is the current state. At most N.
     """
 
     horizon: int = 25
@@ -75,11 +79,24 @@ class ISMPCConfig:
     heading: HeadingSettings = field(default_factory=HeadingSettings)
     step_budget: StepBudget = field(default_factory=StepBudget)
     estimator: EstimatorConfig | None = DEFAULT_ESTIMATOR
+    latency_steps: int = 0
 
     def __post_init__(self) -> None:
         if self.formulation not in FORMULATIONS:
             raise ConfigError(
                 "ISMPCConfig.formulation", f"'{self.formulation}' is not one of: {', '.join(FORMULATIONS)}"
+            )
+        d = self.latency_steps
+        if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or not 0 <= d <= self.horizon:
+            raise ConfigError(
+                "ISMPCConfig.latency_steps",
+                f"must be a whole number of control steps in [0, N = {self.horizon}], got {d!r}",
+            )
+        e = self.estimator
+        if d and e is not None and e.delay_steps not in (0, d):
+            raise ConfigError(
+                "ISMPCConfig.latency_steps",
+                f"{d} contradicts the estimator's delay_steps = {e.delay_steps}: one latency, give it once",
             )
 
     @staticmethod
@@ -106,6 +123,7 @@ class ISMPCConfig:
         heading: HeadingSettings | None = None,
         step_budget: StepBudget | None = None,
         estimator: EstimatorConfig | None = DEFAULT_ESTIMATOR,
+        latency_steps: int = 0,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -134,4 +152,5 @@ class ISMPCConfig:
             heading=heading or HeadingSettings(),
             step_budget=step_budget or StepBudget(),
             estimator=estimator,
+            latency_steps=latency_steps,
         )

@@ -31,6 +31,7 @@ from wipmpc.ismpc.condensed import CondensedQPBuilder, StageData
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.estimator import make_estimator
 from wipmpc.ismpc.heading import heading_of_step
+from wipmpc.ismpc.latency import LatencyCompensation
 from wipmpc.ismpc.prediction import (
     HorizonModel,
     Trajectory,
@@ -77,6 +78,8 @@ class Plan:
         qp_solution: The solution in :attr:`qp`'s variables.
         disturbance: The estimate ŵ of the generalized disturbance force in the model of this step
             (:mod:`wipmpc.ismpc.estimator`), or None without the estimator.
+        measured: The state the step received (x(t_{k−d}) under a latency of d steps; the plan starts
+            from its prediction to t_k, :mod:`wipmpc.ismpc.latency`), or None for ``prediction`` x^k.
     """
 
     t: float
@@ -93,6 +96,7 @@ class Plan:
     qp_factory: Callable[[], QP] = field(repr=False, compare=False)
     qp_solution: np.ndarray | None = field(default=None, repr=False, compare=False)
     disturbance: np.ndarray | None = field(default=None, compare=False)
+    measured: RobotState | None = field(default=None, repr=False, compare=False)
 
     @functools.cached_property
     def qp(self) -> QP:
@@ -146,7 +150,13 @@ class ISMPC:
         self._last_plan: Plan | None = None
         self._trust = TrustRegion(config.trust_region, config.trust_region_adaptive, config.W_u)
         self._shaper = ShapedReference(config.K, config.dt, config.reference_limits)
-        self.estimator = make_estimator(robot, config.estimator)  # offset-free: ŵ enters self.pitch
+        d = config.latency_steps
+        estimator = config.estimator
+        if d and estimator is not None:  # the residual pairs the delayed states with τ_{k−1−d}
+            estimator = dataclasses.replace(estimator, delay_steps=d)
+        self.estimator = make_estimator(robot, estimator)  # offset-free: ŵ enters self.pitch
+        self.latency = LatencyCompensation(robot, d, config.dt) if d else None  # known latency: x̂(t_k)
+        self._measured: RobotState | None = None
 
     @property
     def qp_failures(self) -> int:
@@ -187,6 +197,8 @@ class ISMPC:
         if self.estimator is not None:
             self.estimator.reset()
             self.pitch.set_disturbance(None)
+        if self.latency is not None:
+            self.latency.reset()
 
     def step(self, t: float, state: RobotState) -> np.ndarray:
         """Computes the torques to apply over [t, t + δ) [N·m], in τ order (wheels, then q_a)."""
@@ -198,10 +210,19 @@ class ISMPC:
         Without the stability constraint the prediction can diverge (the ablation); a non-finite
         prediction is no linearization point, so the next step restarts from zero inputs
         (footnote 2), and a non-finite torque is replaced by zero and counted as a QP failure.
+
+        With ``latency_steps = d`` ``state`` is taken as x(t − d δ): the plan starts from its
+        prediction to t through the last d torques (:mod:`wipmpc.ismpc.latency`).
         """
+        self._measured = RobotState(q=np.array(state.q, dtype=float), nu=np.array(state.nu, dtype=float))
         if self.estimator is not None:  # ŵ from the last interval, into eqs. (9), (10)-(13), (15), (17)
-            w = self.estimator.update(t, state, self._last_plan)
+            w = self.estimator.update(t, self._measured, self._last_plan)
             self.pitch.set_disturbance(w, self.estimator.friction_estimate)
+        latency_ms = latency_cpu_ms = 0.0
+        if self.latency is not None:  # the measured (old) state predicted forward to t
+            c0, t0 = time.thread_time(), time.perf_counter()
+            state = self.latency.predict(self._measured, self.pitch.w, self.pitch.friction)
+            latency_ms, latency_cpu_ms = 1e3 * (time.perf_counter() - t0), 1e3 * (time.thread_time() - c0)
         memory = {} if self._previous is None else self._previous.memory
         self._trust.load(memory.get("trust_region"))
         self._shaper.load(memory.get("shaped_reference"))
@@ -214,6 +235,11 @@ class ISMPC:
         pred = plan.prediction
         if not (np.all(np.isfinite(pred.q)) and np.all(np.isfinite(pred.nu))):
             self._previous = None
+        if self.latency is not None:
+            self.latency.record(plan.tau)
+            plan.timing_ms["latency"] = latency_ms
+            plan.timing_ms["total"] += latency_ms
+            plan.timing_ms["total_cpu"] += latency_cpu_ms
         self._last_plan = plan
         return plan
 
@@ -362,6 +388,7 @@ class ISMPC:
             model=model,
             slack=slack,
             disturbance=None if self.estimator is None else self.pitch.w.copy(),
+            measured=self._measured,
         )
         self._last_plan = plan
         return plan

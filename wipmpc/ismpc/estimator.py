@@ -22,7 +22,9 @@ with c including the modelled joint friction. Each entry of w is an independent 
 (variance Q per step) measured with noise R: P⁻ = P + Q, K = P⁻/(P⁻ + R), ŵ ← ŵ + K (y − ŵ),
 P ← (1 − K) P⁻. The steady gain is K∞ ≈ √(Q/R) for Q ≪ R: the defaults give K∞ ≈ 0.095, a time
 constant δ/K∞ ≈ 0.2 s at δ = 0.02 s. With a measurement latency of d steps the measured states
-lag the torques; ``delay_steps = d`` pairs them with the torque applied d steps earlier.
+lag the torques; ``delay_steps = d`` pairs them with the torque applied d steps earlier. The
+controller's ``latency_steps = d`` (:mod:`wipmpc.ismpc.latency`) sets it, and the residual then
+pairs two *measured* states (:attr:`Plan.measured`), not the latency prediction the plan starts from.
 
 Joint friction that the model lacks (``model_joint_friction = false``, or a URDF that is wrong) is
 no constant: it follows the joint velocities. With ``friction = true`` (by default: when the joint
@@ -167,7 +169,7 @@ class DisturbanceEstimator:
         return 0.5 * (M0 + M1) @ ((nu1 - nu0) / dt) + 0.5 * (c0 + c1) - self.E @ tau
 
     def update(self, t: float, state: RobotState, previous_plan: Any | None) -> np.ndarray:
-        """Folds in the interval since ``previous_plan`` (its state x^k, torque and time); returns ŵ.
+        """Folds in the interval since ``previous_plan`` (its measured state, torque and time); returns ŵ.
 
         Without a previous plan (first step, after a reset), or when a state is not finite, the
         estimate is kept as it is.
@@ -175,7 +177,11 @@ class DisturbanceEstimator:
         if previous_plan is None:
             return self.w
         q1, nu1 = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
-        q0, nu0 = previous_plan.prediction.q[0], previous_plan.prediction.nu[0]
+        before = getattr(previous_plan, "measured", None)  # measured with measured: not a latency prediction
+        if before is None:
+            q0, nu0 = previous_plan.prediction.q[0], previous_plan.prediction.nu[0]
+        else:
+            q0, nu0 = before.q, before.nu
         dt = float(t) - float(previous_plan.t)
         finite = np.all(np.isfinite(q1)) and np.all(np.isfinite(nu1)) and np.all(np.isfinite(q0))
         if not (dt > 0.0 and finite and np.all(np.isfinite(nu0))):

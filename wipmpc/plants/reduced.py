@@ -11,8 +11,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import lapack
 
+from wipmpc.dynamics.forward_dynamics import ReducedDynamics
 from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix, dynamics_terms, q_dot
 from wipmpc.plants.plant import register
 from wipmpc.robot.description import Robot
@@ -40,16 +40,10 @@ class ReducedModelPlant:
         self._q = np.zeros(robot.nq)
         self._nu = np.zeros(robot.nv)
         self._forces: dict[int, np.ndarray] = {}
-        # the fast evaluation of eq. (2) (same function as dynamics_terms + solve, fewer copies)
-        self._G = robot.G_pin
-        self._GT = np.ascontiguousarray(robot.G_pin.T)
-        self._q_pin = robot.q_pin_reference.copy()
-        self._idx_q_a = np.asarray(robot.idx_q_a)
-        self._data_M = robot.model.createData()  # CRBA only: its lower triangle is never written
-        M = pin.crba(robot.model, robot.model.createData(), pin.neutral(robot.model) + 0.1)
-        self._crba_fills_lower = bool(np.any(np.tril(M, -1) != 0.0))
         friction = robot.friction
         self._friction = None if friction is None or friction.is_zero else friction
+        # the fast evaluation of eq. (2) (same function as dynamics_terms + solve, fewer copies)
+        self._dynamics = ReducedDynamics(robot, self._friction)
 
     def reset(self, state: RobotState) -> None:
         """Places the robot in ``state``."""
@@ -89,28 +83,8 @@ class ReducedModelPlant:
 
     def _deriv(self, q: np.ndarray, nu: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(q̇, ν̇) of eqs. (1)-(2): M = G_pinᵀ M_pin G_pin, c = G_pinᵀ h_pin, ν̇ = M⁻¹(Eτ − c)."""
-        model = self.robot.model
-        q_pin = self._q_pin
-        q_pin[0] = q[0]
-        q_pin[1] = q[1]
-        q_pin[2] = np.cos(q[2])
-        q_pin[3] = np.sin(q[2])
-        q_pin[4] = q[3]
-        q_pin[self._idx_q_a] = q[4:]
-        M_pin = pin.crba(model, self._data_M, q_pin)
-        if not self._crba_fills_lower:
-            M_pin = M_pin + M_pin.T - np.diag(np.diag(M_pin))
-        v_pin = self._G @ nu
-        h_pin = pin.nonLinearEffects(model, self.data, q_pin, v_pin)
-        if self._friction is not None:
-            h_pin = h_pin + self._friction.torque_pin(v_pin)
-        rhs = self.E @ tau - self._GT @ h_pin  # eq. (2)
-        if self._forces:
-            rhs = rhs + self._generalized_external_force(q)
-        _, nu_dot, info = lapack.dposv(self._GT @ M_pin @ self._G, rhs)
-        if info != 0:  # not positive definite (cannot happen for a physical model): the LU route
-            nu_dot = np.linalg.solve(self._GT @ M_pin @ self._G, rhs)
-        return q_dot(q, nu), nu_dot
+        force = self._generalized_external_force(q) if self._forces else None
+        return self._dynamics.derivative(q, nu, tau, force)
 
     def step(self, tau: np.ndarray, duration_s: float) -> RobotState:
         """RK4 over ``duration_s`` with τ saturated at ±τ_M and held."""

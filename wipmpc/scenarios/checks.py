@@ -219,6 +219,30 @@ def check_timing(scenario: Scenario) -> None:
             )
 
 
+def check_latency(scenario: Scenario) -> None:
+    """The known latency is a whole number of steps in [0, N] and agrees with ``[estimator] delay_steps``.
+
+    Beyond the horizon the prediction over the latency would look further ahead than the plan.
+    """
+    d, horizon = scenario.mpc.latency_steps, scenario.mpc.horizon
+    where = where_of(scenario, "mpc.latency_steps")
+    if isinstance(d, bool) or not isinstance(d, int) or d < 0:
+        raise _fail(where, f"must be a whole number of control steps ≥ 0, got {shown(d)}")
+    if d > horizon:
+        raise _fail(
+            where,
+            f"{d} steps is longer than the horizon ({name_of(scenario, 'mpc.horizon')} = {horizon}): "
+            "the prediction over the latency would look further ahead than the plan",
+        )
+    estimator_delay = scenario.estimator.delay_steps
+    if d and estimator_delay not in (0, d):
+        raise _fail(
+            where,
+            f"{d} contradicts [estimator] delay_steps = {estimator_delay}: one latency, give it once "
+            "(latency_steps sets the estimator's too)",
+        )
+
+
 def check_initial_pitch(scenario: Scenario, phi: float) -> None:
     """The initial pitch (given or the equilibrium φ*) is inside the fall threshold."""
     fall = scenario.simulation.fall_pitch

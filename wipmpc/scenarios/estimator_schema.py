@@ -7,7 +7,7 @@ Every key is optional::
     process_noise = 1e-2          # Q [N², (N·m)²] per control step: one number or one per ν entry
     measurement_noise = 1.0       # R, the same shapes (> 0)
     initial_covariance = 0.05     # P₀, the same shapes
-    delay_steps = 0               # the sensor latency [control steps], if known
+    delay_steps = 0               # the sensor latency [control steps], if known ([mpc] latency_steps sets it too)
     friction = true               # also estimate joint damping/friction [default: iff model_joint_friction = false]
 
 The sizes of lists are checked against the robot (ν has 3 + n_a entries) by :func:`check_sizes`.

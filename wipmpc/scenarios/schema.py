@@ -85,6 +85,7 @@ class MPCSpec:
     heading_weight: float | None = None  # W_θ of the heading-aware term; None: the default, 0: off
     step_budget_ms: float | None = None  # CPU time per step [ms]; None: δ/2, 0: none
     solver_iterations: int | None = None  # QP iteration limit; None: the default
+    latency_steps: int = 0  # the known measurement latency [control steps] (wipmpc.ismpc.latency)
 
 
 @dataclass(frozen=True)
@@ -272,6 +273,9 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         step_budget_ms=ck.bounded(m, "step_budget_ms", None, 0.0, 1e5, "a step budget [ms]", nonnegative=True),
         solver_iterations=ck.bounded(
             m, "solver_iterations", None, 1, 1e7, "solver iterations", positive=True, integer=True
+        ),
+        latency_steps=ck.bounded(
+            m, "latency_steps", 0, 0, ck.MAX_DELAY_STEPS, "control steps", nonnegative=True, integer=True
         ),
     )
     m.finish()

@@ -54,6 +54,7 @@ def aggregate(campaign: Campaign, records: dict[int, dict[str, Any]]) -> dict[st
         "failures": failures,
         "failure_seeds": [f["run_seed"] for f in failures],
         "distributions": describe(campaign),
+        "latency_known": campaign.latency_known,
     }
 
 
@@ -68,6 +69,9 @@ def describe(c: Campaign) -> dict[str, str]:
         "payload_kg": f"{c.payload_mass.describe()} at {c.payload_frame}",
         "noise_scale": c.noise_scale.describe(),
         "delay_steps": c.delay_steps.describe(),
+        "latency_known": "yes: each run's controller is told its drawn delay and predicts over it"
+        if c.latency_known
+        else "no: the controller is not told the delay",
         "pushes": (
             f"{push.count} x impulse {push.impulse_ns.describe()} N·s over {push.duration_s.describe()} s at "
             f"t {push.time_s.describe()} s, direction {push.direction}, on {push.body}"
@@ -94,6 +98,7 @@ CSV_COLUMNS = (
     "payload_kg",
     "noise_scale",
     "delay_steps",
+    "latency_steps",
     "push_impulse_ns",
     "push_time_s",
     "push_direction",
@@ -113,6 +118,7 @@ def format_table(agg: dict[str, Any]) -> str:
         f"{agg['campaign']}: {agg['successes']}/{agg['done']} runs succeeded "
         f"({'n/a' if rate is None else f'{100 * rate:.1f} %'}) on the {agg['plant']} plant, "
         f"base seed {agg['base_seed']}",
+        f"  latency known to the controller: {'yes' if agg.get('latency_known') else 'no'}",
         f"  {'tracking error [mm]':24s} {'p50':>8s} {'p90':>8s} {'p99':>8s} {'max':>8s}",
     ]
     for key, label in (("tracking_rms_m", "RMS after transient"), ("tracking_max_m", "max after transient")):
@@ -143,7 +149,8 @@ def format_markdown(agg: dict[str, Any]) -> str:
         f"# Campaign {agg['campaign']}",
         "",
         f"Plant **{agg['plant']}**, scenarios {', '.join(agg['scenarios'])}, base seed {agg['base_seed']}, "
-        f"{agg['done']} of {agg['runs']} runs done.",
+        f"{agg['done']} of {agg['runs']} runs done. Latency known to the controller: "
+        f"**{'yes' if agg.get('latency_known') else 'no'}**.",
         "",
         f"**Success rate: {agg['successes']}/{agg['done']} = {'n/a' if rate is None else f'{100 * rate:.1f} %'}**",
         "",

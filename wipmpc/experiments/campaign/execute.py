@@ -34,7 +34,8 @@ def _scenario_of(spec: RunSpec) -> Any:
         sim["duration"] = spec.duration_s
     if spec.transient_s is not None:
         sim["transient"] = spec.transient_s
-    scenario = scenario.with_overrides(simulation=sim)
+    mpc = {"latency_steps": spec.latency_steps} if spec.latency_steps else {}
+    scenario = scenario.with_overrides(simulation=sim, mpc=mpc)
     return dataclasses.replace(scenario, disturbances=spec.disturbances, criterion=spec.criterion or scenario.criterion)
 
 

@@ -28,6 +28,8 @@ class RunSpec:
         criterion: The campaign's acceptance criterion, or None for the scenario's.
         disturbances: The sampled disturbances (its seed draws the sensor noise).
         sampled: The sampled parameters, flat, for the table.
+        latency_steps: The latency the controller is told (the drawn delay when the campaign says
+            ``latency_known``, else 0).
     """
 
     index: int
@@ -40,6 +42,7 @@ class RunSpec:
     criterion: Criterion | None
     disturbances: Disturbances
     sampled: dict[str, Any]
+    latency_steps: int = 0
 
 
 def sample_run(campaign: Campaign, index: int) -> RunSpec:
@@ -71,6 +74,7 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
         if impulse > 0:
             pushes.append(Push(t0, impulse / duration, duration, direction, c.push.body))
     noise_seed = int(rng.integers(2**31 - 1))
+    latency = delay if c.latency_known else 0  # known latency: no draw, run i keeps its parameters
     disturbances = Disturbances(
         pushes=tuple(pushes),
         perturbation=ModelPerturbation(
@@ -95,6 +99,7 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
         "payload_kg": payload,
         "noise_scale": noise,
         "delay_steps": delay,
+        "latency_steps": latency,
         "push_impulse_ns": float(sum(p.impulse_ns for p in pushes)),
         "push_time_s": pushes[0].time_s if pushes else None,
         "push_direction": _direction_text(pushes[0].direction) if pushes else None,
@@ -110,6 +115,7 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
         criterion=c.criterion,
         disturbances=disturbances,
         sampled=sampled,
+        latency_steps=latency,
     )
 
 
@@ -142,4 +148,6 @@ def reproduce_command(spec: RunSpec) -> str:
     if p.payload_mass > 0:
         parts.append(f"--payload {p.payload_mass!r}:{p.payload_frame}")
     parts.append(f"--noise {d.noise.scale!r} --delay {d.delay_steps} --seed {d.seed}")
+    if spec.latency_steps:
+        parts.append(f"--latency {spec.latency_steps}")
     return " ".join(parts)

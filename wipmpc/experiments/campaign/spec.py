@@ -37,6 +37,7 @@ Example (every section optional)::
     [sensing]
     noise = 1.0                       # scale of the default standard deviations
     delay_steps = { choice = [0, 1] }
+    latency_known = false             # true: each run's controller is told its drawn delay ([mpc] latency_steps)
 
     [push]
     count = 1                         # pushes per run
@@ -146,6 +147,8 @@ class Campaign:
         payload_mass: Distribution of the hand payload [kg]; payload_frame: where.
         noise_scale: Distribution of the scale of the default sensor noise.
         delay_steps: Distribution of the measurement delay [steps] (rounded).
+        latency_known: Whether each run's controller knows its drawn delay and compensates it
+            (``latency_steps`` = the delay, :mod:`wipmpc.ismpc.latency`); else it is not told.
         push: The push distribution.
         fingerprint: Hash of everything that determines run i (not ``runs``), to refuse resuming
             into a results folder of another campaign.
@@ -171,6 +174,7 @@ class Campaign:
     payload_frame: str = "right"
     noise_scale: Distribution = field(default_factory=lambda: constant(0.0))
     delay_steps: Distribution = field(default_factory=lambda: constant(0.0))
+    latency_known: bool = False
     push: PushDistribution = field(default_factory=PushDistribution)
     fingerprint: str = ""
 
@@ -304,6 +308,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
     se = top.table("sensing")
     noise_scale = _distribution(se, "noise", 0.0, minimum=0.0, maximum=ck.MAX_SCALE)
     delay_steps = _distribution(se, "delay_steps", 0.0, minimum=0.0, maximum=ck.MAX_DELAY_STEPS, integer=True)
+    latency_known = se.boolean("latency_known", False)
     se.finish()
 
     pu = top.table("push")
@@ -337,6 +342,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
         payload_frame=payload_frame,
         noise_scale=noise_scale,
         delay_steps=delay_steps,
+        latency_known=latency_known,
         push=push,
     )
     return dataclasses.replace(campaign, fingerprint=fingerprint(campaign))
@@ -364,6 +370,8 @@ def fingerprint(c: Campaign) -> str:
     from wipmpc.scenarios.schema import resolve_scenario
 
     parts = dataclasses.asdict(dataclasses.replace(c, runs=0, source=Path(), fingerprint="", name=""))
+    if not c.latency_known:  # the campaigns from before the key keep their fingerprint
+        del parts["latency_known"]
     texts = [resolve_scenario(s).read_text() for s in c.scenarios]
     blob = json.dumps({"campaign": parts, "scenarios": texts}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
