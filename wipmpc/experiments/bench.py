@@ -89,6 +89,8 @@ class _Recorder:
         if self.exact is not None and k % self.check_every == 0 and plan.qp_ok:
             self.exact.restore(previous)
             self.exact.pitch.set_disturbance(self.controller.pitch.w)
+            if self.controller.latency is not None:  # the exact path plans from the same prediction x̂
+                state = RobotState(q=plan.prediction.q[0], nu=plan.prediction.nu[0])
             reference = self.exact.plan(t, state)
             if reference.qp_ok:
                 self.tau_errors.append(float(np.max(np.abs(reference.tau_commanded - plan.tau_commanded))))
@@ -129,8 +131,13 @@ def run_case(case: BenchCase, steps: int | None = None, check_every: int = 10) -
     exact = None
     if not case.baseline:
         exact_config = dataclasses.replace(
-            problem.config, formulation="condensed", solver=BASELINE_SOLVER, lazy_rows=False, estimator=None
-        )  # it takes the controller's disturbance estimate at each check
+            problem.config,
+            formulation="condensed",
+            solver=BASELINE_SOLVER,
+            lazy_rows=False,
+            estimator=None,
+            latency_steps=0,
+        )  # it takes the controller's disturbance estimate (and latency prediction) at each check
         exact = ISMPC(problem.robot, problem.task, problem.reference, exact_config)
     recorder = _Recorder(controller, exact, check_every)
     duration = None if steps is None else steps * config.dt
