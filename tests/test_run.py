@@ -85,6 +85,20 @@ def test_overrides_apply_and_unknown_ones_are_named() -> None:
         apply_overrides(base, horizn=3)
 
 
+def test_noise_override_takes_a_scale_as_on_the_command_line() -> None:
+    """``noise=1.0`` from Python is ``--noise 1``; a bad scale is a ConfigError naming the option."""
+    base = load_scenario("navigation-sine")
+    noise = apply_overrides(base, noise=2.0).disturbances.noise
+    q_std, nu_std = noise.std(4)
+    default_q, default_nu = apply_overrides(base, noise=1.0).disturbances.noise.std(4)
+    np.testing.assert_allclose(q_std, 2 * default_q)
+    np.testing.assert_allclose(nu_std, 2 * default_nu)
+    assert np.all(default_nu > 0)
+    for bad in (-1.0, float("nan"), True):
+        with pytest.raises(ConfigError, match="--noise"):
+            apply_overrides(base, noise=bad)
+
+
 def test_a_run_that_ends_before_the_transient_is_off_track(tmp_path: Path) -> None:
     run = run_scenario("navigation-sine", duration=1.0, out=tmp_path / "r", plots=False)
     s = run.summary

@@ -211,7 +211,7 @@ def with_overrides(
     com_offset: tuple[float, float, float] | None = None,
     wheel_radius_scale: float | None = None,
     friction_scale: float | None = None,
-    noise: SensorNoise | None = None,
+    noise: SensorNoise | float | None = None,
     delay_steps: int | None = None,
     seed: int | None = None,
 ) -> Disturbances:
@@ -249,7 +249,19 @@ def with_overrides(
     return Disturbances(
         pushes=base.pushes + tuple(pushes),
         perturbation=perturbation,
-        noise=base.noise if noise is None else noise,
+        noise=base.noise if noise is None else _as_noise(noise),
         delay_steps=base.delay_steps if delay_steps is None else int(delay_steps),
         seed=base.seed if seed is None else int(seed),
     )
+
+
+def _as_noise(noise: SensorNoise | float) -> SensorNoise:
+    """A :class:`SensorNoise`, or a number: the scale of the default standard deviations (``--noise SCALE``)."""
+    if isinstance(noise, SensorNoise):
+        return noise
+    from wipmpc.scenarios import checks as ck
+
+    if isinstance(noise, bool) or not (ck.is_finite_number(noise) and 0 <= noise <= 1e3):
+        valid = "a scale in [0, 1000] or per-component values"
+        raise ConfigError("--noise", f"out of range: {ck.shown(noise)} (valid: {valid})")
+    return SensorNoise(scale=float(noise))
