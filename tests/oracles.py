@@ -16,7 +16,7 @@ from wipmpc.dynamics.feedback_linearization import PitchDynamics
 from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.controller import ISMPC, Plan
-from wipmpc.ismpc.cost import arm_cost, input_cost
+from wipmpc.ismpc.cost import arm_cost, heading_jacobian, input_cost
 from wipmpc.ismpc.heading import heading_cost, heading_of_step
 from wipmpc.ismpc.pitch_cost import pitch_cost
 from wipmpc.ismpc.prediction import HorizonModel, Trajectory, auxiliary_trajectory, zoh_discretize
@@ -186,7 +186,8 @@ class ReferenceISMPC(ISMPC):
         r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu, heading)  # (16) bounded by what the robot can do
         heading_lin = None
         if cfg.heading_linearization:
-            heading_lin = (self.task.heading_derivative(aux.q[1:], aux.nu[1:], J), aux.q[1:, 2], float(q[2]))
+            j_theta = heading_jacobian(self.task, aux.q[1:], aux.nu[1:], J, h, cfg.K)
+            heading_lin = (j_theta, aux.q[1:, 2], float(q[2]))
         H_r, g_r = task_cost(J, h, aux.nu[1:, 2], r_d, r_d_dot, np.r_[nu[:2], nu[3:]], cfg, heading_lin)
         H_a, g_a = arm_cost(q[4:], nu[3:], N, robot.n_u, cfg)
         if cfg.W_pitch > 0:

@@ -25,7 +25,7 @@ from wipmpc.tasks.task import Task
 
 @pytest.mark.parametrize("name", ["navigation-sine", "helix"])
 def test_closed_form_heading_derivative_equals_finite_differences(name):
-    """World-point tasks: ∂(J ν)/∂θ = E J ν equals the generic central difference of the Task base."""
+    """World-point tasks: ∂(J ν)/∂θ = E J ν and ∂h/∂θ = E (h − base) equal the Task base's central differences."""
     problem = build_problem(load_scenario(name))
     task, robot = problem.task, problem.robot
     rng = np.random.default_rng(3)
@@ -38,6 +38,11 @@ def test_closed_form_heading_derivative_equals_finite_differences(name):
     closed = task.heading_derivative(q, nu, J)
     generic = Task.heading_derivative(task, q, nu, J)
     assert np.max(np.abs(closed)) > 0.1  # not a vacuous comparison
+    np.testing.assert_allclose(closed, generic, atol=1e-6)
+    h, _ = task.values_and_jacobians(q)
+    closed = task.heading_position_derivative(q, h)
+    generic = Task.heading_position_derivative(task, q, h)
+    assert np.max(np.abs(closed)) > 0.1
     np.testing.assert_allclose(closed, generic, atol=1e-6)
 
 

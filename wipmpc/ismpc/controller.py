@@ -30,6 +30,7 @@ from wipmpc.errors import ConfigError
 from wipmpc.ismpc.budget import set_iteration_limit, stability_projection
 from wipmpc.ismpc.condensed import CondensedQPBuilder, StageData
 from wipmpc.ismpc.config import ISMPCConfig
+from wipmpc.ismpc.cost import heading_jacobian
 from wipmpc.ismpc.estimator import make_estimator
 from wipmpc.ismpc.heading import heading_of_step
 from wipmpc.ismpc.latency import LatencyCompensation
@@ -300,7 +301,9 @@ class ISMPC:
                 u_bar=aux.u,
                 rho=self._trust.rho,
                 heading=None if heading is None else heading[:2],
-                J_theta=self.task.heading_derivative(aux.q[1:], aux.nu[1:], J) if cfg.heading_linearization else None,
+                J_theta=heading_jacobian(self.task, aux.q[1:], aux.nu[1:], J, h, cfg.K)
+                if cfg.heading_linearization
+                else None,
                 theta_bar=aux.q[1:, 2],
             )
         )

@@ -9,9 +9,14 @@ q_a^{k+i} = q_a^k + i δ v_a^k + δ² Σ_{j<i} (i − j − ½) u_a^{k+j}.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from wipmpc.ismpc.config import ISMPCConfig
+
+if TYPE_CHECKING:
+    from wipmpc.tasks.task import Task
 
 
 def _lower_sum(N: int, weights: np.ndarray) -> np.ndarray:
@@ -48,6 +53,25 @@ def arm_cost(q_a0: np.ndarray, v_a0: np.ndarray, N: int, n_u: int, cfg: ISMPCCon
     H = Ap.T @ (Ap * wp[:, None]) + Av.T @ (Av * wv[:, None])
     g = -Ap.T @ (wp * bp) - Av.T @ (wv * bv)
     return H, g
+
+
+def heading_jacobian(
+    task: Task, q: np.ndarray, nu: np.ndarray, J: np.ndarray, h: np.ndarray, K: np.ndarray
+) -> np.ndarray:
+    """j_i of the heading part j_i (θ^{k+i} − θ̄^{k+i}) of L_r's residual, at the auxiliary samples.
+
+    The residual J(q)ν − ṙ_d − K (r_d − h(q)) of eqs. (16) linearized in θ about (q̄, ν̄):
+    j = ∂(J ν̄)/∂θ + K ∂h/∂θ (``heading_linearization``, docs/LARGE_MOTIONS.md).
+
+    Args:
+        task: The task (its ``heading_derivative`` and ``heading_position_derivative``).
+        q: q̄^{k+i}, shape (N, nq).
+        nu: ν̄^{k+i}, shape (N, nv).
+        J: J(q̄^{k+i}), shape (N, m, nv).
+        h: h(q̄^{k+i}), shape (N, m).
+        K: Diagonal of K, shape (m,).
+    """
+    return task.heading_derivative(q, nu, J) + K[None, :] * task.heading_position_derivative(q, h)
 
 
 class CondensedCost:

@@ -8,7 +8,12 @@ import numpy as np
 import pinocchio as pin
 
 from wipmpc.robot.description import Robot
-from wipmpc.tasks.task import Task, register, world_point_heading_derivative
+from wipmpc.tasks.task import (
+    Task,
+    register,
+    world_point_heading_derivative,
+    world_point_heading_position_derivative,
+)
 
 if TYPE_CHECKING:
     from wipmpc.scenarios.schema import Table
@@ -78,3 +83,7 @@ class HandPositionTask(Task):
     def heading_derivative(self, q: np.ndarray, nu: np.ndarray, J: np.ndarray) -> np.ndarray:
         """∂(J(q) ν)/∂θ in closed form: the task is the world position of a robot point."""
         return world_point_heading_derivative(J, nu)
+
+    def heading_position_derivative(self, q: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """∂h/∂θ in closed form: the task is the world position of a robot point."""
+        return world_point_heading_position_derivative(q, h)

@@ -6,7 +6,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from wipmpc.tasks.task import Task, register, world_point_heading_derivative
+from wipmpc.tasks.task import (
+    Task,
+    register,
+    world_point_heading_derivative,
+    world_point_heading_position_derivative,
+)
 
 if TYPE_CHECKING:
     from wipmpc.robot.description import Robot
@@ -67,3 +72,7 @@ class NavigationTask(Task):
     def heading_derivative(self, q: np.ndarray, nu: np.ndarray, J: np.ndarray) -> np.ndarray:
         """∂(J(q) ν)/∂θ in closed form: the task is the world position of a robot point."""
         return world_point_heading_derivative(J, nu)
+
+    def heading_position_derivative(self, q: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """∂h/∂θ in closed form: the task is the world position of a robot point."""
+        return world_point_heading_position_derivative(q, h)

@@ -71,6 +71,24 @@ class Task(abc.ABC):
         K = q.shape[0]
         return np.einsum("kmn,kn->km", J_pm[:K] - J_pm[K:], nu) / (2 * eps)
 
+    def heading_position_derivative(self, q: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """∂h/∂θ at a stack of configurations, shape (K, m): how the task value moves with the heading.
+
+        It linearizes the feedback term K (r_d − h) of eq. (16) in θ as :meth:`heading_derivative`
+        does J ν. The default takes central differences of :meth:`values_and_jacobians` in θ; a
+        world point of the robot has it in closed form (:func:`world_point_heading_position_derivative`).
+
+        Args:
+            q: Configurations, shape (K, 4 + n_a).
+            h: h(q), shape (K, m) (unused by the default).
+        """
+        eps = 1e-6
+        shift = np.zeros(q.shape[1])
+        shift[2] = eps
+        h_pm, _ = self.values_and_jacobians(np.vstack([q + shift, q - shift]))
+        K = q.shape[0]
+        return (h_pm[:K] - h_pm[K:]) / (2 * eps)
+
     @classmethod
     def params_from_table(cls, table: Table) -> dict[str, Any]:
         """The task's parameters from the scenario's ``[task]`` table (default: it takes none).
@@ -128,4 +146,17 @@ def world_point_heading_derivative(J: np.ndarray, nu: np.ndarray) -> np.ndarray:
     r_dot = np.einsum("kmn,kn->km", J, nu)
     out = np.zeros_like(r_dot)
     out[:, 0], out[:, 1] = -r_dot[:, 1], r_dot[:, 0]
+    return out
+
+
+def world_point_heading_position_derivative(q: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """∂h/∂θ for the world position of a robot point: its offset from the base (x, y) turned by E.
+
+    Args:
+        q: Configurations, shape (K, 4 + n_a).
+        h: World positions, shape (K, m), m = 2 or 3.
+    """
+    out = np.zeros_like(h)
+    out[:, 0] = -(h[:, 1] - q[:, 1])
+    out[:, 1] = h[:, 0] - q[:, 0]
     return out
