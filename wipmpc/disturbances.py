@@ -21,6 +21,10 @@ A scenario file may hold, every key optional::
     com_offset = [0.01, 0.0, 0.0]   # [m] body frame
     wheel_radius_scale = 1.0
     friction_scale = 1.0     # x the URDF's joint damping and friction (<dynamics>) in the plant
+    wheel_damping = 1.0      # [N·m·s/rad] the plant adds on each wheel joint (the model does not know)
+    wheel_friction = 0.5     # [N·m] Coulomb, the same (smooth tanh model on the reduced plant)
+    arm_damping = 0.1        # [N·m·s/rad] on each joint of q_a
+    arm_friction = 0.05      # [N·m]
 
     [disturbances.payload]   # a mass in a hand that the controller does not know
     mass = 0.5               # [kg]
@@ -54,6 +58,12 @@ NOISE_WHY = "standard deviations [m, rad, m/s, rad/s] or their scale"
 COM_WHY = "a shift of the centre of mass [m], within the robot"
 SCALE_WHY = "a factor on the model"
 FORCE_WHY = "beyond any push a ~50 kg robot can meet [N]"
+#: Bounds of the plant's extra joint friction: 100 N·m·s/rad brakes a wheel at 1 rad/s with ten
+#: times a 10 N·m motor; 100 N·m of Coulomb friction is ten times it at any speed.
+MAX_JOINT_DAMPING = 100.0
+MAX_JOINT_FRICTION = 100.0
+JOINT_DAMPING_WHY = "damping in [0, 100] N·m·s/rad"
+JOINT_FRICTION_WHY = "Coulomb friction in [0, 100] N·m"
 
 #: Standard deviations of the measurement noise at ``noise = 1``, per component of
 #: q = (x [m], y [m], θ, φ, q_a... [rad]): odometry-grade position, IMU-grade pitch, encoder-grade joints.
@@ -188,6 +198,10 @@ class Disturbances:
                 "com_offset_m": list(p.com_offset),
                 "wheel_radius_scale": p.wheel_radius_scale,
                 "friction_scale": p.friction_scale,
+                "wheel_damping_nm_s_per_rad": p.wheel_damping,
+                "wheel_friction_nm": p.wheel_friction,
+                "arm_damping_nm_s_per_rad": p.arm_damping,
+                "arm_friction_nm": p.arm_friction,
             },
             "noise": {"q_std": q_std.tolist(), "nu_std": nu_std.tolist()},
             "delay_steps": self.delay_steps,
@@ -211,6 +225,10 @@ def with_overrides(
     com_offset: tuple[float, float, float] | None = None,
     wheel_radius_scale: float | None = None,
     friction_scale: float | None = None,
+    wheel_damping: float | None = None,
+    wheel_friction: float | None = None,
+    arm_damping: float | None = None,
+    arm_friction: float | None = None,
     noise: SensorNoise | None = None,
     delay_steps: int | None = None,
     seed: int | None = None,
@@ -229,6 +247,11 @@ def with_overrides(
         "--seed": (seed, lambda v: 0 <= v <= 2**63 - 1, "a 64-bit seed ≥ 0"),
         "--friction-scale": (friction_scale, lambda v: 0 <= v <= 100, "a factor in [0, 100]"),
     }
+    damping_ok, friction_ok = (lambda v: 0 <= v <= MAX_JOINT_DAMPING), (lambda v: 0 <= v <= MAX_JOINT_FRICTION)
+    checks["--joint-friction (wheel damping)"] = (wheel_damping, damping_ok, JOINT_DAMPING_WHY)
+    checks["--joint-friction (wheel Coulomb)"] = (wheel_friction, friction_ok, JOINT_FRICTION_WHY)
+    checks["--joint-friction (arm damping)"] = (arm_damping, damping_ok, JOINT_DAMPING_WHY)
+    checks["--joint-friction (arm Coulomb)"] = (arm_friction, friction_ok, JOINT_FRICTION_WHY)
     from wipmpc.scenarios import checks as ck
 
     for option, (value, ok, valid) in checks.items():
@@ -242,6 +265,10 @@ def with_overrides(
         "com_offset": com_offset,
         "wheel_radius_scale": wheel_radius_scale,
         "friction_scale": friction_scale,
+        "wheel_damping": wheel_damping,
+        "wheel_friction": wheel_friction,
+        "arm_damping": arm_damping,
+        "arm_friction": arm_friction,
         "payload_mass": payload_kg,
         "payload_frame": payload_frame,
     }

@@ -10,22 +10,26 @@ from typing import Any
 import numpy as np
 
 
-def model_assumptions(robot: Any, friction_scale: float, estimator_on: bool) -> dict[str, Any]:
+def model_assumptions(robot: Any, perturbation: Any, estimator_on: bool) -> dict[str, Any]:
     """What the plant applied and what the controller's model held: joint friction and the estimator.
 
     Args:
         robot: The controller's robot (its ``friction`` is the URDF's).
-        friction_scale: The plant's factor on the URDF's damping and friction (the mismatch).
+        perturbation: The plant's :class:`~wipmpc.robot.perturbation.ModelPerturbation`: its
+            ``friction_scale`` on the URDF's damping and friction and the extra wheel and arm values.
         estimator_on: Whether the controller estimated a disturbance.
     """
+    from wipmpc.robot.perturb import plant_friction
+
     f = getattr(robot, "friction", None)
     urdf = None if f is None else f.summary()
-    plant = None if f is None else f.scaled(friction_scale).summary()
+    applied = plant_friction(robot, perturbation)
+    plant = None if applied is None else applied.summary()
     modeled = bool(f is not None and f.modeled and not f.is_zero)
     return {
         "plant_joint_friction": plant["joints"] if plant else {},
         "controller_joint_friction": urdf["joints"] if modeled else {},
-        "friction_smoothing_rad_s": None if f is None else f.smoothing_rad_s,
+        "friction_smoothing_rad_s": None if applied is None else applied.smoothing_rad_s,
         "disturbance_estimator": bool(estimator_on),
     }
 

@@ -9,9 +9,11 @@ Overrides are the command line's options as keyword arguments: ``duration``, ``t
 ``horizon``, ``dt``, ``solver``, ``formulation``, ``stability_constraint``, ``W_pitch``, ``plant``,
 ``fall_pitch``, ``max_steps``, ``latency_steps`` (the known latency, :mod:`wipmpc.ismpc.latency`),
 ``criterion`` (a :class:`~wipmpc.criterion.Criterion`), ``estimator`` (on/off), ``adaptation``
-(the estimator's inertial-parameter adaptation on/off) and the disturbances
+(the estimator's inertial-parameter adaptation on/off), ``friction_estimate`` (the estimator's
+joint damping and Coulomb friction terms on/off, ``[estimator] friction``) and the disturbances
 ``pushes``, ``payload_kg``, ``payload_frame``, ``mass_scale``, ``inertia_scale``, ``com_offset``,
-``wheel_radius_scale``, ``friction_scale``, ``noise``, ``delay_steps``, ``seed``.
+``wheel_radius_scale``, ``friction_scale``, the plant's extra joint friction ``wheel_damping``,
+``wheel_friction``, ``arm_damping``, ``arm_friction``, ``noise``, ``delay_steps``, ``seed``.
 """
 
 from __future__ import annotations
@@ -66,6 +68,10 @@ DISTURBANCE_OVERRIDES = (
     "com_offset",
     "wheel_radius_scale",
     "friction_scale",
+    "wheel_damping",
+    "wheel_friction",
+    "arm_damping",
+    "arm_friction",
     "noise",
     "delay_steps",
     "seed",
@@ -120,7 +126,7 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = Non
     from wipmpc.solvers import sparse_solvers
 
     given = {k: v for k, v in overrides.items() if v is not None}
-    valid = {*SCENARIO_OVERRIDES, *DISTURBANCE_OVERRIDES, "criterion", "estimator", "adaptation"}
+    valid = {*SCENARIO_OVERRIDES, *DISTURBANCE_OVERRIDES, "criterion", "estimator", "adaptation", "friction_estimate"}
     unknown = sorted(set(given) - valid)
     if unknown:
         raise UnknownNameError("override", unknown[0], sorted(valid))
@@ -151,6 +157,9 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = Non
         scenario = dataclasses.replace(
             scenario, estimator=dataclasses.replace(scenario.estimator, adaptation=adaptation)
         )
+    if "friction_estimate" in given:  # the estimator's Δb, Δτ_c per actuated joint ([estimator] friction)
+        estimator = dataclasses.replace(scenario.estimator, friction=bool(given["friction_estimate"]))
+        scenario = dataclasses.replace(scenario, estimator=estimator)
     rest = {k: v for k, v in given.items() if k in DISTURBANCE_OVERRIDES}
     if rest:
         scenario = dataclasses.replace(scenario, disturbances=with_overrides(scenario.disturbances, **rest))

@@ -270,8 +270,8 @@ def simulate(
         log.extra["inertial_names"] = np.array(names)
         log.extra["inertial_units"] = np.array(adaptation.parameters.units)
     block = disturbances.summary(robot.n_a, heading, dt)
-    scale = disturbances.perturbation.friction_scale
-    block["model"] = model_assumptions(robot, scale, getattr(controller, "estimator", None) is not None)
+    estimator_on = getattr(controller, "estimator", None) is not None
+    block["model"] = model_assumptions(robot, disturbances.perturbation, estimator_on)
     for entry, impulse in zip(block["pushes"], applied):
         entry["applied_impulse_ns"] = impulse
     return SimulationResult(

@@ -77,6 +77,25 @@ def parse_noise_option(text: str, where: str = "--noise") -> SensorNoise:
     return SensorNoise(scale=values[0])
 
 
+def parse_joint_friction_option(text: str, where: str = "--joint-friction") -> dict[str, float]:
+    """Reads ``DAMPING,COULOMB[,ARM_DAMPING,ARM_COULOMB]``: the plant's extra joint friction.
+
+    DAMPING [N·m·s/rad] and COULOMB [N·m] go on each wheel joint, ARM_DAMPING and ARM_COULOMB
+    (default 0) on each joint of q_a; the ranges are checked by :func:`with_overrides`.
+
+    Raises:
+        ConfigError: Not 2 or 4 finite numbers.
+    """
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError as e:
+        raise ConfigError(where, f"expected DAMPING,COULOMB[,ARM_DAMPING,ARM_COULOMB], got '{text}'") from e
+    if len(values) not in (2, 4) or not all(math.isfinite(v) for v in values):
+        raise ConfigError(where, f"expected 2 or 4 finite numbers DAMPING,COULOMB[,ARM_...], got '{text}'")
+    values += [0.0] * (4 - len(values))
+    return dict(zip(("wheel_damping", "wheel_friction", "arm_damping", "arm_friction"), values, strict=True))
+
+
 def cli_overrides(
     pushes: tuple[str, ...] = (),
     payload: str | None = None,
@@ -85,6 +104,7 @@ def cli_overrides(
     com_offset: str | None = None,
     wheel_radius_scale: float | None = None,
     friction_scale: float | None = None,
+    joint_friction: str | None = None,
     noise: str | None = None,
     delay: int | None = None,
     seed: int | None = None,
@@ -113,6 +133,8 @@ def cli_overrides(
         if len(offset) != 3 or not all(math.isfinite(v) for v in offset):
             raise ConfigError("--com-offset", f"expected 3 finite numbers X,Y,Z [m], got '{com_offset}'")
         out["com_offset"] = offset
+    if joint_friction is not None:
+        out.update(parse_joint_friction_option(joint_friction))
     if noise is not None:
         out["noise"] = parse_noise_option(noise)
     values = {

@@ -163,6 +163,12 @@ def option_label(key: str) -> str:
     help="Online estimate of the body's mass and CoM, hand payloads and a mass scale, with the "
     "estimator [default: the scenario's].",
 )
+@click.option(
+    "--friction-estimate/--no-friction-estimate",
+    default=None,
+    help="The estimator also estimates a damping and a Coulomb friction per actuated joint "
+    "[default: the scenario's [estimator] friction].",
+)
 @click.option("--no-plots", is_flag=True, help="Write the data only (summary, time series).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar or summary.")
 @click.option(
@@ -179,6 +185,12 @@ def option_label(key: str) -> str:
 @click.option("--com-offset", metavar="X,Y,Z", help="Shift of the plant's body centre of mass [m], body frame.")
 @click.option("--wheel-radius-scale", type=float, help="Plant wheel radius = this x the controller's.")
 @click.option("--friction-scale", type=float, help="Plant joint damping and friction = this x the URDF's.")
+@click.option(
+    "--joint-friction",
+    metavar="DAMPING,COULOMB[,ARM_DAMPING,ARM_COULOMB]",
+    help="Joint friction the plant adds to the URDF's and the controller does not know: viscous "
+    "[N·m·s/rad] and Coulomb [N·m] on each wheel, then on each arm joint [0].",
+)
 @click.option(
     "--noise",
     metavar="SCALE|Q,../NU,..",
@@ -209,6 +221,7 @@ def run(
     video: bool,
     estimator: bool | None,
     adaptation: bool | None,
+    friction_estimate: bool | None,
     no_plots: bool,
     quiet: bool,
     latency: int | None,
@@ -251,6 +264,7 @@ def run(
             formulation=formulation,
             estimator=estimator,
             adaptation=adaptation,
+            friction_estimate=friction_estimate,
             latency_steps=latency,
             **cli_overrides(**disturbance_options),  # type: ignore[arg-type]
         )

@@ -245,7 +245,11 @@ def build_spec(
 
 
 def _apply_perturbation(spec: mujoco.MjSpec, robot: Robot, root: Any, pert: ModelPerturbation) -> None:
-    """Mass and inertia scales, body CoM offset, joint friction and hand payload (wheel radius: above)."""
+    """Mass and inertia scales, body CoM offset, joint friction and hand payload (wheel radius: above).
+
+    Joint friction: the URDF's (MuJoCo's importer reads ``<dynamics damping friction>`` as
+    ``damping`` and ``frictionloss``) × ``friction_scale``, plus the extra wheel and arm values.
+    """
     if pert.is_identity:
         return
     for body in spec.bodies:
@@ -260,6 +264,11 @@ def _apply_perturbation(spec: mujoco.MjSpec, robot: Robot, root: Any, pert: Mode
         for joint in spec.joints:
             joint.damping = np.asarray(joint.damping) * pert.friction_scale
             joint.frictionloss = float(joint.frictionloss) * pert.friction_scale
+    for name, (damping, friction) in pert.extra_joint_friction(robot.actuator_names).items():
+        # the plant's extra friction, on top of the URDF's: the same joint velocity as the reduced plant's
+        joint = _joint_of(spec, name)
+        joint.damping = np.asarray(joint.damping) + damping
+        joint.frictionloss = float(joint.frictionloss) + friction
     if pert.payload_mass > 0.0:
         resolver = _FrameResolver(robot, {b.name for b in spec.bodies})
         body_name, point = resolver.resolve(pert.payload_frame, "ModelPerturbation.payload_frame")

@@ -61,6 +61,22 @@ class JointFriction:
             smoothing_rad_s=self.smoothing_rad_s,
         )
 
+    def plus(self, extra: dict[str, tuple[float, float]], velocity_index: dict[str, int]) -> JointFriction:
+        """This friction with (damping, friction) added on the named joints (a plant that has more).
+
+        Args:
+            extra: {joint name: (damping [N·m·s/rad], friction [N·m])} to add.
+            velocity_index: {joint name: Pinocchio velocity index} of every joint in ``extra``.
+        """
+        damping, coulomb, by_joint = self.damping.copy(), self.coulomb.copy(), dict(self.by_joint)
+        for name, (d, f) in extra.items():
+            iv = velocity_index[name]
+            damping[iv] += d
+            coulomb[iv] += f
+            d0, f0 = by_joint.get(name, (0.0, 0.0))
+            by_joint[name] = (d0 + d, f0 + f)
+        return JointFriction(damping, coulomb, by_joint, modeled=self.modeled, smoothing_rad_s=self.smoothing_rad_s)
+
     def torque_pin(self, v_pin: np.ndarray) -> np.ndarray:
         """b ∘ v + τ_c ∘ tanh(v/ε): the friction force that enters c (opposes motion), any leading axes."""
         return self.damping * v_pin + self.coulomb * np.tanh(v_pin / self.smoothing_rad_s)

@@ -15,6 +15,7 @@ import numpy as np
 
 from wipmpc.errors import ConfigError
 from wipmpc.robot.description import Robot, build_robot, load_joint_map
+from wipmpc.robot.joint_dynamics import JointFriction
 from wipmpc.robot.perturbation import ModelPerturbation
 
 #: The Pinocchio joint that carries the body (the URDF's root link and every link locked to it).
@@ -33,6 +34,10 @@ def check_perturbation(perturbation: ModelPerturbation, where: str = "perturbati
             raise ConfigError(where, f"{key} must be > 0, got {value!r}")
     if not (math.isfinite(perturbation.friction_scale) and perturbation.friction_scale >= 0):
         raise ConfigError(where, f"friction_scale must be ≥ 0, got {perturbation.friction_scale!r}")
+    for key in ("wheel_damping", "wheel_friction", "arm_damping", "arm_friction"):
+        value = getattr(perturbation, key)
+        if not (math.isfinite(value) and value >= 0):
+            raise ConfigError(where, f"{key} must be ≥ 0, got {value!r}")
     if not (math.isfinite(perturbation.payload_mass) and perturbation.payload_mass >= 0):
         raise ConfigError(where, f"payload_mass must be ≥ 0, got {perturbation.payload_mass!r}")
     if len(perturbation.com_offset) != 3 or not all(math.isfinite(v) for v in perturbation.com_offset):
@@ -48,7 +53,8 @@ def perturb_robot(robot: Robot, perturbation: ModelPerturbation, where: str = "p
     ``inertia_scale``; the centre of mass of the URDF's root link (the body) moves by ``com_offset``
     in its frame (the links locked to it stay where they are); and a point mass
     ``payload_mass`` is appended to the parent joint of the payload frame at that frame's origin
-    (not scaled); the joint damping and friction are multiplied by ``friction_scale``.
+    (not scaled); the joint damping and friction are multiplied by ``friction_scale``, then the
+    extra wheel and arm damping and friction are added (:func:`plant_friction`).
     The identity perturbation returns ``robot`` itself.
 
     Args:
@@ -98,10 +104,31 @@ def perturb_robot(robot: Robot, perturbation: ModelPerturbation, where: str = "p
         frame = model.frames[model.getFrameId(robot.hand_frame(p.payload_frame))]
         point = pin.Inertia(p.payload_mass, np.array(frame.placement.translation), np.zeros((3, 3)))
         model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + point
+    return dataclasses.replace(robot, model=model, friction=plant_friction(robot, p))
+
+
+def plant_friction(robot: Robot, perturbation: ModelPerturbation) -> JointFriction | None:
+    """The joint friction the plant applies: the URDF's × ``friction_scale`` plus the extra values.
+
+    The extra ``wheel_*`` and ``arm_*`` damping and Coulomb friction go on the wheel joints and the
+    joints of q_a through the same smooth model as the URDF's (:mod:`wipmpc.robot.joint_dynamics`);
+    the controller's robot keeps its own friction, so they are a mismatch its estimator absorbs.
+
+    Returns:
+        None when the robot has no friction and the perturbation adds none.
+    """
+    p = perturbation
     friction = robot.friction
     if friction is not None and p.friction_scale != 1.0:
         friction = friction.scaled(p.friction_scale)
-    return dataclasses.replace(robot, model=model, friction=friction)
+    extra = p.extra_joint_friction(robot.actuator_names)
+    if not extra:
+        return friction
+    if friction is None:
+        nv = robot.model.nv
+        friction = JointFriction(np.zeros(nv), np.zeros(nv), {name: (0.0, 0.0) for name in robot.actuator_names})
+    index = {name: int(robot.model.joints[robot.model.getJointId(name)].idx_v) for name in extra}
+    return friction.plus(extra, index)
 
 
 def _move_point_mass(inertia: Any, mass: float, old: np.ndarray, new: np.ndarray) -> Any:

@@ -9,6 +9,10 @@ from wipmpc.disturbances import (
     COM_WHY,
     DIRECTIONS,
     FORCE_WHY,
+    JOINT_DAMPING_WHY,
+    JOINT_FRICTION_WHY,
+    MAX_JOINT_DAMPING,
+    MAX_JOINT_FRICTION,
     NOISE_WHY,
     SCALE_WHY,
     Disturbances,
@@ -45,6 +49,13 @@ def disturbances_from_table(tab: Table) -> Disturbances:
     }
     mismatch["com_offset"] = tuple(com)
     mismatch["friction_scale"] = ck.bounded(mm, "friction_scale", 1.0, 0, ck.MAX_SCALE, SCALE_WHY, nonnegative=True)
+    for key, hi, why in (
+        ("wheel_damping", MAX_JOINT_DAMPING, JOINT_DAMPING_WHY),
+        ("wheel_friction", MAX_JOINT_FRICTION, JOINT_FRICTION_WHY),
+        ("arm_damping", MAX_JOINT_DAMPING, JOINT_DAMPING_WHY),
+        ("arm_friction", MAX_JOINT_FRICTION, JOINT_FRICTION_WHY),
+    ):
+        mismatch[key] = ck.bounded(mm, key, 0.0, 0, hi, why, nonnegative=True)
     mm.finish()
     pl = tab.table("payload")
     payload_mass = ck.bounded(pl, "mass", 0.0, 0, ck.MAX_MASS, "a payload [kg]", nonnegative=True)

@@ -102,6 +102,10 @@ CSV_COLUMNS = (
     "push_impulse_ns",
     "push_time_s",
     "push_direction",
+    "wheel_damping",
+    "wheel_friction",
+    "arm_damping",
+    "arm_friction",
     "wall_s",
     "message",
 )

@@ -36,6 +36,10 @@ def _scenario_of(spec: RunSpec) -> Any:
         sim["transient"] = spec.transient_s
     mpc = {"latency_steps": spec.latency_steps} if spec.latency_steps else {}
     scenario = scenario.with_overrides(simulation=sim, mpc=mpc)
+    if spec.estimate_friction is not None:
+        scenario = dataclasses.replace(
+            scenario, estimator=dataclasses.replace(scenario.estimator, friction=spec.estimate_friction)
+        )
     return dataclasses.replace(scenario, disturbances=spec.disturbances, criterion=spec.criterion or scenario.criterion)
 
 

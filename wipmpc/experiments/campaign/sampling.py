@@ -30,6 +30,7 @@ class RunSpec:
         sampled: The sampled parameters, flat, for the table.
         latency_steps: The latency the controller is told (the drawn delay when the campaign says
             ``latency_known``, else 0).
+        estimate_friction: The estimator's ``friction`` setting, or None for the scenario's.
     """
 
     index: int
@@ -43,6 +44,7 @@ class RunSpec:
     disturbances: Disturbances
     sampled: dict[str, Any]
     latency_steps: int = 0
+    estimate_friction: bool | None = None
 
 
 def sample_run(campaign: Campaign, index: int) -> RunSpec:
@@ -75,6 +77,13 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
             pushes.append(Push(t0, impulse / duration, duration, direction, c.push.body))
     noise_seed = int(rng.integers(2**31 - 1))
     latency = delay if c.latency_known else 0  # known latency: no draw, run i keeps its parameters
+    # the joint friction last, so that the campaigns without it keep their draws (constants draw nothing)
+    wheel_damping = c.wheel_damping.sample(rng)
+    wheel_friction = c.wheel_friction.sample(rng)
+    if c.arm_friction_share is not None:
+        arm_damping, arm_friction = c.arm_friction_share * wheel_damping, c.arm_friction_share * wheel_friction
+    else:
+        arm_damping, arm_friction = c.arm_damping.sample(rng), c.arm_friction.sample(rng)
     disturbances = Disturbances(
         pushes=tuple(pushes),
         perturbation=ModelPerturbation(
@@ -84,6 +93,10 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
             wheel_radius_scale=wheel,
             payload_mass=payload,
             payload_frame=c.payload_frame,
+            wheel_damping=wheel_damping,
+            wheel_friction=wheel_friction,
+            arm_damping=arm_damping,
+            arm_friction=arm_friction,
         ),
         noise=SensorNoise(scale=noise),
         delay_steps=delay,
@@ -104,6 +117,9 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
         "push_time_s": pushes[0].time_s if pushes else None,
         "push_direction": _direction_text(pushes[0].direction) if pushes else None,
     }
+    if c.draws_joint_friction:
+        joint = (wheel_damping, wheel_friction, arm_damping, arm_friction)
+        sampled.update(zip(("wheel_damping", "wheel_friction", "arm_damping", "arm_friction"), joint, strict=True))
     return RunSpec(
         index=index,
         base_seed=c.seed,
@@ -116,6 +132,7 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
         disturbances=disturbances,
         sampled=sampled,
         latency_steps=latency,
+        estimate_friction=c.estimate_friction,
     )
 
 
@@ -150,4 +167,9 @@ def reproduce_command(spec: RunSpec) -> str:
     parts.append(f"--noise {d.noise.scale!r} --delay {d.delay_steps} --seed {d.seed}")
     if spec.latency_steps:
         parts.append(f"--latency {spec.latency_steps}")
+    extra = (p.wheel_damping, p.wheel_friction, p.arm_damping, p.arm_friction)
+    if any(extra):
+        parts.append("--joint-friction " + ",".join(repr(float(v)) for v in extra))
+    if spec.estimate_friction is not None:
+        parts.append("--friction-estimate" if spec.estimate_friction else "--no-friction-estimate")
     return " ".join(parts)

@@ -29,6 +29,10 @@ Example (every section optional)::
     inertia_scale = { uniform = [0.8, 1.2] }
     com_offset = { normal = 0.005 }   # [m] each of x, y, z (or a list of 3 distributions)
     wheel_radius_scale = 1.0
+    wheel_damping = { uniform = [0.0, 2.0] }   # [N·m·s/rad] the plant adds on each wheel (optional)
+    wheel_friction = { uniform = [0.0, 1.0] }  # [N·m] Coulomb, the same
+    arm_friction_share = 0.1          # each arm joint gets this x the run's wheel values (drawn: none)
+    # or arm_damping = ..., arm_friction = ... (distributions of their own; not with the share)
 
     [payload]
     mass = { uniform = [0.0, 0.5] }   # [kg]
@@ -47,6 +51,11 @@ Example (every section optional)::
     direction = "random"              # random world angle; "forward_backward"; "any" (of the four); or one of them
     body = "torso"
 
+    [estimator]
+    friction = true                   # each run's estimator also estimates joint damping/friction (optional)
+
+The joint friction is drawn after everything else (and its draws are skipped when constant), so
+a campaign without it draws what it drew before and keeps its fingerprint.
 Normal samples are clipped to the valid range (scales > 0, masses, impulses and times ≥ 0).
 """
 
@@ -150,6 +159,12 @@ class Campaign:
         latency_known: Whether each run's controller knows its drawn delay and compensates it
             (``latency_steps`` = the delay, :mod:`wipmpc.ismpc.latency`); else it is not told.
         push: The push distribution.
+        wheel_damping, wheel_friction: Distributions of the viscous [N·m·s/rad] and Coulomb [N·m]
+            friction the plant adds on each wheel joint (the controller does not know it).
+        arm_damping, arm_friction: The same on each joint of q_a (ignored with ``arm_friction_share``).
+        arm_friction_share: The arm joints get this times the run's drawn wheel values, or None:
+            their own distributions.
+        estimate_friction: The ``[estimator] friction`` of every run, or None for the scenario's.
         fingerprint: Hash of everything that determines run i (not ``runs``), to refuse resuming
             into a results folder of another campaign.
     """
@@ -176,7 +191,19 @@ class Campaign:
     delay_steps: Distribution = field(default_factory=lambda: constant(0.0))
     latency_known: bool = False
     push: PushDistribution = field(default_factory=PushDistribution)
+    wheel_damping: Distribution = field(default_factory=lambda: constant(0.0))
+    wheel_friction: Distribution = field(default_factory=lambda: constant(0.0))
+    arm_damping: Distribution = field(default_factory=lambda: constant(0.0))
+    arm_friction: Distribution = field(default_factory=lambda: constant(0.0))
+    arm_friction_share: float | None = None
+    estimate_friction: bool | None = None
     fingerprint: str = ""
+
+    @property
+    def draws_joint_friction(self) -> bool:
+        """Whether runs get extra joint friction (the campaigns from before the keys do not)."""
+        dists = (self.wheel_damping, self.wheel_friction, self.arm_damping, self.arm_friction)
+        return any(d.kind != "constant" or d.a != 0.0 for d in dists)
 
 
 def load_campaign(path: str | Path) -> Campaign:
@@ -298,6 +325,20 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
     else:
         one = _distribution(mm, "com_offset", 0.0, minimum=-1.0, maximum=1.0)
         com = (one, one, one)
+    from wipmpc.disturbances import MAX_JOINT_DAMPING, MAX_JOINT_FRICTION
+
+    joint = {
+        key: _distribution(mm, key, 0.0, minimum=0.0, maximum=hi)
+        for key, hi in (
+            ("wheel_damping", MAX_JOINT_DAMPING),
+            ("wheel_friction", MAX_JOINT_FRICTION),
+            ("arm_damping", MAX_JOINT_DAMPING),
+            ("arm_friction", MAX_JOINT_FRICTION),
+        )
+    }
+    share = ck.bounded(mm, "arm_friction_share", None, 0, 1e3, "a factor on the wheel values", nonnegative=True)
+    if share is not None and (mm.has("arm_damping") or mm.has("arm_friction")):
+        raise mm.error("arm_friction_share", "give arm_friction_share or arm_damping/arm_friction, not both")
     mm.finish()
 
     pl = top.table("payload")
@@ -321,6 +362,9 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
         body=pu.string("body", "torso"),
     )
     pu.finish()
+    es = top.table("estimator")
+    estimate_friction = es.boolean("friction") if es.has("friction") else None
+    es.finish()
     top.finish()
 
     campaign = Campaign(
@@ -344,6 +388,12 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
         delay_steps=delay_steps,
         latency_known=latency_known,
         push=push,
+        arm_friction_share=share,
+        estimate_friction=estimate_friction,
+        wheel_damping=joint["wheel_damping"],
+        wheel_friction=joint["wheel_friction"],
+        arm_damping=joint["arm_damping"],
+        arm_friction=joint["arm_friction"],
     )
     return dataclasses.replace(campaign, fingerprint=fingerprint(campaign))
 
@@ -372,6 +422,11 @@ def fingerprint(c: Campaign) -> str:
     parts = dataclasses.asdict(dataclasses.replace(c, runs=0, source=Path(), fingerprint="", name=""))
     if not c.latency_known:  # the campaigns from before the key keep their fingerprint
         del parts["latency_known"]
+    if not c.draws_joint_friction and c.arm_friction_share is None:  # the same for the joint friction
+        for key in ("wheel_damping", "wheel_friction", "arm_damping", "arm_friction", "arm_friction_share"):
+            del parts[key]
+    if c.estimate_friction is None:
+        del parts["estimate_friction"]
     texts = [resolve_scenario(s).read_text() for s in c.scenarios]
     blob = json.dumps({"campaign": parts, "scenarios": texts}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
