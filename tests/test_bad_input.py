@@ -244,6 +244,11 @@ for key, value in (
     ("wheel_radius_scale", "inf"),
     ("com_offset", "[1.0, 2.0]"),
     ("com_offset", "[5.0, 0.0, 0.0]"),
+    ("wheel_damping", "-1.0"),
+    ("wheel_damping", "1e3"),
+    ("wheel_friction", "nan"),
+    ("arm_damping", '"high"'),
+    ("arm_friction", "[0.1, 0.1]"),
 ):
     scenario(
         f"mismatch {key} {value}",
@@ -468,6 +473,8 @@ for option, value in (
     cli(f"{option} {value}", option, *RUN, option, value)
 for value in ("1,2", "5,0,0", "a,b,c", "nan,0,0"):
     cli(f"--com-offset {value}", "--com-offset", *RUN, "--com-offset", value)
+for value in ("1", "1,2,3", "a,b", "-1,0", "0,1e3", "1,0.5,0.1,-0.05", "nan,0", "1,0.5,0.1,0.05,1"):
+    cli(f"--joint-friction {value}", "--joint-friction", *RUN, "--joint-friction", value)
 for value in ("-1", "abc", "1e9", "1,2/3"):
     cli(f"--noise {value}", "--noise", *RUN, "--noise", value)
 for value in ("-1", "1.5", "100000", "600"):
@@ -530,6 +537,16 @@ for value in (
 ):
     campaign(f"mass_scale {value}", "mass_scale", MS, f"mass_scale = {value}")
 campaign("com_offset of 2", "com_offset", MS, f"{MS}\ncom_offset = [0.0, 0.0]")
+for key, value in (
+    ("wheel_damping", "{ uniform = [-1.0, 2.0] }"),
+    ("wheel_damping", "1e3"),
+    ("wheel_friction", "{ choice = [0.5, -0.5] }"),
+    ("arm_friction_share", "-0.1"),
+    ("arm_friction_share", "0.1\narm_damping = 0.2"),
+):
+    campaign(f"{key} {value}", key if "arm_damping" not in value else "arm_friction_share", MS, f"{MS}\n{key} = {value}")
+campaign("[estimator] friction 1", "[estimator] friction", new="\n[estimator]\nfriction = 1\n")
+campaign("[estimator] unknown key", "[estimator] colour", new="\n[estimator]\ncolour = 1\n")
 campaign("com_offset 5", "com_offset", MS, f"{MS}\ncom_offset = 5.0")
 campaign("payload mass -1", "[payload] mass", "mass = 0.1", "mass = -1.0")
 campaign("payload frame claw", "[payload] frame", 'frame = "right"', 'frame = "claw"')
