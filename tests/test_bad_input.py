@@ -544,7 +544,7 @@ for key, value in (
     ("arm_friction_share", "-0.1"),
     ("arm_friction_share", "0.1\narm_damping = 0.2"),
 ):
-    campaign(f"{key} {value}", key if "arm_damping" not in value else "arm_friction_share", MS, f"{MS}\n{key} = {value}")
+    campaign(f"{key} {value}", "arm_friction_share" if "arm_damping" in value else key, MS, f"{MS}\n{key} = {value}")
 campaign("[estimator] friction 1", "[estimator] friction", new="\n[estimator]\nfriction = 1\n")
 campaign("[estimator] unknown key", "[estimator] colour", new="\n[estimator]\ncolour = 1\n")
 campaign("com_offset 5", "com_offset", MS, f"{MS}\ncom_offset = 5.0")

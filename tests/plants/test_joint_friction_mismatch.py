@@ -134,7 +134,9 @@ def test_both_plants_agree_with_friction(robot):
     ref, mj, free = runs
     dx, dphi = np.max(np.abs(mj[:, 0] - ref[:, 0])), np.max(np.abs(mj[:, 3] - ref[:, 3]))
     effect_x, effect_phi = np.max(np.abs(free[:, 0] - ref[:, 0])), np.max(np.abs(free[:, 3] - ref[:, 3]))
-    print(f"coast 0.5 s: |Δx| = {dx:.2e} m, |Δφ| = {dphi:.2e} rad; friction moves x {effect_x:.3f} m, φ {effect_phi:.3f}")
+    print(
+        f"coast 0.5 s: |Δx| = {dx:.2e} m, |Δφ| = {dphi:.2e} rad; friction moves x {effect_x:.3f} m, φ {effect_phi:.3f}"
+    )
     assert effect_x > 0.01 and effect_phi > 0.05  # the friction matters here ...
     assert dx < 0.15 * effect_x and dphi < 0.15 * effect_phi  # ... and both plants apply about the same
 
