@@ -111,10 +111,10 @@ def test_both_plants_agree_with_friction(robot):
 
     The wheels spin at ~4 rad/s relative to the body, far above ε = 0.05 rad/s, where
     tanh(q̇/ε) ≈ sign(q̇) is MuJoCo's frictionloss; the friction brakes the wheels and tips the
-    body forward. Measured: the two differ by 5-9 % of the friction's own effect (|Δx| 1.1e-2 m
-    of 0.20 m, |Δφ| 2.6e-2 of 0.68 rad), nearly all from the damping (Coulomb alone: 1.3 %, 1.1 %);
-    in the first 20 ms MuJoCo's v drops twice as fast (0.50 -> 0.18 m/s against 0.37 m/s), at either
-    time step (1 and 0.2 ms). Not explained yet (docs/ROBUSTNESS.md); the bound holds the gap there.
+    body forward. Measured: the plants differ by 0.2-0.3 % of the friction's own effect (|Δx|
+    4.8e-4 of 0.20 m, |Δφ| 2.2e-3 of 0.68 rad). (MuJoCo ≥ 3.3's joint damping is a polynomial
+    b₁ q̇ + b₂ q̇² + b₃ q̇³: adding the viscous value to all three coefficients made MuJoCo brake
+    twice as hard; this test caught it.)
     """
     pytest.importorskip("mujoco")
     from wipmpc.plants.mujoco import MujocoPlant
@@ -138,7 +138,7 @@ def test_both_plants_agree_with_friction(robot):
         f"coast 0.5 s: |Δx| = {dx:.2e} m, |Δφ| = {dphi:.2e} rad; friction moves x {effect_x:.3f} m, φ {effect_phi:.3f}"
     )
     assert effect_x > 0.01 and effect_phi > 0.05  # the friction matters here ...
-    assert dx < 0.15 * effect_x and dphi < 0.15 * effect_phi  # ... and both plants apply about the same
+    assert dx < 0.02 * effect_x and dphi < 0.02 * effect_phi  # ... and both plants apply the same
 
 
 def _nav(**overrides):

@@ -267,7 +267,9 @@ def _apply_perturbation(spec: mujoco.MjSpec, robot: Robot, root: Any, pert: Mode
     for name, (damping, friction) in pert.extra_joint_friction(robot.actuator_names).items():
         # the plant's extra friction, on top of the URDF's: the same joint velocity as the reduced plant's
         joint = _joint_of(spec, name)
-        joint.damping = np.asarray(joint.damping) + damping
+        coefficients = np.array(joint.damping, dtype=float)  # MuJoCo ≥ 3.3: the polynomial b₁ q̇ + b₂ q̇² + b₃ q̇³
+        coefficients[0] += damping  # viscous: the linear term only
+        joint.damping = coefficients
         joint.frictionloss = float(joint.frictionloss) + friction
     if pert.payload_mass > 0.0:
         resolver = _FrameResolver(robot, {b.name for b in spec.bodies})
