@@ -10,6 +10,7 @@ import pytest
 
 import wipmpc.solvers
 from wipmpc.errors import ConfigError, UnknownNameError
+from wipmpc.ismpc.budget import StepBudget
 from wipmpc.ismpc.controller import ISMPC
 from wipmpc.plants import PLANTS, ReducedModelPlant
 from wipmpc.plants.reduced import reduced_plant
@@ -136,7 +137,8 @@ def _run(nav, capabilities: Capabilities, steps: int = 8):
 
     register_workspace("recording", factory)
     try:
-        config = dataclasses.replace(nav.config, solver="recording", lazy_rows=False)
+        # no CPU budget: a step that a loaded machine slows past it would skip its solve (and its call)
+        config = dataclasses.replace(nav.config, solver="recording", lazy_rows=False, step_budget=StepBudget())
         ctrl = ISMPC(nav.robot, nav.task, nav.reference, config)
         plant = ReducedModelPlant(nav.robot)
         plant.reset(nav.initial_state)
