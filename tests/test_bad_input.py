@@ -177,6 +177,12 @@ scenario("missing [reference]", "[reference]", "[reference]", "[referenc]")
 scenario("missing [robot]", "[robot]", "[robot]", "[robo]")
 scenario("unknown top-level key", "colour", 'name = "navigation-sine"', 'name = "navigation-sine"\ncolour = 1')
 scenario("unknown [mpc] key", "[mpc] horizn", H, f"{H}\nhorizn = 3")
+for value in ("-0.01", "0", "[0.01, 0.01]", '"low"', "nan"):  # the sensor's velocity noise σ: > 0, one or 7 entries
+    scenario(
+        f"estimator velocity_noise {value}",
+        "[estimator] velocity_noise",
+        new=f"\n[estimator]\nvelocity_noise = {value}\n",
+    )
 AD = "\n[estimator.adaptation]\n"
 for key, value in (
     ("process_noise", "-1e-5"),
@@ -433,6 +439,8 @@ robot(
 # --- command-line options ----------------------------------------------------------------------
 RUN = ("run", "navigation-sine", "-q", "--out", "{tmp}/o")
 cli("--solver gurobi", "--solver", *RUN, "--solver", "gurobi")
+for value in ("-0.01", "0", "nan", "x"):  # the sensor's velocity noise: a standard deviation > 0
+    cli(f"--velocity-noise {value}", "--velocity-noise", *RUN, "--velocity-noise", value)
 cli("--solver empty", "--solver", *RUN, "--solver", "")
 cli("--push nosuchbody", "--push", *RUN, "--push", "1:5:0.1:nosuchbody")
 cli("--formulation sparse --solver daqp", "--formulation --solver", *RUN, "--formulation", "sparse", "--solver", "daqp")
@@ -547,6 +555,7 @@ for key, value in (
     campaign(f"{key} {value}", "arm_friction_share" if "arm_damping" in value else key, MS, f"{MS}\n{key} = {value}")
 campaign("[estimator] friction 1", "[estimator] friction", new="\n[estimator]\nfriction = 1\n")
 campaign("[estimator] unknown key", "[estimator] colour", new="\n[estimator]\ncolour = 1\n")
+campaign("[estimator] velocity_noise -1", "[estimator] velocity_noise", new="\n[estimator]\nvelocity_noise = -1\n")
 campaign("com_offset 5", "com_offset", MS, f"{MS}\ncom_offset = 5.0")
 campaign("payload mass -1", "[payload] mass", "mass = 0.1", "mass = -1.0")
 campaign("payload frame claw", "[payload] frame", 'frame = "right"', 'frame = "claw"')

@@ -9,7 +9,8 @@ Overrides are the command line's options as keyword arguments: ``duration``, ``t
 ``horizon``, ``dt``, ``solver``, ``formulation``, ``stability_constraint``, ``W_pitch``, ``plant``,
 ``fall_pitch``, ``max_steps``, ``latency_steps`` (the known latency, :mod:`wipmpc.ismpc.latency`),
 ``criterion`` (a :class:`~wipmpc.criterion.Criterion`), ``estimator`` (on/off), ``adaptation``
-(the estimator's inertial-parameter adaptation on/off), ``friction_estimate`` (the estimator's
+(the estimator's inertial-parameter adaptation on/off), ``velocity_noise`` (the sensor's σ_ν, known
+to the estimator), ``friction_estimate`` (the estimator's
 joint damping and Coulomb friction terms on/off, ``[estimator] friction``) and the disturbances
 ``pushes``, ``payload_kg``, ``payload_frame``, ``mass_scale``, ``inertia_scale``, ``com_offset``,
 ``wheel_radius_scale``, ``friction_scale``, the plant's extra joint friction ``wheel_damping``,
@@ -126,7 +127,8 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = Non
     from wipmpc.solvers import sparse_solvers
 
     given = {k: v for k, v in overrides.items() if v is not None}
-    valid = {*SCENARIO_OVERRIDES, *DISTURBANCE_OVERRIDES, "criterion", "estimator", "adaptation", "friction_estimate"}
+    estimator_keys = {"estimator", "adaptation", "friction_estimate", "velocity_noise"}
+    valid = {*SCENARIO_OVERRIDES, *DISTURBANCE_OVERRIDES, "criterion", *estimator_keys}
     unknown = sorted(set(given) - valid)
     if unknown:
         raise UnknownNameError("override", unknown[0], sorted(valid))
@@ -159,6 +161,15 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = Non
         )
     if "friction_estimate" in given:  # the estimator's Δb, Δτ_c per actuated joint ([estimator] friction)
         estimator = dataclasses.replace(scenario.estimator, friction=bool(given["friction_estimate"]))
+        scenario = dataclasses.replace(scenario, estimator=estimator)
+    if "velocity_noise" in given:  # the sensor's σ_ν, known to the estimator ([estimator] velocity_noise)
+        sigma = given["velocity_noise"]
+        from wipmpc.scenarios import checks as ck
+
+        if isinstance(sigma, bool) or not (ck.is_finite_number(sigma) and 0 < sigma <= 1e3):
+            where = "velocity_noise" if label is None else label("velocity_noise")
+            raise ConfigError(where, f"out of range: {ck.shown(sigma)} (valid: a standard deviation in (0, 1000])")
+        estimator = dataclasses.replace(scenario.estimator, velocity_noise=float(sigma))
         scenario = dataclasses.replace(scenario, estimator=estimator)
     rest = {k: v for k, v in given.items() if k in DISTURBANCE_OVERRIDES}
     if rest:

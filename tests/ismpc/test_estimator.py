@@ -106,6 +106,49 @@ def test_estimate_converges_within_two_seconds_on_a_constant_disturbance():
     assert s["disturbance_estimate"]["settled_s"] <= 2.0
 
 
+def test_velocity_noise_sets_r_from_the_mass_matrix(robot):
+    """With the sensor's σ_ν, R_i = Σ_j M̄_ij² 2 σ_j²/Δt² (the variance of M̄ (ν₁ − ν₀)/Δt); else R as given."""
+    from wipmpc.ismpc.estimator import DisturbanceEstimator
+
+    rng = np.random.default_rng(5)
+    sigma = rng.uniform(0.005, 0.02, robot.nv)
+    est = DisturbanceEstimator(robot, EstimatorConfig(velocity_noise=tuple(sigma)))
+    plain = DisturbanceEstimator(robot, EstimatorConfig(measurement_noise=2.0))
+    (q0, nu0), (q1, nu1) = random_state(rng, robot), random_state(rng, robot)
+    tau = rng.normal(size=robot.n_u)
+    for e in (est, plain):
+        e.residual(q0, nu0, tau, q1, nu1, 0.02)
+    data = robot.model.createData()
+    M = 0.5 * (dynamics_terms(robot, data, q0, nu0)[0] + dynamics_terms(robot, data, q1, nu1)[0])
+    expected = (M**2) @ (2 * sigma**2) / 0.02**2
+    np.testing.assert_allclose(est.residual_noise(), expected, rtol=1e-9)
+    # Monte Carlo: the residual's spread under that velocity noise is what R says
+    draws = []
+    for _ in range(4000):
+        n0, n1 = rng.normal(0, sigma), rng.normal(0, sigma)
+        draws.append(M @ ((n1 - n0) / 0.02))
+    np.testing.assert_allclose(np.var(draws, axis=0), expected, rtol=0.1)
+    np.testing.assert_allclose(plain.residual_noise(), np.full(robot.nv, 2.0))
+
+
+def test_diffuse_prior_catches_an_offset_present_from_the_start():
+    """helix with the torso CoM 5 cm forward: lost with the old P₀ = 0.05 (0.5 m RMS), tracked with the default."""
+    _, _, s = _run("helix", duration=10.0, com_offset=(0.05, 0.0, 0.0))
+    assert s["status"] == "ok" and s["tracking_error_m"]["rms_after_transient"] <= 0.0061 + 0.005
+
+
+def test_a_known_velocity_noise_keeps_the_estimate_from_feeding_it_back():
+    """helix with the default sensor noise: off-track with R = 1, within nominal + 5 mm with R from σ_ν."""
+    base = load_scenario("helix")
+    told = dataclasses.replace(base, estimator=dataclasses.replace(base.estimator, velocity_noise=0.01))
+    rms = {}
+    for key, scenario in (("untold", base), ("told", told)):
+        s = run_scenario(scenario, noise=1.0, seed=3).summary.to_dict()
+        rms[key] = s["tracking_error_m"]["rms_after_transient"]
+        assert s["status"] in ("ok", "off-track")
+    assert rms["told"] <= 0.0061 + 0.01 < rms["untold"], rms
+
+
 # --- closed loop: offset-free -------------------------------------------------------------------
 
 

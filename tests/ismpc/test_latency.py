@@ -150,3 +150,20 @@ def test_campaign_tells_each_run_its_drawn_delay(tmp_path):
         assert b.sampled["latency_steps"] == b.latency_steps
         assert ("--latency" in reproduce_command(b)) == bool(b.latency_steps)
         assert "--latency" not in reproduce_command(a)
+
+
+def test_campaign_tells_each_run_its_sensor_noise(tmp_path):
+    """``[estimator] velocity_noise`` reaches every run's estimator and its reproduce command; draws unchanged."""
+    from wipmpc.experiments.campaign.execute import _scenario_of as run_scenario_of
+
+    path = tmp_path / "c.toml"
+    blind = campaign_from_dict(CAMPAIGN, path)
+    told = campaign_from_dict({**CAMPAIGN, "estimator": {"velocity_noise": 0.01}}, path)
+    assert blind.velocity_noise is None and told.velocity_noise == 0.01
+    assert fingerprint(blind) != fingerprint(told)
+    for i in range(3):
+        a, b = sample_run(blind, i), sample_run(told, i)
+        assert a.disturbances == b.disturbances
+        assert "--velocity-noise 0.01" in reproduce_command(b) and "--velocity-noise" not in reproduce_command(a)
+        assert run_scenario_of(b).estimator.velocity_noise == 0.01
+        assert run_scenario_of(a).estimator.velocity_noise is None

@@ -169,6 +169,14 @@ def option_label(key: str) -> str:
     help="The estimator also estimates a damping and a Coulomb friction per actuated joint "
     "[default: the scenario's [estimator] friction].",
 )
+@click.option(
+    "--velocity-noise",
+    type=float,
+    default=None,
+    metavar="SIGMA",
+    help="The sensor's velocity noise σ_ν, known to the estimator: its R follows from it "
+    "[default: the scenario's [estimator] velocity_noise].",
+)
 @click.option("--no-plots", is_flag=True, help="Write the data only (summary, time series).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar or summary.")
 @click.option(
@@ -222,6 +230,7 @@ def run(
     estimator: bool | None,
     adaptation: bool | None,
     friction_estimate: bool | None,
+    velocity_noise: float | None,
     no_plots: bool,
     quiet: bool,
     latency: int | None,
@@ -265,6 +274,7 @@ def run(
             estimator=estimator,
             adaptation=adaptation,
             friction_estimate=friction_estimate,
+            velocity_noise=velocity_noise,
             latency_steps=latency,
             **cli_overrides(**disturbance_options),  # type: ignore[arg-type]
         )

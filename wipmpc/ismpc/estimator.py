@@ -66,6 +66,15 @@ class EstimatorConfig:
             ([N²] or [(N·m)²]), one number or one per ν entry.
         measurement_noise: R, variance of the measured residual y, one number or one per ν entry.
         initial_covariance: P₀, variance of the initial estimate ŵ = 0, one number or one per ν entry.
+            The default, 1e4, is a diffuse prior: the first residuals set ŵ (a running mean), so an
+            offset present from the start is estimated within a few steps, not within the
+            filter's steady time constant (helix with the torso CoM 5 cm forward: 526 mm RMS with
+            P₀ = 0.05, 2.0 mm with 1e4; docs/ROBUSTNESS.md).
+        velocity_noise: Standard deviation of the measured ν [m/s, rad/s], one number or one per ν
+            entry, if known (the sensor's). Then R is the variance this noise puts on the residual,
+            R_i = Σ_j M̄_ij² 2 σ_j²/Δt² (M̄ = (M₀ + M₁)/2, recomputed every step), instead of
+            ``measurement_noise``: each coordinate weighs its own noise (275 N² on v, 0.007 (N·m)²
+            on an elbow at σ = 0.01, against 1 for all). None: ``measurement_noise``.
         delay_steps: The measurement latency in control steps, if known: the residual of an
             interval then pairs the measured states with the torque applied that many steps before.
         friction: Whether to estimate corrections of the joints' damping and Coulomb friction too;
@@ -79,7 +88,8 @@ class EstimatorConfig:
     enabled: bool = True
     process_noise: float | tuple[float, ...] = 1e-2
     measurement_noise: float | tuple[float, ...] = 1.0
-    initial_covariance: float | tuple[float, ...] = 0.05
+    initial_covariance: float | tuple[float, ...] = 1e4
+    velocity_noise: float | tuple[float, ...] | None = None
     delay_steps: int = 0
     friction: bool | None = None
     friction_process_noise: float = 1e-6
@@ -123,6 +133,10 @@ class DisturbanceEstimator:
         self.robot = robot
         self.config = config
         self.Q, self.R, self.P0 = config.arrays(robot.nv)
+        sigma = config.velocity_noise
+        self._sigma_nu = None if sigma is None else np.broadcast_to(np.asarray(sigma, dtype=float), (robot.nv,)).copy()
+        self._M_mean: np.ndarray | None = None
+        self._dt_last = 1.0
         self.E = actuation_matrix(robot)
         # |ŵ| ≤ |E| τ_M entrywise: the largest generalized force the motors could exert on each
         # coordinate. A larger estimate could not be compensated anyway; the bound keeps a filter
@@ -173,7 +187,15 @@ class DisturbanceEstimator:
         """y = M̄ (ν₁ − ν₀)/Δt + c̄ − E τ: the generalized force the model missed over the interval."""
         M0, c0 = self._terms(q0, nu0)
         M1, c1 = self._terms(q1, nu1)
-        return 0.5 * (M0 + M1) @ ((nu1 - nu0) / dt) + 0.5 * (c0 + c1) - self.E @ tau
+        M = 0.5 * (M0 + M1)
+        self._M_mean, self._dt_last = M, dt
+        return M @ ((nu1 - nu0) / dt) + 0.5 * (c0 + c1) - self.E @ tau
+
+    def residual_noise(self) -> np.ndarray:
+        """R of the last residual: ``velocity_noise`` through M̄ (ν₁ − ν₀)/Δt, or ``measurement_noise``."""
+        if self._sigma_nu is None or self._M_mean is None:
+            return self.R
+        return np.maximum((self._M_mean**2) @ (2.0 * self._sigma_nu**2) / self._dt_last**2, 1e-12)
 
     def update(self, t: float, state: RobotState, previous_plan: Any | None) -> np.ndarray:
         """Folds in the interval since ``previous_plan`` (its measured state, torque and time); returns ŵ.
@@ -199,6 +221,8 @@ class DisturbanceEstimator:
         if self.adaptation is None:
             y = self.residual(q0, nu0, self._torques[0], q1, nu1, dt)
         else:  # the same residual through the regressor (2''): θ̂ from it, and ŵ from what θ̂ leaves
+            if self._sigma_nu is not None:  # M̄ for R (residual_noise)
+                self._M_mean, self._dt_last = 0.5 * (self._terms(q0, nu0)[0] + self._terms(q1, nu1)[0]), dt
             Y_pi, columns = self.adaptation.residual_and_columns(q0, nu0, q1, nu1, dt)
             c_f = 0.5 * (
                 friction_in_reduced(self._friction, self.robot.G_pin, nu0)
@@ -214,7 +238,7 @@ class DisturbanceEstimator:
         if self.estimates_friction:
             self._update_with_friction(y, 0.5 * (nu0 + nu1))
         else:
-            self.w, self.P = kalman_random_walk(self.w, self.P, y, self.Q, self.R)
+            self.w, self.P = kalman_random_walk(self.w, self.P, y, self.Q, self.residual_noise())
         self.w = np.clip(self.w, -self.w_max, self.w_max)
         if self.estimates_friction:
             self.theta[: self.robot.nv] = self.w
@@ -231,7 +255,7 @@ class DisturbanceEstimator:
         H = self.regressor(nu_mean)
         P = self.P_theta + np.diag(self._Q_theta)
         PHt = P @ H.T
-        S = H @ PHt + np.diag(self.R)
+        S = H @ PHt + np.diag(self.residual_noise())
         K = np.linalg.solve(S, PHt.T).T
         self.theta = self.theta + K @ (y - H @ self.theta)
         P = P - K @ PHt.T

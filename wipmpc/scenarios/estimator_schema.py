@@ -6,7 +6,8 @@ Every key is optional::
     enabled = true                # offset-free IS-MPC: estimate and compensate w
     process_noise = 1e-2          # Q [N², (N·m)²] per control step: one number or one per ν entry
     measurement_noise = 1.0       # R, the same shapes (> 0)
-    initial_covariance = 0.05     # P₀, the same shapes
+    initial_covariance = 1e4      # P₀, the same shapes (the default: a diffuse prior)
+    velocity_noise = 0.01         # σ of the measured ν, if known: R follows from it (one number or one per ν entry)
     delay_steps = 0               # the sensor latency [control steps], if known ([mpc] latency_steps sets it too)
     friction = true               # also estimate joint damping/friction [default: iff model_joint_friction = false]
 
@@ -38,6 +39,7 @@ if TYPE_CHECKING:
     from wipmpc.scenarios.schema import Table
 
 KEYS = ("process_noise", "measurement_noise", "initial_covariance")
+SIZED = (*KEYS, "velocity_noise")
 
 
 def estimator_from_table(tab: Table) -> EstimatorConfig:
@@ -50,6 +52,9 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
         )
         values[key] = tuple(value) if isinstance(value, list) else value
     enabled = tab.boolean("enabled", True)
+    if tab.has("velocity_noise"):
+        sigma = tab.numbers("velocity_noise", 0.0, positive=True)
+        values["velocity_noise"] = tuple(sigma) if isinstance(sigma, list) else sigma
     delay = tab.number("delay_steps", 0, integer=True, nonnegative=True)
     friction = tab.boolean("friction") if tab.has("friction") else None
     adaptation = adaptation_from_table(tab.table("adaptation"))
@@ -107,7 +112,7 @@ def check_sizes(config: EstimatorConfig, nv: int, where: str) -> None:
     Raises:
         ConfigError: A list has another length.
     """
-    for key in KEYS:
+    for key in SIZED:
         value = getattr(config, key)
         if isinstance(value, tuple) and len(value) != nv:
             raise ConfigError(

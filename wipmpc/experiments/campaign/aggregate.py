@@ -72,6 +72,15 @@ def describe(c: Campaign) -> dict[str, str]:
         "latency_known": "yes: each run's controller is told its drawn delay and predicts over it"
         if c.latency_known
         else "no: the controller is not told the delay",
+        "estimator": ", ".join(
+            part
+            for part in (
+                None if c.estimate_friction is None else f"friction estimate {'on' if c.estimate_friction else 'off'}",
+                None if c.velocity_noise is None else f"told the sensor's velocity noise σ_ν = {c.velocity_noise:g}",
+            )
+            if part
+        )
+        or "the scenario's",
         "pushes": (
             f"{push.count} x impulse {push.impulse_ns.describe()} N·s over {push.duration_s.describe()} s at "
             f"t {push.time_s.describe()} s, direction {push.direction}, on {push.body}"

@@ -40,6 +40,10 @@ def _scenario_of(spec: RunSpec) -> Any:
         scenario = dataclasses.replace(
             scenario, estimator=dataclasses.replace(scenario.estimator, friction=spec.estimate_friction)
         )
+    if spec.velocity_noise is not None:
+        scenario = dataclasses.replace(
+            scenario, estimator=dataclasses.replace(scenario.estimator, velocity_noise=spec.velocity_noise)
+        )
     return dataclasses.replace(scenario, disturbances=spec.disturbances, criterion=spec.criterion or scenario.criterion)
 
 

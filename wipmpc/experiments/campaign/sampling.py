@@ -31,6 +31,7 @@ class RunSpec:
         latency_steps: The latency the controller is told (the drawn delay when the campaign says
             ``latency_known``, else 0).
         estimate_friction: The estimator's ``friction`` setting, or None for the scenario's.
+        velocity_noise: The estimator's ``velocity_noise`` (σ_ν), or None for the scenario's.
     """
 
     index: int
@@ -45,6 +46,7 @@ class RunSpec:
     sampled: dict[str, Any]
     latency_steps: int = 0
     estimate_friction: bool | None = None
+    velocity_noise: float | None = None
 
 
 def sample_run(campaign: Campaign, index: int) -> RunSpec:
@@ -133,6 +135,7 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
         sampled=sampled,
         latency_steps=latency,
         estimate_friction=c.estimate_friction,
+        velocity_noise=c.velocity_noise,
     )
 
 
@@ -172,4 +175,6 @@ def reproduce_command(spec: RunSpec) -> str:
         parts.append("--joint-friction " + ",".join(repr(float(v)) for v in extra))
     if spec.estimate_friction is not None:
         parts.append("--friction-estimate" if spec.estimate_friction else "--no-friction-estimate")
+    if spec.velocity_noise is not None:
+        parts.append(f"--velocity-noise {spec.velocity_noise!r}")
     return " ".join(parts)

@@ -53,6 +53,7 @@ Example (every section optional)::
 
     [estimator]
     friction = true                   # each run's estimator also estimates joint damping/friction (optional)
+    velocity_noise = 0.01             # each run's estimator knows the sensor's velocity noise σ_ν (optional)
 
 The joint friction is drawn after everything else (and its draws are skipped when constant), so
 a campaign without it draws what it drew before and keeps its fingerprint.
@@ -165,6 +166,8 @@ class Campaign:
         arm_friction_share: The arm joints get this times the run's drawn wheel values, or None:
             their own distributions.
         estimate_friction: The ``[estimator] friction`` of every run, or None for the scenario's.
+        velocity_noise: The ``[estimator] velocity_noise`` of every run (the sensor's σ_ν, known to
+            the estimator), or None for the scenario's.
         fingerprint: Hash of everything that determines run i (not ``runs``), to refuse resuming
             into a results folder of another campaign.
     """
@@ -197,6 +200,7 @@ class Campaign:
     arm_friction: Distribution = field(default_factory=lambda: constant(0.0))
     arm_friction_share: float | None = None
     estimate_friction: bool | None = None
+    velocity_noise: float | None = None
     fingerprint: str = ""
 
     @property
@@ -364,6 +368,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
     pu.finish()
     es = top.table("estimator")
     estimate_friction = es.boolean("friction") if es.has("friction") else None
+    velocity_noise = es.number("velocity_noise", positive=True) if es.has("velocity_noise") else None
     es.finish()
     top.finish()
 
@@ -390,6 +395,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
         push=push,
         arm_friction_share=share,
         estimate_friction=estimate_friction,
+        velocity_noise=velocity_noise,
         wheel_damping=joint["wheel_damping"],
         wheel_friction=joint["wheel_friction"],
         arm_damping=joint["arm_damping"],
@@ -427,6 +433,8 @@ def fingerprint(c: Campaign) -> str:
             del parts[key]
     if c.estimate_friction is None:
         del parts["estimate_friction"]
+    if c.velocity_noise is None:
+        del parts["velocity_noise"]
     texts = [resolve_scenario(s).read_text() for s in c.scenarios]
     blob = json.dumps({"campaign": parts, "scenarios": texts}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
