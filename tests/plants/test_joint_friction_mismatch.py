@@ -197,7 +197,15 @@ def test_campaigns_without_friction_keep_their_fingerprint(name):
     c = load_campaign(CAMPAIGNS / f"{name}.toml")
     assert not c.draws_joint_friction and c.estimate_friction is None
     parts = dataclasses.asdict(dataclasses.replace(c, runs=0, source=Path(), fingerprint="", name=""))
-    new = ("wheel_damping", "wheel_friction", "arm_damping", "arm_friction", "arm_friction_share", "estimate_friction")
+    new = (
+        "wheel_damping",
+        "wheel_friction",
+        "arm_damping",
+        "arm_friction",
+        "arm_friction_share",
+        "estimate_friction",
+        "velocity_noise",
+    )
     for key in (*new, *(() if c.latency_known else ("latency_known",))):
         del parts[key]
     texts = [resolve_scenario(s).read_text() for s in c.scenarios]
