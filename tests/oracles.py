@@ -224,3 +224,25 @@ class ReferenceISMPC(ISMPC):
             t, q, nu, U, slack, aux, model, tail, result, (c0, t0, t1, t2, t3),
             qp_factory=lambda: qp, qp_solution=result.x if result.ok else None,
         )  # fmt: skip
+
+
+def lockstep(problem, configs: dict, steps: int) -> dict:
+    """Controllers on the same states, the oracle's torques driving the reduced plant; their plans per step.
+
+    ``configs`` maps a name to an ISMPCConfig; the one named "reference" runs :class:`ReferenceISMPC`.
+    """
+    from wipmpc.plants.reduced import ReducedModelPlant
+
+    ctrls = {
+        k: (ReferenceISMPC if k == "reference" else ISMPC)(problem.robot, problem.task, problem.reference, c)
+        for k, c in configs.items()
+    }
+    plant = ReducedModelPlant(problem.robot)
+    plant.reset(problem.initial_state)
+    state = plant.state
+    plans: dict = {k: [] for k in ctrls}
+    for k in range(steps):
+        for name, c in ctrls.items():
+            plans[name].append(c.plan(k * problem.config.dt, state))
+        state = plant.step(plans["reference"][-1].tau, problem.config.dt)
+    return plans

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 from conftest import random_state
-from oracles import ReferenceISMPC, task_cost
+from oracles import lockstep, task_cost
 from oracles import rollout as rollout_per_stage
 from oracles import stability_row as stability_row_per_stage
 
@@ -170,23 +170,6 @@ def _every_path(base):
     return configs
 
 
-def _lockstep(problem, configs: dict[str, object], steps: int):
-    """Controllers on the same states (the reference's torques drive the plant); their plans per step."""
-    ctrls = {
-        k: (ReferenceISMPC if k == "reference" else ISMPC)(problem.robot, problem.task, problem.reference, c)
-        for k, c in configs.items()
-    }
-    plant = ReducedModelPlant(problem.robot)
-    plant.reset(problem.initial_state)
-    state = plant.state
-    plans = {k: [] for k in ctrls}
-    for k in range(steps):
-        for name, c in ctrls.items():
-            plans[name].append(c.plan(k * problem.config.dt, state))
-        state = plant.step(plans["reference"][-1].tau, problem.config.dt)
-    return plans
-
-
 FAST_VARIANTS = {
     "daqp": {"solver": "daqp"},
     "quadprog": {"solver": "quadprog"},
@@ -200,7 +183,7 @@ def test_controller_plans_equal_the_oracle_on_the_same_states(problem, variant):
     """Same states, same auxiliary trajectories: the same QP solutions, so the same torques."""
     ref_cfg = dataclasses.replace(problem.config, solver="quadprog")
     fast_cfg = dataclasses.replace(problem.config, **FAST_VARIANTS[variant])
-    plans = _lockstep(problem, {"reference": ref_cfg, "fast": fast_cfg}, steps=40)
+    plans = lockstep(problem, {"reference": ref_cfg, "fast": fast_cfg}, steps=40)
     for ref, fast in zip(plans["reference"], plans["fast"]):
         assert ref.qp_ok and fast.qp_ok
         np.testing.assert_allclose(fast.U, ref.U, rtol=0, atol=1e-8)
@@ -221,7 +204,7 @@ def test_sparse_formulation_equals_condensed(problem):
         pytest.skip("piqp not installed")
     ref_cfg = dataclasses.replace(problem.config, solver="quadprog")
     sparse_cfg = dataclasses.replace(problem.config, formulation="sparse", solver="piqp")
-    plans = _lockstep(problem, {"reference": ref_cfg, "sparse": sparse_cfg}, steps=30)
+    plans = lockstep(problem, {"reference": ref_cfg, "sparse": sparse_cfg}, steps=30)
     for ref, sp in zip(plans["reference"], plans["sparse"]):
         assert ref.qp_ok and sp.qp_ok
         np.testing.assert_allclose(sp.U, ref.U, atol=1e-6)
@@ -238,7 +221,7 @@ def test_binding_state_limits_same_on_every_path():
     base = dataclasses.replace(problem.config, state_limits=limits)
     problem = dataclasses.replace(problem, config=base)
     configs = _every_path(base)
-    plans = _lockstep(problem, configs, steps=60)
+    plans = lockstep(problem, configs, steps=60)
     assert max(p.slack.max() for p in plans["reference"]) > 1e-3  # the soft path was taken
     for k, ref in enumerate(plans["reference"]):
         np.testing.assert_allclose(plans["fast"][k].tau_commanded, ref.tau_commanded, atol=1e-8)
@@ -297,7 +280,7 @@ def test_pitch_regulation_cost_on_every_path(problem):
     base = dataclasses.replace(problem.config, W_pitch=2.0)
     problem = dataclasses.replace(problem, config=base)
     configs = _every_path(base)
-    plans = _lockstep(problem, configs, steps=20)
+    plans = lockstep(problem, configs, steps=20)
     for k, ref in enumerate(plans["reference"]):
         np.testing.assert_allclose(plans["fast"][k].tau_commanded, ref.tau_commanded, atol=1e-9)
         if "sparse" in plans:

@@ -12,11 +12,9 @@ import tomllib
 
 import numpy as np
 import pytest
-from oracles import ReferenceISMPC
+from oracles import lockstep
 
 from wipmpc.chatter import alternating_share
-from wipmpc.ismpc.controller import ISMPC
-from wipmpc.plants.reduced import ReducedModelPlant
 from wipmpc.problem import build_problem
 from wipmpc.scenarios.schema import load_scenario, resolve_scenario, scenario_from_dict
 from wipmpc.simulation import simulate
@@ -46,22 +44,6 @@ def test_closed_form_heading_derivative_equals_finite_differences(name):
     np.testing.assert_allclose(closed, generic, atol=1e-6)
 
 
-def _lockstep(problem, configs: dict, steps: int) -> dict:
-    ctrls = {
-        k: (ReferenceISMPC if k == "reference" else ISMPC)(problem.robot, problem.task, problem.reference, c)
-        for k, c in configs.items()
-    }
-    plant = ReducedModelPlant(problem.robot)
-    plant.reset(problem.initial_state)
-    state = plant.state
-    plans = {k: [] for k in ctrls}
-    for k in range(steps):
-        for name, c in ctrls.items():
-            plans[name].append(c.plan(k * problem.config.dt, state))
-        state = plant.step(plans["reference"][-1].tau, problem.config.dt)
-    return plans
-
-
 @pytest.mark.parametrize("on", [True, False])
 def test_every_formulation_builds_the_same_qp_with_and_without_the_term(on):
     """On a fast turn (θ moves 0.05 rad a step) the three QPs agree, and the term changes the plan."""
@@ -76,7 +58,7 @@ def test_every_formulation_builds_the_same_qp_with_and_without_the_term(on):
         "sparse": dataclasses.replace(base, formulation="sparse", solver="piqp"),
         "other": dataclasses.replace(base, heading_linearization=not on),
     }
-    plans = _lockstep(problem, configs, steps=40)
+    plans = lockstep(problem, configs, steps=40)
     for k, ref in enumerate(plans["reference"]):
         np.testing.assert_allclose(plans["fast"][k].U, ref.U, atol=1e-8)
         np.testing.assert_allclose(plans["sparse"][k].tau_commanded, ref.tau_commanded, atol=2e-5)
