@@ -105,6 +105,12 @@ class CondensedCost:
         stage = np.repeat(np.arange(N), n_u)
         comp = np.tile(np.arange(n_u), N)
         self._gather = (np.maximum.outer(stage, stage) * n_u + comp[:, None]) * n_u + comp[None, :]
+        # the heading terms' stage indices (:meth:`_add_heading_terms`), fixed by N and n_u
+        r = np.arange(N)
+        self._r, self._half, self._jj = r, r + 0.5, r.astype(float)
+        self._later = (r[:, None] >= r[None, :])[:, :, None]  # l ≥ j: the sums start at l, else at j
+        self._top = np.maximum.outer(r, r)  # max(l, j)
+        self._w_cols = 1 + n_u * r  # the ω̇ entries of U
         self._lin = None
 
     def update(
@@ -175,8 +181,7 @@ class CondensedCost:
         cfg, N, n_u = self.cfg, self.N, self.n_u
         dt, W = cfg.dt, cfg.W_r
         j_th, dtheta0 = heading_lin
-        r = np.arange(N)
-        half = r + 0.5
+        r, half, jj, later, top, w_cols = self._r, self._half, self._jj, self._later, self._top, self._w_cols
         c = dtheta0 + (r + 1) * dt * omega0  # θ^{k+i} − θ̄^{k+i} at U = 0
         Wj = j_th * W[None, :]
         v0 = np.einsum("rmk,rm->rk", J_lin, Wj)  # J_rᵀ W j_r, (N, n_u)
@@ -188,16 +193,12 @@ class CondensedCost:
 
         S0, S1 = rsum(v0), rsum(half[:, None] * v0)
         T0, T1, T2 = rsum(s_r), rsum(half * s_r), rsum(half * half * s_r)
-        later = (r[:, None] >= r[None, :])[:, :, None]  # l ≥ j: the sums start at l, else at j
-        jj = r.astype(float)
         # C[l, j, a] = δ³ Σ_{r ≥ max(l, j)} v0_r[a] (r + ½ − j): H[(l, a), (j, ω̇)] and its transpose
         C = dt**3 * np.where(later, S1[:, None, :] - jj[None, :, None] * S0[:, None, :], (S1 - jj[:, None] * S0)[None])
-        top = np.maximum.outer(r, r)
         EE = dt**4 * (T2[top] - (jj[:, None] + jj[None, :]) * T1[top] + np.outer(jj, jj) * T0[top])
         H4 = H.reshape(N, n_u, N, n_u)  # a view (H is the fresh C-contiguous array of update)
         H4[:, :, :, 1] += C.transpose(0, 2, 1)
         H4[:, 1, :, :] += C.transpose(1, 0, 2)
         H4[:, 1, :, 1] += EE
-        w_cols = 1 + n_u * r  # the ω̇ entries of U
         g += dt * rsum(v0 * c[:, None]).reshape(-1)
         g[w_cols] -= dt * dt * (rsum(half * z) - jj * rsum(z))
