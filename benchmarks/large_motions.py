@@ -28,7 +28,7 @@ from wipmpc.simulation import simulate
 
 # controller options: [mpc] keys layered on the scenario (``baseline`` = the paper's IS-MPC)
 OPTIONS: dict[str, dict] = {
-    "baseline": {"reference_speed": 0, "reference_accel": 0, "trust_region": 0, "heading_weight": 0},
+    "baseline": {"reference_speed": 0, "reference_accel": 0, "trust_region": 0, "heading_weight": 0, "stage_dt": 0.02},
     "ref-limits": {"trust_region": 0, "heading_weight": 0},
     "trust-fixed": {
         "reference_speed": 0,
@@ -40,6 +40,7 @@ OPTIONS: dict[str, dict] = {
     "limits+fixed": {"heading_weight": 0, "trust_region": 1, "trust_region_adaptive": False},
     "limits+adapt": {"heading_weight": 0},
     "trust-adapt": {"reference_speed": 0, "reference_accel": 0, "heading_weight": 0},
+    "paper-grid": {"stage_dt": 0.02},  # the defaults on the paper's grid, δ_p = δ (T_c = 0.5 s at N = 25)
     "default": {},
 }
 
@@ -70,7 +71,8 @@ def cases(quick: bool) -> list[Case]:
                     "final",
                 )
             )
-    sines = [(0.8, 0.3, 1.5), (1.0, 0.2, 2.0), (1.2, 0.3, 3.0), (1.2, 0.2, 2.0)] if not quick else [(1.2, 0.3, 3.0)]
+    sines = [(1.0, 0.2, 2.0), (1.2, 0.3, 3.0), (1.2, 0.2, 2.0), (1.0, 0.3, 2.0), (0.8, 0.3, 1.6), (0.8, 0.3, 1.5)]
+    sines = sines if not quick else [(1.2, 0.3, 3.0)]
     for v, A, lam in sines:
         acc = A * (2 * math.pi * v / lam) ** 2
         ref = {"type": "sine", "speed": v, "amplitude": A, "wavelength": lam, "start": [0.1, 0.0]}

@@ -140,10 +140,10 @@ def task_cost(
     r_dot_r = r_d_dot + cfg.K * (r_d - h)  # eq. (16)
     b = r_dot_r - np.einsum("imk,k->im", J_lin, nu_lin0) - J[:, :, 2] * v_phi_bar[:, None]
     mask = np.tril(np.ones((N, N)))  # stage i (1..N) depends on u_j for j ≤ i − 1
-    A = (cfg.dt * mask[:, None, :, None]) * J_lin[:, :, None, :]
+    A = (cfg.delta_p * mask[:, None, :, None]) * J_lin[:, :, None, :]
     if heading_lin is not None:
         j_th, theta_bar, theta0 = heading_lin
-        dt = cfg.dt
+        dt = cfg.delta_p
         for r in range(N):  # stage i = r + 1
             i = r + 1
             b[r] -= j_th[r] * (theta0 + i * dt * nu_lin0[1] - theta_bar[r])
@@ -166,13 +166,13 @@ class ReferenceISMPC(ISMPC):
 
     def _plan(self, t: float, state: RobotState) -> Plan:
         cfg, robot = self.config, self.robot
-        N, dt = cfg.horizon, cfg.dt
+        N, dt = cfg.horizon, cfg.delta_p
         q, nu = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
         c0, t0 = time.thread_time(), time.perf_counter()
         if self.previous is None:
             aux = initial_auxiliary(self.pitch, q, nu, N, dt)  # eq. (8), first iteration
         else:
-            aux = auxiliary_trajectory(q, nu, self.previous)  # eq. (8)
+            aux = auxiliary_trajectory(q, nu, self.previous, cfg.dt / dt)  # eq. (8)
         model = linearize_horizon(self.pitch, aux, dt)  # eq. (9)
         tail = terminal_pitch(self.pitch, aux.q[N])  # eqs. (10)-(12)
         m = self.task.dim

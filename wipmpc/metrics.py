@@ -104,6 +104,7 @@ def summarize(result: SimulationResult, problem: Problem, wall_s: float = math.n
         criterion=verdict,
         disturbance_estimate=estimate_summary(log),
         latency_steps=int(scenario.mpc.latency_steps),
+        stage_dt_s=float(problem.config.delta_p),
     )
 
 

@@ -120,6 +120,19 @@ def step_budget(mpc: MPCSpec) -> StepBudget:
     return StepBudget(budget_ms=ms if ms > 0 else np.inf, solver_iterations=iterations)
 
 
+#: δ_p of a prediction stage when the scenario gives none [s]: N = 25 stages then preview
+#: T_c = 0.9 s. Measured over δ_p = 0.02-0.04 s on every shipped scenario and the fast sines of
+#: docs/LARGE_MOTIONS.md: 0.032-0.04 s track best, 0.036 s is no worse than δ_p = δ on any of them.
+DEFAULT_STAGE_DT = 0.036
+
+
+def stage_dt(mpc: MPCSpec) -> float | None:
+    """δ_p: the scenario's ``[mpc] stage_dt``, else :data:`DEFAULT_STAGE_DT` (None, δ_p = δ, when δ is longer)."""
+    if mpc.stage_dt is not None:
+        return mpc.stage_dt
+    return DEFAULT_STAGE_DT if mpc.dt < DEFAULT_STAGE_DT else None
+
+
 def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     """Loads the robot and checks every size against it (weights, posture, reference dimension)."""
     where = str(scenario.source)
@@ -175,6 +188,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         n_a=robot.n_a,
         horizon=mpc.horizon,
         dt=mpc.dt,
+        stage_dt=stage_dt(mpc),
         K=mpc.K,
         W_r=mpc.W_r,
         W_u=mpc.W_u,

@@ -6,7 +6,8 @@ This is the one pipeline every front end uses (the CLI, the report, the studies,
     -> Summary (status judged against the scenario's criterion) -> files (optional)
 
 Overrides are the command line's options as keyword arguments: ``duration``, ``transient``,
-``horizon``, ``dt``, ``solver``, ``formulation``, ``stability_constraint``, ``W_pitch``, ``plant``,
+``horizon``, ``dt``, ``stage_dt`` (δ_p of a prediction stage), ``solver``, ``formulation``,
+``stability_constraint``, ``W_pitch``, ``plant``,
 ``fall_pitch``, ``max_steps``, ``latency_steps`` (the known latency, :mod:`wipmpc.ismpc.latency`),
 ``criterion`` (a :class:`~wipmpc.criterion.Criterion`), ``estimator`` (on/off), ``adaptation``
 (the estimator's inertial-parameter adaptation on/off), ``velocity_noise`` (the sensor's σ_ν, known
@@ -42,6 +43,7 @@ from wipmpc.summary import Summary
 SCENARIO_OVERRIDES = {
     "horizon": ("mpc", "horizon"),
     "dt": ("mpc", "dt"),
+    "stage_dt": ("mpc", "stage_dt"),
     "solver": ("mpc", "solver"),
     "formulation": ("mpc", "formulation"),
     "stability_constraint": ("mpc", "stability_constraint"),

@@ -98,6 +98,8 @@ class Summary:
         disturbance_estimate: The controller's final estimate ŵ of the generalized disturbance
             force and what it amounts to (:func:`wipmpc.robustness.estimate_summary`), or None
             without the estimator.
+        stage_dt_s: δ_p, the length of a prediction stage [s] (``[mpc] stage_dt``): the plan
+            previews N δ_p.
         latency_steps: The measurement latency the controller was told and compensated
             (``[mpc] latency_steps``, ``--latency``; :mod:`wipmpc.ismpc.latency`) [control steps].
         extra: Blocks added by extensions (written at the top level of summary.json).
@@ -126,6 +128,7 @@ class Summary:
     criterion: Verdict
     disturbance_estimate: dict[str, Any] | None = None
     latency_steps: int = 0
+    stage_dt_s: float = 0.0
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property

@@ -11,7 +11,7 @@ from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.ismpc.controller import ISMPC
 from wipmpc.ismpc.cost import arm_cost
 from wipmpc.ismpc.pitch_cost import pitch_cost
-from wipmpc.ismpc.prediction import rollout, zoh_discretize
+from wipmpc.ismpc.prediction import auxiliary_trajectory, rollout, zoh_discretize
 from wipmpc.problem import build_problem
 from wipmpc.scenarios.schema import load_scenario
 from wipmpc.solvers import registry
@@ -111,14 +111,14 @@ def test_condensed_cost_equals_direct_sum(helix_problem):
     aux_nu = plan.prediction.nu
     h = np.array([problem.task.value(aux_q[i]) for i in range(1, N + 1)])
     J = np.array([problem.task.jacobian(aux_q[i]) for i in range(1, N + 1)])
-    r_d, r_d_dot = problem.reference.evaluate(0.2 + cfg.dt * np.arange(1, N + 1))
+    r_d, r_d_dot = problem.reference.evaluate(0.2 + cfg.delta_p * np.arange(1, N + 1))
     nu0 = state.nu
     H_r, g_r = task_cost(J, h, aux_nu[1:, 2], r_d, r_d_dot, np.r_[nu0[:2], nu0[3:]], cfg)
     H_a, g_a = arm_cost(state.q[4:], nu0[3:], N, problem.robot.n_u, cfg)
     rng = np.random.default_rng(1)
 
     def direct(U: np.ndarray) -> float:
-        traj = rollout(state.q, state.nu, U, plan.model, cfg.dt)
+        traj = rollout(state.q, state.nu, U, plan.model, cfg.delta_p)
         L_r = 0.0
         for i in range(1, N + 1):
             nu_i = traj.nu[i].copy()
@@ -154,7 +154,7 @@ def test_condensed_pitch_cost_equals_direct_sum(nav_problem):
     U0 = np.zeros((N, n_u))
 
     def direct(U: np.ndarray, w: np.ndarray) -> float:
-        traj = rollout(state.q, state.nu, U, plan.model, cfg.dt)
+        traj = rollout(state.q, state.nu, U, plan.model, cfg.delta_p)
         e = np.column_stack([traj.q[1:, 3], traj.nu[1:, 2]]) - eta_star  # i = 1..N
         return 0.5 * float(np.sum(w * e * e))
 
@@ -207,8 +207,10 @@ def test_failed_qp_falls_back_on_shifted_solution(nav_problem):
         failing._previous = ctrl._previous
         plan = failing.plan(0.2, state)
         assert not plan.qp_ok and failing.qp_failures == 1
-        # the shifted previous plan, projected on the stability row (13) (wipmpc.ismpc.budget)
-        shifted = np.vstack([previous_U[1:], previous_U[-1:]])
+        # the shifted previous plan (eq. (8) on the δ_p grid), projected on the stability row (13)
+        cfg = nav_problem.config
+        shifted = auxiliary_trajectory(state.q, state.nu, ctrl._previous, cfg.dt / cfg.delta_p).u
+        assert np.array_equal(ctrl._previous.u, previous_U)
         A, b = plan.qp.A[:, : plan.U.size], plan.qp.b
         np.testing.assert_allclose(A @ plan.U.reshape(-1), b, atol=1e-8)
         step = (plan.U - shifted).reshape(-1) * np.tile(nav_problem.config.W_u, plan.U.shape[0])

@@ -13,6 +13,7 @@ import pytest
 from wipmpc.dynamics.feedback_linearization import PitchDynamics
 from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.ismpc.controller import ISMPC
+from wipmpc.ismpc.prediction import auxiliary_trajectory
 from wipmpc.ismpc.qp import QP
 from wipmpc.ismpc.stability import stability_row
 from wipmpc.problem import Problem, build_problem
@@ -140,8 +141,11 @@ def test_failed_qp_falls_back_on_the_shifted_previous_solution(monkeypatch) -> N
         plan = controller.plan(k * problem.config.dt, problem.initial_state)
         if (k + 1) % 4 == 0:
             assert not plan.qp_ok and plan.qp_status == "failed on purpose"
-            # the shifted previous solution projected on the stability row (13) (wipmpc.ismpc.budget)
-            shifted = np.vstack([previous.U[1:], previous.U[-1:]])
+            # the shifted previous solution (eq. (8) on the δ_p grid) projected on the stability row (13)
+            cfg = problem.config
+            shifted = auxiliary_trajectory(
+                problem.initial_state.q, problem.initial_state.nu, previous.prediction, cfg.dt / cfg.delta_p
+            ).u
             A, b = plan.qp.A[:, : plan.U.size], plan.qp.b
             np.testing.assert_allclose(A @ plan.U.reshape(-1), b, atol=1e-8)
             step = (plan.U - shifted).reshape(-1) * np.tile(problem.config.W_u, plan.U.shape[0])

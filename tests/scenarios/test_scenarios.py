@@ -139,5 +139,5 @@ def test_hand_sine_holds_the_right_elbow_at_its_torque_limit() -> None:
     elbow = problem.robot.actuator_names.index("right_elbow_joint")
     limit = problem.robot.tau_limit[elbow]
     at_limit = log.tau[:, elbow] >= limit * (1 - 1e-6)
-    assert at_limit.sum() >= 30  # ≥ 0.6 s at the limit in the first 5 s (the 10 s run: 27 %)
+    assert at_limit.sum() >= 20  # ≥ 0.4 s at the limit in the first 5 s (the 10 s run: 23 %)
     assert np.all(np.abs(log.tau_commanded) <= problem.robot.tau_limit + 1e-6)  # (15) holds: no clipping needed

@@ -75,7 +75,9 @@ def format_summary(summary: Summary, out: Path | None = None) -> str:
         f"  criterion {Criterion(v.kind, v.bound).describe()}: {'met' if v.met else 'NOT met'}; "
         f"wheel torques alternate on {100 * tq.alternating_share:.1f} % of the steps",
         f"  simulated {s.sim_time_s:.2f} s on the {s.plant} plant, stability constraint "
-        f"{'on' if s.stability_constraint else 'off'}, solver {s.solver}, N = {s.horizon}, {s.formulation} QP, "
+        f"{'on' if s.stability_constraint else 'off'}, solver {s.solver}, "
+        f"N = {s.horizon} stages of {1e3 * s.stage_dt_s:.0f} ms "
+        f"(preview {s.horizon * s.stage_dt_s:.2f} s), {s.formulation} QP, "
         f"{s.simulation_wall_s:.2f} s wall"
         + (f", known latency {s.latency_steps} steps compensated" if s.latency_steps else ""),
         f"  tracking error after {s.transient_s:.1f} s: RMS {mm(e.rms_after_transient)}, "
@@ -139,7 +141,13 @@ def option_label(key: str) -> str:
 @click.option("--no-stability-constraint", is_flag=True, help="Drop the stability constraint (13): the ablation.")
 @click.option("--solver", help="QP backend (see `wipmpc list`).")
 @click.option("--duration", type=float, help="Simulated time [s].")
-@click.option("--horizon", type=int, help="MPC horizon N.")
+@click.option("--horizon", type=int, help="MPC horizon N (prediction stages).")
+@click.option(
+    "--stage-dt",
+    type=float,
+    help="Length δ_p of a prediction stage [s], ≥ δ: the plan previews N δ_p [default: the scenario's "
+    "[mpc] stage_dt, else 0.036 s].",
+)
 @click.option("--transient", type=float, help="Time excluded from the tracking metrics [s] (< the duration).")
 @click.option("--max-steps", type=int, help=f"Largest number of control steps a run may take [default: {MAX_STEPS}].")
 @click.option(
@@ -221,6 +229,7 @@ def run(
     solver: str | None,
     duration: float | None,
     horizon: int | None,
+    stage_dt: float | None,
     transient: float | None,
     criterion: str | None,
     max_steps: int | None,
@@ -241,6 +250,8 @@ def run(
         raise ConfigError("--duration", f"must be > 0, got {duration}")
     if horizon is not None and not 1 <= horizon <= 1_000_000:
         raise ConfigError("--horizon", f"must be ≥ 1 (and a QP that fits in memory), got {horizon}")
+    if stage_dt is not None and not (math.isfinite(stage_dt) and stage_dt > 0):
+        raise ConfigError("--stage-dt", f"must be > 0 s, got {stage_dt}")
     if transient is not None and not (math.isfinite(transient) and transient >= 0):
         raise ConfigError("--transient", f"must be ≥ 0 s, got {transient}")
     if max_steps is not None and not 1 <= max_steps <= 10**9:
@@ -266,6 +277,7 @@ def run(
             solver=solver,
             duration=duration,
             horizon=horizon,
+            stage_dt=stage_dt,
             transient=transient,
             max_steps=max_steps,
             criterion=None if criterion is None else parse_criterion(criterion, "--criterion"),

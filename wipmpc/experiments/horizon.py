@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from wipmpc.errors import ConfigError
+from wipmpc.problem import stage_dt
 from wipmpc.summary import jsonable
 
 DEFAULT_HORIZONS: tuple[int, ...] = (5, 10, 15, 25, 50, 75, 100)
@@ -88,7 +89,7 @@ class HorizonStudy:
         scenario: The scenario's name.
         duration_s: Simulated time of each run [s].
         transient_s: Start of the tracking-error window [s].
-        dt: δ [s].
+        dt: δ, the control interval [s].
         horizons: The N tested, increasing.
         runs: One run per (N, controller).
         pitch_weight: W_pitch of the pitch-regulated baseline runs (0: the study has none).
@@ -101,6 +102,11 @@ class HorizonStudy:
     horizons: tuple[int, ...]
     runs: tuple[HorizonRun, ...] = field(default_factory=tuple)
     pitch_weight: float = 0.0
+    stage_dt: float | None = None  # δ_p of a prediction stage [s]; None: δ
+
+    def preview_s(self, horizon: int) -> float:
+        """T_c = N δ_p [s]."""
+        return horizon * (self.dt if self.stage_dt is None else self.stage_dt)
 
     @property
     def has_pitch_baseline(self) -> bool:
@@ -225,6 +231,7 @@ def run_horizon_study(
         duration_s=scenario.simulation.duration,
         transient_s=scenario.simulation.transient,
         dt=scenario.mpc.dt,
+        stage_dt=stage_dt(scenario.mpc),
         horizons=horizons,
         runs=tuple(runs),
         pitch_weight=float(pitch_weight),
@@ -254,18 +261,19 @@ def conclusion(study: HorizonStudy) -> str:
     else:
         plain_txt = (
             f"plain MPC (no stability constraint) stops falling at N = {plain} "
-            f"(T_c = {plain * study.dt:.2f} s) and stays balanced at every longer horizon tested"
+            f"(T_c = {study.preview_s(plain):.2f} s) and stays balanced at every longer horizon tested"
         )
     if ismpc is None:
         is_txt = "IS-MPC fell at the longest horizon tested"
     else:
-        is_txt = f"IS-MPC keeps balance from N = {ismpc} (T_c = {ismpc * study.dt:.2f} s)"
+        is_txt = f"IS-MPC keeps balance from N = {ismpc} (T_c = {study.preview_s(ismpc):.2f} s)"
         tracks = study.tracks_from(True)
         if tracks is None:
             is_txt += f" but loses the task (RMS error > {1e3 * TASK_LOST_M:g} mm) at the longest horizon tested"
         elif tracks != ismpc:
             is_txt += (
-                f" and tracks the task from N = {tracks} (T_c = {tracks * study.dt:.2f} s); at shorter horizons it "
+                f" and tracks the task from N = {tracks} (T_c = {study.preview_s(tracks):.2f} s); "
+                "at shorter horizons it "
                 f"stays balanced but loses the task (RMS error > {1e3 * TASK_LOST_M:g} mm)"
             )
     text = f"On {study.scenario}, {plain_txt}; {is_txt}."
@@ -283,13 +291,13 @@ def _pitch_conclusion(study: HorizonStudy) -> str:
     fell = f"; it fell at N = {shorter[-1]}" if shorter else ""
     text = (
         f"MPC with pitch regulation ({w}) and no stability constraint stops falling at N = {balanced} "
-        f"(T_c = {balanced * study.dt:.2f} s{fell})"
+        f"(T_c = {study.preview_s(balanced):.2f} s{fell})"
     )
     tracks = study.tracks_from(False, pitch=True)
     if tracks is None:
         text += f" but loses the task (RMS error > {1e3 * TASK_LOST_M:g} mm) at the longest horizon tested"
     elif tracks != balanced:
-        text += f" and tracks the task from N = {tracks} (T_c = {tracks * study.dt:.2f} s)"
+        text += f" and tracks the task from N = {tracks} (T_c = {study.preview_s(tracks):.2f} s)"
     return text + "."
 
 
@@ -319,7 +327,7 @@ def table_rows(study: HorizonStudy) -> tuple[list[str], list[list[str]]]:
         runs = [study.run(n, True), study.run(n, False)]
         if study.has_pitch_baseline:
             runs.append(study.run(n, False, pitch=True))
-        row = [str(n), f"{n * study.dt:.2f}"]
+        row = [str(n), f"{study.preview_s(n):.2f}"]
         for r in runs:
             step = f"{r.step_ms_median:.1f} / {r.step_ms_p99:.1f}"
             row += [_outcome(r), _mm(r.rms_error_m), _mm(r.max_error_m), step]
@@ -331,6 +339,7 @@ def caption(study: HorizonStudy) -> str:
     """What the table's runs are."""
     text = (
         f"Horizon study on `{study.scenario}`: {study.duration_s:g} s per run, δ = {study.dt:g} s, "
+        f"prediction stages of δ_p = {study.preview_s(1):g} s (T_c = N δ_p), "
         f'tracking error after {study.transient_s:g} s ("task lost": RMS above {1e3 * TASK_LOST_M:g} mm); '
         "every other setting as in the scenario file."
     )

@@ -188,7 +188,7 @@ class CondensedQPBuilder:
         self.cost = CondensedCost(cfg.horizon, n_u, cfg)
         self.limits = None
         if cfg.state_limits is not None:
-            self.limits = LimitRowsBuilder(cfg.state_limits, cfg.horizon, cfg.dt, nq, nv, actuated_names)
+            self.limits = LimitRowsBuilder(cfg.state_limits, cfg.horizon, cfg.delta_p, nq, nv, actuated_names)
             if self.limits.n_slack == 0:
                 self.limits = None
         idx = np.arange(self.N)
@@ -221,7 +221,7 @@ class CondensedQPBuilder:
         )
         add_trust_region(H, g, s.u_bar, cfg.W_u, s.rho)
         if s.heading is not None:
-            H_t, g_t = heading_cost(float(nu[1]), s.heading[0], s.heading[1], N, n_u, cfg.dt)
+            H_t, g_t = heading_cost(float(nu[1]), s.heading[0], s.heading[1], N, n_u, cfg.delta_p)
             H += H_t
             g += g_t
         if cfg.W_pitch > 0:  # optional pitch regulation (a baseline, not the paper's cost)

@@ -12,6 +12,7 @@ from wipmpc.ismpc.estimator import EstimatorConfig
 from wipmpc.ismpc.heading import HeadingSettings
 from wipmpc.ismpc.state_limits import StateLimits
 from wipmpc.ismpc.task_reference import ReferenceLimits
+from wipmpc.scenarios.checks import MAX_STAGE_RATIO
 
 FORMULATIONS = ("condensed", "sparse")
 DEFAULT_ESTIMATOR = EstimatorConfig()  # offset-free by default (docs/ROBUSTNESS.md)
@@ -27,8 +28,12 @@ class ISMPCConfig:
     :func:`wipmpc.problem.build_problem` gets the robust defaults of docs/LARGE_MOTIONS.md.
 
     Attributes:
-        horizon: N, number of control samples [-] (the paper: 25).
-        dt: δ, sampling interval [s] (the paper: 0.02).
+        horizon: N, number of prediction stages [-] (the paper: 25).
+        dt: δ, the control interval [s] (the paper: 0.02): one QP, one torque every δ.
+        stage_dt: δ_p, the length of a prediction stage [s], ≥ δ; None: δ_p = δ, the paper's grid
+            (T_c = N δ). A coarser grid previews further, T_c = N δ_p, at the same QP size; the
+            auxiliary trajectory (8) is then the previous prediction resampled δ later
+            (:func:`wipmpc.ismpc.prediction.auxiliary_trajectory`; docs/LARGE_MOTIONS.md).
         K: Diagonal of the gain K of eq. (16), shape (m,).
         W_r: Diagonal of W_r (task velocity tracking), shape (m,).
         W_u: Diagonal of W_u (input regularization), shape (2 + n_a,).
@@ -64,6 +69,7 @@ class ISMPCConfig:
 
     horizon: int = 25
     dt: float = 0.02
+    stage_dt: float | None = None
     K: np.ndarray = None  # type: ignore[assignment]
     W_r: np.ndarray = None  # type: ignore[assignment]
     W_u: np.ndarray = None  # type: ignore[assignment]
@@ -86,6 +92,12 @@ class ISMPCConfig:
     latency_steps: int = 0
 
     def __post_init__(self) -> None:
+        sd = self.stage_dt
+        if sd is not None and not (np.isfinite(sd) and self.dt * (1 - 1e-9) <= sd <= MAX_STAGE_RATIO * self.dt):
+            raise ConfigError(
+                "ISMPCConfig.stage_dt",
+                f"must be in [δ, {MAX_STAGE_RATIO:g} δ] = [{self.dt:g}, {MAX_STAGE_RATIO * self.dt:g}] s, got {sd!r}",
+            )
         if self.formulation not in FORMULATIONS:
             raise ConfigError(
                 "ISMPCConfig.formulation", f"'{self.formulation}' is not one of: {', '.join(FORMULATIONS)}"
@@ -103,6 +115,16 @@ class ISMPCConfig:
                 f"{d} contradicts the estimator's delay_steps = {e.delay_steps}: one latency, give it once",
             )
 
+    @property
+    def delta_p(self) -> float:
+        """δ_p, the length of a prediction stage [s] (``stage_dt``, or δ)."""
+        return self.dt if self.stage_dt is None else float(self.stage_dt)
+
+    @property
+    def preview_s(self) -> float:
+        """T_c = N δ_p, how far the prediction looks ahead [s]."""
+        return self.horizon * self.delta_p
+
     @staticmethod
     def make(
         task_dim: int,
@@ -110,6 +132,7 @@ class ISMPCConfig:
         horizon: int = 25,
         dt: float = 0.02,
         K: float | list[float] = 1.0,
+        stage_dt: float | None = None,
         W_r: float | list[float] = 1.0,
         W_u: float | list[float] = 1.0,
         W_p: float | list[float] = 1.0,
@@ -139,6 +162,7 @@ class ISMPCConfig:
         return ISMPCConfig(
             horizon=int(horizon),
             dt=float(dt),
+            stage_dt=None if stage_dt is None else float(stage_dt),
             K=diag(K, task_dim),
             W_r=diag(W_r, task_dim),
             W_u=diag(W_u, 2 + n_a),

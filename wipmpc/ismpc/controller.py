@@ -162,7 +162,7 @@ class ISMPC:
         self._overruns = 0
         self._last_plan: Plan | None = None
         self._trust = TrustRegion(config.trust_region, config.trust_region_adaptive, config.W_u)
-        self._shaper = ShapedReference(config.K, config.dt, config.reference_limits)
+        self._shaper = ShapedReference(config.K, config.delta_p, config.reference_limits)
         self.latency = LatencyCompensation(robot, d, config.dt) if d else None  # known latency: x̂(t_k)
         self._measured: RobotState | None = None
 
@@ -261,7 +261,7 @@ class ISMPC:
         The tests compare it with the straightforward per-stage construction of ``tests/oracles.py``.
         """
         cfg, robot, pitch = self.config, self.robot, self.pitch
-        N, dt = cfg.horizon, cfg.dt
+        N, dt = cfg.horizon, cfg.delta_p  # the prediction stage δ_p (δ unless stage_dt is set)
         q, nu = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
         c0 = time.thread_time()
         t0 = time.perf_counter()
@@ -270,7 +270,7 @@ class ISMPC:
         if self._previous is None:
             aux = self.initial_auxiliary(q, nu)
         else:
-            aux = auxiliary_trajectory(q, nu, self._previous)
+            aux = auxiliary_trajectory(q, nu, self._previous, cfg.dt / dt)
         # Eq. (9) at the N auxiliary samples and eq. (11) at x* = (q*, 0), u = 0, in one batch.
         q_star = aux.q[N].copy()
         q_star[3] = pitch.equilibrium_pitch_fast(q_star)  # eq. (10)
@@ -377,7 +377,7 @@ class ISMPC:
         c0, t0, t1, t2, t3 = clocks
         tau_cmd = model.Psi_inv[0] @ U[0] - model.Psi_inv_alpha[0]  # eq. (17): aux sample 0 is x^k
         tau = np.clip(tau_cmd, -robot.tau_limit, robot.tau_limit)
-        prediction = rollout(q, nu, U, model, self.config.dt)
+        prediction = rollout(q, nu, U, model, self.config.delta_p)
         self._previous = prediction
         self._trust.update(U, aux.u if result.ok else None)
         prediction.memory.update(trust_region=self._trust.state(), shaped_reference=self._shaper.state())
@@ -422,7 +422,7 @@ class ISMPC:
 
     def initial_auxiliary(self, q: np.ndarray, nu: np.ndarray) -> Trajectory:
         """The first auxiliary trajectory (footnote 2): zero inputs rolled out through eq. (9) frozen at x^k."""
-        N, dt, n_u = self.config.horizon, self.config.dt, self.robot.n_u
+        N, dt, n_u = self.config.horizon, self.config.delta_p, self.robot.n_u
         lin = self.pitch.linearize_many(q[None], nu[None], np.zeros((1, n_u)))
         Phi, Gamma = zoh_closed_form(lin.A, dt)
         model = HorizonModel(

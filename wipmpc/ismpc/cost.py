@@ -37,7 +37,7 @@ def arm_cost(q_a0: np.ndarray, v_a0: np.ndarray, N: int, n_u: int, cfg: ISMPCCon
     n_a = q_a0.size
     if n_a == 0:
         return np.zeros((N * n_u, N * n_u)), np.zeros(N * n_u)
-    dt = cfg.dt
+    dt = cfg.delta_p
     pos_w = dt * dt * (np.arange(N + 1) - 0.5)  # weight of u_j in q_a^i is δ²(i − j − ½)
     Sp = _lower_sum(N, pos_w)
     Sv = _lower_sum(N, np.full(N + 1, dt))
@@ -152,10 +152,10 @@ class CondensedCost:
         P = np.matmul(J_lin.transpose(0, 2, 1), WJ)  # J_rᵀ W_r J_r, (N, n_u, n_u)
         S = np.cumsum(P[::-1], axis=0)[::-1]  # S_j = Σ_{r ≥ j} P_r
         H = np.take(S.reshape(-1), self._gather)
-        H *= cfg.dt * cfg.dt
+        H *= cfg.delta_p * cfg.delta_p
         H += self.H_const
         y = np.einsum("rmk,rm->rk", WJ, b)  # J_rᵀ W_r b_r
-        g_r = -cfg.dt * np.cumsum(y[::-1], axis=0)[::-1].reshape(-1)
+        g_r = -cfg.delta_p * np.cumsum(y[::-1], axis=0)[::-1].reshape(-1)
         g = g_r + self._K_q @ (q_a0 - cfg.q_a_preferred) + self._K_v @ v_a0
         if heading_lin is not None:
             self._add_heading_terms(H, g, J_lin, b, heading_lin, float(nu_lin0[1]))
@@ -179,7 +179,7 @@ class CondensedCost:
         transpose, each entry a reverse cumulative sum over the stages r ≥ max(j, l).
         """
         cfg, N, n_u = self.cfg, self.N, self.n_u
-        dt, W = cfg.dt, cfg.W_r
+        dt, W = cfg.delta_p, cfg.W_r
         j_th, dtheta0 = heading_lin
         r, half, jj, later, top, w_cols = self._r, self._half, self._jj, self._later, self._top, self._w_cols
         c = dtheta0 + (r + 1) * dt * omega0  # θ^{k+i} − θ̄^{k+i} at U = 0

@@ -56,12 +56,20 @@ def zoh_discretize(A: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return E[..., :n, :n], E[..., :n, n:]
 
 
-def auxiliary_trajectory(q: np.ndarray, nu: np.ndarray, previous: Trajectory) -> Trajectory:
+def auxiliary_trajectory(q: np.ndarray, nu: np.ndarray, previous: Trajectory, shift: float = 1.0) -> Trajectory:
     """Eq. (8): the current state, then the previous prediction shifted by one, its last sample repeated.
 
     ``previous`` holds x^{k−1+j|k−1} for j = 0..N and the previous solution u^{k−1+j|k−1}.
     The auxiliary inputs ū^{k+i} are the previous solution shifted by one, its last sample repeated.
+
+    ``shift`` is the control interval in stages, δ/δ_p ∈ (0, 1] (``ISMPCConfig.stage_dt``): on a
+    prediction grid coarser than the control interval the new stage i starts at the previous
+    plan's stage i + shift, so the states are interpolated linearly between the previous samples
+    (the last held) and each auxiliary input is the previous input in force then (the zero-order
+    hold). shift = 1 is the paper's eq. (8) exactly.
     """
+    if shift != 1.0:
+        return _resampled(q, nu, previous, shift)
     Np1 = previous.q.shape[0]
     aux_q = np.empty_like(previous.q)
     aux_nu = np.empty_like(previous.nu)
@@ -73,6 +81,22 @@ def auxiliary_trajectory(q: np.ndarray, nu: np.ndarray, previous: Trajectory) ->
     u[:-1] = previous.u[1:]
     u[-1] = previous.u[-1]
     return Trajectory(q=aux_q, nu=aux_nu, u=u)
+
+
+def _resampled(q: np.ndarray, nu: np.ndarray, previous: Trajectory, shift: float) -> Trajectory:
+    """:func:`auxiliary_trajectory` for a shift of a fraction of a stage."""
+    N = previous.u.shape[0]
+    s = np.minimum(np.arange(1, N + 1) + shift, N)  # sample i of the new plan on the previous grid
+    lo = np.minimum(s.astype(int), N - 1)
+    frac = (s - lo)[:, None]
+    aux_q = np.empty_like(previous.q)
+    aux_nu = np.empty_like(previous.nu)
+    aux_q[0], aux_nu[0] = q, nu
+    aux_q[1:] = (1.0 - frac) * previous.q[lo] + frac * previous.q[lo + 1]
+    aux_nu[1:] = (1.0 - frac) * previous.nu[lo] + frac * previous.nu[lo + 1]
+    # the input in force at the start of new stage i, previous time i + shift (rounding-safe floor)
+    held = np.minimum(np.floor(np.arange(N) + shift + 1e-9).astype(int), N - 1)
+    return Trajectory(q=aux_q, nu=aux_nu, u=previous.u[held].copy())
 
 
 # --- Fast path: the same quantities from stacked arrays (see BatchPitchDynamics) -----------------

@@ -290,7 +290,7 @@ class SparseQPBuilder:
         Its arrays may be the builder's buffers, overwritten by the next call (copy what you keep).
         """
         cfg, N, n_u, n_a, n_x = self.cfg, self.N, self.n_u, self.n_a, self.n_x
-        dt = cfg.dt
+        dt = cfg.delta_p
         m = s.model
         q, nu = s.q, s.nu
         Psi = np.linalg.inv(m.Psi_inv)
@@ -381,9 +381,9 @@ class SparseQPBuilder:
         av[v.A_next] = 1.0
         av[v.A_nu] = -1.0
         av[v.A_qa] = -1.0
-        av[v.A_qv] = -self.cfg.dt
+        av[v.A_qv] = -self.cfg.delta_p
         av[v.A_tt] = -1.0
-        av[v.A_tw] = -self.cfg.dt
+        av[v.A_tw] = -self.cfg.delta_p
         av[v.A_eta] = -values["Phi"][1:].reshape(-1)
         av[v.A_w] = -values["BdPsi"].reshape(-1)
         if self.cfg.stability_constraint:

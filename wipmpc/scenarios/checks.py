@@ -35,6 +35,7 @@ MAX_QP_BYTES = 1 << 30
 MIN_FALL_PITCH = 0.05
 MAX_FALL_PITCH = math.pi / 2
 MAX_GAIN = 1e3  # [1/s] K of eq. (16): a time constant below 1 ms is shorter than any control period
+MAX_STAGE_RATIO = 10.0  # δ_p ≤ 10 δ: a plan holds its first input at most 10 control steps
 MAX_DT = 1.0  # [s] one control decision a second cannot balance a pendulum of ~1 m
 MIN_DT = 1e-5  # [s] below the plants' integration steps (RK4 5 ms, MuJoCo 1 ms) by 100
 MAX_LENGTH = 1e4  # [m] positions, displacements, radii: 10 km is beyond any floor the robot is on
@@ -175,6 +176,13 @@ def check_timing(scenario: Scenario) -> None:
             where_of(scenario, "simulation.duration" if blame_duration else "mpc.dt"),
             f"δ = {dt:g} s is longer than the run ({name_of(scenario, 'simulation.duration')} = {duration:g} s): "
             "not one control step would be simulated",
+        )
+    sd = getattr(scenario.mpc, "stage_dt", None)
+    if sd is not None and not dt * (1 - 1e-9) <= sd <= MAX_STAGE_RATIO * dt:
+        raise _fail(
+            where_of(scenario, "mpc.stage_dt"),
+            f"{sd:g} s must be in [δ, {MAX_STAGE_RATIO:g} δ] = [{dt:g}, {MAX_STAGE_RATIO * dt:g}] s "
+            f"({name_of(scenario, 'mpc.dt')} = {dt:g} s): a prediction stage is at least one control step",
         )
     steps = duration / dt
     limit = getattr(sim, "max_steps", MAX_STEPS)

@@ -68,6 +68,7 @@ class MPCSpec:
 
     horizon: int = 25
     dt: float = 0.02
+    stage_dt: float | None = None  # δ_p [s] of a prediction stage; None: the default (wipmpc.problem.stage_dt)
     K: Any = 1.0
     W_r: Any = 1.0
     W_u: Any = 1.0
@@ -256,6 +257,7 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
     mpc = MPCSpec(
         horizon=ck.bounded(m, "horizon", 25, 1, 1e6, "see the memory check", positive=True, integer=True),
         dt=ck.bounded(m, "dt", 0.02, ck.MIN_DT, ck.MAX_DT, DT_WHY, positive=True),
+        stage_dt=ck.bounded(m, "stage_dt", None, ck.MIN_DT, ck.MAX_DT, DT_WHY, positive=True),
         K=ck.bounded(m, "K", 1.0, 0, ck.MAX_GAIN, "a time constant below 1 ms", many=True, positive=True),
         stability_constraint=m.boolean("stability_constraint", True),
         solver=m.string("solver", "daqp"),
