@@ -18,6 +18,7 @@ disturbance force w that the controller's estimator sets every step (:meth:`Pitc
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -286,6 +287,7 @@ class BatchPitchDynamics(PitchDynamics):
         self._E_pinv_T_neg = -np.ascontiguousarray(self.E_pinv.T)
         self._diag_pin = np.arange(self._nv_pin)
         self._data_upper = robot.model.createData()  # CRBA and bias forces only (see linearize_many)
+        self._q_pin_rest = pin_configurations(robot, np.zeros((1, robot.nq)))[0]  # (x, y, θ, φ) = 0
         # Pinocchio 3 fills the upper triangle of M only, Pinocchio 4 all of it: check which
         probe = robot.model.createData()
         try:
@@ -322,15 +324,15 @@ class BatchPitchDynamics(PitchDynamics):
         g_a = nM[:, 2]
         a0 = -(c @ self.n) / g_a
         b = nM[:, self.rows] / -g_a[:, None]
-        a_phi = a0 + np.einsum("kj,kj->k", b, u)
+        bu = np.einsum("kj,kj->k", b, u)
+        a_phi = a0 + bu
         a_pin = u @ self._GT_rows + a_phi[:, None] * self._G2  # G_pin ν̇ with ν̇ = (u, v̇_φ)
-        dq_phi = np.empty((K, nvp))
+        dq = np.empty((K, nvp, nvp))
         dv = np.empty((K, nvp, nvp))
         pv, derivatives, data = robot.pitch_v_index, pin.computeRNEADerivatives, self.data
         for k in range(K):
-            d_q, d_v, _ = derivatives(model, data, q_pin[k], v_pin[k], a_pin[k])
-            dq_phi[k] = d_q[:, pv]
-            dv[k] = d_v
+            dq[k], dv[k], _ = derivatives(model, data, q_pin[k], v_pin[k], a_pin[k])
+        dq_phi = dq[:, :, pv]
         if friction is not None:
             dv[:, self._diag_pin, self._diag_pin] += friction.torque_pin_derivative(v_pin)
         # implicit differentiation of nᵀ G_pinᵀ rnea(q, G_pin ν, G_pin ν̇) = 0, as in linearize()
@@ -348,7 +350,7 @@ class BatchPitchDynamics(PitchDynamics):
         # f̄ = f − A η̄ − B ū, with A's first row (0, 1) and B's first row 0
         f_bar = np.empty((K, 2))
         f_bar[:, 0] = 0.0
-        f_bar[:, 1] = a_phi - A[:, 1, 0] * q[:, 3] - A[:, 1, 1] * nu[:, 2] - np.einsum("kj,kj->k", b, u)
+        f_bar[:, 1] = a_phi - A[:, 1, 0] * q[:, 3] - A[:, 1, 1] * nu[:, 2] - bu
         # Ψ⁻¹ = E⁺ M P and Ψ⁻¹α = −E⁺(M_{:,φ} a0 + c), as in torque_map()
         M_phi = M[:, :, 2]
         Psi_inv = self.E_pinv @ (M[:, :, self.rows] + M_phi[:, :, None] * b[:, None, :])
@@ -358,8 +360,12 @@ class BatchPitchDynamics(PitchDynamics):
         )
 
     def equilibrium_pitch_fast(self, q: np.ndarray) -> float:
-        """:meth:`PitchDynamics.equilibrium_pitch` without the per-call copies."""
-        q0 = np.asarray(q, dtype=float).copy()
-        q0[:4] = 0.0
-        com = pin.centerOfMass(self.robot.model, self.data, pin_configurations(self.robot, q0[None])[0])
-        return self._tilted(float(np.arctan2(-com[0], com[2] - self.robot.R)), com)
+        """:meth:`PitchDynamics.equilibrium_pitch` without the per-call copies.
+
+        The configuration (x, y, θ, φ) = 0 with q's arm posture, written into a buffer that holds
+        the rest of :func:`pin_configurations` of it (cos θ = 1, sin θ = 0).
+        """
+        q_pin = self._q_pin_rest
+        q_pin[self.robot.idx_q_a] = q[4:]
+        com = pin.centerOfMass(self.robot.model, self.data, q_pin)
+        return self._tilted(math.atan2(-float(com[0]), float(com[2]) - self.robot.R), com)

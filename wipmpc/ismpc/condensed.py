@@ -193,6 +193,7 @@ class CondensedQPBuilder:
                 self.limits = None
         idx = np.arange(self.N)
         self._diag = (idx, slice(None), idx, slice(None))
+        self._nu_lin = np.r_[0, 1, 3:nv]  # (v, ω, v_a) in ν
         n = self.N * n_u
         if not bounds:
             # G = [D⁻¹; −D⁻¹; C] as CSR with a fixed pattern: D⁻¹'s row (i, a) holds Ψ̄_i⁻¹[a, :] at
@@ -216,9 +217,7 @@ class CondensedQPBuilder:
         n = N * n_u
         q, nu = s.q, s.nu
         heading_lin = None if s.J_theta is None else (s.J_theta, q[2] - s.theta_bar)
-        H, g = self.cost.update(
-            s.J, s.h, s.v_phi_bar, s.r_d, s.r_d_dot, np.r_[nu[:2], nu[3:]], q[4:], nu[3:], heading_lin
-        )
+        H, g = self.cost.update(s.J, s.h, s.v_phi_bar, s.r_d, s.r_d_dot, nu[self._nu_lin], q[4:], nu[3:], heading_lin)
         add_trust_region(H, g, s.u_bar, cfg.W_u, s.rho)
         if s.heading is not None:
             H_t, g_t = heading_cost(float(nu[1]), s.heading[0], s.heading[1], N, n_u, cfg.dt)

@@ -272,13 +272,13 @@ class ISMPC:
         else:
             aux = auxiliary_trajectory(q, nu, self._previous)
         # Eq. (9) at the N auxiliary samples and eq. (11) at x* = (q*, 0), u = 0, in one batch.
-        q_star = aux.q[N].copy()
+        q_lin, nu_lin, u_lin = aux.q.copy(), aux.nu.copy(), np.empty((N + 1, robot.n_u))
+        q_star = q_lin[N]  # a view: the last sample of the batch
         q_star[3] = pitch.equilibrium_pitch_fast(q_star)  # eq. (10)
-        lin = pitch.linearize_many(
-            np.vstack([aux.q[:N], q_star]),
-            np.vstack([aux.nu[:N], np.zeros(robot.nv)]),
-            np.vstack([aux.u, np.zeros(robot.n_u)]),
-        )
+        nu_lin[N] = 0.0
+        u_lin[:N] = aux.u
+        u_lin[N] = 0.0
+        lin = pitch.linearize_many(q_lin, nu_lin, u_lin)
         model = horizon_model(lin, dt, N)
         tail = terminal_pitch_closed_form(pitch, float(q_star[3]), lin.A[N], lin.f_value[N], q_star)
         h, J = self.task.values_and_jacobians(aux.q[1:])
@@ -417,8 +417,10 @@ class ISMPC:
         if not result.ok:
             return None
         if self.config.formulation == "condensed":
-            return np.r_[U.reshape(-1), slack]
-        return result.x if result.x.size == problem.full_qp_size else np.r_[result.x, np.zeros(problem.n_slack)]
+            return np.concatenate([U.reshape(-1), slack])
+        if result.x.size == problem.full_qp_size:
+            return result.x
+        return np.concatenate([result.x, np.zeros(problem.n_slack)])
 
     def initial_auxiliary(self, q: np.ndarray, nu: np.ndarray) -> Trajectory:
         """The first auxiliary trajectory (footnote 2): zero inputs rolled out through eq. (9) frozen at x^k."""

@@ -107,9 +107,10 @@ class CondensedCost:
         self._gather = (np.maximum.outer(stage, stage) * n_u + comp[:, None]) * n_u + comp[None, :]
         # the heading terms' stage indices (:meth:`_add_heading_terms`), fixed by N and n_u
         r = np.arange(N)
-        self._r, self._half, self._jj = r, r + 0.5, r.astype(float)
-        self._later = (r[:, None] >= r[None, :])[:, :, None]  # l ≥ j: the sums start at l, else at j
-        self._top = np.maximum.outer(r, r)  # max(l, j)
+        self._c_steps = (r + 1) * cfg.dt  # i δ, i = r + 1
+        self._half, self._jj = r + 0.5, r.astype(float)
+        self._top = np.maximum.outer(r, r)  # max(l, j): the sums start there
+        self._jl = (self._jj[:, None] + self._jj[None, :], np.outer(self._jj, self._jj))  # j + l, j l
         self._w_cols = 1 + n_u * r  # the ω̇ entries of U
         self._lin = None
 
@@ -151,8 +152,8 @@ class CondensedCost:
         WJ = J_lin * W[None, :, None]
         P = np.matmul(J_lin.transpose(0, 2, 1), WJ)  # J_rᵀ W_r J_r, (N, n_u, n_u)
         S = np.cumsum(P[::-1], axis=0)[::-1]  # S_j = Σ_{r ≥ j} P_r
+        S *= cfg.dt * cfg.dt  # before the gather: N n_u² products instead of (N n_u)²
         H = np.take(S.reshape(-1), self._gather)
-        H *= cfg.dt * cfg.dt
         H += self.H_const
         y = np.einsum("rmk,rm->rk", WJ, b)  # J_rᵀ W_r b_r
         g_r = -cfg.dt * np.cumsum(y[::-1], axis=0)[::-1].reshape(-1)
@@ -181,24 +182,36 @@ class CondensedCost:
         cfg, N, n_u = self.cfg, self.N, self.n_u
         dt, W = cfg.dt, cfg.W_r
         j_th, dtheta0 = heading_lin
-        r, half, jj, later, top, w_cols = self._r, self._half, self._jj, self._later, self._top, self._w_cols
-        c = dtheta0 + (r + 1) * dt * omega0  # θ^{k+i} − θ̄^{k+i} at U = 0
-        Wj = j_th * W[None, :]
+        half, jj, top = self._half, self._jj, self._top
+        c = dtheta0 + self._c_steps * omega0  # θ^{k+i} − θ̄^{k+i} at U = 0
+        Wj = j_th * W
         v0 = np.einsum("rmk,rm->rk", J_lin, Wj)  # J_rᵀ W j_r, (N, n_u)
         s_r = np.einsum("rm,rm->r", j_th, Wj)  # j_rᵀ W j_r
         z = np.einsum("rm,rm->r", Wj, b) - s_r * c  # j_rᵀ W b'_r
-
-        def rsum(X: np.ndarray) -> np.ndarray:
-            return np.cumsum(X[::-1], axis=0)[::-1]
-
-        S0, S1 = rsum(v0), rsum(half[:, None] * v0)
-        T0, T1, T2 = rsum(s_r), rsum(half * s_r), rsum(half * half * s_r)
+        # every reverse cumulative sum over the stages at once, columns:
+        # [v0 | ½-weighted v0 | c-weighted v0 | s_r, ½ s_r, ½² s_r | ½ z, z]   (½ stands for r + ½)
+        X = np.empty((N, 3 * n_u + 5))
+        X[:, :n_u] = v0
+        np.multiply(half[:, None], v0, out=X[:, n_u : 2 * n_u])
+        np.multiply(c[:, None], v0, out=X[:, 2 * n_u : 3 * n_u])
+        k = 3 * n_u
+        X[:, k] = s_r
+        np.multiply(half, s_r, out=X[:, k + 1])
+        np.multiply(half * half, s_r, out=X[:, k + 2])
+        np.multiply(half, z, out=X[:, k + 3])
+        X[:, k + 4] = z
+        Rs = np.cumsum(X[::-1], axis=0)[::-1]
+        S0, S1 = Rs[:, :n_u], Rs[:, n_u : 2 * n_u]
         # C[l, j, a] = δ³ Σ_{r ≥ max(l, j)} v0_r[a] (r + ½ − j): H[(l, a), (j, ω̇)] and its transpose
-        C = dt**3 * np.where(later, S1[:, None, :] - jj[None, :, None] * S0[:, None, :], (S1 - jj[:, None] * S0)[None])
-        EE = dt**4 * (T2[top] - (jj[:, None] + jj[None, :]) * T1[top] + np.outer(jj, jj) * T0[top])
+        C = S1[top] - jj[None, :, None] * S0[top]
+        C *= dt**3
+        T = Rs[top, k : k + 3]  # (N, N, 3): T0, T1, T2 at max(l, j)
+        j_plus_l, j_times_l = self._jl
+        EE = T[:, :, 2] - j_plus_l * T[:, :, 1] + j_times_l * T[:, :, 0]
+        EE *= dt**4
         H4 = H.reshape(N, n_u, N, n_u)  # a view (H is the fresh C-contiguous array of update)
         H4[:, :, :, 1] += C.transpose(0, 2, 1)
         H4[:, 1, :, :] += C.transpose(1, 0, 2)
         H4[:, 1, :, 1] += EE
-        g += dt * rsum(v0 * c[:, None]).reshape(-1)
-        g[w_cols] -= dt * dt * (rsum(half * z) - jj * rsum(z))
+        g += dt * Rs[:, 2 * n_u : 3 * n_u].reshape(-1)
+        g[self._w_cols] -= dt * dt * (Rs[:, k + 3] - jj * Rs[:, k + 4])

@@ -92,7 +92,8 @@ def zoh_closed_form(A: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     Stages with q ≤ 1e-6 (complex or nearly repeated eigenvalues) use Van Loan's expm instead.
     """
     A = np.asarray(A, dtype=float)
-    x00, x01, x10, x11 = (dt * A[:, i, j] for i, j in ((0, 0), (0, 1), (1, 0), (1, 1)))
+    X = dt * A
+    x00, x01, x10, x11 = X[:, 0, 0], X[:, 0, 1], X[:, 1, 0], X[:, 1, 1]
     s = 0.5 * (x00 + x11)
     q = 0.25 * (x00 - x11) ** 2 + x01 * x10  # s² − det X
     good = q > _Q_MIN
@@ -105,15 +106,15 @@ def zoh_closed_form(A: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     Phi[:, 0, 1] = sh * x01
     Phi[:, 1, 0] = sh * x10
     Phi[:, 1, 1] = ch + sh * (x11 - s)
-    lam_p, lam_m = s + r, s - r
-    f_m = _phi1(lam_m)
-    dd = (_phi1(lam_p) - f_m) / (2.0 * r)
+    lam_m = s - r
+    f_m, f_p = _phi1(np.concatenate([lam_m, s + r])).reshape(2, -1)  # φ₁(λ₋), φ₁(λ₊) in one pass
+    dd = (f_p - f_m) / (2.0 * r)
     Gamma = np.empty_like(A)
     Gamma[:, 0, 0] = dt * (f_m + dd * (x00 - lam_m))
     Gamma[:, 0, 1] = dt * dd * x01
     Gamma[:, 1, 0] = dt * dd * x10
     Gamma[:, 1, 1] = dt * (f_m + dd * (x11 - lam_m))
-    if not np.all(good):
+    if not good.all():
         bad = ~good
         Phi[bad], Gamma[bad] = zoh_discretize(A[bad], dt)
     return Phi, Gamma
@@ -154,18 +155,27 @@ def rollout(q0: np.ndarray, nu0: np.ndarray, U: np.ndarray, model: HorizonModel,
     nu = np.empty((N + 1, nu0.size))
     q[0], nu[0] = q0, nu0
     dU = dt * U
-    # (v, ω, v_a) += δ u
-    nu[1:, 0] = nu0[0] + np.cumsum(dU[:, 0])
-    nu[1:, 1] = nu0[1] + np.cumsum(dU[:, 1])
-    nu[1:, 3:] = nu0[3:] + np.cumsum(dU[:, 2:], axis=0)
-    # q_a += δ v_a + δ²/2 u_a ; θ likewise with ω
-    q[1:, 4:] = q0[4:] + np.cumsum(dt * nu[:-1, 3:] + 0.5 * dt * dU[:, 2:], axis=0)
-    q[1:, 2] = q0[2] + np.cumsum(dt * nu[:-1, 1] + 0.5 * dt * dU[:, 1])
+    # (v, ω, v_a) += δ u: one cumulative sum over the columns of U (u = (v̇, ω̇, v̇_a))
+    cum = np.cumsum(dU, axis=0)
+    nu[1:, :2] = nu0[:2] + cum[:, :2]
+    nu[1:, 3:] = nu0[3:] + cum[:, 2:]
+    # (θ, q_a) += δ (ω, v_a) + δ²/2 (ω̇, u_a): the entries 1, 3, 4, .. of ν and 1, 2, .. of u
+    inc = np.empty((N, U.shape[1] - 1))
+    inc[:, 0] = nu[:-1, 1]
+    inc[:, 1:] = nu[:-1, 3:]
+    inc *= dt
+    inc += 0.5 * dt * dU[:, 1:]
+    cum = np.cumsum(inc, axis=0)
+    q[1:, 2] = q0[2] + cum[:, 0]
+    q[1:, 4:] = q0[4:] + cum[:, 1:]
     # (x, y): midpoint rule on eq. (1)
     v_mid = nu[:-1, 0] + 0.5 * dU[:, 0]
     th_mid = q[:-1, 2] + 0.5 * dt * nu[:-1, 1] + 0.125 * dt * dU[:, 1]
-    q[1:, 0] = q0[0] + np.cumsum(dt * v_mid * np.cos(th_mid))
-    q[1:, 1] = q0[1] + np.cumsum(dt * v_mid * np.sin(th_mid))
+    ds = dt * v_mid
+    steps = np.empty((N, 2))
+    np.multiply(ds, np.cos(th_mid), out=steps[:, 0])
+    np.multiply(ds, np.sin(th_mid), out=steps[:, 1])
+    q[1:, :2] = q0[:2] + np.cumsum(steps, axis=0)
     # pitch, eq. (9) discretized: η_{i+1} = Φ_i η_i + Γ_i (B_i u_i + f̄_i)
     drive = np.einsum("kij,kj->ki", model.Gamma, np.einsum("kij,kj->ki", model.B, U) + model.f_bar)
     phi = model.Phi.reshape(N, 4).tolist()

@@ -124,7 +124,7 @@ def solve_with_soft_rows(
     if hard.ok and hard.z is not None:
         lam = np.maximum(hard.z[m_hard:], 0.0)
         if np.all(soft.P.T @ lam <= soft.rho1):
-            return type(hard)(np.r_[hard.x, np.zeros(ns)], hard.status, z=None, y=hard.y), qp
+            return type(hard)(np.concatenate([hard.x, np.zeros(ns)]), hard.status, z=None, y=hard.y), qp
     G = qp.G.toarray() if hasattr(qp.G, "toarray") else qp.G
     C = soft.C.toarray() if hasattr(soft.C, "toarray") else soft.C
     base = QP(

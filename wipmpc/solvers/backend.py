@@ -10,6 +10,7 @@ name. A new backend is one file: a :class:`QPBackend` subclass registered with
 from __future__ import annotations
 
 import abc
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,10 +36,10 @@ class QPResult:
     y: np.ndarray | None = None
     z_box: np.ndarray | None = None
 
-    @property
+    @functools.cached_property
     def ok(self) -> bool:
-        """True when a finite solution came back."""
-        return self.x is not None and bool(np.all(np.isfinite(self.x)))
+        """True when a finite solution came back (checked once: a result is not modified)."""
+        return self.x is not None and bool(np.isfinite(self.x).all())
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ ever get added, so it terminates; a failure of a reduced QP falls back on the fu
 A reduced QP with no inequality at all (no row, no finite bound) is a linear KKT system; it is
 solved directly by a Cholesky factorization H = RᵀR (LAPACK) instead of the backend. When rows
 enter, the backend solves the reduced QP's *dual*, a QP over the multipliers of the few generated
-rows (see :func:`dual_of_reduced`), with the same factor R: no factorization of H by the backend.
+rows (see :func:`dual_of_reduced`), with the same factor: no factorization of H by the backend.
 If the dual is ill-posed (dependent rows) or its answer fails the primal check, the backend gets the
 reduced QP itself. :attr:`LazyRowsWorkspace.backend_calls` counts the backend's calls.
 """
@@ -93,6 +93,8 @@ class LazyRowsWorkspace(QPBackend):
                 self.backend_calls += 1
                 return self.inner.solve(full, warm_start)  # let the solver see everything
             violated = np.flatnonzero(qp.G @ result.x - qp.h > tol)
+            if violated.size == 0:  # the common case: the candidate satisfies every row
+                break
             new = np.setdiff1d(violated, rows, assume_unique=True)
             if new.size == 0:  # feasible, or violating only rows the solver saw (its tolerance)
                 break
@@ -110,32 +112,38 @@ class LazyRowsWorkspace(QPBackend):
         return QPResult(result.x, result.status, z=z, y=result.y)
 
     def _cholesky(self, H: np.ndarray) -> np.ndarray | None:
-        """R with H = RᵀR (upper), once per :meth:`solve`; None if H is not positive definite."""
+        """L with H = LLᵀ (L = Rᵀ of H = RᵀR), once per :meth:`solve`; None if H is not positive definite.
+
+        LAPACK's lower variant is the faster one here (≈ 65 µs instead of ≈ 95 µs at n = 150, one
+        OpenBLAS thread); H.T is H's F-ordered view, whose lower triangle is H's upper one, which
+        the upper variant read. The strict upper triangle of L is left as LAPACK leaves it: the
+        triangular solves do not read it.
+        """
         if self._factor is None:
-            R, info = lapack.dpotrf(H, lower=0, clean=1)
-            self._factor = (R if info == 0 else None,)
+            L, info = lapack.dpotrf(H.T, lower=1, clean=0)
+            self._factor = (L if info == 0 else None,)
         return self._factor[0]
 
     def _solve_reduced(self, qp: QP, warm_start: np.ndarray | None) -> QPResult:
         """A reduced QP: the KKT system, its dual through the backend, or the backend on it."""
         no_rows = qp.G is None or qp.G.shape[0] == 0
-        no_bounds = all(bound is None or not np.any(np.isfinite(bound)) for bound in (qp.lb, qp.ub))
+        no_bounds = (qp.lb is None or not np.isfinite(qp.lb).any()) and (qp.ub is None or not np.isfinite(qp.ub).any())
         R = self._cholesky(dense(qp.H)) if no_bounds else None
         if R is not None:
             if no_rows:
-                result = equality_constrained_minimizer(qp, R)
+                result = equality_constrained_minimizer(qp, R, lower=True)
                 if result.ok:
                     return result
             elif qp.G.shape[0] <= max(_DUAL_MIN_ROWS, qp.H.shape[0] // 4):  # few rows: the dual is small
                 self.backend_calls += 1
-                result = dual_of_reduced(qp, R, self.inner)
+                result = dual_of_reduced(qp, R, self.inner, lower=True)
                 if result.ok:
                     return result
         self.backend_calls += 1
         return self.inner.solve(qp, warm_start)
 
 
-def dual_of_reduced(qp: QP, R: np.ndarray, inner: QPBackend) -> QPResult:
+def dual_of_reduced(qp: QP, R: np.ndarray, inner: QPBackend, lower: bool = False) -> QPResult:
     """min ½ xᵀHx + gᵀx s.t. A x = b, G x ≤ h (a few rows, no bounds) through its dual.
 
     With H = RᵀR, C = [A; G], d = [b; h], Y = R⁻ᵀCᵀ and ĝ = R⁻ᵀg, the minimizer for multipliers λ
@@ -143,13 +151,14 @@ def dual_of_reduced(qp: QP, R: np.ndarray, inner: QPBackend) -> QPResult:
     λ ≥ 0 on the rows of G (free on those of A). Strong duality holds (convex QP); the answer is
     checked on the primal side (feasibility and complementarity at the backend's tolerance) and
     refused otherwise, as it is when YᵀY is singular (dependent rows: the dual is not unique).
+    ``lower``: R is given as L = Rᵀ (H = LLᵀ, LAPACK's lower factor).
     """
     me = 0 if qp.A is None else qp.A.shape[0]
     G = dense(qp.G)
     C = G if me == 0 else np.vstack([dense(qp.A), G])
     d = np.asarray(qp.h, dtype=float) if me == 0 else np.r_[qp.b, qp.h]
-    Y = lapack.dtrtrs(R, np.ascontiguousarray(C.T), trans=1)[0]
-    g_hat = lapack.dtrtrs(R, np.asarray(qp.g, dtype=float), trans=1)[0]
+    Y = _solve_rt(R, np.ascontiguousarray(C.T), lower)
+    g_hat = _solve_rt(R, np.asarray(qp.g, dtype=float), lower)
     S = Y.T @ Y
     diag = np.diag(S)
     if not np.all(np.isfinite(S)) or np.any(diag <= 0.0):  # non-finite data: a diverged model, no dual
@@ -169,7 +178,7 @@ def dual_of_reduced(qp: QP, R: np.ndarray, inner: QPBackend) -> QPResult:
         return QPResult(None, f"dual: {dual.status}")
     lam = dual.x.copy()
     lam[me:] = np.maximum(lam[me:], 0.0)
-    x = -lapack.dtrtrs(R, g_hat + Y @ lam)[0]
+    x = -_solve_r(R, g_hat + Y @ lam, lower)
     residual = G @ x - qp.h
     scale = np.maximum(1.0, np.abs(qp.h))  # of the right-hand sides, for the tolerances
     if np.any(residual > 1e-7 * scale) or np.any(np.abs(lam[me:] * residual) > 1e-7 * scale * (1 + lam[me:])):
@@ -179,23 +188,51 @@ def dual_of_reduced(qp: QP, R: np.ndarray, inner: QPBackend) -> QPResult:
     return QPResult(x, "solved", z=lam[me:], y=lam[:me])
 
 
-def equality_constrained_minimizer(qp: QP, R: np.ndarray | None = None) -> QPResult:
+def equality_constrained_minimizer(qp: QP, R: np.ndarray | None = None, lower: bool = False) -> QPResult:
     """min ½ xᵀHx + gᵀx s.t. A x = b by the KKT conditions: H x + g + Aᵀy = 0, A x = b.
 
-    With H = RᵀR (R may be given): x = −H⁻¹(g + Aᵀy), y = −(A H⁻¹ Aᵀ)⁻¹ (b + A H⁻¹ g).
+    With H = RᵀR (R may be given; ``lower``: as L = Rᵀ): x = −H⁻¹(g + Aᵀy),
+    y = −(A H⁻¹ Aᵀ)⁻¹ (b + A H⁻¹ g).
     """
     if R is None:
         R, info = lapack.dpotrf(dense(qp.H), lower=0, clean=1)
+        lower = False
         if info != 0:
             return QPResult(None, "H is not positive definite")
-    x0 = lapack.dpotrs(R, -np.asarray(qp.g, dtype=float), lower=0)[0]
+    x0 = _cho_solve(R, -np.asarray(qp.g, dtype=float), lower)
     if qp.A is None or qp.A.shape[0] == 0:
         return QPResult(x0, "solved", z=np.zeros(0), y=np.zeros(0))
     A = np.asarray(qp.A, dtype=float)
-    HiAT = lapack.dpotrs(R, np.ascontiguousarray(A.T), lower=0)[0]
+    if A.shape[0] == 1:  # one equality (the stability row (13)): S is a number
+        HiA = _cho_solve(R, A[0], lower)
+        s = float(A[0] @ HiA)
+        if not s > 0.0:  # H⁻¹ is positive definite: only a zero (or non-finite) row gets here
+            return QPResult(None, "dependent equality rows")
+        y = (A @ x0 - qp.b) / s
+        return QPResult(x0 - HiA * y[0], "solved", z=np.zeros(0), y=y)
+    HiAT = lapack.dpotrs(R, np.ascontiguousarray(A.T), lower=int(lower))[0]
     S = A @ HiAT
     try:
         y = np.linalg.solve(S, A @ x0 - qp.b)
     except np.linalg.LinAlgError:
         return QPResult(None, "dependent equality rows")
     return QPResult(x0 - HiAT @ y, "solved", z=np.zeros(0), y=y)
+
+
+def _solve_rt(R: np.ndarray, v: np.ndarray, lower: bool) -> np.ndarray:
+    """R⁻ᵀ v for H = RᵀR, R given as the upper factor or (``lower``) as L = Rᵀ."""
+    if lower:
+        return lapack.dtrtrs(R, v, lower=1)[0]
+    return lapack.dtrtrs(R, v, trans=1)[0]
+
+
+def _solve_r(R: np.ndarray, v: np.ndarray, lower: bool) -> np.ndarray:
+    """R⁻¹ v, R as in :func:`_solve_rt`."""
+    if lower:
+        return lapack.dtrtrs(R, v, lower=1, trans=1)[0]
+    return lapack.dtrtrs(R, v)[0]
+
+
+def _cho_solve(R: np.ndarray, v: np.ndarray, lower: bool = False) -> np.ndarray:
+    """H⁻¹ v for H = RᵀR: two triangular solves (cheaper than LAPACK's dpotrs for one vector)."""
+    return _solve_r(R, _solve_rt(R, v, lower), lower)
