@@ -65,14 +65,15 @@ def heading_terms(
     """
     if settings.weight <= 0:
         return None
-    error = float(np.linalg.norm(r_d[0] - h0))
-    engage = np.clip(error / settings.engage_error - 1.0, 0.0, 1.0)
+    e = (r_d[0] - h0).tolist()  # Python floats: a handful of scalars, no array calls
+    error = math.sqrt(sum(x * x for x in e))
+    engage = _clip01(error / settings.engage_error - 1.0)
     if engage <= 0:
         return None
     # the target's bearing from the wheel axle, relative to the heading; meaningless (and turning
     # pointless) for a target over the axle: off within r_0 of it, fully on beyond 2 r_0
     dx, dy = float(r_d[0, 0] - q[0]), float(r_d[0, 1] - q[1])
-    engage *= np.clip(math.hypot(dx, dy) / settings.engage_distance - 1.0, 0.0, 1.0)
+    engage *= _clip01(math.hypot(dx, dy) / settings.engage_distance - 1.0)
     if engage <= 0:
         return None
     target = math.atan2(dy, dx)
@@ -88,6 +89,11 @@ def heading_terms(
     wrap = np.angle(np.exp(1j * (goal - theta_bar)))
     omega_r = np.clip(settings.gain * wrap, -settings.omega_max, settings.omega_max)
     return beta, omega_r
+
+
+def _clip01(x: float) -> float:
+    """x clipped to [0, 1] (np.clip for one float, without the array call)."""
+    return min(max(x, 0.0), 1.0)
 
 
 def heading_cost(

@@ -51,6 +51,11 @@ def _clip_norm(v: np.ndarray, bound: float) -> np.ndarray:
     return v * np.minimum(1.0, bound / np.maximum(n, 1e-300))
 
 
+def _max_sq_norm(v: np.ndarray) -> float:
+    """The largest squared norm of the rows of v."""
+    return float(np.einsum("im,im->i", v, v).max())
+
+
 def bounded_velocity_reference(
     r_d: np.ndarray,
     r_d_dot: np.ndarray,
@@ -76,7 +81,7 @@ def bounded_velocity_reference(
     """
     ff = np.asarray(r_d_dot, dtype=float)
     fb = K * (np.asarray(r_d, dtype=float) - h)  # eq. (16)
-    if np.isfinite(limits.speed) and np.max(np.einsum("im,im->i", ff + fb, ff + fb)) > limits.speed**2:
+    if math.isfinite(limits.speed) and _max_sq_norm(ff + fb) > limits.speed**2:
         ff = _clip_norm(ff, limits.speed)
         # the largest s ∈ [0, 1] with ‖ff + s fb‖ ≤ speed (ff already within it)
         a = np.einsum("im,im->i", fb, fb)
@@ -85,12 +90,14 @@ def bounded_velocity_reference(
         disc = np.sqrt(np.maximum(b * b - a * c, 0.0))
         s = np.where(a > 0, (-b + disc) / np.maximum(a, 1e-300), 1.0)
         fb = fb * np.clip(s, 0.0, 1.0)[:, None]
-    if np.isfinite(limits.accel):
+    if math.isfinite(limits.accel):
         # the feedback part starts from what it is now, ṙ^k − ṙ_d, and changes by ≤ accel δ a stage
         step = limits.accel * dt
         start = np.asarray(r_dot0, dtype=float) - ff[0]
-        d = np.diff(np.vstack([start, fb]), axis=0)
-        if np.max(np.einsum("im,im->i", d, d)) > step * step:  # else within the bound already
+        d = np.empty_like(fb)  # the changes from start, stage by stage
+        np.subtract(fb[0], start, out=d[0])
+        np.subtract(fb[1:], fb[:-1], out=d[1:])
+        if _max_sq_norm(d) > step * step:  # else within the bound already
             prev = start.tolist()
             rows = fb.tolist()
             for i, row in enumerate(rows):
@@ -118,6 +125,7 @@ class ShapedReference:
 
     def __init__(self, K: np.ndarray, dt: float, limits: ReferenceLimits) -> None:
         self.K, self.dt, self.limits = np.asarray(K, dtype=float), float(dt), limits
+        self._active = limits.active
         self._feedback: np.ndarray | None = None
 
     def reset(self) -> None:
@@ -152,7 +160,7 @@ class ShapedReference:
             turn: (w, ω_r, β) of :func:`wipmpc.ismpc.heading.heading_of_step`: the share β of ṙ_r is
                 replaced by the task velocity of a turn at ω_r^{k+i}, J(q̄^{k+i}) (0, ω_r, 0, ...).
         """
-        if not self.limits.active and turn is None:
+        if not self._active and turn is None:
             self._feedback = None
             return r_d, r_d_dot
         ff = np.asarray(r_d_dot, dtype=float)

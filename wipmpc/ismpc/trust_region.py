@@ -16,6 +16,8 @@ See docs/LARGE_MOTIONS.md for the measurements.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 DEFAULT_TRUST_REGION = 8.0  # ρ_max
@@ -96,7 +98,7 @@ class TrustRegion:
         if prev is None or prev.shape != corr.shape:
             return
         a, b = corr[:-1].reshape(-1), prev[1:].reshape(-1)
-        denom = np.linalg.norm(a) * np.linalg.norm(b)
+        denom = math.sqrt(a @ a) * math.sqrt(b @ b)  # np.linalg.norm's own formula, without its checks
         cosine = float(a @ b / denom) if denom > 0 else 0.0
         if cosine < _REVERSAL_COSINE:
             self._rho = min(self.rho_max, max(self._rho * _GROW, _FIRST * self.rho_max))
