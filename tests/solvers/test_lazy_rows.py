@@ -54,6 +54,22 @@ def test_equality_constrained_minimizer_satisfies_kkt():
     np.testing.assert_allclose(qp.A @ r.x, qp.b, atol=1e-12)
 
 
+def test_equality_constrained_minimizer_with_either_factor():
+    """Given the upper factor R or the lower one L = Rᵀ (the workspace's), one row or several: same answer."""
+    from scipy.linalg import lapack
+
+    rng = np.random.default_rng(12)
+    base = _random_qp(rng, 20, 0, 1.0)
+    R = lapack.dpotrf(base.H, lower=0, clean=1)[0]
+    L = lapack.dpotrf(base.H.T, lower=1, clean=0)[0]  # as LazyRowsWorkspace factors H
+    for rows in (1, 3):
+        qp = QP(H=base.H, g=base.g, A=rng.normal(size=(rows, 20)), b=rng.normal(size=rows))
+        ref = equality_constrained_minimizer(qp)
+        for got in (equality_constrained_minimizer(qp, R), equality_constrained_minimizer(qp, L, lower=True)):
+            np.testing.assert_allclose(got.x, ref.x, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(got.y, ref.y, rtol=1e-10, atol=1e-12)
+
+
 def test_slack_screening_is_exact():
     """Slacks fixed at zero first: same solution as the soft QP, whether a limit binds or not."""
     rng = np.random.default_rng(8)
@@ -84,10 +100,12 @@ def test_reduced_qp_through_its_dual():
     for tight in (1.0, 0.01):
         qp = _random_qp(rng, 25, 6, tight)
         R = lapack.dpotrf(qp.H, lower=0, clean=1)[0]
-        got, ref = dual_of_reduced(qp, R, ws), ws.solve(qp)
-        assert got.ok and ref.ok
-        np.testing.assert_allclose(got.x, ref.x, rtol=1e-8, atol=1e-8)
-        np.testing.assert_allclose(got.z, ref.z, rtol=1e-6, atol=1e-7)
+        L = lapack.dpotrf(qp.H.T, lower=1, clean=0)[0]  # the lower factor LazyRowsWorkspace passes
+        ref = ws.solve(qp)
+        for got in (dual_of_reduced(qp, R, ws), dual_of_reduced(qp, L, ws, lower=True)):
+            assert got.ok and ref.ok
+            np.testing.assert_allclose(got.x, ref.x, rtol=1e-8, atol=1e-8)
+            np.testing.assert_allclose(got.z, ref.z, rtol=1e-6, atol=1e-7)
     # dependent rows: the dual has no unique answer and is refused (the primal route takes over)
     qp = _random_qp(rng, 25, 3, 1.0)
     qp = QP(qp.H, qp.g, np.vstack([qp.G, qp.G[:1]]), np.r_[qp.h, qp.h[:1]], qp.A, qp.b)
