@@ -8,7 +8,8 @@ This is the one pipeline every front end uses (the CLI, the report, the studies,
 Overrides are the command line's options as keyword arguments: ``duration``, ``transient``,
 ``horizon``, ``dt``, ``solver``, ``formulation``, ``stability_constraint``, ``W_pitch``, ``plant``,
 ``fall_pitch``, ``max_steps``, ``latency_steps`` (the known latency, :mod:`wipmpc.ismpc.latency`),
-``criterion`` (a :class:`~wipmpc.criterion.Criterion`), ``estimator`` (on/off), ``adaptation``
+``criterion`` (a :class:`~wipmpc.criterion.Criterion`), ``estimator`` (on/off), ``observer`` (the
+estimator's state observer on/off, :mod:`wipmpc.ismpc.observer`), ``adaptation``
 (the estimator's inertial-parameter adaptation on/off), ``velocity_noise`` (the sensor's σ_ν, known
 to the estimator), ``friction_estimate`` (the estimator's
 joint damping and Coulomb friction terms on/off, ``[estimator] friction``) and the disturbances
@@ -127,7 +128,7 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = Non
     from wipmpc.solvers import sparse_solvers
 
     given = {k: v for k, v in overrides.items() if v is not None}
-    estimator_keys = {"estimator", "adaptation", "friction_estimate", "velocity_noise"}
+    estimator_keys = {"estimator", "adaptation", "friction_estimate", "velocity_noise", "observer"}
     valid = {*SCENARIO_OVERRIDES, *DISTURBANCE_OVERRIDES, "criterion", *estimator_keys}
     unknown = sorted(set(given) - valid)
     if unknown:
@@ -170,6 +171,9 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = Non
             where = "velocity_noise" if label is None else label("velocity_noise")
             raise ConfigError(where, f"out of range: {ck.shown(sigma)} (valid: a standard deviation in (0, 1000])")
         estimator = dataclasses.replace(scenario.estimator, velocity_noise=float(sigma))
+        scenario = dataclasses.replace(scenario, estimator=estimator)
+    if "observer" in given:  # the state observer on/off ([estimator] observer)
+        estimator = dataclasses.replace(scenario.estimator, observer=bool(given["observer"]))
         scenario = dataclasses.replace(scenario, estimator=estimator)
     rest = {k: v for k, v in given.items() if k in DISTURBANCE_OVERRIDES}
     if rest:

@@ -177,6 +177,12 @@ def option_label(key: str) -> str:
     help="The sensor's velocity noise σ_ν, known to the estimator: its R follows from it "
     "[default: the scenario's [estimator] velocity_noise].",
 )
+@click.option(
+    "--observer/--no-observer",
+    default=None,
+    help="Filter the measured ν with the model (a Kalman filter on (ν, w), its σ_ν from --velocity-noise) "
+    "and plan from the filtered ν̂ [default: the scenario's [estimator] observer].",
+)
 @click.option("--no-plots", is_flag=True, help="Write the data only (summary, time series).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar or summary.")
 @click.option(
@@ -231,6 +237,7 @@ def run(
     adaptation: bool | None,
     friction_estimate: bool | None,
     velocity_noise: float | None,
+    observer: bool | None,
     no_plots: bool,
     quiet: bool,
     latency: int | None,
@@ -275,6 +282,7 @@ def run(
             adaptation=adaptation,
             friction_estimate=friction_estimate,
             velocity_noise=velocity_noise,
+            observer=observer,
             latency_steps=latency,
             **cli_overrides(**disturbance_options),  # type: ignore[arg-type]
         )

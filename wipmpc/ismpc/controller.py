@@ -84,6 +84,9 @@ class Plan:
             names in ``controller.estimator.adaptation.parameters.names``), or None without adaptation.
         measured: The state the step received (x(t_{k−d}) under a latency of d steps; the plan starts
             from its prediction to t_k, :mod:`wipmpc.ismpc.latency`), or None for ``prediction`` x^k.
+        nu_filtered: The state observer's ν̂ at the measured state (``[estimator] observer``,
+            :mod:`wipmpc.ismpc.observer`): the plan started from (q̃, ν̂) instead of the measured
+            ν̃ (through the latency prediction under a latency); None without the observer.
     """
 
     t: float
@@ -102,6 +105,7 @@ class Plan:
     disturbance: np.ndarray | None = field(default=None, compare=False)
     inertial: np.ndarray | None = field(default=None, compare=False)
     measured: RobotState | None = field(default=None, repr=False, compare=False)
+    nu_filtered: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @functools.cached_property
     def qp(self) -> QP:
@@ -165,6 +169,7 @@ class ISMPC:
         self._shaper = ShapedReference(config.K, config.dt, config.reference_limits)
         self.latency = LatencyCompensation(robot, d, config.dt) if d else None  # known latency: x̂(t_k)
         self._measured: RobotState | None = None
+        self._nu_filtered: np.ndarray | None = None
 
     @property
     def qp_failures(self) -> int:
@@ -202,6 +207,7 @@ class ISMPC:
         self._qp_failures = 0
         self._overruns = 0
         self._last_plan = None
+        self._nu_filtered = None
         if self.estimator is not None:
             self.estimator.reset()
             self.pitch.set_disturbance(None)
@@ -222,18 +228,24 @@ class ISMPC:
         (footnote 2), and a non-finite torque is replaced by zero and counted as a QP failure.
 
         With ``latency_steps = d`` ``state`` is taken as x(t − d δ): the plan starts from its
-        prediction to t through the last d torques (:mod:`wipmpc.ismpc.latency`).
+        prediction to t through the last d torques (:mod:`wipmpc.ismpc.latency`). With the state
+        observer (``[estimator] observer``) it starts from (q̃, ν̂), ν̂ the filtered velocity.
         """
         self._measured = RobotState(q=np.array(state.q, dtype=float), nu=np.array(state.nu, dtype=float))
+        self._nu_filtered = None
         if self.estimator is not None:  # ŵ from the last interval, into eqs. (9), (10)-(13), (15), (17)
             w = self.estimator.update(t, self._measured, self._last_plan)
             self.pitch.set_disturbance(w, self.estimator.friction_estimate)
             if self.estimator.apply_adaptation(self.robot.model):  # π₀ + C θ̂ into Ψ, α, φ*, (9)-(17)
                 self.pitch.model_changed()
+            if self.estimator.nu_filtered is not None:  # the observer's ν̂ of eq. (2') replaces ν̃
+                self._nu_filtered = self.estimator.nu_filtered.copy()
+                state = RobotState(q=self._measured.q.copy(), nu=self._nu_filtered.copy())
         latency_ms = latency_cpu_ms = 0.0
         if self.latency is not None:  # the measured (old) state predicted forward to t
             c0, t0 = time.thread_time(), time.perf_counter()
-            state = self.latency.predict(self._measured, self.pitch.w, self.pitch.friction)
+            start = self._measured if self._nu_filtered is None else state
+            state = self.latency.predict(start, self.pitch.w, self.pitch.friction)
             latency_ms, latency_cpu_ms = 1e3 * (time.perf_counter() - t0), 1e3 * (time.thread_time() - c0)
         memory = {} if self._previous is None else self._previous.memory
         self._trust.load(memory.get("trust_region"))
@@ -406,6 +418,7 @@ class ISMPC:
             disturbance=None if self.estimator is None else self.pitch.w.copy(),
             inertial=None if self.estimator is None else self.estimator.inertial_estimate,
             measured=self._measured,
+            nu_filtered=None if self._nu_filtered is None else self._nu_filtered.copy(),
         )
         self._last_plan = plan
         return plan

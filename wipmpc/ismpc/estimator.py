@@ -51,7 +51,9 @@ import numpy as np
 import pinocchio as pin
 
 from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix
+from wipmpc.errors import ConfigError
 from wipmpc.ismpc.adaptation import AdaptationConfig, InertialAdaptation, make_adaptation
+from wipmpc.ismpc.observer import DEFAULT_VELOCITY_NOISE, StateObserver
 from wipmpc.robot.description import Robot
 from wipmpc.robot.joint_dynamics import FRICTION_SMOOTHING_RAD_S, JointFriction, friction_in_reduced
 
@@ -83,6 +85,14 @@ class EstimatorConfig:
         friction_initial_covariance: Variance of their initial value 0.
         adaptation: The online adaptation of inertial parameters (:mod:`wipmpc.ismpc.adaptation`),
             estimated jointly with w.
+        observer: Whether to filter ν with the model (:mod:`wipmpc.ismpc.observer`): a Kalman
+            filter on (ν, w) replaces the residual of two measured states, and the controller
+            plans from the filtered ν̂. Its measurement noise is ``velocity_noise`` (default
+            :data:`~wipmpc.ismpc.observer.DEFAULT_VELOCITY_NOISE`); w's random walk and prior
+            are ``process_noise`` and ``initial_covariance``; ``measurement_noise`` is not used.
+            Not with the inertial adaptation.
+        observer_process_noise: The observer's process noise on ν, variance per control step
+            [(m/s)², (rad/s)²] (unmodelled accelerations a: δ² σ_a²), one number or one per ν entry.
     """
 
     enabled: bool = True
@@ -95,6 +105,8 @@ class EstimatorConfig:
     friction_process_noise: float = 1e-6
     friction_initial_covariance: float = 0.25
     adaptation: AdaptationConfig = field(default_factory=AdaptationConfig)
+    observer: bool = False
+    observer_process_noise: float | tuple[float, ...] = 1e-5
 
     def arrays(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(Q, R, P₀) as arrays of size ``nv`` (scalars broadcast)."""
@@ -155,6 +167,22 @@ class DisturbanceEstimator:
         self.adaptation: InertialAdaptation | None = make_adaptation(robot, config.adaptation, self.Q)
         self._Q_theta = np.r_[self.Q, np.full(n_f, config.friction_process_noise)]
         self._P0_theta = np.diag(np.r_[self.P0, np.full(n_f, config.friction_initial_covariance)])
+        self.observer: StateObserver | None = None
+        if config.observer:
+            if self.adaptation is not None:
+                raise ConfigError(
+                    "[estimator] observer", "does not combine with the inertial adaptation ([estimator.adaptation])"
+                )
+            nv = robot.nv
+            sigma_nu = DEFAULT_VELOCITY_NOISE if self._sigma_nu is None else self._sigma_nu
+            self.observer = StateObserver(
+                self._terms,
+                self.E,
+                np.broadcast_to(np.asarray(sigma_nu, dtype=float), (nv,)).copy(),
+                np.broadcast_to(np.asarray(config.observer_process_noise, dtype=float), (nv,)).copy(),
+                self._Q_theta,
+                self._P0_theta,
+            )
         self.reset()
 
     def reset(self) -> None:
@@ -166,8 +194,11 @@ class DisturbanceEstimator:
         self.updates = 0
         self._cache: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._torques: collections.deque = collections.deque(maxlen=self.config.delay_steps + 1)
+        self.nu_filtered: np.ndarray | None = None  # ν̂ of the observer at the last measurement
         if self.adaptation is not None:
             self.adaptation.reset()
+        if self.observer is not None:
+            self.observer.reset()
 
     def _terms(self, q: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(M, c) of eq. (2) at (q, ν), c with the modelled friction; reused for the same state."""
@@ -201,8 +232,10 @@ class DisturbanceEstimator:
         """Folds in the interval since ``previous_plan`` (its measured state, torque and time); returns ŵ.
 
         Without a previous plan (first step, after a reset), or when a state is not finite, the
-        estimate is kept as it is.
+        estimate is kept as it is. With the observer, :attr:`nu_filtered` is ν̂ at ``state``.
         """
+        if self.observer is not None:
+            return self._observe(t, state, previous_plan)
         if previous_plan is None:
             return self.w
         q1, nu1 = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
@@ -242,6 +275,40 @@ class DisturbanceEstimator:
         self.w = np.clip(self.w, -self.w_max, self.w_max)
         if self.estimates_friction:
             self.theta[: self.robot.nv] = self.w
+        self.updates += 1
+        return self.w
+
+    def _observe(self, t: float, state: RobotState, previous_plan: Any | None) -> np.ndarray:
+        """:meth:`update` through the state observer: ν̂ and θ̂ from the Kalman filter of (ν, θ)."""
+        observer = self.observer
+        assert observer is not None
+        q1, nu1 = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
+        if not (np.all(np.isfinite(q1)) and np.all(np.isfinite(nu1))):
+            observer.reset()  # the next finite measurement restarts ν̂
+            self.nu_filtered = None
+            return self.w
+        dt = 0.0 if previous_plan is None else float(t) - float(previous_plan.t)
+        if previous_plan is not None and dt > 0.0:
+            self._torques.append(np.asarray(previous_plan.tau, dtype=float))
+        ready = len(self._torques) == self._torques.maxlen  # the torque behind this interval is known
+        if previous_plan is None or not dt > 0.0 or observer.nu is None or not ready:
+            observer.start(q1, nu1, self.theta)
+            self.nu_filtered = nu1.copy()
+            return self.w
+        H = self.regressor(observer.nu) if self.estimates_friction else np.eye(self.robot.nv)
+        nu_hat, theta = observer.update(q1, nu1, self._torques[0], self.theta, H, dt)
+        if not (np.all(np.isfinite(nu_hat)) and np.all(np.isfinite(theta))):
+            observer.start(q1, nu1, self.theta)
+            self.nu_filtered = nu1.copy()
+            return self.w
+        nv = self.robot.nv
+        theta[:nv] = np.clip(theta[:nv], -self.w_max, self.w_max)
+        self.theta, self.w = theta, theta[:nv].copy()
+        P = observer.P
+        assert P is not None
+        self.P_theta = P[nv:, nv:].copy()
+        self.P = np.diag(self.P_theta)[:nv].copy()
+        self.nu_filtered = nu_hat.copy()
         self.updates += 1
         return self.w
 

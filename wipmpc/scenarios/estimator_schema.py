@@ -10,6 +10,8 @@ Every key is optional::
     velocity_noise = 0.01         # σ of the measured ν, if known: R follows from it (one number or one per ν entry)
     delay_steps = 0               # the sensor latency [control steps], if known ([mpc] latency_steps sets it too)
     friction = true               # also estimate joint damping/friction [default: iff model_joint_friction = false]
+    observer = false              # filter ν with the model, a Kalman filter on (ν, w) (wipmpc.ismpc.observer)
+    observer_process_noise = 1e-5 # its process noise on ν [(m/s)², (rad/s)²] per step (≥ 0; one number or one per ν entry)
 
     [estimator.adaptation]        # online inertial parameters (wipmpc.ismpc.adaptation), every key optional
     enabled = false               # off by default: an unknown sensor latency biases θ̂ (docs/ROBUSTNESS.md)
@@ -39,7 +41,7 @@ if TYPE_CHECKING:
     from wipmpc.scenarios.schema import Table
 
 KEYS = ("process_noise", "measurement_noise", "initial_covariance")
-SIZED = (*KEYS, "velocity_noise")
+SIZED = (*KEYS, "velocity_noise", "observer_process_noise")
 
 
 def estimator_from_table(tab: Table) -> EstimatorConfig:
@@ -57,13 +59,19 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
         values["velocity_noise"] = tuple(sigma) if isinstance(sigma, list) else sigma
     delay = tab.number("delay_steps", 0, integer=True, nonnegative=True)
     friction = tab.boolean("friction") if tab.has("friction") else None
+    observer = tab.boolean("observer", default.observer)
+    noise = tab.numbers("observer_process_noise", default.observer_process_noise, nonnegative=True)
+    values["observer_process_noise"] = tuple(noise) if isinstance(noise, list) else noise
     adaptation = adaptation_from_table(tab.table("adaptation"))
+    if observer and adaptation.enabled:
+        raise tab.error("observer", "does not combine with the inertial adaptation ([estimator.adaptation] enabled)")
     tab.finish()
     return EstimatorConfig(
         enabled=enabled,
         delay_steps=delay,
         friction=friction,
         adaptation=adaptation,
+        observer=observer,
         **values,  # type: ignore[arg-type]
     )
 
