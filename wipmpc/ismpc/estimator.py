@@ -88,11 +88,22 @@ class EstimatorConfig:
         observer: Whether to filter ν with the model (:mod:`wipmpc.ismpc.observer`): a Kalman
             filter on (ν, w) replaces the residual of two measured states, and the controller
             plans from the filtered ν̂. Its measurement noise is ``velocity_noise`` (default
-            :data:`~wipmpc.ismpc.observer.DEFAULT_VELOCITY_NOISE`); w's random walk and prior
-            are ``process_noise`` and ``initial_covariance``; ``measurement_noise`` is not used.
-            Not with the inertial adaptation.
+            :data:`~wipmpc.ismpc.observer.DEFAULT_VELOCITY_NOISE`); w's random walk is
+            ``observer_disturbance_noise`` and its prior ``initial_covariance``
+            (``process_noise`` and ``measurement_noise`` belong to the residual filter and are
+            not used). Not with the inertial adaptation.
         observer_process_noise: The observer's process noise on ν, variance per control step
             [(m/s)², (rad/s)²] (unmodelled accelerations a: δ² σ_a²), one number or one per ν entry.
+            Measured with the default sensor noise: 1e-6 tracks best, 1e-4 is
+            noisier (hand-circle 18.5 / 20.5 mm RMS).
+        observer_disturbance_noise: The observer's random walk of w, variance per control step
+            [N², (N·m)²], one number or one per ν entry. The observer sees w through δ M⁻¹ w,
+            against σ_ν: a small value filters the sensor noise out of ŵ, a large one follows a
+            model error that varies (a mass error times the accelerations) faster. Measured
+            (reduced plant, hand-circle / helix / navigation-sine): with the default sensor noise
+            1e-2 gives 18.6 / 8.4 / 10.4 mm RMS, 0.1 22.7 / 11.9 / 11.2, 1 49 / 24 / 14; with
+            all masses ×0.7 (no noise) 1e-2 gives 35.8 / 11.5 / 22.9, 0.1 25.2 / 8.0 / 11.7
+            (the residual filter: 21.6 / 5.0 / 21.5).
     """
 
     enabled: bool = True
@@ -106,7 +117,8 @@ class EstimatorConfig:
     friction_initial_covariance: float = 0.25
     adaptation: AdaptationConfig = field(default_factory=AdaptationConfig)
     observer: bool = False
-    observer_process_noise: float | tuple[float, ...] = 1e-5
+    observer_process_noise: float | tuple[float, ...] = 1e-6
+    observer_disturbance_noise: float | tuple[float, ...] = 0.1
 
     def arrays(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(Q, R, P₀) as arrays of size ``nv`` (scalars broadcast)."""
@@ -180,7 +192,10 @@ class DisturbanceEstimator:
                 self.E,
                 np.broadcast_to(np.asarray(sigma_nu, dtype=float), (nv,)).copy(),
                 np.broadcast_to(np.asarray(config.observer_process_noise, dtype=float), (nv,)).copy(),
-                self._Q_theta,
+                np.r_[
+                    np.broadcast_to(np.asarray(config.observer_disturbance_noise, dtype=float), (nv,)),
+                    self._Q_theta[nv:],
+                ],
                 self._P0_theta,
             )
         self.reset()

@@ -11,7 +11,8 @@ Every key is optional::
     delay_steps = 0               # the sensor latency [control steps], if known ([mpc] latency_steps sets it too)
     friction = true               # also estimate joint damping/friction [default: iff model_joint_friction = false]
     observer = false              # filter ν with the model, a Kalman filter on (ν, w) (wipmpc.ismpc.observer)
-    observer_process_noise = 1e-5 # its process noise on ν [(m/s)², (rad/s)²] per step (≥ 0; one number or one per ν entry)
+    observer_process_noise = 1e-6 # its process noise on ν [(m/s)², (rad/s)²] per step (≥ 0; one number or one per ν entry)
+    observer_disturbance_noise = 0.1  # its random walk of w [N², (N·m)²] per step (≥ 0; the same shapes)
 
     [estimator.adaptation]        # online inertial parameters (wipmpc.ismpc.adaptation), every key optional
     enabled = false               # off by default: an unknown sensor latency biases θ̂ (docs/ROBUSTNESS.md)
@@ -41,7 +42,8 @@ if TYPE_CHECKING:
     from wipmpc.scenarios.schema import Table
 
 KEYS = ("process_noise", "measurement_noise", "initial_covariance")
-SIZED = (*KEYS, "velocity_noise", "observer_process_noise")
+OBSERVER_KEYS = ("observer_process_noise", "observer_disturbance_noise")
+SIZED = (*KEYS, "velocity_noise", *OBSERVER_KEYS)
 
 
 def estimator_from_table(tab: Table) -> EstimatorConfig:
@@ -60,8 +62,9 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
     delay = tab.number("delay_steps", 0, integer=True, nonnegative=True)
     friction = tab.boolean("friction") if tab.has("friction") else None
     observer = tab.boolean("observer", default.observer)
-    noise = tab.numbers("observer_process_noise", default.observer_process_noise, nonnegative=True)
-    values["observer_process_noise"] = tuple(noise) if isinstance(noise, list) else noise
+    for key in OBSERVER_KEYS:
+        noise = tab.numbers(key, getattr(default, key), nonnegative=True)
+        values[key] = tuple(noise) if isinstance(noise, list) else noise
     adaptation = adaptation_from_table(tab.table("adaptation"))
     if observer and adaptation.enabled:
         raise tab.error("observer", "does not combine with the inertial adaptation ([estimator.adaptation] enabled)")
