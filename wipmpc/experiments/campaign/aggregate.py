@@ -77,6 +77,7 @@ def describe(c: Campaign) -> dict[str, str]:
             for part in (
                 None if c.estimate_friction is None else f"friction estimate {'on' if c.estimate_friction else 'off'}",
                 None if c.velocity_noise is None else f"told the sensor's velocity noise σ_ν = {c.velocity_noise:g}",
+                None if c.observer is None else f"state observer {'on' if c.observer else 'off'}",
             )
             if part
         )

@@ -32,6 +32,7 @@ class RunSpec:
             ``latency_known``, else 0).
         estimate_friction: The estimator's ``friction`` setting, or None for the scenario's.
         velocity_noise: The estimator's ``velocity_noise`` (σ_ν), or None for the scenario's.
+        observer: The estimator's ``observer`` (the state observer on/off), or None for the scenario's.
     """
 
     index: int
@@ -47,6 +48,7 @@ class RunSpec:
     latency_steps: int = 0
     estimate_friction: bool | None = None
     velocity_noise: float | None = None
+    observer: bool | None = None
 
 
 def sample_run(campaign: Campaign, index: int) -> RunSpec:
@@ -136,6 +138,7 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
         latency_steps=latency,
         estimate_friction=c.estimate_friction,
         velocity_noise=c.velocity_noise,
+        observer=c.observer,
     )
 
 
@@ -177,4 +180,6 @@ def reproduce_command(spec: RunSpec) -> str:
         parts.append("--friction-estimate" if spec.estimate_friction else "--no-friction-estimate")
     if spec.velocity_noise is not None:
         parts.append(f"--velocity-noise {spec.velocity_noise!r}")
+    if spec.observer is not None:
+        parts.append("--observer" if spec.observer else "--no-observer")
     return " ".join(parts)

@@ -54,6 +54,7 @@ Example (every section optional)::
     [estimator]
     friction = true                   # each run's estimator also estimates joint damping/friction (optional)
     velocity_noise = 0.01             # each run's estimator knows the sensor's velocity noise σ_ν (optional)
+    observer = true                   # each run's estimator filters ν with the model (wipmpc.ismpc.observer; optional)
 
 The joint friction is drawn after everything else (and its draws are skipped when constant), so
 a campaign without it draws what it drew before and keeps its fingerprint.
@@ -166,6 +167,7 @@ class Campaign:
         arm_friction_share: The arm joints get this times the run's drawn wheel values, or None:
             their own distributions.
         estimate_friction: The ``[estimator] friction`` of every run, or None for the scenario's.
+        observer: The ``[estimator] observer`` of every run (the state observer), or None for the scenario's.
         velocity_noise: The ``[estimator] velocity_noise`` of every run (the sensor's σ_ν, known to
             the estimator), or None for the scenario's.
         fingerprint: Hash of everything that determines run i (not ``runs``), to refuse resuming
@@ -201,6 +203,7 @@ class Campaign:
     arm_friction_share: float | None = None
     estimate_friction: bool | None = None
     velocity_noise: float | None = None
+    observer: bool | None = None
     fingerprint: str = ""
 
     @property
@@ -369,6 +372,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
     es = top.table("estimator")
     estimate_friction = es.boolean("friction") if es.has("friction") else None
     velocity_noise = es.number("velocity_noise", positive=True) if es.has("velocity_noise") else None
+    observer = es.boolean("observer") if es.has("observer") else None
     es.finish()
     top.finish()
 
@@ -396,6 +400,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
         arm_friction_share=share,
         estimate_friction=estimate_friction,
         velocity_noise=velocity_noise,
+        observer=observer,
         wheel_damping=joint["wheel_damping"],
         wheel_friction=joint["wheel_friction"],
         arm_damping=joint["arm_damping"],
@@ -435,6 +440,8 @@ def fingerprint(c: Campaign) -> str:
         del parts["estimate_friction"]
     if c.velocity_noise is None:
         del parts["velocity_noise"]
+    if c.observer is None:  # the campaigns from before the key keep their fingerprint
+        del parts["observer"]
     texts = [resolve_scenario(s).read_text() for s in c.scenarios]
     blob = json.dumps({"campaign": parts, "scenarios": texts}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
