@@ -11,7 +11,7 @@ Every key is optional::
     delay_steps = 0               # the sensor latency [control steps], if known ([mpc] latency_steps sets it too)
     friction = true               # also estimate joint damping/friction [default: iff model_joint_friction = false]
     observer = false              # filter ν with the model, a Kalman filter on (ν, w) (wipmpc.ismpc.observer)
-    observer_process_noise = 1e-6 # its process noise on ν [(m/s)², (rad/s)²] per step (≥ 0; one number or one per ν entry)
+    observer_process_noise = 1e-6 # its process noise on ν [(m/s)², (rad/s)²] per step (≥ 0; a number or one per ν)
     observer_disturbance_noise = 0.1  # its random walk of w [N², (N·m)²] per step (≥ 0; the same shapes)
 
     [estimator.adaptation]        # online inertial parameters (wipmpc.ismpc.adaptation), every key optional

@@ -45,7 +45,9 @@ def _scenario_of(spec: RunSpec) -> Any:
             scenario, estimator=dataclasses.replace(scenario.estimator, velocity_noise=spec.velocity_noise)
         )
     if spec.observer is not None:
-        scenario = dataclasses.replace(scenario, estimator=dataclasses.replace(scenario.estimator, observer=spec.observer))
+        scenario = dataclasses.replace(
+            scenario, estimator=dataclasses.replace(scenario.estimator, observer=spec.observer)
+        )
     return dataclasses.replace(scenario, disturbances=spec.disturbances, criterion=spec.criterion or scenario.criterion)
 
 
