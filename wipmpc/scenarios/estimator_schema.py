@@ -10,6 +10,9 @@ Every key is optional::
     velocity_noise = 0.01         # σ of the measured ν, if known: R follows from it (one number or one per ν entry)
     delay_steps = 0               # the sensor latency [control steps], if known ([mpc] latency_steps sets it too)
     friction = true               # also estimate joint damping/friction [default: iff model_joint_friction = false]
+    observer = false              # filter ν with the model, a Kalman filter on (ν, w) (wipmpc.ismpc.observer)
+    observer_process_noise = 1e-6 # its process noise on ν [(m/s)², (rad/s)²] per step (≥ 0; a number or one per ν)
+    observer_disturbance_noise = 0.1  # its random walk of w [N², (N·m)²] per step (≥ 0; the same shapes)
 
     [estimator.adaptation]        # online inertial parameters (wipmpc.ismpc.adaptation), every key optional
     enabled = false               # off by default: an unknown sensor latency biases θ̂ (docs/ROBUSTNESS.md)
@@ -39,7 +42,8 @@ if TYPE_CHECKING:
     from wipmpc.scenarios.schema import Table
 
 KEYS = ("process_noise", "measurement_noise", "initial_covariance")
-SIZED = (*KEYS, "velocity_noise")
+OBSERVER_KEYS = ("observer_process_noise", "observer_disturbance_noise")
+SIZED = (*KEYS, "velocity_noise", *OBSERVER_KEYS)
 
 
 def estimator_from_table(tab: Table) -> EstimatorConfig:
@@ -57,13 +61,20 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
         values["velocity_noise"] = tuple(sigma) if isinstance(sigma, list) else sigma
     delay = tab.number("delay_steps", 0, integer=True, nonnegative=True)
     friction = tab.boolean("friction") if tab.has("friction") else None
+    observer = tab.boolean("observer", default.observer)
+    for key in OBSERVER_KEYS:
+        noise = tab.numbers(key, getattr(default, key), nonnegative=True)
+        values[key] = tuple(noise) if isinstance(noise, list) else noise
     adaptation = adaptation_from_table(tab.table("adaptation"))
+    if observer and adaptation.enabled:
+        raise tab.error("observer", "does not combine with the inertial adaptation ([estimator.adaptation] enabled)")
     tab.finish()
     return EstimatorConfig(
         enabled=enabled,
         delay_steps=delay,
         friction=friction,
         adaptation=adaptation,
+        observer=observer,
         **values,  # type: ignore[arg-type]
     )
 
