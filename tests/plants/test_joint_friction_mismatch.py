@@ -205,6 +205,7 @@ def test_campaigns_without_friction_keep_their_fingerprint(name):
         "arm_friction_share",
         "estimate_friction",
         "velocity_noise",
+        "observer",
     )
     for key in (*new, *(() if c.latency_known else ("latency_known",))):
         del parts[key]
