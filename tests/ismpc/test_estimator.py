@@ -267,6 +267,10 @@ BASE = tomllib.loads((SCENARIO_DIR / "navigation-sine.toml").read_text())
         ({"initial_covariance": [0.1, -0.1]}, ["initial_covariance", "≥ 0"]),
         ({"gain": 0.1}, ["gain", "unknown key"]),
         ({"enabled": "yes"}, ["enabled", "true or false"]),
+        ({"observer": "yes"}, ["observer", "true or false"]),  # the state observer (test_observer.py)
+        ({"observer_process_noise": -1.0}, ["observer_process_noise", "≥ 0"]),
+        ({"observer_disturbance_noise": [0.1, -0.1]}, ["observer_disturbance_noise", "≥ 0"]),
+        ({"observer": True, "adaptation": {"enabled": True}}, ["observer", "adaptation"]),
     ],
 )
 def test_bad_estimator_settings_are_one_line_errors(tmp_path, table, words):

@@ -201,22 +201,6 @@ def test_known_latency_predicts_from_the_filtered_state(d: int):
 BASE = tomllib.loads((SCENARIO_DIR / "navigation-sine.toml").read_text())
 
 
-@pytest.mark.parametrize(
-    "table,words",
-    [
-        ({"observer": "yes"}, ["observer", "true or false"]),
-        ({"observer_process_noise": -1.0}, ["observer_process_noise", "≥ 0"]),
-        ({"observer_disturbance_noise": [0.1, -0.1]}, ["observer_disturbance_noise", "≥ 0"]),
-        ({"observer": True, "adaptation": {"enabled": True}}, ["observer", "adaptation"]),
-    ],
-)
-def test_bad_observer_settings_are_one_line_errors(tmp_path, table, words):
-    with pytest.raises(ConfigError) as e:
-        scenario_from_dict(BASE | {"estimator": table}, tmp_path / "s.toml")
-    text = str(e.value)
-    assert "\n" not in text and "[estimator]" in text and all(w in text for w in words)
-
-
 def test_observer_lists_need_one_entry_per_nu_and_adaptation_is_refused(tmp_path):
     scenario = scenario_from_dict(BASE | {"estimator": {"observer_process_noise": [1e-6] * 3}}, tmp_path / "s.toml")
     with pytest.raises(ConfigError, match=r"observer_process_noise needs 7 entries.*got 3"):
