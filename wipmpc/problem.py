@@ -208,6 +208,8 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         step_budget=step_budget(mpc),
         estimator=scenario.estimator,
         latency_steps=mpc.latency_steps,
+        torque_configuration=mpc.torque_configuration,
+        torque_iterations=mpc.torque_iterations,
     )
     start = initial_state(robot, scenario)
     checks.check_initial_pitch(scenario, float(start.q[3]))

@@ -265,6 +265,7 @@ class StackedLinearization:
     f_bar: np.ndarray  # (K, 2)
     Psi_inv: np.ndarray  # (K, n_u, n_u)
     Psi_inv_alpha: np.ndarray  # (K, n_u)
+    dtau_dqa: np.ndarray | None = None  # (K, n_u, 1 + n_a + nv): ∂τ/∂(φ, q_a, ν) at (x̄, ū)
 
 
 class BatchPitchDynamics(PitchDynamics):
@@ -296,9 +297,18 @@ class BatchPitchDynamics(PitchDynamics):
             q_probe = robot.q_pin_reference + 0.1
         M_probe = pin.crba(robot.model, probe, q_probe)
         self._crba_fills_lower = bool(np.any(np.tril(M_probe, -1) != 0.0))
+        self._idx_v_a = np.asarray(robot.idx_v_a, dtype=int)
 
-    def linearize_many(self, q: np.ndarray, nu: np.ndarray, u: np.ndarray) -> StackedLinearization:
-        """Eq. (9) and the torque map of eq. (15) at K samples (x̄_k, ū_k): q (K, 4 + n_a), ν, u."""
+    def linearize_many(
+        self, q: np.ndarray, nu: np.ndarray, u: np.ndarray, torque_configuration: bool = False
+    ) -> StackedLinearization:
+        """Eq. (9) and the torque map of eq. (15) at K samples (x̄_k, ū_k): q (K, 4 + n_a), ν, u.
+
+        ``torque_configuration``: also ∂τ/∂q_a of τ(q, u) = Ψ⁻¹(q)(u − α(q)) at fixed u (the torque
+        rows (15) linearized in the arm posture too), from the same RNEA derivatives: with
+        ν̇ = (u, v̇_φ(q, u)), τ = E⁺ G_pinᵀ rnea(q, G_pin ν, G_pin ν̇), so
+        ∂τ/∂q_a = E⁺ (G_pinᵀ ∂rnea/∂q_a + M_{:,φ} ∂v̇_φ/∂q_a), ∂v̇_φ/∂q_a = −nᵀG_pinᵀ ∂rnea/∂q_a / nᵀM_{:,φ}.
+        """
         robot, model = self.robot, self.robot.model
         K = q.shape[0]
         nvp = self._nv_pin
@@ -355,8 +365,21 @@ class BatchPitchDynamics(PitchDynamics):
         M_phi = M[:, :, 2]
         Psi_inv = self.E_pinv @ (M[:, :, self.rows] + M_phi[:, :, None] * b[:, None, :])
         Psi_inv_alpha = (M_phi * a0[:, None] + c) @ self._E_pinv_T_neg
+        dtau_dqa = None
+        if torque_configuration:
+            # columns: φ, q_a (Pinocchio's tangent), then ν through G_pin
+            R = np.concatenate([dq[:, :, [pv]], dq[:, :, self._idx_v_a], dv @ self._G], axis=2)
+            da_phi = np.einsum("p,kpa->ka", self._G_nT, R) / -g_a[:, None]
+            dM = np.einsum("pr,kpa->kra", self._G, R) + M_phi[:, :, None] * da_phi[:, None, :]
+            dtau_dqa = np.einsum("ur,kra->kua", self.E_pinv, dM)
         return StackedLinearization(
-            A=A, B=B, f_value=f_value, f_bar=f_bar, Psi_inv=Psi_inv, Psi_inv_alpha=Psi_inv_alpha
+            A=A,
+            B=B,
+            f_value=f_value,
+            f_bar=f_bar,
+            Psi_inv=Psi_inv,
+            Psi_inv_alpha=Psi_inv_alpha,
+            dtau_dqa=dtau_dqa,
         )
 
     def equilibrium_pitch_fast(self, q: np.ndarray) -> float:

@@ -43,6 +43,8 @@ class StageData:
         u_bar: The auxiliary inputs ū^{k+i} (eq. 8), the centre of the optional trust region.
         rho: Its weight ρ (0: none; :mod:`wipmpc.ismpc.trust_region`).
         heading: (w, ω_r) per stage of the heading-aware term L_θ (:mod:`wipmpc.ismpc.heading`), or None.
+        q_bar, nu_bar: x̄^{k+i}, i = 0..N−1, about which ``model.dtau_dqa`` linearizes the torque
+            rows in the state (``torque_configuration``), or None.
         J_theta: ∂(J ν̄)/∂θ at (q̄^{k+i}, ν̄^{k+i}), shape (N, m), with ``theta_bar`` = θ̄^{k+i}: the
             heading part of the linearized task velocity (``heading_linearization``), or None.
     """
@@ -61,6 +63,8 @@ class StageData:
     heading: tuple[np.ndarray, np.ndarray] | None = None
     J_theta: np.ndarray | None = None
     theta_bar: np.ndarray | None = None
+    q_bar: np.ndarray | None = None
+    nu_bar: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -75,13 +79,17 @@ class _InputsQP:
     upper: np.ndarray
     lower: np.ndarray
     soft: SoftRows | None
+    T: np.ndarray | None = None  # (N n_u, N n_u): the torque rows' map when it is not block-diagonal
 
     def build(self) -> QP:
         N, n_u, _ = self.Psi_inv.shape
-        D_inv: np.ndarray = np.zeros((N, n_u, N, n_u))
-        idx = np.arange(N)
-        D_inv[idx, :, idx, :] = self.Psi_inv
-        D_inv = D_inv.reshape(N * n_u, N * n_u)
+        if self.T is not None:
+            D_inv = self.T
+        else:
+            D_inv = np.zeros((N, n_u, N, n_u))
+            idx = np.arange(N)
+            D_inv[idx, :, idx, :] = self.Psi_inv
+            D_inv = D_inv.reshape(N * n_u, N * n_u)
         qp = QP(
             H=self.H,
             g=self.g,
@@ -195,7 +203,42 @@ class CondensedQPBuilder:
         self._diag = (idx, slice(None), idx, slice(None))
         self._nu_lin = np.r_[0, 1, 3:nv]  # (v, ω, v_a) in ν
         n = self.N * n_u
-        if not bounds:
+        self.torque_configuration = cfg.torque_configuration
+        if self.torque_configuration:
+            if bounds:
+                raise ValueError("torque_configuration needs the torque limits as rows (bounds=False)")
+            dt = cfg.delta_p
+            N = self.N
+            i, j = np.arange(N)[:, None], np.arange(N)[None, :]
+            self._Wq = np.where(j < i, dt * dt * (i - j - 0.5), 0.0)  # q_a^{k+i} weight of u_a^{k+j}
+            n_a = n_u - 2
+            nz = 1 + n_a + nv
+            Z = np.zeros((N, nz, N, n_u))  # z^{k+i} = Z_i U + z_0^{k+i}, z = (φ, q_a, v, ω, v_φ, v_a)
+            S1 = np.where(j < i, dt, 0.0)
+            for a in range(n_a):
+                Z[:, 1 + a, :, 2 + a] = self._Wq
+                Z[:, 1 + n_a + 3 + a, :, 2 + a] = S1
+            Z[:, 1 + n_a, :, 0] = S1  # v
+            Z[:, 1 + n_a + 1, :, 1] = S1  # ω
+            self._Z = Z.reshape(N, nz, N * n_u)
+            self._z0 = np.zeros((N, nz))
+            blocks = np.arange(N)[:, None] >= np.arange(N)[None, :]  # stage j ≤ i
+            self._T_mask = np.kron(blocks, np.ones((n_u, n_u), dtype=bool))
+            self._stage_i = np.arange(N)
+        if not bounds and self.torque_configuration:
+            # G = [T; −T; C], T lower block-triangular: row (i, a) holds stages j ≤ i
+            rows_nnz = np.repeat((np.arange(self.N) + 1) * n_u, n_u)
+            cols = np.concatenate([np.arange(r) for r in rows_nnz])
+            C = None if self.limits is None else scipy.sparse.csr_matrix(self.limits.C)
+            indices = [cols, cols] + ([] if C is None else [C.indices])
+            counts = [rows_nnz, rows_nnz] + ([] if C is None else [np.diff(C.indptr)])
+            nnz_t = int(rows_nnz.sum())
+            data = [np.zeros(2 * nnz_t)] + ([] if C is None else [C.data])
+            indptr = np.r_[0, np.cumsum(np.concatenate(counts))]
+            m = 2 * n + (0 if C is None else C.shape[0])
+            self._G = scipy.sparse.csr_matrix((np.concatenate(data), np.concatenate(indices), indptr), shape=(m, n))
+            self._nnz_torque = nnz_t
+        elif not bounds:
             # G = [D⁻¹; −D⁻¹; C] as CSR with a fixed pattern: D⁻¹'s row (i, a) holds Ψ̄_i⁻¹[a, :] at
             # the columns of stage i, so its data are Ψ̄⁻¹ raveled; the rows C are constant.
             cols = (np.arange(self.N)[:, None, None] * n_u + np.arange(n_u)[None, None, :]).repeat(n_u, 1)
@@ -232,6 +275,10 @@ class CondensedQPBuilder:
             row, rhs = stability_row(s.model, np.array([q[3], nu[2]]), s.tail)  # eq. (13)
             A, b = row[None, :], np.array([rhs])
         Psi_inv, Psi_inv_alpha = s.model.Psi_inv, s.model.Psi_inv_alpha
+        T = None
+        if self.torque_configuration and s.model.dtau_dqa is not None:
+            T, offset = self._torque_configuration_rows(s)
+            Psi_inv_alpha = Psi_inv_alpha - offset  # τ_i = T_i U − (Ψ̄⁻¹ᾱ_i − offset_i)
         upper = (Psi_inv_alpha + self.tau_limit).reshape(-1)  # eq. (15)
         lower = (Psi_inv_alpha - self.tau_limit).reshape(-1)
         soft = None
@@ -243,13 +290,13 @@ class CondensedQPBuilder:
             # G = [D⁻¹; −D⁻¹; C]: only the data of D⁻¹ change
             G = self._G
             nnz = self._nnz_torque
-            G.data[:nnz] = Psi_inv.reshape(-1)
+            G.data[:nnz] = Psi_inv.reshape(-1) if T is None else T[self._T_mask]
             np.negative(G.data[:nnz], out=G.data[nnz : 2 * nnz])
             h = np.concatenate([upper, -lower] if d is None else [upper, -lower, d])
             if d is not None:
                 soft = SoftRows(self.limits.C, self.limits.P, d, lim.slack_linear, lim.slack_quadratic)
             qp = QP(H=H, g=g, G=G, h=h, A=A, b=b)
-            inputs_qp = _InputsQP(H, g, A, b, Psi_inv, upper, lower, soft)
+            inputs_qp = _InputsQP(H, g, A, b, Psi_inv, upper, lower, soft, T)
             return CondensedProblem(qp=qp, soft=soft, m_hard=2 * n, Psi=None, N=N, n_u=n_u, inputs_qp=inputs_qp)
         # w-variables: u_i = Ψ̄_i w_i
         soft_U = None
@@ -272,3 +319,36 @@ class CondensedQPBuilder:
             soft = SoftRows(G, self.limits.P, d, lim.slack_linear, lim.slack_quadratic)
         qp = QP(H=H_w, g=g_w, G=G, h=h, A=A, b=b, lb=lower, ub=upper)
         return CondensedProblem(qp=qp, soft=soft, m_hard=0, Psi=Psi, N=N, n_u=n_u, inputs_qp=inputs_qp)
+
+    def _torque_configuration_rows(self, s: StageData) -> tuple[np.ndarray, np.ndarray]:
+        """The torque rows (15) linearized in the state too: τ_i = T_i U − Ψ̄⁻¹ᾱ_i + offset_i.
+
+        τ_i ≈ Ψ̄_i⁻¹ u_i − Ψ̄_i⁻¹ᾱ_i + D_i (z^{k+i} − z̄^{k+i}), z = (φ, q_a, ν), D_i = ∂τ/∂z at stage i,
+        with z^{k+i} = Z_i U + z_0^{k+i} affine in U: the pitch through the model (9), v, ω, v_a and
+        q_a through the held inputs (q_a^{k+i} = q_a^k + i δ v_a^k + δ² Σ_{j<i} (i − j − ½) u_a^{k+j}).
+        Returns T (N n_u, N n_u) and offset_i = D_i (z_0^{k+i} − z̄^{k+i}), shape (N, n_u).
+        """
+        N, n_u = self.N, self.n_u
+        n_a = n_u - 2
+        m = s.model
+        D = m.dtau_dqa  # (N, n_u, nz)
+        Z, z0 = self._Z, self._z0
+        i = self._stage_i
+        z0[:, 1 : 1 + n_a] = s.q[None, 4:] + (i * self.cfg.delta_p)[:, None] * s.nu[None, 3:]
+        z0[:, 1 + n_a :] = s.nu[None, :]
+        # pitch (φ, v_φ) at stage i through eq. (9): η_{i+1} = Φ_i η_i + Γ_i (B_i u_i + f̄_i)
+        row = np.zeros((2, N * n_u))
+        const = np.array([s.q[3], s.nu[2]])
+        for k in range(N):
+            Z[k, 0] = row[0]
+            Z[k, 3 + n_a] = row[1]
+            z0[k, 0], z0[k, 3 + n_a] = const
+            if k + 1 < N:
+                row = m.Phi[k] @ row
+                row[:, k * n_u : (k + 1) * n_u] += m.Gamma[k] @ m.B[k]
+                const = m.Phi[k] @ const + m.Gamma[k] @ m.f_bar[k]
+        zbar = np.concatenate([s.q_bar[:, 3:4], s.q_bar[:, 4:], s.nu_bar], axis=1)
+        T = np.einsum("iuz,izc->iuc", D, Z).reshape(N, n_u, N, n_u)
+        T[i, :, i, :] += m.Psi_inv
+        offset = np.einsum("kuz,kz->ku", D, z0 - zbar)
+        return T.reshape(N * n_u, N * n_u), offset

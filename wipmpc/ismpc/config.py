@@ -65,6 +65,12 @@ class ISMPCConfig:
             each measured state forward through the d torques it applied since
             (:mod:`wipmpc.ismpc.latency`) and the estimator pairs its states with the torque d
             steps earlier. 0 (the default): the measurement is the current state. At most N.
+        torque_configuration: Linearize the torque rows (15) in the arm posture too,
+            τ_i ≈ Ψ̄_i⁻¹(u_i − ᾱ_i) + ∂τ/∂q_a (q_a^{k+i} − q̄_a^{k+i}) with q_a^{k+i} affine in U,
+            so that the QP sees which postures unload a joint at its torque limit (condensed only).
+        torque_iterations: Linearizations per step when ``torque_configuration`` is on: after the
+            first solve, while a torque row is active, the model is linearized again along the
+            new prediction and the QP solved again (a sequential-QP iteration), at most this many.
     """
 
     horizon: int = 25
@@ -90,6 +96,8 @@ class ISMPCConfig:
     estimator: EstimatorConfig | None = DEFAULT_ESTIMATOR
     heading_linearization: bool = False
     latency_steps: int = 0
+    torque_configuration: bool = False
+    torque_iterations: int = 1
 
     def __post_init__(self) -> None:
         sd = self.stage_dt
@@ -108,6 +116,8 @@ class ISMPCConfig:
                 "ISMPCConfig.latency_steps",
                 f"must be a whole number of control steps in [0, N = {self.horizon}], got {d!r}",
             )
+        if self.torque_configuration and self.formulation != "condensed":
+            raise ConfigError("ISMPCConfig.torque_configuration", "needs the condensed formulation")
         e = self.estimator
         if d and e is not None and e.delay_steps not in (0, d):
             raise ConfigError(
@@ -152,6 +162,8 @@ class ISMPCConfig:
         estimator: EstimatorConfig | None = DEFAULT_ESTIMATOR,
         heading_linearization: bool = False,
         latency_steps: int = 0,
+        torque_configuration: bool = False,
+        torque_iterations: int = 1,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -183,4 +195,6 @@ class ISMPCConfig:
             estimator=estimator,
             heading_linearization=bool(heading_linearization),
             latency_steps=latency_steps,
+            torque_configuration=bool(torque_configuration),
+            torque_iterations=int(torque_iterations),
         )

@@ -44,6 +44,7 @@ class HorizonModel:
     Gamma: np.ndarray  # (N, 2, 2)
     Psi_inv: np.ndarray  # (N, n_u, n_u)
     Psi_inv_alpha: np.ndarray  # (N, n_u)
+    dtau_dqa: np.ndarray | None = None  # (N, n_u, n_a): ∂τ/∂q_a of the torque rows, or None
 
 
 def zoh_discretize(A: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -165,6 +166,7 @@ def horizon_model(lin: StackedLinearization, dt: float, N: int) -> HorizonModel:
         Gamma=Gamma,
         Psi_inv=lin.Psi_inv[:N],
         Psi_inv_alpha=lin.Psi_inv_alpha[:N],
+        dtau_dqa=None if lin.dtau_dqa is None else lin.dtau_dqa[:N],
     )
 
 
