@@ -74,4 +74,3 @@ def test_torque_rows_follow_the_predicted_state():
 def test_default_is_off():
     problem = build_problem(load_scenario("helix"))
     assert not problem.config.torque_configuration
-    assert problem.config.torque_iterations == 1

@@ -68,9 +68,6 @@ class ISMPCConfig:
         torque_configuration: Linearize the torque rows (15) in the arm posture too,
             τ_i ≈ Ψ̄_i⁻¹(u_i − ᾱ_i) + ∂τ/∂q_a (q_a^{k+i} − q̄_a^{k+i}) with q_a^{k+i} affine in U,
             so that the QP sees which postures unload a joint at its torque limit (condensed only).
-        torque_iterations: Linearizations per step when ``torque_configuration`` is on: after the
-            first solve, while a torque row is active, the model is linearized again along the
-            new prediction and the QP solved again (a sequential-QP iteration), at most this many.
     """
 
     horizon: int = 25
@@ -97,7 +94,6 @@ class ISMPCConfig:
     heading_linearization: bool = False
     latency_steps: int = 0
     torque_configuration: bool = False
-    torque_iterations: int = 1
 
     def __post_init__(self) -> None:
         sd = self.stage_dt
@@ -163,7 +159,6 @@ class ISMPCConfig:
         heading_linearization: bool = False,
         latency_steps: int = 0,
         torque_configuration: bool = False,
-        torque_iterations: int = 1,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -196,5 +191,4 @@ class ISMPCConfig:
             heading_linearization=bool(heading_linearization),
             latency_steps=latency_steps,
             torque_configuration=bool(torque_configuration),
-            torque_iterations=int(torque_iterations),
         )

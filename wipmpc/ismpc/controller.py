@@ -283,64 +283,55 @@ class ISMPC:
             aux = self.initial_auxiliary(q, nu)
         else:
             aux = auxiliary_trajectory(q, nu, self._previous, cfg.dt / dt)
-        r_d = r_d_dot = heading = None
-        for iteration in range(cfg.torque_iterations if cfg.torque_configuration else 1):
-            if iteration:  # a sequential-QP iteration: linearize along the new prediction
-                if not (result.ok and self._torque_rows_active(problem, result)):
-                    break
-                U_it = problem.inputs(result.x)
-                aux = rollout(q, nu, U_it, model, dt)
-                aux.u = U_it
-            # Eq. (9) at the N auxiliary samples and eq. (11) at x* = (q*, 0), u = 0, in one batch.
-            q_lin, nu_lin, u_lin = aux.q.copy(), aux.nu.copy(), np.empty((N + 1, robot.n_u))
-            q_star = q_lin[N]  # a view: the last sample of the batch
-            q_star[3] = pitch.equilibrium_pitch_fast(q_star)  # eq. (10)
-            nu_lin[N] = 0.0
-            u_lin[:N] = aux.u
-            u_lin[N] = 0.0
-            lin = pitch.linearize_many(q_lin, nu_lin, u_lin, cfg.torque_configuration)
-            model = horizon_model(lin, dt, N)
-            tail = terminal_pitch_closed_form(pitch, float(q_star[3]), lin.A[N], lin.f_value[N], q_star)
-            h, J = self.task.values_and_jacobians(aux.q[1:])
-            t1 = time.perf_counter()
+        # Eq. (9) at the N auxiliary samples and eq. (11) at x* = (q*, 0), u = 0, in one batch.
+        q_lin, nu_lin, u_lin = aux.q.copy(), aux.nu.copy(), np.empty((N + 1, robot.n_u))
+        q_star = q_lin[N]  # a view: the last sample of the batch
+        q_star[3] = pitch.equilibrium_pitch_fast(q_star)  # eq. (10)
+        nu_lin[N] = 0.0
+        u_lin[:N] = aux.u
+        u_lin[N] = 0.0
+        lin = pitch.linearize_many(q_lin, nu_lin, u_lin, cfg.torque_configuration)
+        model = horizon_model(lin, dt, N)
+        tail = terminal_pitch_closed_form(pitch, float(q_star[3]), lin.A[N], lin.f_value[N], q_star)
+        h, J = self.task.values_and_jacobians(aux.q[1:])
+        t1 = time.perf_counter()
 
-            if r_d is None:
-                r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(1, N + 1))
-                heading = heading_of_step(q, aux, r_d, h, cfg)
-                r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu, heading)
-            problem = self._builder.build(
-                StageData(
-                    model=model,
-                    tail=tail,
-                    J=J,
-                    h=h,
-                    v_phi_bar=aux.nu[1:, 2],
-                    r_d=r_d,
-                    r_d_dot=r_d_dot,
-                    q=q,
-                    nu=nu,
-                    u_bar=aux.u,
-                    rho=self._trust.rho,
-                    heading=None if heading is None else heading[:2],
-                    J_theta=heading_jacobian(self.task, aux.q[1:], aux.nu[1:], J, h, cfg.K)
-                    if cfg.heading_linearization
-                    else None,
-                    theta_bar=aux.q[1:, 2],
-                    q_bar=aux.q[:N] if cfg.torque_configuration else None,
-                    nu_bar=aux.nu[:N] if cfg.torque_configuration else None,
-                )
+        r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(1, N + 1))
+        heading = heading_of_step(q, aux, r_d, h, cfg)
+        r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu, heading)
+        problem = self._builder.build(
+            StageData(
+                model=model,
+                tail=tail,
+                J=J,
+                h=h,
+                v_phi_bar=aux.nu[1:, 2],
+                r_d=r_d,
+                r_d_dot=r_d_dot,
+                q=q,
+                nu=nu,
+                u_bar=aux.u,
+                rho=self._trust.rho,
+                heading=None if heading is None else heading[:2],
+                J_theta=heading_jacobian(self.task, aux.q[1:], aux.nu[1:], J, h, cfg.K)
+                if cfg.heading_linearization
+                else None,
+                theta_bar=aux.q[1:, 2],
+                q_bar=aux.q[:N] if cfg.torque_configuration else None,
+                nu_bar=aux.nu[:N] if cfg.torque_configuration else None,
             )
-            t2 = time.perf_counter()
+        )
+        t2 = time.perf_counter()
 
-            budget = cfg.step_budget
-            if budget.spent(c0, time.thread_time()):  # no time left to solve
-                result = QPResult(None, "over budget")
-            else:
-                warm = problem.warm_start(aux.u) if self._uses_warm_start else None
-                if isinstance(self._workspace, LazyRowsWorkspace) and budget.hard:
-                    self._workspace.deadline_cpu_s = c0 + 1e-3 * budget.budget_ms
-                result, _ = problem.solve(self._workspace, warm)
-            t3 = time.perf_counter()
+        budget = cfg.step_budget
+        if budget.spent(c0, time.thread_time()):  # no time left to solve
+            result = QPResult(None, "over budget")
+        else:
+            warm = problem.warm_start(aux.u) if self._uses_warm_start else None
+            if isinstance(self._workspace, LazyRowsWorkspace) and budget.hard:
+                self._workspace.deadline_cpu_s = c0 + 1e-3 * budget.budget_ms
+            result, _ = problem.solve(self._workspace, warm)
+        t3 = time.perf_counter()
         n_slack = problem.n_slack
         overrun = budget.spent(c0, time.thread_time())
         self._overruns += int(overrun)
@@ -363,17 +354,6 @@ class ISMPC:
             qp_factory=problem.full_qp,
             qp_solution=self._solution_of_full_qp(problem, result, U, slack),
         )
-
-    def _torque_rows_active(self, problem: object, result: object) -> bool:
-        """Whether a torque row (15) of the solution is at its limit (within 1 %)."""
-        qp = problem.qp
-        n = problem.N * problem.n_u
-        tau_side = qp.G[:n] @ result.x[: qp.G.shape[1]] if qp.G is not None else None
-        if tau_side is None:
-            return False
-        upper, lower = qp.h[:n], -qp.h[n : 2 * n]
-        margin = 0.01 * np.tile(self.robot.tau_limit, problem.N)
-        return bool(np.any(tau_side >= upper - margin) or np.any(tau_side <= lower + margin))
 
     def _fallback(
         self, t: float, aux: Trajectory, result: object, n_slack: int, linear: tuple, count: bool = True

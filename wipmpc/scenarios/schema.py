@@ -89,7 +89,6 @@ class MPCSpec:
     solver_iterations: int | None = None  # QP iteration limit; None: the default
     latency_steps: int = 0  # the known measurement latency [control steps] (wipmpc.ismpc.latency)
     torque_configuration: bool = False  # torque rows (15) linearized in the state too (condensed only)
-    torque_iterations: int = 1  # linearizations per step while a torque row is active
 
 
 @dataclass(frozen=True)
@@ -281,9 +280,6 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
             m, "solver_iterations", None, 1, 1e7, "solver iterations", positive=True, integer=True
         ),
         torque_configuration=m.boolean("torque_configuration", False),
-        torque_iterations=ck.bounded(
-            m, "torque_iterations", 1, 1, 10, "linearizations per step", positive=True, integer=True
-        ),
         latency_steps=ck.bounded(
             m, "latency_steps", 0, 0, ck.MAX_DELAY_STEPS, "control steps", nonnegative=True, integer=True
         ),
