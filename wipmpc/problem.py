@@ -209,6 +209,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         estimator=scenario.estimator,
         latency_steps=mpc.latency_steps,
         torque_configuration=mpc.torque_configuration,
+        posture_margin=mpc.posture_margin,
     )
     start = initial_state(robot, scenario)
     checks.check_initial_pitch(scenario, float(start.q[3]))

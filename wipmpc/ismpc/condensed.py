@@ -64,6 +64,7 @@ class StageData:
     J_theta: np.ndarray | None = None
     theta_bar: np.ndarray | None = None
     q_bar: np.ndarray | None = None
+    q_a_preferred: np.ndarray | None = None
     nu_bar: np.ndarray | None = None
 
 
@@ -260,7 +261,9 @@ class CondensedQPBuilder:
         n = N * n_u
         q, nu = s.q, s.nu
         heading_lin = None if s.J_theta is None else (s.J_theta, q[2] - s.theta_bar)
-        H, g = self.cost.update(s.J, s.h, s.v_phi_bar, s.r_d, s.r_d_dot, nu[self._nu_lin], q[4:], nu[3:], heading_lin)
+        H, g = self.cost.update(
+            s.J, s.h, s.v_phi_bar, s.r_d, s.r_d_dot, nu[self._nu_lin], q[4:], nu[3:], heading_lin, s.q_a_preferred
+        )
         add_trust_region(H, g, s.u_bar, cfg.W_u, s.rho)
         if s.heading is not None:
             H_t, g_t = heading_cost(float(nu[1]), s.heading[0], s.heading[1], N, n_u, cfg.delta_p)

@@ -68,6 +68,8 @@ class ISMPCConfig:
         torque_configuration: Linearize the torque rows (15) in the arm posture too,
             τ_i ≈ Ψ̄_i⁻¹(u_i − ᾱ_i) + ∂τ/∂q_a (q_a^{k+i} − q̄_a^{k+i}) with q_a^{k+i} affine in U,
             so that the QP sees which postures unload a joint at its torque limit (condensed only).
+        posture_margin: μ of :mod:`wipmpc.ismpc.posture`: L_a's preferred posture shifts toward
+            postures whose gravity torques (scaled by the load ŵ implies) stay below μ τ_M; 0: off.
     """
 
     horizon: int = 25
@@ -94,6 +96,7 @@ class ISMPCConfig:
     heading_linearization: bool = False
     latency_steps: int = 0
     torque_configuration: bool = False
+    posture_margin: float = 0.0
 
     def __post_init__(self) -> None:
         sd = self.stage_dt
@@ -114,6 +117,8 @@ class ISMPCConfig:
             )
         if self.torque_configuration and self.formulation != "condensed":
             raise ConfigError("ISMPCConfig.torque_configuration", "needs the condensed formulation")
+        if self.posture_margin and self.formulation != "condensed":
+            raise ConfigError("ISMPCConfig.posture_margin", "needs the condensed formulation")
         e = self.estimator
         if d and e is not None and e.delay_steps not in (0, d):
             raise ConfigError(
@@ -159,6 +164,7 @@ class ISMPCConfig:
         heading_linearization: bool = False,
         latency_steps: int = 0,
         torque_configuration: bool = False,
+        posture_margin: float = 0.0,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -191,4 +197,5 @@ class ISMPCConfig:
             heading_linearization=bool(heading_linearization),
             latency_steps=latency_steps,
             torque_configuration=bool(torque_configuration),
+            posture_margin=float(posture_margin),
         )

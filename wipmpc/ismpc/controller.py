@@ -34,6 +34,7 @@ from wipmpc.ismpc.cost import heading_jacobian
 from wipmpc.ismpc.estimator import make_estimator
 from wipmpc.ismpc.heading import heading_of_step
 from wipmpc.ismpc.latency import LatencyCompensation
+from wipmpc.ismpc.posture import PostureMargin, TorqueMarginPosture
 from wipmpc.ismpc.prediction import (
     HorizonModel,
     Trajectory,
@@ -170,6 +171,11 @@ class ISMPC:
         self.latency = LatencyCompensation(robot, d, config.dt) if d else None  # known latency: x̂(t_k)
         self._measured: RobotState | None = None
         self._nu_filtered: np.ndarray | None = None
+        self.posture = None
+        if config.posture_margin > 0:
+            self.posture = TorqueMarginPosture(
+                robot, task, self.pitch, config.q_a_preferred, config.W_p, PostureMargin(share=config.posture_margin)
+            )
 
     @property
     def qp_failures(self) -> int:
@@ -215,6 +221,8 @@ class ISMPC:
                 self.pitch.model_changed()
         if self.latency is not None:
             self.latency.reset()
+        if self.posture is not None:
+            self.posture.reset()
 
     def step(self, t: float, state: RobotState) -> np.ndarray:
         """Computes the torques to apply over [t, t + δ) [N·m], in τ order (wheels, then q_a)."""
@@ -299,6 +307,10 @@ class ISMPC:
         r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(1, N + 1))
         heading = heading_of_step(q, aux, r_d, h, cfg)
         r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu, heading)
+        q_pref = None
+        if self.posture is not None:  # L_a's preferred posture with torque margin at the horizon's end
+            target = self.reference.evaluate(np.array([t + dt * N]))[0][0]
+            q_pref = self.posture.update(q, self.pitch.w if self.estimator is not None else None, target)
         problem = self._builder.build(
             StageData(
                 model=model,
@@ -319,6 +331,7 @@ class ISMPC:
                 theta_bar=aux.q[1:, 2],
                 q_bar=aux.q[:N] if cfg.torque_configuration else None,
                 nu_bar=aux.nu[:N] if cfg.torque_configuration else None,
+                q_a_preferred=q_pref,
             )
         )
         t2 = time.perf_counter()

@@ -125,6 +125,7 @@ class CondensedCost:
         q_a0: np.ndarray,
         v_a0: np.ndarray,
         heading_lin: tuple[np.ndarray, np.ndarray] | None = None,
+        q_a_preferred: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(H, g) of the whole cost.
 
@@ -140,6 +141,8 @@ class CondensedCost:
             heading_lin: (∂(J ν̄)/∂θ per stage, shape (N, m); θ^k − θ̄^{k+i}, shape (N,)), or None.
                 With it the stage residual is J_r ν^{k+i} + j_r (θ^{k+i} − θ̄^{k+i}) − ṙ_r, where
                 θ^{k+i} = θ^k + i δ ω^k + δ² Σ_{j<i} (i − j − ½) ω̇^{k+j} (see the class docstring).
+            q_a_preferred: q_pref of L_a for this step (:mod:`wipmpc.ismpc.posture`), or None for
+                the configured one.
         """
         cfg = self.cfg
         nv = J.shape[2]
@@ -157,7 +160,8 @@ class CondensedCost:
         H += self.H_const
         y = np.einsum("rmk,rm->rk", WJ, b)  # J_rᵀ W_r b_r
         g_r = -cfg.delta_p * np.cumsum(y[::-1], axis=0)[::-1].reshape(-1)
-        g = g_r + self._K_q @ (q_a0 - cfg.q_a_preferred) + self._K_v @ v_a0
+        q_pref = cfg.q_a_preferred if q_a_preferred is None else q_a_preferred
+        g = g_r + self._K_q @ (q_a0 - q_pref) + self._K_v @ v_a0
         if heading_lin is not None:
             self._add_heading_terms(H, g, J_lin, b, heading_lin, float(nu_lin0[1]))
         return H, g

@@ -89,6 +89,7 @@ class MPCSpec:
     solver_iterations: int | None = None  # QP iteration limit; None: the default
     latency_steps: int = 0  # the known measurement latency [control steps] (wipmpc.ismpc.latency)
     torque_configuration: bool = False  # torque rows (15) linearized in the state too (condensed only)
+    posture_margin: float = 0.0  # μ of wipmpc.ismpc.posture (0: off)
 
 
 @dataclass(frozen=True)
@@ -280,6 +281,7 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
             m, "solver_iterations", None, 1, 1e7, "solver iterations", positive=True, integer=True
         ),
         torque_configuration=m.boolean("torque_configuration", False),
+        posture_margin=ck.bounded(m, "posture_margin", 0.0, 0.0, 1.0, "a share of the torque limit", nonnegative=True),
         latency_steps=ck.bounded(
             m, "latency_steps", 0, 0, ck.MAX_DELAY_STEPS, "control steps", nonnegative=True, integer=True
         ),

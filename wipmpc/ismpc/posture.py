@@ -1,0 +1,136 @@
+"""A torque-margin-aware preferred arm posture for L_a (``[mpc] posture_margin``, opt-in).
+
+L_a pulls q_a toward a constant q_pref. Under a load the model does not know (heavier links), the
+posture that q_pref and the task select can need more gravity torque than a joint has (ALTER-EGO's
+elbow holding the forearm horizontal: 1.03 of its 1.1 N·m), while other postures that put the hand
+at the same point unload it (the forearm near vertical, the base supplying the horizontal
+position). The linearized QP cannot find them: its torque rows know the torque only near the
+auxiliary trajectory, and the way there crosses postures that need more torque still.
+
+This module solves, once per control step, two small static problems at the task target r_d at the
+end of the horizon, over p = (x, y, θ, q_a) with the pitch at the equilibrium φ*(q_a):
+
+    q⁰ = argmin  W_t ‖h(q) − r_d‖² + ‖q_a − q_pref‖²_{W_p}                (the posture L_a asks for)
+    q¹ = argmin  the same + W_g Σ_j max(0, ŝ |g_j(q)| / τ_M,j − μ)²            (with torque margin)
+
+g_j the gravity torque of arm joint j at rest, ŝ the load scale that the disturbance estimate ŵ
+implies on the arm joints (ŵ = (1 − s) g: ŝ = 1 − gᵀŵ_a / gᵀg), μ the allowed share of the limit;
+each by a Gauss-Newton step per control step from the previous solution (finite differences of h
+and g). L_a then uses q_pref + β (q¹_a − q⁰_a) with β = clip((max_j ŝ|g_j(q⁰)|/τ_M,j − ν)/0.05, 0, 1),
+ν = 0.97 the activation share: nothing changes while the posture L_a asks for is feasible with 3 %
+to spare; beyond, L_a is pulled toward the posture with the margin μ (which may be far: the shift
+must lead the arm across postures that need more torque, e.g. the horizontal forearm).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics
+from wipmpc.robot.description import Robot
+from wipmpc.tasks.task import Task
+
+
+@dataclass(frozen=True)
+class PostureMargin:
+    """Settings (``[mpc] posture_margin``: μ; 0 turns the module off)."""
+
+    share: float = 0.0  # μ, the share of τ_M the gravity torque may take
+    task_weight: float = 1e4  # W_t
+    torque_weight: float = 1e3  # W_g
+    activation: float = 0.97  # share of τ_M at q⁰ from which the shift begins
+    blend: float = 0.05  # excess over the activation share at q⁰ for the full shift
+    limit_weight: float = 1e4  # joint-limit hinge
+
+
+class TorqueMarginPosture:
+    """The preferred posture of L_a shifted toward torque margin (module docstring)."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        task: Task,
+        pitch: BatchPitchDynamics,
+        q_pref: np.ndarray,
+        W_p: np.ndarray,
+        settings: PostureMargin,
+    ) -> None:
+        self.robot, self.task, self.pitch, self.s = robot, task, pitch, settings
+        self.q_pref = np.asarray(q_pref, dtype=float)
+        self.W_p = np.asarray(W_p, dtype=float)
+        self.data = robot.model.createData()
+        self.tau_a = np.asarray(robot.tau_limit, dtype=float)[2:]
+        self.lower = np.asarray(robot.q_a_lower, dtype=float)
+        self.upper = np.asarray(robot.q_a_upper, dtype=float)
+        self.idx_v_a = np.asarray(robot.idx_v_a, dtype=int)
+        self.p0: np.ndarray | None = None
+        self.p1: np.ndarray | None = None
+        self.scale = 1.0
+        self.beta = 0.0
+
+    def reset(self) -> None:
+        """Forgets the warm starts (the next update starts from the measured posture)."""
+        self.p0 = self.p1 = None
+        self.beta = 0.0
+
+    def _q(self, p: np.ndarray) -> np.ndarray:
+        q = np.zeros(self.robot.nq)
+        q[0], q[1], q[2] = p[0], p[1], p[2]
+        q[4:] = p[3:]
+        q[3] = self.pitch.equilibrium_pitch_fast(q)
+        return q
+
+    def _gravity(self, q: np.ndarray) -> np.ndarray:
+        g = pin.computeGeneralizedGravity(self.robot.model, self.data, self.robot.pin_configuration(q))
+        return np.asarray(g)[self.idx_v_a]
+
+    def _residuals(self, ps: np.ndarray, target: np.ndarray, torque: bool) -> np.ndarray:
+        s = self.s
+        qs = np.array([self._q(p) for p in ps])
+        h, _ = self.task.values_and_jacobians(qs)
+        r = [np.sqrt(s.task_weight) * (h - target[None, :])]
+        r.append(np.sqrt(self.W_p)[None, :] * (ps[:, 3:] - self.q_pref[None, :]))
+        r.append(
+            np.sqrt(s.limit_weight) * (np.maximum(0, ps[:, 3:] - self.upper) + np.minimum(0, ps[:, 3:] - self.lower))
+        )
+        if torque:
+            util = np.array([self.scale * np.abs(self._gravity(q)) / self.tau_a for q in qs])
+            r.append(np.sqrt(s.torque_weight) * np.maximum(0.0, util - s.share))
+        return np.concatenate(r, axis=1)
+
+    def _gauss_newton(self, p: np.ndarray, target: np.ndarray, torque: bool, iterations: int = 1) -> np.ndarray:
+        eps = 1e-5
+        n = p.size
+        for _ in range(iterations):
+            ps = np.vstack([p, p[None, :] + eps * np.eye(n)])
+            R = self._residuals(ps, target, torque)
+            r0 = R[0]
+            Jr = (R[1:] - r0[None, :]).T / eps
+            H = Jr.T @ Jr + 1e-6 * np.eye(n)
+            step = -np.linalg.solve(H, Jr.T @ r0)
+            p = p + np.clip(step, -0.3, 0.3)
+        return p
+
+    def utilization(self, p: np.ndarray) -> float:
+        """max_j ŝ |g_j| / τ_M,j at the posture p."""
+        return float(np.max(self.scale * np.abs(self._gravity(self._q(p))) / self.tau_a))
+
+    def update(self, q: np.ndarray, w: np.ndarray | None, target: np.ndarray) -> np.ndarray:
+        """The preferred posture for this step's L_a, from the measured q, ŵ and the target r_d."""
+        if w is not None:
+            g = self._gravity(q)
+            gg = float(g @ g)
+            if gg > 1e-6:
+                self.scale = float(np.clip(1.0 - float(g @ w[3:]) / gg, 0.5, 2.0))
+        if self.p0 is None:
+            p = np.r_[q[:3], q[4:]]
+            self.p0 = self._gauss_newton(p, target, False, 5)
+            self.p1 = self._gauss_newton(self.p0.copy(), target, True, 5)
+        else:
+            self.p0 = self._gauss_newton(self.p0, target, False)
+            self.p1 = self._gauss_newton(self.p1, target, True)
+        self.beta = float(np.clip((self.utilization(self.p0) - self.s.activation) / self.s.blend, 0.0, 1.0))
+        return self.q_pref + self.beta * (self.p1[3:] - self.p0[3:])
