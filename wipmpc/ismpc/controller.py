@@ -174,7 +174,13 @@ class ISMPC:
         self.posture = None
         if config.posture_margin > 0:
             self.posture = TorqueMarginPosture(
-                robot, task, self.pitch, config.q_a_preferred, config.W_p, PostureMargin(share=config.posture_margin)
+                robot,
+                task,
+                self.pitch,
+                config.q_a_preferred,
+                config.W_p,
+                PostureMargin(share=config.posture_margin),
+                config.dt,
             )
 
     @property

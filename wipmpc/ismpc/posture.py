@@ -43,6 +43,7 @@ class PostureMargin:
     torque_weight: float = 1e3  # W_g
     activation: float = 0.97  # share of τ_M at q⁰ from which the shift begins
     blend: float = 0.05  # excess over the activation share at q⁰ for the full shift
+    release_s: float = 5.0  # β falls back by at most dt / release_s per step (it rises at once)
     limit_weight: float = 1e4  # joint-limit hinge
 
 
@@ -57,6 +58,7 @@ class TorqueMarginPosture:
         q_pref: np.ndarray,
         W_p: np.ndarray,
         settings: PostureMargin,
+        dt: float = 0.02,
     ) -> None:
         self.robot, self.task, self.pitch, self.s = robot, task, pitch, settings
         self.q_pref = np.asarray(q_pref, dtype=float)
@@ -70,6 +72,7 @@ class TorqueMarginPosture:
         self.p1: np.ndarray | None = None
         self.scale = 1.0
         self.beta = 0.0
+        self.dt = dt
 
     def reset(self) -> None:
         """Forgets the warm starts (the next update starts from the measured posture)."""
@@ -132,5 +135,6 @@ class TorqueMarginPosture:
         else:
             self.p0 = self._gauss_newton(self.p0, target, False)
             self.p1 = self._gauss_newton(self.p1, target, True)
-        self.beta = float(np.clip((self.utilization(self.p0) - self.s.activation) / self.s.blend, 0.0, 1.0))
+        beta = float(np.clip((self.utilization(self.p0) - self.s.activation) / self.s.blend, 0.0, 1.0))
+        self.beta = max(beta, self.beta - self.dt / self.s.release_s)
         return self.q_pref + self.beta * (self.p1[3:] - self.p0[3:])
