@@ -43,7 +43,8 @@ class PostureMargin:
     torque_weight: float = 1e3  # W_g
     activation: float = 0.97  # share of τ_M at q⁰ from which the shift begins
     blend: float = 0.05  # excess over the activation share at q⁰ for the full shift
-    release_s: float = 5.0  # β falls back by at most dt / release_s per step (it rises at once)
+    release_s: float = 5.0
+    period_steps: int = 5  # control steps between updates (the target moves slowly)  # β falls back by at most dt / release_s per step (it rises at once)
     limit_weight: float = 1e4  # joint-limit hinge
 
 
@@ -73,11 +74,15 @@ class TorqueMarginPosture:
         self.scale = 1.0
         self.beta = 0.0
         self.dt = dt
+        self._count = 0
+        self._out: np.ndarray | None = None
 
     def reset(self) -> None:
         """Forgets the warm starts (the next update starts from the measured posture)."""
         self.p0 = self.p1 = None
         self.beta = 0.0
+        self._count = 0
+        self._out = None
 
     def _q(self, p: np.ndarray) -> np.ndarray:
         q = np.zeros(self.robot.nq)
@@ -128,13 +133,23 @@ class TorqueMarginPosture:
             gg = float(g @ g)
             if gg > 1e-6:
                 self.scale = float(np.clip(1.0 - float(g @ w[3:]) / gg, 0.5, 2.0))
+        self._count += 1
+        if self._out is not None and (self._count - 1) % self.s.period_steps:
+            return self._out  # between updates: the last one
         if self.p0 is None:
-            p = np.r_[q[:3], q[4:]]
-            self.p0 = self._gauss_newton(p, target, False, 5)
-            self.p1 = self._gauss_newton(self.p0.copy(), target, True, 5)
+            self.p0 = self._gauss_newton(np.r_[q[:3], q[4:]], target, False, 5)
         else:
             self.p0 = self._gauss_newton(self.p0, target, False)
+        u0 = self.utilization(self.p0)
+        beta = float(np.clip((u0 - self.s.activation) / self.s.blend, 0.0, 1.0))
+        self.beta = max(beta, self.beta - self.s.period_steps * self.dt / self.s.release_s)
+        if self.beta == 0.0 and u0 < self.s.activation - self.s.blend:
+            self.p1 = None  # far from the activation: q¹ is not needed (nor computed)
+            self._out = self.q_pref
+            return self._out
+        if self.p1 is None:
+            self.p1 = self._gauss_newton(self.p0.copy(), target, True, 5)
+        else:
             self.p1 = self._gauss_newton(self.p1, target, True)
-        beta = float(np.clip((self.utilization(self.p0) - self.s.activation) / self.s.blend, 0.0, 1.0))
-        self.beta = max(beta, self.beta - self.dt / self.s.release_s)
-        return self.q_pref + self.beta * (self.p1[3:] - self.p0[3:])
+        self._out = self.q_pref + self.beta * (self.p1[3:] - self.p0[3:])
+        return self._out
