@@ -223,13 +223,25 @@ class CondensedQPBuilder:
             Z[:, 1 + n_a + 1, :, 1] = S1  # ω
             self._Z = Z.reshape(N, nz, N * n_u)
             self._z0 = np.zeros((N, nz))
-            blocks = np.arange(N)[:, None] >= np.arange(N)[None, :]  # stage j ≤ i
-            self._T_mask = np.kron(blocks, np.ones((n_u, n_u), dtype=bool))
+            self._Tq = np.zeros((N, n_u, N, n_u))
+            mask = np.zeros((N, n_u, N, n_u), dtype=bool)  # T's pattern (see below)
+            for i_ in range(N):
+                mask[i_, :, i_, :] = True
+                mask[i_, 2:, :i_, :] = True
+            self._T_mask = mask.reshape(N * n_u, N * n_u)
             self._stage_i = np.arange(N)
         if not bounds and self.torque_configuration:
-            # G = [T; −T; C], T lower block-triangular: row (i, a) holds stages j ≤ i
-            rows_nnz = np.repeat((np.arange(self.N) + 1) * n_u, n_u)
-            cols = np.concatenate([np.arange(r) for r in rows_nnz])
+            # G = [T; −T; C], T's arm rows lower block-triangular (row (i, a) holds stages j ≤ i),
+            # its wheel rows the block Ψ̄_i⁻¹ of (15) alone
+            wheel = np.arange(n_u) < 2
+            rows_nnz = np.concatenate([np.where(wheel, n_u, (i_ + 1) * n_u) for i_ in range(self.N)])
+            cols = np.concatenate(
+                [
+                    np.arange(i_ * n_u, (i_ + 1) * n_u) if wheel[a] else np.arange((i_ + 1) * n_u)
+                    for i_ in range(self.N)
+                    for a in range(n_u)
+                ]
+            )
             C = None if self.limits is None else scipy.sparse.csr_matrix(self.limits.C)
             indices = [cols, cols] + ([] if C is None else [C.indices])
             counts = [rows_nnz, rows_nnz] + ([] if C is None else [np.diff(C.indptr)])
@@ -326,7 +338,8 @@ class CondensedQPBuilder:
     def _torque_configuration_rows(self, s: StageData) -> tuple[np.ndarray, np.ndarray]:
         """The torque rows (15) linearized in the state too: τ_i = T_i U − Ψ̄⁻¹ᾱ_i + offset_i.
 
-        τ_i ≈ Ψ̄_i⁻¹ u_i − Ψ̄_i⁻¹ᾱ_i + D_i (z^{k+i} − z̄^{k+i}), z = (φ, q_a, ν), D_i = ∂τ/∂z at stage i,
+        τ_i ≈ Ψ̄_i⁻¹ u_i − Ψ̄_i⁻¹ᾱ_i + D_i (z^{k+i} − z̄^{k+i}), z = (φ, q_a, ν), D_i = ∂τ_a/∂z at stage i
+        for the arm joints' rows (the wheel rows stay (15): on them the term changed nothing measured),
         with z^{k+i} = Z_i U + z_0^{k+i} affine in U: the pitch through the model (9), v, ω, v_a and
         q_a through the held inputs (q_a^{k+i} = q_a^k + i δ v_a^k + δ² Σ_{j<i} (i − j − ½) u_a^{k+j}).
         Returns T (N n_u, N n_u) and offset_i = D_i (z_0^{k+i} − z̄^{k+i}), shape (N, n_u).
@@ -334,7 +347,7 @@ class CondensedQPBuilder:
         N, n_u = self.N, self.n_u
         n_a = n_u - 2
         m = s.model
-        D = m.dtau_dqa  # (N, n_u, nz)
+        D = m.dtau_dqa[:, 2:]  # (N, n_a, nz): the arm rows only; the wheel rows stay (15)
         Z, z0 = self._Z, self._z0
         i = self._stage_i
         z0[:, 1 : 1 + n_a] = s.q[None, 4:] + (i * self.cfg.delta_p)[:, None] * s.nu[None, 3:]
@@ -351,7 +364,10 @@ class CondensedQPBuilder:
                 row[:, k * n_u : (k + 1) * n_u] += m.Gamma[k] @ m.B[k]
                 const = m.Phi[k] @ const + m.Gamma[k] @ m.f_bar[k]
         zbar = np.concatenate([s.q_bar[:, 3:4], s.q_bar[:, 4:], s.nu_bar], axis=1)
-        T = np.einsum("iuz,izc->iuc", D, Z).reshape(N, n_u, N, n_u)
+        T = self._Tq
+        T[:, 2:] = np.einsum("iuz,izc->iuc", D, Z).reshape(N, n_a, N, n_u)
+        T[i, :2, i, :] = 0.0
         T[i, :, i, :] += m.Psi_inv
-        offset = np.einsum("kuz,kz->ku", D, z0 - zbar)
+        offset = np.zeros((N, n_u))
+        offset[:, 2:] = np.einsum("kuz,kz->ku", D, z0 - zbar)
         return T.reshape(N * n_u, N * n_u), offset

@@ -43,8 +43,8 @@ class PostureMargin:
     torque_weight: float = 1e3  # W_g
     activation: float = 0.97  # share of τ_M at q⁰ from which the shift begins
     blend: float = 0.05  # excess over the activation share at q⁰ for the full shift
-    release_s: float = 5.0
-    period_steps: int = 5  # control steps between updates (the target moves slowly)  # β falls back by at most dt / release_s per step (it rises at once)
+    release_s: float = 5.0  # β falls back by at most (update period) / release_s per update (it rises at once)
+    period_steps: int = 5  # control steps between updates (the target moves slowly)
     limit_weight: float = 1e4  # joint-limit hinge
 
 
