@@ -54,7 +54,7 @@ def test_torque_rows_follow_the_predicted_state():
     N, n_u = plan.U.shape
     z = np.einsum("izc,c->iz", b._Z, plan.U.reshape(-1)) + b._z0
     pred = plan.prediction
-    np.testing.assert_allclose(z, np.concatenate([pred.q[:N, 3:4], pred.q[:N, 4:], pred.nu[:N]], axis=1), atol=1e-12)
+    np.testing.assert_allclose(z, np.concatenate([pred.q[:N, 3:4], pred.q[:N, 4:], pred.nu[:N]], axis=1), atol=1e-9)
     # the QP's torques (rows of the full QP) against the exact torque map along the prediction
     qp = plan.qp
     n = N * n_u

@@ -369,9 +369,9 @@ class BatchPitchDynamics(PitchDynamics):
         if torque_configuration:
             # columns: φ, q_a (Pinocchio's tangent), then ν through G_pin
             R = np.concatenate([dq[:, :, [pv]], dq[:, :, self._idx_v_a], dv @ self._G], axis=2)
-            da_phi = np.einsum("p,kpa->ka", self._G_nT, R) / -g_a[:, None]
-            dM = np.einsum("pr,kpa->kra", self._G, R) + M_phi[:, :, None] * da_phi[:, None, :]
-            dtau_dqa = np.einsum("ur,kra->kua", self.E_pinv, dM)
+            da_phi = (self._G_nT @ R) / -g_a[:, None]
+            dM = self._GT @ R + M_phi[:, :, None] * da_phi[:, None, :]
+            dtau_dqa = self.E_pinv @ dM
         return StackedLinearization(
             A=A,
             B=B,

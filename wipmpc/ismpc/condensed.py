@@ -224,11 +224,12 @@ class CondensedQPBuilder:
             self._Z = Z.reshape(N, nz, N * n_u)
             self._z0 = np.zeros((N, nz))
             self._Tq = np.zeros((N, n_u, N, n_u))
+            self._strict = (j < i).astype(float)  # stage j < i
             mask = np.zeros((N, n_u, N, n_u), dtype=bool)  # T's pattern (see below)
             for i_ in range(N):
                 mask[i_, :, i_, :] = True
                 mask[i_, 2:, :i_, :] = True
-            self._T_mask = mask.reshape(N * n_u, N * n_u)
+            self._T_index = np.flatnonzero(mask.reshape(-1))  # row-major: CSR's data order
             self._stage_i = np.arange(N)
         if not bounds and self.torque_configuration:
             # G = [T; −T; C], T's arm rows lower block-triangular (row (i, a) holds stages j ≤ i),
@@ -305,7 +306,7 @@ class CondensedQPBuilder:
             # G = [D⁻¹; −D⁻¹; C]: only the data of D⁻¹ change
             G = self._G
             nnz = self._nnz_torque
-            G.data[:nnz] = Psi_inv.reshape(-1) if T is None else T[self._T_mask]
+            G.data[:nnz] = Psi_inv.reshape(-1) if T is None else np.take(T, self._T_index)
             np.negative(G.data[:nnz], out=G.data[nnz : 2 * nnz])
             h = np.concatenate([upper, -lower] if d is None else [upper, -lower, d])
             if d is not None:
@@ -352,22 +353,28 @@ class CondensedQPBuilder:
         i = self._stage_i
         z0[:, 1 : 1 + n_a] = s.q[None, 4:] + (i * self.cfg.delta_p)[:, None] * s.nu[None, 3:]
         z0[:, 1 + n_a :] = s.nu[None, :]
-        # pitch (φ, v_φ) at stage i through eq. (9): η_{i+1} = Φ_i η_i + Γ_i (B_i u_i + f̄_i)
-        row = np.zeros((2, N * n_u))
-        const = np.array([s.q[3], s.nu[2]])
+        # pitch (φ, v_φ) at stage i through eq. (9): η_{i+1} = Φ_i η_i + Γ_i (B_i u_i + f̄_i), so with
+        # P_i = Φ_{i−1}···Φ_0, η_i = P_i (η_0 + Σ_{j<i} P_{j+1}⁻¹ Γ_j (B_j u_j + f̄_j))
+        P = np.empty((N + 1, 2, 2))
+        P[0] = np.eye(2)
         for k in range(N):
-            Z[k, 0] = row[0]
-            Z[k, 3 + n_a] = row[1]
-            z0[k, 0], z0[k, 3 + n_a] = const
-            if k + 1 < N:
-                row = m.Phi[k] @ row
-                row[:, k * n_u : (k + 1) * n_u] += m.Gamma[k] @ m.B[k]
-                const = m.Phi[k] @ const + m.Gamma[k] @ m.f_bar[k]
+            P[k + 1] = m.Phi[k] @ P[k]
+        P_inv = np.linalg.inv(P[1:])  # P_{j+1}⁻¹, j = 0..N−1
+        PG = P_inv @ m.Gamma
+        GB = PG @ m.B  # (N, 2, n_u)
+        Gf = (PG @ m.f_bar[:, :, None])[:, :, 0]  # (N, 2)
+        Z_eta = (P[:N].reshape(2 * N, 2) @ GB.transpose(1, 0, 2).reshape(2, N * n_u)).reshape(N, 2, N, n_u)
+        Z_eta *= self._strict[:, None, :, None]  # (N, 2, N, n_u): stages j < i
+        Z[:, 0] = Z_eta[:, 0].reshape(N, -1)
+        Z[:, 3 + n_a] = Z_eta[:, 1].reshape(N, -1)
+        acc = np.array([s.q[3], s.nu[2]]) + np.vstack([np.zeros(2), np.cumsum(Gf, axis=0)[:-1]])
+        eta0 = (P[:N] @ acc[:, :, None])[:, :, 0]
+        z0[:, 0], z0[:, 3 + n_a] = eta0[:, 0], eta0[:, 1]
         zbar = np.concatenate([s.q_bar[:, 3:4], s.q_bar[:, 4:], s.nu_bar], axis=1)
         T = self._Tq
-        T[:, 2:] = np.einsum("iuz,izc->iuc", D, Z).reshape(N, n_a, N, n_u)
+        T[:, 2:] = (D @ Z).reshape(N, n_a, N, n_u)
         T[i, :2, i, :] = 0.0
         T[i, :, i, :] += m.Psi_inv
         offset = np.zeros((N, n_u))
-        offset[:, 2:] = np.einsum("kuz,kz->ku", D, z0 - zbar)
+        offset[:, 2:] = (D @ (z0 - zbar)[:, :, None])[:, :, 0]
         return T.reshape(N * n_u, N * n_u), offset
