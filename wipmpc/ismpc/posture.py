@@ -110,6 +110,7 @@ class TorqueMarginPosture:
         return np.concatenate(r, axis=1)
 
     def _gauss_newton(self, p: np.ndarray, target: np.ndarray, torque: bool, iterations: int = 1) -> np.ndarray:
+        """Gauss-Newton steps on the residuals (finite-difference Jacobian, steps ≤ 0.3, backtracking)."""
         eps = 1e-5
         n = p.size
         for _ in range(iterations):
@@ -119,8 +120,36 @@ class TorqueMarginPosture:
             Jr = (R[1:] - r0[None, :]).T / eps
             H = Jr.T @ Jr + 1e-6 * np.eye(n)
             step = -np.linalg.solve(H, Jr.T @ r0)
-            p = p + np.clip(step, -0.3, 0.3)
+            step *= min(1.0, 0.3 / max(float(np.max(np.abs(step))), 1e-12))  # scaled: still a descent direction
+            cost0 = float(r0 @ r0)
+            for _ in range(4):  # backtracking: the hinge terms make plain Gauss-Newton steps overshoot
+                r = self._residuals((p + step)[None], target, torque)[0]
+                if float(r @ r) < cost0:
+                    p = p + step
+                    break
+                step = 0.5 * step
         return p
+
+    def _start(self, target: np.ndarray) -> np.ndarray:
+        """q¹ from three starts: q⁰ and q⁰ with its most loaded arm joint turned by ±0.5 rad; the best.
+
+        The problem is not convex: at q⁰ a joint's gravity torque may be at its maximum over the
+        joint's angle (the forearm horizontal), where its gradient vanishes and one start stays.
+        """
+        util = self.scale * np.abs(self._gravity(self._q(self.p0))) / self.tau_a
+        a = int(np.argmax(util))
+        starts = [self.p0.copy()]
+        for d in (-0.5, 0.5):
+            p = self.p0.copy()
+            p[3 + a] = np.clip(p[3 + a] + d, self.lower[a], self.upper[a])
+            starts.append(p)
+        best, best_cost = starts[0], np.inf
+        for p in starts:
+            p = self._gauss_newton(p, target, True, 3)
+            cost = float(np.sum(self._residuals(p[None], target, True) ** 2))
+            if cost < best_cost:
+                best, best_cost = p, cost
+        return best
 
     def utilization(self, p: np.ndarray) -> float:
         """max_j ŝ |g_j| / τ_M,j at the posture p."""
@@ -148,7 +177,7 @@ class TorqueMarginPosture:
             self._out = self.q_pref
             return self._out
         if self.p1 is None:
-            self.p1 = self._gauss_newton(self.p0.copy(), target, True, 5)
+            self.p1 = self._start(target)
         else:
             self.p1 = self._gauss_newton(self.p1, target, True)
         self._out = self.q_pref + self.beta * (self.p1[3:] - self.p0[3:])
