@@ -8,6 +8,7 @@ tests assert that it computes the same (qpmpc's "update equals rebuild").
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -117,6 +118,69 @@ def torque_limit_rows(model: HorizonModel, tau_limit: np.ndarray) -> tuple[np.nd
     return np.vstack([D, -D]), np.concatenate([upper, -lower])
 
 
+def configuration_torque_rows(
+    pitch: PitchDynamics,
+    model: HorizonModel,
+    aux: Trajectory,
+    q: np.ndarray,
+    nu: np.ndarray,
+    dt: float,
+    tau_limit: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``torque_configuration``: the arm rows of (15) plus ∂τ_a/∂z (z^{k+i} − z̄^{k+i}), stage by stage.
+
+    z = (q_a, v, ω, v_a) (the columns of φ and v_φ are zero); ∂τ/∂z by central differences of ``pitch.torque`` at (x̄^{k+i}, ū^{k+i}); z^{k+i}
+    as an affine function of U built stage by stage: η by the recursion of (9), ν_lin and q_a by the
+    sums of the held inputs. The wheel rows are (15) as they are.
+    """
+    N, n_u, _ = model.Psi_inv.shape
+    n_a, nq, nv = n_u - 2, q.size, nu.size
+    nz = 1 + n_a + nv
+    Zs, z0s = np.zeros((N, nz, N, n_u)), np.zeros((N, nz))
+    row_eta, c_eta = np.zeros((2, N, n_u)), np.array([q[3], nu[2]])
+    lin = np.r_[0, 1, 3:nv]
+    for i in range(N):
+        Zs[i, 0], Zs[i, 1 + n_a + 2] = row_eta[0], row_eta[1]
+        z0s[i, 0], z0s[i, 1 + n_a + 2] = c_eta
+        z0s[i, 1 : 1 + n_a] = q[4:] + i * dt * nu[3:]
+        z0s[i, 1 + n_a :] = nu
+        for j in range(i):
+            for c, k in enumerate(lin):
+                Zs[i, 1 + n_a + k, j, c] = dt  # ν_lin^{k+i} = ν_lin^k + δ Σ_{j<i} u_j
+            for a in range(n_a):
+                Zs[i, 1 + a, j, 2 + a] = dt * dt * (i - j - 0.5)
+        row_eta = np.einsum("ab,bju->aju", model.Phi[i], row_eta)
+        row_eta[:, i] += model.Gamma[i] @ model.B[i]
+        c_eta = model.Phi[i] @ c_eta + model.Gamma[i] @ model.f_bar[i]
+    G_blocks = np.zeros((N, n_u, N, n_u))
+    upper, lower = np.empty((N, n_u)), np.empty((N, n_u))
+    eps = 1e-6
+    for i in range(N):
+        q_bar, nu_bar, u_bar = aux.q[i], aux.nu[i], aux.u[i]
+        D = np.zeros((n_u, nz))
+        for c in range(nz):
+            dq, dnu = np.zeros(nq), np.zeros(nv)
+            if c == 0:
+                dq[3] = eps
+            elif c <= n_a:
+                dq[3 + c] = eps
+            else:
+                dnu[c - 1 - n_a] = eps
+            D[:, c] = (
+                pitch.torque(q_bar + dq, nu_bar + dnu, u_bar) - pitch.torque(q_bar - dq, nu_bar - dnu, u_bar)
+            ) / (2 * eps)
+        D[:2] = 0.0  # the wheel rows stay (15)
+        D[:, [0, 3 + n_a]] = 0.0  # and z leaves out the pitch (φ, v_φ)
+        z_bar = np.r_[q_bar[3], q_bar[4:], nu_bar]
+        G_blocks[i, :, i, :] = model.Psi_inv[i]
+        G_blocks[i] += np.einsum("uz,zjv->ujv", D, Zs[i])
+        offset = D @ (z0s[i] - z_bar)
+        upper[i] = model.Psi_inv_alpha[i] - offset + tau_limit
+        lower[i] = model.Psi_inv_alpha[i] - offset - tau_limit
+    T = G_blocks.reshape(N * n_u, N * n_u)
+    return np.vstack([T, -T]), np.concatenate([upper.reshape(-1), -lower.reshape(-1)])
+
+
 def task_cost(
     J: np.ndarray,
     h: np.ndarray,
@@ -189,11 +253,19 @@ class ReferenceISMPC(ISMPC):
             j_theta = heading_jacobian(self.task, aux.q[1:], aux.nu[1:], J, h, cfg.K)
             heading_lin = (j_theta, aux.q[1:, 2], float(q[2]))
         H_r, g_r = task_cost(J, h, aux.nu[1:, 2], r_d, r_d_dot, np.r_[nu[:2], nu[3:]], cfg, heading_lin)
-        H_a, g_a = arm_cost(q[4:], nu[3:], N, robot.n_u, cfg)
+        cfg_a = cfg
+        if self.posture is not None:  # the preferred posture of L_a with torque margin (the library's)
+            target = self.reference.evaluate(np.array([t + dt * N]))[0][0]
+            q_pref = self.posture.update(q, self.pitch.w if self.estimator is not None else None, target)
+            cfg_a = dataclasses.replace(cfg, q_a_preferred=q_pref)
+        H_a, g_a = arm_cost(q[4:], nu[3:], N, robot.n_u, cfg_a)
         if cfg.W_pitch > 0:
             H_p, g_p = pitch_cost(model, np.array([q[3], nu[2]]), tail.eta_star, cfg.W_pitch)
             H_a, g_a = H_a + H_p, g_a + g_p
-        G, h_in = torque_limit_rows(model, robot.tau_limit)  # eq. (15)
+        if cfg.torque_configuration:
+            G, h_in = configuration_torque_rows(self.pitch, model, aux, q, nu, dt, robot.tau_limit)
+        else:
+            G, h_in = torque_limit_rows(model, robot.tau_limit)  # eq. (15)
         A = b = None
         if cfg.stability_constraint:
             row, rhs = stability_row(model, np.array([q[3], nu[2]]), tail)  # eq. (13)
@@ -226,10 +298,11 @@ class ReferenceISMPC(ISMPC):
         )  # fmt: skip
 
 
-def lockstep(problem, configs: dict, steps: int) -> dict:
+def lockstep(problem, configs: dict, steps: int, plant_robot=None) -> dict:
     """Controllers on the same states, the oracle's torques driving the reduced plant; their plans per step.
 
     ``configs`` maps a name to an ISMPCConfig; the one named "reference" runs :class:`ReferenceISMPC`.
+    ``plant_robot``: the plant's robot (e.g. a perturbed copy), default the controllers'.
     """
     from wipmpc.plants.reduced import ReducedModelPlant
 
@@ -237,7 +310,7 @@ def lockstep(problem, configs: dict, steps: int) -> dict:
         k: (ReferenceISMPC if k == "reference" else ISMPC)(problem.robot, problem.task, problem.reference, c)
         for k, c in configs.items()
     }
-    plant = ReducedModelPlant(problem.robot)
+    plant = ReducedModelPlant(problem.robot if plant_robot is None else plant_robot)
     plant.reset(problem.initial_state)
     state = plant.state
     plans: dict = {k: [] for k in ctrls}

@@ -9,6 +9,7 @@ import numpy as np
 from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics
 from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.ismpc.controller import ISMPC
+from wipmpc.ismpc.prediction import auxiliary_trajectory
 from wipmpc.problem import build_problem
 from wipmpc.robot.description import load_robot
 from wipmpc.scenarios.schema import load_scenario
@@ -42,7 +43,7 @@ def test_state_derivative_of_the_torque_map_matches_finite_differences():
 
 
 def test_torque_rows_follow_the_predicted_state():
-    """z^{k+i} = Z_i U + z_0 is the roll-out of U, and the rows predict the torque there better than (15)."""
+    """z^{k+i} = Z_i U + z_0 is the roll-out of U, and the rows are (15) plus ∂τ_a/∂z (z − z̄)."""
     problem = build_problem(load_scenario("helix"))
     cfg = dataclasses.replace(problem.config, torque_configuration=True)
     controller = ISMPC(problem.robot, problem.task, problem.reference, cfg)
@@ -50,23 +51,29 @@ def test_torque_rows_follow_the_predicted_state():
     for k in range(30):
         plan = controller.plan(0.02 * k, state)
         state = RobotState(q=plan.prediction.q[1].copy(), nu=plan.prediction.nu[1].copy())
+    previous = controller.previous
+    aux = auxiliary_trajectory(state.q, state.nu, previous, 1.0 if cfg.stage_dt is None else cfg.dt / cfg.stage_dt)
+    previous_aux = (aux.q, aux.nu)
+    plan = controller.plan(0.6, state)
     b = controller._builder
     N, n_u = plan.U.shape
-    z = np.einsum("izc,c->iz", b._Z, plan.U.reshape(-1)) + b._z0
+    cols = b._z_cols  # z = (q_a, v, ω, v_a): the pitch is left out
+    z = np.einsum("izc,c->iz", b._Z_cols, plan.U.reshape(-1)) + b._z0[:, cols]
     pred = plan.prediction
-    np.testing.assert_allclose(z, np.concatenate([pred.q[:N, 3:4], pred.q[:N, 4:], pred.nu[:N]], axis=1), atol=1e-9)
+    z_pred = np.concatenate([pred.q[:N, 3:4], pred.q[:N, 4:], pred.nu[:N]], axis=1)[:, cols]
+    np.testing.assert_allclose(z, z_pred, atol=1e-9)
     # the QP's torques (rows of the full QP) against the exact torque map along the prediction
     qp = plan.qp
     n = N * n_u
     G = qp.G.toarray() if hasattr(qp.G, "toarray") else qp.G
     tau_qp = (G[:n, :n] @ plan.U.reshape(-1) - (qp.h[:n] - np.tile(problem.robot.tau_limit, N))).reshape(N, n_u)
-    exact = BatchPitchDynamics(problem.robot)
-    exact.set_disturbance(controller.pitch.w)
-    lin = exact.linearize_many(pred.q[:N], pred.nu[:N], plan.U)
-    tau_exact = _tau(lin, plan.U)
     tau_frozen = np.einsum("kij,kj->ki", plan.model.Psi_inv, plan.U) - plan.model.Psi_inv_alpha
-    arms = slice(2, None)
-    assert np.abs(tau_qp - tau_exact)[:, arms].max() < np.abs(tau_frozen - tau_exact)[:, arms].max()
+    # the arm rows: (15) plus ∂τ_a/∂z (z − z̄), z = (q_a, ν) without the pitch; the wheel rows: (15)
+    q_bar, nu_bar = previous_aux
+    D = plan.model.dtau_dqa[:, 2:][:, :, cols]
+    z_bar = np.concatenate([q_bar[:N, 3:4], q_bar[:N, 4:], nu_bar[:N]], axis=1)[:, cols]
+    np.testing.assert_allclose(tau_qp[:, :2], tau_frozen[:, :2], atol=1e-9)
+    np.testing.assert_allclose(tau_qp[:, 2:], tau_frozen[:, 2:] + np.einsum("kuz,kz->ku", D, z_pred - z_bar), atol=1e-9)
     # eq. (17): the first stage is the frozen map (q̄^k = q^k)
     np.testing.assert_allclose(tau_qp[0], tau_frozen[0], atol=1e-9)
 
@@ -74,3 +81,24 @@ def test_torque_rows_follow_the_predicted_state():
 def test_default_is_off():
     problem = build_problem(load_scenario("helix"))
     assert not problem.config.torque_configuration
+
+
+def test_controller_equals_the_oracle_with_both_options_on_a_heavier_plant():
+    """Lockstep with the stage-by-stage oracle (tests/oracles.py): configuration-aware rows and the
+    torque-margin posture, on a plant with links 1.2 times heavier (so that the posture shifts)."""
+    from oracles import lockstep
+
+    from wipmpc.robot.perturb import perturb_robot
+    from wipmpc.robot.perturbation import ModelPerturbation
+
+    problem = build_problem(load_scenario("helix"))
+    base = dataclasses.replace(problem.config, torque_configuration=True, posture_margin=0.7)
+    heavy = perturb_robot(problem.robot, ModelPerturbation(mass_scale=1.2), "test")
+    configs = {"reference": dataclasses.replace(base, solver="quadprog"), "fast": base}
+    plans = lockstep(problem, configs, steps=80, plant_robot=heavy)
+    for ref, fast in zip(plans["reference"], plans["fast"]):
+        assert ref.qp_ok and fast.qp_ok
+        np.testing.assert_allclose(fast.U, ref.U, rtol=0, atol=1e-5)
+        np.testing.assert_allclose(fast.tau_commanded, ref.tau_commanded, rtol=0, atol=1e-6)
+    last = plans["fast"][-1]
+    assert last.qp.max_violation(last.qp_solution) < 1e-7

@@ -224,7 +224,8 @@ class CondensedQPBuilder:
             self._Z = Z.reshape(N, nz, N * n_u)
             self._z0 = np.zeros((N, nz))
             self._Tq = np.zeros((N, n_u, N, n_u))
-            self._strict = (j < i).astype(float)  # stage j < i
+            self._z_cols = np.array([c for c in range(nz) if c not in (0, 3 + n_a)])  # z without (φ, v_φ)
+            self._Z_cols = np.ascontiguousarray(self._Z[:, self._z_cols])  # constant
             mask = np.zeros((N, n_u, N, n_u), dtype=bool)  # T's pattern (see below)
             for i_ in range(N):
                 mask[i_, :, i_, :] = True
@@ -339,42 +340,29 @@ class CondensedQPBuilder:
     def _torque_configuration_rows(self, s: StageData) -> tuple[np.ndarray, np.ndarray]:
         """The torque rows (15) linearized in the state too: τ_i = T_i U − Ψ̄⁻¹ᾱ_i + offset_i.
 
-        τ_i ≈ Ψ̄_i⁻¹ u_i − Ψ̄_i⁻¹ᾱ_i + D_i (z^{k+i} − z̄^{k+i}), z = (φ, q_a, ν), D_i = ∂τ_a/∂z at stage i
-        for the arm joints' rows (the wheel rows stay (15): on them the term changed nothing measured),
-        with z^{k+i} = Z_i U + z_0^{k+i} affine in U: the pitch through the model (9), v, ω, v_a and
-        q_a through the held inputs (q_a^{k+i} = q_a^k + i δ v_a^k + δ² Σ_{j<i} (i − j − ½) u_a^{k+j}).
+        τ_i ≈ Ψ̄_i⁻¹ u_i − Ψ̄_i⁻¹ᾱ_i + D_i (z^{k+i} − z̄^{k+i}), z = (q_a, v, ω, v_a), D_i = ∂τ_a/∂z at
+        stage i for the arm joints' rows (the wheel rows stay (15): on them the term changed nothing
+        measured), with z^{k+i} = Z_i U + z_0^{k+i} affine in U through the held inputs
+        (q_a^{k+i} = q_a^k + i δ v_a^k + δ² Σ_{j<i} (i − j − ½) u_a^{k+j}, ν_lin^{k+i} = ν_lin^k + δ Σ_{j<i} u^{k+j}).
         Returns T (N n_u, N n_u) and offset_i = D_i (z_0^{k+i} − z̄^{k+i}), shape (N, n_u).
         """
         N, n_u = self.N, self.n_u
         n_a = n_u - 2
         m = s.model
-        D = m.dtau_dqa[:, 2:]  # (N, n_a, nz): the arm rows only; the wheel rows stay (15)
-        Z, z0 = self._Z, self._z0
+        # the arm rows only (the wheel rows stay (15)); z without the pitch (φ, v_φ): through (9) its
+        # open-loop response grows like the unstable mode along the horizon, and those rows made the
+        # QP ill-conditioned (DAQP's solution 4e-3 N·m outside them) for 1-2 mm on helix × 1.3
+        cols = self._z_cols
+        D = m.dtau_dqa[:, 2:][:, :, cols]  # (N, n_a, nz − 2)
+        z0 = self._z0
         i = self._stage_i
         z0[:, 1 : 1 + n_a] = s.q[None, 4:] + (i * self.cfg.delta_p)[:, None] * s.nu[None, 3:]
         z0[:, 1 + n_a :] = s.nu[None, :]
-        # pitch (φ, v_φ) at stage i through eq. (9): η_{i+1} = Φ_i η_i + Γ_i (B_i u_i + f̄_i), so with
-        # P_i = Φ_{i−1}···Φ_0, η_i = P_i (η_0 + Σ_{j<i} P_{j+1}⁻¹ Γ_j (B_j u_j + f̄_j))
-        P = np.empty((N + 1, 2, 2))
-        P[0] = np.eye(2)
-        for k in range(N):
-            P[k + 1] = m.Phi[k] @ P[k]
-        P_inv = np.linalg.inv(P[1:])  # P_{j+1}⁻¹, j = 0..N−1
-        PG = P_inv @ m.Gamma
-        GB = PG @ m.B  # (N, 2, n_u)
-        Gf = (PG @ m.f_bar[:, :, None])[:, :, 0]  # (N, 2)
-        Z_eta = (P[:N].reshape(2 * N, 2) @ GB.transpose(1, 0, 2).reshape(2, N * n_u)).reshape(N, 2, N, n_u)
-        Z_eta *= self._strict[:, None, :, None]  # (N, 2, N, n_u): stages j < i
-        Z[:, 0] = Z_eta[:, 0].reshape(N, -1)
-        Z[:, 3 + n_a] = Z_eta[:, 1].reshape(N, -1)
-        acc = np.array([s.q[3], s.nu[2]]) + np.vstack([np.zeros(2), np.cumsum(Gf, axis=0)[:-1]])
-        eta0 = (P[:N] @ acc[:, :, None])[:, :, 0]
-        z0[:, 0], z0[:, 3 + n_a] = eta0[:, 0], eta0[:, 1]
         zbar = np.concatenate([s.q_bar[:, 3:4], s.q_bar[:, 4:], s.nu_bar], axis=1)
         T = self._Tq
-        T[:, 2:] = (D @ Z).reshape(N, n_a, N, n_u)
+        T[:, 2:] = (D @ self._Z_cols).reshape(N, n_a, N, n_u)
         T[i, :2, i, :] = 0.0
         T[i, :, i, :] += m.Psi_inv
         offset = np.zeros((N, n_u))
-        offset[:, 2:] = (D @ (z0 - zbar)[:, :, None])[:, :, 0]
+        offset[:, 2:] = (D @ (z0 - zbar)[:, cols, None])[:, :, 0]
         return T.reshape(N * n_u, N * n_u), offset
