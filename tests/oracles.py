@@ -129,9 +129,10 @@ def configuration_torque_rows(
 ) -> tuple[np.ndarray, np.ndarray]:
     """``torque_configuration``: the arm rows of (15) plus ∂τ_a/∂z (z^{k+i} − z̄^{k+i}), stage by stage.
 
-    z = (q_a, v, ω, v_a) (the columns of φ and v_φ are zero); ∂τ/∂z by central differences of ``pitch.torque`` at (x̄^{k+i}, ū^{k+i}); z^{k+i}
-    as an affine function of U built stage by stage: η by the recursion of (9), ν_lin and q_a by the
-    sums of the held inputs. The wheel rows are (15) as they are.
+    z = (q_a, v, ω, v_a) (the columns of φ and v_φ are zero); ∂τ/∂z by central differences of
+    ``pitch.torque`` at (x̄^{k+i}, ū^{k+i}); z^{k+i} as an affine function of U built stage by stage:
+    ν_lin and q_a by the sums of the held inputs (η by the recursion of (9), unused). The wheel rows
+    are (15) as they are.
     """
     N, n_u, _ = model.Psi_inv.shape
     n_a, nq, nv = n_u - 2, q.size, nu.size
