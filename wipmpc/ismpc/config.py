@@ -65,6 +65,11 @@ class ISMPCConfig:
             each measured state forward through the d torques it applied since
             (:mod:`wipmpc.ismpc.latency`) and the estimator pairs its states with the torque d
             steps earlier. 0 (the default): the measurement is the current state. At most N.
+        torque_configuration: Linearize the torque rows (15) in the arm posture too,
+            τ_i ≈ Ψ̄_i⁻¹(u_i − ᾱ_i) + ∂τ/∂q_a (q_a^{k+i} − q̄_a^{k+i}) with q_a^{k+i} affine in U,
+            so that the QP sees which postures unload a joint at its torque limit (condensed only).
+        posture_margin: μ of :mod:`wipmpc.ismpc.posture`: L_a's preferred posture shifts toward
+            postures whose gravity torques (scaled by the load ŵ implies) stay below μ τ_M; 0: off.
     """
 
     horizon: int = 25
@@ -90,6 +95,8 @@ class ISMPCConfig:
     estimator: EstimatorConfig | None = DEFAULT_ESTIMATOR
     heading_linearization: bool = False
     latency_steps: int = 0
+    torque_configuration: bool = False
+    posture_margin: float = 0.0
 
     def __post_init__(self) -> None:
         sd = self.stage_dt
@@ -108,6 +115,10 @@ class ISMPCConfig:
                 "ISMPCConfig.latency_steps",
                 f"must be a whole number of control steps in [0, N = {self.horizon}], got {d!r}",
             )
+        if self.torque_configuration and self.formulation != "condensed":
+            raise ConfigError("ISMPCConfig.torque_configuration", "needs the condensed formulation")
+        if self.posture_margin and self.formulation != "condensed":
+            raise ConfigError("ISMPCConfig.posture_margin", "needs the condensed formulation")
         e = self.estimator
         if d and e is not None and e.delay_steps not in (0, d):
             raise ConfigError(
@@ -152,6 +163,8 @@ class ISMPCConfig:
         estimator: EstimatorConfig | None = DEFAULT_ESTIMATOR,
         heading_linearization: bool = False,
         latency_steps: int = 0,
+        torque_configuration: bool = False,
+        posture_margin: float = 0.0,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -183,4 +196,6 @@ class ISMPCConfig:
             estimator=estimator,
             heading_linearization=bool(heading_linearization),
             latency_steps=latency_steps,
+            torque_configuration=bool(torque_configuration),
+            posture_margin=float(posture_margin),
         )

@@ -34,6 +34,7 @@ from wipmpc.ismpc.cost import heading_jacobian
 from wipmpc.ismpc.estimator import make_estimator
 from wipmpc.ismpc.heading import heading_of_step
 from wipmpc.ismpc.latency import LatencyCompensation
+from wipmpc.ismpc.posture import PostureMargin, TorqueMarginPosture
 from wipmpc.ismpc.prediction import (
     HorizonModel,
     Trajectory,
@@ -170,6 +171,17 @@ class ISMPC:
         self.latency = LatencyCompensation(robot, d, config.dt) if d else None  # known latency: x̂(t_k)
         self._measured: RobotState | None = None
         self._nu_filtered: np.ndarray | None = None
+        self.posture = None
+        if config.posture_margin > 0:
+            self.posture = TorqueMarginPosture(
+                robot,
+                task,
+                self.pitch,
+                config.q_a_preferred,
+                config.W_p,
+                PostureMargin(share=config.posture_margin),
+                config.dt,
+            )
 
     @property
     def qp_failures(self) -> int:
@@ -215,6 +227,8 @@ class ISMPC:
                 self.pitch.model_changed()
         if self.latency is not None:
             self.latency.reset()
+        if self.posture is not None:
+            self.posture.reset()
 
     def step(self, t: float, state: RobotState) -> np.ndarray:
         """Computes the torques to apply over [t, t + δ) [N·m], in τ order (wheels, then q_a)."""
@@ -290,7 +304,7 @@ class ISMPC:
         nu_lin[N] = 0.0
         u_lin[:N] = aux.u
         u_lin[N] = 0.0
-        lin = pitch.linearize_many(q_lin, nu_lin, u_lin)
+        lin = pitch.linearize_many(q_lin, nu_lin, u_lin, cfg.torque_configuration)
         model = horizon_model(lin, dt, N)
         tail = terminal_pitch_closed_form(pitch, float(q_star[3]), lin.A[N], lin.f_value[N], q_star)
         h, J = self.task.values_and_jacobians(aux.q[1:])
@@ -299,6 +313,10 @@ class ISMPC:
         r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(1, N + 1))
         heading = heading_of_step(q, aux, r_d, h, cfg)
         r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu, heading)
+        q_pref = None
+        if self.posture is not None:  # L_a's preferred posture with torque margin at the horizon's end
+            target = self.reference.evaluate(np.array([t + dt * N]))[0][0]
+            q_pref = self.posture.update(q, self.pitch.w if self.estimator is not None else None, target)
         problem = self._builder.build(
             StageData(
                 model=model,
@@ -317,6 +335,9 @@ class ISMPC:
                 if cfg.heading_linearization
                 else None,
                 theta_bar=aux.q[1:, 2],
+                q_bar=aux.q[:N] if cfg.torque_configuration else None,
+                nu_bar=aux.nu[:N] if cfg.torque_configuration else None,
+                q_a_preferred=q_pref,
             )
         )
         t2 = time.perf_counter()
@@ -458,7 +479,7 @@ def make_builder(robot: Robot, config: ISMPCConfig, workspace: QPBackend) -> Con
         return SparseQPBuilder(robot, config)
     # w-variables pay off for solvers with native bounds that see every row; with lazy rows the
     # torque limits are better left as rows, which can stay out of the solver (bounds cannot).
-    bounds = workspace.capabilities.native_bounds and not config.lazy_rows
+    bounds = workspace.capabilities.native_bounds and not config.lazy_rows and not config.torque_configuration
     return CondensedQPBuilder(
         robot.n_u, robot.nq, robot.nv, robot.tau_limit, config, bounds=bounds, actuated_names=robot.actuated_names
     )
