@@ -120,17 +120,15 @@ def step_budget(mpc: MPCSpec) -> StepBudget:
     return StepBudget(budget_ms=ms if ms > 0 else np.inf, solver_iterations=iterations)
 
 
-#: δ_p of a prediction stage when the scenario gives none [s]: N = 25 stages then preview
-#: T_c = 0.9 s. Measured over δ_p = 0.02-0.04 s on every shipped scenario and the fast sines of
-#: docs/LARGE_MOTIONS.md: 0.032-0.04 s track best, 0.036 s is no worse than δ_p = δ on any of them.
-DEFAULT_STAGE_DT = 0.036
-
-
 def stage_dt(mpc: MPCSpec) -> float | None:
-    """δ_p: the scenario's ``[mpc] stage_dt``, else :data:`DEFAULT_STAGE_DT` (None, δ_p = δ, when δ is longer)."""
-    if mpc.stage_dt is not None:
-        return mpc.stage_dt
-    return DEFAULT_STAGE_DT if mpc.dt < DEFAULT_STAGE_DT else None
+    """δ_p: the scenario's ``[mpc] stage_dt``, or None (δ_p = δ, the paper's grid).
+
+    The preview that suits a robot is the robot's: the shipped ALTER-EGO files set 0.036 s
+    (T_c = 0.9 s at N = 25), measured best on all of them, while a half-scale robot tracks its
+    half-scale sine best on the paper's grid (docs/LARGE_MOTIONS.md, "Prediction stages"). So the
+    library's default is the paper's grid and the choice is a scenario setting, like the weights.
+    """
+    return mpc.stage_dt
 
 
 def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:

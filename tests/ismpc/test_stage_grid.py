@@ -17,7 +17,7 @@ from oracles import lockstep
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.prediction import Trajectory, auxiliary_trajectory
-from wipmpc.problem import DEFAULT_STAGE_DT, build_problem
+from wipmpc.problem import build_problem
 from wipmpc.run import run_scenario
 from wipmpc.scenarios.schema import load_scenario, resolve_scenario, scenario_from_dict
 from wipmpc.simulation import simulate
@@ -85,11 +85,21 @@ def test_every_formulation_builds_the_same_qp_on_a_coarse_grid():
     assert gap > 1e-3  # the grid changes the plan
 
 
+def test_a_scenario_without_stage_dt_runs_on_the_papers_grid():
+    """No ``[mpc] stage_dt``: δ_p = δ (the library's default); the shipped files set 0.036 s."""
+    path = resolve_scenario("navigation-sine")
+    raw = tomllib.loads(path.read_text())
+    assert raw["mpc"]["stage_dt"] == pytest.approx(0.036)
+    del raw["mpc"]["stage_dt"]
+    cfg = build_problem(scenario_from_dict(raw, path)).config
+    assert cfg.stage_dt is None and cfg.delta_p == cfg.dt and cfg.preview_s == pytest.approx(25 * cfg.dt)
+
+
 def test_the_prediction_spans_n_stages_of_delta_p():
     """The plan's roll-out is N stages of δ_p: the base moves ≈ v N δ_p over it when driving straight."""
     problem = build_problem(load_scenario("navigation-sine"))
     cfg = problem.config
-    assert cfg.delta_p == pytest.approx(DEFAULT_STAGE_DT) and cfg.preview_s == pytest.approx(25 * DEFAULT_STAGE_DT)
+    assert cfg.delta_p == pytest.approx(0.036) and cfg.preview_s == pytest.approx(25 * 0.036)
     from wipmpc.ismpc.controller import ISMPC
 
     ctrl = ISMPC(problem.robot, problem.task, problem.reference, cfg)

@@ -146,7 +146,7 @@ def option_label(key: str) -> str:
     "--stage-dt",
     type=float,
     help="Length δ_p of a prediction stage [s], ≥ δ: the plan previews N δ_p [default: the scenario's "
-    "[mpc] stage_dt, else 0.036 s].",
+    "[mpc] stage_dt, else δ].",
 )
 @click.option("--transient", type=float, help="Time excluded from the tracking metrics [s] (< the duration).")
 @click.option("--max-steps", type=int, help=f"Largest number of control steps a run may take [default: {MAX_STEPS}].")

@@ -178,17 +178,16 @@ def run_horizon_study(
     Returns:
         The study, runs ordered by N, then IS-MPC, no (13), pitch regulation.
 
-    The paper's claim is about the preview T_c = N δ: unless the scenario file sets
-    ``[mpc] stage_dt``, the study runs on the paper's grid δ_p = δ (not the default 0.036 s), so
-    that N and T_c mean what they mean in the paper.
+    The paper's claim is about the preview T_c = N δ: the study runs on the paper's grid δ_p = δ
+    whatever the scenario's ``[mpc] stage_dt`` (the shipped files set 0.036 s), so that N and T_c
+    mean what they mean in the paper.
     """
     from wipmpc.problem import build_problem
     from wipmpc.run import run_scenario
     from wipmpc.scenarios.schema import load_scenario
 
     base = load_scenario(scenario_name)
-    if base.mpc.stage_dt is None:  # the paper's grid (docstring)
-        base = base.with_overrides(mpc={"stage_dt": base.mpc.dt})
+    base = base.with_overrides(mpc={"stage_dt": base.mpc.dt})  # the paper's grid (docstring)
     if not (math.isfinite(pitch_weight) and pitch_weight >= 0):
         raise ConfigError("--pitch-weight", f"must be ≥ 0, got {pitch_weight}")
     duration = None if duration_s is None else float(duration_s)

@@ -68,7 +68,7 @@ class MPCSpec:
 
     horizon: int = 25
     dt: float = 0.02
-    stage_dt: float | None = None  # δ_p [s] of a prediction stage; None: the default (wipmpc.problem.stage_dt)
+    stage_dt: float | None = None  # δ_p [s] of a prediction stage; None: δ (the paper's grid)
     K: Any = 1.0
     W_r: Any = 1.0
     W_u: Any = 1.0
