@@ -139,7 +139,7 @@ def test_diffuse_prior_catches_an_offset_present_from_the_start():
 
 def test_a_known_velocity_noise_keeps_the_estimate_from_feeding_it_back():
     """helix with the default sensor noise on the paper's grid (δ_p = δ, nominal 6.1 mm): off-track with
-    R = 1, within nominal + 10 mm with R from σ_ν. (On the default grid both are within 4 mm.)"""
+    R = 1, within nominal + 10 mm with R from σ_ν. (On the files' grid, δ_p = 0.036 s, both are within 4 mm.)"""
     base = load_scenario("helix").with_overrides(mpc={"stage_dt": 0.02})
     told = dataclasses.replace(base, estimator=dataclasses.replace(base.estimator, velocity_noise=0.01))
     rms = {}

@@ -152,7 +152,7 @@ def test_far_setpoint_behind_reached_without_alternation():
 
 def test_paper_controller_alternates_on_the_same_setpoint():
     """The same run without the bounded reference and trust region: the chatter the options remove."""
-    # the paper's controller on the paper's grid (δ_p = δ): on the coarser default grid the unbounded
+    # the paper's controller on the paper's grid (δ_p = δ): on the files' coarser grid the unbounded
     # velocity reference (16) cycles even with the heading linearization (docs/LARGE_MOTIONS.md)
     paper = {"reference_speed": 0, "reference_accel": 0, "trust_region": 0, "heading_weight": 0, "stage_dt": 0.02}
     problem = _far_setpoint(45.0, 3.0, heading_linearization=False, **paper)

@@ -138,7 +138,7 @@ def _rms(name: str, duration: float, **overrides) -> tuple[float, bool]:
 
 def test_hand_circle_with_sensor_noise_meets_its_criterion_with_the_observer():
     """hand-circle, default sensor noise, on the paper's grid (δ_p = δ): the observer tracks within the
-    criterion, the residual filter does not. (On the default grid, δ_p = 0.036 s, both do: 12.0 / 13.0 mm.)"""
+    criterion, the residual filter does not. (On the files' grid, δ_p = 0.036 s, both do: 12.0 / 13.0 mm.)"""
     with_observer, met = _rms("hand-circle", 10.0, noise=1.0, observer=True, stage_dt=0.02)
     without, met_without = _rms("hand-circle", 10.0, noise=1.0, observer=False, stage_dt=0.02)
     assert met and not met_without

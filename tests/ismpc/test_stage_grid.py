@@ -115,9 +115,9 @@ def test_the_prediction_spans_n_stages_of_delta_p():
     assert travelled > 0.25 * 0.5 * cfg.preview_s
 
 
-def test_fast_sine_at_n_25_is_tracked_with_the_default_grid():
+def test_fast_sine_at_n_25_is_tracked_on_the_shipped_files_grid():
     """1.2 m/s, A = 0.2 m, λ = 2 m (2.8 m/s² peak lateral acceleration) from rest at N = 25: RMS after
-    5 s ≤ 20 mm with the default δ_p (docs/LARGE_MOTIONS.md: 22.3 mm on the paper's grid, δ_p = δ)."""
+    5 s ≤ 20 mm with the files' δ_p = 0.036 s (docs/LARGE_MOTIONS.md: 22.3 mm on the paper's grid, δ_p = δ)."""
     path = resolve_scenario("navigation-sine")
     raw = tomllib.loads(path.read_text())
     raw["reference"] = {"type": "sine", "speed": 1.2, "amplitude": 0.2, "wavelength": 2.0, "start": [0.1, 0.0]}
