@@ -36,7 +36,6 @@ class ReducedDynamics:
         self._G = robot.G_pin
         self._GT = np.ascontiguousarray(robot.G_pin.T)
         self._q_pin = robot.q_pin_reference.copy()
-        self._idx_q_a = np.asarray(robot.idx_q_a)
         self._data_M = robot.model.createData()  # CRBA only: its lower triangle is never written
         M = pin.crba(robot.model, robot.model.createData(), pin.neutral(robot.model) + 0.1)
         self._crba_fills_lower = bool(np.any(np.tril(M, -1) != 0.0))
@@ -59,13 +58,7 @@ class ReducedDynamics:
             friction: ``True``: :attr:`friction`; otherwise the friction to apply (None: none).
         """
         model = self.robot.model
-        q_pin = self._q_pin
-        q_pin[0] = q[0]
-        q_pin[1] = q[1]
-        q_pin[2] = np.cos(q[2])
-        q_pin[3] = np.sin(q[2])
-        q_pin[4] = q[3]
-        q_pin[self._idx_q_a] = q[4:]
+        q_pin = self.robot.pin_configuration(q, self._q_pin)
         M_pin = pin.crba(model, self._data_M, q_pin)
         if not self._crba_fills_lower:
             M_pin = M_pin + M_pin.T - np.diag(np.diag(M_pin))

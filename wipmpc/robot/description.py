@@ -112,9 +112,13 @@ class Robot:
         """Mass of the whole robot [kg]."""
         return float(sum(inertia.mass for inertia in self.model.inertias))
 
-    def pin_configuration(self, q: np.ndarray) -> np.ndarray:
-        """Pinocchio configuration of reduced coordinates q (wheel angles are irrelevant: axisymmetric)."""
-        q_pin = self.q_pin_reference.copy()
+    def pin_configuration(self, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Pinocchio configuration of reduced coordinates q (wheel angles are irrelevant: axisymmetric).
+
+        ``out``: a buffer made from :attr:`q_pin_reference` to write into (its other entries are
+        kept), instead of a new copy of it.
+        """
+        q_pin = self.q_pin_reference.copy() if out is None else out
         q_pin[0] = q[0]
         q_pin[1] = q[1]
         q_pin[2] = np.cos(q[2])
