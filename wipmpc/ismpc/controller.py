@@ -311,11 +311,11 @@ class ISMPC:
         t1 = time.perf_counter()
 
         r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(1, N + 1))
+        target = r_d[-1]  # r_d(t_k + N δ_p) (the shaping below returns new arrays, this one stays)
         heading = heading_of_step(q, aux, r_d, h, cfg)
         r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu, heading)
         q_pref = None
         if self.posture is not None:  # L_a's preferred posture with torque margin at the horizon's end
-            target = self.reference.evaluate(np.array([t + dt * N]))[0][0]
             q_pref = self.posture.update(q, self.pitch.w if self.estimator is not None else None, target)
         problem = self._builder.build(
             StageData(
