@@ -12,7 +12,7 @@ from wipmpc.ismpc.estimator import EstimatorConfig
 from wipmpc.ismpc.heading import HeadingSettings
 from wipmpc.ismpc.state_limits import StateLimits
 from wipmpc.ismpc.task_reference import ReferenceLimits
-from wipmpc.scenarios.checks import MAX_STAGE_RATIO
+from wipmpc.scenarios.checks import MAX_STAGE_RATIO, stage_dt_in_range
 
 FORMULATIONS = ("condensed", "sparse")
 DEFAULT_ESTIMATOR = EstimatorConfig()  # offset-free by default (docs/ROBUSTNESS.md)
@@ -100,7 +100,7 @@ class ISMPCConfig:
 
     def __post_init__(self) -> None:
         sd = self.stage_dt
-        if sd is not None and not (np.isfinite(sd) and self.dt * (1 - 1e-9) <= sd <= MAX_STAGE_RATIO * self.dt):
+        if sd is not None and not stage_dt_in_range(sd, self.dt):
             raise ConfigError(
                 "ISMPCConfig.stage_dt",
                 f"must be in [δ, {MAX_STAGE_RATIO:g} δ] = [{self.dt:g}, {MAX_STAGE_RATIO * self.dt:g}] s, got {sd!r}",

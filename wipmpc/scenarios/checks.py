@@ -52,6 +52,11 @@ QP_ARRAYS = {"condensed": 17.0, "sparse": 2.5}
 OVERRIDE = "(override)"
 
 
+def stage_dt_in_range(stage_dt: float, dt: float) -> bool:
+    """δ ≤ δ_p ≤ :data:`MAX_STAGE_RATIO` δ (δ_p = δ up to rounding), δ_p finite."""
+    return bool(math.isfinite(stage_dt) and dt * (1 - 1e-9) <= stage_dt <= MAX_STAGE_RATIO * dt)
+
+
 def where_of(scenario: Scenario, key: str) -> str:
     """Who set ``key`` ("mpc.horizon"): a command-line option, or the scenario file and key."""
     origin = getattr(scenario, "origins", {}).get(key)
@@ -178,7 +183,7 @@ def check_timing(scenario: Scenario) -> None:
             "not one control step would be simulated",
         )
     sd = getattr(scenario.mpc, "stage_dt", None)
-    if sd is not None and not dt * (1 - 1e-9) <= sd <= MAX_STAGE_RATIO * dt:
+    if sd is not None and not stage_dt_in_range(sd, dt):
         raise _fail(
             where_of(scenario, "mpc.stage_dt"),
             f"{sd:g} s must be in [δ, {MAX_STAGE_RATIO:g} δ] = [{dt:g}, {MAX_STAGE_RATIO * dt:g}] s "
