@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse
 
 from wipmpc.ismpc.config import ISMPCConfig
-from wipmpc.ismpc.cost import CondensedCost
+from wipmpc.ismpc.cost import CondensedCost, lower_sum
 from wipmpc.ismpc.heading import heading_cost
 from wipmpc.ismpc.pitch_cost import pitch_cost
 from wipmpc.ismpc.prediction import HorizonModel
@@ -210,12 +210,11 @@ class CondensedQPBuilder:
                 raise ValueError("torque_configuration needs the torque limits as rows (bounds=False)")
             dt = cfg.delta_p
             N = self.N
-            i, j = np.arange(N)[:, None], np.arange(N)[None, :]
-            self._Wq = np.where(j < i, dt * dt * (i - j - 0.5), 0.0)  # q_a^{k+i} weight of u_a^{k+j}
+            self._Wq = lower_sum(N, dt * dt * (np.arange(N + 1) - 0.5))  # q_a^{k+i} weight of u_a^{k+j}
             n_a = n_u - 2
             nz = 1 + n_a + nv
             Z = np.zeros((N, nz, N, n_u))  # z^{k+i} = Z_i U + z_0^{k+i}, z = (φ, q_a, v, ω, v_φ, v_a)
-            S1 = np.where(j < i, dt, 0.0)
+            S1 = lower_sum(N, np.full(N + 1, dt))  # ν_lin^{k+i} weight of u^{k+j}
             for a in range(n_a):
                 Z[:, 1 + a, :, 2 + a] = self._Wq
                 Z[:, 1 + n_a + 3 + a, :, 2 + a] = S1

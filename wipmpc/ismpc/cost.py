@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from wipmpc.tasks.task import Task
 
 
-def _lower_sum(N: int, weights: np.ndarray) -> np.ndarray:
+def lower_sum(N: int, weights: np.ndarray) -> np.ndarray:
     """(N, N) matrix S with S[i, j] = weights[i − j] for j < i, else 0 (row i is stage i)."""
     S = np.zeros((N, N))
     for i in range(1, N):
@@ -39,8 +39,8 @@ def arm_cost(q_a0: np.ndarray, v_a0: np.ndarray, N: int, n_u: int, cfg: ISMPCCon
         return np.zeros((N * n_u, N * n_u)), np.zeros(N * n_u)
     dt = cfg.delta_p
     pos_w = dt * dt * (np.arange(N + 1) - 0.5)  # weight of u_j in q_a^i is δ²(i − j − ½)
-    Sp = _lower_sum(N, pos_w)
-    Sv = _lower_sum(N, np.full(N + 1, dt))
+    Sp = lower_sum(N, pos_w)
+    Sv = lower_sum(N, np.full(N + 1, dt))
     sel = np.zeros((n_a, n_u))
     sel[:, 2:] = np.eye(n_a)
     Ap = np.kron(Sp, sel)  # (N n_a, N n_u)
