@@ -122,11 +122,16 @@ class EstimatorConfig:
 
     def arrays(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(Q, R, P₀) as arrays of size ``nv`` (scalars broadcast)."""
-        Q, R, P0 = (np.broadcast_to(np.asarray(v, dtype=float), (nv,)).copy() for v in self._values())
+        Q, R, P0 = (per_coordinate(v, nv) for v in self._values())
         return Q, R, P0
 
     def _values(self) -> tuple:
         return self.process_noise, self.measurement_noise, self.initial_covariance
+
+
+def per_coordinate(value: float | tuple[float, ...] | np.ndarray, n: int) -> np.ndarray:
+    """One number or one per coordinate, as a fresh float array of size ``n`` (scalars broadcast)."""
+    return np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
 
 
 def kalman_random_walk(
@@ -158,7 +163,7 @@ class DisturbanceEstimator:
         self.config = config
         self.Q, self.R, self.P0 = config.arrays(robot.nv)
         sigma = config.velocity_noise
-        self._sigma_nu = None if sigma is None else np.broadcast_to(np.asarray(sigma, dtype=float), (robot.nv,)).copy()
+        self._sigma_nu = None if sigma is None else per_coordinate(sigma, robot.nv)
         self._M_mean: np.ndarray | None = None
         self._dt_last = 1.0
         self.E = actuation_matrix(robot)
@@ -190,12 +195,9 @@ class DisturbanceEstimator:
             self.observer = StateObserver(
                 self._terms,
                 self.E,
-                np.broadcast_to(np.asarray(sigma_nu, dtype=float), (nv,)).copy(),
-                np.broadcast_to(np.asarray(config.observer_process_noise, dtype=float), (nv,)).copy(),
-                np.r_[
-                    np.broadcast_to(np.asarray(config.observer_disturbance_noise, dtype=float), (nv,)),
-                    self._Q_theta[nv:],
-                ],
+                per_coordinate(sigma_nu, nv),
+                per_coordinate(config.observer_process_noise, nv),
+                np.r_[per_coordinate(config.observer_disturbance_noise, nv), self._Q_theta[nv:]],
                 self._P0_theta,
             )
         self.reset()
