@@ -120,17 +120,6 @@ def step_budget(mpc: MPCSpec) -> StepBudget:
     return StepBudget(budget_ms=ms if ms > 0 else np.inf, solver_iterations=iterations)
 
 
-def stage_dt(mpc: MPCSpec) -> float | None:
-    """δ_p: the scenario's ``[mpc] stage_dt``, or None (δ_p = δ, the paper's grid).
-
-    The preview that suits a robot is the robot's: the shipped ALTER-EGO files set 0.036 s
-    (T_c = 0.9 s at N = 25), measured best on all of them, while a half-scale robot tracks its
-    half-scale sine best on the paper's grid (docs/LARGE_MOTIONS.md, "Prediction stages"). So the
-    library's default is the paper's grid and the choice is a scenario setting, like the weights.
-    """
-    return mpc.stage_dt
-
-
 def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     """Loads the robot and checks every size against it (weights, posture, reference dimension)."""
     where = str(scenario.source)
@@ -186,7 +175,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         n_a=robot.n_a,
         horizon=mpc.horizon,
         dt=mpc.dt,
-        stage_dt=stage_dt(mpc),
+        stage_dt=mpc.stage_dt,
         K=mpc.K,
         W_r=mpc.W_r,
         W_u=mpc.W_u,

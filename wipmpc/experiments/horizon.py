@@ -26,7 +26,6 @@ from pathlib import Path
 from typing import Any
 
 from wipmpc.errors import ConfigError
-from wipmpc.problem import stage_dt
 from wipmpc.summary import jsonable
 
 DEFAULT_HORIZONS: tuple[int, ...] = (5, 10, 15, 25, 50, 75, 100)
@@ -236,7 +235,7 @@ def run_horizon_study(
         duration_s=scenario.simulation.duration,
         transient_s=scenario.simulation.transient,
         dt=scenario.mpc.dt,
-        stage_dt=stage_dt(scenario.mpc),
+        stage_dt=scenario.mpc.stage_dt,
         horizons=horizons,
         runs=tuple(runs),
         pitch_weight=float(pitch_weight),

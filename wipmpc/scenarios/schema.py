@@ -68,7 +68,11 @@ class MPCSpec:
 
     horizon: int = 25
     dt: float = 0.02
-    stage_dt: float | None = None  # δ_p [s] of a prediction stage; None: δ (the paper's grid)
+    # δ_p [s] of a prediction stage; None: δ (the paper's grid). The preview that suits a robot is the
+    # robot's: the shipped ALTER-EGO files set 0.036 s (T_c = 0.9 s at N = 25), best on all of them,
+    # while a half-scale robot tracks its half-scale sine best on the paper's grid
+    # (docs/LARGE_MOTIONS.md, "Prediction stages"): a scenario setting, like the weights.
+    stage_dt: float | None = None
     K: Any = 1.0
     W_r: Any = 1.0
     W_u: Any = 1.0
