@@ -72,6 +72,7 @@ def cases(quick: bool) -> list[Case]:
                 )
             )
     sines = [(1.0, 0.2, 2.0), (1.2, 0.3, 3.0), (1.2, 0.2, 2.0), (1.0, 0.3, 2.0), (0.8, 0.3, 1.6), (0.8, 0.3, 1.5)]
+    sines += [(1.2, 0.1, 1.38), (0.6, 0.3, 1.19)]  # the corners of the range at 3 m/s²: fastest, tightest
     sines = sines if not quick else [(1.2, 0.3, 3.0)]
     for v, A, lam in sines:
         acc = A * (2 * math.pi * v / lam) ** 2

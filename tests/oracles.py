@@ -127,12 +127,12 @@ def configuration_torque_rows(
     dt: float,
     tau_limit: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``torque_configuration``: the arm rows of (15) plus ∂τ_a/∂z (z^{k+i} − z̄^{k+i}), stage by stage.
+    """``torque_configuration``: the rows of (15) plus ∂τ/∂z (z^{k+i} − z̄^{k+i}), stage by stage.
 
     z = (q_a, v, ω, v_a) (the columns of φ and v_φ are zero); ∂τ/∂z by central differences of
     ``pitch.torque`` at (x̄^{k+i}, ū^{k+i}); z^{k+i} as an affine function of U built stage by stage:
-    ν_lin and q_a by the sums of the held inputs (η by the recursion of (9), unused). The wheel rows
-    are (15) as they are.
+    ν_lin and q_a by the sums of the held inputs (η by the recursion of (9), unused), for every
+    joint (the wheels' too).
     """
     N, n_u, _ = model.Psi_inv.shape
     n_a, nq, nv = n_u - 2, q.size, nu.size
@@ -170,7 +170,6 @@ def configuration_torque_rows(
             D[:, c] = (
                 pitch.torque(q_bar + dq, nu_bar + dnu, u_bar) - pitch.torque(q_bar - dq, nu_bar - dnu, u_bar)
             ) / (2 * eps)
-        D[:2] = 0.0  # the wheel rows stay (15)
         D[:, [0, 3 + n_a]] = 0.0  # and z leaves out the pitch (φ, v_φ)
         z_bar = np.r_[q_bar[3], q_bar[4:], nu_bar]
         G_blocks[i, :, i, :] = model.Psi_inv[i]

@@ -105,6 +105,10 @@ def summarize(result: SimulationResult, problem: Problem, wall_s: float = math.n
         disturbance_estimate=estimate_summary(log),
         latency_steps=int(scenario.mpc.latency_steps),
         stage_dt_s=float(problem.config.delta_p),
+        state_aware_model={
+            "torque_rows": problem.config.torque_configuration,
+            "pitch_model": problem.config.pitch_coupling,
+        },
     )
 
 

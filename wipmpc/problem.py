@@ -195,14 +195,39 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         step_budget=step_budget(mpc),
         estimator=scenario.estimator,
         latency_steps=mpc.latency_steps,
-        torque_configuration=mpc.torque_configuration,
+        torque_configuration=state_aware(mpc.torque_configuration, robot, scenario),
         posture_margin=mpc.posture_margin,
+        pitch_coupling=state_aware(mpc.pitch_coupling, robot, scenario),
     )
     start = initial_state(robot, scenario)
     checks.check_initial_pitch(scenario, float(start.q[3]))
     limits = config.state_limits or measured_limits(robot, scenario)
     checks.check_posture(scenario, robot.actuated_names, start.q[4:], limits.q_a_lower, limits.q_a_upper)
     return Problem(scenario, robot, task, reference, config, start)
+
+
+def state_aware(setting: bool | None, robot: Robot, scenario: Scenario) -> bool:
+    """``torque_configuration`` / ``pitch_coupling`` as set; unset, on when the model has joint friction.
+
+    That is the URDF's ``<dynamics>`` with ``model_joint_friction = true``, or the estimator's
+    friction correction (``[estimator] friction``, by default on when the joint map does not model
+    the URDF's friction), which puts an estimated friction in the model. Joint damping makes
+    the torque a stage needs (15) and the pitch acceleration (9) depend on the
+    velocities the plan gives the joints, which the paper's model freezes at the auxiliary trajectory:
+    with 2 N·m·s/rad on the wheels, helix falls without both (docs/ROBUSTNESS.md).
+    """
+    if setting is not None:
+        return bool(setting)
+    mpc, estimator = scenario.mpc, scenario.estimator
+    friction = robot.friction
+    urdf = friction is not None and not friction.is_zero
+    estimated = (
+        estimator is not None
+        and estimator.enabled
+        and (estimator.friction if estimator.friction is not None else urdf and not friction.modeled)
+    )
+    modelled = (urdf and friction.modeled) or bool(estimated)
+    return modelled and mpc.formulation == "condensed" and mpc.W_pitch == 0
 
 
 def measured_limits(robot: Robot, scenario: Scenario) -> StateLimits:

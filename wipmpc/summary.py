@@ -100,6 +100,9 @@ class Summary:
             without the estimator.
         stage_dt_s: δ_p, the length of a prediction stage [s] (``[mpc] stage_dt``): the plan
             previews N δ_p.
+        state_aware_model: Whether the torque rows (15) and the pitch model (9) were linearized in
+            the state too (``[mpc] torque_configuration``, ``pitch_coupling``; on by default when
+            the controller's model has joint friction).
         latency_steps: The measurement latency the controller was told and compensated
             (``[mpc] latency_steps``, ``--latency``; :mod:`wipmpc.ismpc.latency`) [control steps].
         extra: Blocks added by extensions (written at the top level of summary.json).
@@ -129,6 +132,7 @@ class Summary:
     disturbance_estimate: dict[str, Any] | None = None
     latency_steps: int = 0
     stage_dt_s: float = 0.0
+    state_aware_model: dict[str, bool] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property

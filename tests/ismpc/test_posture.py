@@ -76,9 +76,11 @@ def test_heavier_links_bend_the_preferred_elbow_to_a_posture_with_margin(helix):
 
 def test_off_by_default_and_on_in_the_controller(helix):
     assert helix.config.posture_margin == 0.0
+    from wipmpc.ismpc.budget import StepBudget
     from wipmpc.ismpc.controller import ISMPC
 
-    cfg = dataclasses.replace(helix.config, posture_margin=0.7, torque_configuration=True)
+    # no CPU budget: on a loaded machine the first step of helix can spend its 10 ms before the solve
+    cfg = dataclasses.replace(helix.config, posture_margin=0.7, torque_configuration=True, step_budget=StepBudget())
     controller = ISMPC(helix.robot, helix.task, helix.reference, cfg)
     assert controller.posture is not None
     plan = controller.plan(0.0, helix.initial_state)

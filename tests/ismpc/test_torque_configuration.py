@@ -68,12 +68,11 @@ def test_torque_rows_follow_the_predicted_state():
     G = qp.G.toarray() if hasattr(qp.G, "toarray") else qp.G
     tau_qp = (G[:n, :n] @ plan.U.reshape(-1) - (qp.h[:n] - np.tile(problem.robot.tau_limit, N))).reshape(N, n_u)
     tau_frozen = np.einsum("kij,kj->ki", plan.model.Psi_inv, plan.U) - plan.model.Psi_inv_alpha
-    # the arm rows: (15) plus ∂τ_a/∂z (z − z̄), z = (q_a, ν) without the pitch; the wheel rows: (15)
+    # every row: (15) plus ∂τ/∂z (z − z̄), z = (q_a, ν) without the pitch
     q_bar, nu_bar = previous_aux
-    D = plan.model.dtau_dqa[:, 2:][:, :, cols]
+    D = plan.model.dtau_dqa[:, :, cols]
     z_bar = np.concatenate([q_bar[:N, 3:4], q_bar[:N, 4:], nu_bar[:N]], axis=1)[:, cols]
-    np.testing.assert_allclose(tau_qp[:, :2], tau_frozen[:, :2], atol=1e-9)
-    np.testing.assert_allclose(tau_qp[:, 2:], tau_frozen[:, 2:] + np.einsum("kuz,kz->ku", D, z_pred - z_bar), atol=1e-9)
+    np.testing.assert_allclose(tau_qp, tau_frozen + np.einsum("kuz,kz->ku", D, z_pred - z_bar), atol=1e-9)
     # eq. (17): the first stage is the frozen map (q̄^k = q^k)
     np.testing.assert_allclose(tau_qp[0], tau_frozen[0], atol=1e-9)
 
@@ -92,13 +91,16 @@ def test_controller_equals_the_oracle_with_both_options_on_a_heavier_plant():
     from wipmpc.robot.perturbation import ModelPerturbation
 
     problem = build_problem(load_scenario("helix"))
-    base = dataclasses.replace(problem.config, torque_configuration=True, posture_margin=0.7)
+    from wipmpc.ismpc.budget import StepBudget
+
+    # no CPU budget: the comparison must not depend on the machine's load (a first step over it skips the solve)
+    base = dataclasses.replace(problem.config, torque_configuration=True, posture_margin=0.7, step_budget=StepBudget())
     heavy = perturb_robot(problem.robot, ModelPerturbation(mass_scale=1.2), "test")
     configs = {"reference": dataclasses.replace(base, solver="quadprog"), "fast": base}
     plans = lockstep(problem, configs, steps=80, plant_robot=heavy)
     for ref, fast in zip(plans["reference"], plans["fast"]):
-        assert ref.qp_ok and fast.qp_ok
-        np.testing.assert_allclose(fast.U, ref.U, rtol=0, atol=1e-5)
-        np.testing.assert_allclose(fast.tau_commanded, ref.tau_commanded, rtol=0, atol=1e-6)
+        assert ref.qp_ok and fast.qp_ok, (ref.qp_status, fast.qp_status)
+        np.testing.assert_allclose(fast.U, ref.U, rtol=1e-5, atol=1e-5)  # the oracle differentiates numerically
+        np.testing.assert_allclose(fast.tau_commanded, ref.tau_commanded, rtol=1e-5, atol=1e-6)
     last = plans["fast"][-1]
     assert last.qp.max_violation(last.qp_solution) < 1e-7

@@ -113,16 +113,22 @@ def test_reduced_qp_through_its_dual():
     assert not dual_of_reduced(qp, R, ws).ok
 
 
-def test_constraint_generation_stops_at_its_round_limit():
-    """A QP that needs several rounds: with a limit of one round the call gives up, unanswered."""
+def test_constraint_generation_hands_every_row_to_the_solver_at_its_round_limit():
+    """A QP that needs several rounds: with a limit of one round the call stops generating rows and
+    solves the whole QP once (the answer, not a failure: many active rows, e.g. torque limits
+    along the horizon, are a reason to see them all, not to give up)."""
     rng = np.random.default_rng(11)
     qp = _random_qp(rng, 30, 80, 0.1)  # many active rows: more than one round
     lazy = LazyRowsWorkspace(make_workspace("daqp"))
-    assert lazy.solve(qp).ok and lazy.rounds > 1
+    ref = lazy.solve(qp)
+    assert ref.ok and lazy.rounds > 1
     lazy = LazyRowsWorkspace(make_workspace("daqp"))
     lazy.max_rounds = 1
+    calls = lazy.backend_calls
     result = lazy.solve(qp)
-    assert not result.ok and result.status == "round limit" and lazy.rounds == 1
+    assert result.ok and lazy.rounds == 2 and lazy.backend_calls > calls
+    np.testing.assert_allclose(result.x, ref.x, atol=1e-7)
+    assert np.all(qp.G @ result.x <= qp.h + 1e-7)
 
 
 def test_constraint_generation_starts_no_round_past_a_hard_deadline():

@@ -266,6 +266,16 @@ class StackedLinearization:
     Psi_inv: np.ndarray  # (K, n_u, n_u)
     Psi_inv_alpha: np.ndarray  # (K, n_u)
     dtau_dqa: np.ndarray | None = None  # (K, n_u, 1 + n_a + nv): ∂τ/∂(φ, q_a, ν) at (x̄, ū)
+    C: np.ndarray | None = None  # (K, 2 + 2 n_a): ∂v̇_φ/∂z, z = (q_a, v, ω, v_a), at (x̄, ū)
+
+
+def coupling_coordinates(n_a: int) -> tuple[np.ndarray, np.ndarray]:
+    """The coordinates z = (q_a, v, ω, v_a) of the coupled pitch model: (indices in q, in ν).
+
+    Everything f_η depends on besides η and u: the base pose (x, y, θ) does not enter it (gravity
+    is invariant to it), so these are all of the state the paper's eq. (9) holds at x̄.
+    """
+    return np.arange(4, 4 + n_a), np.r_[0, 1, np.arange(3, 3 + n_a)]
 
 
 class BatchPitchDynamics(PitchDynamics):
@@ -300,7 +310,12 @@ class BatchPitchDynamics(PitchDynamics):
         self._idx_v_a = np.asarray(robot.idx_v_a, dtype=int)
 
     def linearize_many(
-        self, q: np.ndarray, nu: np.ndarray, u: np.ndarray, torque_configuration: bool = False
+        self,
+        q: np.ndarray,
+        nu: np.ndarray,
+        u: np.ndarray,
+        torque_configuration: bool = False,
+        pitch_coupling: bool = False,
     ) -> StackedLinearization:
         """Eq. (9) and the torque map of eq. (15) at K samples (x̄_k, ū_k): q (K, 4 + n_a), ν, u.
 
@@ -308,6 +323,10 @@ class BatchPitchDynamics(PitchDynamics):
         rows (15) linearized in the arm posture too), from the same RNEA derivatives: with
         ν̇ = (u, v̇_φ(q, u)), τ = E⁺ G_pinᵀ rnea(q, G_pin ν, G_pin ν̇), so
         ∂τ/∂q_a = E⁺ (G_pinᵀ ∂rnea/∂q_a + M_{:,φ} ∂v̇_φ/∂q_a), ∂v̇_φ/∂q_a = −nᵀG_pinᵀ ∂rnea/∂q_a / nᵀM_{:,φ}.
+
+        ``pitch_coupling``: also C = ∂v̇_φ/∂z for the rest of the state z = (q_a, v, ω, v_a)
+        (:func:`coupling_coordinates`), by the same implicit differentiation as A_η: what eq. (9)
+        freezes at x̄ (joint damping makes ∂v̇_φ/∂v large; arm motion moves the pitch equilibrium).
         """
         robot, model = self.robot, self.robot.model
         K = q.shape[0]
@@ -372,6 +391,11 @@ class BatchPitchDynamics(PitchDynamics):
             da_phi = (self._G_nT @ R) / -g_a[:, None]
             dM = self._GT @ R + M_phi[:, :, None] * da_phi[:, None, :]
             dtau_dqa = self.E_pinv @ dM
+        C = None
+        if pitch_coupling:
+            _, z_nu = coupling_coordinates(robot.n_a)
+            Rz = np.concatenate([dq[:, :, self._idx_v_a], dv @ self._G[:, z_nu]], axis=2)
+            C = (self._G_nT @ Rz) / -g_a[:, None]
         return StackedLinearization(
             A=A,
             B=B,
@@ -380,6 +404,7 @@ class BatchPitchDynamics(PitchDynamics):
             Psi_inv=Psi_inv,
             Psi_inv_alpha=Psi_inv_alpha,
             dtau_dqa=dtau_dqa,
+            C=C,
         )
 
     def equilibrium_pitch_fast(self, q: np.ndarray) -> float:

@@ -19,7 +19,7 @@ from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.cost import CondensedCost, lower_sum
 from wipmpc.ismpc.heading import heading_cost
 from wipmpc.ismpc.pitch_cost import pitch_cost
-from wipmpc.ismpc.prediction import HorizonModel
+from wipmpc.ismpc.prediction import CouplingMap, HorizonModel
 from wipmpc.ismpc.qp import QP, SoftRows, solve_with_soft_rows, with_soft_rows
 from wipmpc.ismpc.stability import TerminalPitch, stability_row
 from wipmpc.ismpc.state_limits import LimitRowsBuilder
@@ -203,6 +203,7 @@ class CondensedQPBuilder:
         idx = np.arange(self.N)
         self._diag = (idx, slice(None), idx, slice(None))
         self._nu_lin = np.r_[0, 1, 3:nv]  # (v, ω, v_a) in ν
+        self.coupling = CouplingMap(self.N, cfg.delta_p, n_u - 2) if cfg.pitch_coupling else None
         n = self.N * n_u
         self.torque_configuration = cfg.torque_configuration
         if self.torque_configuration:
@@ -228,21 +229,13 @@ class CondensedQPBuilder:
             mask = np.zeros((N, n_u, N, n_u), dtype=bool)  # T's pattern (see below)
             for i_ in range(N):
                 mask[i_, :, i_, :] = True
-                mask[i_, 2:, :i_, :] = True
+                mask[i_, :, :i_, :] = True
             self._T_index = np.flatnonzero(mask.reshape(-1))  # row-major: CSR's data order
             self._stage_i = np.arange(N)
         if not bounds and self.torque_configuration:
-            # G = [T; −T; C], T's arm rows lower block-triangular (row (i, a) holds stages j ≤ i),
-            # its wheel rows the block Ψ̄_i⁻¹ of (15) alone
-            wheel = np.arange(n_u) < 2
-            rows_nnz = np.concatenate([np.where(wheel, n_u, (i_ + 1) * n_u) for i_ in range(self.N)])
-            cols = np.concatenate(
-                [
-                    np.arange(i_ * n_u, (i_ + 1) * n_u) if wheel[a] else np.arange((i_ + 1) * n_u)
-                    for i_ in range(self.N)
-                    for a in range(n_u)
-                ]
-            )
+            # G = [T; −T; C], T lower block-triangular (row (i, a) holds stages j ≤ i)
+            rows_nnz = np.concatenate([np.full(n_u, (i_ + 1) * n_u) for i_ in range(self.N)])
+            cols = np.concatenate([np.arange((i_ + 1) * n_u) for i_ in range(self.N) for a in range(n_u)])
             C = None if self.limits is None else scipy.sparse.csr_matrix(self.limits.C)
             indices = [cols, cols] + ([] if C is None else [C.indices])
             counts = [rows_nnz, rows_nnz] + ([] if C is None else [np.diff(C.indptr)])
@@ -264,6 +257,13 @@ class CondensedQPBuilder:
             m = 2 * n + (0 if C is None else C.shape[0])
             self._G = scipy.sparse.csr_matrix((np.concatenate(data), np.concatenate(indices), indptr), shape=(m, n))
             self._nnz_torque = n * n_u
+
+    def stability_row(
+        self, model: HorizonModel, q: np.ndarray, nu: np.ndarray, tail: TerminalPitch
+    ) -> tuple[np.ndarray, float]:
+        """Eq. (13) on this builder's pitch model (the paper's, or the coupled one)."""
+        z_affine = None if self.coupling is None else (self.coupling.offset(q, nu), self.coupling.Zu)
+        return stability_row(model, np.array([q[3], nu[2]]), tail, z_affine)
 
     def build(self, s: StageData) -> CondensedProblem:
         """The QP of this step.
@@ -288,7 +288,7 @@ class CondensedQPBuilder:
             g += g_p
         A = b = None
         if cfg.stability_constraint:
-            row, rhs = stability_row(s.model, np.array([q[3], nu[2]]), s.tail)  # eq. (13)
+            row, rhs = self.stability_row(s.model, q, nu, s.tail)  # eq. (13)
             A, b = row[None, :], np.array([rhs])
         Psi_inv, Psi_inv_alpha = s.model.Psi_inv, s.model.Psi_inv_alpha
         T = None
@@ -339,29 +339,29 @@ class CondensedQPBuilder:
     def _torque_configuration_rows(self, s: StageData) -> tuple[np.ndarray, np.ndarray]:
         """The torque rows (15) linearized in the state too: τ_i = T_i U − Ψ̄⁻¹ᾱ_i + offset_i.
 
-        τ_i ≈ Ψ̄_i⁻¹ u_i − Ψ̄_i⁻¹ᾱ_i + D_i (z^{k+i} − z̄^{k+i}), z = (q_a, v, ω, v_a), D_i = ∂τ_a/∂z at
-        stage i for the arm joints' rows (the wheel rows stay (15): on them the term changed nothing
-        measured), with z^{k+i} = Z_i U + z_0^{k+i} affine in U through the held inputs
+        τ_i ≈ Ψ̄_i⁻¹ u_i − Ψ̄_i⁻¹ᾱ_i + D_i (z^{k+i} − z̄^{k+i}), z = (q_a, v, ω, v_a), D_i = ∂τ/∂z at
+        stage i, for every joint: the wheels' rows too, where joint damping makes the torque a
+        stage needs depend on the wheel speed the plan gives it (without them, modelled wheel
+        damping of 2 N·m·s/rad fell on helix), with z^{k+i} = Z_i U + z_0^{k+i} affine in U through the held inputs
         (q_a^{k+i} = q_a^k + i δ v_a^k + δ² Σ_{j<i} (i − j − ½) u_a^{k+j}, ν_lin^{k+i} = ν_lin^k + δ Σ_{j<i} u^{k+j}).
         Returns T (N n_u, N n_u) and offset_i = D_i (z_0^{k+i} − z̄^{k+i}), shape (N, n_u).
         """
         N, n_u = self.N, self.n_u
         n_a = n_u - 2
         m = s.model
-        # the arm rows only (the wheel rows stay (15)); z without the pitch (φ, v_φ): through (9) its
+        # z without the pitch (φ, v_φ): through (9) its
         # open-loop response grows like the unstable mode along the horizon, and those rows made the
         # QP ill-conditioned (DAQP's solution 4e-3 N·m outside them) for 1-2 mm on helix × 1.3
         cols = self._z_cols
-        D = m.dtau_dqa[:, 2:][:, :, cols]  # (N, n_a, nz − 2)
+        D = m.dtau_dqa[:, :, cols]  # (N, n_u, nz − 2)
         z0 = self._z0
         i = self._stage_i
         z0[:, 1 : 1 + n_a] = s.q[None, 4:] + (i * self.cfg.delta_p)[:, None] * s.nu[None, 3:]
         z0[:, 1 + n_a :] = s.nu[None, :]
         zbar = np.concatenate([s.q_bar[:, 3:4], s.q_bar[:, 4:], s.nu_bar], axis=1)
         T = self._Tq
-        T[:, 2:] = (D @ self._Z_cols).reshape(N, n_a, N, n_u)
-        T[i, :2, i, :] = 0.0
+        T[:] = (D @ self._Z_cols).reshape(N, n_u, N, n_u)
         T[i, :, i, :] += m.Psi_inv
         offset = np.zeros((N, n_u))
-        offset[:, 2:] = (D @ (z0 - zbar)[:, cols, None])[:, :, 0]
+        offset[:] = (D @ (z0 - zbar)[:, cols, None])[:, :, 0]
         return T.reshape(N * n_u, N * n_u), offset

@@ -70,6 +70,9 @@ class ISMPCConfig:
             so that the QP sees which postures unload a joint at its torque limit (condensed only).
         posture_margin: μ of :mod:`wipmpc.ismpc.posture`: L_a's preferred posture shifts toward
             postures whose gravity torques (scaled by the load ŵ implies) stay below μ τ_M; 0: off.
+        pitch_coupling: Keep in eq. (9) the first-order effect of the rest of the state,
+            C̄ (z − z̄) with z = (q_a, v, ω, v_a) (:mod:`wipmpc.ismpc.prediction`), which the paper
+            freezes at the auxiliary trajectory (condensed only, without ``W_pitch``).
     """
 
     horizon: int = 25
@@ -97,6 +100,7 @@ class ISMPCConfig:
     latency_steps: int = 0
     torque_configuration: bool = False
     posture_margin: float = 0.0
+    pitch_coupling: bool = False
 
     def __post_init__(self) -> None:
         sd = self.stage_dt
@@ -117,6 +121,8 @@ class ISMPCConfig:
             )
         if self.torque_configuration and self.formulation != "condensed":
             raise ConfigError("ISMPCConfig.torque_configuration", "needs the condensed formulation")
+        if self.pitch_coupling and (self.formulation != "condensed" or self.W_pitch > 0):
+            raise ConfigError("ISMPCConfig.pitch_coupling", "needs the condensed formulation and W_pitch = 0")
         if self.posture_margin and self.formulation != "condensed":
             raise ConfigError("ISMPCConfig.posture_margin", "needs the condensed formulation")
         e = self.estimator
@@ -165,6 +171,7 @@ class ISMPCConfig:
         latency_steps: int = 0,
         torque_configuration: bool = False,
         posture_margin: float = 0.0,
+        pitch_coupling: bool = False,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -198,4 +205,5 @@ class ISMPCConfig:
             latency_steps=latency_steps,
             torque_configuration=bool(torque_configuration),
             posture_margin=float(posture_margin),
+            pitch_coupling=bool(pitch_coupling),
         )

@@ -304,8 +304,8 @@ class ISMPC:
         nu_lin[N] = 0.0
         u_lin[:N] = aux.u
         u_lin[N] = 0.0
-        lin = pitch.linearize_many(q_lin, nu_lin, u_lin, cfg.torque_configuration)
-        model = horizon_model(lin, dt, N)
+        lin = pitch.linearize_many(q_lin, nu_lin, u_lin, cfg.torque_configuration, cfg.pitch_coupling)
+        model = horizon_model(lin, dt, N, aux)
         tail = terminal_pitch_closed_form(pitch, float(q_star[3]), lin.A[N], lin.f_value[N], q_star)
         h, J = self.task.values_and_jacobians(aux.q[1:])
         t1 = time.perf_counter()
@@ -387,7 +387,10 @@ class ISMPC:
         row = rhs = None
         if self.config.stability_constraint:
             model, q, nu, tail = linear
-            row, rhs = stability_row(model, np.array([q[3], nu[2]]), tail)  # eq. (13)
+            if isinstance(self._builder, CondensedQPBuilder):
+                row, rhs = self._builder.stability_row(model, q, nu, tail)  # eq. (13)
+            else:
+                row, rhs = stability_row(model, np.array([q[3], nu[2]]), tail)
         return stability_projection(aux.u, row, rhs, self.config.W_u), np.zeros(n_slack)
 
     def _finish(

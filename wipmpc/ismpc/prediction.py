@@ -3,6 +3,14 @@
 Over each interval [t_{k+i}, t_{k+i+1}) the input is held, so the linear part of eq. (6) is a
 double integrator (exact) and the pitch model (9) is discretized exactly (zero-order hold):
 η_{i+1} = Φ_i η_i + Γ_i (B_i u_i + f̄_i), Φ_i = e^{A_i δ}, Γ_i = ∫_0^δ e^{A_i s} ds.
+
+With ``[mpc] pitch_coupling`` (ours, not the paper's) eq. (9) keeps the first-order effect of the
+rest of the state z = (q_a, v, ω, v_a) too, which the paper freezes at x̄:
+
+    η̇ = Ā_η η + B̄_η u + f̄_η + C̄ (z − z̄),   C̄ = ∂f_η/∂z at (x̄, ū)   (only v̇_φ depends on z),
+
+with z − z̄ taken at the middle of each stage (the mean of its two ends), where z is the double
+integrator's, affine in U (:class:`CouplingMap`).
 """
 
 from __future__ import annotations
@@ -45,6 +53,52 @@ class HorizonModel:
     Psi_inv: np.ndarray  # (N, n_u, n_u)
     Psi_inv_alpha: np.ndarray  # (N, n_u)
     dtau_dqa: np.ndarray | None = None  # (N, n_u, n_a): ∂τ/∂q_a of the torque rows, or None
+    C: np.ndarray | None = None  # (N, n_z): C̄_i = ∂v̇_φ/∂z of the coupled model, or None (the paper's)
+    z_bar: np.ndarray | None = None  # (N, n_z): z̄ at the middle of each stage, with C
+
+
+def coupling_states(q: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """z = (q_a, v, ω, v_a) of a stack of states (rows), shape (K, 2 + 2 n_a)."""
+    return np.concatenate([q[:, 4:], nu[:, :2], nu[:, 3:]], axis=1)
+
+
+class CouplingMap:
+    """The stage-middle z of the double integrator as an affine map of U: z_m = Z0(x^k) + Z_u U.
+
+    With V = (v, ω, v_a) and u = (v̇, ω̇, u_a) in the same order, from the roll-out's exact
+    integration: V_m,i = V_0 + δ Σ_{j<i} u_j + δ/2 u_i and
+    q_a,m,i = q_a,0 + (i + ½) δ v_a,0 + δ² (Σ_{j<i} (i − j) u_a,j + ¼ u_a,i).
+    Z_u depends on N, δ_p and n_a only, so it is built once.
+    """
+
+    def __init__(self, N: int, dt: float, n_a: int) -> None:
+        n_u = 2 + n_a
+        self.N, self.dt, self.n_a = N, float(dt), n_a
+        Zu = np.zeros((N, 2 + 2 * n_a, N, n_u))
+        arm_u = np.arange(2, n_u)
+        for i in range(N):
+            for j in range(i + 1):
+                gain_v = dt * (0.5 if j == i else 1.0)
+                gain_q = dt * dt * (0.25 if j == i else float(i - j))
+                Zu[i, n_a + np.arange(n_u), j, np.arange(n_u)] = gain_v
+                Zu[i, np.arange(n_a), j, arm_u] = gain_q
+        self.Zu = Zu.reshape(N * (2 + 2 * n_a), N * n_u)
+        self._mid = (np.arange(N) + 0.5) * dt
+
+    def offset(self, q0: np.ndarray, nu0: np.ndarray) -> np.ndarray:
+        """Z0: z_m at U = 0 from the current state, shape (N, n_z)."""
+        n_a = self.n_a
+        Z0 = np.empty((self.N, 2 + 2 * n_a))
+        Z0[:, :n_a] = q0[4:] + self._mid[:, None] * nu0[3:]
+        Z0[:, n_a : n_a + 2] = nu0[:2]
+        Z0[:, n_a + 2 :] = nu0[3:]
+        return Z0
+
+
+def stage_middles(q: np.ndarray, nu: np.ndarray, N: int) -> np.ndarray:
+    """z at the middle of stages 0..N−1 of a trajectory of N + 1 samples (the mean of its ends)."""
+    z = coupling_states(q[: N + 1], nu[: N + 1])
+    return 0.5 * (z[:-1] + z[1:])
 
 
 def zoh_discretize(A: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -152,12 +206,18 @@ def _phi1(z: np.ndarray) -> np.ndarray:
     return np.where(zero, 1.0, np.expm1(safe) / safe)
 
 
-def horizon_model(lin: StackedLinearization, dt: float, N: int) -> HorizonModel:
+def horizon_model(lin: StackedLinearization, dt: float, N: int, aux: Trajectory | None = None) -> HorizonModel:
     """Eq. (9) at the auxiliary samples i = 0..N−1, discretized exactly (zero-order hold).
 
-    The paper's piecewise time-invariant model, from the first N stacked linearizations.
+    The paper's piecewise time-invariant model, from the first N stacked linearizations; with
+    ``lin.C`` (``pitch_coupling``) also C̄ and z̄ at the stage middles of the auxiliary trajectory.
     """
     Phi, Gamma = zoh_closed_form(lin.A[:N], dt)
+    C = z_bar = None
+    if lin.C is not None:
+        if aux is None:
+            raise ValueError("the coupled pitch model needs the auxiliary trajectory")
+        C, z_bar = lin.C[:N], stage_middles(aux.q, aux.nu, N)
     return HorizonModel(
         A=lin.A[:N],
         B=lin.B[:N],
@@ -167,6 +227,8 @@ def horizon_model(lin: StackedLinearization, dt: float, N: int) -> HorizonModel:
         Psi_inv=lin.Psi_inv[:N],
         Psi_inv_alpha=lin.Psi_inv_alpha[:N],
         dtau_dqa=None if lin.dtau_dqa is None else lin.dtau_dqa[:N],
+        C=C,
+        z_bar=z_bar,
     )
 
 
@@ -202,8 +264,11 @@ def rollout(q0: np.ndarray, nu0: np.ndarray, U: np.ndarray, model: HorizonModel,
     np.multiply(ds, np.cos(th_mid), out=steps[:, 0])
     np.multiply(ds, np.sin(th_mid), out=steps[:, 1])
     q[1:, :2] = q0[:2] + np.cumsum(steps, axis=0)
-    # pitch, eq. (9) discretized: η_{i+1} = Φ_i η_i + Γ_i (B_i u_i + f̄_i)
-    drive = np.einsum("kij,kj->ki", model.Gamma, np.einsum("kij,kj->ki", model.B, U) + model.f_bar)
+    # pitch, eq. (9) discretized: η_{i+1} = Φ_i η_i + Γ_i (B_i u_i + f̄_i [+ C̄_i (z_m,i − z̄_m,i)])
+    force = np.einsum("kij,kj->ki", model.B, U) + model.f_bar
+    if model.C is not None:
+        force[:, 1] += np.einsum("kj,kj->k", model.C, stage_middles(q, nu, N) - model.z_bar)
+    drive = np.einsum("kij,kj->ki", model.Gamma, force)
     phi = model.Phi.reshape(N, 4).tolist()
     drv = drive.tolist()
     e0, e1 = float(q0[3]), float(nu0[2])

@@ -100,13 +100,20 @@ def terminal_pitch_closed_form(
     )
 
 
-def stability_row(model: HorizonModel, eta0: np.ndarray, tail: TerminalPitch) -> tuple[np.ndarray, float]:
+def stability_row(
+    model: HorizonModel,
+    eta0: np.ndarray,
+    tail: TerminalPitch,
+    z_affine: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, float]:
     """Eq. (13) as a_s·U = b_s over U = (u^k, ..., u^{k+N−1}) stacked.
 
     η^{k+N} = Φ_{N−1}⋯Φ_0 η^k + Σ_i Φ_{N−1}⋯Φ_{i+1} Γ_i (B_i u_i + f̄_i): the backward recursion
     pᵢ = pᵢ₊₁ Φᵢ of wᵀ gives each stage's row in O(N), on Python floats.
 
     Only the second row of B_i is nonzero (u enters η̇ through v̇_φ), so row_i = (pᵢ₊₁Γᵢ)₁ B_i[1].
+    With the coupled model (``model.C``), ``z_affine`` = (Z0, Z_u) of :class:`CouplingMap` gives the
+    stage-middle z = Z0 + Z_u U, and the term C̄_i (z_m,i − z̄_m,i) adds (pᵢ₊₁Γᵢ)₁ C̄_i Z_u,i to the row.
     """
     N = model.B.shape[0]
     phi = model.Phi.reshape(N, 4).tolist()
@@ -120,4 +127,12 @@ def stability_row(model: HorizonModel, eta0: np.ndarray, tail: TerminalPitch) ->
     pG = np.einsum("ki,kij->kj", P, model.Gamma)
     row = np.einsum("kj,kju->ku", pG, model.B)
     const = float(np.einsum("kj,kj->", pG, model.f_bar)) + p0 * float(eta0[0]) + p1 * float(eta0[1])
-    return row.reshape(-1), float(tail.eta_u_target - const)
+    row = row.reshape(-1)
+    if model.C is not None:
+        if z_affine is None:
+            raise ValueError("the coupled pitch model needs z_affine = (Z0, Z_u)")
+        Z0, Zu = z_affine
+        g = pG[:, 1, None] * model.C  # (N, n_z): what a unit of z_m,i − z̄_m,i adds to η_u^{k+N}
+        row = row + g.reshape(-1) @ Zu
+        const += float(np.einsum("kj,kj->", g, Z0 - model.z_bar))
+    return row, float(tail.eta_u_target - const)

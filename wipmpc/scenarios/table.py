@@ -107,8 +107,10 @@ class Table:
         return value
 
     def boolean(self, key: str, default: Any = dataclasses.MISSING) -> Any:
-        """A true/false value."""
+        """A true/false value (or the default, which may be None: "decided later")."""
         value = self.get(key, default)
+        if value is None and default is None:
+            return None
         if not isinstance(value, bool):
             raise self.error(key, f"must be true or false, got {value!r}")
         return value

@@ -53,9 +53,10 @@ class LazyRowsWorkspace(QPBackend):
         self.backend_calls = 0  # calls of the inner backend since construction
         self.solves = 0  # calls of solve() since construction
         self._factor: tuple[np.ndarray | None] | None = None
-        #: Rounds after which a call that still finds violated rows gives up ("round limit"): a
-        #: deterministic bound on the work of one call (the caller falls back, e.g. on the shifted
-        #: plan). Rows only get added, so a QP with r active rows needs at most r + 1 rounds.
+        #: Rounds after which a call that still finds violated rows hands the whole QP to the solver
+        #: once: a deterministic bound on the work of one call (the solver's own iteration limit
+        #: bounds that last solve). Rows only get added, so a QP with r active rows needs at most
+        #: r + 1 rounds; a plan with many active torque rows (joint friction) needs more than 8.
         self.max_rounds = DEFAULT_MAX_ROUNDS
         #: CPU time (``time.thread_time``) after which no further round is started (None: none);
         #: a call stopped by it returns "over budget". Set per step by a controller with a hard
@@ -98,8 +99,12 @@ class LazyRowsWorkspace(QPBackend):
             new = np.setdiff1d(violated, rows, assume_unique=True)
             if new.size == 0:  # feasible, or violating only rows the solver saw (its tolerance)
                 break
-            if self.rounds >= self.max_rounds:
-                return QPResult(None, "round limit")  # the candidate violates rows: not an answer
+            if self.rounds >= self.max_rounds:  # many rows active: the solver sees them all at once
+                self._active.pop(key, None)
+                self.rounds += 1
+                full = qp if not sparse else QP(qp.H, qp.g, dense(qp.G), qp.h, qp.A, qp.b, qp.lb, qp.ub)
+                self.backend_calls += 1
+                return self.inner.solve(full, warm_start)
             if self.deadline_cpu_s is not None and time.thread_time() > self.deadline_cpu_s:
                 return QPResult(None, "over budget")
             rows = np.union1d(rows, new)
