@@ -28,7 +28,14 @@ from wipmpc.simulation import simulate
 
 # controller options: [mpc] keys layered on the scenario (``baseline`` = the paper's IS-MPC)
 OPTIONS: dict[str, dict] = {
-    "baseline": {"reference_speed": 0, "reference_accel": 0, "trust_region": 0, "heading_weight": 0, "stage_dt": 0.02},
+    "baseline": {
+        "reference_speed": 0,
+        "reference_accel": 0,
+        "trust_region": 0,
+        "heading_weight": 0,
+        "stage_dt": 0.02,
+        "K": 1.0,
+    },
     "ref-limits": {"trust_region": 0, "heading_weight": 0},
     "trust-fixed": {
         "reference_speed": 0,
@@ -72,6 +79,7 @@ def cases(quick: bool) -> list[Case]:
                 )
             )
     sines = [(1.0, 0.2, 2.0), (1.2, 0.3, 3.0), (1.2, 0.2, 2.0), (1.0, 0.3, 2.0), (0.8, 0.3, 1.6), (0.8, 0.3, 1.5)]
+    sines += [(1.2, 0.1, 1.38), (0.6, 0.3, 1.19)]  # the corners of the range at 3 m/s²: fastest, tightest
     sines = sines if not quick else [(1.2, 0.3, 3.0)]
     for v, A, lam in sines:
         acc = A * (2 * math.pi * v / lam) ** 2

@@ -154,7 +154,7 @@ for key, value in (
     old = f"{key} = 1.0" if key in ("W_p", "W_v") else W_R
     scenario(f"{key} {value}", key, old, f"{key} = {value}" if key in ("W_p", "W_v") else f"{W_R}\n{key} = {value}")
 for value in ("0.0", "1e9", "[1.0, 2.0, 3.0]", "-1.0"):
-    scenario(f"K {value}", "K", "K = 1.0", f"K = {value}")
+    scenario(f"K {value}", "K", "K = 2.0", f"K = {value}")
 SOLVER = 'solver = "daqp"'
 scenario("solver gurobi", "[mpc] solver", SOLVER, 'solver = "gurobi"')
 scenario("solver number", "[mpc] solver", SOLVER, "solver = 3")

@@ -77,8 +77,9 @@ def test_moderate_push_changes_the_trajectory_and_is_survived(baselines, plant):
     np.testing.assert_array_equal(result.log.q[before], baseline.log.q[before])  # nothing before the push
     after = baseline.log.t > PUSH_AT + 0.3
     assert np.max(np.abs(result.log.q[after] - baseline.log.q[after])) > 5e-3
-    # a forward push drives the robot forward of where it would be
-    assert result.log.q[after, 0].mean() > baseline.log.q[after, 0].mean()
+    # a forward push drives the robot forward of where it would be (until the tracking brings it back)
+    during = (baseline.log.t > PUSH_AT) & (baseline.log.t <= PUSH_AT + 0.5)
+    assert result.log.q[during, 0].mean() > baseline.log.q[during, 0].mean()
     entry = result.disturbances["pushes"][0]
     assert entry["impulse_ns"] == push.force_n * push.duration_s
     assert entry["applied_impulse_ns"] == pytest.approx(3.0, abs=1e-9)

@@ -139,8 +139,9 @@ def test_diffuse_prior_catches_an_offset_present_from_the_start():
 
 def test_a_known_velocity_noise_keeps_the_estimate_from_feeding_it_back():
     """helix with the default sensor noise on the paper's grid (δ_p = δ, nominal 6.1 mm): off-track with
-    R = 1, within nominal + 10 mm with R from σ_ν. (On the files' grid, δ_p = 0.036 s, both are within 4 mm.)"""
-    base = load_scenario("helix").with_overrides(mpc={"stage_dt": 0.02})
+    R = 1, within nominal + 10 mm with R from σ_ν, at the paper's K = I. (On the files' grid, δ_p = 0.036 s,
+    and K = 2 I, both are within 4 mm.)"""
+    base = load_scenario("helix").with_overrides(mpc={"stage_dt": 0.02, "K": 1.0})
     told = dataclasses.replace(base, estimator=dataclasses.replace(base.estimator, velocity_noise=0.01))
     rms = {}
     for key, scenario in (("untold", base), ("told", told)):

@@ -155,6 +155,7 @@ def test_paper_controller_alternates_on_the_same_setpoint():
     # the paper's controller on the paper's grid (δ_p = δ): on the files' coarser grid the unbounded
     # velocity reference (16) cycles even with the heading linearization (docs/LARGE_MOTIONS.md)
     paper = {"reference_speed": 0, "reference_accel": 0, "trust_region": 0, "heading_weight": 0, "stage_dt": 0.02}
+    paper["K"] = 1.0  # K = I, the paper's (16)
     problem = _far_setpoint(45.0, 3.0, heading_linearization=False, **paper)
     log = simulate(problem, duration_s=4.0).log
     assert alternating_share(log.tau_commanded) > 0.3

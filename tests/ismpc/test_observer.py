@@ -130,17 +130,19 @@ def test_estimate_converges_to_a_constant_disturbance_without_noise(robot):
     assert np.max(np.abs(nus[50:] - truth[50:])) < 1e-3
 
 
-def _rms(name: str, duration: float, **overrides) -> tuple[float, bool]:
-    run = run_scenario(load_scenario(name), duration=duration, **overrides)
+def _rms(name: str, duration: float, mpc: dict | None = None, **overrides) -> tuple[float, bool]:
+    run = run_scenario(load_scenario(name).with_overrides(mpc=mpc or {}), duration=duration, **overrides)
     s = run.summary.to_dict()
     return s["tracking_error_m"]["rms_after_transient"], s["criterion"]["met"]
 
 
 def test_hand_circle_with_sensor_noise_meets_its_criterion_with_the_observer():
-    """hand-circle, default sensor noise, on the paper's grid (δ_p = δ): the observer tracks within the
-    criterion, the residual filter does not. (On the files' grid, δ_p = 0.036 s, both do: 12.0 / 13.0 mm.)"""
-    with_observer, met = _rms("hand-circle", 10.0, noise=1.0, observer=True, stage_dt=0.02)
-    without, met_without = _rms("hand-circle", 10.0, noise=1.0, observer=False, stage_dt=0.02)
+    """hand-circle, default sensor noise, on the paper's grid (δ_p = δ) and gain (K = I): the observer tracks
+    within the criterion, the residual filter does not. (On the files' grid, δ_p = 0.036 s, both do: 12.0 /
+    13.0 mm; at K = 2 I on the paper's grid both do too.)"""
+    paper = {"stage_dt": 0.02, "K": 1.0}
+    with_observer, met = _rms("hand-circle", 10.0, paper, noise=1.0, observer=True)
+    without, met_without = _rms("hand-circle", 10.0, paper, noise=1.0, observer=False)
     assert met and not met_without
     assert with_observer < 0.7 * without  # measured over 10 s: 21 vs 42 mm
 

@@ -50,8 +50,8 @@ def test_joint_limit_holds_in_the_plant_when_the_target_is_beyond_reach(arm_limi
     upper, lower = problem.robot.q_a_upper, problem.robot.q_a_lower
     assert np.max(q_a - upper) <= POSITION_TOLERANCE
     assert np.max(lower - q_a) <= POSITION_TOLERANCE
-    # ... and the limit is what stops it: the shoulder sits at it for the last 0.6 s.
-    last = result.log.t >= 3.4
+    # ... and the limit is what stops it: the shoulder sits at it for the last 0.5 s.
+    last = result.log.t >= 3.5
     assert np.all(q_a[last, SHOULDER] >= upper[SHOULDER] - 0.02)
     assert np.all(np.abs(result.log.tau_commanded) <= problem.robot.tau_limit + 1e-6)
 

@@ -53,7 +53,7 @@ def test_scenario_uses_the_paper_constants(name: str) -> None:
     problem = build_problem(load_scenario(name))
     cfg = problem.config
     assert cfg.horizon == 25 and cfg.dt == pytest.approx(0.02)  # T_c = 0.5 s, δ = 0.02 s
-    np.testing.assert_allclose(cfg.K, 1.0)
+    np.testing.assert_allclose(cfg.K, 2.0)  # ours: K = 2 I (the paper: I; docs/LARGE_MOTIONS.md)
     W_r, W_u, W_p, W_v = PAPER_WEIGHTS[problem.task.kind]
     np.testing.assert_allclose(cfg.W_r, W_r)
     np.testing.assert_allclose(cfg.W_u, W_u)
