@@ -28,7 +28,14 @@ from wipmpc.simulation import simulate
 
 # controller options: [mpc] keys layered on the scenario (``baseline`` = the paper's IS-MPC)
 OPTIONS: dict[str, dict] = {
-    "baseline": {"reference_speed": 0, "reference_accel": 0, "trust_region": 0, "heading_weight": 0, "stage_dt": 0.02},
+    "baseline": {
+        "reference_speed": 0,
+        "reference_accel": 0,
+        "trust_region": 0,
+        "heading_weight": 0,
+        "stage_dt": 0.02,
+        "K": 1.0,
+    },
     "ref-limits": {"trust_region": 0, "heading_weight": 0},
     "trust-fixed": {
         "reference_speed": 0,
