@@ -99,14 +99,14 @@ class LazyRowsWorkspace(QPBackend):
             new = np.setdiff1d(violated, rows, assume_unique=True)
             if new.size == 0:  # feasible, or violating only rows the solver saw (its tolerance)
                 break
+            if self.deadline_cpu_s is not None and time.thread_time() > self.deadline_cpu_s:
+                return QPResult(None, "over budget")
             if self.rounds >= self.max_rounds:  # many rows active: the solver sees them all at once
                 self._active.pop(key, None)
                 self.rounds += 1
                 full = qp if not sparse else QP(qp.H, qp.g, dense(qp.G), qp.h, qp.A, qp.b, qp.lb, qp.ub)
                 self.backend_calls += 1
                 return self.inner.solve(full, warm_start)
-            if self.deadline_cpu_s is not None and time.thread_time() > self.deadline_cpu_s:
-                return QPResult(None, "over budget")
             rows = np.union1d(rows, new)
         z = np.zeros(m)
         if result.z is not None:
