@@ -124,7 +124,12 @@ class _Recording(QPBackend):
 
 @pytest.fixture(scope="module")
 def nav():
-    return build_problem(load_scenario("navigation-sine"))
+    import dataclasses
+
+    from conftest import paper_rows
+
+    problem = build_problem(load_scenario("navigation-sine"))
+    return dataclasses.replace(problem, config=paper_rows(problem.config))  # native bounds need the paper's rows
 
 
 def _run(nav, capabilities: Capabilities, steps: int = 8):

@@ -195,8 +195,8 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         step_budget=step_budget(mpc),
         estimator=scenario.estimator,
         latency_steps=mpc.latency_steps,
-        torque_configuration=state_aware(mpc.torque_configuration, robot, scenario),
-        posture_margin=mpc.posture_margin,
+        torque_configuration=torque_rows_in_state(mpc),
+        posture_margin=posture_margin(mpc),
         pitch_coupling=state_aware(mpc.pitch_coupling, robot, scenario),
     )
     start = initial_state(robot, scenario)
@@ -206,15 +206,39 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     return Problem(scenario, robot, task, reference, config, start)
 
 
+#: μ of :mod:`wipmpc.ismpc.posture` for a scenario that does not set ``[mpc] posture_margin``.
+DEFAULT_POSTURE_MARGIN = 0.7
+
+
+def torque_rows_in_state(mpc: MPCSpec) -> bool:
+    """``[mpc] torque_configuration`` as set; unset, on wherever it applies (the condensed QP).
+
+    The rows (15) linearized in the state let the QP see which postures and wheel speeds unload a
+    joint at its limit: in the 200-run MuJoCo campaign, with ``posture_margin``, helix passes 63 of
+    its 67 runs instead of 38 (docs/ROBUSTNESS.md); with joint friction in the model it is what
+    keeps the robot up. Nominal figures are unchanged; it costs a few tenths of a millisecond a step.
+    """
+    if mpc.torque_configuration is not None:
+        return bool(mpc.torque_configuration)
+    return mpc.formulation == "condensed"
+
+
+def posture_margin(mpc: MPCSpec) -> float:
+    """``[mpc] posture_margin`` as set; unset, :data:`DEFAULT_POSTURE_MARGIN` on the condensed QP."""
+    if mpc.posture_margin is not None:
+        return float(mpc.posture_margin)
+    return DEFAULT_POSTURE_MARGIN if mpc.formulation == "condensed" else 0.0
+
+
 def state_aware(setting: bool | None, robot: Robot, scenario: Scenario) -> bool:
-    """``torque_configuration`` / ``pitch_coupling`` as set; unset, on when the model has joint friction.
+    """``pitch_coupling`` as set; unset, on when the model has joint friction.
 
     That is the URDF's ``<dynamics>`` with ``model_joint_friction = true``, or the estimator's
     friction correction (``[estimator] friction``, by default on when the joint map does not model
     the URDF's friction), which puts an estimated friction in the model. Joint damping makes
-    the torque a stage needs (15) and the pitch acceleration (9) depend on the
-    velocities the plan gives the joints, which the paper's model freezes at the auxiliary trajectory:
-    with 2 N·m·s/rad on the wheels, helix falls without both (docs/ROBUSTNESS.md).
+    the pitch acceleration (9) depend on the velocities the plan gives the joints, which the
+    paper's model freezes at the auxiliary trajectory: with 2 N·m·s/rad on the wheels, helix is
+    38 mm off without it and 19.7 mm with it (the torque rows in the state: docs/ROBUSTNESS.md).
     """
     if setting is not None:
         return bool(setting)

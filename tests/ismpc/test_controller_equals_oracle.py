@@ -13,7 +13,7 @@ import dataclasses
 import numpy as np
 import pytest
 import scipy.linalg
-from conftest import random_state
+from conftest import paper_rows, random_state
 from oracles import lockstep, task_cost
 from oracles import rollout as rollout_per_stage
 from oracles import stability_row as stability_row_per_stage
@@ -202,8 +202,8 @@ def test_sparse_formulation_equals_condensed(problem):
     """The non-condensed QP has the same minimizer (PIQP is an interior-point solver: its tolerance)."""
     if "piqp" not in available_solvers():
         pytest.skip("piqp not installed")
-    ref_cfg = dataclasses.replace(problem.config, solver="quadprog")
-    sparse_cfg = dataclasses.replace(problem.config, formulation="sparse", solver="piqp")
+    ref_cfg = dataclasses.replace(paper_rows(problem.config), solver="quadprog")  # what the sparse QP builds
+    sparse_cfg = dataclasses.replace(paper_rows(problem.config), formulation="sparse", solver="piqp")
     plans = lockstep(problem, {"reference": ref_cfg, "sparse": sparse_cfg}, steps=30)
     for ref, sp in zip(plans["reference"], plans["sparse"]):
         assert ref.qp_ok and sp.qp_ok
@@ -218,7 +218,7 @@ def test_binding_state_limits_same_on_every_path():
     scenario = load_scenario("navigation-sine")
     problem = build_problem(scenario)
     limits = dataclasses.replace(problem.config.state_limits, v_max=0.2, slack_linear=1.0)
-    base = dataclasses.replace(problem.config, state_limits=limits)
+    base = paper_rows(dataclasses.replace(problem.config, state_limits=limits))
     problem = dataclasses.replace(problem, config=base)
     configs = _every_path(base)
     plans = lockstep(problem, configs, steps=60)
@@ -238,7 +238,7 @@ def test_default_config_is_condensed_with_constraint_generation(problem):
 
 def test_block_diagonal_change_of_variables(problem):
     """w = Ψ̄⁻¹u: the w-QP is DᵀHD, Dᵀg, A D with D = diag(Ψ̄_i), and torque rows become bounds."""
-    cfg = dataclasses.replace(problem.config, solver="daqp", lazy_rows=False)
+    cfg = dataclasses.replace(paper_rows(problem.config), solver="daqp", lazy_rows=False)  # w needs (15) as bounds
     ctrl = ISMPC(problem.robot, problem.task, problem.reference, cfg)
     plant = ReducedModelPlant(problem.robot)
     plant.reset(problem.initial_state)
@@ -277,7 +277,7 @@ def test_sparse_formulation_closed_loop(name, bound):
 
 def test_pitch_regulation_cost_on_every_path(problem):
     """The optional W_pitch term (the horizon study's baseline) is in the fast and sparse QPs too."""
-    base = dataclasses.replace(problem.config, W_pitch=2.0)
+    base = dataclasses.replace(paper_rows(problem.config), W_pitch=2.0)
     problem = dataclasses.replace(problem, config=base)
     configs = _every_path(base)
     plans = lockstep(problem, configs, steps=20)

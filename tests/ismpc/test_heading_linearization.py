@@ -12,6 +12,7 @@ import tomllib
 
 import numpy as np
 import pytest
+from conftest import paper_rows
 from oracles import lockstep
 
 from wipmpc.chatter import alternating_share
@@ -51,7 +52,7 @@ def test_every_formulation_builds_the_same_qp_with_and_without_the_term(on):
     raw = tomllib.loads(path.read_text())
     raw["reference"] = {"type": "sine", "speed": 1.2, "amplitude": 0.2, "wavelength": 2.0, "start": [0.1, 0.0]}
     problem = build_problem(scenario_from_dict(raw, path))
-    base = dataclasses.replace(problem.config, heading_linearization=on)
+    base = dataclasses.replace(paper_rows(problem.config), heading_linearization=on)
     configs = {
         "reference": dataclasses.replace(base, solver="quadprog"),
         "fast": base,

@@ -9,6 +9,7 @@ import tomllib
 
 import numpy as np
 import pytest
+from conftest import paper_rows
 from oracles import ReferenceISMPC
 
 from wipmpc.chatter import alternating_share
@@ -177,7 +178,7 @@ def test_hand_target_behind_reached():
 
 def test_paths_agree_with_trust_region_and_heading_active():
     problem = _far_setpoint(150.0, 3.0, trust_region_adaptive=False, trust_region=1.0)
-    base = problem.config
+    base = paper_rows(problem.config)
     configs = {"fast": base, "reference": dataclasses.replace(base, solver="quadprog")}
     if "piqp" in available_solvers():
         configs["sparse"] = dataclasses.replace(base, formulation="sparse", solver="piqp")

@@ -147,27 +147,26 @@ def test_modelled_wheel_damping_balances_with_the_state_aware_model(tmp_path):
 
 
 def test_state_aware_default_follows_the_friction_in_the_model(tmp_path):
-    """On when the model carries friction: the URDF's (modelled), or the estimator's correction of an
-    unmodelled URDF friction; off without friction, with the estimator off, or when set in the file."""
+    """pitch_coupling is on when the model carries friction: the URDF's (modelled), or the estimator's
+    correction of an unmodelled URDF friction; off without friction, with the estimator off, or when
+    set in the file."""
     base = load_scenario("helix")
 
     def flags(robot_file=None, **mpc):
         scenario = base if robot_file is None else dataclasses.replace(base, robot=str(robot_file))
-        cfg = build_problem(scenario.with_overrides(mpc=mpc)).config
-        return cfg.torque_configuration, cfg.pitch_coupling
+        return build_problem(scenario.with_overrides(mpc=mpc)).config.pitch_coupling
 
     modelled = _damped_robot_file(tmp_path / "m")
     values = {j: (1.0, 0.5) for j in WHEELS}
     unmodelled = write_with_joint_dynamics(
         DATA_DIR / "alter_ego.toml", tmp_path / "u", values, model_joint_friction=False
     )
-    assert flags() == (False, False)
-    assert flags(modelled) == (True, True)
-    assert flags(unmodelled) == (True, True)  # the estimator's friction correction is in the model
-    assert flags(modelled, torque_configuration=False, pitch_coupling=False) == (False, False)
+    assert not flags()
+    assert flags(modelled)
+    assert flags(unmodelled)  # the estimator's friction correction is in the model
+    assert not flags(modelled, pitch_coupling=False)
     no_estimator = dataclasses.replace(base, robot=str(unmodelled))
     no_estimator = dataclasses.replace(
         no_estimator, estimator=dataclasses.replace(no_estimator.estimator, enabled=False)
     )
-    cfg = build_problem(no_estimator).config
-    assert (cfg.torque_configuration, cfg.pitch_coupling) == (False, False)
+    assert not build_problem(no_estimator).config.pitch_coupling

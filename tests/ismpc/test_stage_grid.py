@@ -12,6 +12,7 @@ import tomllib
 
 import numpy as np
 import pytest
+from conftest import paper_rows
 from oracles import lockstep
 
 from wipmpc.errors import ConfigError
@@ -69,7 +70,7 @@ def test_every_formulation_builds_the_same_qp_on_a_coarse_grid():
     raw["reference"] = {"type": "sine", "speed": 1.2, "amplitude": 0.2, "wavelength": 2.0, "start": [0.1, 0.0]}
     raw["mpc"]["stage_dt"] = 0.036
     problem = build_problem(scenario_from_dict(raw, path))
-    base = problem.config
+    base = paper_rows(problem.config)
     assert base.delta_p == pytest.approx(0.036) and base.dt == pytest.approx(0.02)
     configs = {
         "reference": dataclasses.replace(base, solver="quadprog"),

@@ -1,4 +1,4 @@
-"""The torque rows (15) linearized in the state (``torque_configuration``, opt-in)."""
+"""The torque rows (15) linearized in the state (``torque_configuration``, on by default in a scenario)."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import numpy as np
 
 from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics
 from wipmpc.dynamics.reduced_model import RobotState
+from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.controller import ISMPC
 from wipmpc.ismpc.prediction import auxiliary_trajectory
 from wipmpc.problem import build_problem
@@ -77,9 +78,13 @@ def test_torque_rows_follow_the_predicted_state():
     np.testing.assert_allclose(tau_qp[0], tau_frozen[0], atol=1e-9)
 
 
-def test_default_is_off():
-    problem = build_problem(load_scenario("helix"))
-    assert not problem.config.torque_configuration
+def test_on_by_default_in_a_scenario_off_in_the_library():
+    """build_problem's robust default (the condensed QP); ISMPCConfig alone is the paper's (15)."""
+    assert build_problem(load_scenario("helix")).config.torque_configuration
+    assert not build_problem(
+        load_scenario("helix").with_overrides(mpc={"formulation": "sparse", "solver": "piqp"})
+    ).config.torque_configuration
+    assert not ISMPCConfig().torque_configuration
 
 
 def test_controller_equals_the_oracle_with_both_options_on_a_heavier_plant():
