@@ -35,6 +35,7 @@ OPTIONS: dict[str, dict] = {
         "heading_weight": 0,
         "stage_dt": 0.02,
         "K": 1.0,
+        "reference_feedforward": False,
     },
     "ref-limits": {"trust_region": 0, "heading_weight": 0},
     "trust-fixed": {
@@ -48,6 +49,7 @@ OPTIONS: dict[str, dict] = {
     "limits+adapt": {"heading_weight": 0},
     "trust-adapt": {"reference_speed": 0, "reference_accel": 0, "heading_weight": 0},
     "paper-grid": {"stage_dt": 0.02},  # the defaults on the paper's grid, δ_p = δ (T_c = 0.5 s at N = 25)
+    "no-feedforward": {"reference_feedforward": False},  # L_u about zero, the paper's (wipmpc.ismpc.feedforward)
     "default": {},
 }
 
@@ -80,6 +82,8 @@ def cases(quick: bool) -> list[Case]:
             )
     sines = [(1.0, 0.2, 2.0), (1.2, 0.3, 3.0), (1.2, 0.2, 2.0), (1.0, 0.3, 2.0), (0.8, 0.3, 1.6), (0.8, 0.3, 1.5)]
     sines += [(1.2, 0.1, 1.38), (0.6, 0.3, 1.19)]  # the corners of the range at 3 m/s²: fastest, tightest
+    # slow and tight at 3 m/s²: crests of 3-7 cm path radius with P 0.2 m ahead of the axle (ω̇ ≈ 12 rad/s²)
+    sines += [(0.3, 0.3, 0.596), (0.45, 0.3, 0.894), (0.3, 0.1, 0.344), (0.6, 0.1, 0.688)]
     sines = sines if not quick else [(1.2, 0.3, 3.0)]
     for v, A, lam in sines:
         acc = A * (2 * math.pi * v / lam) ** 2

@@ -219,6 +219,20 @@ def task_cost(
     return A.T @ Aw, -Aw.T @ b.reshape(-1)
 
 
+def reference_inputs(task, q_bar: np.ndarray, r_d_dot: np.ndarray, cfg: ISMPCConfig) -> np.ndarray:
+    """u_r^{k+i}, i = 0..N−1 (``reference_feedforward``), sample by sample.
+
+    ν_b^{k+i} solves J_b(q̄^{k+i}) ν_b = ṙ_d^{k+i} (J_b the (v, ω) columns of J, square for a ground
+    task); u_r^{k+i} = ((ν_b^{k+i+1} − ν_b^{k+i}) / δ, 0 for the arms).
+    """
+    N = q_bar.shape[0] - 1
+    nu_b = [np.linalg.solve(task.value_and_jacobian(q_bar[i])[1][:, :2], r_d_dot[i]) for i in range(N + 1)]
+    u = np.zeros((N, cfg.W_u.size))
+    for i in range(N):
+        u[i, :2] = (nu_b[i + 1] - nu_b[i]) / cfg.delta_p
+    return u
+
+
 class ReferenceISMPC(ISMPC):
     """The controller with every step's QP assembled from scratch from the functions above.
 
@@ -271,6 +285,10 @@ class ReferenceISMPC(ISMPC):
             row, rhs = stability_row(model, np.array([q[3], nu[2]]), tail)  # eq. (13)
             A, b = row[None, :], np.array([rhs])
         H, g = input_cost(N, cfg) + H_r + H_a, g_r + g_a
+        if cfg.reference_feedforward:  # L_u = Σ ‖u − u_r‖²_{W_u}: the gradient's −W_u u_r
+            t_all = t + dt * np.arange(0, N + 1)
+            u_r = reference_inputs(self.task, aux.q, self.reference.evaluate(t_all)[1], cfg)
+            g = g - np.tile(cfg.W_u, N) * u_r.reshape(-1)
         add_trust_region(H, g, aux.u, cfg.W_u, self._trust.rho)
         if heading is not None:
             H_t, g_t = heading_cost(float(nu[1]), heading[0], heading[1], N, robot.n_u, dt)

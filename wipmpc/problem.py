@@ -11,6 +11,8 @@ from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.budget import DEFAULT_SOLVER_ITERATIONS, StepBudget
 from wipmpc.ismpc.config import ISMPCConfig
+from wipmpc.ismpc.feedforward import FEEDFORWARD_GROUND_ONLY
+from wipmpc.ismpc.feedforward import applies as feedforward_applies
 from wipmpc.ismpc.heading import HeadingSettings
 from wipmpc.ismpc.state_limits import StateLimits
 from wipmpc.ismpc.task_reference import ReferenceLimits, default_reference_limits
@@ -198,12 +200,27 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         torque_configuration=state_aware(mpc.torque_configuration, robot, scenario),
         posture_margin=mpc.posture_margin,
         pitch_coupling=state_aware(mpc.pitch_coupling, robot, scenario),
+        reference_feedforward=reference_feedforward(task, scenario),
     )
     start = initial_state(robot, scenario)
     checks.check_initial_pitch(scenario, float(start.q[3]))
     limits = config.state_limits or measured_limits(robot, scenario)
     checks.check_posture(scenario, robot.actuated_names, start.q[4:], limits.q_a_lower, limits.q_a_upper)
     return Problem(scenario, robot, task, reference, config, start)
+
+
+def reference_feedforward(task: Task, scenario: Scenario) -> bool:
+    """``[mpc] reference_feedforward`` as set; unset, on for a ground task (:mod:`wipmpc.ismpc.feedforward`).
+
+    Raises:
+        ConfigError: Set true for a task it is not defined for (a hand task).
+    """
+    setting = scenario.mpc.reference_feedforward
+    if setting is None:
+        return feedforward_applies(task.dim)
+    if setting and not feedforward_applies(task.dim):
+        raise ConfigError(f"{scenario.source}: [mpc] reference_feedforward", FEEDFORWARD_GROUND_ONLY.format(m=task.dim))
+    return bool(setting)
 
 
 def state_aware(setting: bool | None, robot: Robot, scenario: Scenario) -> bool:

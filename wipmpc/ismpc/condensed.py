@@ -17,6 +17,7 @@ import scipy.sparse
 
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.cost import CondensedCost, lower_sum
+from wipmpc.ismpc.feedforward import add_reference_inputs
 from wipmpc.ismpc.heading import heading_cost
 from wipmpc.ismpc.pitch_cost import pitch_cost
 from wipmpc.ismpc.prediction import CouplingMap, HorizonModel
@@ -47,6 +48,8 @@ class StageData:
             rows in the state (``torque_configuration``), or None.
         J_theta: ∂(J ν̄)/∂θ at (q̄^{k+i}, ν̄^{k+i}), shape (N, m), with ``theta_bar`` = θ̄^{k+i}: the
             heading part of the linearized task velocity (``heading_linearization``), or None.
+        u_ref: u_r^{k+i}, i = 0..N−1, the inputs the reference needs, about which L_u is measured
+            (``reference_feedforward``, :mod:`wipmpc.ismpc.feedforward`), or None (about zero).
     """
 
     model: HorizonModel
@@ -66,6 +69,7 @@ class StageData:
     q_bar: np.ndarray | None = None
     q_a_preferred: np.ndarray | None = None
     nu_bar: np.ndarray | None = None
+    u_ref: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -278,6 +282,7 @@ class CondensedQPBuilder:
             s.J, s.h, s.v_phi_bar, s.r_d, s.r_d_dot, nu[self._nu_lin], q[4:], nu[3:], heading_lin, s.q_a_preferred
         )
         add_trust_region(H, g, s.u_bar, cfg.W_u, s.rho)
+        add_reference_inputs(g, s.u_ref, cfg.W_u)  # L_u about u_r (reference_feedforward)
         if s.heading is not None:
             H_t, g_t = heading_cost(float(nu[1]), s.heading[0], s.heading[1], N, n_u, cfg.delta_p)
             H += H_t

@@ -73,6 +73,9 @@ class ISMPCConfig:
         pitch_coupling: Keep in eq. (9) the first-order effect of the rest of the state,
             C̄ (z − z̄) with z = (q_a, v, ω, v_a) (:mod:`wipmpc.ismpc.prediction`), which the paper
             freezes at the auxiliary trajectory (condensed only, without ``W_pitch``).
+        reference_feedforward: Measure L_u from the inputs the reference needs, Σ ‖u − u_r‖²_{W_u},
+            instead of from zero (:mod:`wipmpc.ismpc.feedforward`): u_r are the differences of the
+            least-W_u velocities that give ṙ_d at the auxiliary samples. Off: the paper's L_u.
     """
 
     horizon: int = 25
@@ -101,6 +104,7 @@ class ISMPCConfig:
     torque_configuration: bool = False
     posture_margin: float = 0.0
     pitch_coupling: bool = False
+    reference_feedforward: bool = False
 
     def __post_init__(self) -> None:
         sd = self.stage_dt
@@ -172,6 +176,7 @@ class ISMPCConfig:
         torque_configuration: bool = False,
         posture_margin: float = 0.0,
         pitch_coupling: bool = False,
+        reference_feedforward: bool = False,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -206,4 +211,5 @@ class ISMPCConfig:
             torque_configuration=bool(torque_configuration),
             posture_margin=float(posture_margin),
             pitch_coupling=bool(pitch_coupling),
+            reference_feedforward=bool(reference_feedforward),
         )

@@ -32,6 +32,8 @@ from wipmpc.ismpc.condensed import CondensedQPBuilder, StageData
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.cost import heading_jacobian
 from wipmpc.ismpc.estimator import make_estimator
+from wipmpc.ismpc.feedforward import FEEDFORWARD_GROUND_ONLY, reference_inputs
+from wipmpc.ismpc.feedforward import applies as feedforward_applies
 from wipmpc.ismpc.heading import heading_of_step
 from wipmpc.ismpc.latency import LatencyCompensation
 from wipmpc.ismpc.posture import PostureMargin, TorqueMarginPosture
@@ -136,6 +138,8 @@ class ISMPC:
         self, robot: Robot, task: Task, reference: Reference, config: ISMPCConfig, workspace: QPBackend | None = None
     ) -> None:
         check_solver(config.solver)
+        if config.reference_feedforward and not feedforward_applies(task.dim):
+            raise ConfigError("ISMPCConfig.reference_feedforward", FEEDFORWARD_GROUND_ONLY.format(m=task.dim))
         d = config.latency_steps
         estimator_config = config.estimator
         if d and estimator_config is not None:  # the residual pairs the delayed states with τ_{k−1−d}
@@ -307,10 +311,15 @@ class ISMPC:
         lin = pitch.linearize_many(q_lin, nu_lin, u_lin, cfg.torque_configuration, cfg.pitch_coupling)
         model = horizon_model(lin, dt, N, aux)
         tail = terminal_pitch_closed_form(pitch, float(q_star[3]), lin.A[N], lin.f_value[N], q_star)
-        h, J = self.task.values_and_jacobians(aux.q[1:])
+        feedforward = cfg.reference_feedforward
+        h, J = self.task.values_and_jacobians(aux.q if feedforward else aux.q[1:])
         t1 = time.perf_counter()
 
-        r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(1, N + 1))
+        r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(0 if feedforward else 1, N + 1))
+        u_ref = None
+        if feedforward:  # L_u about the inputs the reference needs, from the samples i = 0..N
+            u_ref = reference_inputs(J[:, :, :2], r_d_dot, dt, robot.n_u)
+            h, J, r_d, r_d_dot = h[1:], J[1:], r_d[1:], r_d_dot[1:]
         target = r_d[-1]  # r_d(t_k + N δ_p) (the shaping below returns new arrays, this one stays)
         heading = heading_of_step(q, aux, r_d, h, cfg)
         r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu, heading)
@@ -338,6 +347,7 @@ class ISMPC:
                 q_bar=aux.q[:N] if cfg.torque_configuration else None,
                 nu_bar=aux.nu[:N] if cfg.torque_configuration else None,
                 q_a_preferred=q_pref,
+                u_ref=u_ref,
             )
         )
         t2 = time.perf_counter()

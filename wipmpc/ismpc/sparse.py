@@ -16,7 +16,8 @@ held over each interval (as in :mod:`cost` and :mod:`prediction`):
     θ_{i+1} = θ_i + δ ω_i + δ²/2 ω̇_i,
     η_{i+1} = Φ_i η_i + Γ_i (B_i u_i + f̄_i)                                          (9)
 
-Cost (the same L_r + L_u + L_a as the condensed QP, ½ of it as objective): ‖Ψ̄_i w_i‖²_{W_u},
+Cost (the same L_r + L_u + L_a as the condensed QP, ½ of it as objective): ‖Ψ̄_i w_i [− u_r,i]‖²_{W_u}
+(the bracket with ``reference_feedforward``),
 ‖J_lin ν_lin_i [+ j_i θ_i] − (ṙ_r − J_φ v̄_φ [+ j_i θ̄_i])‖²_{W_r} (i = 1..N; the bracketed heading
 part with ``heading_linearization``), ‖q_a_i − q_pref‖²_{W_p} + ‖v_a_i‖²_{W_v}
 (i = 1..N−1), and the optional ‖η_i − η*‖²_{W_pitch} (i = 1..N) of :mod:`pitch_cost`.
@@ -301,6 +302,9 @@ class SparseQPBuilder:
         if s.rho > 0 and s.u_bar is not None:  # trust region ρ ‖Ψ w − ū‖²_{W_u} (:mod:`trust_region`)
             values["c_w"] = -s.rho * np.einsum("kji,kj->ki", Psi, W_u * s.u_bar)
             values["P_ww"] *= 1.0 + s.rho
+        if s.u_ref is not None:  # L_u about u_r, ‖Ψ w − u_r‖²_{W_u} (``reference_feedforward``, :mod:`feedforward`)
+            c_ref = -np.einsum("kji,kj->ki", Psi, W_u * s.u_ref)
+            values["c_w"] = values["c_w"] + c_ref if "c_w" in values else c_ref
         # L_r on ν_lin_i (i = 1..N), plus W_v on v_a (i = 1..N−1)
         J = s.J
         J_lin = J[:, :, self._lin]

@@ -95,6 +95,7 @@ class MPCSpec:
     torque_configuration: bool | None = None  # rows (15) linearized in the state; None: with modelled friction
     posture_margin: float = 0.0  # μ of wipmpc.ismpc.posture (0: off)
     pitch_coupling: bool | None = None  # eq. (9) linearized in (q_a, v, ω, v_a); None: with modelled friction
+    reference_feedforward: bool | None = None  # L_u about the base inputs ṙ_d needs; None: on for ground tasks
 
 
 @dataclass(frozen=True)
@@ -288,6 +289,7 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         torque_configuration=m.boolean("torque_configuration", None),
         posture_margin=ck.bounded(m, "posture_margin", 0.0, 0.0, 1.0, "a share of the torque limit", nonnegative=True),
         pitch_coupling=m.boolean("pitch_coupling", None),
+        reference_feedforward=m.boolean("reference_feedforward", None),
         latency_steps=ck.bounded(
             m, "latency_steps", 0, 0, ck.MAX_DELAY_STEPS, "control steps", nonnegative=True, integer=True
         ),
