@@ -216,7 +216,10 @@ def test_over_budget_steps_fall_back_and_keep_the_stability_row():
     state = plant.state
     for k in range(10):
         plan = ctrl.plan(k * config.dt, state)
-        assert not plan.qp_ok and plan.qp_status == "over budget"
+        if k == 0:  # no previous plan to fall back on: the first step solves, and counts as an overrun
+            assert plan.qp_ok
+        else:
+            assert not plan.qp_ok and plan.qp_status == "over budget"
         A, b = plan.qp.A[:, : plan.U.size], plan.qp.b
         np.testing.assert_allclose(A @ plan.U.reshape(-1), b, atol=1e-8)  # eq. (13) holds
         assert np.all(np.abs(plan.tau) <= problem.robot.tau_limit)

@@ -353,7 +353,8 @@ class ISMPC:
         t2 = time.perf_counter()
 
         budget = cfg.step_budget
-        if budget.spent(c0, time.thread_time()):  # no time left to solve
+        # no time left to solve; the first step (no previous plan to fall back on) always solves
+        if self._previous is not None and budget.spent(c0, time.thread_time()):
             result = QPResult(None, "over budget")
         else:
             warm = problem.warm_start(aux.u) if self._uses_warm_start else None
