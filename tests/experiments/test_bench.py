@@ -27,3 +27,15 @@ def test_bench_json_rows(tmp_path):
             assert r["status"] in ("ok", "off-track")  # balanced; 4 steps end before the transient
         if not r["baseline"]:
             assert r["tau_error_max_nm"] < 1e-6
+
+
+def test_conditioning_builds_both_formulations_of_the_same_qp():
+    """The scenario defaults linearize the rows in the state (condensed only): the conditioning
+    study compares the paper's QP in both formulations, and its numbers are finite."""
+    import math
+
+    from wipmpc.experiments.bench import conditioning
+
+    (row,) = conditioning("navigation-sine", [10], at_step=3)
+    assert row["horizon"] == 10 and row["n_sparse"] > row["n_condensed"] == 10 * 6
+    assert all(math.isfinite(v) and v >= 1.0 for k, v in row.items() if k.startswith("cond_"))
