@@ -197,8 +197,8 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         step_budget=step_budget(mpc),
         estimator=scenario.estimator,
         latency_steps=mpc.latency_steps,
-        torque_configuration=torque_rows_in_state(mpc),
-        posture_margin=posture_margin(mpc),
+        torque_configuration=torque_rows_in_state(task, robot, scenario),
+        posture_margin=posture_margin(task, mpc),
         pitch_coupling=state_aware(mpc.pitch_coupling, robot, scenario),
         reference_feedforward=reference_feedforward(task, scenario),
     )
@@ -213,24 +213,32 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
 DEFAULT_POSTURE_MARGIN = 0.7
 
 
-def torque_rows_in_state(mpc: MPCSpec) -> bool:
-    """``[mpc] torque_configuration`` as set; unset, on wherever it applies (the condensed QP).
+def arms_carry_task(task: Task) -> bool:
+    """Whether the arm joints do the task (a hand task, m = 3), not only balance (a ground point, m = 2)."""
+    return task.dim > 2
 
+
+def torque_rows_in_state(task: Task, robot: Robot, scenario: Scenario) -> bool:
+    """``[mpc] torque_configuration`` as set; unset, on (condensed QP) where joints work near their limits.
+
+    That is when the arms carry the task, or when the model has joint friction (:func:`state_aware`).
     The rows (15) linearized in the state let the QP see which postures and wheel speeds unload a
     joint at its limit: in the 200-run MuJoCo campaign, with ``posture_margin``, helix passes 63 of
     its 67 runs instead of 38 (docs/ROBUSTNESS.md); with joint friction in the model it is what
-    keeps the robot up. Nominal figures are unchanged; it costs a few tenths of a millisecond a step.
+    keeps the robot up. On a ground task without friction the arms hang idle and it changed no
+    campaign run (52 of 67 either way) while costing 0.25-0.5 ms a step, so it stays off there.
     """
+    mpc = scenario.mpc
     if mpc.torque_configuration is not None:
         return bool(mpc.torque_configuration)
-    return mpc.formulation == "condensed"
+    return mpc.formulation == "condensed" and (arms_carry_task(task) or state_aware(None, robot, scenario))
 
 
-def posture_margin(mpc: MPCSpec) -> float:
-    """``[mpc] posture_margin`` as set; unset, :data:`DEFAULT_POSTURE_MARGIN` on the condensed QP."""
+def posture_margin(task: Task, mpc: MPCSpec) -> float:
+    """``[mpc] posture_margin`` as set; unset, :data:`DEFAULT_POSTURE_MARGIN` for a task the arms carry."""
     if mpc.posture_margin is not None:
         return float(mpc.posture_margin)
-    return DEFAULT_POSTURE_MARGIN if mpc.formulation == "condensed" else 0.0
+    return DEFAULT_POSTURE_MARGIN if mpc.formulation == "condensed" and arms_carry_task(task) else 0.0
 
 
 def reference_feedforward(task: Task, scenario: Scenario) -> bool:
