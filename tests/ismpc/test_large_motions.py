@@ -209,7 +209,7 @@ def test_paths_agree_with_trust_region_and_heading_active():
 
 def test_over_budget_steps_fall_back_and_keep_the_stability_row():
     problem = _far_setpoint(90.0, 2.0)
-    config = dataclasses.replace(problem.config, step_budget=StepBudget(budget_ms=1e-9))
+    config = dataclasses.replace(problem.config, step_budget=StepBudget(budget_ms=1e-9, hard=True))
     ctrl = ISMPC(problem.robot, problem.task, problem.reference, config)
     plant = ReducedModelPlant(problem.robot)
     plant.reset(problem.initial_state)

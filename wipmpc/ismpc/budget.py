@@ -4,14 +4,14 @@ Each step of :class:`~wipmpc.ismpc.controller.ISMPC` has a budget (``ISMPCConfig
 default δ/2). The QP solver gets an iteration limit (``solver_iterations``), which bounds its
 work. The budget is measured on the step's CPU time (``time.thread_time``): what the controller
 itself computed, without the preemption of a loaded machine, which no controller can prevent.
-If the budget is spent before the solve (linearization and build took it) the solve is skipped
-and the step falls back on the previous plan shifted by one sample (eq. 8's auxiliary inputs)
+With ``hard``, if the budget is spent before the solve (linearization and build took it) the
+solve is skipped and the step falls back on the previous plan shifted by one sample (eq. 8's auxiliary inputs)
 projected on the stability constraint (13), so the applied input still keeps the pitch bounded
 (the row holds exactly; torque limits are then only met through the saturation of eq. 17), as
 does a failed solve. The work of a solve is bounded deterministically, so that a simulation gives
 the same result on a loaded machine: the iteration limit of the backend and the round limit of
 constraint generation (:attr:`~wipmpc.solvers.lazy.LazyRowsWorkspace.max_rounds`; past it the
-step falls back the same way). With ``hard`` (for a real-time loop) constraint generation also
+whole QP goes to the solver once). With ``hard`` (for a real-time loop) constraint generation also
 starts no new round once the CPU budget is spent. A solve that ends over the budget keeps its
 solution. Every step over budget is counted (``ISMPC.overruns``).
 """
@@ -32,8 +32,9 @@ class StepBudget:
     Attributes:
         budget_ms: CPU time a step may take [ms]; inf: no budget.
         solver_iterations: Iteration limit handed to the QP backend (DAQP, PIQP; quadprog has none).
-        hard: Also start no new round of constraint generation once the budget is spent (for a
-            real-time loop; off by default so that a simulation does not depend on the machine).
+        hard: Skip the solve when the budget is spent before it, and start no new round of
+            constraint generation once it is spent (for a real-time loop; off by default so that a
+            simulation does not depend on the machine: overruns are then counted, not acted on).
     """
 
     budget_ms: float = np.inf

@@ -353,8 +353,9 @@ class ISMPC:
         t2 = time.perf_counter()
 
         budget = cfg.step_budget
-        # no time left to solve; the first step (no previous plan to fall back on) always solves
-        if self._previous is not None and budget.spent(c0, time.thread_time()):
+        # no time left to solve (a hard budget only: otherwise a simulation would depend on the machine's
+        # load); the first step (no previous plan to fall back on) always solves
+        if budget.hard and self._previous is not None and budget.spent(c0, time.thread_time()):
             result = QPResult(None, "over budget")
         else:
             warm = problem.warm_start(aux.u) if self._uses_warm_start else None
@@ -369,7 +370,8 @@ class ISMPC:
             U = problem.inputs(result.x)
             slack = problem.slack(result.x)
         else:
-            U, slack = self._fallback(t, aux, result, n_slack, (model, q, nu, tail), count=not overrun)
+            skipped = result.status == "over budget"  # not solved at all: not a failed solve
+            U, slack = self._fallback(t, aux, result, n_slack, (model, q, nu, tail), count=not skipped)
         return self._finish(
             t,
             q,
