@@ -198,7 +198,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         estimator=scenario.estimator,
         latency_steps=mpc.latency_steps,
         torque_configuration=torque_rows_in_state(task, robot, scenario),
-        posture_margin=posture_margin(task, mpc),
+        posture_margin=posture_margin(mpc),
         pitch_coupling=state_aware(mpc.pitch_coupling, robot, scenario),
         reference_feedforward=reference_feedforward(task, scenario),
     )
@@ -209,36 +209,31 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     return Problem(scenario, robot, task, reference, config, start)
 
 
-#: μ of :mod:`wipmpc.ismpc.posture` for a scenario that does not set ``[mpc] posture_margin``.
-DEFAULT_POSTURE_MARGIN = 0.7
-
-
-def arms_carry_task(task: Task) -> bool:
-    """Whether the arm joints do the task (a hand task, m = 3), not only balance (a ground point, m = 2)."""
-    return task.dim > 2
+#: μ of :mod:`wipmpc.ismpc.posture` measured in the campaigns (docs/ROBUSTNESS.md): a setting to turn on.
+RECOMMENDED_POSTURE_MARGIN = 0.7
 
 
 def torque_rows_in_state(task: Task, robot: Robot, scenario: Scenario) -> bool:
-    """``[mpc] torque_configuration`` as set; unset, on (condensed QP) where joints work near their limits.
+    """``[mpc] torque_configuration`` as set; unset, on (condensed QP) when the model has joint friction.
 
-    That is when the arms carry the task, or when the model has joint friction (:func:`state_aware`).
-    The rows (15) linearized in the state let the QP see which postures and wheel speeds unload a
-    joint at its limit: in the 200-run MuJoCo campaign, with ``posture_margin``, helix passes 63 of
-    its 67 runs instead of 38 (docs/ROBUSTNESS.md); with joint friction in the model it is what
-    keeps the robot up. On a ground task without friction the arms hang idle and it changed no
-    campaign run (52 of 67 either way) while costing 0.25-0.5 ms a step, so it stays off there.
+    The rows (15) linearized in the state let the QP see which wheel speeds and postures unload a
+    joint at its limit: with joint friction in the model it is what keeps the robot up
+    (:func:`state_aware`). For a hand task under heavier links it helps too (with
+    ``posture_margin``, helix passes 63 of its 67 campaign runs instead of 38, docs/ROBUSTNESS.md),
+    but it makes helix's step 1.2-1.7 times longer (about 2.2 ms against issue 9's 1.5 ms), so
+    there it is a setting to turn on (``torque_configuration = true``, ``posture_margin = 0.7``).
     """
     mpc = scenario.mpc
     if mpc.torque_configuration is not None:
         return bool(mpc.torque_configuration)
-    return mpc.formulation == "condensed" and (arms_carry_task(task) or state_aware(None, robot, scenario))
+    return mpc.formulation == "condensed" and state_aware(None, robot, scenario)
 
 
-def posture_margin(task: Task, mpc: MPCSpec) -> float:
-    """``[mpc] posture_margin`` as set; unset, :data:`DEFAULT_POSTURE_MARGIN` for a task the arms carry."""
+def posture_margin(mpc: MPCSpec) -> float:
+    """``[mpc] posture_margin`` as set; unset, 0 (off): :data:`RECOMMENDED_POSTURE_MARGIN` for heavy arms."""
     if mpc.posture_margin is not None:
         return float(mpc.posture_margin)
-    return DEFAULT_POSTURE_MARGIN if mpc.formulation == "condensed" and arms_carry_task(task) else 0.0
+    return 0.0
 
 
 def reference_feedforward(task: Task, scenario: Scenario) -> bool:

@@ -74,10 +74,8 @@ def test_heavier_links_bend_the_preferred_elbow_to_a_posture_with_margin(helix):
     assert out[1] - helix.config.q_a_preferred[1] > 0.3  # the right elbow bent (forearm toward vertical)
 
 
-def test_on_by_default_and_in_the_controller(helix):
-    from wipmpc.problem import DEFAULT_POSTURE_MARGIN
-
-    assert helix.config.posture_margin == DEFAULT_POSTURE_MARGIN
+def test_off_by_default_and_on_in_the_controller(helix):
+    assert helix.config.posture_margin == 0.0
     from wipmpc.ismpc.budget import StepBudget
     from wipmpc.ismpc.controller import ISMPC
 

@@ -78,12 +78,9 @@ def test_torque_rows_follow_the_predicted_state():
     np.testing.assert_allclose(tau_qp[0], tau_frozen[0], atol=1e-9)
 
 
-def test_on_by_default_in_a_scenario_off_in_the_library():
-    """build_problem's robust default (the condensed QP); ISMPCConfig alone is the paper's (15)."""
-    assert build_problem(load_scenario("helix")).config.torque_configuration
-    assert not build_problem(
-        load_scenario("helix").with_overrides(mpc={"formulation": "sparse", "solver": "piqp"})
-    ).config.torque_configuration
+def test_off_by_default_without_friction():
+    """Without joint friction in the model the paper's rows (15); on with it (tests/ismpc/test_pitch_coupling.py)."""
+    assert not build_problem(load_scenario("helix")).config.torque_configuration
     assert not ISMPCConfig().torque_configuration
 
 

@@ -93,7 +93,7 @@ class MPCSpec:
     solver_iterations: int | None = None  # QP iteration limit; None: the default
     latency_steps: int = 0  # the known measurement latency [control steps] (wipmpc.ismpc.latency)
     torque_configuration: bool | None = None  # rows (15) linearized in the state; None: on (condensed)
-    posture_margin: float | None = None  # μ of wipmpc.ismpc.posture (0: off; None: DEFAULT_POSTURE_MARGIN)
+    posture_margin: float | None = None  # μ of wipmpc.ismpc.posture (None, 0: off)
     pitch_coupling: bool | None = None  # eq. (9) linearized in (q_a, v, ω, v_a); None: with modelled friction
     reference_feedforward: bool | None = None  # L_u about the base inputs ṙ_d needs; None: on for ground tasks
 
