@@ -170,3 +170,12 @@ def test_state_aware_default_follows_the_friction_in_the_model(tmp_path):
         no_estimator, estimator=dataclasses.replace(no_estimator.estimator, enabled=False)
     )
     assert not build_problem(no_estimator).config.pitch_coupling
+
+
+def test_state_terms_on_the_sparse_formulation_are_a_one_line_error_with_the_file():
+    base = load_scenario("navigation-sine")
+    for key in ("torque_configuration", "pitch_coupling"):
+        bad = base.with_overrides(mpc={key: True, "formulation": "sparse", "solver": "piqp"})
+        with pytest.raises(ConfigError, match=f"{key}.*: true needs the condensed formulation") as e:
+            build_problem(bad)
+        assert "\n" not in str(e.value) and "navigation-sine" in str(e.value)
