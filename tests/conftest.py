@@ -33,11 +33,5 @@ def _one_blas_thread():
 
 
 def paper_rows(config):
-    """``config`` with the paper's torque rows (15) and L_a (no state terms, no posture margin).
-
-    The defaults of a scenario linearize the rows in the state and shift L_a's posture, which only
-    the condensed QP over U builds; the tests that compare formulations compare the paper's QP.
-    """
-    import dataclasses
-
-    return dataclasses.replace(config, torque_configuration=False, posture_margin=0.0)
+    """``config`` with the paper's torque rows (15) and L_a (:meth:`ISMPCConfig.with_paper_rows`)."""
+    return config.with_paper_rows()

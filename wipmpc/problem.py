@@ -202,7 +202,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         estimator=scenario.estimator,
         latency_steps=mpc.latency_steps,
         torque_configuration=torque_rows_in_state(task, robot, scenario),
-        posture_margin=posture_margin(mpc),
+        posture_margin=mpc.posture_margin,
         pitch_coupling=state_aware(mpc.pitch_coupling, robot, scenario),
         reference_feedforward=reference_feedforward(task, scenario),
     )
@@ -211,10 +211,6 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     limits = config.state_limits or measured_limits(robot, scenario)
     checks.check_posture(scenario, robot.actuated_names, start.q[4:], limits.q_a_lower, limits.q_a_upper)
     return Problem(scenario, robot, task, reference, config, start)
-
-
-#: μ of :mod:`wipmpc.ismpc.posture` measured in the campaigns (docs/ROBUSTNESS.md): a setting to turn on.
-RECOMMENDED_POSTURE_MARGIN = 0.7
 
 
 def torque_rows_in_state(task: Task, robot: Robot, scenario: Scenario) -> bool:
@@ -231,13 +227,6 @@ def torque_rows_in_state(task: Task, robot: Robot, scenario: Scenario) -> bool:
     if mpc.torque_configuration is not None:
         return bool(mpc.torque_configuration)
     return mpc.formulation == "condensed" and state_aware(None, robot, scenario)
-
-
-def posture_margin(mpc: MPCSpec) -> float:
-    """``[mpc] posture_margin`` as set; unset, 0 (off): :data:`RECOMMENDED_POSTURE_MARGIN` for heavy arms."""
-    if mpc.posture_margin is not None:
-        return float(mpc.posture_margin)
-    return 0.0
 
 
 def reference_feedforward(task: Task, scenario: Scenario) -> bool:

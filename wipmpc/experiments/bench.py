@@ -337,8 +337,7 @@ def conditioning(scenario: str, horizons: Iterable[int], at_step: int = 100) -> 
     out = []
     for N in horizons:
         problem = make_problem(BenchCase(scenario, DEFAULT_SOLVER, "condensed", N))
-        # the paper's rows (15) and L_a: the QP both formulations build (the state terms are condensed-only)
-        cfg = dataclasses.replace(problem.config, torque_configuration=False, posture_margin=0.0, pitch_coupling=False)
+        cfg = problem.config.with_paper_rows()  # the QP both formulations build
         dense = ISMPC(problem.robot, problem.task, problem.reference, cfg)
         sparse = ISMPC(
             problem.robot,

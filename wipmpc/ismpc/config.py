@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -135,6 +136,14 @@ class ISMPCConfig:
                 "ISMPCConfig.latency_steps",
                 f"{d} contradicts the estimator's delay_steps = {e.delay_steps}: one latency, give it once",
             )
+
+    def with_paper_rows(self) -> ISMPCConfig:
+        """This config with the paper's rows (15), pitch model (9) and L_a: no state terms, no posture margin.
+
+        What both formulations build (the state-linearized terms are condensed-only): the QP the
+        formulation comparisons (tests, ``wipmpc bench --conditioning``) compare.
+        """
+        return dataclasses.replace(self, torque_configuration=False, posture_margin=0.0, pitch_coupling=False)
 
     @property
     def delta_p(self) -> float:

@@ -47,7 +47,7 @@ from wipmpc.ismpc.prediction import (
 )
 from wipmpc.ismpc.qp import QP
 from wipmpc.ismpc.sparse import SparseQPBuilder
-from wipmpc.ismpc.stability import TerminalPitch, stability_row, terminal_pitch_closed_form
+from wipmpc.ismpc.stability import TerminalPitch, terminal_pitch_closed_form
 from wipmpc.ismpc.task_reference import ShapedReference
 from wipmpc.ismpc.trust_region import TrustRegion
 from wipmpc.references.trajectories import Reference
@@ -400,10 +400,7 @@ class ISMPC:
         row = rhs = None
         if self.config.stability_constraint:
             model, q, nu, tail = linear
-            if isinstance(self._builder, CondensedQPBuilder):
-                row, rhs = self._builder.stability_row(model, q, nu, tail)  # eq. (13)
-            else:
-                row, rhs = stability_row(model, np.array([q[3], nu[2]]), tail)
+            row, rhs = self._builder.stability_row(model, q, nu, tail)  # eq. (13)
         return stability_projection(aux.u, row, rhs, self.config.W_u), np.zeros(n_slack)
 
     def _finish(

@@ -1,4 +1,4 @@
-"""A torque-margin-aware preferred arm posture for L_a (``[mpc] posture_margin``, 0.7 by default).
+"""A torque-margin-aware preferred arm posture for L_a (``[mpc] posture_margin``, opt-in).
 
 L_a pulls q_a toward a constant q_pref. Under a load the model does not know (heavier links), the
 posture that q_pref and the task select can need more gravity torque than a joint has (ALTER-EGO's

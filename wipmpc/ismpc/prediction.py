@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from wipmpc.dynamics.feedback_linearization import StackedLinearization
+from wipmpc.dynamics.feedback_linearization import StackedLinearization, coupling_coordinates
 
 
 @dataclass
@@ -58,8 +58,9 @@ class HorizonModel:
 
 
 def coupling_states(q: np.ndarray, nu: np.ndarray) -> np.ndarray:
-    """z = (q_a, v, ω, v_a) of a stack of states (rows), shape (K, 2 + 2 n_a)."""
-    return np.concatenate([q[:, 4:], nu[:, :2], nu[:, 3:]], axis=1)
+    """z = (q_a, v, ω, v_a) of a stack of states (rows), shape (K, 2 + 2 n_a) (:func:`coupling_coordinates`)."""
+    iq, inu = coupling_coordinates(q.shape[1] - 4)
+    return np.concatenate([q[:, iq], nu[:, inu]], axis=1)
 
 
 class CouplingMap:

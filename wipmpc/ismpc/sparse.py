@@ -36,7 +36,9 @@ import scipy.sparse
 
 from wipmpc.ismpc.condensed import StageData
 from wipmpc.ismpc.config import ISMPCConfig
+from wipmpc.ismpc.prediction import HorizonModel
 from wipmpc.ismpc.qp import QP
+from wipmpc.ismpc.stability import TerminalPitch, stability_row
 from wipmpc.robot.description import Robot
 
 if TYPE_CHECKING:
@@ -284,6 +286,12 @@ class SparseQPBuilder:
             items.append((f"{label} velocity", 2 + a, -lim.v_a_max[a], lim.v_a_max[a]))
             items.append((f"{label} position", n_u + a, lim.q_a_lower[a], lim.q_a_upper[a]))
         return [_Limit(n, e, float(lo), float(hi)) for n, e, lo, hi in items if np.isfinite(lo) or np.isfinite(hi)]
+
+    def stability_row(
+        self, model: HorizonModel, q: np.ndarray, nu: np.ndarray, tail: TerminalPitch
+    ) -> tuple[np.ndarray, float]:
+        """Eq. (13) over U on the paper's pitch model (the fallback's projection; the QP keeps it as a state row)."""
+        return stability_row(model, np.array([q[3], nu[2]]), tail)
 
     def build(self, s: StageData) -> SparseProblem:
         """The QP of this step (hard variant).

@@ -88,11 +88,7 @@ class LazyRowsWorkspace(QPBackend):
             if not result.ok:
                 if rows.size == m:
                     return result
-                self._active.pop(key, None)
-                self.rounds += 1
-                full = qp if not sparse else QP(qp.H, qp.g, dense(qp.G), qp.h, qp.A, qp.b, qp.lb, qp.ub)
-                self.backend_calls += 1
-                return self.inner.solve(full, warm_start)  # let the solver see everything
+                return self._solve_whole(qp, key, warm_start)  # let the solver see everything
             violated = np.flatnonzero(qp.G @ result.x - qp.h > tol)
             if violated.size == 0:  # the common case: the candidate satisfies every row
                 break
@@ -102,11 +98,7 @@ class LazyRowsWorkspace(QPBackend):
             if self.deadline_cpu_s is not None and time.thread_time() > self.deadline_cpu_s:
                 return QPResult(None, "over budget")
             if self.rounds >= self.max_rounds:  # many rows active: the solver sees them all at once
-                self._active.pop(key, None)
-                self.rounds += 1
-                full = qp if not sparse else QP(qp.H, qp.g, dense(qp.G), qp.h, qp.A, qp.b, qp.lb, qp.ub)
-                self.backend_calls += 1
-                return self.inner.solve(full, warm_start)
+                return self._solve_whole(qp, key, warm_start)
             rows = np.union1d(rows, new)
         z = np.zeros(m)
         if result.z is not None:
@@ -128,6 +120,14 @@ class LazyRowsWorkspace(QPBackend):
             L, info = lapack.dpotrf(H.T, lower=1, clean=0)
             self._factor = (L if info == 0 else None,)
         return self._factor[0]
+
+    def _solve_whole(self, qp: QP, key: tuple[int, int], warm_start: np.ndarray | None) -> QPResult:
+        """The whole QP (every row, dense) handed to the inner solver once; forgets the active set."""
+        self._active.pop(key, None)
+        self.rounds += 1
+        full = qp if not scipy.sparse.issparse(qp.G) else QP(qp.H, qp.g, dense(qp.G), qp.h, qp.A, qp.b, qp.lb, qp.ub)
+        self.backend_calls += 1
+        return self.inner.solve(full, warm_start)
 
     def _solve_reduced(self, qp: QP, warm_start: np.ndarray | None) -> QPResult:
         """A reduced QP: the KKT system, its dual through the backend, or the backend on it."""
