@@ -15,6 +15,7 @@ import pytest
 from conftest import random_state
 
 from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics, coupling_coordinates
+from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.condensed import CondensedQPBuilder
 from wipmpc.ismpc.config import ISMPCConfig
@@ -117,8 +118,9 @@ def test_the_controller_builds_the_coupled_row_it_plans_with():
     cfg = dataclasses.replace(problem.config, pitch_coupling=True)
     controller = ISMPC(problem.robot, problem.task, problem.reference, cfg)
     state = problem.initial_state
-    for k in range(5):
+    for k in range(5):  # along the plan's own prediction, so that the auxiliary trajectory moves
         plan = controller.plan(0.02 * k, state)
+        state = RobotState(q=plan.prediction.q[1].copy(), nu=plan.prediction.nu[1].copy())
     assert isinstance(controller._builder, CondensedQPBuilder) and plan.model.C is not None
     pred = plan.prediction
     eta_N = np.array([pred.q[-1, 3], pred.nu[-1, 2]])
