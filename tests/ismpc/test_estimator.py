@@ -107,7 +107,8 @@ def test_estimate_converges_within_two_seconds_on_a_constant_disturbance():
 
 
 def test_velocity_noise_sets_r_from_the_mass_matrix(robot):
-    """With the sensor's σ_ν, R_i = Σ_j M̄_ij² 2 σ_j²/Δt² (the variance of M̄ (ν₁ − ν₀)/Δt); else R as given."""
+    """With the sensor's σ_ν, R_i = Σ_j M̄_ij² 2 σ_j²/Δt² (the variance of M̄ (ν₁ − ν₀)/Δt); untold, the same
+    at the default σ_ν, capped by the given R."""
     from wipmpc.ismpc.estimator import DisturbanceEstimator
 
     rng = np.random.default_rng(5)
@@ -128,7 +129,11 @@ def test_velocity_noise_sets_r_from_the_mass_matrix(robot):
         n0, n1 = rng.normal(0, sigma), rng.normal(0, sigma)
         draws.append(M @ ((n1 - n0) / 0.02))
     np.testing.assert_allclose(np.var(draws, axis=0), expected, rtol=0.1)
-    np.testing.assert_allclose(plain.residual_noise(), np.full(robot.nv, 2.0))
+    # untold: the same variance at the default σ_ν = 0.01, clipped to [measurement_noise_min, measurement_noise]
+    # (the base and the pitch keep the upper end, the light arm joints get the lower one)
+    untold = (M**2) @ np.full(robot.nv, 2 * 0.01**2) / 0.02**2
+    np.testing.assert_allclose(plain.residual_noise(), np.clip(untold, 0.1, 2.0), rtol=1e-9)
+    assert np.any(untold > 2.0) and np.any(untold < 0.1)  # both ends bind
 
 
 def test_diffuse_prior_catches_an_offset_present_from_the_start():
@@ -176,6 +181,18 @@ def test_model_error_leaves_no_offset(nominal_rms, mismatch):
     _, _, s = _run(**mismatch)
     assert s["status"] == "ok"
     assert s["tracking_error_m"]["rms_after_transient"] <= nominal_rms + 0.006
+
+
+def test_lighter_links_leave_the_arms_hanging():
+    """Links lighter than the model (× 0.85): the model's gravity compensation pushes each arm away from
+    hanging (a negative stiffness), and with R = 1 on every coordinate the estimate lagged it by 0.2 s: the
+    arms of navigation-sine drifted to their joint limits (shoulder −1, elbow 2.4 rad) and the run went
+    off-track. With R from the residual's own noise on the light arm joints they stay near q_pref = 0."""
+    _, _, s = _run(duration=6.0, mass_scale=0.85, inertia_scale=0.85)
+    limits = s["joint_limits"]
+    assert s["status"] == "ok", s["message"]
+    assert max(map(abs, limits["min"] + limits["max"])) < 0.3, limits
+    assert limits["violations"] == []
 
 
 def test_without_the_estimator_a_com_offset_drifts(nominal_rms):
@@ -275,6 +292,9 @@ BASE = tomllib.loads((SCENARIO_DIR / "navigation-sine.toml").read_text())
         ({"observer_process_noise": -1.0}, ["observer_process_noise", "≥ 0"]),
         ({"observer_disturbance_noise": [0.1, -0.1]}, ["observer_disturbance_noise", "≥ 0"]),
         ({"observer": True, "adaptation": {"enabled": True}}, ["observer", "adaptation"]),
+        ({"measurement_noise_min": -0.1}, ["measurement_noise_min", "≥ 0"]),
+        ({"measurement_noise_min": 2.0}, ["measurement_noise_min", "above measurement_noise"]),
+        ({"measurement_noise_min": 0.5, "measurement_noise": [1, 1, 0.2, 1, 1, 1, 1]}, ["measurement_noise_min"]),
     ],
 )
 def test_bad_estimator_settings_are_one_line_errors(tmp_path, table, words):

@@ -76,7 +76,18 @@ class EstimatorConfig:
             entry, if known (the sensor's). Then R is the variance this noise puts on the residual,
             R_i = Σ_j M̄_ij² 2 σ_j²/Δt² (M̄ = (M₀ + M₁)/2, recomputed every step), instead of
             ``measurement_noise``: each coordinate weighs its own noise (275 N² on v, 0.007 (N·m)²
-            on an elbow at σ = 0.01, against 1 for all). None: ``measurement_noise``.
+            on an elbow at σ = 0.01, against 1 for all). None: that variance at the default
+            σ = 0.01 of ``--noise 1``, clipped to [``measurement_noise_min``, ``measurement_noise``]:
+            the base and the pitch keep ``measurement_noise``, while a coordinate of small inertia
+            (an arm joint), whose residual cannot be that noisy, gets a faster estimate. With R = 1
+            on the arm joints the estimate lagged a posture-dependent error by 0.2 s, and with
+            links lighter than the model (the model's gravity compensation then pushes the arm
+            away from hanging, a negative stiffness) that lag let the arms drift to their joint
+            limits on navigation-sine at masses × 0.85 (docs/ROBUSTNESS.md).
+        measurement_noise_min: The smallest R of an untold σ_ν (above): the fastest estimate.
+            0.1 (a time constant of about 4 control steps at Q = 0.01) is what an untold latency
+            allows: at 0.03 every scenario falls with 2 steps of delay the controller is not told;
+            0.3 lets helix's arm drift at masses × 0.75 (docs/ROBUSTNESS.md).
         delay_steps: The measurement latency in control steps, if known: the residual of an
             interval then pairs the measured states with the torque applied that many steps before.
         friction: Whether to estimate corrections of the joints' damping and Coulomb friction too;
@@ -109,6 +120,7 @@ class EstimatorConfig:
     enabled: bool = True
     process_noise: float | tuple[float, ...] = 1e-2
     measurement_noise: float | tuple[float, ...] = 1.0
+    measurement_noise_min: float = 0.1
     initial_covariance: float | tuple[float, ...] = 1e4
     velocity_noise: float | tuple[float, ...] | None = None
     delay_steps: int = 0
@@ -164,6 +176,8 @@ class DisturbanceEstimator:
         self.Q, self.R, self.P0 = config.arrays(robot.nv)
         sigma = config.velocity_noise
         self._sigma_nu = None if sigma is None else per_coordinate(sigma, robot.nv)
+        # σ_ν behind R when the sensor's is not told: the default's, capped by measurement_noise
+        self._sigma_cap = per_coordinate(DEFAULT_VELOCITY_NOISE, robot.nv) if sigma is None else None
         self._M_mean: np.ndarray | None = None
         self._dt_last = 1.0
         self.E = actuation_matrix(robot)
@@ -240,10 +254,18 @@ class DisturbanceEstimator:
         return M @ ((nu1 - nu0) / dt) + 0.5 * (c0 + c1) - self.E @ tau
 
     def residual_noise(self) -> np.ndarray:
-        """R of the last residual: ``velocity_noise`` through M̄ (ν₁ − ν₀)/Δt, or ``measurement_noise``."""
-        if self._sigma_nu is None or self._M_mean is None:
+        """R of the last residual: ``velocity_noise`` through M̄ (ν₁ − ν₀)/Δt (untold: clipped, see below).
+
+        Untold, the same at the default σ_ν, clipped to [``measurement_noise_min``, ``measurement_noise``]
+        (:class:`EstimatorConfig`).
+        """
+        if self._M_mean is None:
             return self.R
-        return np.maximum((self._M_mean**2) @ (2.0 * self._sigma_nu**2) / self._dt_last**2, 1e-12)
+        sigma = self._sigma_nu if self._sigma_nu is not None else self._sigma_cap
+        R = np.maximum((self._M_mean**2) @ (2.0 * sigma**2) / self._dt_last**2, 1e-12)
+        if self._sigma_nu is not None:
+            return R
+        return np.minimum(np.maximum(R, self.config.measurement_noise_min), self.R)
 
     def update(self, t: float, state: RobotState, previous_plan: Any | None) -> np.ndarray:
         """Folds in the interval since ``previous_plan`` (its measured state, torque and time); returns ŵ.
@@ -271,8 +293,7 @@ class DisturbanceEstimator:
         if self.adaptation is None:
             y = self.residual(q0, nu0, self._torques[0], q1, nu1, dt)
         else:  # the same residual through the regressor (2''): θ̂ from it, and ŵ from what θ̂ leaves
-            if self._sigma_nu is not None:  # M̄ for R (residual_noise)
-                self._M_mean, self._dt_last = 0.5 * (self._terms(q0, nu0)[0] + self._terms(q1, nu1)[0]), dt
+            self._M_mean, self._dt_last = 0.5 * (self._terms(q0, nu0)[0] + self._terms(q1, nu1)[0]), dt  # for R
             Y_pi, columns = self.adaptation.residual_and_columns(q0, nu0, q1, nu1, dt)
             c_f = 0.5 * (
                 friction_in_reduced(self._friction, self.robot.G_pin, nu0)

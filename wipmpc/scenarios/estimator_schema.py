@@ -5,7 +5,8 @@ Every key is optional::
     [estimator]
     enabled = true                # offset-free IS-MPC: estimate and compensate w
     process_noise = 1e-2          # Q [N², (N·m)²] per control step: one number or one per ν entry
-    measurement_noise = 1.0       # R, the same shapes (> 0)
+    measurement_noise = 1.0       # R, the same shapes (> 0); with velocity_noise untold, R's upper end
+    measurement_noise_min = 0.1   # with velocity_noise untold, R's lower end (light joints, ≥ 0, ≤ measurement_noise)
     initial_covariance = 1e4      # P₀, the same shapes (the default: a diffuse prior)
     velocity_noise = 0.01         # σ of the measured ν, if known: R follows from it (one number or one per ν entry)
     delay_steps = 0               # the sensor latency [control steps], if known ([mpc] latency_steps sets it too)
@@ -33,6 +34,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.adaptation import AdaptationConfig
 from wipmpc.ismpc.estimator import EstimatorConfig
@@ -55,6 +58,10 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
             key, getattr(default, key), nonnegative=key != "measurement_noise", positive=key == "measurement_noise"
         )
         values[key] = tuple(value) if isinstance(value, list) else value
+    r_min = tab.number("measurement_noise_min", default.measurement_noise_min, nonnegative=True)
+    if tab.has("measurement_noise_min") and r_min > float(np.min(values["measurement_noise"])):
+        raise tab.error("measurement_noise_min", f"{r_min} is above measurement_noise (R's upper end)")
+    values["measurement_noise_min"] = r_min  # unset, the cap wins where measurement_noise is below it
     enabled = tab.boolean("enabled", True)
     if tab.has("velocity_noise"):
         sigma = tab.numbers("velocity_noise", 0.0, positive=True)
