@@ -108,6 +108,7 @@ def summarize(result: SimulationResult, problem: Problem, wall_s: float = math.n
         state_aware_model={
             "torque_rows": problem.config.torque_configuration,
             "pitch_model": problem.config.pitch_coupling,
+            "posture_margin": problem.config.posture_margin,
         },
     )
 

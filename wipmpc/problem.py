@@ -14,6 +14,7 @@ from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.feedforward import FEEDFORWARD_GROUND_ONLY
 from wipmpc.ismpc.feedforward import applies as feedforward_applies
 from wipmpc.ismpc.heading import HeadingSettings
+from wipmpc.ismpc.posture import DEFAULT_SHARE
 from wipmpc.ismpc.state_limits import StateLimits
 from wipmpc.ismpc.task_reference import ReferenceLimits, default_reference_limits
 from wipmpc.ismpc.trust_region import DEFAULT_TRUST_REGION
@@ -164,7 +165,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
             + ", ".join(sparse_solvers()),
         )
     checks.check_timing(scenario)
-    for key in ("torque_configuration", "pitch_coupling"):  # the state-linearized terms: condensed QP only
+    for key in ("torque_configuration", "pitch_coupling", "posture_margin"):  # condensed QP only
         if getattr(mpc, key) and (mpc.formulation != "condensed" or (key == "pitch_coupling" and mpc.W_pitch > 0)):
             need = "the condensed formulation" + (" and W_pitch = 0" if key == "pitch_coupling" else "")
             raise ConfigError(checks.where_of(scenario, f"mpc.{key}"), f"true needs {need}")
@@ -176,6 +177,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         robot.hand_frame(payload.payload_frame, checks.where_of(scenario, "disturbances.payload.frame"))
     for push in scenario.disturbances.pushes:  # bad names fail here, before the run
         robot.frame_id(robot.hands.get(push.body, push.body), push.origin or f"{where}: [disturbances] push body")
+    start = initial_state(robot, scenario)
     config = ISMPCConfig.make(
         task_dim=task.dim,
         n_a=robot.n_a,
@@ -201,32 +203,51 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         step_budget=step_budget(mpc),
         estimator=scenario.estimator,
         latency_steps=mpc.latency_steps,
-        torque_configuration=torque_rows_in_state(task, robot, scenario),
-        posture_margin=mpc.posture_margin,
+        torque_configuration=torque_rows_in_state(task, robot, scenario, start.q),
+        posture_margin=posture_margin(task, scenario, start.q),
         pitch_coupling=state_aware(mpc.pitch_coupling, robot, scenario),
         reference_feedforward=reference_feedforward(task, scenario),
     )
-    start = initial_state(robot, scenario)
     checks.check_initial_pitch(scenario, float(start.q[3]))
     limits = config.state_limits or measured_limits(robot, scenario)
     checks.check_posture(scenario, robot.actuated_names, start.q[4:], limits.q_a_lower, limits.q_a_upper)
     return Problem(scenario, robot, task, reference, config, start)
 
 
-def torque_rows_in_state(task: Task, robot: Robot, scenario: Scenario) -> bool:
-    """``[mpc] torque_configuration`` as set; unset, on (condensed QP) when the model has joint friction.
+def arm_task(task: Task, q: np.ndarray) -> bool:
+    """Whether the task moves the arms: its Jacobian at ``q`` has a nonzero arm column (a hand task)."""
+    J = np.asarray(task.jacobian(q), dtype=float)
+    return bool(np.any(J[:, 3:] != 0.0))
+
+
+def torque_rows_in_state(task: Task, robot: Robot, scenario: Scenario, q: np.ndarray) -> bool:
+    """``[mpc] torque_configuration`` as set; unset, on (condensed QP) with friction or an arm task.
+
+    Unset, it is on when the model has joint friction or the task moves the arms (:func:`arm_task`,
+    at the initial configuration ``q``).
 
     The rows (15) linearized in the state let the QP see which wheel speeds and postures unload a
     joint at its limit: with joint friction in the model it is what keeps the robot up
-    (:func:`state_aware`). For a hand task under heavier links it helps too (with
-    ``posture_margin``, helix passes 63 of its 67 campaign runs instead of 38, docs/ROBUSTNESS.md),
-    but it makes helix's step 1.2-1.7 times longer (about 2.2 ms against issue 9's 1.5 ms), so
-    there it is a setting to turn on (``torque_configuration = true``, ``posture_margin = 0.7``).
+    (:func:`state_aware`); on a hand task under links heavier than the model, it is what finds the
+    postures within the elbow's limit (helix at masses × 1.15 on the reduced plant: 270 mm off
+    without, 4.0 mm with; docs/ROBUSTNESS.md). Its cost is about a third more step time on helix.
     """
     mpc = scenario.mpc
     if mpc.torque_configuration is not None:
         return bool(mpc.torque_configuration)
-    return mpc.formulation == "condensed" and state_aware(None, robot, scenario)
+    return mpc.formulation == "condensed" and (state_aware(None, robot, scenario) or arm_task(task, q))
+
+
+def posture_margin(task: Task, scenario: Scenario, q: np.ndarray) -> float:
+    """``[mpc] posture_margin`` as set; unset, the default share for an arm task, else 0.
+
+    The default is :data:`~wipmpc.ismpc.posture.DEFAULT_SHARE` for a task that moves the arms
+    (condensed QP), 0 (off) otherwise.
+    """
+    mpc = scenario.mpc
+    if mpc.posture_margin is not None:
+        return float(mpc.posture_margin)
+    return DEFAULT_SHARE if mpc.formulation == "condensed" and arm_task(task, q) else 0.0
 
 
 def reference_feedforward(task: Task, scenario: Scenario) -> bool:

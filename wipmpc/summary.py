@@ -102,7 +102,8 @@ class Summary:
             previews N δ_p.
         state_aware_model: Whether the torque rows (15) and the pitch model (9) were linearized in
             the state too (``[mpc] torque_configuration``, ``pitch_coupling``; on by default when
-            the controller's model has joint friction).
+            the controller's model has joint friction, the torque rows also on a task that moves
+            the arms), and the posture margin μ (``[mpc] posture_margin``, 0: off).
         latency_steps: The measurement latency the controller was told and compensated
             (``[mpc] latency_steps``, ``--latency``; :mod:`wipmpc.ismpc.latency`) [control steps].
         extra: Blocks added by extensions (written at the top level of summary.json).
@@ -132,7 +133,7 @@ class Summary:
     disturbance_estimate: dict[str, Any] | None = None
     latency_steps: int = 0
     stage_dt_s: float = 0.0
-    state_aware_model: dict[str, bool] = field(default_factory=dict)
+    state_aware_model: dict[str, bool | float] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property

@@ -136,12 +136,12 @@ def test_modelled_wheel_damping_balances_with_the_state_aware_model(tmp_path):
     scenario = dataclasses.replace(load_scenario("helix"), robot=str(_damped_robot_file(tmp_path)))
     cfg = build_problem(scenario).config
     assert cfg.torque_configuration and cfg.pitch_coupling  # on by default with modelled friction
-    off = dataclasses.replace(scenario.mpc, torque_configuration=False, pitch_coupling=False)
+    off = dataclasses.replace(scenario.mpc, torque_configuration=False, pitch_coupling=False, posture_margin=0.0)
     paper = run_scenario(dataclasses.replace(scenario, mpc=off), duration=4.0, transient=2.0)
     assert paper.summary.to_dict()["status"] == "fell"
     run = run_scenario(scenario, duration=4.0, transient=2.0)
     s = run.summary.to_dict()
-    assert s["state_aware_model"] == {"torque_rows": True, "pitch_model": True}  # the summary says so
+    assert s["state_aware_model"] == {"torque_rows": True, "pitch_model": True, "posture_margin": 0.7}  # as summarized
     assert s["status"] in ("ok", "off-track")  # balanced (2 s of transient is short for this start)
     assert max(s["torque_nm"]["max_abs"][:2]) <= 10.0 + 1e-6
     err = run.simulation.log.tracking_error

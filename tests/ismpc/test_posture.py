@@ -74,8 +74,13 @@ def test_heavier_links_bend_the_preferred_elbow_to_a_posture_with_margin(helix):
     assert out[1] - helix.config.q_a_preferred[1] > 0.3  # the right elbow bent (forearm toward vertical)
 
 
-def test_off_by_default_and_on_in_the_controller(helix):
-    assert helix.config.posture_margin == 0.0
+def test_on_by_default_for_a_hand_task_and_in_the_controller(helix):
+    from wipmpc.ismpc.config import ISMPCConfig
+    from wipmpc.ismpc.posture import DEFAULT_SHARE
+
+    assert helix.config.posture_margin == DEFAULT_SHARE == 0.7
+    assert build_problem(load_scenario("navigation-sine")).config.posture_margin == 0.0  # a ground task
+    assert ISMPCConfig().posture_margin == 0.0
     from wipmpc.ismpc.budget import StepBudget
     from wipmpc.ismpc.controller import ISMPC
 

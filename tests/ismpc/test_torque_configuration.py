@@ -78,10 +78,37 @@ def test_torque_rows_follow_the_predicted_state():
     np.testing.assert_allclose(tau_qp[0], tau_frozen[0], atol=1e-9)
 
 
-def test_off_by_default_without_friction():
-    """Without joint friction in the model the paper's rows (15); on with it (tests/ismpc/test_pitch_coupling.py)."""
-    assert not build_problem(load_scenario("helix")).config.torque_configuration
+def test_on_by_default_for_a_task_that_moves_the_arms():
+    """Unset: on for the hand tasks, the paper's rows (15) on a ground task without joint friction (with it:
+    tests/ismpc/test_pitch_coupling.py), on the sparse formulation, in a library ISMPCConfig, or set false."""
+    import dataclasses as dc
+
+    assert build_problem(load_scenario("helix")).config.torque_configuration
+    assert build_problem(load_scenario("hand-circle")).config.torque_configuration
+    assert not build_problem(load_scenario("navigation-sine")).config.torque_configuration
+    sparse = load_scenario("helix").with_overrides(mpc={"formulation": "sparse", "solver": "piqp"})
+    assert not build_problem(sparse).config.torque_configuration
+    off = load_scenario("helix")
+    off = dc.replace(off, mpc=dc.replace(off.mpc, torque_configuration=False))
+    assert not build_problem(off).config.torque_configuration
     assert not ISMPCConfig().torque_configuration
+
+
+def test_heavier_arms_track_with_the_default_and_not_with_the_paper_rows():
+    """helix, links × 1.15 on the reduced plant: the rows (15) at the auxiliary trajectory do not see that
+    bending the elbow unloads it (the elbow sits at its 1.1 N·m limit, the hand 0.27 m off); with the rows in
+    the state and the posture margin (the default for a hand task) the run tracks within nominal + 5 mm."""
+    from wipmpc.run import run_scenario
+
+    scenario = load_scenario("helix")
+    paper = dataclasses.replace(scenario, mpc=dataclasses.replace(scenario.mpc, torque_configuration=False))
+    paper = dataclasses.replace(paper, mpc=dataclasses.replace(paper.mpc, posture_margin=0.0))
+    rms = {}
+    for key, sc in (("default", scenario), ("paper", paper)):
+        s = run_scenario(sc, mass_scale=1.15, inertia_scale=1.15).summary
+        rms[key] = s.tracking_error_m.rms_after_transient
+        assert s.status == ("ok" if key == "default" else "off-track"), (key, s.message)
+    assert rms["default"] < 0.0018 + 0.005 and rms["paper"] > 0.1, rms
 
 
 def test_controller_equals_the_oracle_with_both_options_on_a_heavier_plant():

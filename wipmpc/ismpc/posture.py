@@ -1,4 +1,8 @@
-"""A torque-margin-aware preferred arm posture for L_a (``[mpc] posture_margin``, opt-in).
+"""A torque-margin-aware preferred arm posture for L_a (``[mpc] posture_margin``).
+
+On by default (μ = :data:`DEFAULT_SHARE`) for a task that moves the arms, with the torque rows (15)
+linearized in the state (``torque_configuration``), which is what lets the QP see the postures it
+finds (:func:`wipmpc.problem.posture_margin`); off for a ground task.
 
 L_a pulls q_a toward a constant q_pref. Under a load the model does not know (heavier links), the
 posture that q_pref and the task select can need more gravity torque than a joint has (ALTER-EGO's
@@ -32,6 +36,9 @@ import pinocchio as pin
 from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics
 from wipmpc.robot.description import Robot
 from wipmpc.tasks.task import Task
+
+#: μ of a task that moves the arms when ``[mpc] posture_margin`` is unset (docs/ROBUSTNESS.md).
+DEFAULT_SHARE = 0.7
 
 
 @dataclass(frozen=True)

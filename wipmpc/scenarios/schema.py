@@ -93,7 +93,7 @@ class MPCSpec:
     solver_iterations: int | None = None  # QP iteration limit; None: the default
     latency_steps: int = 0  # the known measurement latency [control steps] (wipmpc.ismpc.latency)
     torque_configuration: bool | None = None  # rows (15) linearized in the state; None: with modelled friction
-    posture_margin: float = 0.0  # μ of wipmpc.ismpc.posture (0: off; 0.7 measured in docs/ROBUSTNESS.md)
+    posture_margin: float | None = None  # μ of wipmpc.ismpc.posture (0: off); None: 0.7 on tasks that move the arms
     pitch_coupling: bool | None = None  # eq. (9) linearized in (q_a, v, ω, v_a); None: with modelled friction
     reference_feedforward: bool | None = None  # L_u about the base inputs ṙ_d needs; None: on for ground tasks
 
@@ -287,7 +287,9 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
             m, "solver_iterations", None, 1, 1e7, "solver iterations", positive=True, integer=True
         ),
         torque_configuration=m.boolean("torque_configuration", None),
-        posture_margin=ck.bounded(m, "posture_margin", 0.0, 0.0, 1.0, "a share of the torque limit", nonnegative=True),
+        posture_margin=ck.bounded(m, "posture_margin", 0.0, 0.0, 1.0, "a share of the torque limit", nonnegative=True)
+        if m.has("posture_margin")
+        else None,
         pitch_coupling=m.boolean("pitch_coupling", None),
         reference_feedforward=m.boolean("reference_feedforward", None),
         latency_steps=ck.bounded(

@@ -1,0 +1,150 @@
+"""Static feasibility of a task under the torque limits: the least-loaded posture at each target.
+
+A target r_d of a task that moves the arms is held at rest by a posture q = (x, y, θ, φ*(q_a), q_a)
+with h(q) = r_d, φ* the pitch equilibrium (eq. 10) of the posture; at rest the actuated joints
+carry the gravity torques g_a(q) of the arms (the wheels carry none at φ*). The least load
+
+    ℓ(r_d) = min_q  max_j |g_j(q)| / τ_M,j   s.t.  h(q) = r_d,  q_a within its joint limits
+
+says whether any posture holds r_d within the torque limits (ℓ ≤ 1). Evaluated on the *plant's*
+model (its masses, centre of mass and payload: :func:`wipmpc.robot.perturb.perturb_robot`), it
+tells a run that failed because no posture could hold the path from one the controller lost: a
+slow reference is close to rest (hand-circle's centripetal acceleration is 7 % of g), so ℓ > 1
+means the limit is exceeded at that point of the path whatever the controller does.
+
+ℓ is a minimum over postures at each target separately; it does not ask whether one posture can
+follow another along the path (crossing the forearm's horizontal, where the elbow's gravity
+torque peaks, may be needed and not be possible): ℓ ≤ 1 everywhere is necessary, not sufficient.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from scipy.optimize import minimize
+
+from wipmpc.dynamics.feedback_linearization import PitchDynamics
+from wipmpc.robot.description import Robot
+from wipmpc.tasks.task import Task
+
+
+@dataclass(frozen=True)
+class StaticLoad:
+    """ℓ at one target and the posture that attains it.
+
+    Attributes:
+        target: r_d.
+        load: ℓ, the largest |g_j| / τ_M,j of the least-loaded posture (inf: no posture reaches r_d).
+        joint: The actuated joint that carries it.
+        q: That posture (reduced coordinates), or None when r_d is out of reach.
+        reach_error_m: ‖h(q) − r_d‖ of the posture found (≈ 0 when r_d is reachable).
+    """
+
+    target: np.ndarray
+    load: float
+    joint: str
+    q: np.ndarray | None
+    reach_error_m: float
+
+
+class StaticLoadProblem:
+    """ℓ(r_d) of :mod:`this module <wipmpc.experiments.feasibility>` on one robot model and task.
+
+    Args:
+        robot: The model the loads are computed on (the plant's, to judge a run).
+        task: The task whose value h(q) must equal the target (built on ``robot`` or on a model
+            with the same kinematics).
+        starts: Arm postures to start the search from besides q_a = 0 (the problem is not
+            convex: one start may end at the forearm's horizontal); None: a seeded spread.
+    """
+
+    def __init__(self, robot: Robot, task: Task, starts: np.ndarray | None = None) -> None:
+        self.robot, self.task = robot, task
+        self.pitch = PitchDynamics(robot)
+        self.data = robot.model.createData()
+        self.tau = np.asarray(robot.tau_limit, dtype=float)[2:]
+        self.idx_v_a = np.asarray(robot.idx_v_a, dtype=int)
+        self.lower = np.asarray(robot.q_a_lower, dtype=float)
+        self.upper = np.asarray(robot.q_a_upper, dtype=float)
+        if starts is None:
+            rng = np.random.default_rng(0)
+            lo, hi = np.maximum(self.lower, -np.pi), np.minimum(self.upper, np.pi)
+            starts = lo + (hi - lo) * rng.random((8, robot.n_a))
+        self.starts = np.vstack([np.zeros(robot.n_a), np.atleast_2d(starts)])
+
+    def _q(self, p: np.ndarray) -> np.ndarray:
+        q = np.zeros(self.robot.nq)
+        q[0], q[1], q[2] = p[0], p[1], p[2]
+        q[4:] = p[3:]
+        q[3] = self.pitch.equilibrium_pitch(q)  # eq. (10)
+        return q
+
+    def utilization(self, q: np.ndarray) -> np.ndarray:
+        """|g_j(q)| / τ_M,j of the arm joints at rest."""
+        g = pin.computeGeneralizedGravity(self.robot.model, self.data, self.robot.pin_configuration(q))
+        return np.abs(np.asarray(g)[self.idx_v_a]) / self.tau
+
+    def solve(self, target: np.ndarray, base: np.ndarray | None = None, start: np.ndarray | None = None) -> StaticLoad:
+        """ℓ at ``target``.
+
+        ``base`` = (x, y, θ) to start from (default: the target's x, y, θ = 0); ``start``: one more arm
+        posture to start from (e.g. the last target's).
+        """
+        target = np.asarray(target, dtype=float)
+        b0 = np.array([target[0], target[1] if target.size > 1 else 0.0, 0.0]) if base is None else base
+        n = 3 + self.robot.n_a
+
+        def signed(x: np.ndarray) -> np.ndarray:
+            g = pin.computeGeneralizedGravity(self.robot.model, self.data, self.robot.pin_configuration(self._q(x[:n])))
+            return np.asarray(g)[self.idx_v_a] / self.tau
+
+        constraints = [
+            {"type": "eq", "fun": lambda x: self.task.value(self._q(x[:n])) - target},
+            {"type": "ineq", "fun": lambda x: x[n] - signed(x)},
+            {"type": "ineq", "fun": lambda x: x[n] + signed(x)},
+        ]
+        bounds = [(None, None)] * 3 + list(zip(self.lower, self.upper, strict=True)) + [(0.0, None)]
+        best: StaticLoad | None = None
+        starts = self.starts if start is None else np.vstack([start, self.starts])
+        for qa in starts:
+            p0 = np.r_[b0, np.clip(qa, self.lower, self.upper)]
+            x0 = np.r_[p0, float(np.max(self.utilization(self._q(p0))))]
+            res = minimize(
+                lambda x: x[n],
+                x0,
+                method="SLSQP",
+                bounds=bounds,
+                constraints=constraints,
+                options={"maxiter": 200, "ftol": 1e-9},
+            )
+            q = self._q(res.x[:n])
+            err = float(np.linalg.norm(self.task.value(q) - target))
+            util = self.utilization(q)
+            load = float(np.max(util)) if err < 1e-3 else np.inf
+            if best is None or load < best.load or (load == best.load == np.inf and err < best.reach_error_m):
+                j = int(np.argmax(util))
+                best = StaticLoad(target, load, self.robot.actuated_names[j], q if err < 1e-3 else None, err)
+        assert best is not None
+        return best
+
+
+def least_loads(robot: Robot, task: Task, targets: np.ndarray, follow_starts: int = 2) -> list[StaticLoad]:
+    """ℓ at each target (rows of ``targets``, e.g. samples of a path).
+
+    The first from every start, each next one from the last posture found and the first
+    ``follow_starts`` starts (q_a = 0 first).
+    """
+    problem = StaticLoadProblem(robot, task)
+    every = problem.starts
+    out: list[StaticLoad] = []
+    last = None
+    for r in np.atleast_2d(targets):
+        problem.starts = every if last is None else every[:follow_starts]
+        found = problem.solve(r, start=last)
+        if found.q is not None:
+            last = found.q[4:]
+        out.append(found)
+    problem.starts = every
+    return out
