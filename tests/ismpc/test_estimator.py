@@ -134,6 +134,13 @@ def test_velocity_noise_sets_r_from_the_mass_matrix(robot):
     untold = (M**2) @ np.full(robot.nv, 2 * 0.01**2) / 0.02**2
     np.testing.assert_allclose(plain.residual_noise(), np.clip(untold, 0.1, 2.0), rtol=1e-9)
     assert np.any(untold > 2.0) and np.any(untold < 0.1)  # both ends bind
+    # the filter that estimates the joints' friction too keeps R as given when σ_ν is untold, R from σ_ν if told
+    with_friction = DisturbanceEstimator(robot, EstimatorConfig(measurement_noise=2.0, friction=True))
+    told_friction = DisturbanceEstimator(robot, EstimatorConfig(velocity_noise=tuple(sigma), friction=True))
+    for e in (with_friction, told_friction):
+        e.residual(q0, nu0, tau, q1, nu1, 0.02)
+    np.testing.assert_allclose(with_friction.friction_filter_noise(), np.full(robot.nv, 2.0))
+    np.testing.assert_allclose(told_friction.friction_filter_noise(), expected, rtol=1e-9)
 
 
 def test_diffuse_prior_catches_an_offset_present_from_the_start():

@@ -83,7 +83,9 @@ class EstimatorConfig:
             on the arm joints the estimate lagged a posture-dependent error by 0.2 s, and with
             links lighter than the model (the model's gravity compensation then pushes the arm
             away from hanging, a negative stiffness) that lag let the arms drift to their joint
-            limits on navigation-sine at masses × 0.85 (docs/ROBUSTNESS.md).
+            limits on navigation-sine at masses × 0.85 (docs/ROBUSTNESS.md). The filter that also
+            estimates joint friction (``friction``) keeps ``measurement_noise`` when σ_ν is untold
+            (:meth:`DisturbanceEstimator.friction_filter_noise`).
         measurement_noise_min: The smallest R of an untold σ_ν (above): the fastest estimate.
             0.1 (a time constant of about 4 control steps at Q = 0.01) is what an untold latency
             allows: at 0.03 every scenario falls with 2 steps of delay the controller is not told;
@@ -356,11 +358,20 @@ class DisturbanceEstimator:
         GT = self._G_j.T
         return np.hstack([np.eye(self.robot.nv), -GT * v, -GT * np.tanh(v / self._eps)])
 
+    def friction_filter_noise(self) -> np.ndarray:
+        """R of the filter on (w, Δb, Δτ_c): :meth:`residual_noise` when σ_ν is told, else ``measurement_noise``.
+
+        Not the faster R of the light joints: with their friction estimated from the same residual it
+        made the full-mix campaign (unknown joint friction, friction estimate on) pass 23 of its 200
+        runs instead of 43, with 17 falls instead of 9 (docs/ROBUSTNESS.md).
+        """
+        return self.residual_noise() if self._sigma_nu is not None else self.R
+
     def _update_with_friction(self, y: np.ndarray, nu_mean: np.ndarray) -> None:
         H = self.regressor(nu_mean)
         P = self.P_theta + np.diag(self._Q_theta)
         PHt = P @ H.T
-        S = H @ PHt + np.diag(self.residual_noise())
+        S = H @ PHt + np.diag(self.friction_filter_noise())
         K = np.linalg.solve(S, PHt.T).T
         self.theta = self.theta + K @ (y - H @ self.theta)
         P = P - K @ PHt.T
