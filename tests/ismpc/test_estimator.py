@@ -202,6 +202,59 @@ def test_lighter_links_leave_the_arms_hanging():
     assert limits["violations"] == []
 
 
+@pytest.mark.parametrize("extrapolate", [True, False], ids=["extrapolated", "lagged"])
+def test_posture_extrapolation_keeps_the_idle_arm_of_helix_within_its_limits(extrapolate):
+    """Links × 0.7 (masses and inertias): the arm's disturbance follows the posture, w_a ≈ (1 − s) g_a(q),
+    a negative stiffness of the model's gravity compensation. With ŵ_a as filtered (its lag of ~4 steps)
+    the idle left arm of helix swung to its joint limits (shoulder −1 → 1.8 rad, the elbow below its
+    lower limit at 6.4 s: off-track); with ŵ_a extrapolated to the measured posture through each arm's
+    fitted ŝ ≈ 0.7 it stays within 0.5 rad of hanging and the run is ok."""
+    scenario = load_scenario("helix")
+    estimator = dataclasses.replace(scenario.estimator, posture_extrapolation=extrapolate)
+    scenario = dataclasses.replace(scenario, estimator=estimator)
+    run = run_scenario(scenario, duration=8.0, transient=5.0, mass_scale=0.7, inertia_scale=0.7)
+    s = run.summary.to_dict()
+    left = [s["joint_limits"]["joints"].index(j) for j in ARMS[2:]]
+    swing = max(max(abs(s["joint_limits"]["min"][i]), abs(s["joint_limits"]["max"][i])) for i in left)
+    if extrapolate:
+        assert s["status"] == "ok", s["message"]
+        assert s["joint_limits"]["violations"] == []
+        assert swing < 0.5, s["joint_limits"]
+    else:  # the lag alone: the drift this option removes
+        assert s["status"] != "ok"
+        assert "left_elbow_joint" in s["joint_limits"]["violations"]
+
+
+def test_posture_extrapolation_is_each_arms_load_scale_times_the_gravity_change(robot):
+    """at_posture: ŵ_a + (1 − ŝ)(g_a(q) − ĝ_f,a), one ŝ per arm, the other rows as estimated; ŵ before an
+    update or when off. The right arm × 0.7, the left arm as the model: only the right rows move."""
+    from wipmpc.ismpc.estimator import DisturbanceEstimator, arm_chains
+
+    assert [list(c) for c in arm_chains(robot)] == [[2, 3], [0, 1]]  # q_a: right shoulder, elbow, left ...
+    est = DisturbanceEstimator(robot, EstimatorConfig(load_scale_prior=0.0))
+    q0 = np.zeros(robot.nv + 1)
+    q0[4:] = [0.8, 0.5, -0.6, 0.9]  # arms raised: g_a ≠ 0
+    np.testing.assert_array_equal(est.at_posture(q0), est.w)  # no update yet
+    g0 = est.gravity(q0)
+    est.w = np.zeros(robot.nv)
+    est.w[3:5] = 0.3 * g0[3:5]  # the right arm's disturbance at masses × 0.7
+    est._filter_gravity(g0, np.ones(robot.nv), 0.02)
+    np.testing.assert_allclose(est.load_scales, [0.7, 0.7, 1.0, 1.0])
+    q1 = q0.copy()
+    q1[4:] = [0.5, 0.3, -0.4, 0.8]
+    w1 = est.at_posture(q1)
+    np.testing.assert_allclose(w1[3:5], 0.3 * est.gravity(q1)[3:5], atol=1e-9)
+    np.testing.assert_array_equal(w1[5:], est.w[5:])
+    np.testing.assert_array_equal(w1[:3], est.w[:3])
+    prior = DisturbanceEstimator(robot, EstimatorConfig())  # λ = 1 (N·m)²: little gravity, ŝ stays near 1
+    prior.w = 0.3 * prior.gravity(q0 * 0.01)
+    prior._filter_gravity(prior.gravity(q0 * 0.01), np.ones(robot.nv), 0.02)
+    assert np.all(np.abs(prior.load_scales - 1.0) < 0.05)
+    off = DisturbanceEstimator(robot, EstimatorConfig(posture_extrapolation=False))
+    off.w, off.gravity_filtered = est.w.copy(), g0.copy()
+    np.testing.assert_array_equal(off.at_posture(q1), off.w)
+
+
 def test_without_the_estimator_a_com_offset_drifts(nominal_rms):
     """The same CoM offset without the estimator: tens of mm off (the criterion tells them apart)."""
     bound = Criterion("rms", nominal_rms + 0.005)
@@ -302,6 +355,11 @@ BASE = tomllib.loads((SCENARIO_DIR / "navigation-sine.toml").read_text())
         ({"measurement_noise_min": -0.1}, ["measurement_noise_min", "≥ 0"]),
         ({"measurement_noise_min": 2.0}, ["measurement_noise_min", "above measurement_noise"]),
         ({"measurement_noise_min": 0.5, "measurement_noise": [1, 1, 0.2, 1, 1, 1, 1]}, ["measurement_noise_min"]),
+        ({"posture_extrapolation": 1}, ["posture_extrapolation", "true or false"]),
+        ({"load_scale_bounds": [1.2, 2.0]}, ["load_scale_bounds", "low ≤ 1 ≤ high"]),
+        ({"load_scale_bounds": 0.5}, ["load_scale_bounds", "list"]),
+        ({"load_scale_prior": -1.0}, ["load_scale_prior", "≥ 0"]),
+        ({"load_scale_memory_s": -1.0}, ["load_scale_memory_s", "≥ 0"]),
     ],
 )
 def test_bad_estimator_settings_are_one_line_errors(tmp_path, table, words):

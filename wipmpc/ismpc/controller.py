@@ -252,7 +252,8 @@ class ISMPC:
         self._measured = RobotState(q=np.array(state.q, dtype=float), nu=np.array(state.nu, dtype=float))
         self._nu_filtered = None
         if self.estimator is not None:  # ŵ from the last interval, into eqs. (9), (10)-(13), (15), (17)
-            w = self.estimator.update(t, self._measured, self._last_plan)
+            self.estimator.update(t, self._measured, self._last_plan)
+            w = self.estimator.at_posture(self._measured.q)  # arm rows extrapolated to q (posture_extrapolation)
             self.pitch.set_disturbance(w, self.estimator.friction_estimate)
             if self.estimator.apply_adaptation(self.robot.model):  # π₀ + C θ̂ into Ψ, α, φ*, (9)-(17)
                 self.pitch.model_changed()

@@ -39,6 +39,13 @@ filter with the full covariance of θ estimates it. The corrected friction enter
 the URDF's, so α follows the velocities along the horizon; w is what is left. It is not on
 otherwise: inertia errors and latency leak into Δb, Δτ_c (measured: a 2-kg payload or ×0.7 masses
 track 2-8 times worse with it), so a model that claims its friction keeps it.
+
+A mass error makes the arm rows of w follow the posture, w_a(q) ≈ (1 − s) g_a(q), and ŵ_a lags
+it by the filter's time constant. With ``posture_extrapolation`` (by default) the estimator also
+filters the model's gravity g(q) with the gains that moved ŵ, fits each arm's load scale ŝ
+(1 − ŝ = ĝ_f,aᵀŵ_a/ĝ_f,aᵀĝ_f,a, least squares over the last seconds with a prior ŝ = 1), and
+:meth:`DisturbanceEstimator.at_posture` hands the controller ŵ_a + (1 − ŝ)(g_a(q) − ĝ_f,a) at the
+measured posture q (the other rows as estimated).
 """
 
 from __future__ import annotations
@@ -117,6 +124,36 @@ class EstimatorConfig:
             1e-2 gives 18.6 / 8.4 / 10.4 mm RMS, 0.1 22.7 / 11.9 / 11.2, 1 49 / 24 / 14; with
             all masses ×0.7 (no noise) 1e-2 gives 35.8 / 11.5 / 22.9, 0.1 25.2 / 8.0 / 11.7
             (the residual filter: 21.6 / 5.0 / 21.5).
+        posture_extrapolation: Whether the controller gets the arm rows of ŵ extrapolated to the
+            measured posture (:meth:`DisturbanceEstimator.at_posture`). A mass error makes an arm's
+            disturbance follow the posture, w_a(q) ≈ (1 − s) g_a(q) (g_a: the model's gravity
+            torques on the arm joints, s: the true load over the model's), and ŵ_a follows it with
+            the filter's lag: with links lighter than the model (s < 1) the model's gravity
+            compensation is a negative stiffness, and the lag let the idle arm of helix drift to
+            its joint limits at masses × 0.7. The estimator filters g(q) with the gains that moved
+            ŵ (both then belong to the same lagged posture ĝ_f), fits each arm's ŝ by least
+            squares over the last ``load_scale_memory_s``, 1 − ŝ = Σ ρᵏ ĝ_fᵀŵ_a / (Σ ρᵏ ĝ_fᵀĝ_f + λ)
+            (over that arm's joints, clipped to ``load_scale_bounds``), and hands the controller
+            ŵ_a + (1 − ŝ)(g_a(q) − ĝ_f,a). Nominally ŵ_a ≈ 0, so ŝ = 1 and nothing changes.
+            Measured (reduced plant, masses and inertias × 0.7): helix off-track (the idle left
+            arm from −1 to 1.83 rad at the shoulder, the elbow beyond its limit, 3.0 mm) → ok
+            2.0 mm, that arm within 0.33 rad of hanging; hand-circle off-track 8.9 → ok 8.5 mm
+            (docs/ROBUSTNESS.md). One scale per arm, not one for both: with 2 kg in the left hand
+            a common ŝ > 1 over-compensated the unloaded right arm (its elbow at its lower limit).
+            The pitch row is not extrapolated: with the same ŝ there too hand-circle and
+            navigation-sine × 0.7 tracked worse (14.0, 6.8 mm against 8.3, 2.1, measured with one
+            ŝ fitted per step). Not with the state observer (ignored there).
+        load_scale_bounds: The clip of ŝ of ``posture_extrapolation`` (as the torque-margin posture's).
+        load_scale_prior: λ [(N·m)²] of that fit: a prior ŝ = 1 that wins while an arm has only
+            hung (g_a ≈ 0, where the part of ŵ_a that is no load, ~0.1-0.2 N·m, would set any ŝ:
+            without it the first steps of navigation-sine with 2 kg in the left hand fitted
+            ŝ = 0.87-1.45). A larger λ trusts the fit later: at 1 the idle elbow of helix × 0.7
+            rose to 0.6 rad before ŝ settled, at 0.3 to 0.33, at 0.1 to 0.14, but hand-posture
+            × 0.7 put its idle elbow 0.0102 rad past its limit's tolerance at 0.1 (off-track).
+        load_scale_memory_s: The time constant [s] of the fit's forgetting, ρ = exp(−Δt/T) per
+            interval (0: the last interval alone). The load is a constant of the robot, and an arm
+            that hangs near q_pref tells little per step: with the last interval alone (one ŝ
+            for both arms, λ = 1) the arms of navigation-sine × 0.7 swung 1.7 rad, with 2 s 0.4.
     """
 
     enabled: bool = True
@@ -133,6 +170,10 @@ class EstimatorConfig:
     observer: bool = False
     observer_process_noise: float | tuple[float, ...] = 1e-6
     observer_disturbance_noise: float | tuple[float, ...] = 0.1
+    posture_extrapolation: bool = True
+    load_scale_bounds: tuple[float, float] = (0.5, 2.0)
+    load_scale_prior: float = 0.3
+    load_scale_memory_s: float = 2.0
 
     def arrays(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(Q, R, P₀) as arrays of size ``nv`` (scalars broadcast)."""
@@ -200,6 +241,7 @@ class DisturbanceEstimator:
         self.adaptation: InertialAdaptation | None = make_adaptation(robot, config.adaptation, self.Q)
         self._Q_theta = np.r_[self.Q, np.full(n_f, config.friction_process_noise)]
         self._P0_theta = np.diag(np.r_[self.P0, np.full(n_f, config.friction_initial_covariance)])
+        self.arm_chains = arm_chains(robot)
         self.observer: StateObserver | None = None
         if config.observer:
             if self.adaptation is not None:
@@ -228,6 +270,10 @@ class DisturbanceEstimator:
         self._cache: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._torques: collections.deque = collections.deque(maxlen=self.config.delay_steps + 1)
         self.nu_filtered: np.ndarray | None = None  # ν̂ of the observer at the last measurement
+        self.gravity_filtered: np.ndarray | None = None  # g(q) through ŵ's gains (posture_extrapolation)
+        self.load_scales = np.ones(self.robot.nv - 3)  # ŝ of posture_extrapolation per q_a: its arm's
+        n_chains = len(self.arm_chains)
+        self._fit_gg, self._fit_gw = np.zeros(n_chains), np.zeros(n_chains)  # Σ ρᵏ ĝ_fᵀĝ_f, Σ ρᵏ ĝ_fᵀŵ_a per arm
         if self.adaptation is not None:
             self.adaptation.reset()
         if self.observer is not None:
@@ -309,10 +355,15 @@ class DisturbanceEstimator:
         if not np.all(np.isfinite(y)):
             return self.w
         if self.estimates_friction:
-            self._update_with_friction(y, 0.5 * (nu0 + nu1))
+            gain = self._update_with_friction(y, 0.5 * (nu0 + nu1))
         else:
-            self.w, self.P = kalman_random_walk(self.w, self.P, y, self.Q, self.residual_noise())
+            R = self.residual_noise()
+            P_prior = self.P + self.Q
+            gain = P_prior / (P_prior + R)
+            self.w, self.P = kalman_random_walk(self.w, self.P, y, self.Q, R)
         self.w = np.clip(self.w, -self.w_max, self.w_max)
+        if self.config.posture_extrapolation:
+            self._filter_gravity(0.5 * (self.gravity(q0) + self.gravity(q1)), gain, dt)
         if self.estimates_friction:
             self.theta[: self.robot.nv] = self.w
         self.updates += 1
@@ -352,6 +403,48 @@ class DisturbanceEstimator:
         self.updates += 1
         return self.w
 
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """g(q) of eq. (2): the model's generalized gravity force on each ν coordinate."""
+        robot = self.robot
+        g = pin.computeGeneralizedGravity(robot.model, self._data, robot.pin_configuration(q))
+        return robot.G_pin.T @ np.asarray(g)
+
+    def _filter_gravity(self, g: np.ndarray, gain: np.ndarray, dt: float) -> None:
+        """ĝ_f ← ĝ_f + K (g − ĝ_f): the interval's g through the gains that moved ŵ; each arm's ŝ refitted."""
+        if not np.all(np.isfinite(g)):
+            return
+        if self.gravity_filtered is None:
+            self.gravity_filtered = g.copy()
+        else:
+            self.gravity_filtered = self.gravity_filtered + gain * (g - self.gravity_filtered)
+        g_a, w_a = self.gravity_filtered[3:], self.w[3:]
+        memory = self.config.load_scale_memory_s
+        rho = float(np.exp(-dt / memory)) if memory > 0.0 else 0.0
+        gg = np.array([float(g_a[c] @ g_a[c]) for c in self.arm_chains])
+        gw = np.array([float(g_a[c] @ w_a[c]) for c in self.arm_chains])
+        self._fit_gg = rho * self._fit_gg + gg
+        self._fit_gw = rho * self._fit_gw + gw
+        lo, hi = self.config.load_scale_bounds
+        fit = self._fit_gw / (self._fit_gg + self.config.load_scale_prior)  # 1 − ŝ of each arm, λ: ŝ → 1
+        for k, c in enumerate(self.arm_chains):
+            self.load_scales[c] = np.clip(1.0 - fit[k], lo, hi)
+
+    def at_posture(self, q: np.ndarray) -> np.ndarray:
+        """ŵ for the model at the posture q: its arm rows extrapolated.
+
+        ŵ_a + (1 − ŝ)(g_a(q) − ĝ_f,a), ŝ each arm's fitted load scale (:attr:`load_scales`) and ĝ_f the
+        model's gravity filtered like ŵ (``posture_extrapolation`` of :class:`EstimatorConfig`); ŵ itself
+        when that is off, with the observer, or before an update.
+        """
+        if not self.config.posture_extrapolation or self.observer is not None or self.gravity_filtered is None:
+            return self.w
+        q = np.asarray(q, dtype=float)
+        if not np.all(np.isfinite(q)):
+            return self.w
+        w = self.w.copy()
+        w[3:] += (1.0 - self.load_scales) * (self.gravity(q) - self.gravity_filtered)[3:]
+        return np.clip(w, -self.w_max, self.w_max)
+
     def regressor(self, nu: np.ndarray) -> np.ndarray:
         """H(ν) of y = H θ, θ = (w, Δb, Δτ_c), shape (nv, nv + 2 n_u)."""
         v = self._G_j @ nu
@@ -367,7 +460,7 @@ class DisturbanceEstimator:
         """
         return self.residual_noise() if self._sigma_nu is not None else self.R
 
-    def _update_with_friction(self, y: np.ndarray, nu_mean: np.ndarray) -> None:
+    def _update_with_friction(self, y: np.ndarray, nu_mean: np.ndarray) -> np.ndarray:
         H = self.regressor(nu_mean)
         P = self.P_theta + np.diag(self._Q_theta)
         PHt = P @ H.T
@@ -378,6 +471,8 @@ class DisturbanceEstimator:
         self.P_theta = 0.5 * (P + P.T)
         self.w = self.theta[: self.robot.nv].copy()
         self.P = np.diag(self.P_theta)[: self.robot.nv].copy()
+        nv = self.robot.nv
+        return np.clip(np.diag(K[:nv, :]), 0.0, 1.0)  # ŵ_i's gain on its own residual y_i
 
     @property
     def inertial_estimate(self) -> np.ndarray | None:
@@ -408,6 +503,27 @@ class DisturbanceEstimator:
         names = robot.actuator_names
         by_joint = {n: (float(damping[j]), float(coulomb[j])) for n, j in zip(names, self._joints)}
         return JointFriction(damping, coulomb, by_joint, modeled=True, smoothing_rad_s=self._eps)
+
+
+def arm_chains(robot: Robot) -> list[np.ndarray]:
+    """The arm coordinates (indices into q_a) grouped by kinematic chain: one array per arm.
+
+    Two arm joints share a chain when one is an ancestor of the other through arm joints; the
+    groups follow the chains' roots (the arm joints whose parent is no arm joint).
+    """
+    model, G = robot.model, robot.G_pin
+    n_a = robot.nv - 3
+    v_of = [int(np.flatnonzero(G[:, 3 + i])[0]) for i in range(n_a)]  # each q_a's Pinocchio velocity
+    joint_of = {model.joints[j].idx_v: j for j in range(1, model.njoints) if model.joints[j].nv == 1}
+    arm_joints = {joint_of[v]: i for i, v in enumerate(v_of) if v in joint_of}
+    roots: dict[int, list[int]] = {}
+    for j, i in arm_joints.items():
+        root = j
+        while model.parents[root] in arm_joints:
+            root = model.parents[root]
+        roots.setdefault(root, []).append(i)
+    alone = [[i] for i, v in enumerate(v_of) if v not in joint_of]  # not a one-dof joint: a chain of its own
+    return [np.array(sorted(v)) for _, v in sorted(roots.items())] + [np.array(v) for v in alone]
 
 
 def make_estimator(robot: Robot, config: EstimatorConfig | None) -> DisturbanceEstimator | None:

@@ -14,6 +14,10 @@ Every key is optional::
     observer = false              # filter ν with the model, a Kalman filter on (ν, w) (wipmpc.ismpc.observer)
     observer_process_noise = 1e-6 # its process noise on ν [(m/s)², (rad/s)²] per step (≥ 0; a number or one per ν)
     observer_disturbance_noise = 0.1  # its random walk of w [N², (N·m)²] per step (≥ 0; the same shapes)
+    posture_extrapolation = true  # the arm rows of ŵ extrapolated to the measured posture, (1 − ŝ) Δg_a
+    load_scale_bounds = [0.5, 2.0]  # the clip of ŝ (0 < low ≤ 1 ≤ high)
+    load_scale_prior = 0.3        # λ [(N·m)²] of each arm's ŝ fit, its pull to 1 while the arm hangs (≥ 0)
+    load_scale_memory_s = 2.0     # the time constant of that fit's forgetting [s] (≥ 0; 0: the last step)
 
     [estimator.adaptation]        # online inertial parameters (wipmpc.ismpc.adaptation), every key optional
     enabled = false               # off by default: an unknown sensor latency biases θ̂ (docs/ROBUSTNESS.md)
@@ -72,6 +76,14 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
     for key in OBSERVER_KEYS:
         noise = tab.numbers(key, getattr(default, key), nonnegative=True)
         values[key] = tuple(noise) if isinstance(noise, list) else noise
+    extrapolation = tab.boolean("posture_extrapolation", default.posture_extrapolation)
+    bounds = tab.numbers(
+        "load_scale_bounds", list(default.load_scale_bounds), size=2, positive=True, allow_scalar=False
+    )
+    prior = tab.number("load_scale_prior", default.load_scale_prior, nonnegative=True)
+    memory = tab.number("load_scale_memory_s", default.load_scale_memory_s, nonnegative=True)
+    if not bounds[0] <= 1.0 <= bounds[1]:
+        raise tab.error("load_scale_bounds", f"must be [low, high] with 0 < low ≤ 1 ≤ high, got {bounds!r}")
     adaptation = adaptation_from_table(tab.table("adaptation"))
     if observer and adaptation.enabled:
         raise tab.error("observer", "does not combine with the inertial adaptation ([estimator.adaptation] enabled)")
@@ -82,6 +94,10 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
         friction=friction,
         adaptation=adaptation,
         observer=observer,
+        posture_extrapolation=extrapolation,
+        load_scale_bounds=(float(bounds[0]), float(bounds[1])),
+        load_scale_prior=prior,
+        load_scale_memory_s=memory,
         **values,  # type: ignore[arg-type]
     )
 
