@@ -231,7 +231,7 @@ def test_posture_extrapolation_is_each_arms_load_scale_times_the_gravity_change(
     from wipmpc.ismpc.estimator import DisturbanceEstimator, arm_chains
 
     assert [list(c) for c in arm_chains(robot)] == [[2, 3], [0, 1]]  # q_a: right shoulder, elbow, left ...
-    est = DisturbanceEstimator(robot, EstimatorConfig(load_scale_prior=0.0))
+    est = DisturbanceEstimator(robot, EstimatorConfig(posture_extrapolation=True, load_scale_prior=0.0))
     q0 = np.zeros(robot.nv + 1)
     q0[4:] = [0.8, 0.5, -0.6, 0.9]  # arms raised: g_a ≠ 0
     np.testing.assert_array_equal(est.at_posture(q0), est.w)  # no update yet
@@ -246,7 +246,7 @@ def test_posture_extrapolation_is_each_arms_load_scale_times_the_gravity_change(
     np.testing.assert_allclose(w1[3:5], 0.3 * est.gravity(q1)[3:5], atol=1e-9)
     np.testing.assert_array_equal(w1[5:], est.w[5:])
     np.testing.assert_array_equal(w1[:3], est.w[:3])
-    prior = DisturbanceEstimator(robot, EstimatorConfig())  # λ = 1 (N·m)²: little gravity, ŝ stays near 1
+    prior = DisturbanceEstimator(robot, EstimatorConfig(posture_extrapolation=True))  # λ = 1 (N·m)²: little gravity, ŝ stays near 1
     prior.w = 0.3 * prior.gravity(q0 * 0.01)
     prior._filter_gravity(prior.gravity(q0 * 0.01), np.ones(robot.nv), 0.02)
     assert np.all(np.abs(prior.load_scales - 1.0) < 0.05)

@@ -41,7 +41,7 @@ otherwise: inertia errors and latency leak into Δb, Δτ_c (measured: a 2-kg pa
 track 2-8 times worse with it), so a model that claims its friction keeps it.
 
 A mass error makes the arm rows of w follow the posture, w_a(q) ≈ (1 − s) g_a(q), and ŵ_a lags
-it by the filter's time constant. With ``posture_extrapolation`` (by default) the estimator also
+it by the filter's time constant. With ``posture_extrapolation`` (opt-in) the estimator also
 filters the model's gravity g(q) with the gains that moved ŵ, fits each arm's load scale ŝ
 (1 − ŝ = ĝ_f,aᵀŵ_a/ĝ_f,aᵀĝ_f,a, least squares over the last seconds with a prior ŝ = 1), and
 :meth:`DisturbanceEstimator.at_posture` hands the controller ŵ_a + (1 − ŝ)(g_a(q) − ĝ_f,a) at the
@@ -142,7 +142,12 @@ class EstimatorConfig:
             a common ŝ > 1 over-compensated the unloaded right arm (its elbow at its lower limit).
             The pitch row is not extrapolated: with the same ŝ there too hand-circle and
             navigation-sine × 0.7 tracked worse (14.0, 6.8 mm against 8.3, 2.1, measured with one
-            ŝ fitted per step). Not with the state observer (ignored there).
+            ŝ fitted per step). Not with the state observer (ignored there). **Off by default**: in
+            the 200-run MuJoCo campaigns (docs/ROBUSTNESS.md) it changed known latency from 151
+            successes and 1 fall to 150 and 0, but the full mix (unknown joint friction, friction
+            estimate on) from 45 and 8 falls to 32 and 22, and unknown latency from 119 and 17
+            falls to 116 and 25 (all at 2 untold delay steps); a payload in the idle hand does not
+            follow the gravity shape (hand-circle with 1.3 kg left, noise and a push: 10 → 74 mm).
         load_scale_bounds: The clip of ŝ of ``posture_extrapolation`` (as the torque-margin posture's).
         load_scale_prior: λ [(N·m)²] of that fit: a prior ŝ = 1 that wins while an arm has only
             hung (g_a ≈ 0, where the part of ŵ_a that is no load, ~0.1-0.2 N·m, would set any ŝ:
@@ -170,7 +175,7 @@ class EstimatorConfig:
     observer: bool = False
     observer_process_noise: float | tuple[float, ...] = 1e-6
     observer_disturbance_noise: float | tuple[float, ...] = 0.1
-    posture_extrapolation: bool = True
+    posture_extrapolation: bool = False
     load_scale_bounds: tuple[float, float] = (0.5, 2.0)
     load_scale_prior: float = 0.3
     load_scale_memory_s: float = 2.0

@@ -14,7 +14,7 @@ Every key is optional::
     observer = false              # filter ν with the model, a Kalman filter on (ν, w) (wipmpc.ismpc.observer)
     observer_process_noise = 1e-6 # its process noise on ν [(m/s)², (rad/s)²] per step (≥ 0; a number or one per ν)
     observer_disturbance_noise = 0.1  # its random walk of w [N², (N·m)²] per step (≥ 0; the same shapes)
-    posture_extrapolation = true  # the arm rows of ŵ extrapolated to the measured posture, (1 − ŝ) Δg_a
+    posture_extrapolation = false # opt-in: the arm rows of ŵ extrapolated to the measured posture, (1 − ŝ) Δg_a
     load_scale_bounds = [0.5, 2.0]  # the clip of ŝ (0 < low ≤ 1 ≤ high)
     load_scale_prior = 0.3        # λ [(N·m)²] of each arm's ŝ fit, its pull to 1 while the arm hangs (≥ 0)
     load_scale_memory_s = 2.0     # the time constant of that fit's forgetting [s] (≥ 0; 0: the last step)
