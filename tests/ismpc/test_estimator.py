@@ -246,9 +246,8 @@ def test_posture_extrapolation_is_each_arms_load_scale_times_the_gravity_change(
     np.testing.assert_allclose(w1[3:5], 0.3 * est.gravity(q1)[3:5], atol=1e-9)
     np.testing.assert_array_equal(w1[5:], est.w[5:])
     np.testing.assert_array_equal(w1[:3], est.w[:3])
-    prior = DisturbanceEstimator(
-        robot, EstimatorConfig(posture_extrapolation=True)
-    )  # λ = 1 (N·m)²: little gravity, ŝ stays near 1
+    # the default prior λ = 0.3 (N·m)²: with little gravity ŝ stays near 1
+    prior = DisturbanceEstimator(robot, EstimatorConfig(posture_extrapolation=True))
     prior.w = 0.3 * prior.gravity(q0 * 0.01)
     prior._filter_gravity(prior.gravity(q0 * 0.01), np.ones(robot.nv), 0.02)
     assert np.all(np.abs(prior.load_scales - 1.0) < 0.05)
