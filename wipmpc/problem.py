@@ -168,7 +168,9 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     for key in ("torque_configuration", "pitch_coupling", "posture_margin"):  # condensed QP only
         if getattr(mpc, key) and (mpc.formulation != "condensed" or (key == "pitch_coupling" and mpc.W_pitch > 0)):
             need = "the condensed formulation" + (" and W_pitch = 0" if key == "pitch_coupling" else "")
-            raise ConfigError(checks.where_of(scenario, f"mpc.{key}"), f"true needs {need}")
+            value = getattr(mpc, key)
+            shown = "true" if value is True else f"{value:g}"
+            raise ConfigError(checks.where_of(scenario, f"mpc.{key}"), f"{shown} needs {need}")
     checks.check_latency(scenario)
     checks.check_horizon(scenario, robot.n_u)
     checks.check_noise(scenario, robot.n_a)

@@ -176,8 +176,12 @@ def test_state_aware_default_follows_the_friction_in_the_model(tmp_path):
 
 def test_state_terms_on_the_sparse_formulation_are_a_one_line_error_with_the_file():
     base = load_scenario("navigation-sine")
-    for key in ("torque_configuration", "pitch_coupling"):
-        bad = base.with_overrides(mpc={key: True, "formulation": "sparse", "solver": "piqp"})
-        with pytest.raises(ConfigError, match=f"{key}.*: true needs the condensed formulation") as e:
+    for key, value, shown in (
+        ("torque_configuration", True, "true"),
+        ("pitch_coupling", True, "true"),
+        ("posture_margin", 0.5, "0.5"),
+    ):
+        bad = base.with_overrides(mpc={key: value, "formulation": "sparse", "solver": "piqp"})
+        with pytest.raises(ConfigError, match=f"{key}.*: {shown} needs the condensed formulation") as e:
             build_problem(bad)
         assert "\n" not in str(e.value) and "navigation-sine" in str(e.value)
