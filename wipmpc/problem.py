@@ -166,9 +166,9 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         )
     checks.check_timing(scenario)
     for key in ("torque_configuration", "pitch_coupling", "posture_margin"):  # condensed QP only
-        if getattr(mpc, key) and (mpc.formulation != "condensed" or (key == "pitch_coupling" and mpc.W_pitch > 0)):
+        value = getattr(mpc, key)
+        if value and (mpc.formulation != "condensed" or (key == "pitch_coupling" and mpc.W_pitch > 0)):
             need = "the condensed formulation" + (" and W_pitch = 0" if key == "pitch_coupling" else "")
-            value = getattr(mpc, key)
             shown = "true" if value is True else f"{value:g}"
             raise ConfigError(checks.where_of(scenario, f"mpc.{key}"), f"{shown} needs {need}")
     checks.check_latency(scenario)
@@ -180,6 +180,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     for push in scenario.disturbances.pushes:  # bad names fail here, before the run
         robot.frame_id(robot.hands.get(push.body, push.body), push.origin or f"{where}: [disturbances] push body")
     start = initial_state(robot, scenario)
+    moves_arms = arm_task(task, start.q)
     config = ISMPCConfig.make(
         task_dim=task.dim,
         n_a=robot.n_a,
@@ -205,8 +206,8 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         step_budget=step_budget(mpc),
         estimator=scenario.estimator,
         latency_steps=mpc.latency_steps,
-        torque_configuration=torque_rows_in_state(task, robot, scenario, start.q),
-        posture_margin=posture_margin(task, scenario, start.q),
+        torque_configuration=torque_rows_in_state(robot, scenario, moves_arms),
+        posture_margin=posture_margin(scenario, moves_arms),
         pitch_coupling=state_aware(mpc.pitch_coupling, robot, scenario),
         reference_feedforward=reference_feedforward(task, scenario),
     )
@@ -222,25 +223,26 @@ def arm_task(task: Task, q: np.ndarray) -> bool:
     return bool(np.any(J[:, 3:] != 0.0))
 
 
-def torque_rows_in_state(task: Task, robot: Robot, scenario: Scenario, q: np.ndarray) -> bool:
+def torque_rows_in_state(robot: Robot, scenario: Scenario, moves_arms: bool) -> bool:
     """``[mpc] torque_configuration`` as set; unset, on (condensed QP) with friction or an arm task.
 
-    Unset, it is on when the model has joint friction or the task moves the arms (:func:`arm_task`,
-    at the initial configuration ``q``).
+    Unset, it is on when the model has joint friction or the task moves the arms (``moves_arms``:
+    :func:`arm_task` at the initial configuration).
 
     The rows (15) linearized in the state let the QP see which wheel speeds and postures unload a
     joint at its limit: with joint friction in the model it is what keeps the robot up
     (:func:`state_aware`); on a hand task under links heavier than the model, it is what finds the
     postures within the elbow's limit (helix at masses × 1.15 on the reduced plant: 270 mm off
-    without, 4.0 mm with; docs/ROBUSTNESS.md). Its cost is about a third more step time on helix.
+    without, 4.0 mm with; docs/ROBUSTNESS.md). Back to back on helix its step time was within the
+    machine's noise (docs/PERFORMANCE.md).
     """
     mpc = scenario.mpc
     if mpc.torque_configuration is not None:
         return bool(mpc.torque_configuration)
-    return mpc.formulation == "condensed" and (state_aware(None, robot, scenario) or arm_task(task, q))
+    return mpc.formulation == "condensed" and (state_aware(None, robot, scenario) or moves_arms)
 
 
-def posture_margin(task: Task, scenario: Scenario, q: np.ndarray) -> float:
+def posture_margin(scenario: Scenario, moves_arms: bool) -> float:
     """``[mpc] posture_margin`` as set; unset, the default share for an arm task, else 0.
 
     The default is :data:`~wipmpc.ismpc.posture.DEFAULT_SHARE` for a task that moves the arms
@@ -249,7 +251,7 @@ def posture_margin(task: Task, scenario: Scenario, q: np.ndarray) -> float:
     mpc = scenario.mpc
     if mpc.posture_margin is not None:
         return float(mpc.posture_margin)
-    return DEFAULT_SHARE if mpc.formulation == "condensed" and arm_task(task, q) else 0.0
+    return DEFAULT_SHARE if mpc.formulation == "condensed" and moves_arms else 0.0
 
 
 def reference_feedforward(task: Task, scenario: Scenario) -> bool:

@@ -18,6 +18,12 @@ def arm_static_loads(robot_name: str = "alter_ego") -> tuple[list[str], list[flo
     return list(robot.actuated_names), static_gravity_torque(robot), robot.tau_limit[2:].tolist()
 
 
+def arm_gravity(robot: Robot, data: object, q: np.ndarray) -> np.ndarray:
+    """The gravity torques g_a(q) the arm joints hold at rest in configuration q (reduced coordinates) [N·m]."""
+    g = pin.computeGeneralizedGravity(robot.model, data, robot.pin_configuration(q))
+    return np.asarray(g)[robot.idx_v_a]
+
+
 def static_gravity_torque(robot: Robot, samples: int = 41) -> list[float]:
     """Largest gravity torque each arm joint must hold at rest anywhere in its joint range [N·m].
 
@@ -33,6 +39,5 @@ def static_gravity_torque(robot: Robot, samples: int = 41) -> list[float]:
         for values in itertools.product(*(grids[j] for j in pair)):
             q = np.zeros(robot.nq)
             q[[4 + j for j in pair]] = values
-            g = pin.computeGeneralizedGravity(robot.model, data, robot.pin_configuration(q))
-            worst[list(pair)] = np.maximum(worst[list(pair)], np.abs(g[robot.idx_v_a][list(pair)]))
+            worst[list(pair)] = np.maximum(worst[list(pair)], np.abs(arm_gravity(robot, data, q)[list(pair)]))
     return worst.tolist()

@@ -22,10 +22,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 from scipy.optimize import minimize
 
 from wipmpc.dynamics.feedback_linearization import PitchDynamics
+from wipmpc.dynamics.static_loads import arm_gravity
 from wipmpc.robot.description import Robot
 from wipmpc.tasks.task import Task
 
@@ -65,7 +65,6 @@ class StaticLoadProblem:
         self.pitch = PitchDynamics(robot)
         self.data = robot.model.createData()
         self.tau = np.asarray(robot.tau_limit, dtype=float)[2:]
-        self.idx_v_a = np.asarray(robot.idx_v_a, dtype=int)
         self.lower = np.asarray(robot.q_a_lower, dtype=float)
         self.upper = np.asarray(robot.q_a_upper, dtype=float)
         if starts is None:
@@ -83,8 +82,7 @@ class StaticLoadProblem:
 
     def utilization(self, q: np.ndarray) -> np.ndarray:
         """|g_j(q)| / τ_M,j of the arm joints at rest."""
-        g = pin.computeGeneralizedGravity(self.robot.model, self.data, self.robot.pin_configuration(q))
-        return np.abs(np.asarray(g)[self.idx_v_a]) / self.tau
+        return np.abs(arm_gravity(self.robot, self.data, q)) / self.tau
 
     def solve(self, target: np.ndarray, base: np.ndarray | None = None, start: np.ndarray | None = None) -> StaticLoad:
         """ℓ at ``target``.
@@ -97,8 +95,7 @@ class StaticLoadProblem:
         n = 3 + self.robot.n_a
 
         def signed(x: np.ndarray) -> np.ndarray:
-            g = pin.computeGeneralizedGravity(self.robot.model, self.data, self.robot.pin_configuration(self._q(x[:n])))
-            return np.asarray(g)[self.idx_v_a] / self.tau
+            return arm_gravity(self.robot, self.data, self._q(x[:n])) / self.tau
 
         constraints = [
             {"type": "eq", "fun": lambda x: self.task.value(self._q(x[:n])) - target},

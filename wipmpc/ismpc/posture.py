@@ -31,9 +31,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics
+from wipmpc.dynamics.static_loads import arm_gravity
 from wipmpc.robot.description import Robot
 from wipmpc.tasks.task import Task
 
@@ -75,7 +75,6 @@ class TorqueMarginPosture:
         self.tau_a = np.asarray(robot.tau_limit, dtype=float)[2:]
         self.lower = np.asarray(robot.q_a_lower, dtype=float)
         self.upper = np.asarray(robot.q_a_upper, dtype=float)
-        self.idx_v_a = np.asarray(robot.idx_v_a, dtype=int)
         self.p0: np.ndarray | None = None
         self.p1: np.ndarray | None = None
         self.scale = 1.0
@@ -99,8 +98,7 @@ class TorqueMarginPosture:
         return q
 
     def _gravity(self, q: np.ndarray) -> np.ndarray:
-        g = pin.computeGeneralizedGravity(self.robot.model, self.data, self.robot.pin_configuration(q))
-        return np.asarray(g)[self.idx_v_a]
+        return arm_gravity(self.robot, self.data, q)
 
     def _residuals(self, ps: np.ndarray, target: np.ndarray, torque: bool) -> np.ndarray:
         s = self.s

@@ -92,7 +92,7 @@ class MPCSpec:
     step_budget_ms: float | None = None  # CPU time per step [ms]; None: δ/2, 0: none
     solver_iterations: int | None = None  # QP iteration limit; None: the default
     latency_steps: int = 0  # the known measurement latency [control steps] (wipmpc.ismpc.latency)
-    torque_configuration: bool | None = None  # rows (15) linearized in the state; None: with modelled friction
+    torque_configuration: bool | None = None  # rows (15) in the state; None: with modelled friction or an arm task
     posture_margin: float | None = None  # μ of wipmpc.ismpc.posture (0: off); None: 0.7 on tasks that move the arms
     pitch_coupling: bool | None = None  # eq. (9) linearized in (q_a, v, ω, v_a); None: with modelled friction
     reference_feedforward: bool | None = None  # L_u about the base inputs ṙ_d needs; None: on for ground tasks
