@@ -40,7 +40,8 @@ def estimate_summary(log: Any) -> dict[str, Any] | None:
     ``settled_s`` is the first time after which every entry stays within 10 % of its final value
     (or 0.05 in its unit, whichever is larger); None without the estimator. With the adaptation
     (:mod:`wipmpc.ismpc.adaptation`) ``inertial`` holds the final θ̂ by name, its units and when it
-    settled (the same rule).
+    settled (the same rule); with the friction estimate (``[estimator] friction``) ``friction`` holds
+    each actuated joint's final damping and Coulomb friction and when they settled.
     """
     w = getattr(log, "extra", {}).get("disturbance")
     if w is None or len(w) == 0:
@@ -52,6 +53,15 @@ def estimate_summary(log: Any) -> dict[str, Any] | None:
         "units": "generalized force per ν entry: [N] on v, [N·m] on ω, v_φ, v_a",
         "settled_s": settling_time(t, w),
     }
+    friction = log.extra.get("friction")
+    if friction is not None and len(friction) > 0:  # (steps, 2, n_u): damping, Coulomb per actuated joint
+        friction = np.asarray(friction, dtype=float)
+        names = [str(n) for n in log.extra["friction_joints"]]
+        out["friction"] = {
+            "final": {n: {"damping": float(b), "friction": float(c)} for n, b, c in zip(names, *friction[-1])},
+            "units": "damping [N·m·s/rad], friction (Coulomb) [N·m]: the model's plus the estimated corrections",
+            "settled_s": settling_time(t[: friction.shape[0]], friction.reshape(friction.shape[0], -1), floor=0.01),
+        }
     theta = log.extra.get("inertial")
     if theta is not None and len(theta) > 0:
         theta = np.asarray(theta, dtype=float)

@@ -155,6 +155,7 @@ def simulate(
     sensor = _Sensor(disturbances, robot.n_a, rng or np.random.default_rng(disturbances.seed))
     measured: dict[str, list] = {"q": [], "nu": []}
     estimates: list[np.ndarray] = []  # ŵ of the disturbance estimator, per step
+    frictions: list[np.ndarray] = []  # its (b, τ_c) per actuated joint, when it estimates friction
     inertial: list[np.ndarray] = []  # θ̂ of the inertial-parameter adaptation, per step
     plant.reset(problem.initial_state)
     state: RobotState = plant.state
@@ -188,6 +189,8 @@ def simulate(
                 plan = controller.plan(t, seen)
                 if plan.disturbance is not None:
                     estimates.append(plan.disturbance)
+                if plan.friction is not None:
+                    frictions.append(plan.friction)
                 if plan.inertial is not None:
                     inertial.append(plan.inertial)
                 r_d, _ = problem.reference.evaluate(np.array([t]))
@@ -263,6 +266,9 @@ def simulate(
         log.extra["nu_measured"] = np.array(measured["nu"][:n], dtype=float).reshape(n, nv)
     if estimates:
         log.extra["disturbance"] = np.array(estimates[:n], dtype=float).reshape(-1, nv)
+    if frictions:
+        log.extra["friction"] = np.array(frictions[:n], dtype=float).reshape(-1, 2, len(robot.actuator_names))
+        log.extra["friction_joints"] = np.array(robot.actuator_names)
     adaptation = getattr(getattr(controller, "estimator", None), "adaptation", None)
     if inertial and adaptation is not None:
         names = adaptation.parameters.names

@@ -14,7 +14,7 @@ from wipmpc.disturbances import with_overrides
 from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics, PitchDynamics
 from wipmpc.dynamics.reduced_model import actuation_matrix, dynamics_terms
 from wipmpc.errors import ConfigError
-from wipmpc.ismpc.estimator import EstimatorConfig, kalman_random_walk, steady_gain
+from wipmpc.ismpc.estimator import EstimatorConfig, kalman_random_walk, project_onto_lower_bounds, steady_gain
 from wipmpc.plants.reduced import ReducedModelPlant
 from wipmpc.problem import build_problem
 from wipmpc.robot.description import DATA_DIR, load_robot
@@ -432,6 +432,61 @@ def test_friction_regressor_is_the_friction_model(tmp_path):
     for _ in range(4):
         nu = rng.normal(0, 0.5, robot.nv)
         np.testing.assert_allclose(est.regressor(nu) @ theta, -friction_in_reduced(f, robot.G_pin, nu), atol=1e-12)
+
+
+def test_projection_onto_the_friction_bounds_is_the_p_norm_projection():
+    """argmin (θ − θ̂)ᵀP⁻¹(θ − θ̂) s.t. θ_B ≥ lower_B: KKT (P⁻¹(θ − θ̂) = μ on B, μ ≥ 0, μ ⊥ θ_B − lower_B,
+    zero off B) and no feasible point nearer in that norm (SLSQP from the clip)."""
+    from scipy.optimize import minimize
+
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        n, n_free = 9, 3
+        A = rng.normal(size=(n, n))
+        P = A @ A.T + 0.05 * np.eye(n)
+        theta_hat = rng.normal(size=n)
+        lower = np.r_[np.full(n_free, -np.inf), 0.5 * rng.normal(size=n - n_free)]
+        theta = project_onto_lower_bounds(theta_hat, P, lower)
+        B = slice(n_free, n)
+        assert np.all(theta[B] >= lower[B] - 1e-12)
+        mu = np.linalg.solve(P, theta - theta_hat)
+        np.testing.assert_allclose(mu[:n_free], 0.0, atol=1e-8)
+        assert np.all(mu[B] >= -1e-8)
+        np.testing.assert_allclose(mu[B] * (theta[B] - lower[B]), 0.0, atol=1e-8)
+        P_inv = np.linalg.inv(P)
+
+        def cost(x, P_inv=P_inv, theta_hat=theta_hat):
+            return (x - theta_hat) @ P_inv @ (x - theta_hat)
+
+        rows = [{"type": "ineq", "fun": lambda x, i=i, lo=lower: x[i] - lo[i]} for i in range(n_free, n)]
+        best = minimize(cost, np.maximum(theta_hat, lower), constraints=rows, method="SLSQP", options={"ftol": 1e-12})
+        assert cost(theta) <= best.fun + 1e-7
+    inside = np.r_[0.3, 1.0, 2.0]
+    np.testing.assert_array_equal(project_onto_lower_bounds(inside, np.eye(3), np.r_[-np.inf, 0.0, 0.0]), inside)
+
+
+def test_estimated_friction_stays_physical_under_a_static_mismatch():
+    """Masses × 0.89, inertias × 1.2, the torso CoM (−2.5, 1, 2.3) cm, 0.66 kg in the left hand and wheel
+    friction 0.72 N·m·s/rad + 0.12 N·m (arms a tenth) the controller's model lacks, friction estimated.
+    Unprojected, the filter fitted a negative damping on the idle right shoulder (−0.14 N·m·s/rad, a motor
+    that pushes); the model clipped it at 0 but ŵ kept the value fitted with it, and the arm swung to its
+    limits: 130 mm RMS on the reduced plant (26 mm over 10 s on MuJoCo). Projected onto b, τ_c ≥ 0 it tracks
+    (7 mm) and the wheels' estimate is the injected friction within 20 %. The idle right elbow still ends
+    0.014 rad past its lower limit (−0.2 rad, 0.2 below hanging) on the reduced plant, beyond the summary's
+    0.01 tolerance, so the status is off-track there; on MuJoCo the run is ok."""
+    _, result, s = _run(
+        mass_scale=0.89, inertia_scale=1.2, com_offset=(-0.025, 0.01, 0.023), payload_kg=0.66,
+        payload_frame="left", wheel_damping=0.72, wheel_friction=0.12, arm_damping=0.072, arm_friction=0.012,
+        friction_estimate=True,
+    )  # fmt: skip
+    assert s["tracking_error_m"]["rms_after_transient"] < 0.015
+    assert max(s["joint_limits"]["max_excursion_rad"]) < 0.02
+    friction = result.log.extra["friction"]  # (steps, 2, n_u): damping, Coulomb
+    assert np.all(friction >= 0.0)
+    final = s["disturbance_estimate"]["friction"]["final"]
+    for wheel in WHEELS:
+        assert abs(final[wheel]["damping"] - 0.72) < 0.2 * 0.72
+        assert abs(final[wheel]["friction"] - 0.12) < 0.2 * 0.12
 
 
 def test_run_options_switch_the_estimator_and_scale_friction(tmp_path):

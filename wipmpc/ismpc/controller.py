@@ -83,6 +83,9 @@ class Plan:
         qp_solution: The solution in :attr:`qp`'s variables.
         disturbance: The estimate ŵ of the generalized disturbance force in the model of this step
             (:mod:`wipmpc.ismpc.estimator`), or None without the estimator.
+        friction: The estimated damping [N·m·s/rad] (row 0) and Coulomb friction [N·m] (row 1) of each
+            actuated joint (columns in ``robot.actuator_names`` order; the URDF's modelled values plus
+            the estimated corrections, ``[estimator] friction``), or None when friction is not estimated.
         inertial: The estimate θ̂ of the adapted inertial parameters (:mod:`wipmpc.ismpc.adaptation`;
             names in ``controller.estimator.adaptation.parameters.names``), or None without adaptation.
         measured: The state the step received (x(t_{k−d}) under a latency of d steps; the plan starts
@@ -106,6 +109,7 @@ class Plan:
     qp_factory: Callable[[], QP] = field(repr=False, compare=False)
     qp_solution: np.ndarray | None = field(default=None, repr=False, compare=False)
     disturbance: np.ndarray | None = field(default=None, compare=False)
+    friction: np.ndarray | None = field(default=None, compare=False)
     inertial: np.ndarray | None = field(default=None, compare=False)
     measured: RobotState | None = field(default=None, repr=False, compare=False)
     nu_filtered: np.ndarray | None = field(default=None, repr=False, compare=False)
@@ -175,6 +179,7 @@ class ISMPC:
         self.latency = LatencyCompensation(robot, d, config.dt) if d else None  # known latency: x̂(t_k)
         self._measured: RobotState | None = None
         self._nu_filtered: np.ndarray | None = None
+        self._friction: np.ndarray | None = None  # (b, τ_c) per actuator as estimated (Plan.friction)
         self.posture = None
         if config.posture_margin > 0:
             self.posture = TorqueMarginPosture(
@@ -224,6 +229,7 @@ class ISMPC:
         self._overruns = 0
         self._last_plan = None
         self._nu_filtered = None
+        self._friction = None
         if self.estimator is not None:
             self.estimator.reset()
             self.pitch.set_disturbance(None)
@@ -254,7 +260,10 @@ class ISMPC:
         if self.estimator is not None:  # ŵ from the last interval, into eqs. (9), (10)-(13), (15), (17)
             self.estimator.update(t, self._measured, self._last_plan)
             w = self.estimator.at_posture(self._measured.q)  # arm rows extrapolated to q (posture_extrapolation)
-            self.pitch.set_disturbance(w, self.estimator.friction_estimate)
+            friction = self.estimator.friction_estimate
+            self.pitch.set_disturbance(w, friction)
+            if friction is not None:  # (b, τ_c) of each actuated joint, for Plan.friction
+                self._friction = np.array([friction.by_joint[n] for n in self.robot.actuator_names]).T
             if self.estimator.apply_adaptation(self.robot.model):  # π₀ + C θ̂ into Ψ, α, φ*, (9)-(17)
                 self.pitch.model_changed()
             if self.estimator.nu_filtered is not None:  # the observer's ν̂ of eq. (2') replaces ν̃
@@ -451,6 +460,7 @@ class ISMPC:
             model=model,
             slack=slack,
             disturbance=None if self.estimator is None else self.pitch.w.copy(),
+            friction=self._friction,
             inertial=None if self.estimator is None else self.estimator.inertial_estimate,
             measured=self._measured,
             nu_filtered=None if self._nu_filtered is None else self._nu_filtered.copy(),

@@ -36,7 +36,13 @@ also estimates a correction (Δb_j, Δτ_c,j) of each actuated joint's damping a
 
 (G_j: the rows of G_pin of the wheels and q_a, ν̄ the interval's mean velocity), and a Kalman
 filter with the full covariance of θ estimates it. The corrected friction enters the model like
-the URDF's, so α follows the velocities along the horizon; w is what is left. It is not on
+the URDF's, so α follows the velocities along the horizon; w is what is left. A joint's damping
+and Coulomb friction cannot be negative, so after each update θ̂ is projected onto b_j, τ_c,j ≥ 0
+in the P⁻¹ norm (:func:`project_onto_lower_bounds`): ŵ moves with the friction it was fitted with.
+Unprojected, a static mismatch (payload, CoM, masses) made the filter fit a negative damping on an
+idle arm joint; the model clipped it at 0 but ŵ kept the share fitted with it, and the arm swung to
+its limits (the full-mix campaign: 45 → 91 of 200 runs met their criterion, falls 8 → 0,
+docs/ROBUSTNESS.md). It is not on
 otherwise: inertia errors and latency leak into Δb, Δτ_c (measured: a 2-kg payload or ×0.7 masses
 track 2-8 times worse with it), so a model that claims its friction keeps it.
 
@@ -56,6 +62,8 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+import scipy.linalg
+import scipy.optimize
 
 from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix
 from wipmpc.errors import ConfigError
@@ -210,6 +218,31 @@ def steady_gain(Q: np.ndarray, R: np.ndarray) -> np.ndarray:
     return P_prior / (P_prior + R)
 
 
+def project_onto_lower_bounds(theta: np.ndarray, P: np.ndarray, lower: np.ndarray) -> np.ndarray:
+    """The estimate projection of a Kalman estimate θ̂ onto {θ ≥ lower} in the P⁻¹ norm.
+
+    argmin (θ − θ̂)ᵀ P⁻¹ (θ − θ̂) subject to θ_B ≥ lower_B, B the bounded entries (``lower`` >
+    −inf); Simon & Chia 2002 project onto equality constraints, and the inequalities are the
+    linear complementarity problem θ = θ̂ + P_{:,B} μ, μ ≥ 0, θ_B ≥ lower_B, μ ⊥ θ_B − lower_B.
+    With P_BB = L Lᵀ it is the non-negative least squares min_μ≥0 ‖Lᵀμ + L⁻¹(θ̂_B − lower_B)‖
+    (Lawson-Hanson, :func:`scipy.optimize.nnls`). The entries correlated with the bounded ones move
+    with them (ŵ with the friction it was estimated with). θ̂ itself when no bound is violated; the
+    plain clip when P_BB is singular (a zero prior and random walk).
+    """
+    theta = np.asarray(theta, dtype=float)
+    if not np.any(theta < lower):
+        return theta
+    B = np.flatnonzero(np.isfinite(lower))
+    gap = theta[B] - lower[B]
+    try:
+        L = np.linalg.cholesky(P[np.ix_(B, B)])
+    except np.linalg.LinAlgError:
+        return np.maximum(theta, lower)
+    mu, _ = scipy.optimize.nnls(L.T, -scipy.linalg.solve_triangular(L, gap, lower=True))
+    projected = theta + P[:, B] @ mu
+    return np.maximum(projected, lower)  # the active bounds exactly, against rounding
+
+
 class DisturbanceEstimator:
     """Estimates the generalized disturbance force w of eq. (2') from consecutive measured states.
 
@@ -246,6 +279,11 @@ class DisturbanceEstimator:
         self.adaptation: InertialAdaptation | None = make_adaptation(robot, config.adaptation, self.Q)
         self._Q_theta = np.r_[self.Q, np.full(n_f, config.friction_process_noise)]
         self._P0_theta = np.diag(np.r_[self.P0, np.full(n_f, config.friction_initial_covariance)])
+        # the corrections keep each joint's damping and Coulomb friction ≥ 0 (w unbounded here)
+        b0 = np.zeros(robot.model.nv) if self._friction is None else self._friction.damping
+        c0 = np.zeros(robot.model.nv) if self._friction is None else self._friction.coulomb
+        lower_f = np.r_[-b0[self._joints], -c0[self._joints]] if self.estimates_friction else np.zeros(0)
+        self._theta_lower = np.r_[np.full(robot.nv, -np.inf), lower_f]
         self.arm_chains = arm_chains(robot)
         self.observer: StateObserver | None = None
         if config.observer:
@@ -398,11 +436,12 @@ class DisturbanceEstimator:
             self.nu_filtered = nu1.copy()
             return self.w
         nv = self.robot.nv
-        theta[:nv] = np.clip(theta[:nv], -self.w_max, self.w_max)
-        self.theta, self.w = theta, theta[:nv].copy()
         P = observer.P
         assert P is not None
         self.P_theta = P[nv:, nv:].copy()
+        theta = project_onto_lower_bounds(theta, self.P_theta, self._theta_lower)
+        theta[:nv] = np.clip(theta[:nv], -self.w_max, self.w_max)
+        self.theta, self.w = theta, theta[:nv].copy()
         self.P = np.diag(self.P_theta)[:nv].copy()
         self.nu_filtered = nu_hat.copy()
         self.updates += 1
@@ -471,9 +510,9 @@ class DisturbanceEstimator:
         PHt = P @ H.T
         S = H @ PHt + np.diag(self.friction_filter_noise())
         K = np.linalg.solve(S, PHt.T).T
-        self.theta = self.theta + K @ (y - H @ self.theta)
         P = P - K @ PHt.T
         self.P_theta = 0.5 * (P + P.T)
+        self.theta = project_onto_lower_bounds(self.theta + K @ (y - H @ self.theta), self.P_theta, self._theta_lower)
         self.w = self.theta[: self.robot.nv].copy()
         self.P = np.diag(self.P_theta)[: self.robot.nv].copy()
         nv = self.robot.nv
