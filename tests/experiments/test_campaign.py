@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import csv
 import dataclasses
+import io
 import json
 import shutil
 from pathlib import Path
@@ -111,9 +113,14 @@ def test_table_reports_success_rate_percentiles_and_failures(pool_run):
     assert len(rows) == 5 and rows[0].startswith("index,scenario,run_seed,status,success")
     assert json.loads((out / "summary.json").read_text())["success_rate"] == agg["success_rate"]
     assert "Success rate" in (out / "results.md").read_text()
+    table = {int(row["index"]): row for row in csv.DictReader(io.StringIO((out / "results.csv").read_text()))}
     for r in records:
         assert r["disturbances"]["pushes"][0]["impulse_ns"] == pytest.approx(r["sampled"]["push_impulse_ns"])
         assert r["command"].startswith("wipmpc run navigation-sine --plant reduced")
+        assert 0.0 <= r["wheel_at_limit"] <= 1.0 and 0.0 <= r["arm_at_limit"] <= 1.0
+        assert float(table[r["index"]]["wheel_at_limit"]) == pytest.approx(r["wheel_at_limit"])
+    # a 60 N·s push at the head: the wheels spend a share of the run at ±τ_M before the fall
+    assert all(result.records[i]["wheel_at_limit"] > 0.0 for i in heavy)
 
 
 def test_resume_runs_only_the_missing_runs(pool_run, tmp_path):

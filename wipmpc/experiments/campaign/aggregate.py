@@ -32,7 +32,11 @@ def aggregate(campaign: Campaign, records: dict[int, dict[str, Any]]) -> dict[st
     ok = [r for r in rs if r["success"]]
     worst = max(ok, key=lambda r: r.get("tracking_max_m") or 0.0, default=None)
     failures = [
-        {k: r.get(k) for k in ("index", "run_seed", "scenario", "status", "message", "sampled", "command")}
+        {
+            k: r.get(k)
+            for k in ("index", "run_seed", "scenario", "status", "message", "wheel_at_limit", "arm_at_limit", "sampled")
+        }
+        | {"command": r.get("command")}
         for r in rs
         if not r["success"]
     ]
@@ -99,6 +103,8 @@ CSV_COLUMNS = (
     "success",
     "tracking_rms_m",
     "tracking_max_m",
+    "wheel_at_limit",
+    "arm_at_limit",
     "mass_scale",
     "inertia_scale",
     "com_offset_x_m",
@@ -190,12 +196,20 @@ def format_markdown(agg: dict[str, Any]) -> str:
         ]
     out += ["", f"Failures: {len(agg['failures'])}", ""]
     if agg["failures"]:
-        out += ["| run | seed | status | why | impulse [N·s] | command |", "| --- | --- | --- | --- | --- | --- |"]
+        out += [
+            "Wheels / arms at τ_M: the largest share of the run a wheel / an arm joint spent at its torque"
+            " limit (a run with its wheels at the limit much of the time asked more than the motors have).",
+            "",
+            "| run | seed | status | why | impulse [N·s] | wheels / arms at τ_M [%] | command |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
+        ]
         for f in agg["failures"]:
             impulse = (f.get("sampled") or {}).get("push_impulse_ns")
+            shares = (f.get("wheel_at_limit"), f.get("arm_at_limit"))
+            share = "/".join("" if x is None else f"{100 * x:.0f}" for x in shares)
             out.append(
                 f"| {f['index']} | {f['run_seed']} | {f['status']} | {f['message']} | "
-                f"{'' if impulse is None else f'{impulse:.2f}'} | `{f['command']}` |"
+                f"{'' if impulse is None else f'{impulse:.2f}'} | {share} | `{f['command']}` |"
             )
     return "\n".join(out) + "\n"
 

@@ -77,11 +77,14 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
             if max_err > spec.max_tracking_error_m:
                 success = False
                 message = f"max tracking error {max_err:.3f} m > {spec.max_tracking_error_m:g} m"
+        at_limit = summary["torque_nm"]["fraction_at_limit"]  # per actuator: the wheels, then q_a
         record.update(
             status=status,
             success=success,
             message=message,
             sim_time_s=summary["sim_time_s"],
+            wheel_at_limit=max(at_limit[:2], default=0.0),
+            arm_at_limit=max(at_limit[2:], default=0.0),
             tracking_rms_m=err["rms_after_transient"],
             tracking_max_m=max_err,
             tracking_final_m=err["final"],
