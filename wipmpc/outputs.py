@@ -41,6 +41,11 @@ def write_outputs(run: RunResult, out: Path, plots: bool = True, video: bool = F
         from wipmpc.viz.estimate import plot_estimate
 
         written.append(plot_estimate(log, out / "estimate.png", f"{title}: disturbance estimate"))
+    if "friction" in log.extra:
+        from wipmpc.viz.estimate import plot_friction_estimate
+
+        plant = run.simulation.disturbances.get("model", {}).get("plant_joint_friction")
+        written.append(plot_friction_estimate(log, out / "friction.png", f"{title}: friction estimate", plant))
     limits = measured_limits(run.problem.robot, run.problem.scenario)
     written.append(
         joints.plot_joints(log, out / "joints.png", title, limits.q_a_lower, limits.q_a_upper, limits.v_a_max)

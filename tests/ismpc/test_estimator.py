@@ -489,6 +489,31 @@ def test_estimated_friction_stays_physical_under_a_static_mismatch():
         assert abs(final[wheel]["friction"] - 0.12) < 0.2 * 0.12
 
 
+def test_friction_figure_draws_each_joints_estimate_against_the_plant(tmp_path):
+    """friction.png with the friction estimate: per panel (damping, Coulomb) one estimate line per actuated
+    joint, at the logged values, and the plant's value dashed."""
+    from wipmpc.viz.estimate import build_friction_figure
+
+    run = run_scenario(
+        "navigation-sine", duration=1.0, transient=0.5, plant="reduced", wheel_damping=0.5, wheel_friction=0.2,
+        friction_estimate=True, out=tmp_path / "run",
+    )  # fmt: skip
+    assert (tmp_path / "run" / "friction.png").stat().st_size > 0
+    log = run.log
+    plant = run.summary.to_dict()["disturbances"]["model"]["plant_joint_friction"]
+    fig = build_friction_figure(log, "t", plant)
+    names = list(log.extra["friction_joints"])
+    for row, ax in enumerate(fig.axes[:2]):
+        solid = [line for line in ax.get_lines() if line.get_linestyle() == "-"]
+        dashed = [line for line in ax.get_lines() if line.get_linestyle() == "--"]
+        assert len(solid) == len(names) and len(dashed) == len(plant)
+        for j, line in enumerate(solid):
+            np.testing.assert_array_equal(line.get_ydata(), log.extra["friction"][:, row, j])
+    dashed_damping = [line.get_ydata()[0] for line in fig.axes[0].get_lines() if line.get_linestyle() == "--"]
+    assert sorted(dashed_damping) == sorted(v["damping"] for v in plant.values())
+    assert max(dashed_damping) == 0.5  # the wheels' (the arms get a tenth)
+
+
 def test_run_options_switch_the_estimator_and_scale_friction(tmp_path):
     import json
 
