@@ -20,9 +20,17 @@ import numpy as np
 from wipmpc.viz.plots import _legend_outside, _new_figure, _save
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
     from wipmpc.log import SimulationLog
+
+
+def _finish_panel(ax: Axes, label: str) -> None:
+    """The y label, a light grid and the legend outside, as every panel of this module has them."""
+    ax.set_ylabel(label)
+    ax.grid(True, alpha=0.3)
+    _legend_outside(ax, fontsize="small")
 
 
 def build_estimate_figure(
@@ -61,9 +69,7 @@ def build_estimate_figure(
                     color=line.get_color(),
                     label=f"true {names[j]}",
                 )
-        ax.set_ylabel(label)
-        ax.grid(True, alpha=0.3)
-        _legend_outside(ax, fontsize="small")
+        _finish_panel(ax, label)
     axes[1].set_xlabel("t [s]")
     return fig
 
@@ -101,9 +107,7 @@ def build_friction_figure(
             true = (plant or {}).get(name)
             if true is not None:
                 ax.axhline(true[key], ls="--", lw=1.0, color=line.get_color(), label=f"plant {name}")
-        ax.set_ylabel(label)
-        ax.grid(True, alpha=0.3)
-        _legend_outside(ax, fontsize="small")
+        _finish_panel(ax, label)
     axes[1].set_xlabel("t [s]")
     return fig
 
