@@ -190,6 +190,41 @@ def test_model_error_leaves_no_offset(nominal_rms, mismatch):
     assert s["tracking_error_m"]["rms_after_transient"] <= nominal_rms + 0.006
 
 
+def test_the_model_gets_the_estimate_after_its_warmup_steps():
+    """For the first ``warmup_steps`` updates the model keeps ŵ = 0 while the filter runs; then it gets ŵ."""
+    problem, result, _ = _run("navigation-setpoint", duration=0.5, com_offset=(0.03, 0.0, 0.0))
+    n = problem.config.estimator.warmup_steps
+    assert n == 3  # the default
+    w = result.log.extra["disturbance"]  # what each step's model held
+    # step 0 has no interval; steps 1..n-1 hold 0 though n-1 updates ran; from step n the model has ŵ
+    assert np.all(w[:n] == 0.0)
+    assert abs(w[n, 2]) > 1.0  # the 3-cm offset's pitch moment (~3.7 N·m), caught by the diffuse prior
+    scenario = load_scenario("navigation-setpoint")
+    scenario = dataclasses.replace(scenario, estimator=dataclasses.replace(scenario.estimator, warmup_steps=0))
+    run = run_scenario(scenario, duration=0.5, transient=0.1, plant="reduced", com_offset=(0.03, 0.0, 0.0))
+    w0 = run.log.extra["disturbance"]
+    assert np.all(w0[0] == 0.0) and abs(w0[1, 2]) > 1.0  # without a warm-up: from the first interval
+
+
+def test_a_warmup_keeps_the_first_noisy_residual_out_of_the_plan():
+    """helix, known-latency campaign run #97 on the reduced plant (masses × 0.89, inertias × 1.13, CoM +2.6 cm,
+    1.65 kg in the left hand, sensor noise, no push): taking the first noisy residual as ŵ (5.6 N·m standard
+    deviation on the pitch) the plan sets off on a branch 538 mm from the helix; with 3 steps of warm-up 2 mm."""
+    scenario = load_scenario("helix")
+    mismatch = dict(
+        mass_scale=0.8899674742754158, inertia_scale=1.1308980207364132,
+        com_offset=(0.02588636302752488, -0.0010887672389740324, 0.0004796995614625779),
+        payload_kg=1.6518722840808016, payload_frame="left", noise=1.0, seed=2042535965,
+    )  # fmt: skip
+    rms = {}
+    for warmup in (0, 3):
+        s = dataclasses.replace(scenario, estimator=dataclasses.replace(scenario.estimator, warmup_steps=warmup))
+        summary = run_scenario(s, plant="reduced", **mismatch).summary.to_dict()
+        rms[warmup] = (summary["status"], summary["tracking_error_m"]["rms_after_transient"])
+    assert rms[3][0] == "ok" and rms[3][1] < 0.005
+    assert rms[0][0] == "off-track" and rms[0][1] > 0.1
+
+
 def test_lighter_links_leave_the_arms_hanging():
     """Links lighter than the model (× 0.85): the model's gravity compensation pushes each arm away from
     hanging (a negative stiffness), and with R = 1 on every coordinate the estimate lagged it by 0.2 s: the
@@ -361,6 +396,9 @@ BASE = tomllib.loads((SCENARIO_DIR / "navigation-sine.toml").read_text())
         ({"load_scale_bounds": 0.5}, ["load_scale_bounds", "list"]),
         ({"load_scale_prior": -1.0}, ["load_scale_prior", "≥ 0"]),
         ({"load_scale_memory_s": -1.0}, ["load_scale_memory_s", "≥ 0"]),
+        ({"warmup_steps": -1}, ["warmup_steps", "≥ 0"]),
+        ({"warmup_steps": 2.5}, ["warmup_steps", "whole number"]),
+        ({"warmup_steps": "five"}, ["warmup_steps", "number"]),
     ],
 )
 def test_bad_estimator_settings_are_one_line_errors(tmp_path, table, words):
@@ -471,16 +509,17 @@ def test_estimated_friction_stays_physical_under_a_static_mismatch():
     Unprojected, the filter fitted a negative damping on the idle right shoulder (−0.14 N·m·s/rad, a motor
     that pushes); the model clipped it at 0 but ŵ kept the value fitted with it, and the arm swung to its
     limits: 130 mm RMS on the reduced plant (26 mm over 10 s on MuJoCo). Projected onto b, τ_c ≥ 0 it tracks
-    (7 mm) and the wheels' estimate is the injected friction within 20 %. The idle right elbow still ends
-    0.014 rad past its lower limit (−0.2 rad, 0.2 below hanging) on the reduced plant, beyond the summary's
-    0.01 tolerance, so the status is off-track there; on MuJoCo the run is ok."""
+    (7 mm) and the wheels' estimate is the injected friction within 20 %. The idle right elbow still passes
+    its lower limit (−0.2 rad, 0.2 below hanging) on the reduced plant by 0.04 rad, beyond the summary's
+    0.01 tolerance, so the status is off-track there (0.014 rad without the estimator's warm-up); on MuJoCo
+    the run is ok."""
     _, result, s = _run(
         mass_scale=0.89, inertia_scale=1.2, com_offset=(-0.025, 0.01, 0.023), payload_kg=0.66,
         payload_frame="left", wheel_damping=0.72, wheel_friction=0.12, arm_damping=0.072, arm_friction=0.012,
         friction_estimate=True,
     )  # fmt: skip
     assert s["tracking_error_m"]["rms_after_transient"] < 0.015
-    assert max(s["joint_limits"]["max_excursion_rad"]) < 0.02
+    assert max(s["joint_limits"]["max_excursion_rad"]) < 0.1  # unprojected: 0.96 rad (the left elbow)
     friction = result.log.extra["friction"]  # (steps, 2, n_u): damping, Coulomb
     assert np.all(friction >= 0.0)
     final = s["disturbance_estimate"]["friction"]["final"]

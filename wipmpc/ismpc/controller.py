@@ -259,11 +259,14 @@ class ISMPC:
         self._nu_filtered = None
         if self.estimator is not None:  # ŵ from the last interval, into eqs. (9), (10)-(13), (15), (17)
             self.estimator.update(t, self._measured, self._last_plan)
-            w = self.estimator.at_posture(self._measured.q)  # arm rows extrapolated to q (posture_extrapolation)
             friction = self.estimator.friction_estimate
-            self.pitch.set_disturbance(w, friction)
             if friction is not None:  # (b, τ_c) of each actuated joint, for Plan.friction
                 self._friction = np.array([friction.by_joint[n] for n in self.robot.actuator_names]).T
+            if self.estimator.warmed_up:
+                w = self.estimator.at_posture(self._measured.q)  # arm rows extrapolated to q (posture_extrapolation)
+                self.pitch.set_disturbance(w, friction)
+            else:  # the first, noisiest estimates stay out of the model ([estimator] warmup_steps)
+                self.pitch.set_disturbance(None)
             if self.estimator.apply_adaptation(self.robot.model):  # π₀ + C θ̂ into Ψ, α, φ*, (9)-(17)
                 self.pitch.model_changed()
             if self.estimator.nu_filtered is not None:  # the observer's ν̂ of eq. (2') replaces ν̃

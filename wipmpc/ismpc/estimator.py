@@ -163,6 +163,17 @@ class EstimatorConfig:
             ŝ = 0.87-1.45). A larger λ trusts the fit later: at 1 the idle elbow of helix × 0.7
             rose to 0.6 rad before ŝ settled, at 0.3 to 0.33, at 0.1 to 0.14, but hand-posture
             × 0.7 put its idle elbow 0.0102 rad past its limit's tolerance at 0.1 (off-track).
+        warmup_steps: Updates before the estimate enters the controller's model (until then the model is
+            the nominal one: ŵ = 0 and the URDF's friction); the filter itself runs from the first
+            interval. The first residuals are the noisiest estimate there is: with a diffuse prior ŵ
+            is their running mean, whose noise is the residual's over the number of intervals (the
+            velocity differences telescope), and the first one alone carries M̄ √2 σ_ν / δ (5.6 N·m on
+            the pitch at the default σ_ν with R untold). Acting on it set three helix runs of the
+            known-latency campaign off on a branch 525 mm from the path; 3 steps (60 ms) bring that
+            noise to a third and let them track (2.9, 2.1, 4.3 mm), while an offset present from the
+            start is still caught (helix with the CoM ±5 cm: 1.0 / 2.1 mm). 5 steps tracked as well
+            but made three high-friction runs of the full-mix campaign fall at ~1 s, with the
+            friction estimate held back as long (docs/ROBUSTNESS.md).
         load_scale_memory_s: The time constant [s] of the fit's forgetting, ρ = exp(−Δt/T) per
             interval (0: the last interval alone). The load is a constant of the robot, and an arm
             that hangs near q_pref tells little per step: with the last interval alone (one ŝ
@@ -187,6 +198,7 @@ class EstimatorConfig:
     load_scale_bounds: tuple[float, float] = (0.5, 2.0)
     load_scale_prior: float = 0.3
     load_scale_memory_s: float = 2.0
+    warmup_steps: int = 3
 
     def arrays(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(Q, R, P₀) as arrays of size ``nv`` (scalars broadcast)."""
@@ -446,6 +458,11 @@ class DisturbanceEstimator:
         self.nu_filtered = nu_hat.copy()
         self.updates += 1
         return self.w
+
+    @property
+    def warmed_up(self) -> bool:
+        """Whether the estimate enters the model: ``warmup_steps`` updates done since the last reset."""
+        return self.updates >= self.config.warmup_steps
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """g(q) of eq. (2): the model's generalized gravity force on each ν coordinate."""

@@ -18,6 +18,7 @@ Every key is optional::
     load_scale_bounds = [0.5, 2.0]  # the clip of ŝ (0 < low ≤ 1 ≤ high)
     load_scale_prior = 0.3        # λ [(N·m)²] of each arm's ŝ fit, its pull to 1 while the arm hangs (≥ 0)
     load_scale_memory_s = 2.0     # the time constant of that fit's forgetting [s] (≥ 0; 0: the last step)
+    warmup_steps = 3              # updates before ŵ enters the model (a whole number ≥ 0; the first are the noisiest)
 
     [estimator.adaptation]        # online inertial parameters (wipmpc.ismpc.adaptation), every key optional
     enabled = false               # off by default: an unknown sensor latency biases θ̂ (docs/ROBUSTNESS.md)
@@ -82,6 +83,7 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
     )
     prior = tab.number("load_scale_prior", default.load_scale_prior, nonnegative=True)
     memory = tab.number("load_scale_memory_s", default.load_scale_memory_s, nonnegative=True)
+    warmup = tab.number("warmup_steps", default.warmup_steps, integer=True, nonnegative=True)
     if not bounds[0] <= 1.0 <= bounds[1]:
         raise tab.error("load_scale_bounds", f"must be [low, high] with 0 < low ≤ 1 ≤ high, got {bounds!r}")
     adaptation = adaptation_from_table(tab.table("adaptation"))
@@ -98,6 +100,7 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
         load_scale_bounds=(float(bounds[0]), float(bounds[1])),
         load_scale_prior=prior,
         load_scale_memory_s=memory,
+        warmup_steps=warmup,
         **values,  # type: ignore[arg-type]
     )
 
