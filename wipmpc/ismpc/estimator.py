@@ -41,7 +41,7 @@ and Coulomb friction cannot be negative, so after each update θ̂ is projected 
 in the P⁻¹ norm (:func:`project_onto_lower_bounds`): ŵ moves with the friction it was fitted with.
 Unprojected, a static mismatch (payload, CoM, masses) made the filter fit a negative damping on an
 idle arm joint; the model clipped it at 0 but ŵ kept the share fitted with it, and the arm swung to
-its limits (the full-mix campaign: 45 → 91 of 200 runs met their criterion, falls 8 → 0,
+its limits (the full-mix campaign: 45 → 93 of 200 runs met their criterion, falls 8 → 0,
 docs/ROBUSTNESS.md). It is not on
 otherwise: inertia errors and latency leak into Δb, Δτ_c (measured: a 2-kg payload or ×0.7 masses
 track 2-8 times worse with it), so a model that claims its friction keeps it.
