@@ -85,7 +85,8 @@ class Plan:
             (:mod:`wipmpc.ismpc.estimator`), or None without the estimator.
         friction: The estimated damping [N·m·s/rad] (row 0) and Coulomb friction [N·m] (row 1) of each
             actuated joint (columns in ``robot.actuator_names`` order; the URDF's modelled values plus
-            the estimated corrections, ``[estimator] friction``), or None when friction is not estimated.
+            the estimated corrections, ``[estimator] friction``; the estimate, also over the warm-up
+            steps while the model keeps the URDF's), or None when friction is not estimated.
         inertial: The estimate θ̂ of the adapted inertial parameters (:mod:`wipmpc.ismpc.adaptation`;
             names in ``controller.estimator.adaptation.parameters.names``), or None without adaptation.
         measured: The state the step received (x(t_{k−d}) under a latency of d steps; the plan starts

@@ -163,6 +163,10 @@ class EstimatorConfig:
             ŝ = 0.87-1.45). A larger λ trusts the fit later: at 1 the idle elbow of helix × 0.7
             rose to 0.6 rad before ŝ settled, at 0.3 to 0.33, at 0.1 to 0.14, but hand-posture
             × 0.7 put its idle elbow 0.0102 rad past its limit's tolerance at 0.1 (off-track).
+        load_scale_memory_s: The time constant [s] of the fit's forgetting, ρ = exp(−Δt/T) per
+            interval (0: the last interval alone). The load is a constant of the robot, and an arm
+            that hangs near q_pref tells little per step: with the last interval alone (one ŝ
+            for both arms, λ = 1) the arms of navigation-sine × 0.7 swung 1.7 rad, with 2 s 0.4.
         warmup_steps: Updates before the estimate enters the controller's model (until then the model is
             the nominal one: ŵ = 0 and the URDF's friction); the filter itself runs from the first
             interval. The first residuals are the noisiest estimate there is: with a diffuse prior ŵ
@@ -174,10 +178,6 @@ class EstimatorConfig:
             start is still caught (helix with the CoM ±5 cm: 1.0 / 2.1 mm). 5 steps tracked as well
             but made three high-friction runs of the full-mix campaign fall at ~1 s, with the
             friction estimate held back as long (docs/ROBUSTNESS.md).
-        load_scale_memory_s: The time constant [s] of the fit's forgetting, ρ = exp(−Δt/T) per
-            interval (0: the last interval alone). The load is a constant of the robot, and an arm
-            that hangs near q_pref tells little per step: with the last interval alone (one ŝ
-            for both arms, λ = 1) the arms of navigation-sine × 0.7 swung 1.7 rad, with 2 s 0.4.
     """
 
     enabled: bool = True
@@ -517,7 +517,9 @@ class DisturbanceEstimator:
 
         Not the faster R of the light joints: with their friction estimated from the same residual it
         made the full-mix campaign (unknown joint friction, friction estimate on) pass 23 of its 200
-        runs instead of 43, with 17 falls instead of 9 (docs/ROBUSTNESS.md).
+        runs instead of 43, with 17 falls instead of 9; measured again with the friction projected
+        onto ≥ 0, 96 with 1 fall against 93 with none, and with the warm-up 92 against 95, each
+        with one fall (docs/ROBUSTNESS.md).
         """
         return self.residual_noise() if self._sigma_nu is not None else self.R
 
