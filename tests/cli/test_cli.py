@@ -136,3 +136,30 @@ def test_list_shows_scenarios_and_solvers():
     res = _invoke("list")
     assert res.exit_code == 0
     assert "navigation-sine" in res.output and "helix" in res.output and "daqp" in res.output
+
+
+def _armless_map(rmap: str) -> str:
+    """The joint map with no actuated body joint and no hands (a plain WIP: the arms locked hanging)."""
+    start, end = rmap.index("actuated = ["), rmap.index("]", rmap.index("actuated = ["))
+    rmap = rmap[:start] + "actuated = []" + rmap[end + 1 :]
+    hands = rmap.index("[hands]")
+    rmap = rmap[:hands] + rmap[rmap.index("[locked]") :]
+    arms = ("right_shoulder_pitch_joint", "right_elbow_joint", "left_shoulder_pitch_joint", "left_elbow_joint")
+    return rmap.replace("[locked]\n", "[locked]\n" + "".join(f"{j} = 0.0\n" for j in arms))
+
+
+@pytest.mark.parametrize("plant", ["reduced", "mujoco"])
+def test_robot_without_arms_or_hands_tracks_on_both_plants(tmp_path: Path, plant: str):
+    """n_a = 0 and no [hands]: the defaults that name hands (the adaptation's payloads) follow the robot."""
+    text = _robot_variant(tmp_path, map_edit=_armless_map)
+    text = text.replace("W_u = [0.05, 0.05, 1.0, 1.0, 1.0, 1.0]", "W_u = [0.05, 0.05]").replace(
+        "q_a = [0.0, 0.0, 0.0, 0.0]", "q_a = []"
+    )
+    path = _scenario(tmp_path, text + "\n[estimator.adaptation]\nenabled = true\n")
+    out = tmp_path / "out"
+    res = _invoke("run", path, "--plant", plant, "--com-offset", "0.03,0,0", "--no-plots", "-q", "--out", str(out))
+    assert res.exit_code == 0, res.output
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "ok" and len(s["torque_nm"]["limit"]) == 2
+    assert s["tracking_error_m"]["rms_after_transient"] < 0.008  # 3.9 mm measured with the 3-cm CoM offset
+    assert set(s["disturbance_estimate"]["inertial"]["final"]) == {"body.mass", "body.mc_x", "body.mc_y", "body.mc_z"}

@@ -48,7 +48,8 @@ class AdaptationConfig:
         enabled: Whether the controller adapts its inertial parameters (needs the estimator on).
         bodies: "body" (the root link and the links locked to it) or frame names: the mass and
             first moment (m, m c) of each one's joint are adapted.
-        payloads: Hand labels or frame names: a point mass at each frame's origin is adapted.
+        payloads: Hand labels or frame names: a point mass at each frame's origin is adapted; None:
+            every hand of the robot's joint map (none for a robot without hands).
         scale: Whether one factor on all the model's inertial parameters is adapted.
         process_noise: Variance of θ's random walk per control step, in units of θ's typical size
             (30 % of a body's mass, 5 cm of its CoM, 5 % of the robot's mass for a payload, 0.3
@@ -65,7 +66,7 @@ class AdaptationConfig:
 
     enabled: bool = False
     bodies: tuple[str, ...] = ("body",)
-    payloads: tuple[str, ...] = ("left", "right")
+    payloads: tuple[str, ...] | None = None
     scale: bool = False
     process_noise: float = 1e-5
     initial_covariance: float = 1.0
@@ -88,7 +89,9 @@ class InertialAdaptation:
         self.robot = robot
         self.config = config
         nv = robot.nv
-        self.parameters: InertialParameterSet = parameter_set(robot, config.bodies, config.payloads, config.scale)
+        self.parameters: InertialParameterSet = parameter_set(
+            robot, config.bodies, tuple(robot.hands) if config.payloads is None else config.payloads, config.scale
+        )
         self._data = robot.model.createData()
         self._CS = self.parameters.C * self.parameters.size  # π = π₀ + C S ξ, ξ = θ / size
         Q_b = np.full(nv, 1e-2) if bias_process_noise is None else np.asarray(bias_process_noise, dtype=float)

@@ -23,7 +23,7 @@ Every key is optional::
     [estimator.adaptation]        # online inertial parameters (wipmpc.ismpc.adaptation), every key optional
     enabled = false               # off by default: an unknown sensor latency biases θ̂ (docs/ROBUSTNESS.md)
     bodies = ["body"]             # mass and first moment of each ("body": the root link; or frame names)
-    payloads = ["left", "right"]  # a point mass at each frame (hand labels or frame names)
+    payloads = ["left", "right"]  # a point mass at each frame (hand labels or frame names); default: every hand
     scale = false                 # one factor on all the model's inertial parameters
     process_noise = 1e-5          # random walk of θ per step, in units of θ's typical size (≥ 0)
     initial_covariance = 1.0      # prior variance of θ = 0, same units (> 0)
@@ -110,6 +110,8 @@ def adaptation_from_table(tab: Table) -> AdaptationConfig:
     default = AdaptationConfig()
     names = {}
     for key in ("bodies", "payloads"):
+        if not tab.has(key) and getattr(default, key) is None:
+            continue
         value = tab.get(key, list(getattr(default, key)))
         if not isinstance(value, list) or not all(isinstance(v, str) and v for v in value):
             raise tab.error(key, f"must be a list of frame names, got {value!r}")
@@ -137,7 +139,7 @@ def check_names(config: AdaptationConfig, robot: Robot, where: str) -> None:
     Raises:
         UnknownNameError: A name is none of them (the valid frames listed).
     """
-    for key, names in (("bodies", config.bodies), ("payloads", config.payloads)):
+    for key, names in (("bodies", config.bodies), ("payloads", config.payloads or ())):
         for name in names:
             if not (key == "bodies" and name == "body"):
                 robot.hand_frame(name, f"{where}: [estimator.adaptation] {key}")
