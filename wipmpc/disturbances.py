@@ -12,6 +12,7 @@ A scenario file may hold, every key optional::
     [disturbances]
     seed = 0                 # of the sensor-noise generator
     delay_steps = 0          # the controller sees the state measured this many steps ago
+    dropout = 0.0            # the chance that a measurement is lost (the controller gets NaN)
     noise = 1.0              # a scale of DEFAULT_NOISE_Q / DEFAULT_NOISE_NU, or a table:
     # noise = { q = [...], nu = [...] }   # per-component standard deviations (or one number each)
 
@@ -159,6 +160,9 @@ class Disturbances:
         perturbation: Mismatch and payload of the plant (the controller keeps the nominal model).
         noise: Measurement noise.
         delay_steps: The controller at step k sees the measurement of step max(0, k − delay_steps).
+        dropout: The chance that a step's measurement is lost: the controller gets a state of NaN
+            (a dropped packet), independently at each step (the controller bridges it,
+            :mod:`wipmpc.ismpc.measurement`).
         seed: Seed of the noise generator (runs are reproducible).
     """
 
@@ -166,12 +170,13 @@ class Disturbances:
     perturbation: ModelPerturbation = field(default_factory=ModelPerturbation)
     noise: SensorNoise = field(default_factory=SensorNoise)
     delay_steps: int = 0
+    dropout: float = 0.0
     seed: int = 0
 
     @property
     def ideal_sensing(self) -> bool:
         """True when the controller sees the plant's state as it is."""
-        return self.noise.is_zero and self.delay_steps == 0
+        return self.noise.is_zero and self.delay_steps == 0 and self.dropout == 0.0
 
     def summary(self, n_a: int, heading_rad: float, dt: float) -> dict[str, Any]:
         """The ``disturbances`` block of summary.json."""
@@ -206,6 +211,7 @@ class Disturbances:
             "noise": {"q_std": q_std.tolist(), "nu_std": nu_std.tolist()},
             "delay_steps": self.delay_steps,
             "delay_s": self.delay_steps * dt,
+            "dropout": self.dropout,
             "seed": self.seed,
         }
 
@@ -231,6 +237,7 @@ def with_overrides(
     arm_friction: float | None = None,
     noise: SensorNoise | float | None = None,
     delay_steps: int | None = None,
+    dropout: float | None = None,
     seed: int | None = None,
 ) -> Disturbances:
     """``base`` with the given fields replaced; ``pushes`` are added to the base's.
@@ -244,6 +251,7 @@ def with_overrides(
         "--inertia-scale": (inertia_scale, lambda v: 0 < v <= 100, "a factor in (0, 100]"),
         "--wheel-radius-scale": (wheel_radius_scale, lambda v: 0 < v <= 100, "a factor in (0, 100]"),
         "--delay": (delay_steps, lambda v: 0 <= v <= 10_000, "whole control steps in [0, 10000]"),
+        "--dropout": (dropout, lambda v: 0 <= v < 1, "a probability in [0, 1)"),
         "--seed": (seed, lambda v: 0 <= v <= 2**63 - 1, "a 64-bit seed ≥ 0"),
         "--friction-scale": (friction_scale, lambda v: 0 <= v <= 100, "a factor in [0, 100]"),
     }
@@ -278,6 +286,7 @@ def with_overrides(
         perturbation=perturbation,
         noise=base.noise if noise is None else _as_noise(noise),
         delay_steps=base.delay_steps if delay_steps is None else int(delay_steps),
+        dropout=base.dropout if dropout is None else float(dropout),
         seed=base.seed if seed is None else int(seed),
     )
 

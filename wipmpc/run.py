@@ -59,6 +59,7 @@ SCENARIO_OVERRIDES = {
 #: Where a disturbance override lands in the scenario (for messages that name the option).
 _DISTURBANCE_KEYS = {
     "delay_steps": "disturbances.delay_steps",
+    "dropout": "disturbances.dropout",
     "noise": "disturbances.noise",
     "payload_kg": "disturbances.payload.frame",
 }
@@ -78,6 +79,7 @@ DISTURBANCE_OVERRIDES = (
     "arm_friction",
     "noise",
     "delay_steps",
+    "dropout",
     "seed",
 )
 

@@ -72,13 +72,16 @@ def _push_segments(pushes: tuple[Push, ...], t: float, dt: float) -> list[tuple[
 
 
 class _Sensor:
-    """Between plant and controller: Gaussian noise on (q, ν), then a delay of whole steps."""
+    """Between plant and controller: Gaussian noise on (q, ν), a delay of whole steps, lost measurements."""
 
     def __init__(self, disturbances: Disturbances, n_a: int, rng: np.random.Generator) -> None:
         self.q_std, self.nu_std = disturbances.noise.std(n_a)
         self.noisy = not disturbances.noise.is_zero
         self.delay = disturbances.delay_steps
         self.rng = rng
+        self.dropout = disturbances.dropout
+        # a stream of its own, so that a run's noise draws do not depend on its dropouts
+        self.drop_rng = np.random.default_rng(int(rng.integers(2**63))) if self.dropout > 0 else None
         self.buffer: list[RobotState] = []
 
     def measure(self, state: RobotState) -> RobotState:
@@ -90,6 +93,8 @@ class _Sensor:
         self.buffer.append(state)
         seen = self.buffer[max(0, len(self.buffer) - 1 - self.delay)]
         del self.buffer[: max(0, len(self.buffer) - 1 - self.delay)]
+        if self.drop_rng is not None and self.drop_rng.random() < self.dropout:  # a lost measurement
+            return RobotState(q=np.full(seen.q.size, np.nan), nu=np.full(seen.nu.size, np.nan))
         return seen
 
 

@@ -107,6 +107,7 @@ def cli_overrides(
     joint_friction: str | None = None,
     noise: str | None = None,
     delay: int | None = None,
+    dropout: float | None = None,
     seed: int | None = None,
 ) -> dict[str, Any]:
     """The keyword arguments of :func:`with_overrides` given by the ``wipmpc run`` options (as text).
@@ -143,6 +144,7 @@ def cli_overrides(
         "wheel_radius_scale": wheel_radius_scale,
         "friction_scale": friction_scale,
         "delay_steps": delay,
+        "dropout": dropout,
         "seed": seed,
     }
     out.update({k: v for k, v in values.items() if v is not None})

@@ -220,6 +220,13 @@ def option_label(key: str) -> str:
     "or per-component standard deviations of q and ν separated by '/'.",
 )
 @click.option("--delay", type=int, metavar="STEPS", help="Measurement delay in control steps.")
+@click.option(
+    "--dropout",
+    type=float,
+    metavar="P",
+    help="Chance that a step's measurement is lost (the controller gets NaN and bridges it with its "
+    "prediction, [mpc] dropout_steps at most in a row).",
+)
 @click.option("--seed", type=int, help="Seed of the sensor-noise generator.")
 @click.option(
     "--latency",

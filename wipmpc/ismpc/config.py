@@ -11,6 +11,7 @@ from wipmpc.errors import ConfigError
 from wipmpc.ismpc.budget import StepBudget
 from wipmpc.ismpc.estimator import EstimatorConfig
 from wipmpc.ismpc.heading import HeadingSettings
+from wipmpc.ismpc.measurement import DEFAULT_DROPOUT_STEPS
 from wipmpc.ismpc.state_limits import StateLimits
 from wipmpc.ismpc.task_reference import ReferenceLimits
 from wipmpc.scenarios.checks import MAX_STAGE_RATIO, stage_dt_in_range
@@ -74,6 +75,9 @@ class ISMPCConfig:
         pitch_coupling: Keep in eq. (9) the first-order effect of the rest of the state,
             C̄ (z − z̄) with z = (q_a, v, ω, v_a) (:mod:`wipmpc.ismpc.prediction`), which the paper
             freezes at the auxiliary trajectory (condensed only, without ``W_pitch``).
+        dropout_steps: The most consecutive non-finite measurements (sensor dropouts) the controller
+            bridges with its own prediction of the state (:mod:`wipmpc.ismpc.measurement`); past
+            them, or at 0, such a step returns a zero torque marked ``non-finite``.
         reference_feedforward: Measure L_u from the inputs the reference needs, Σ ‖u − u_r‖²_{W_u},
             instead of from zero (:mod:`wipmpc.ismpc.feedforward`): u_r are the differences of the
             least-W_u velocities that give ṙ_d at the auxiliary samples. Off: the paper's L_u.
@@ -106,6 +110,7 @@ class ISMPCConfig:
     posture_margin: float = 0.0
     pitch_coupling: bool = False
     reference_feedforward: bool = False
+    dropout_steps: int = DEFAULT_DROPOUT_STEPS
 
     def __post_init__(self) -> None:
         sd = self.stage_dt
@@ -124,6 +129,9 @@ class ISMPCConfig:
                 "ISMPCConfig.latency_steps",
                 f"must be a whole number of control steps in [0, N = {self.horizon}], got {d!r}",
             )
+        n = self.dropout_steps
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise ConfigError("ISMPCConfig.dropout_steps", f"must be a whole number of control steps ≥ 0, got {n!r}")
         if self.torque_configuration and self.formulation != "condensed":
             raise ConfigError("ISMPCConfig.torque_configuration", "needs the condensed formulation")
         if self.pitch_coupling and (self.formulation != "condensed" or self.W_pitch > 0):
@@ -186,6 +194,7 @@ class ISMPCConfig:
         posture_margin: float = 0.0,
         pitch_coupling: bool = False,
         reference_feedforward: bool = False,
+        dropout_steps: int = DEFAULT_DROPOUT_STEPS,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -221,4 +230,5 @@ class ISMPCConfig:
             posture_margin=float(posture_margin),
             pitch_coupling=bool(pitch_coupling),
             reference_feedforward=bool(reference_feedforward),
+            dropout_steps=dropout_steps,
         )

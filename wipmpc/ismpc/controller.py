@@ -36,6 +36,7 @@ from wipmpc.ismpc.feedforward import FEEDFORWARD_GROUND_ONLY, reference_inputs
 from wipmpc.ismpc.feedforward import applies as feedforward_applies
 from wipmpc.ismpc.heading import heading_of_step
 from wipmpc.ismpc.latency import LatencyCompensation
+from wipmpc.ismpc.measurement import DropoutBridge, checked_input
 from wipmpc.ismpc.posture import PostureMargin, TorqueMarginPosture
 from wipmpc.ismpc.prediction import (
     HorizonModel,
@@ -91,6 +92,9 @@ class Plan:
             names in ``controller.estimator.adaptation.parameters.names``), or None without adaptation.
         measured: The state the step received (x(t_{k−d}) under a latency of d steps; the plan starts
             from its prediction to t_k, :mod:`wipmpc.ismpc.latency`), or None for ``prediction`` x^k.
+        predicted_state: Whether the measurement was not finite (a sensor dropout) and the step
+            planned from the controller's own prediction of x(t_k) instead (``dropout_steps`` of
+            :class:`~wipmpc.ismpc.config.ISMPCConfig`); :attr:`measured` is then None.
         nu_filtered: The state observer's ν̂ at the measured state (``[estimator] observer``,
             :mod:`wipmpc.ismpc.observer`): the plan started from (q̃, ν̂) instead of the measured
             ν̃ (through the latency prediction under a latency); None without the observer.
@@ -114,6 +118,7 @@ class Plan:
     inertial: np.ndarray | None = field(default=None, compare=False)
     measured: RobotState | None = field(default=None, repr=False, compare=False)
     nu_filtered: np.ndarray | None = field(default=None, repr=False, compare=False)
+    predicted_state: bool = field(default=False, compare=False)
 
     @functools.cached_property
     def qp(self) -> QP:
@@ -179,6 +184,7 @@ class ISMPC:
         self._shaper = ShapedReference(config.K, config.delta_p, config.reference_limits)
         self.latency = LatencyCompensation(robot, d, config.dt) if d else None  # known latency: x̂(t_k)
         self._measured: RobotState | None = None
+        self._dropout = DropoutBridge(robot, config.dropout_steps, config.dt)  # a non-finite measurement: x̂(t_k)
         self._nu_filtered: np.ndarray | None = None
         self._friction: np.ndarray | None = None  # (b, τ_c) per actuator as estimated (Plan.friction)
         self.posture = None
@@ -231,6 +237,7 @@ class ISMPC:
         self._last_plan = None
         self._nu_filtered = None
         self._friction = None
+        self._dropout.reset()
         if self.estimator is not None:
             self.estimator.reset()
             self.pitch.set_disturbance(None)
@@ -256,15 +263,22 @@ class ISMPC:
         prediction to t through the last d torques (:mod:`wipmpc.ismpc.latency`). With the state
         observer (``[estimator] observer``) it starts from (q̃, ν̂), ν̂ the filtered velocity.
         """
-        self._measured = RobotState(q=np.array(state.q, dtype=float), nu=np.array(state.nu, dtype=float))
+        t, state = checked_input(self.robot, t, state)
+        measured = state
+        bridged = self._dropout.bridge(t, state, self._last_plan, self.pitch.w, self.pitch.friction)
+        self._measured = None if bridged is not None else measured
         self._nu_filtered = None
-        if self.estimator is not None:  # ŵ from the last interval, into eqs. (9), (10)-(13), (15), (17)
-            self.estimator.update(t, self._measured, self._last_plan)
+        if bridged is not None:  # a dropout: plan from x̂(t_k); the estimator only keeps the torque
+            state = bridged
+            if self.estimator is not None:
+                self.estimator.skip(t, self._last_plan)
+        elif self.estimator is not None:  # ŵ from the last interval, into eqs. (9), (10)-(13), (15), (17)
+            self.estimator.update(t, state, self._last_plan)
             friction = self.estimator.friction_estimate
             if friction is not None:  # (b, τ_c) of each actuated joint, for Plan.friction
                 self._friction = np.array([friction.by_joint[n] for n in self.robot.actuator_names]).T
             if self.estimator.warmed_up:
-                w = self.estimator.at_posture(self._measured.q)  # arm rows extrapolated to q (posture_extrapolation)
+                w = self.estimator.at_posture(measured.q)  # arm rows extrapolated to q (posture_extrapolation)
                 self.pitch.set_disturbance(w, friction)
             else:  # the first, noisiest estimates stay out of the model ([estimator] warmup_steps)
                 self.pitch.set_disturbance(None)
@@ -272,11 +286,11 @@ class ISMPC:
                 self.pitch.model_changed()
             if self.estimator.nu_filtered is not None:  # the observer's ν̂ of eq. (2') replaces ν̃
                 self._nu_filtered = self.estimator.nu_filtered.copy()
-                state = RobotState(q=self._measured.q.copy(), nu=self._nu_filtered.copy())
+                state = RobotState(q=measured.q.copy(), nu=self._nu_filtered.copy())
         latency_ms = latency_cpu_ms = 0.0
-        if self.latency is not None:  # the measured (old) state predicted forward to t
+        if self.latency is not None and bridged is None:  # the measured (old) state predicted forward to t
             c0, t0 = time.thread_time(), time.perf_counter()
-            start = self._measured if self._nu_filtered is None else state
+            start = measured if self._nu_filtered is None else state
             state = self.latency.predict(start, self.pitch.w, self.pitch.friction)
             latency_ms, latency_cpu_ms = 1e3 * (time.perf_counter() - t0), 1e3 * (time.thread_time() - c0)
         memory = {} if self._previous is None else self._previous.memory
@@ -467,6 +481,7 @@ class ISMPC:
             friction=self._friction,
             inertial=None if self.estimator is None else self.estimator.inertial_estimate,
             measured=self._measured,
+            predicted_state=self._measured is None,
             nu_filtered=None if self._nu_filtered is None else self._nu_filtered.copy(),
         )
         self._last_plan = plan

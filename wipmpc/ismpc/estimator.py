@@ -324,6 +324,8 @@ class DisturbanceEstimator:
         self.updates = 0
         self._cache: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._torques: collections.deque = collections.deque(maxlen=self.config.delay_steps + 1)
+        # a gap of lost measurements: (the last measured state before it, [(torque, Δt) of its intervals])
+        self._gap: tuple[RobotState | None, list[tuple[np.ndarray, float]]] | None = None
         self.nu_filtered: np.ndarray | None = None  # ν̂ of the observer at the last measurement
         self.gravity_filtered: np.ndarray | None = None  # g(q) through ŵ's gains (posture_extrapolation)
         self.load_scales = np.ones(self.robot.nv - 3)  # ŝ of posture_extrapolation per q_a: its arm's
@@ -387,14 +389,29 @@ class DisturbanceEstimator:
         else:
             q0, nu0 = before.q, before.nu
         dt = float(t) - float(previous_plan.t)
-        finite = np.all(np.isfinite(q1)) and np.all(np.isfinite(nu1)) and np.all(np.isfinite(q0))
-        if not (dt > 0.0 and finite and np.all(np.isfinite(nu0))):
+        if not dt > 0.0:
             return self.w
-        self._torques.append(np.asarray(previous_plan.tau, dtype=float))
-        if len(self._torques) < self._torques.maxlen:  # the torque behind these states is not known yet
+        self._torques.append(np.asarray(previous_plan.tau, dtype=float))  # applied, whatever was measured
+        ready = len(self._torques) == self._torques.maxlen  # the torque behind these states is known
+        tau = self._torques[0] if ready else None
+        intervals = 1
+        if getattr(previous_plan, "predicted_state", False):  # after a dropout: x_{k−1} was the controller's own
+            gap = self._gap
+            self._gap = None
+            if gap is None or gap[0] is None or not ready:
+                return self.w
+            # one interval over the gap, from the last measured state, with the mean torque: the
+            # velocity noise still telescopes (skipping the interval would leave its noise in ŵ)
+            gap[1].append((tau, dt))
+            q0, nu0 = gap[0].q, gap[0].nu
+            dt = sum(h for _, h in gap[1])
+            tau = sum(h * tau_j for tau_j, h in gap[1]) / dt
+            intervals = len(gap[1])
+        finite = np.all(np.isfinite(q1)) and np.all(np.isfinite(nu1)) and np.all(np.isfinite(q0))
+        if not (finite and np.all(np.isfinite(nu0))) or tau is None:
             return self.w
         if self.adaptation is None:
-            y = self.residual(q0, nu0, self._torques[0], q1, nu1, dt)
+            y = self.residual(q0, nu0, tau, q1, nu1, dt)
         else:  # the same residual through the regressor (2''): θ̂ from it, and ŵ from what θ̂ leaves
             self._M_mean, self._dt_last = 0.5 * (self._terms(q0, nu0)[0] + self._terms(q1, nu1)[0]), dt  # for R
             Y_pi, columns = self.adaptation.residual_and_columns(q0, nu0, q1, nu1, dt)
@@ -402,20 +419,24 @@ class DisturbanceEstimator:
                 friction_in_reduced(self._friction, self.robot.G_pin, nu0)
                 + friction_in_reduced(self._friction, self.robot.G_pin, nu1)
             )
-            y = Y_pi + c_f - self.E @ self._torques[0]  # y₀ of the nominal model
+            y = Y_pi + c_f - self.E @ tau  # y₀ of the nominal model
             if not (np.all(np.isfinite(y)) and np.all(np.isfinite(columns))):
                 return self.w
             self.adaptation.update(y, columns, dt)
             y = y + columns @ self.adaptation.xi  # the residual of the adapted model
         if not np.all(np.isfinite(y)):
             return self.w
-        if self.estimates_friction:
-            gain = self._update_with_friction(y, 0.5 * (nu0 + nu1))
-        else:
-            R = self.residual_noise()
-            P_prior = self.P + self.Q
-            gain = P_prior / (P_prior + R)
-            self.w, self.P = kalman_random_walk(self.w, self.P, y, self.Q, R)
+        # over a gap of n intervals the mean residual y counts for each of them: n updates with it,
+        # each with one interval's R; that keeps the weights of the velocity noise telescoping
+        self._dt_last = dt / intervals
+        for _ in range(intervals):
+            if self.estimates_friction:
+                gain = self._update_with_friction(y, 0.5 * (nu0 + nu1))
+            else:
+                R = self.residual_noise()
+                P_prior = self.P + self.Q
+                gain = P_prior / (P_prior + R)
+                self.w, self.P = kalman_random_walk(self.w, self.P, y, self.Q, R)
         self.w = np.clip(self.w, -self.w_max, self.w_max)
         if self.config.posture_extrapolation:
             self._filter_gravity(0.5 * (self.gravity(q0) + self.gravity(q1)), gain, dt)
@@ -424,18 +445,40 @@ class DisturbanceEstimator:
         self.updates += 1
         return self.w
 
+    def skip(self, t: float, previous_plan: Any | None) -> None:
+        """A step without a measurement (a sensor dropout, :mod:`wipmpc.ismpc.measurement`).
+
+        The estimate is kept; the torque applied since ``previous_plan`` is kept in the delay line,
+        so that later intervals still pair their states with the right torque. The next measured
+        state is paired with the last one before the gap, over the whole gap with its mean torque
+        (the residual filter); the observer (if any) restarts at the next measurement.
+        """
+        if previous_plan is None or not float(t) > float(previous_plan.t):
+            self._gap = (None, [])
+            return
+        if self._gap is None:  # the gap starts: its first state is the last one measured
+            self._gap = (getattr(previous_plan, "measured", None), [])
+        self._torques.append(np.asarray(previous_plan.tau, dtype=float))
+        if len(self._torques) == self._torques.maxlen:
+            self._gap[1].append((self._torques[0], float(t) - float(previous_plan.t)))
+        else:
+            self._gap = (None, [])
+        if self.observer is not None:
+            self.observer.reset()
+            self.nu_filtered = None
+
     def _observe(self, t: float, state: RobotState, previous_plan: Any | None) -> np.ndarray:
         """:meth:`update` through the state observer: ν̂ and θ̂ from the Kalman filter of (ν, θ)."""
         observer = self.observer
         assert observer is not None
         q1, nu1 = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
+        dt = 0.0 if previous_plan is None else float(t) - float(previous_plan.t)
+        if previous_plan is not None and dt > 0.0:
+            self._torques.append(np.asarray(previous_plan.tau, dtype=float))
         if not (np.all(np.isfinite(q1)) and np.all(np.isfinite(nu1))):
             observer.reset()  # the next finite measurement restarts ν̂
             self.nu_filtered = None
             return self.w
-        dt = 0.0 if previous_plan is None else float(t) - float(previous_plan.t)
-        if previous_plan is not None and dt > 0.0:
-            self._torques.append(np.asarray(previous_plan.tau, dtype=float))
         ready = len(self._torques) == self._torques.maxlen  # the torque behind this interval is known
         if previous_plan is None or not dt > 0.0 or observer.nu is None or not ready:
             observer.start(q1, nu1, self.theta)

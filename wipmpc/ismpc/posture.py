@@ -161,7 +161,13 @@ class TorqueMarginPosture:
         return float(np.max(self.scale * np.abs(self._gravity(self._q(p))) / self.tau_a))
 
     def update(self, q: np.ndarray, w: np.ndarray | None, target: np.ndarray) -> np.ndarray:
-        """The preferred posture for this step's L_a, from the measured q, ŵ and the target r_d."""
+        """The preferred posture for this step's L_a, from the measured q, ŵ and the target r_d.
+
+        A non-finite q or r_d (a lost measurement the controller could not bridge) leaves the
+        state as it is and returns the last posture (q_pref before the first).
+        """
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(target))):
+            return self.q_pref if self._out is None else self._out
         if w is not None:
             g = self._gravity(q)
             gg = float(g @ g)

@@ -29,6 +29,7 @@ def disturbances_from_table(tab: Table) -> Disturbances:
 
     seed = ck.bounded(tab, "seed", 0, 0, ck.MAX_SEED, "a 64-bit seed", integer=True, nonnegative=True)
     delay = ck.bounded(tab, "delay_steps", 0, 0, ck.MAX_DELAY_STEPS, "whole control steps", integer=True)
+    dropout = ck.bounded(tab, "dropout", 0.0, 0, 0.99, "a probability per step", nonnegative=True)
     noise = SensorNoise()
     if tab.has("noise"):
         if isinstance(tab.raw["noise"], dict):
@@ -74,6 +75,7 @@ def disturbances_from_table(tab: Table) -> Disturbances:
         perturbation=ModelPerturbation(payload_mass=payload_mass, payload_frame=payload_frame, **mismatch),
         noise=noise,
         delay_steps=delay,
+        dropout=dropout,
         seed=seed,
     )
 

@@ -15,6 +15,7 @@ from wipmpc.criterion import Criterion, criterion_from_table, default_criterion
 from wipmpc.disturbances import Disturbances
 from wipmpc.errors import ConfigError, UnknownNameError
 from wipmpc.ismpc.estimator import EstimatorConfig
+from wipmpc.ismpc.measurement import DEFAULT_DROPOUT_STEPS
 from wipmpc.plants import PLANTS
 from wipmpc.references import REFERENCE_TYPES
 from wipmpc.scenarios import checks as ck
@@ -92,6 +93,7 @@ class MPCSpec:
     step_budget_ms: float | None = None  # CPU time per step [ms]; None: δ/2, 0: none
     solver_iterations: int | None = None  # QP iteration limit; None: the default
     latency_steps: int = 0  # the known measurement latency [control steps] (wipmpc.ismpc.latency)
+    dropout_steps: int = DEFAULT_DROPOUT_STEPS  # lost measurements bridged in a row (wipmpc.ismpc.measurement)
     torque_configuration: bool | None = None  # rows (15) in the state; None: with modelled friction or an arm task
     posture_margin: float | None = None  # μ of wipmpc.ismpc.posture (0: off); None: 0.7 on tasks that move the arms
     pitch_coupling: bool | None = None  # eq. (9) linearized in (q_a, v, ω, v_a); None: with modelled friction
@@ -294,6 +296,16 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         reference_feedforward=m.boolean("reference_feedforward", None),
         latency_steps=ck.bounded(
             m, "latency_steps", 0, 0, ck.MAX_DELAY_STEPS, "control steps", nonnegative=True, integer=True
+        ),
+        dropout_steps=ck.bounded(
+            m,
+            "dropout_steps",
+            DEFAULT_DROPOUT_STEPS,
+            0,
+            ck.MAX_DELAY_STEPS,
+            "control steps of open-loop prediction",
+            nonnegative=True,
+            integer=True,
         ),
     )
     m.finish()
