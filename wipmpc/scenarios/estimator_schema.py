@@ -112,7 +112,7 @@ def adaptation_from_table(tab: Table) -> AdaptationConfig:
     for key in ("bodies", "payloads"):
         if not tab.has(key) and getattr(default, key) is None:
             continue
-        value = tab.get(key, list(getattr(default, key)))
+        value = tab.get(key, list(getattr(default, key) or ()))
         if not isinstance(value, list) or not all(isinstance(v, str) and v for v in value):
             raise tab.error(key, f"must be a list of frame names, got {value!r}")
         if len(set(value)) != len(value):
