@@ -308,6 +308,9 @@ class BatchPitchDynamics(PitchDynamics):
         M_probe = pin.crba(robot.model, probe, q_probe)
         self._crba_fills_lower = bool(np.any(np.tril(M_probe, -1) != 0.0))
         self._idx_v_a = np.asarray(robot.idx_v_a, dtype=int)
+        self._dq_cols = np.r_[robot.pitch_v_index, self._idx_v_a]  # ∂rnea/∂(φ, q_a) in ∂rnea/∂q
+        self._G_cols = np.column_stack([G[:, self.rows], self._G2, G @ self.n])  # M_pin times these
+        self._W = self.E_pinv @ self._GT  # E⁺ G_pinᵀ
 
     def linearize_many(
         self,
@@ -330,26 +333,28 @@ class BatchPitchDynamics(PitchDynamics):
         """
         robot, model = self.robot, self.robot.model
         K = q.shape[0]
-        nvp = self._nv_pin
+        nvp, n_u = self._nv_pin, self.rows.size
         q_pin = pin_configurations(robot, q)
         v_pin = nu @ self._GT
         M_pin = np.empty((K, nvp, nvp))
         h_pin = np.empty((K, nvp))
         crba, nle, data = pin.crba, pin.nonLinearEffects, self._data_upper
-        for k in range(K):
-            M_pin[k] = crba(model, data, q_pin[k])
-            h_pin[k] = nle(model, data, q_pin[k], v_pin[k])
+        for k, (q_k, v_k) in enumerate(zip(q_pin, v_pin)):
+            M_pin[k] = crba(model, data, q_k)
+            h_pin[k] = nle(model, data, q_k, v_k)
         if not self._crba_fills_lower:
             # CRBA filled the upper triangle; this Data's lower triangle is never written (zeros)
             M_pin += M_pin.transpose(0, 2, 1)
             M_pin[:, self._diag_pin, self._diag_pin] *= 0.5
-        M = self._GT @ M_pin @ self._G  # eq. (2): G_pinᵀ M_pin G_pin
+        # M = G_pinᵀ M_pin G_pin (eq. 2) only as far as it is used: M_pin times the columns
+        # [G_rows | G_φ | G_pin n] in one product, then W = E⁺G_pinᵀ or G_pinᵀ on the left
+        X = (M_pin.reshape(K * nvp, nvp) @ self._G_cols).reshape(K, nvp, n_u + 2)
+        nM = X[:, :, n_u + 1] @ self._G  # M n = nᵀM (M symmetric)
         c = h_pin @ self._G - self.w
         friction = self.friction
         if friction is not None:
             c += friction.torque_pin(v_pin) @ self._G
-        # v̇_φ = a0 + b·u from nᵀ(M ν̇ + c) = 0 (M symmetric, so nᵀM = M n)
-        nM = M @ self.n
+        # v̇_φ = a0 + b·u from nᵀ(M ν̇ + c) = 0
         g_a = nM[:, 2]
         a0 = -(c @ self.n) / g_a
         b = nM[:, self.rows] / -g_a[:, None]
@@ -359,19 +364,17 @@ class BatchPitchDynamics(PitchDynamics):
         dq = np.empty((K, nvp, nvp))
         dv = np.empty((K, nvp, nvp))
         pv, derivatives, data = robot.pitch_v_index, pin.computeRNEADerivatives, self.data
-        for k in range(K):
-            dq[k], dv[k], _ = derivatives(model, data, q_pin[k], v_pin[k], a_pin[k])
-        dq_phi = dq[:, :, pv]
+        for k, (q_k, v_k, a_k) in enumerate(zip(q_pin, v_pin, a_pin)):
+            dq[k], dv[k], _ = derivatives(model, data, q_k, v_k, a_k)
         if friction is not None:
             dv[:, self._diag_pin, self._diag_pin] += friction.torque_pin_derivative(v_pin)
         # implicit differentiation of nᵀ G_pinᵀ rnea(q, G_pin ν, G_pin ν̇) = 0, as in linearize()
-        g_phi = dq_phi @ self._G_nT
-        g_vphi = dv @ self._G2 @ self._G_nT
+        inv_g = -1.0 / g_a
         A = np.zeros((K, 2, 2))
         A[:, 0, 1] = 1.0
-        A[:, 1, 0] = g_phi / -g_a
-        A[:, 1, 1] = g_vphi / -g_a
-        B = np.zeros((K, 2, self.rows.size))
+        A[:, 1, 0] = (dq[:, :, pv] @ self._G_nT) * inv_g
+        A[:, 1, 1] = (dv @ self._G2 @ self._G_nT) * inv_g
+        B = np.zeros((K, 2, n_u))
         B[:, 1] = b
         f_value = np.empty((K, 2))
         f_value[:, 0] = nu[:, 2]
@@ -380,22 +383,22 @@ class BatchPitchDynamics(PitchDynamics):
         f_bar = np.empty((K, 2))
         f_bar[:, 0] = 0.0
         f_bar[:, 1] = a_phi - A[:, 1, 0] * q[:, 3] - A[:, 1, 1] * nu[:, 2] - bu
-        # Ψ⁻¹ = E⁺ M P and Ψ⁻¹α = −E⁺(M_{:,φ} a0 + c), as in torque_map()
-        M_phi = M[:, :, 2]
-        Psi_inv = self.E_pinv @ (M[:, :, self.rows] + M_phi[:, :, None] * b[:, None, :])
-        Psi_inv_alpha = (M_phi * a0[:, None] + c) @ self._E_pinv_T_neg
+        # Ψ⁻¹ = E⁺ M P and Ψ⁻¹α = −E⁺(M_{:,φ} a0 + c), as in torque_map(), with E⁺M = W M_pin G_pin
+        WX = self._W @ X[:, :, : n_u + 1]  # (E⁺ M_{:,rows} | E⁺ M_{:,φ})
+        EM_phi = WX[:, :, n_u]
+        Psi_inv = WX[:, :, :n_u] + EM_phi[:, :, None] * b[:, None, :]
+        Psi_inv_alpha = c @ self._E_pinv_T_neg - EM_phi * a0[:, None]
         dtau_dqa = None
         if torque_configuration:
             # columns: φ, q_a (Pinocchio's tangent), then ν through G_pin
-            R = np.concatenate([dq[:, :, [pv]], dq[:, :, self._idx_v_a], dv @ self._G], axis=2)
-            da_phi = (self._G_nT @ R) / -g_a[:, None]
-            dM = self._GT @ R + M_phi[:, :, None] * da_phi[:, None, :]
-            dtau_dqa = self.E_pinv @ dM
+            R = np.concatenate([dq[:, :, self._dq_cols], dv @ self._G], axis=2)
+            da_phi = (self._G_nT @ R) * inv_g[:, None]
+            dtau_dqa = self._W @ R + EM_phi[:, :, None] * da_phi[:, None, :]  # E⁺(G_pinᵀ R + M_{:,φ} ∂v̇_φ)
         C = None
         if pitch_coupling:
             _, z_nu = coupling_coordinates(robot.n_a)
             Rz = np.concatenate([dq[:, :, self._idx_v_a], dv @ self._G[:, z_nu]], axis=2)
-            C = (self._G_nT @ Rz) / -g_a[:, None]
+            C = (self._G_nT @ Rz) * inv_g[:, None]
         return StackedLinearization(
             A=A,
             B=B,

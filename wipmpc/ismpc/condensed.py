@@ -365,7 +365,7 @@ class CondensedQPBuilder:
         z0[:, 1 + n_a :] = s.nu[None, :]
         zbar = np.concatenate([s.q_bar[:, 3:4], s.q_bar[:, 4:], s.nu_bar], axis=1)
         T = self._Tq
-        T[:] = (D @ self._Z_cols).reshape(N, n_u, N, n_u)
+        np.matmul(D, self._Z_cols, out=T.reshape(N, n_u, N * n_u))  # a view of T: no temporary
         T[i, :, i, :] += m.Psi_inv
         offset = np.zeros((N, n_u))
         offset[:] = (D @ (z0 - zbar)[:, cols, None])[:, :, 0]
