@@ -30,6 +30,7 @@ from wipmpc.robot.joint_dynamics import JointFriction
 
 #: Largest lean of φ* away from the gravity-only equilibrium that a disturbance estimate may ask for [rad].
 MAX_LEAN_RAD = np.pi / 4
+_SIN_MAX_LEAN = math.sin(MAX_LEAN_RAD)
 
 
 @dataclass(frozen=True)
@@ -234,9 +235,9 @@ class PitchDynamics:
             return phi0
         if self._gravity_moment is None:
             self._gravity_moment = self.robot.total_mass * float(np.linalg.norm(self.robot.model.gravity.linear))
-        rho = float(np.hypot(com[0], com[2] - self.robot.R))
-        bound = np.sin(MAX_LEAN_RAD)
-        return phi0 - float(np.arcsin(np.clip(moment / (self._gravity_moment * rho), -bound, bound)))
+        rho = math.hypot(float(com[0]), float(com[2]) - self.robot.R)
+        bound = _SIN_MAX_LEAN
+        return phi0 - math.asin(min(max(moment / (self._gravity_moment * rho), -bound), bound))  # on floats
 
 
 def pin_configurations(robot: Robot, q: np.ndarray) -> np.ndarray:

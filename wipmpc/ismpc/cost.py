@@ -108,10 +108,13 @@ class CondensedCost:
         # the heading terms' stage indices (:meth:`_add_heading_terms`), fixed by N and n_u
         r = np.arange(N)
         self._c_steps = (r + 1) * cfg.delta_p  # i δ, i = r + 1
-        self._half, self._jj = r + 0.5, r.astype(float)
-        self._top = np.maximum.outer(r, r)  # max(l, j): the sums start there
-        self._jl = (self._jj[:, None] + self._jj[None, :], np.outer(self._jj, self._jj))  # j + l, j l
         self._w_cols = 1 + n_u * r  # the ω̇ entries of U
+        # Ê[j, r] = δ² (r + ½ − j) for j ≤ r: θ^{k+r+1}'s weight of ω̇^{k+j}; L[l, r] = 1 for l ≤ r
+        dt = cfg.delta_p
+        upper = r[:, None] <= r[None, :]
+        self._E_hat = np.where(upper, dt * dt * (r[None, :] + 0.5 - r[:, None]), 0.0)
+        self._V_mask = np.repeat(upper.T.astype(float), n_u, axis=1)  # [r, (l, a)]: l ≤ r
+        self._L_dt = dt * upper.astype(float)
         self._lin = None
 
     def update(
@@ -178,44 +181,27 @@ class CondensedCost:
         """Adds to (H, g) what the heading part j_r (θ^{k+i} − θ̄^{k+i}) of the task velocity brings.
 
         Stage r (i = r + 1) has the residual A0_r U + E_r U − b'_r: A0_r has δ J_r in the blocks
-        j ≤ r (the plain L_r), E_r has j_r δ² (r + ½ − j) in the ω̇ column of block j ≤ r (θ^{k+i}
-        of the class docstring), and b'_r = b_r − j_r (θ^k − θ̄^{k+i} + i δ ω^k). E_r touches the ω̇
-        columns only, so the additions A0ᵀWE + EᵀWA0 + EᵀWE are an (N n_u) × N strip and its
-        transpose, each entry a reverse cumulative sum over the stages r ≥ max(j, l).
+        j ≤ r (the plain L_r), E_r = j_r ê_rᵀ has Ê[j, r] = δ² (r + ½ − j) in the ω̇ column of block
+        j ≤ r (θ^{k+i} of the class docstring), and b'_r = b_r − j_r (θ^k − θ̄^{k+i} + i δ ω^k). E_r
+        touches the ω̇ columns only, so the additions A0ᵀWE + EᵀWA0 + EᵀWE are an N × (N n_u) strip
+        Ê V (V[r, (l, a)] = δ [l ≤ r] (J_rᵀ W j_r)[a]), its transpose, and Ê diag(j_rᵀ W j_r) Êᵀ in
+        the ω̇ × ω̇ entries; the gradient gets −A0ᵀW j_r c_r and −Ê (j_rᵀ W b'_r).
         """
-        cfg, N, n_u = self.cfg, self.N, self.n_u
-        dt, W = cfg.delta_p, cfg.W_r
+        N, n_u = self.N, self.n_u
         j_th, dtheta0 = heading_lin
-        half, jj, top = self._half, self._jj, self._top
+        E_hat = self._E_hat
         c = dtheta0 + self._c_steps * omega0  # θ^{k+i} − θ̄^{k+i} at U = 0
-        Wj = j_th * W
+        Wj = j_th * self.cfg.W_r
         v0 = np.einsum("rmk,rm->rk", J_lin, Wj)  # J_rᵀ W j_r, (N, n_u)
         s_r = np.einsum("rm,rm->r", j_th, Wj)  # j_rᵀ W j_r
         z = np.einsum("rm,rm->r", Wj, b) - s_r * c  # j_rᵀ W b'_r
-        # every reverse cumulative sum over the stages at once, columns:
-        # [v0 | ½-weighted v0 | c-weighted v0 | s_r, ½ s_r, ½² s_r | ½ z, z]   (½ stands for r + ½)
-        X = np.empty((N, 3 * n_u + 5))
-        X[:, :n_u] = v0
-        np.multiply(half[:, None], v0, out=X[:, n_u : 2 * n_u])
-        np.multiply(c[:, None], v0, out=X[:, 2 * n_u : 3 * n_u])
-        k = 3 * n_u
-        X[:, k] = s_r
-        np.multiply(half, s_r, out=X[:, k + 1])
-        np.multiply(half * half, s_r, out=X[:, k + 2])
-        np.multiply(half, z, out=X[:, k + 3])
-        X[:, k + 4] = z
-        Rs = np.cumsum(X[::-1], axis=0)[::-1]
-        S0, S1 = Rs[:, :n_u], Rs[:, n_u : 2 * n_u]
-        # C[l, j, a] = δ³ Σ_{r ≥ max(l, j)} v0_r[a] (r + ½ − j): H[(l, a), (j, ω̇)] and its transpose
-        C = S1[top] - jj[None, :, None] * S0[top]
-        C *= dt**3
-        T = Rs[top, k : k + 3]  # (N, N, 3): T0, T1, T2 at max(l, j)
-        j_plus_l, j_times_l = self._jl
-        EE = T[:, :, 2] - j_plus_l * T[:, :, 1] + j_times_l * T[:, :, 0]
-        EE *= dt**4
-        H4 = H.reshape(N, n_u, N, n_u)  # a view (H is the fresh C-contiguous array of update)
-        H4[:, :, :, 1] += C.transpose(0, 2, 1)
-        H4[:, 1, :, :] += C.transpose(1, 0, 2)
-        H4[:, 1, :, 1] += EE
-        g += dt * Rs[:, 2 * n_u : 3 * n_u].reshape(-1)
-        g[self._w_cols] -= dt * dt * (Rs[:, k + 3] - jj * Rs[:, k + 4])
+        V = np.tile(v0, (1, N))
+        V *= self._V_mask  # V / δ
+        strip = E_hat @ V  # Ê V / δ: rows ω̇^{k+j}, columns (l, a)
+        strip *= self.cfg.delta_p
+        w = self._w_cols
+        H[w] += strip
+        H.reshape(N, n_u, N, n_u)[:, :, :, 1] += strip.reshape(N, N, n_u).transpose(1, 2, 0)  # H[:, w] += stripᵀ
+        H[w[:, None], w] += (E_hat * s_r) @ E_hat.T
+        g += (self._L_dt @ (c[:, None] * v0)).reshape(-1)
+        g[w] -= E_hat @ z

@@ -166,7 +166,7 @@ class TorqueMarginPosture:
             g = self._gravity(q)
             gg = float(g @ g)
             if gg > 1e-6:
-                self.scale = float(np.clip(1.0 - float(g @ w[3:]) / gg, 0.5, 2.0))
+                self.scale = min(max(1.0 - float(g @ w[3:]) / gg, 0.5), 2.0)  # clipped (a float: no array call)
         self._count += 1
         if self._out is not None and (self._count - 1) % self.s.period_steps:
             return self._out  # between updates: the last one
@@ -175,7 +175,7 @@ class TorqueMarginPosture:
         else:
             self.p0 = self._gauss_newton(self.p0, target, False)
         u0 = self.utilization(self.p0)
-        beta = float(np.clip((u0 - self.s.activation) / self.s.blend, 0.0, 1.0))
+        beta = min(max((u0 - self.s.activation) / self.s.blend, 0.0), 1.0)
         self.beta = max(beta, self.beta - self.s.period_steps * self.dt / self.s.release_s)
         if self.beta == 0.0 and u0 < self.s.activation - self.s.blend:
             self.p1 = None  # far from the activation: q¹ is not needed (nor computed)
