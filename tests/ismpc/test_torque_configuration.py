@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import scipy.sparse
 
 from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics
 from wipmpc.dynamics.reduced_model import RobotState
@@ -133,3 +134,34 @@ def test_controller_equals_the_oracle_with_both_options_on_a_heavier_plant():
         np.testing.assert_allclose(fast.tau_commanded, ref.tau_commanded, rtol=1e-5, atol=1e-6)
     last = plans["fast"][-1]
     assert last.qp.max_violation(last.qp_solution) < 1e-7
+
+
+def test_torque_rows_on_their_pattern_equal_the_dense_product():
+    """T as _torque_configuration_rows gathers it equals blockdiag(Ψ̄⁻¹) + D Z, on random D."""
+    problem = build_problem(load_scenario("helix"))
+    cfg = dataclasses.replace(problem.config, torque_configuration=True)
+    controller = ISMPC(problem.robot, problem.task, problem.reference, cfg)
+    state = problem.initial_state
+    for k in range(5):
+        plan = controller.plan(0.02 * k, state)
+        state = RobotState(q=plan.prediction.q[1].copy(), nu=plan.prediction.nu[1].copy())
+    b = controller._builder
+    N, n_u = plan.U.shape
+    rng = np.random.default_rng(1)
+    model = dataclasses.replace(
+        plan.model,
+        dtau_dqa=rng.normal(size=plan.model.dtau_dqa.shape),
+        Psi_inv=rng.normal(size=plan.model.Psi_inv.shape),
+    )
+    stage = dataclasses.make_dataclass("Stage", ["model", "q", "nu", "q_bar", "nu_bar"])(
+        model, state.q, state.nu, plan.prediction.q[:N], plan.prediction.nu[:N]
+    )
+    T, _ = b._torque_configuration_rows(stage)
+    dense = (model.dtau_dqa[:, :, b._z_cols] @ b._Z_cols).reshape(N, n_u, N, n_u)
+    idx = np.arange(N)
+    dense[idx, :, idx, :] += model.Psi_inv
+    n = N * n_u
+    G = b._G
+    sparse_T = scipy.sparse.csr_matrix((T, G.indices[: T.size], G.indptr[: n + 1]), shape=(n, n)).toarray()
+    np.testing.assert_allclose(sparse_T, dense.reshape(n, n), rtol=1e-13, atol=1e-13)
+    assert np.all(dense.reshape(n, n)[sparse_T == 0] == 0)  # nothing outside the pattern

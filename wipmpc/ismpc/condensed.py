@@ -84,12 +84,13 @@ class _InputsQP:
     upper: np.ndarray
     lower: np.ndarray
     soft: SoftRows | None
-    T: np.ndarray | None = None  # (N n_u, N n_u): the torque rows' map when it is not block-diagonal
+    T: np.ndarray | None = None  # the torque rows' map when not block-diagonal: its CSR data (pattern T_pattern)
+    T_pattern: tuple[np.ndarray, np.ndarray] | None = None  # (indices, indptr) of T's CSR pattern
 
     def build(self) -> QP:
         N, n_u, _ = self.Psi_inv.shape
         if self.T is not None:
-            D_inv = self.T
+            D_inv = scipy.sparse.csr_matrix((self.T, *self.T_pattern), shape=(N * n_u, N * n_u)).toarray()
         else:
             D_inv = np.zeros((N, n_u, N, n_u))
             idx = np.arange(N)
@@ -227,14 +228,23 @@ class CondensedQPBuilder:
             Z[:, 1 + n_a + 1, :, 1] = S1  # ω
             self._Z = Z.reshape(N, nz, N * n_u)
             self._z0 = np.zeros((N, nz))
-            self._Tq = np.zeros((N, n_u, N, n_u))
             self._z_cols = np.array([c for c in range(nz) if c not in (0, 3 + n_a)])  # z without (φ, v_φ)
             self._Z_cols = np.ascontiguousarray(self._Z[:, self._z_cols])  # constant
             mask = np.zeros((N, n_u, N, n_u), dtype=bool)  # T's pattern (see below)
             for i_ in range(N):
                 mask[i_, :, i_, :] = True
                 mask[i_, :, :i_, :] = True
-            self._T_index = np.flatnonzero(mask.reshape(-1))  # row-major: CSR's data order
+            # T = D Z + blockdiag(Ψ̄⁻¹) on its pattern, in CSR's data order (row-major over (i, a), (j, b)):
+            # entry (i, a, j, b) is D_i[a, ν_b] S1[i, j] + D_i[a, q_{b−2}] Wq[i, j] (Z's two patterns,
+            # the second for the arm inputs b ≥ 2 only), Ψ̄_i⁻¹[a, b] in the blocks j = i (Z_i's are zero)
+            i_, a_, j_, b_ = np.unravel_index(np.flatnonzero(mask.reshape(-1)), mask.shape)
+            nd = len(self._z_cols)  # D = dtau_dqa[:, :, z_cols]: columns q_a (n_a), then ν_lin (n_u)
+            arm = b_ >= 2
+            self._T_S1 = S1[i_, j_]
+            self._T_Wq = np.where(arm, self._Wq[i_, j_], 0.0)
+            self._T_nu = (i_ * n_u + a_) * nd + n_a + b_  # flat indices into D
+            self._T_q = (i_ * n_u + a_) * nd + np.where(arm, b_ - 2, 0)
+            self._T_diag = np.flatnonzero(i_ == j_)  # in (i, a, b) order: Ψ̄⁻¹ raveled
             self._stage_i = np.arange(N)
         if not bounds and self.torque_configuration:
             # G = [T; −T; C], T lower block-triangular (row (i, a) holds stages j ≤ i)
@@ -311,13 +321,14 @@ class CondensedQPBuilder:
             # G = [D⁻¹; −D⁻¹; C]: only the data of D⁻¹ change
             G = self._G
             nnz = self._nnz_torque
-            G.data[:nnz] = Psi_inv.reshape(-1) if T is None else np.take(T, self._T_index)
+            G.data[:nnz] = Psi_inv.reshape(-1) if T is None else T
             np.negative(G.data[:nnz], out=G.data[nnz : 2 * nnz])
             h = np.concatenate([upper, -lower] if d is None else [upper, -lower, d])
             if d is not None:
                 soft = SoftRows(self.limits.C, self.limits.P, d, lim.slack_linear, lim.slack_quadratic)
             qp = QP(H=H, g=g, G=G, h=h, A=A, b=b)
-            inputs_qp = _InputsQP(H, g, A, b, Psi_inv, upper, lower, soft, T)
+            pattern = None if T is None else (G.indices[:nnz], G.indptr[: n + 1])
+            inputs_qp = _InputsQP(H, g, A, b, Psi_inv, upper, lower, soft, T, pattern)
             return CondensedProblem(qp=qp, soft=soft, m_hard=2 * n, Psi=None, N=N, n_u=n_u, inputs_qp=inputs_qp)
         # w-variables: u_i = Ψ̄_i w_i
         soft_U = None
@@ -349,7 +360,8 @@ class CondensedQPBuilder:
         stage needs depend on the wheel speed the plan gives it (without them, modelled wheel
         damping of 2 N·m·s/rad fell on helix), with z^{k+i} = Z_i U + z_0^{k+i} affine in U through the held inputs
         (q_a^{k+i} = q_a^k + i δ v_a^k + δ² Σ_{j<i} (i − j − ½) u_a^{k+j}, ν_lin^{k+i} = ν_lin^k + δ Σ_{j<i} u^{k+j}).
-        Returns T (N n_u, N n_u) and offset_i = D_i (z_0^{k+i} − z̄^{k+i}), shape (N, n_u).
+        Returns T on its pattern (lower block-triangular, CSR data order) and
+        offset_i = D_i (z_0^{k+i} − z̄^{k+i}), shape (N, n_u).
         """
         N, n_u = self.N, self.n_u
         n_a = n_u - 2
@@ -364,9 +376,10 @@ class CondensedQPBuilder:
         z0[:, 1 : 1 + n_a] = s.q[None, 4:] + (i * self.cfg.delta_p)[:, None] * s.nu[None, 3:]
         z0[:, 1 + n_a :] = s.nu[None, :]
         zbar = np.concatenate([s.q_bar[:, 3:4], s.q_bar[:, 4:], s.nu_bar], axis=1)
-        T = self._Tq
-        np.matmul(D, self._Z_cols, out=T.reshape(N, n_u, N * n_u))  # a view of T: no temporary
-        T[i, :, i, :] += m.Psi_inv
+        T = np.take(D, self._T_nu)  # a fresh array: the QP keeps it
+        T *= self._T_S1
+        T += np.take(D, self._T_q) * self._T_Wq
+        T[self._T_diag] = m.Psi_inv.reshape(-1)
         offset = np.zeros((N, n_u))
         offset[:] = (D @ (z0 - zbar)[:, cols, None])[:, :, 0]
-        return T.reshape(N * n_u, N * n_u), offset
+        return T, offset
