@@ -237,14 +237,14 @@ class CondensedQPBuilder:
             # T = D Z + blockdiag(Ψ̄⁻¹) on its pattern, in CSR's data order (row-major over (i, a), (j, b)):
             # entry (i, a, j, b) is D_i[a, ν_b] S1[i, j] + D_i[a, q_{b−2}] Wq[i, j] (Z's two patterns,
             # the second for the arm inputs b ≥ 2 only), Ψ̄_i⁻¹[a, b] in the blocks j = i (Z_i's are zero)
-            i_, a_, j_, b_ = np.unravel_index(np.flatnonzero(mask.reshape(-1)), mask.shape)
+            si, sa, sj, sb = np.unravel_index(np.flatnonzero(mask.reshape(-1)), mask.shape)
             nd = len(self._z_cols)  # D = dtau_dqa[:, :, z_cols]: columns q_a (n_a), then ν_lin (n_u)
-            arm = b_ >= 2
-            self._T_S1 = S1[i_, j_]
-            self._T_Wq = np.where(arm, self._Wq[i_, j_], 0.0)
-            self._T_nu = (i_ * n_u + a_) * nd + n_a + b_  # flat indices into D
-            self._T_q = (i_ * n_u + a_) * nd + np.where(arm, b_ - 2, 0)
-            self._T_diag = np.flatnonzero(i_ == j_)  # in (i, a, b) order: Ψ̄⁻¹ raveled
+            arm = sb >= 2
+            self._T_S1 = S1[si, sj]
+            self._T_Wq = np.where(arm, self._Wq[si, sj], 0.0)
+            self._T_nu = (si * n_u + sa) * nd + n_a + sb  # flat indices into D
+            self._T_q = (si * n_u + sa) * nd + np.where(arm, sb - 2, 0)
+            self._T_diag = np.flatnonzero(si == sj)  # in (i, a, b) order: Ψ̄⁻¹ raveled
             self._stage_i = np.arange(N)
         if not bounds and self.torque_configuration:
             # G = [T; −T; C], T lower block-triangular (row (i, a) holds stages j ≤ i)
