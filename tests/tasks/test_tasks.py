@@ -47,3 +47,21 @@ def test_hand_position_at_rest(robot):
     q = np.zeros(robot.nq)
     hand = HandPositionTask(robot, "right").value(q)
     np.testing.assert_allclose(hand, [0.022, -0.189, robot.R + 0.658 - 0.168 - 0.180], atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "make",
+    [lambda r: NavigationTask(0.2), lambda r: HandPositionTask(r, "right"), lambda r: HandPositionTask(r, "left_hand")],
+)
+def test_batched_values_equal_the_single_evaluations(robot, make):
+    """values and values_and_jacobians on a stack: the numbers of value / value_and_jacobian one by one."""
+    task = make(robot)
+    rng = np.random.default_rng(11)
+    q = np.array([random_state(rng, robot)[0] for _ in range(6)])
+    h, J = task.values_and_jacobians(q)
+    np.testing.assert_array_equal(task.values(q), h)
+    for k in range(q.shape[0]):
+        h_k, J_k = task.value_and_jacobian(q[k])
+        np.testing.assert_allclose(h[k], h_k, rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(J[k], J_k, rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(h[k], task.value(q[k]), rtol=1e-14, atol=1e-14)

@@ -246,11 +246,11 @@ def pin_configurations(robot: Robot, q: np.ndarray) -> np.ndarray:
     The batched form of :meth:`Robot.pin_configuration` (same layout, one array operation per field).
     """
     q = np.asarray(q, dtype=float)
-    out = np.repeat(robot.q_pin_reference[None, :], q.shape[0], axis=0)
-    out[:, 0] = q[:, 0]
-    out[:, 1] = q[:, 1]
-    out[:, 2] = np.cos(q[:, 2])
-    out[:, 3] = np.sin(q[:, 2])
+    out = np.empty((q.shape[0], robot.q_pin_reference.size))
+    out[:] = robot.q_pin_reference
+    out[:, :2] = q[:, :2]
+    np.cos(q[:, 2], out=out[:, 2])
+    np.sin(q[:, 2], out=out[:, 3])
     out[:, 4] = q[:, 3]
     out[:, robot.idx_q_a] = q[:, 4:]
     return out

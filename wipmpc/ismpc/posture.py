@@ -103,7 +103,7 @@ class TorqueMarginPosture:
     def _residuals(self, ps: np.ndarray, target: np.ndarray, torque: bool) -> np.ndarray:
         s = self.s
         qs = np.array([self._q(p) for p in ps])
-        h, _ = self.task.values_and_jacobians(qs)
+        h = self.task.values(qs)
         r = [np.sqrt(s.task_weight) * (h - target[None, :])]
         r.append(np.sqrt(self.W_p)[None, :] * (ps[:, 3:] - self.q_pref[None, :]))
         r.append(

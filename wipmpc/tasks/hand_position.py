@@ -74,11 +74,24 @@ class HandPositionTask(Task):
         q_pin = pin_configurations(self.robot, q)
         K = q.shape[0]
         h = np.empty((K, 3))
-        J6 = np.empty((K, 3, model.nv))
-        for k in range(K):
-            J6[k] = pin.computeFrameJacobian(model, data, q_pin[k], fid, pin.LOCAL_WORLD_ALIGNED)[:3]
-            h[k] = data.oMf[fid].translation
-        return h, J6 @ self.robot.G_pin
+        J6 = np.empty((K, 6, model.nv))
+        jacobian, frame, world = pin.computeFrameJacobian, data.oMf, pin.LOCAL_WORLD_ALIGNED
+        for k, q_k in enumerate(q_pin):
+            J6[k] = jacobian(model, data, q_k, fid, world)
+            h[k] = frame[fid].translation
+        return h, J6[:, :3] @ self.robot.G_pin
+
+    def values(self, q: np.ndarray) -> np.ndarray:
+        """h at a stack of configurations: the frame placements only (the same numbers as with J)."""
+        from wipmpc.dynamics.feedback_linearization import pin_configurations
+
+        model, data, fid = self.robot.model, self.data, self.frame_id
+        h = np.empty((q.shape[0], 3))
+        kinematics, placement = pin.forwardKinematics, pin.updateFramePlacement
+        for k, q_k in enumerate(pin_configurations(self.robot, q)):
+            kinematics(model, data, q_k)
+            h[k] = placement(model, data, fid).translation
+        return h
 
     def heading_derivative(self, q: np.ndarray, nu: np.ndarray, J: np.ndarray) -> np.ndarray:
         """∂(J(q) ν)/∂θ in closed form: the task is the world position of a robot point."""

@@ -50,6 +50,10 @@ class Task(abc.ABC):
         pairs = [self.value_and_jacobian(qk) for qk in q]
         return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
 
+    def values(self, q: np.ndarray) -> np.ndarray:
+        """h at a stack of configurations q (K, 4 + n_a), shape (K, m) (default: of :meth:`values_and_jacobians`)."""
+        return self.values_and_jacobians(q)[0]
+
     def heading_derivative(self, q: np.ndarray, nu: np.ndarray, J: np.ndarray) -> np.ndarray:
         """∂(J(q) ν)/∂θ at a stack of (q, ν), shape (K, m): how the task velocity turns with the heading.
 
