@@ -101,10 +101,11 @@ class CondensedCost:
             e[a] = 1.0
             self._K_q[:, a] = arm_cost(e + cfg.q_a_preferred, np.zeros(n_a), N, n_u, cfg)[1]
             self._K_v[:, a] = arm_cost(cfg.q_a_preferred, e, N, n_u, cfg)[1]
-        # H_r[(j, a), (l, b)] = δ² S[max(j, l), a, b]: one gather from the stacked S
+        # H_r[(j, a), (l, b)] = δ² S[max(j, l), a, b]: one gather from the stacked S, which update
+        # holds in reverse stage order (S_j at row N − 1 − j, as the reverse cumulative sum leaves it)
         stage = np.repeat(np.arange(N), n_u)
         comp = np.tile(np.arange(n_u), N)
-        self._gather = (np.maximum.outer(stage, stage) * n_u + comp[:, None]) * n_u + comp[None, :]
+        self._gather = ((N - 1 - np.maximum.outer(stage, stage)) * n_u + comp[:, None]) * n_u + comp[None, :]
         # the heading terms' stage indices (:meth:`_add_heading_terms`), fixed by N and n_u
         r = np.arange(N)
         self._c_steps = (r + 1) * cfg.delta_p  # i δ, i = r + 1
@@ -114,6 +115,7 @@ class CondensedCost:
         upper = r[:, None] <= r[None, :]
         self._E_hat = np.where(upper, dt * dt * (r[None, :] + 0.5 - r[:, None]), 0.0)
         self._V_mask = np.repeat(upper.T.astype(float), n_u, axis=1)  # [r, (l, a)]: l ≤ r
+        self._V_cols = np.tile(np.arange(n_u), N)  # column (l, a) of V reads entry a
         self._L_dt = dt * upper.astype(float)
         self._lin = None
 
@@ -157,9 +159,9 @@ class CondensedCost:
         b = r_dot_r - J_lin @ nu_lin0 - J[:, :, 2] * v_phi_bar[:, None]
         WJ = J_lin * W[None, :, None]
         P = np.matmul(J_lin.transpose(0, 2, 1), WJ)  # J_rᵀ W_r J_r, (N, n_u, n_u)
-        S = np.cumsum(P[::-1], axis=0)[::-1]  # S_j = Σ_{r ≥ j} P_r
+        S = np.cumsum(P[::-1], axis=0)  # S_j = Σ_{r ≥ j} P_r at row N − 1 − j
         S *= cfg.delta_p * cfg.delta_p  # before the gather: N n_u² products instead of (N n_u)²
-        H = np.take(S.reshape(-1), self._gather)
+        H = np.take(S, self._gather)
         H += self.H_const
         y = np.einsum("rmk,rm->rk", WJ, b)  # J_rᵀ W_r b_r
         g_r = -cfg.delta_p * np.cumsum(y[::-1], axis=0)[::-1].reshape(-1)
@@ -195,13 +197,14 @@ class CondensedCost:
         v0 = np.einsum("rmk,rm->rk", J_lin, Wj)  # J_rᵀ W j_r, (N, n_u)
         s_r = np.einsum("rm,rm->r", j_th, Wj)  # j_rᵀ W j_r
         z = np.einsum("rm,rm->r", Wj, b) - s_r * c  # j_rᵀ W b'_r
-        V = np.tile(v0, (1, N))
+        V = v0[:, self._V_cols]
         V *= self._V_mask  # V / δ
         strip = E_hat @ V  # Ê V / δ: rows ω̇^{k+j}, columns (l, a)
         strip *= self.cfg.delta_p
         w = self._w_cols
         H[w] += strip
-        H.reshape(N, n_u, N, n_u)[:, :, :, 1] += strip.reshape(N, N, n_u).transpose(1, 2, 0)  # H[:, w] += stripᵀ
-        H[w[:, None], w] += (E_hat * s_r) @ E_hat.T
+        H4 = H.reshape(N, n_u, N, n_u)  # a view (H is the fresh C-contiguous array of update)
+        H4[:, :, :, 1] += strip.reshape(N, N, n_u).transpose(1, 2, 0)  # H[:, w] += stripᵀ
+        H4[:, 1, :, 1] += (E_hat * s_r) @ E_hat.T
         g += (self._L_dt @ (c[:, None] * v0)).reshape(-1)
         g[w] -= E_hat @ z

@@ -187,7 +187,8 @@ def zoh_closed_form(A: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     s = 0.5 * (x00 + x11)
     q = 0.25 * (x00 - x11) ** 2 + x01 * x10  # s² − det X
     good = q > _Q_MIN
-    r = np.sqrt(np.where(good, q, 1.0))
+    all_good = bool(good.all())
+    r = np.sqrt(q if all_good else np.where(good, q, 1.0))
     es = np.exp(s)
     ch = es * np.cosh(r)
     sh = es * np.sinh(r) / r
@@ -204,7 +205,7 @@ def zoh_closed_form(A: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     Gamma[:, 0, 1] = dt * dd * x01
     Gamma[:, 1, 0] = dt * dd * x10
     Gamma[:, 1, 1] = dt * (f_m + dd * (x11 - lam_m))
-    if not good.all():
+    if not all_good:
         bad = ~good
         Phi[bad], Gamma[bad] = zoh_discretize(A[bad], dt)
     return Phi, Gamma
@@ -212,6 +213,8 @@ def zoh_closed_form(A: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
 
 def _phi1(z: np.ndarray) -> np.ndarray:
     """φ₁(z) = (e^z − 1)/z, with φ₁(0) = 1 (expm1 keeps it accurate near 0)."""
+    if z.all():  # no zero (the common case): the quotient itself
+        return np.expm1(z) / z
     zero = z == 0.0
     safe = np.where(zero, 1.0, z)
     return np.where(zero, 1.0, np.expm1(safe) / safe)
