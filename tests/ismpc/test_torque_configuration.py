@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 import scipy.sparse
 
 from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics
@@ -165,3 +166,26 @@ def test_torque_rows_on_their_pattern_equal_the_dense_product():
     sparse_T = scipy.sparse.csr_matrix((T, G.indices[: T.size], G.indptr[: n + 1]), shape=(n, n)).toarray()
     np.testing.assert_allclose(sparse_T, dense.reshape(n, n), rtol=1e-13, atol=1e-13)
     assert np.all(dense.reshape(n, n)[sparse_T == 0] == 0)  # nothing outside the pattern
+
+
+@pytest.mark.parametrize("scenario", ["helix", "navigation-sine"])  # T lower block-triangular / block-diagonal
+def test_row_products_from_the_blocks_equal_the_stacked_matrix(scenario):
+    """QP.G_times (T x, −T x, C x from the builder's blocks) gives the numbers of G @ x exactly, every step."""
+    problem = build_problem(load_scenario(scenario))
+    controller = ISMPC(problem.robot, problem.task, problem.reference, problem.config)
+    builder, build = controller._builder, controller._builder.build
+    seen = []
+
+    def checked(stage):
+        problem_k = build(stage)
+        qp = problem_k.qp
+        x = np.random.default_rng(len(seen)).normal(size=qp.H.shape[0])
+        seen.append(np.array_equal(qp.G_times(x), qp.G @ x))
+        return problem_k
+
+    builder.build = checked
+    state = problem.initial_state
+    for k in range(4):
+        plan = controller.plan(0.02 * k, state)
+        state = RobotState(q=plan.prediction.q[1].copy(), nu=plan.prediction.nu[1].copy())
+    assert seen and all(seen)

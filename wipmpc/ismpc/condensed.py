@@ -259,6 +259,7 @@ class CondensedQPBuilder:
             m = 2 * n + (0 if C is None else C.shape[0])
             self._G = scipy.sparse.csr_matrix((np.concatenate(data), np.concatenate(indices), indptr), shape=(m, n))
             self._nnz_torque = nnz_t
+            self._split_rows(n, nnz_t)
         elif not bounds:
             # G = [D⁻¹; −D⁻¹; C] as CSR with a fixed pattern: D⁻¹'s row (i, a) holds Ψ̄_i⁻¹[a, :] at
             # the columns of stage i, so its data are Ψ̄⁻¹ raveled; the rows C are constant.
@@ -271,6 +272,24 @@ class CondensedQPBuilder:
             m = 2 * n + (0 if C is None else C.shape[0])
             self._G = scipy.sparse.csr_matrix((np.concatenate(data), np.concatenate(indices), indptr), shape=(m, n))
             self._nnz_torque = n * n_u
+            self._split_rows(n, n * n_u)
+
+    def _split_rows(self, n: int, nnz: int) -> None:
+        """G = [T; −T; C] as its two distinct blocks, for G x = (T x, −T x, C x) (:meth:`_G_times`).
+
+        T shares G's data (the builder writes them in place), so it is always this step's.
+        """
+        G = self._G
+        T = scipy.sparse.csr_matrix((G.data[:nnz], G.indices[:nnz], G.indptr[: n + 1]), shape=(n, n))
+        self._G_T = T if np.shares_memory(T.data, G.data) else None  # else G @ x (a copy would go stale)
+        self._G_C = None if G.shape[0] == 2 * n else G[2 * n :]
+
+    def _G_times(self, x: np.ndarray) -> np.ndarray:
+        """G x from T and C: every nonzero read once (the same sums as G @ x, row by row)."""
+        if self._G_T is None:
+            return self._G @ x
+        t = self._G_T @ x
+        return np.concatenate([t, -t] if self._G_C is None else [t, -t, self._G_C @ x])
 
     def stability_row(
         self, model: HorizonModel, q: np.ndarray, nu: np.ndarray, tail: TerminalPitch
@@ -326,7 +345,7 @@ class CondensedQPBuilder:
             h = np.concatenate([upper, -lower] if d is None else [upper, -lower, d])
             if d is not None:
                 soft = SoftRows(self.limits.C, self.limits.P, d, lim.slack_linear, lim.slack_quadratic)
-            qp = QP(H=H, g=g, G=G, h=h, A=A, b=b)
+            qp = QP(H=H, g=g, G=G, h=h, A=A, b=b, G_times=self._G_times)
             pattern = None if T is None else (G.indices[:nnz], G.indptr[: n + 1])
             inputs_qp = _InputsQP(H, g, A, b, Psi_inv, upper, lower, soft, T, pattern)
             return CondensedProblem(qp=qp, soft=soft, m_hard=2 * n, Psi=None, N=N, n_u=n_u, inputs_qp=inputs_qp)

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -17,6 +18,8 @@ class QP:
         G, h: Inequalities (torque limits, eq. 15), or None.
         A, b: Equalities (stability constraint, eq. 13), or None.
         lb, ub: Simple bounds, or None.
+        G_times: x ↦ G x by the builder's block structure (the same numbers as ``G @ x``, fewer
+            nonzeros read), or None; for the row checks of constraint generation.
     """
 
     H: np.ndarray
@@ -27,6 +30,7 @@ class QP:
     b: np.ndarray | None = None
     lb: np.ndarray | None = None
     ub: np.ndarray | None = None
+    G_times: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False, compare=False)
 
     def objective(self, x: np.ndarray) -> float:
         """½ xᵀHx + gᵀx."""

@@ -89,7 +89,8 @@ class LazyRowsWorkspace(QPBackend):
                 if rows.size == m:
                     return result
                 return self._solve_whole(qp, key, warm_start)  # let the solver see everything
-            violated = np.flatnonzero(qp.G @ result.x - qp.h > tol)
+            Gx = qp.G @ result.x if qp.G_times is None else qp.G_times(result.x)
+            violated = np.flatnonzero(Gx - qp.h > tol)
             if violated.size == 0:  # the common case: the candidate satisfies every row
                 break
             new = np.setdiff1d(violated, rows, assume_unique=True)
