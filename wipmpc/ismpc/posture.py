@@ -97,12 +97,20 @@ class TorqueMarginPosture:
         q[3] = self.pitch.equilibrium_pitch_fast(q)
         return q
 
+    def _qs(self, ps: np.ndarray) -> np.ndarray:
+        """:meth:`_q` of each row of ps."""
+        qs = np.zeros((ps.shape[0], self.robot.nq))
+        qs[:, :3] = ps[:, :3]
+        qs[:, 4:] = ps[:, 3:]
+        qs[:, 3] = [self.pitch.equilibrium_pitch_fast(q) for q in qs]
+        return qs
+
     def _gravity(self, q: np.ndarray) -> np.ndarray:
         return arm_gravity(self.robot, self.data, q)
 
     def _residuals(self, ps: np.ndarray, target: np.ndarray, torque: bool) -> np.ndarray:
         s = self.s
-        qs = np.array([self._q(p) for p in ps])
+        qs = self._qs(ps)
         h = self.task.values(qs)
         r = [np.sqrt(s.task_weight) * (h - target[None, :])]
         r.append(np.sqrt(self.W_p)[None, :] * (ps[:, 3:] - self.q_pref[None, :]))

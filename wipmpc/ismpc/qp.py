@@ -127,7 +127,9 @@ def solve_with_soft_rows(
     hard = workspace.solve(qp, warm_start)
     if hard.ok and hard.z is not None:
         lam = np.maximum(hard.z[m_hard:], 0.0)
-        if np.all(soft.P.T @ lam <= soft.rho1):
+        active = np.flatnonzero(lam)  # usually none: then Pᵀλ = 0
+        P_lam = soft.P[active].T @ lam[active] if active.size else np.zeros(ns)
+        if np.all(P_lam <= soft.rho1):
             return type(hard)(np.concatenate([hard.x, np.zeros(ns)]), hard.status, z=None, y=hard.y), qp
     G = qp.G.toarray() if hasattr(qp.G, "toarray") else qp.G
     C = soft.C.toarray() if hasattr(soft.C, "toarray") else soft.C
