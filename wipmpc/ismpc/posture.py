@@ -97,13 +97,21 @@ class TorqueMarginPosture:
         q[3] = self.pitch.equilibrium_pitch_fast(q)
         return q
 
+    def _qs(self, ps: np.ndarray) -> np.ndarray:
+        """:meth:`_q` of each row of ps."""
+        qs = np.zeros((ps.shape[0], self.robot.nq))
+        qs[:, :3] = ps[:, :3]
+        qs[:, 4:] = ps[:, 3:]
+        qs[:, 3] = [self.pitch.equilibrium_pitch_fast(q) for q in qs]
+        return qs
+
     def _gravity(self, q: np.ndarray) -> np.ndarray:
         return arm_gravity(self.robot, self.data, q)
 
     def _residuals(self, ps: np.ndarray, target: np.ndarray, torque: bool) -> np.ndarray:
         s = self.s
-        qs = np.array([self._q(p) for p in ps])
-        h, _ = self.task.values_and_jacobians(qs)
+        qs = self._qs(ps)
+        h = self.task.values(qs)
         r = [np.sqrt(s.task_weight) * (h - target[None, :])]
         r.append(np.sqrt(self.W_p)[None, :] * (ps[:, 3:] - self.q_pref[None, :]))
         r.append(
@@ -172,7 +180,7 @@ class TorqueMarginPosture:
             g = self._gravity(q)
             gg = float(g @ g)
             if gg > 1e-6:
-                self.scale = float(np.clip(1.0 - float(g @ w[3:]) / gg, 0.5, 2.0))
+                self.scale = min(max(1.0 - float(g @ w[3:]) / gg, 0.5), 2.0)  # clipped (a float: no array call)
         self._count += 1
         if self._out is not None and (self._count - 1) % self.s.period_steps:
             return self._out  # between updates: the last one
@@ -181,7 +189,7 @@ class TorqueMarginPosture:
         else:
             self.p0 = self._gauss_newton(self.p0, target, False)
         u0 = self.utilization(self.p0)
-        beta = float(np.clip((u0 - self.s.activation) / self.s.blend, 0.0, 1.0))
+        beta = min(max((u0 - self.s.activation) / self.s.blend, 0.0), 1.0)
         self.beta = max(beta, self.beta - self.s.period_steps * self.dt / self.s.release_s)
         if self.beta == 0.0 and u0 < self.s.activation - self.s.blend:
             self.p1 = None  # far from the activation: q¹ is not needed (nor computed)

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -17,6 +18,8 @@ class QP:
         G, h: Inequalities (torque limits, eq. 15), or None.
         A, b: Equalities (stability constraint, eq. 13), or None.
         lb, ub: Simple bounds, or None.
+        G_times: x ↦ G x by the builder's block structure (the same numbers as ``G @ x``, fewer
+            nonzeros read), or None; for the row checks of constraint generation.
     """
 
     H: np.ndarray
@@ -27,6 +30,7 @@ class QP:
     b: np.ndarray | None = None
     lb: np.ndarray | None = None
     ub: np.ndarray | None = None
+    G_times: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False, compare=False)
 
     def objective(self, x: np.ndarray) -> float:
         """½ xᵀHx + gᵀx."""
@@ -123,7 +127,9 @@ def solve_with_soft_rows(
     hard = workspace.solve(qp, warm_start)
     if hard.ok and hard.z is not None:
         lam = np.maximum(hard.z[m_hard:], 0.0)
-        if np.all(soft.P.T @ lam <= soft.rho1):
+        active = np.flatnonzero(lam)  # usually none: then Pᵀλ = 0
+        P_lam = soft.P[active].T @ lam[active] if active.size else np.zeros(ns)
+        if np.all(P_lam <= soft.rho1):
             return type(hard)(np.concatenate([hard.x, np.zeros(ns)]), hard.status, z=None, y=hard.y), qp
     G = qp.G.toarray() if hasattr(qp.G, "toarray") else qp.G
     C = soft.C.toarray() if hasattr(soft.C, "toarray") else soft.C
