@@ -312,6 +312,10 @@ class BatchPitchDynamics(PitchDynamics):
         self._dq_cols = np.r_[robot.pitch_v_index, self._idx_v_a]  # ∂rnea/∂(φ, q_a) in ∂rnea/∂q
         self._G_cols = np.column_stack([G[:, self.rows], self._G2, G @ self.n])  # M_pin times these
         self._W = self.E_pinv @ self._GT  # E⁺ G_pinᵀ
+        e_phi = np.zeros(self._nv_pin)
+        e_phi[robot.pitch_v_index] = 1.0
+        self._nG_phi = np.outer(self._G_nT, e_phi).reshape(-1)  # Σ_ij (G n)_i X_ij [j = φ]
+        self._nG_vphi = np.outer(self._G_nT, self._G2).reshape(-1)  # Σ_ij (G n)_i X_ij (G_φ)_j
 
     def linearize_many(
         self,
@@ -356,25 +360,25 @@ class BatchPitchDynamics(PitchDynamics):
         if friction is not None:
             c += friction.torque_pin(v_pin) @ self._G
         # v̇_φ = a0 + b·u from nᵀ(M ν̇ + c) = 0
-        g_a = nM[:, 2]
-        a0 = -(c @ self.n) / g_a
-        b = nM[:, self.rows] / -g_a[:, None]
+        inv_g = -1.0 / nM[:, 2]  # −1 / nᵀM_{:,φ}
+        a0 = (c @ self.n) * inv_g
+        b = nM[:, self.rows] * inv_g[:, None]
         bu = np.einsum("kj,kj->k", b, u)
         a_phi = a0 + bu
         a_pin = u @ self._GT_rows + a_phi[:, None] * self._G2  # G_pin ν̇ with ν̇ = (u, v̇_φ)
         dq = np.empty((K, nvp, nvp))
         dv = np.empty((K, nvp, nvp))
-        pv, derivatives, data = robot.pitch_v_index, pin.computeRNEADerivatives, self.data
+        derivatives, data = pin.computeRNEADerivatives, self.data
         for k, (q_k, v_k, a_k) in enumerate(zip(q_pin, v_pin, a_pin)):
             dq[k], dv[k], _ = derivatives(model, data, q_k, v_k, a_k)
         if friction is not None:
             dv[:, self._diag_pin, self._diag_pin] += friction.torque_pin_derivative(v_pin)
-        # implicit differentiation of nᵀ G_pinᵀ rnea(q, G_pin ν, G_pin ν̇) = 0, as in linearize()
-        inv_g = -1.0 / g_a
+        # implicit differentiation of nᵀ G_pinᵀ rnea(q, G_pin ν, G_pin ν̇) = 0, as in linearize():
+        # nᵀG_pinᵀ ∂rnea/∂φ and nᵀG_pinᵀ ∂rnea/∂v G_φ as one product each with the raveled outer products
         A = np.zeros((K, 2, 2))
         A[:, 0, 1] = 1.0
-        A[:, 1, 0] = (dq[:, :, pv] @ self._G_nT) * inv_g
-        A[:, 1, 1] = (dv @ self._G2 @ self._G_nT) * inv_g
+        A[:, 1, 0] = (dq.reshape(K, nvp * nvp) @ self._nG_phi) * inv_g
+        A[:, 1, 1] = (dv.reshape(K, nvp * nvp) @ self._nG_vphi) * inv_g
         B = np.zeros((K, 2, n_u))
         B[:, 1] = b
         f_value = np.empty((K, 2))

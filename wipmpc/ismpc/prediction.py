@@ -143,26 +143,30 @@ def auxiliary_trajectory(q: np.ndarray, nu: np.ndarray, previous: Trajectory, sh
 def _resampled(q: np.ndarray, nu: np.ndarray, previous: Trajectory, shift: float) -> Trajectory:
     """:func:`auxiliary_trajectory` for a shift of a fraction of a stage."""
     N = previous.u.shape[0]
-    lo, frac, held = _resampling(N, shift)
+    lo, hi, frac, rest, held = _resampling(N, shift)
     aux_q = np.empty_like(previous.q)
     aux_nu = np.empty_like(previous.nu)
     aux_q[0], aux_nu[0] = q, nu
-    aux_q[1:] = (1.0 - frac) * previous.q[lo] + frac * previous.q[lo + 1]
-    aux_nu[1:] = (1.0 - frac) * previous.nu[lo] + frac * previous.nu[lo + 1]
+    aux_q[1:] = rest * previous.q[lo] + frac * previous.q[hi]
+    aux_nu[1:] = rest * previous.nu[lo] + frac * previous.nu[hi]
     return Trajectory(q=aux_q, nu=aux_nu, u=previous.u[held])
 
 
 @functools.lru_cache(maxsize=16)
-def _resampling(N: int, shift: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The indices and weights of :func:`_resampled`, which depend on N and the shift only (read-only)."""
+def _resampling(N: int, shift: float) -> tuple[np.ndarray, ...]:
+    """The indices (lo, lo + 1) and weights (frac, 1 − frac) of :func:`_resampled` and its held inputs.
+
+    They depend on N and the shift only (cached, read-only).
+    """
     s = np.minimum(np.arange(1, N + 1) + shift, N)  # sample i of the new plan on the previous grid
     lo = np.minimum(s.astype(int), N - 1)
     frac = (s - lo)[:, None]
     # the input in force at the start of new stage i, previous time i + shift (rounding-safe floor)
     held = np.minimum(np.floor(np.arange(N) + shift + 1e-9).astype(int), N - 1)
-    for a in (lo, frac, held):
+    out = (lo, lo + 1, frac, 1.0 - frac, held)
+    for a in out:
         a.flags.writeable = False
-    return lo, frac, held
+    return out
 
 
 # --- Fast path: the same quantities from stacked arrays (see BatchPitchDynamics) -----------------
