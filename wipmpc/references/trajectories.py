@@ -32,8 +32,12 @@ class Sine(Reference):
         t = np.atleast_1d(np.asarray(t, dtype=float))
         k = 2 * np.pi / self.wavelength
         s = self.speed * t
-        r = np.stack([self.start[0] + s, self.start[1] + self.amplitude * np.sin(k * s)], axis=1)
-        rd = np.stack([np.full_like(t, self.speed), self.amplitude * k * self.speed * np.cos(k * s)], axis=1)
+        ks = k * s
+        r, rd = np.empty((t.size, 2)), np.empty((t.size, 2))
+        r[:, 0] = self.start[0] + s
+        r[:, 1] = self.start[1] + self.amplitude * np.sin(ks)
+        rd[:, 0] = self.speed
+        rd[:, 1] = self.amplitude * k * self.speed * np.cos(ks)
         return r, rd
 
 
@@ -109,15 +113,14 @@ class Helix(Reference):
         w = 2 * np.pi / self.period
         ang = self.phase + w * t
         rise = self.rise_per_turn / abs(self.period)
-        r = np.stack(
-            [
-                self.center[0] + self.radius * np.cos(ang),
-                self.center[1] + self.radius * np.sin(ang),
-                self.z_start + rise * t,
-            ],
-            axis=1,
-        )
-        rd = np.stack([-self.radius * w * np.sin(ang), self.radius * w * np.cos(ang), np.full_like(t, rise)], axis=1)
+        cos, sin = np.cos(ang), np.sin(ang)
+        r, rd = np.empty((t.size, 3)), np.empty((t.size, 3))
+        r[:, 0] = self.center[0] + self.radius * cos
+        r[:, 1] = self.center[1] + self.radius * sin
+        r[:, 2] = self.z_start + rise * t
+        rd[:, 0] = -self.radius * w * sin
+        rd[:, 1] = self.radius * w * cos
+        rd[:, 2] = rise
         return r, rd
 
 
