@@ -287,16 +287,12 @@ def rollout(q0: np.ndarray, nu0: np.ndarray, U: np.ndarray, model: HorizonModel,
     if model.C is not None:
         force[:, 1] += np.einsum("kj,kj->k", model.C, stage_middles(q, nu, N) - model.z_bar)
     drive = np.einsum("kij,kj->ki", model.Gamma, force)
-    phi = model.Phi.reshape(N, 4).tolist()
-    drv = drive.tolist()
     e0, e1 = float(q0[3]), float(nu0[2])
-    out: list[tuple[float, float]] = [(0.0, 0.0)] * N
-    for i in range(N):
-        p00, p01, p10, p11 = phi[i]
-        d0, d1 = drv[i]
+    phis, vphis = [], []
+    for (p00, p01, p10, p11), (d0, d1) in zip(model.Phi.reshape(N, 4).tolist(), drive.tolist()):
         e0, e1 = p00 * e0 + p01 * e1 + d0, p10 * e0 + p11 * e1 + d1
-        out[i] = (e0, e1)
-    eta = np.array(out)
-    q[1:, 3] = eta[:, 0]
-    nu[1:, 2] = eta[:, 1]
+        phis.append(e0)
+        vphis.append(e1)
+    q[1:, 3] = phis
+    nu[1:, 2] = vphis
     return Trajectory(q=q, nu=nu, u=U.copy())
