@@ -159,6 +159,7 @@ def simulate(
     push_bodies = sorted({push.body for push in pushes})
     sensor = _Sensor(disturbances, robot.n_a, rng or np.random.default_rng(disturbances.seed))
     measured: dict[str, list] = {"q": [], "nu": []}
+    lost = bridged = 0  # measurements lost (dropout), and of those planned from the controller's prediction
     estimates: list[np.ndarray] = []  # ŵ of the disturbance estimator, per step
     frictions: list[np.ndarray] = []  # its (b, τ_c) per actuated joint, when it estimates friction
     inertial: list[np.ndarray] = []  # θ̂ of the inertial-parameter adaptation, per step
@@ -192,6 +193,9 @@ def simulate(
                     measured["q"].append(seen.q)
                     measured["nu"].append(seen.nu)
                 plan = controller.plan(t, seen)
+                if not (np.all(np.isfinite(seen.q)) and np.all(np.isfinite(seen.nu))):
+                    lost += 1
+                    bridged += int(bool(getattr(plan, "predicted_state", False)))
                 if plan.disturbance is not None:
                     estimates.append(plan.disturbance)
                 if plan.friction is not None:
@@ -283,6 +287,8 @@ def simulate(
     block = disturbances.summary(robot.n_a, heading, dt)
     estimator_on = getattr(controller, "estimator", None) is not None
     block["model"] = model_assumptions(robot, disturbances.perturbation, estimator_on)
+    block["measurements_lost"] = lost
+    block["measurements_bridged"] = bridged
     for entry, impulse in zip(block["pushes"], applied):
         entry["applied_impulse_ns"] = impulse
     return SimulationResult(

@@ -45,7 +45,8 @@ def test_lost_first_measurement_does_not_poison_the_controller(helix):
     c, x0 = _controller(helix)
     nan = RobotState(q=np.full(x0.q.size, np.nan), nu=np.full(x0.nu.size, np.nan))
     first = c.plan(0.0, nan)
-    assert not first.qp_ok and np.all(first.tau == 0.0)
+    assert not first.qp_ok and first.qp_status == "no measurement" and np.all(first.tau == 0.0)
+    assert c.qp_failures == 0  # a lost measurement is no QP failure
     second = c.plan(0.02, x0)
     assert second.qp_ok and np.all(np.isfinite(second.tau)) and not second.predicted_state
     assert c.posture is None or np.all(np.isfinite(c.posture.p0))
@@ -76,6 +77,7 @@ def test_bridge_stops_after_dropout_steps(helix):
     plans = [c.plan((k + 1) * helix.config.dt, nan) for k in range(n + 1)]
     assert all(p.predicted_state and p.qp_ok for p in plans[:n])
     assert not plans[n].predicted_state and not plans[n].qp_ok and np.all(plans[n].tau == 0.0)
+    assert plans[n].qp_status == "no measurement"
 
 
 @pytest.mark.parametrize(("dropout", "bound_mm"), [(0.1, 8.0)])
@@ -94,6 +96,9 @@ def test_lost_measurements_with_noise_and_model_error_keep_tracking(dropout, bou
     assert s["tracking_error_m"]["rms_after_transient"] < bound_mm / 1e3
     assert s["tracking_error_m"]["rms_after_transient"] < 2.0 * s0["tracking_error_m"]["rms_after_transient"]
     assert s["disturbances"]["dropout"] == dropout
+    lost, bridged = s["disturbances"]["measurements_lost"], s["disturbances"]["measurements_bridged"]
+    assert 0.05 * 500 < lost < 0.15 * 500 and lost - 1 <= bridged <= lost  # only a lost first one is not
+    assert s0["disturbances"]["measurements_lost"] == 0
 
 
 def test_bad_dropout_values_are_one_line_errors(tmp_path):

@@ -77,7 +77,7 @@ class ISMPCConfig:
             freezes at the auxiliary trajectory (condensed only, without ``W_pitch``).
         dropout_steps: The most consecutive non-finite measurements (sensor dropouts) the controller
             bridges with its own prediction of the state (:mod:`wipmpc.ismpc.measurement`); past
-            them, or at 0, such a step returns a zero torque marked ``non-finite``.
+            them, or at 0, such a step returns a zero torque marked ``no measurement``.
         reference_feedforward: Measure L_u from the inputs the reference needs, Σ ‖u − u_r‖²_{W_u},
             instead of from zero (:mod:`wipmpc.ismpc.feedforward`): u_r are the differences of the
             least-W_u velocities that give ṙ_d at the auxiliary samples. Off: the paper's L_u.

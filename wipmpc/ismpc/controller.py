@@ -296,12 +296,17 @@ class ISMPC:
         memory = {} if self._previous is None else self._previous.memory
         self._trust.load(memory.get("trust_region"))
         self._shaper.load(memory.get("shaped_reference"))
+        lost = not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.nu)))
+        failures = self._qp_failures
         with np.errstate(over="ignore", invalid="ignore"):
             plan = self._plan(t, state)
+        if lost:  # a lost measurement (not bridged) is no QP failure
+            self._qp_failures = failures
         if not np.all(np.isfinite(plan.tau_commanded)):
-            self._qp_failures += int(plan.qp_ok)
+            self._qp_failures += int(plan.qp_ok and not lost)
             zero = np.zeros(self.robot.n_u)
-            plan = dataclasses.replace(plan, tau=zero, tau_commanded=zero, qp_ok=False, qp_status="non-finite")
+            status = "no measurement" if lost else "non-finite"
+            plan = dataclasses.replace(plan, tau=zero, tau_commanded=zero, qp_ok=False, qp_status=status)
         pred = plan.prediction
         if not (np.all(np.isfinite(pred.q)) and np.all(np.isfinite(pred.nu))):
             self._previous = None

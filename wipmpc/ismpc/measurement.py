@@ -15,7 +15,9 @@ control interval, as the latency prediction of :mod:`wipmpc.ismpc.latency`),
 
 The prediction is open loop (the pitch mode is unstable), so the bridge is kept short; past
 ``dropout_steps`` the measurement is used as it is, and the step returns a zero torque marked
-``non-finite`` (:class:`~wipmpc.ismpc.controller.Plan`), as before.
+``no measurement`` (:class:`~wipmpc.ismpc.controller.Plan`; not counted as a QP failure).
+A simulation reports how many measurements were lost and how many of those were bridged
+(summary.json ``disturbances.measurements_lost`` / ``measurements_bridged``).
 """
 
 from __future__ import annotations
