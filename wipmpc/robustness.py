@@ -41,7 +41,8 @@ def estimate_summary(log: Any) -> dict[str, Any] | None:
     (or 0.05 in its unit, whichever is larger); None without the estimator. With the adaptation
     (:mod:`wipmpc.ismpc.adaptation`) ``inertial`` holds the final θ̂ by name, its units and when it
     settled (the same rule); with the friction estimate (``[estimator] friction``) ``friction`` holds
-    each actuated joint's final damping and Coulomb friction and when they settled.
+    each actuated joint's final damping and Coulomb friction and when they settled; with the latency
+    identified (``[estimator] identify_delay``) ``delay_steps`` holds the final d̂ and when it last changed.
     """
     w = getattr(log, "extra", {}).get("disturbance")
     if w is None or len(w) == 0:
@@ -61,6 +62,15 @@ def estimate_summary(log: Any) -> dict[str, Any] | None:
             "final": {n: {"damping": float(b), "friction": float(c)} for n, b, c in zip(names, *friction[-1])},
             "units": "damping [N·m·s/rad], friction (Coulomb) [N·m]: the model's plus the estimated corrections",
             "settled_s": settling_time(t[: friction.shape[0]], friction.reshape(friction.shape[0], -1), floor=0.01),
+        }
+    delay = log.extra.get("delay_steps")
+    if delay is not None and len(delay) > 0:  # the identified latency d̂ per step
+        delay = np.asarray(delay, dtype=float)
+        changed = np.flatnonzero(np.diff(delay) != 0)
+        out["delay_steps"] = {
+            "final": int(delay[-1]),
+            "units": "control steps ([estimator] identify_delay)",
+            "settled_s": float(t[changed[-1] + 1]) if changed.size else float(t[0]),
         }
     theta = log.extra.get("inertial")
     if theta is not None and len(theta) > 0:

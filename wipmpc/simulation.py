@@ -163,6 +163,7 @@ def simulate(
     estimates: list[np.ndarray] = []  # ŵ of the disturbance estimator, per step
     frictions: list[np.ndarray] = []  # its (b, τ_c) per actuated joint, when it estimates friction
     inertial: list[np.ndarray] = []  # θ̂ of the inertial-parameter adaptation, per step
+    delays: list[int] = []  # the identified latency d̂ per step ([estimator] identify_delay)
     plant.reset(problem.initial_state)
     state: RobotState = plant.state
     gc_was_enabled = gc.isenabled()
@@ -202,6 +203,8 @@ def simulate(
                     frictions.append(plan.friction)
                 if plan.inertial is not None:
                     inertial.append(plan.inertial)
+                if getattr(plan, "delay_steps", None) is not None:
+                    delays.append(plan.delay_steps)
                 r_d, _ = problem.reference.evaluate(np.array([t]))
                 eta = np.array([state.q[3], state.nu[2]])
                 rows["t"].append(t)
@@ -275,6 +278,8 @@ def simulate(
         log.extra["nu_measured"] = np.array(measured["nu"][:n], dtype=float).reshape(n, nv)
     if estimates:
         log.extra["disturbance"] = np.array(estimates[:n], dtype=float).reshape(-1, nv)
+    if delays:
+        log.extra["delay_steps"] = np.array(delays[:n], dtype=float)
     if frictions:
         log.extra["friction"] = np.array(frictions[:n], dtype=float).reshape(-1, 2, len(robot.actuator_names))
         log.extra["friction_joints"] = np.array(robot.actuator_names)

@@ -92,6 +92,8 @@ class Plan:
             names in ``controller.estimator.adaptation.parameters.names``), or None without adaptation.
         measured: The state the step received (x(t_{k−d}) under a latency of d steps; the plan starts
             from its prediction to t_k, :mod:`wipmpc.ismpc.latency`), or None for ``prediction`` x^k.
+        delay_steps: The latency the step assumed [control steps] when the estimator identifies it
+            (``[estimator] identify_delay``, :mod:`wipmpc.ismpc.latency_id`), else None.
         predicted_state: Whether the measurement was not finite (a sensor dropout) and the step
             planned from the controller's own prediction of x(t_k) instead (``dropout_steps`` of
             :class:`~wipmpc.ismpc.config.ISMPCConfig`); :attr:`measured` is then None.
@@ -119,6 +121,7 @@ class Plan:
     measured: RobotState | None = field(default=None, repr=False, compare=False)
     nu_filtered: np.ndarray | None = field(default=None, repr=False, compare=False)
     predicted_state: bool = field(default=False, compare=False)
+    delay_steps: int | None = field(default=None, compare=False)
 
     @functools.cached_property
     def qp(self) -> QP:
@@ -183,6 +186,9 @@ class ISMPC:
         self._trust = TrustRegion(config.trust_region, config.trust_region_adaptive, config.W_u)
         self._shaper = ShapedReference(config.K, config.delta_p, config.reference_limits)
         self.latency = LatencyCompensation(robot, d, config.dt) if d else None  # known latency: x̂(t_k)
+        if self.estimator is not None and self.estimator.delay_identifier is not None:  # an identified one
+            self.latency = LatencyCompensation(robot, self.estimator.delay_identifier.max_steps, config.dt)
+            self.latency.active = 0
         self._measured: RobotState | None = None
         self._dropout = DropoutBridge(robot, config.dropout_steps, config.dt)  # a non-finite measurement: x̂(t_k)
         self._nu_filtered: np.ndarray | None = None
@@ -290,6 +296,8 @@ class ISMPC:
         latency_ms = latency_cpu_ms = 0.0
         if self.latency is not None and bridged is None:  # the measured (old) state predicted forward to t
             c0, t0 = time.thread_time(), time.perf_counter()
+            if self.estimator is not None and self.estimator.delay_identifier is not None:
+                self.latency.active = self.estimator.delay  # d̂ ([estimator] identify_delay)
             start = measured if self._nu_filtered is None else state
             state = self.latency.predict(start, self.pitch.w, self.pitch.friction)
             latency_ms, latency_cpu_ms = 1e3 * (time.perf_counter() - t0), 1e3 * (time.thread_time() - c0)
@@ -487,6 +495,9 @@ class ISMPC:
             inertial=None if self.estimator is None else self.estimator.inertial_estimate,
             measured=self._measured,
             predicted_state=self._measured is None,
+            delay_steps=self.estimator.delay
+            if self.estimator is not None and self.estimator.delay_identifier is not None
+            else None,
             nu_filtered=None if self._nu_filtered is None else self._nu_filtered.copy(),
         )
         self._last_plan = plan

@@ -68,6 +68,7 @@ import scipy.optimize
 from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.adaptation import AdaptationConfig, InertialAdaptation, make_adaptation
+from wipmpc.ismpc.latency_id import DelayIdentifier
 from wipmpc.ismpc.observer import DEFAULT_VELOCITY_NOISE, StateObserver
 from wipmpc.robot.description import Robot
 from wipmpc.robot.joint_dynamics import FRICTION_SMOOTHING_RAD_S, JointFriction, friction_in_reduced
@@ -107,6 +108,13 @@ class EstimatorConfig:
             0.3 lets helix's arm drift at masses × 0.75 (docs/ROBUSTNESS.md).
         delay_steps: The measurement latency in control steps, if known: the residual of an
             interval then pairs the measured states with the torque applied that many steps before.
+        identify_delay: Whether to identify a latency that was not told (``delay_steps = 0``): each
+            interval's residual is scored with every candidate d ∈ 0..``max_delay_steps`` and the
+            estimator pairs its states with the best one's torque (:mod:`wipmpc.ismpc.latency_id`);
+            the controller also predicts the measured state through the last d̂ torques. Not with
+            the observer or the inertial adaptation.
+        max_delay_steps: The largest latency identified [control steps].
+        delay_filter_s: Time constant of the identification's means and scores [s].
         friction: Whether to estimate corrections of the joints' damping and Coulomb friction too;
             None: exactly when the joint map does not model the URDF's (``model_joint_friction = false``).
         friction_process_noise: Variance of their random walk per step [(N·m·s/rad)², (N·m)²].
@@ -187,6 +195,9 @@ class EstimatorConfig:
     initial_covariance: float | tuple[float, ...] = 1e4
     velocity_noise: float | tuple[float, ...] | None = None
     delay_steps: int = 0
+    identify_delay: bool = False
+    max_delay_steps: int = 3
+    delay_filter_s: float = 0.5
     friction: bool | None = None
     friction_process_noise: float = 1e-6
     friction_initial_covariance: float = 0.25
@@ -297,6 +308,9 @@ class DisturbanceEstimator:
         lower_f = np.r_[-b0[self._joints], -c0[self._joints]] if self.estimates_friction else np.zeros(0)
         self._theta_lower = np.r_[np.full(robot.nv, -np.inf), lower_f]
         self.arm_chains = arm_chains(robot)
+        identify = config.identify_delay and config.delay_steps == 0 and not config.observer
+        identify = identify and self.adaptation is None
+        self.delay_identifier = DelayIdentifier(config.max_delay_steps, config.delay_filter_s) if identify else None
         self.observer: StateObserver | None = None
         if config.observer:
             if self.adaptation is not None:
@@ -323,7 +337,10 @@ class DisturbanceEstimator:
         self.P_theta = self._P0_theta.copy()
         self.updates = 0
         self._cache: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._torques: collections.deque = collections.deque(maxlen=self.config.delay_steps + 1)
+        kept = self.config.max_delay_steps if self.delay_identifier is not None else self.config.delay_steps
+        self._torques: collections.deque = collections.deque(maxlen=kept + 1)
+        if self.delay_identifier is not None:
+            self.delay_identifier.reset()
         # a gap of lost measurements: (the last measured state before it, [(torque, Δt) of its intervals])
         self._gap: tuple[RobotState | None, list[tuple[np.ndarray, float]]] | None = None
         self.nu_filtered: np.ndarray | None = None  # ν̂ of the observer at the last measurement
@@ -392,8 +409,9 @@ class DisturbanceEstimator:
         if not dt > 0.0:
             return self.w
         self._torques.append(np.asarray(previous_plan.tau, dtype=float))  # applied, whatever was measured
-        ready = len(self._torques) == self._torques.maxlen  # the torque behind these states is known
-        tau = self._torques[0] if ready else None
+        d = self.delay
+        ready = len(self._torques) >= d + 1  # the torque behind these states is known
+        tau = self._torques[-(d + 1)] if ready else None
         intervals = 1
         if getattr(previous_plan, "predicted_state", False):  # after a dropout: x_{k−1} was the controller's own
             gap = self._gap
@@ -412,6 +430,14 @@ class DisturbanceEstimator:
             return self.w
         if self.adaptation is None:
             y = self.residual(q0, nu0, tau, q1, nu1, dt)
+            identifier = self.delay_identifier
+            if identifier is not None and intervals == 1 and len(self._torques) == self._torques.maxlen:
+                base = y + self.E @ tau  # the residual without its torque: scored with every candidate
+                newest_first = list(reversed(self._torques))
+                d_new = identifier.update(base, newest_first, self.E, self.residual_noise(), dt)
+                if d_new != d:
+                    tau = newest_first[d_new]
+                    y = base - self.E @ tau
         else:  # the same residual through the regressor (2''): θ̂ from it, and ŵ from what θ̂ leaves
             self._M_mean, self._dt_last = 0.5 * (self._terms(q0, nu0)[0] + self._terms(q1, nu1)[0]), dt  # for R
             Y_pi, columns = self.adaptation.residual_and_columns(q0, nu0, q1, nu1, dt)
@@ -459,8 +485,9 @@ class DisturbanceEstimator:
         if self._gap is None:  # the gap starts: its first state is the last one measured
             self._gap = (getattr(previous_plan, "measured", None), [])
         self._torques.append(np.asarray(previous_plan.tau, dtype=float))
-        if len(self._torques) == self._torques.maxlen:
-            self._gap[1].append((self._torques[0], float(t) - float(previous_plan.t)))
+        d = self.delay
+        if len(self._torques) >= d + 1:
+            self._gap[1].append((self._torques[-(d + 1)], float(t) - float(previous_plan.t)))
         else:
             self._gap = (None, [])
         if self.observer is not None:
@@ -501,6 +528,11 @@ class DisturbanceEstimator:
         self.nu_filtered = nu_hat.copy()
         self.updates += 1
         return self.w
+
+    @property
+    def delay(self) -> int:
+        """The latency the residual pairs with [control steps]: identified (``identify_delay``) or told."""
+        return self.delay_identifier.delay if self.delay_identifier is not None else self.config.delay_steps
 
     @property
     def warmed_up(self) -> bool:

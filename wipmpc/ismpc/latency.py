@@ -47,6 +47,7 @@ class LatencyCompensation:
 
     def __init__(self, robot: Robot, steps: int, dt: float) -> None:
         self.steps = int(steps)
+        self.active = self.steps  # the prediction runs through the last `active` torques (≤ steps; identified)
         self.dt = float(dt)
         self.dynamics = ReducedDynamics(robot)
         self._torques: collections.deque[np.ndarray] = collections.deque(maxlen=self.steps)
@@ -72,10 +73,11 @@ class LatencyCompensation:
         """
         q = np.asarray(measured.q, dtype=float)
         nu = np.asarray(measured.nu, dtype=float)
-        if not self._torques or not (np.all(np.isfinite(q)) and np.all(np.isfinite(nu))):
+        torques = list(self._torques)[max(0, len(self._torques) - self.active) :] if self.active > 0 else []
+        if not torques or not (np.all(np.isfinite(q)) and np.all(np.isfinite(nu))):
             return RobotState(q=q, nu=nu)
         force = None if w is None or not np.any(w) else np.asarray(w, dtype=float)
-        for tau in self._torques:
+        for tau in torques:
             q, nu = self.dynamics.rk4(q, nu, tau, self.dt, SUBSTEPS, force, friction)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(nu))):
             return RobotState(q=np.asarray(measured.q, dtype=float), nu=np.asarray(measured.nu, dtype=float))

@@ -10,6 +10,9 @@ Every key is optional::
     initial_covariance = 1e4      # P₀, the same shapes (the default: a diffuse prior)
     velocity_noise = 0.01         # σ of the measured ν, if known: R follows from it (one number or one per ν entry)
     delay_steps = 0               # the sensor latency [control steps], if known ([mpc] latency_steps sets it too)
+    identify_delay = false        # identify an untold latency from the residuals (wipmpc.ismpc.latency_id)
+    max_delay_steps = 3           # the largest latency identified [control steps] (1..50)
+    delay_filter_s = 0.5          # time constant of the identification's scores [s] (> 0)
     friction = true               # also estimate joint damping/friction [default: iff model_joint_friction = false]
     observer = false              # filter ν with the model, a Kalman filter on (ν, w) (wipmpc.ismpc.observer)
     observer_process_noise = 1e-6 # its process noise on ν [(m/s)², (rad/s)²] per step (≥ 0; a number or one per ν)
@@ -72,6 +75,11 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
         sigma = tab.numbers("velocity_noise", 0.0, positive=True)
         values["velocity_noise"] = tuple(sigma) if isinstance(sigma, list) else sigma
     delay = tab.number("delay_steps", 0, integer=True, nonnegative=True)
+    identify = tab.boolean("identify_delay", default.identify_delay)
+    max_delay = tab.number("max_delay_steps", default.max_delay_steps, integer=True, positive=True)
+    delay_filter = tab.number("delay_filter_s", default.delay_filter_s, positive=True)
+    if max_delay > 50:
+        raise tab.error("max_delay_steps", f"must be ≤ 50 control steps, got {max_delay}")
     friction = tab.boolean("friction") if tab.has("friction") else None
     observer = tab.boolean("observer", default.observer)
     for key in OBSERVER_KEYS:
@@ -93,6 +101,9 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
     return EstimatorConfig(
         enabled=enabled,
         delay_steps=delay,
+        identify_delay=identify,
+        max_delay_steps=int(max_delay),
+        delay_filter_s=delay_filter,
         friction=friction,
         adaptation=adaptation,
         observer=observer,
