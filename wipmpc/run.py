@@ -12,7 +12,8 @@ Overrides are the command line's options as keyword arguments: ``duration``, ``t
 ``criterion`` (a :class:`~wipmpc.criterion.Criterion`), ``estimator`` (on/off), ``observer`` (the
 estimator's state observer on/off, :mod:`wipmpc.ismpc.observer`), ``adaptation``
 (the estimator's inertial-parameter adaptation on/off), ``velocity_noise`` (the sensor's σ_ν, known
-to the estimator), ``friction_estimate`` (the estimator's
+to the estimator), ``identify_latency`` (an untold latency identified on/off, ``[estimator]
+identify_delay``), ``friction_estimate`` (the estimator's
 joint damping and Coulomb friction terms on/off, ``[estimator] friction``) and the disturbances
 ``pushes``, ``payload_kg``, ``payload_frame``, ``mass_scale``, ``inertia_scale``, ``com_offset``,
 ``wheel_radius_scale``, ``friction_scale``, the plant's extra joint friction ``wheel_damping``,
@@ -132,7 +133,7 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = Non
     from wipmpc.solvers import sparse_solvers
 
     given = {k: v for k, v in overrides.items() if v is not None}
-    estimator_keys = {"estimator", "adaptation", "friction_estimate", "velocity_noise", "observer"}
+    estimator_keys = {"estimator", "adaptation", "friction_estimate", "velocity_noise", "observer", "identify_latency"}
     valid = {*SCENARIO_OVERRIDES, *DISTURBANCE_OVERRIDES, "criterion", *estimator_keys}
     unknown = sorted(set(given) - valid)
     if unknown:
@@ -175,6 +176,9 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = Non
             where = "velocity_noise" if label is None else label("velocity_noise")
             raise ConfigError(where, f"out of range: {ck.shown(sigma)} (valid: a standard deviation in (0, 1000])")
         estimator = dataclasses.replace(scenario.estimator, velocity_noise=float(sigma))
+        scenario = dataclasses.replace(scenario, estimator=estimator)
+    if "identify_latency" in given:  # an untold latency identified ([estimator] identify_delay)
+        estimator = dataclasses.replace(scenario.estimator, identify_delay=bool(given["identify_latency"]))
         scenario = dataclasses.replace(scenario, estimator=estimator)
     if "observer" in given:  # the state observer on/off ([estimator] observer)
         estimator = dataclasses.replace(scenario.estimator, observer=bool(given["observer"]))

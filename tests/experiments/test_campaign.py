@@ -209,3 +209,19 @@ def test_reproduce_command_repeats_a_run(pool_run, tmp_path):
     assert summary["status"] == record["status"]
     assert summary["tracking_error_m"]["final"] == pytest.approx(record["tracking_final_m"], abs=1e-9)
     assert summary["disturbances"]["seed"] == record["run_seed"]
+
+
+def test_campaign_identify_delay_reaches_each_run_and_its_command(tmp_path):
+    """[estimator] identify_delay: the runs' estimators identify the latency; the reproduce command says so."""
+    from wipmpc.experiments.campaign.execute import _scenario_of
+    from wipmpc.experiments.campaign.sampling import reproduce_command
+
+    text = CAMPAIGN.replace("delay_steps = { choice = [0, 1] }", "delay_steps = 2")
+    text += "\n[estimator]\nidentify_delay = true\n"
+    campaign = load_campaign(_write(tmp_path, text))
+    assert campaign.identify_delay is True
+    spec = sample_run(campaign, 0)
+    assert spec.identify_delay is True and _scenario_of(spec).estimator.identify_delay is True
+    assert "--identify-latency" in reproduce_command(spec)
+    plain = load_campaign(_write(tmp_path, CAMPAIGN, "plain.toml"))
+    assert plain.fingerprint != campaign.fingerprint

@@ -178,6 +178,12 @@ def option_label(key: str) -> str:
     "[default: the scenario's [estimator] friction].",
 )
 @click.option(
+    "--identify-latency/--no-identify-latency",
+    default=None,
+    help="Identify a measurement latency the controller is not told (--latency 0) from the estimator's "
+    "residuals [default: the scenario's [estimator] identify_delay].",
+)
+@click.option(
     "--velocity-noise",
     type=float,
     default=None,
@@ -252,6 +258,7 @@ def run(
     estimator: bool | None,
     adaptation: bool | None,
     friction_estimate: bool | None,
+    identify_latency: bool | None,
     velocity_noise: float | None,
     observer: bool | None,
     no_plots: bool,
@@ -300,6 +307,7 @@ def run(
             estimator=estimator,
             adaptation=adaptation,
             friction_estimate=friction_estimate,
+            identify_latency=identify_latency,
             velocity_noise=velocity_noise,
             observer=observer,
             latency_steps=latency,

@@ -7,16 +7,24 @@ over that interval with a candidate delay j,
     y_j = M̄ (ν̃_k − ν̃_{k−1})/Δt + c̄ − E τ_{k−1−j},                j = 0 .. d_max,
 
 is the slowly varying disturbance w plus the sensor noise for j = d, and additionally
-E (τ_{k−1−d} − τ_{k−1−j}) for j ≠ d: the torque changes the wrong pairing leaves in. The
-noise is common to all candidates (one measured interval), so the candidates differ only by
-those torque changes. Each candidate's innovation e_j = y_j − ȳ_j about its own low-pass mean ȳ_j
-(time constant ``delay_filter_s``) is scored by an exponentially weighted mean of eᵀ R⁻¹ e (R the
-residual's noise variance, per coordinate); the latency is the candidate of the lowest score,
-switched to only when its score is below ``DELAY_SWITCH_RATIO`` times the current one's (no
-chatter between two candidates that explain the data alike) and after ``DELAY_MIN_INTERVALS``
-intervals. The controller then pairs the estimator's states with τ_{k−1−d̂} and predicts the
-measured state through the last d̂ torques (:mod:`wipmpc.ismpc.latency`), as with a latency it
-was told.
+E (τ_{k−1−d} − τ_{k−1−j}) for j ≠ d: the torque changes the wrong pairing leaves in. The noise
+is common to all candidates (one measured interval), so they differ by those torque changes.
+
+Each candidate's innovation e_j = y_j − ȳ_j about its own low-pass mean ȳ_j (time constant
+``delay_filter_s``) is scored by an exponentially weighted mean of eᵀ R⁻¹ e (R the residual's noise
+variance per coordinate). The latency d̂ is the candidate of the lowest score, switched to only
+when its score has stayed below ``DELAY_SWITCH_RATIO`` times the current one's for ``DELAY_DWELL``
+intervals (after ``DELAY_MIN_INTERVALS``), and past the first ``DELAY_SETTLED_S`` below
+``DELAY_SETTLED_RATIO`` for ``DELAY_SETTLED_DWELL``. An interval's score is capped at
+``DELAY_OUTLIER`` times the current mean (its innovation shrunk alike in the means), so that a
+push, to which the torques respond, does not pick an older torque.
+
+The score does not separate the controller's response to the noise from a latency: with sensor
+noise the candidates' scores differ by ~10 % once the robot tracks, against 1.5-50 × (most
+wrong candidates) over its first 0.4 s, when the torques move the most (helix runs of the
+unknown-latency campaign); hence the stricter rule once settled. The controller
+pairs the estimator's states with τ_{k−1−d̂} and predicts the measured state through the last d̂
+torques (:mod:`wipmpc.ismpc.latency`), as with a latency it was told.
 """
 
 from __future__ import annotations
@@ -24,9 +32,23 @@ from __future__ import annotations
 import numpy as np
 
 #: A candidate replaces the current latency when its score is below this share of the current's.
-DELAY_SWITCH_RATIO = 0.7
+DELAY_SWITCH_RATIO = 0.5
 #: Intervals scored before the first switch (the scores' means need a few samples).
-DELAY_MIN_INTERVALS = 10
+DELAY_MIN_INTERVALS = 5
+#: Consecutive intervals a candidate must stay better before it replaces the current latency.
+DELAY_DWELL = 5
+#: After this long [s] of scored intervals a switch needs DELAY_SETTLED_RATIO for DELAY_SETTLED_DWELL
+#: intervals: the start (the robot driving to its reference) excites every pairing, while later, under
+#: sensor noise, the candidates' scores differ by ~10 % (the noise is common to all) and a push, to
+#: which the torques respond, favours an older torque for a while (helix with no latency and a
+#: 9.9 N·s push picked 3 steps).
+DELAY_SETTLED_S = 1.0
+DELAY_SETTLED_RATIO = 0.4
+DELAY_SETTLED_DWELL = 50
+#: An interval's score is capped at this many times the current candidate's mean score: during a
+#: push the controller's reaction makes the torque follow the force, and an older torque then
+#: "explains" the push (measured: helix with no latency switched to 3 steps at a push).
+DELAY_OUTLIER = 10.0
 
 
 class DelayIdentifier:
@@ -48,6 +70,8 @@ class DelayIdentifier:
         self.intervals = 0
         self._mean: np.ndarray | None = None  # ȳ_j, shape (d_max + 1, nv)
         self.scores = np.zeros(self.max_steps + 1)
+        self._candidate: int | None = None  # the candidate that has been better, and for how long
+        self._dwell = 0
 
     def update(self, base: np.ndarray, torques: list[np.ndarray], E: np.ndarray, R: np.ndarray, dt: float) -> int:
         """Scores one interval and returns d̂.
@@ -66,10 +90,20 @@ class DelayIdentifier:
         if self._mean is None:
             self._mean = Y.copy()
         e = Y - self._mean
+        s = np.sum(e * e / R[None, :], axis=1)
+        if self.intervals >= DELAY_MIN_INTERVALS:  # a burst (a push, an impact) is capped alike for all
+            cap = DELAY_OUTLIER * max(float(self.scores[self.delay]), 1e-12)
+            e = e * np.sqrt(np.minimum(1.0, cap / np.maximum(s, 1e-300)))[:, None]  # in the means too
+            s = np.minimum(s, cap)
         self._mean += beta * e
-        self.scores += beta * (np.sum(e * e / R[None, :], axis=1) - self.scores)
+        self.scores += beta * (s - self.scores)
         self.intervals += 1
         best = int(np.argmin(self.scores))
-        if self.intervals >= DELAY_MIN_INTERVALS and self.scores[best] < DELAY_SWITCH_RATIO * self.scores[self.delay]:
-            self.delay = best
+        settled = self.intervals * dt > DELAY_SETTLED_S  # past the start: stronger evidence to switch
+        ratio, dwell = (DELAY_SETTLED_RATIO, DELAY_SETTLED_DWELL) if settled else (DELAY_SWITCH_RATIO, DELAY_DWELL)
+        better = best != self.delay and self.scores[best] < ratio * self.scores[self.delay]
+        self._dwell = self._dwell + 1 if better and best == self._candidate else int(better)
+        self._candidate = best if better else None
+        if self.intervals >= DELAY_MIN_INTERVALS and self._dwell >= dwell:
+            self.delay, self._dwell, self._candidate = best, 0, None
         return self.delay

@@ -48,6 +48,10 @@ def _scenario_of(spec: RunSpec) -> Any:
         scenario = dataclasses.replace(
             scenario, estimator=dataclasses.replace(scenario.estimator, observer=spec.observer)
         )
+    if spec.identify_delay is not None:
+        scenario = dataclasses.replace(
+            scenario, estimator=dataclasses.replace(scenario.estimator, identify_delay=spec.identify_delay)
+        )
     return dataclasses.replace(scenario, disturbances=spec.disturbances, criterion=spec.criterion or scenario.criterion)
 
 

@@ -33,6 +33,7 @@ class RunSpec:
         estimate_friction: The estimator's ``friction`` setting, or None for the scenario's.
         velocity_noise: The estimator's ``velocity_noise`` (σ_ν), or None for the scenario's.
         observer: The estimator's ``observer`` (the state observer on/off), or None for the scenario's.
+        identify_delay: The estimator's ``identify_delay`` (an untold latency identified), or None.
     """
 
     index: int
@@ -49,6 +50,7 @@ class RunSpec:
     estimate_friction: bool | None = None
     velocity_noise: float | None = None
     observer: bool | None = None
+    identify_delay: bool | None = None
 
 
 def sample_run(campaign: Campaign, index: int) -> RunSpec:
@@ -139,6 +141,7 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
         estimate_friction=c.estimate_friction,
         velocity_noise=c.velocity_noise,
         observer=c.observer,
+        identify_delay=c.identify_delay,
     )
 
 
@@ -182,4 +185,6 @@ def reproduce_command(spec: RunSpec) -> str:
         parts.append(f"--velocity-noise {spec.velocity_noise!r}")
     if spec.observer is not None:
         parts.append("--observer" if spec.observer else "--no-observer")
+    if spec.identify_delay is not None:
+        parts.append("--identify-latency" if spec.identify_delay else "--no-identify-latency")
     return " ".join(parts)

@@ -55,6 +55,7 @@ Example (every section optional)::
     friction = true                   # each run's estimator also estimates joint damping/friction (optional)
     velocity_noise = 0.01             # each run's estimator knows the sensor's velocity noise σ_ν (optional)
     observer = true                   # each run's estimator filters ν with the model (wipmpc.ismpc.observer; optional)
+    identify_delay = true             # each run's estimator identifies an untold latency (latency_id; optional)
 
 The joint friction is drawn after everything else (and its draws are skipped when constant), so
 a campaign without it draws what it drew before and keeps its fingerprint.
@@ -168,6 +169,7 @@ class Campaign:
             their own distributions.
         estimate_friction: The ``[estimator] friction`` of every run, or None for the scenario's.
         observer: The ``[estimator] observer`` of every run (the state observer), or None for the scenario's.
+        identify_delay: The ``[estimator] identify_delay`` of every run, or None for the scenario's.
         velocity_noise: The ``[estimator] velocity_noise`` of every run (the sensor's σ_ν, known to
             the estimator), or None for the scenario's.
         fingerprint: Hash of everything that determines run i (not ``runs``), to refuse resuming
@@ -204,6 +206,7 @@ class Campaign:
     estimate_friction: bool | None = None
     velocity_noise: float | None = None
     observer: bool | None = None
+    identify_delay: bool | None = None
     fingerprint: str = ""
 
     @property
@@ -373,6 +376,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
     estimate_friction = es.boolean("friction") if es.has("friction") else None
     velocity_noise = es.number("velocity_noise", positive=True) if es.has("velocity_noise") else None
     observer = es.boolean("observer") if es.has("observer") else None
+    identify_delay = es.boolean("identify_delay") if es.has("identify_delay") else None
     es.finish()
     top.finish()
 
@@ -401,6 +405,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
         estimate_friction=estimate_friction,
         velocity_noise=velocity_noise,
         observer=observer,
+        identify_delay=identify_delay,
         wheel_damping=joint["wheel_damping"],
         wheel_friction=joint["wheel_friction"],
         arm_damping=joint["arm_damping"],
@@ -442,6 +447,8 @@ def fingerprint(c: Campaign) -> str:
         del parts["velocity_noise"]
     if c.observer is None:  # the campaigns from before the key keep their fingerprint
         del parts["observer"]
+    if c.identify_delay is None:
+        del parts["identify_delay"]
     texts = [resolve_scenario(s).read_text() for s in c.scenarios]
     blob = json.dumps({"campaign": parts, "scenarios": texts}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
