@@ -119,6 +119,8 @@ def test_table_reports_success_rate_percentiles_and_failures(pool_run):
         assert r["command"].startswith("wipmpc run navigation-sine --plant reduced")
         assert 0.0 <= r["wheel_at_limit"] <= 1.0 and 0.0 <= r["arm_at_limit"] <= 1.0
         assert float(table[r["index"]]["wheel_at_limit"]) == pytest.approx(r["wheel_at_limit"])
+        assert r["latency_identified"] in (0, 1, 2, 3)  # the tiny campaign's delay is not told
+        assert table[r["index"]]["latency_identified"] == str(r["latency_identified"])
     # a 60 N·s push at the head: the wheels spend a share of the run at ±τ_M before the fall
     assert all(result.records[i]["wheel_at_limit"] > 0.0 for i in heavy)
 

@@ -79,7 +79,7 @@ def test_estimator_residual_pairs_the_delayed_measurements():
 
 def test_latency_zero_is_todays_controller():
     """latency_steps = 0: no prediction, and the estimator's measured-state pairing equals the old x^k one."""
-    problem = build_problem(apply_overrides(load_scenario("navigation-sine"), delay_steps=1))
+    problem = build_problem(apply_overrides(load_scenario("navigation-sine"), delay_steps=1, identify_latency=False))
     config = dataclasses.replace(problem.config, latency_steps=0)
     new = ISMPC(problem.robot, problem.task, problem.reference, config)
     old = ISMPC(problem.robot, problem.task, problem.reference, problem.config)
@@ -109,12 +109,15 @@ def test_reset_clears_the_torque_buffer():
     np.testing.assert_array_equal(again.prediction.q[0], measured.q)  # nothing to predict through
 
 
-def test_delay_two_tracks_with_the_latency_told_and_not_without():
-    """navigation-sine, 2 steps of delay, reduced plant: told 9.8 mm (the nominal figure), not told 59 mm."""
+def test_delay_two_tracks_with_the_latency_told_or_identified_and_not_without():
+    """navigation-sine, 2 steps of delay, reduced plant: told 9.8 mm (the nominal figure), identified
+    alike (wipmpc.ismpc.latency_id), neither told nor identified 59 mm."""
     told = run_scenario("navigation-sine", delay_steps=2, latency_steps=2).summary
-    blind = run_scenario("navigation-sine", delay_steps=2).summary
+    found = run_scenario("navigation-sine", delay_steps=2).summary
+    blind = run_scenario("navigation-sine", delay_steps=2, identify_latency=False).summary
     assert told.status == "ok" and told.latency_steps == 2
     assert told.tracking_error_m.rms_after_transient < 0.0115
+    assert found.status == "ok" and found.tracking_error_m.rms_after_transient < 0.0115
     assert blind.tracking_error_m.rms_after_transient > 0.03
 
 

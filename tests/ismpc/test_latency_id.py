@@ -25,7 +25,7 @@ def test_identifier_finds_the_pairing_of_synthetic_residuals(d):
     torques: list[np.ndarray] = [rng.standard_normal(n_u) for _ in range(4)]  # newest first
     found_at = None
     for k in range(200):
-        torques.insert(0, torques[0] + 0.5 * rng.standard_normal(n_u))  # a torque that moves
+        torques.insert(0, torques[0] + rng.standard_normal(n_u))  # a torque that moves as much as the noise
         base = w + E @ torques[d] + rng.standard_normal(nv)  # the interval was driven by τ_{k−1−d}
         if ident.update(base, torques, E, R, dt) == d and found_at is None:
             found_at = k

@@ -206,6 +206,7 @@ def test_campaigns_without_friction_keep_their_fingerprint(name):
         "estimate_friction",
         "velocity_noise",
         "observer",
+        "identify_delay",
     )
     for key in (*new, *(() if c.latency_known else ("latency_known",))):
         del parts[key]

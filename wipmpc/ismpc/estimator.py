@@ -112,9 +112,12 @@ class EstimatorConfig:
             interval's residual is scored with every candidate d ∈ 0..``max_delay_steps`` and the
             estimator pairs its states with the best one's torque (:mod:`wipmpc.ismpc.latency_id`);
             the controller also predicts the measured state through the last d̂ torques. Not with
-            the observer or the inertial adaptation.
+            the observer or the inertial adaptation. On by default: the 200-run MuJoCo campaign with
+            0-2 untold steps of delay (``campaigns/offset-free-robustness.toml``) went from 120
+            successes and 17 falls to 149 and none (told: 155); with no delay it picked 1 step in one
+            of 71 runs (hand-circle #116, off-track), and the full mix (latency told) stayed at 95.
         max_delay_steps: The largest latency identified [control steps].
-        delay_filter_s: Time constant of the identification's means and scores [s].
+        delay_filter_s: Time constant of the identification's scores [s].
         friction: Whether to estimate corrections of the joints' damping and Coulomb friction too;
             None: exactly when the joint map does not model the URDF's (``model_joint_friction = false``).
         friction_process_noise: Variance of their random walk per step [(N·m·s/rad)², (N·m)²].
@@ -195,7 +198,7 @@ class EstimatorConfig:
     initial_covariance: float | tuple[float, ...] = 1e4
     velocity_noise: float | tuple[float, ...] | None = None
     delay_steps: int = 0
-    identify_delay: bool = False
+    identify_delay: bool = True
     max_delay_steps: int = 3
     delay_filter_s: float = 0.5
     friction: bool | None = None

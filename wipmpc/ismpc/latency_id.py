@@ -11,8 +11,8 @@ E (τ_{k−1−d} − τ_{k−1−j}) for j ≠ d: the torque changes the wrong 
 is common to all candidates (one measured interval), so they differ by those torque changes.
 
 Each candidate's innovation e_j = y_j − ȳ_j about its own low-pass mean ȳ_j (time constant
-``delay_filter_s``) is scored by an exponentially weighted mean of eᵀ R⁻¹ e (R the residual's noise
-variance per coordinate). The latency d̂ is the candidate of the lowest score, switched to only
+``DELAY_MEAN_S``) is scored by an exponentially weighted mean of eᵀ R⁻¹ e over ``delay_filter_s``
+(R the residual's noise variance per coordinate). The latency d̂ is the candidate of the lowest score, switched to only
 when its score has stayed below ``DELAY_SWITCH_RATIO`` times the current one's for ``DELAY_DWELL``
 intervals (after ``DELAY_MIN_INTERVALS``), and past the first ``DELAY_SETTLED_S`` below
 ``DELAY_SETTLED_RATIO`` for ``DELAY_SETTLED_DWELL``. An interval's score is capped at
@@ -45,6 +45,11 @@ DELAY_DWELL = 5
 DELAY_SETTLED_S = 1.0
 DELAY_SETTLED_RATIO = 0.4
 DELAY_SETTLED_DWELL = 50
+#: Time constant [s] of each candidate's mean ȳ_j, the reference of its innovation: fast enough to
+#: follow a disturbance that moves with the posture (helix with links × 0.7 and no latency picked
+#: 1 step with a 0.5-s mean: the torques follow that disturbance with a lag, so the shifted pairing
+#: looked smoother; with 0.1 s it stays at 0, 5.6 → 1.1 mm).
+DELAY_MEAN_S = 0.1
 #: An interval's score is capped at this many times the current candidate's mean score: during a
 #: push the controller's reaction makes the torque follow the force, and an older torque then
 #: "explains" the push (measured: helix with no latency switched to 3 steps at a push).
@@ -87,6 +92,7 @@ class DelayIdentifier:
         if not np.all(np.isfinite(Y)):
             return self.delay
         beta = dt / (self.filter_s + dt)
+        beta_m = dt / (DELAY_MEAN_S + dt)
         if self._mean is None:
             self._mean = Y.copy()
         e = Y - self._mean
@@ -95,7 +101,7 @@ class DelayIdentifier:
             cap = DELAY_OUTLIER * max(float(self.scores[self.delay]), 1e-12)
             e = e * np.sqrt(np.minimum(1.0, cap / np.maximum(s, 1e-300)))[:, None]  # in the means too
             s = np.minimum(s, cap)
-        self._mean += beta * e
+        self._mean += beta_m * e
         self.scores += beta * (s - self.scores)
         self.intervals += 1
         best = int(np.argmin(self.scores))

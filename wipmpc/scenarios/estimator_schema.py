@@ -10,7 +10,7 @@ Every key is optional::
     initial_covariance = 1e4      # P₀, the same shapes (the default: a diffuse prior)
     velocity_noise = 0.01         # σ of the measured ν, if known: R follows from it (one number or one per ν entry)
     delay_steps = 0               # the sensor latency [control steps], if known ([mpc] latency_steps sets it too)
-    identify_delay = false        # identify an untold latency from the residuals (wipmpc.ismpc.latency_id)
+    identify_delay = true         # identify an untold latency from the residuals (wipmpc.ismpc.latency_id)
     max_delay_steps = 3           # the largest latency identified [control steps] (1..50)
     delay_filter_s = 0.5          # time constant of the identification's scores [s] (> 0)
     friction = true               # also estimate joint damping/friction [default: iff model_joint_friction = false]

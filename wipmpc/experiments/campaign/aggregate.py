@@ -116,6 +116,7 @@ CSV_COLUMNS = (
     "noise_scale",
     "delay_steps",
     "latency_steps",
+    "latency_identified",
     "push_impulse_ns",
     "push_time_s",
     "push_direction",

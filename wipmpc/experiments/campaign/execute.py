@@ -93,6 +93,7 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
             tracking_max_m=max_err,
             tracking_final_m=err["final"],
             qp_failures=summary["qp_failures"],
+            latency_identified=((summary.get("disturbance_estimate") or {}).get("delay_steps") or {}).get("final"),
             criterion=summary["criterion"],
             disturbances=summary["disturbances"],
         )
