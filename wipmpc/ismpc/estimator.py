@@ -114,8 +114,9 @@ class EstimatorConfig:
             the controller also predicts the measured state through the last d̂ torques. Not with
             the observer or the inertial adaptation. On by default: the 200-run MuJoCo campaign with
             0-2 untold steps of delay (``campaigns/offset-free-robustness.toml``) went from 120
-            successes and 17 falls to 149 and none (told: 155); with no delay it picked 1 step in one
-            of 71 runs (hand-circle #116, off-track), and the full mix (latency told) stayed at 95.
+            successes and 17 falls to 149 and none (told: 155), identifying the drawn delay in 66 of
+            71 runs at 0, 27 of 63 at 1 (34 stayed at 0: arm tasks, whose torques change slowly) and
+            62 of 66 at 2; the full mix (latency told, its delay-0 runs identify) stayed at 95.
         max_delay_steps: The largest latency identified [control steps].
         delay_filter_s: Time constant of the identification's scores [s].
         friction: Whether to estimate corrections of the joints' damping and Coulomb friction too;
