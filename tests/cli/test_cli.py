@@ -163,3 +163,16 @@ def test_robot_without_arms_or_hands_tracks_on_both_plants(tmp_path: Path, plant
     assert s["status"] == "ok" and len(s["torque_nm"]["limit"]) == 2
     assert s["tracking_error_m"]["rms_after_transient"] < 0.008  # 3.9 mm measured with the 3-cm CoM offset
     assert set(s["disturbance_estimate"]["inertial"]["final"]) == {"body.mass", "body.mc_x", "body.mc_y", "body.mc_z"}
+
+
+def test_run_reports_the_identified_latency_and_the_lost_measurements(tmp_path: Path):
+    res = _invoke(
+        "run", "navigation-sine", "--delay", "2", "--dropout", "0.05", "--duration", "3", "--transient", "1",
+        "--no-plots", "--out", str(tmp_path),
+    )  # fmt: skip
+    assert res.exit_code in (0, 3), res.output
+    s = json.loads((tmp_path / "summary.json").read_text())
+    found, lost = s["disturbance_estimate"]["delay_steps"], s["disturbances"]["measurements_lost"]
+    assert found["final"] == 2 and lost > 0
+    assert f"latency identified: 2 steps (from {found['settled_s']:.2f} s)" in res.output
+    assert f"measurements lost: {lost}, of which {s['disturbances']['measurements_bridged']} bridged" in res.output

@@ -79,7 +79,8 @@ def format_summary(summary: Summary, out: Path | None = None) -> str:
         f"N = {s.horizon} stages of {1e3 * s.stage_dt_s:.0f} ms "
         f"(preview {s.horizon * s.stage_dt_s:.2f} s), {s.formulation} QP, "
         f"{s.simulation_wall_s:.2f} s wall"
-        + (f", known latency {s.latency_steps} steps compensated" if s.latency_steps else ""),
+        + (f", known latency {s.latency_steps} steps compensated" if s.latency_steps else "")
+        + _identified_latency(s),
         f"  tracking error after {s.transient_s:.1f} s: RMS {mm(e.rms_after_transient)}, "
         f"max {mm(e.max_after_transient)}, final {mm(e.final)}",
     ]
@@ -112,9 +113,21 @@ def format_summary(summary: Summary, out: Path | None = None) -> str:
                 for p in pushes
             )
         )
+    lost = (s.disturbances or {}).get("measurements_lost")
+    if lost:
+        bridged = s.disturbances.get("measurements_bridged", 0)
+        lines.append(f"  measurements lost: {lost}, of which {bridged} bridged by the controller's prediction")
     if out is not None:
         lines.append(f"  results in {out}/")
     return "\n".join(lines)
+
+
+def _identified_latency(s: Summary) -> str:
+    """ ", latency identified: d steps (from t s)" when the estimator identified one, else ""."""
+    found = (s.disturbance_estimate or {}).get("delay_steps")
+    if not found or not found.get("final"):
+        return ""
+    return f", latency identified: {found['final']} steps (from {found['settled_s']:.2f} s)"
 
 
 EXIT_STATUS_HELP = (
