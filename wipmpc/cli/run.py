@@ -123,7 +123,7 @@ def format_summary(summary: Summary, out: Path | None = None) -> str:
 
 
 def _identified_latency(s: Summary) -> str:
-    """ ", latency identified: d steps (from t s)" when the estimator identified one, else ""."""
+    """The run line's note of the latency the estimator identified (d̂ > 0), else the empty string."""
     found = (s.disturbance_estimate or {}).get("delay_steps")
     if not found or not found.get("final"):
         return ""

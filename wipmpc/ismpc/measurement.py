@@ -78,7 +78,6 @@ class DropoutBridge:
         self.dt = float(dt)
         self._dynamics = ReducedDynamics(robot) if self.max_steps > 0 else None
         self.consecutive = 0
-        self.total = 0
 
     def reset(self) -> None:
         """Forgets the count of consecutive bridged steps."""
@@ -113,5 +112,4 @@ class DropoutBridge:
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(nu))):
             return None
         self.consecutive += 1
-        self.total += 1
         return RobotState(q=q, nu=nu)
