@@ -227,3 +227,19 @@ def test_campaign_identify_delay_reaches_each_run_and_its_command(tmp_path):
     assert "--identify-latency" in reproduce_command(spec)
     plain = load_campaign(_write(tmp_path, CAMPAIGN, "plain.toml"))
     assert plain.fingerprint != campaign.fingerprint
+
+
+def test_campaign_dropout_reaches_each_run_and_keeps_the_other_draws(tmp_path):
+    """[sensing] dropout: drawn last (the other draws unchanged), in each run and its reproduce command."""
+    from wipmpc.experiments.campaign.execute import execute_run
+    from wipmpc.experiments.campaign.sampling import reproduce_command
+
+    lossy = load_campaign(_write(tmp_path, CAMPAIGN.replace("[sensing]", "[sensing]\ndropout = 0.1")))
+    plain = load_campaign(_write(tmp_path, CAMPAIGN, "plain.toml"))
+    assert lossy.fingerprint != plain.fingerprint
+    a, b = sample_run(lossy, 1), sample_run(plain, 1)
+    assert a.disturbances.dropout == 0.1 and b.disturbances.dropout == 0.0
+    assert dataclasses.replace(a.disturbances, dropout=0.0) == b.disturbances
+    assert "--dropout 0.1" in reproduce_command(a) and "--dropout" not in reproduce_command(b)
+    record = execute_run(a)
+    assert record["disturbances"]["dropout"] == 0.1 and record["disturbances"]["measurements_lost"] > 0

@@ -207,6 +207,7 @@ def test_campaigns_without_friction_keep_their_fingerprint(name):
         "velocity_noise",
         "observer",
         "identify_delay",
+        "dropout",
     )
     for key in (*new, *(() if c.latency_known else ("latency_known",))):
         del parts[key]

@@ -73,6 +73,7 @@ def describe(c: Campaign) -> dict[str, str]:
         "payload_kg": f"{c.payload_mass.describe()} at {c.payload_frame}",
         "noise_scale": c.noise_scale.describe(),
         "delay_steps": c.delay_steps.describe(),
+        "dropout": c.dropout.describe(),
         "latency_known": "yes: each run's controller is told its drawn delay and predicts over it"
         if c.latency_known
         else "no: the controller is not told the delay",
@@ -117,6 +118,7 @@ CSV_COLUMNS = (
     "delay_steps",
     "latency_steps",
     "latency_identified",
+    "dropout",
     "push_impulse_ns",
     "push_time_s",
     "push_direction",

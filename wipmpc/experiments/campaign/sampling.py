@@ -90,6 +90,7 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
         arm_damping, arm_friction = c.arm_friction_share * wheel_damping, c.arm_friction_share * wheel_friction
     else:
         arm_damping, arm_friction = c.arm_damping.sample(rng), c.arm_friction.sample(rng)
+    dropout = c.dropout.sample(rng)  # after the friction: the campaigns without it keep their draws
     disturbances = Disturbances(
         pushes=tuple(pushes),
         perturbation=ModelPerturbation(
@@ -106,6 +107,7 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
         ),
         noise=SensorNoise(scale=noise),
         delay_steps=delay,
+        dropout=dropout,
         seed=noise_seed,
     )
     sampled = {
@@ -126,6 +128,8 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
     if c.draws_joint_friction:
         joint = (wheel_damping, wheel_friction, arm_damping, arm_friction)
         sampled.update(zip(("wheel_damping", "wheel_friction", "arm_damping", "arm_friction"), joint, strict=True))
+    if dropout > 0:
+        sampled["dropout"] = dropout
     return RunSpec(
         index=index,
         base_seed=c.seed,
@@ -176,6 +180,8 @@ def reproduce_command(spec: RunSpec) -> str:
     parts.append(f"--noise {d.noise.scale!r} --delay {d.delay_steps} --seed {d.seed}")
     if spec.latency_steps:
         parts.append(f"--latency {spec.latency_steps}")
+    if d.dropout > 0:
+        parts.append(f"--dropout {d.dropout!r}")
     extra = (p.wheel_damping, p.wheel_friction, p.arm_damping, p.arm_friction)
     if any(extra):
         parts.append("--joint-friction " + ",".join(repr(float(v)) for v in extra))

@@ -42,6 +42,7 @@ Example (every section optional)::
     noise = 1.0                       # scale of the default standard deviations
     delay_steps = { choice = [0, 1] }
     latency_known = false             # true: each run's controller is told its drawn delay ([mpc] latency_steps)
+    dropout = 0.0                     # chance that a measurement is lost (drawn last; optional)
 
     [push]
     count = 1                         # pushes per run
@@ -161,6 +162,8 @@ class Campaign:
         delay_steps: Distribution of the measurement delay [steps] (rounded).
         latency_known: Whether each run's controller knows its drawn delay and compensates it
             (``latency_steps`` = the delay, :mod:`wipmpc.ismpc.latency`); else it is not told.
+        dropout: Distribution of the chance that a measurement is lost (``[disturbances] dropout``),
+            drawn after everything else.
         push: The push distribution.
         wheel_damping, wheel_friction: Distributions of the viscous [N·m·s/rad] and Coulomb [N·m]
             friction the plant adds on each wheel joint (the controller does not know it).
@@ -197,6 +200,7 @@ class Campaign:
     noise_scale: Distribution = field(default_factory=lambda: constant(0.0))
     delay_steps: Distribution = field(default_factory=lambda: constant(0.0))
     latency_known: bool = False
+    dropout: Distribution = field(default_factory=lambda: constant(0.0))
     push: PushDistribution = field(default_factory=PushDistribution)
     wheel_damping: Distribution = field(default_factory=lambda: constant(0.0))
     wheel_friction: Distribution = field(default_factory=lambda: constant(0.0))
@@ -360,6 +364,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
     noise_scale = _distribution(se, "noise", 0.0, minimum=0.0, maximum=ck.MAX_SCALE)
     delay_steps = _distribution(se, "delay_steps", 0.0, minimum=0.0, maximum=ck.MAX_DELAY_STEPS, integer=True)
     latency_known = se.boolean("latency_known", False)
+    dropout = _distribution(se, "dropout", 0.0, minimum=0.0, maximum=0.99)
     se.finish()
 
     pu = top.table("push")
@@ -400,6 +405,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
         noise_scale=noise_scale,
         delay_steps=delay_steps,
         latency_known=latency_known,
+        dropout=dropout,
         push=push,
         arm_friction_share=share,
         estimate_friction=estimate_friction,
@@ -438,6 +444,8 @@ def fingerprint(c: Campaign) -> str:
     parts = dataclasses.asdict(dataclasses.replace(c, runs=0, source=Path(), fingerprint="", name=""))
     if not c.latency_known:  # the campaigns from before the key keep their fingerprint
         del parts["latency_known"]
+    if c.dropout.kind == "constant" and c.dropout.a == 0.0:
+        del parts["dropout"]
     if not c.draws_joint_friction and c.arm_friction_share is None:  # the same for the joint friction
         for key in ("wheel_damping", "wheel_friction", "arm_damping", "arm_friction", "arm_friction_share"):
             del parts[key]
