@@ -243,3 +243,10 @@ def test_campaign_dropout_reaches_each_run_and_keeps_the_other_draws(tmp_path):
     assert "--dropout 0.1" in reproduce_command(a) and "--dropout" not in reproduce_command(b)
     record = execute_run(a)
     assert record["disturbances"]["dropout"] == 0.1 and record["disturbances"]["measurements_lost"] > 0
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).parents[2] / "campaigns").glob("*.toml")), ids=lambda p: p.stem)
+def test_shipped_campaign_files_load(path):
+    campaign = load_campaign(path)
+    assert campaign.runs >= 1 and campaign.fingerprint
+    assert sample_run(campaign, 0).disturbances.dropout == campaign.dropout.a  # constant in every shipped file
