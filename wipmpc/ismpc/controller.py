@@ -255,7 +255,7 @@ class ISMPC:
             self.posture.reset()
 
     def step(self, t: float, state: RobotState) -> np.ndarray:
-        """Computes the torques to apply over [t, t + δ) [N·m], in τ order (wheels, then q_a)."""
+        """Computes the torques to apply over [t, t + δ) [N·m], in τ order (wheels, then q_a) (see :meth:`plan`)."""
         return self.plan(t, state).tau
 
     def plan(self, t: float, state: RobotState) -> Plan:
@@ -267,7 +267,12 @@ class ISMPC:
 
         With ``latency_steps = d`` ``state`` is taken as x(t − d δ): the plan starts from its
         prediction to t through the last d torques (:mod:`wipmpc.ismpc.latency`). With the state
-        observer (``[estimator] observer``) it starts from (q̃, ν̂), ν̂ the filtered velocity.
+        observer (``[estimator] observer``) it starts from (q̃, ν̂), ν̂ the filtered velocity. A state
+        with a non-finite entry (a lost measurement) is replaced by the controller's own prediction
+        for up to ``dropout_steps`` steps in a row (:mod:`wipmpc.ismpc.measurement`).
+
+        Raises:
+            ValueError: ``state`` does not have the robot's sizes, or ``t`` is not a finite time.
         """
         t, state = checked_input(self.robot, t, state)
         measured = state
