@@ -186,8 +186,9 @@ class ISMPC:
         self._trust = TrustRegion(config.trust_region, config.trust_region_adaptive, config.W_u)
         self._shaper = ShapedReference(config.K, config.delta_p, config.reference_limits)
         self.latency = LatencyCompensation(robot, d, config.dt) if d else None  # known latency: x̂(t_k)
-        if self.estimator is not None and self.estimator.delay_identifier is not None:  # an identified one
-            self.latency = LatencyCompensation(robot, self.estimator.delay_identifier.max_steps, config.dt)
+        self._identifier = None if self.estimator is None else self.estimator.delay_identifier
+        if self._identifier is not None:  # an identified latency ([estimator] identify_delay): d̂ of them
+            self.latency = LatencyCompensation(robot, self._identifier.max_steps, config.dt)
             self.latency.active = 0
         self._measured: RobotState | None = None
         self._dropout = DropoutBridge(robot, config.dropout_steps, config.dt)  # a non-finite measurement: x̂(t_k)
@@ -301,8 +302,8 @@ class ISMPC:
         latency_ms = latency_cpu_ms = 0.0
         if self.latency is not None and bridged is None:  # the measured (old) state predicted forward to t
             c0, t0 = time.thread_time(), time.perf_counter()
-            if self.estimator is not None and self.estimator.delay_identifier is not None:
-                self.latency.active = self.estimator.delay  # d̂ ([estimator] identify_delay)
+            if self._identifier is not None:
+                self.latency.active = self._identifier.delay  # d̂ ([estimator] identify_delay)
             start = measured if self._nu_filtered is None else state
             state = self.latency.predict(start, self.pitch.w, self.pitch.friction)
             latency_ms, latency_cpu_ms = 1e3 * (time.perf_counter() - t0), 1e3 * (time.thread_time() - c0)
@@ -500,9 +501,7 @@ class ISMPC:
             inertial=None if self.estimator is None else self.estimator.inertial_estimate,
             measured=self._measured,
             predicted_state=self._measured is None,
-            delay_steps=self.estimator.delay
-            if self.estimator is not None and self.estimator.delay_identifier is not None
-            else None,
+            delay_steps=None if self._identifier is None else self._identifier.delay,
             nu_filtered=None if self._nu_filtered is None else self._nu_filtered.copy(),
         )
         self._last_plan = plan

@@ -412,22 +412,20 @@ class DisturbanceEstimator:
         dt = float(t) - float(previous_plan.t)
         if not dt > 0.0:
             return self.w
-        self._torques.append(np.asarray(previous_plan.tau, dtype=float))  # applied, whatever was measured
         d = self.delay
-        ready = len(self._torques) >= d + 1  # the torque behind these states is known
-        tau = self._torques[-(d + 1)] if ready else None
+        tau = self._applied(previous_plan)  # applied, whatever was measured; None: not known yet
         intervals = 1
         if getattr(previous_plan, "predicted_state", False):  # after a dropout: x_{k−1} was the controller's own
             gap = self._gap
             self._gap = None
-            if gap is None or gap[0] is None or not ready:
+            if gap is None or gap[0] is None or tau is None:
                 return self.w
             # one interval over the gap, from the last measured state, with the mean torque: the
             # velocity noise still telescopes (skipping the interval would leave its noise in ŵ)
             gap[1].append((tau, dt))
             q0, nu0 = gap[0].q, gap[0].nu
             dt = sum(h for _, h in gap[1])
-            tau = sum(h * tau_j for tau_j, h in gap[1]) / dt
+            tau = np.sum([h * tau_j for tau_j, h in gap[1]], axis=0) / dt
             intervals = len(gap[1])
         finite = np.all(np.isfinite(q1)) and np.all(np.isfinite(nu1)) and np.all(np.isfinite(q0))
         if not (finite and np.all(np.isfinite(nu0))) or tau is None:
@@ -488,10 +486,9 @@ class DisturbanceEstimator:
             return
         if self._gap is None:  # the gap starts: its first state is the last one measured
             self._gap = (getattr(previous_plan, "measured", None), [])
-        self._torques.append(np.asarray(previous_plan.tau, dtype=float))
-        d = self.delay
-        if len(self._torques) >= d + 1:
-            self._gap[1].append((self._torques[-(d + 1)], float(t) - float(previous_plan.t)))
+        tau = self._applied(previous_plan)
+        if tau is not None:
+            self._gap[1].append((tau, float(t) - float(previous_plan.t)))
         else:
             self._gap = (None, [])
         if self.observer is not None:
@@ -504,19 +501,17 @@ class DisturbanceEstimator:
         assert observer is not None
         q1, nu1 = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
         dt = 0.0 if previous_plan is None else float(t) - float(previous_plan.t)
-        if previous_plan is not None and dt > 0.0:
-            self._torques.append(np.asarray(previous_plan.tau, dtype=float))
+        tau = self._applied(previous_plan) if previous_plan is not None and dt > 0.0 else None
         if not (np.all(np.isfinite(q1)) and np.all(np.isfinite(nu1))):
             observer.reset()  # the next finite measurement restarts ν̂
             self.nu_filtered = None
             return self.w
-        ready = len(self._torques) == self._torques.maxlen  # the torque behind this interval is known
-        if previous_plan is None or not dt > 0.0 or observer.nu is None or not ready:
+        if previous_plan is None or not dt > 0.0 or observer.nu is None or tau is None:
             observer.start(q1, nu1, self.theta)
             self.nu_filtered = nu1.copy()
             return self.w
         H = self.regressor(observer.nu) if self.estimates_friction else np.eye(self.robot.nv)
-        nu_hat, theta = observer.update(q1, nu1, self._torques[0], self.theta, H, dt)
+        nu_hat, theta = observer.update(q1, nu1, tau, self.theta, H, dt)
         if not (np.all(np.isfinite(nu_hat)) and np.all(np.isfinite(theta))):
             observer.start(q1, nu1, self.theta)
             self.nu_filtered = nu1.copy()
@@ -532,6 +527,15 @@ class DisturbanceEstimator:
         self.nu_filtered = nu_hat.copy()
         self.updates += 1
         return self.w
+
+    def _applied(self, previous_plan: Any) -> np.ndarray | None:
+        """τ_{k−1−d}, the torque behind the interval that ends now (None while it is not known).
+
+        Adds the torque applied since ``previous_plan`` to the delay line first (d: :attr:`delay`).
+        """
+        self._torques.append(np.asarray(previous_plan.tau, dtype=float))
+        d = self.delay
+        return self._torques[-(d + 1)] if len(self._torques) >= d + 1 else None
 
     @property
     def delay(self) -> int:

@@ -22,6 +22,8 @@ measurements: its residual pairs x̃_{k−1}, x̃_k with τ_{k−1−d} (``delay
 from __future__ import annotations
 
 import collections
+import math
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -34,6 +36,29 @@ from wipmpc.robot.joint_dynamics import JointFriction
 #: Measured on navigation-sine: one 20-ms step per interval agrees with the reduced plant's 5-ms
 #: RK4 to 6e-6 after 2 intervals, 3 orders below the sensor noise (2 mrad); 4 agree to 1e-10.
 SUBSTEPS = 1
+
+
+def integrate_held(
+    dynamics: ReducedDynamics,
+    q: np.ndarray,
+    nu: np.ndarray,
+    held: Iterable[tuple[np.ndarray, float]],
+    dt: float,
+    w: np.ndarray | None,
+    friction: JointFriction | None,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(q, ν) after each (τ, duration) of ``held`` in turn: eqs. (1)-(2) with ŵ and the friction.
+
+    Classical RK4 with ⌈duration / δ⌉ (at least :data:`SUBSTEPS`) steps per torque; None when the
+    result is not finite.
+    """
+    force = None if w is None or not np.any(w) else np.asarray(w, dtype=float)
+    for tau, duration in held:
+        substeps = max(SUBSTEPS, math.ceil(duration / dt - 1e-9))
+        q, nu = dynamics.rk4(q, nu, tau, duration, substeps, force, friction)
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(nu))):
+        return None
+    return q, nu
 
 
 class LatencyCompensation:
@@ -76,9 +101,5 @@ class LatencyCompensation:
         torques = list(self._torques)[max(0, len(self._torques) - self.active) :] if self.active > 0 else []
         if not torques or not (np.all(np.isfinite(q)) and np.all(np.isfinite(nu))):
             return RobotState(q=q, nu=nu)
-        force = None if w is None or not np.any(w) else np.asarray(w, dtype=float)
-        for tau in torques:
-            q, nu = self.dynamics.rk4(q, nu, tau, self.dt, SUBSTEPS, force, friction)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(nu))):
-            return RobotState(q=np.asarray(measured.q, dtype=float), nu=np.asarray(measured.nu, dtype=float))
-        return RobotState(q=q, nu=nu)
+        x = integrate_held(self.dynamics, q, nu, ((tau, self.dt) for tau in torques), self.dt, w, friction)
+        return RobotState(q=q, nu=nu) if x is None else RobotState(q=x[0], nu=x[1])

@@ -29,6 +29,7 @@ import numpy as np
 
 from wipmpc.dynamics.forward_dynamics import ReducedDynamics
 from wipmpc.dynamics.reduced_model import RobotState
+from wipmpc.ismpc.latency import integrate_held
 from wipmpc.robot.description import Robot
 from wipmpc.robot.joint_dynamics import JointFriction
 
@@ -105,11 +106,9 @@ class DropoutBridge:
         duration = t - float(last_plan.t)
         if not (duration > 0.0 and np.all(np.isfinite(q0)) and np.all(np.isfinite(nu0)) and np.all(np.isfinite(tau))):
             return None
-        force = None if w is None or not np.any(w) else np.asarray(w, dtype=float)
         q0, nu0 = np.array(q0, dtype=float), np.array(nu0, dtype=float)
-        substeps = max(1, math.ceil(duration / self.dt - 1e-9))
-        q, nu = self._dynamics.rk4(q0, nu0, tau, duration, substeps, force, friction)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(nu))):
+        x = integrate_held(self._dynamics, q0, nu0, [(tau, duration)], self.dt, w, friction)
+        if x is None:
             return None
         self.consecutive += 1
-        return RobotState(q=q, nu=nu)
+        return RobotState(q=x[0], nu=x[1])

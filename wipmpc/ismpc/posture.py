@@ -91,11 +91,8 @@ class TorqueMarginPosture:
         self._out = None
 
     def _q(self, p: np.ndarray) -> np.ndarray:
-        q = np.zeros(self.robot.nq)
-        q[0], q[1], q[2] = p[0], p[1], p[2]
-        q[4:] = p[3:]
-        q[3] = self.pitch.equilibrium_pitch_fast(q)
-        return q
+        """The configuration of p = (x, y, θ, q_a) at the pitch equilibrium φ*(q_a)."""
+        return self._qs(p[None, :])[0]
 
     def _qs(self, ps: np.ndarray) -> np.ndarray:
         """:meth:`_q` of each row of ps."""
