@@ -45,15 +45,21 @@ def test_state_derivative_of_the_torque_map_matches_finite_differences():
         np.testing.assert_allclose(D[:, :, c], fd, atol=1e-6)
 
 
-def test_torque_rows_follow_the_predicted_state():
-    """z^{k+i} = Z_i U + z_0 is the roll-out of U, and the rows are (15) plus ∂τ_a/∂z (z − z̄)."""
+def _helix_along_its_plans(steps: int):
+    """helix with the torque rows in the state, each step started from the last plan's x^{k+1}."""
     problem = build_problem(load_scenario("helix"))
     cfg = dataclasses.replace(problem.config, torque_configuration=True)
     controller = ISMPC(problem.robot, problem.task, problem.reference, cfg)
     state = problem.initial_state
-    for k in range(30):
+    for k in range(steps):
         plan = controller.plan(0.02 * k, state)
         state = RobotState(q=plan.prediction.q[1].copy(), nu=plan.prediction.nu[1].copy())
+    return problem, cfg, controller, state, plan
+
+
+def test_torque_rows_follow_the_predicted_state():
+    """z^{k+i} = Z_i U + z_0 is the roll-out of U, and the rows are (15) plus ∂τ_a/∂z (z − z̄)."""
+    problem, cfg, controller, state, plan = _helix_along_its_plans(30)
     previous = controller.previous
     aux = auxiliary_trajectory(state.q, state.nu, previous, 1.0 if cfg.stage_dt is None else cfg.dt / cfg.stage_dt)
     previous_aux = (aux.q, aux.nu)
@@ -139,13 +145,7 @@ def test_controller_equals_the_oracle_with_both_options_on_a_heavier_plant():
 
 def test_torque_rows_on_their_pattern_equal_the_dense_product():
     """T as _torque_configuration_rows gathers it equals blockdiag(Ψ̄⁻¹) + D Z, on random D."""
-    problem = build_problem(load_scenario("helix"))
-    cfg = dataclasses.replace(problem.config, torque_configuration=True)
-    controller = ISMPC(problem.robot, problem.task, problem.reference, cfg)
-    state = problem.initial_state
-    for k in range(5):
-        plan = controller.plan(0.02 * k, state)
-        state = RobotState(q=plan.prediction.q[1].copy(), nu=plan.prediction.nu[1].copy())
+    _, _, controller, state, plan = _helix_along_its_plans(5)
     b = controller._builder
     N, n_u = plan.U.shape
     rng = np.random.default_rng(1)

@@ -18,10 +18,15 @@ def _fd_jacobian(task, q: np.ndarray, robot, eps: float = 1e-6) -> np.ndarray:
     return np.column_stack(cols)
 
 
-@pytest.mark.parametrize(
-    "make",
-    [lambda r: NavigationTask(0.2), lambda r: HandPositionTask(r, "right"), lambda r: HandPositionTask(r, "left_hand")],
-)
+#: The tasks each test below builds on the robot: navigation and both hands (by label and by frame name).
+TASKS = [
+    lambda r: NavigationTask(0.2),
+    lambda r: HandPositionTask(r, "right"),
+    lambda r: HandPositionTask(r, "left_hand"),
+]
+
+
+@pytest.mark.parametrize("make", TASKS)
 def test_jacobian_matches_finite_differences(robot, make):
     task = make(robot)
     rng = np.random.default_rng(10)
@@ -49,10 +54,7 @@ def test_hand_position_at_rest(robot):
     np.testing.assert_allclose(hand, [0.022, -0.189, robot.R + 0.658 - 0.168 - 0.180], atol=1e-12)
 
 
-@pytest.mark.parametrize(
-    "make",
-    [lambda r: NavigationTask(0.2), lambda r: HandPositionTask(r, "right"), lambda r: HandPositionTask(r, "left_hand")],
-)
+@pytest.mark.parametrize("make", TASKS)
 def test_batched_values_equal_the_single_evaluations(robot, make):
     """values and values_and_jacobians on a stack: the numbers of value / value_and_jacobian one by one."""
     task = make(robot)
