@@ -503,6 +503,36 @@ def test_projection_onto_the_friction_bounds_is_the_p_norm_projection():
     np.testing.assert_array_equal(project_onto_lower_bounds(inside, np.eye(3), np.r_[-np.inf, 0.0, 0.0]), inside)
 
 
+def test_the_friction_estimate_keeps_the_residual_filters_gain_on_w(robot):
+    """With the friction estimated too, each entry of ŵ converges to the gain of the residual filter
+    without it, √(Q/R_res) (:func:`steady_gain`), also on the light arm joints, where the friction filter's R
+    (``measurement_noise``) is 10 times the residual filter's (its lower clip). At rest (ν = 0) the friction
+    columns of H vanish, so w's block is the elementwise filter with Q R / R_res and R."""
+    from wipmpc.ismpc.estimator import DisturbanceEstimator
+
+    rng = np.random.default_rng(3)
+    est = DisturbanceEstimator(robot, EstimatorConfig(friction=True))
+    q, _ = random_state(rng, robot)
+    zero = np.zeros(robot.nv)
+    est.residual(q, zero, np.zeros(robot.n_u), q, zero, 0.02)  # sets M̄ and Δt, hence R_res
+    R_res, R = est.residual_noise(), est.friction_filter_noise()
+    assert np.any(R > 5.0 * R_res)  # the arm joints: R = 1 against R_res = 0.1
+    for _ in range(600):
+        gain = est._update_with_friction(rng.normal(size=robot.nv), zero)
+    np.testing.assert_allclose(gain, steady_gain(est.Q, R_res), rtol=1e-3)
+    assert np.all(gain > steady_gain(est.Q, R) * (1.0 - 1e-9))
+
+
+def test_heavier_arms_with_the_friction_estimate_track_helix():
+    """Links × 1.2 and the friction estimated (no friction in plant or model): with w's random walk unscaled
+    in the friction filter, ŵ on the elbow lagged its posture-dependent share 3 times longer than without the
+    friction estimate, the elbow stalled at its 1.1 N·m limit below the horizontal and the arm folded (286 mm
+    RMS); with the residual filter's gain (above) helix tracks as without the friction estimate (3.4 mm)."""
+    _, _, s = _run("helix", duration=8.0, mass_scale=1.2, friction_estimate=True)
+    assert s["status"] == "ok", s["message"]
+    assert s["tracking_error_m"]["rms_after_transient"] < 0.010
+
+
 def test_estimated_friction_stays_physical_under_a_static_mismatch():
     """Masses × 0.89, inertias × 1.2, the torso CoM (−2.5, 1, 2.3) cm, 0.66 kg in the left hand and wheel
     friction 0.72 N·m·s/rad + 0.12 N·m (arms a tenth) the controller's model lacks, friction estimated.

@@ -35,8 +35,10 @@ also estimates a correction (Δb_j, Δτ_c,j) of each actuated joint's damping a
     y = H(ν̄) θ,   H = [I, −G_jᵀ diag(v_j), −G_jᵀ diag(tanh(v_j/ε))],   v_j = G_j ν̄,
 
 (G_j: the rows of G_pin of the wheels and q_a, ν̄ the interval's mean velocity), and a Kalman
-filter with the full covariance of θ estimates it. The corrected friction enters the model like
-the URDF's, so α follows the velocities along the horizon; w is what is left. A joint's damping
+filter with the full covariance of θ estimates it; w's random walk there is scaled so that each
+entry of ŵ keeps the residual filter's steady gain
+(:meth:`DisturbanceEstimator.friction_filter_process_noise`). The corrected friction enters the
+model like the URDF's, so α follows the velocities along the horizon; w is what is left. A joint's damping
 and Coulomb friction cannot be negative, so after each update θ̂ is projected onto b_j, τ_c,j ≥ 0
 in the P⁻¹ norm (:func:`project_onto_lower_bounds`): ŵ moves with the friction it was fitted with.
 Unprojected, a static mismatch (payload, CoM, masses) made the filter fit a negative damping on an
@@ -606,11 +608,30 @@ class DisturbanceEstimator:
         """
         return self.residual_noise() if self._sigma_nu is not None else self.R
 
+    def friction_filter_process_noise(self, R: np.ndarray) -> np.ndarray:
+        """Q of the filter on (w, Δb, Δτ_c) with measurement noise R: ŵ keeps the residual filter's time constant.
+
+        The entries of w get Q_i R_i / R_res,i (R_res: :meth:`residual_noise`), so that each one's Q/R, hence
+        its steady gain √(Q/R) (:func:`steady_gain`), is the residual filter's: estimating the friction
+        does not slow ŵ. With σ_ν untold the friction filter keeps R = ``measurement_noise`` on the light
+        arm joints (:meth:`friction_filter_noise`), and with their Q unscaled ŵ_a lagged a posture-dependent
+        error 3 times longer than without the friction estimate: helix with masses × 1.2 on the reduced
+        plant folded its arm at the start (the elbow at its torque limit and then at its lower joint
+        limit, 286 mm RMS, against 3.4 mm without the friction estimate; 3.7 mm now). The friction
+        corrections keep ``friction_process_noise``: a faster w takes more of each innovation, so they
+        move no faster than before (a faster R on those rows had moved them too, docs/ROBUSTNESS.md).
+        """
+        Q = self._Q_theta.copy()
+        nv = self.robot.nv
+        Q[:nv] = self.Q * R / self.residual_noise()
+        return Q
+
     def _update_with_friction(self, y: np.ndarray, nu_mean: np.ndarray) -> np.ndarray:
         H = self.regressor(nu_mean)
-        P = self.P_theta + np.diag(self._Q_theta)
+        R = self.friction_filter_noise()
+        P = self.P_theta + np.diag(self.friction_filter_process_noise(R))
         PHt = P @ H.T
-        S = H @ PHt + np.diag(self.friction_filter_noise())
+        S = H @ PHt + np.diag(R)
         K = np.linalg.solve(S, PHt.T).T
         P = P - K @ PHt.T
         self.P_theta = 0.5 * (P + P.T)
