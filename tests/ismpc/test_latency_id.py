@@ -51,13 +51,51 @@ def test_untold_latency_is_identified_and_tracked_like_a_told_one():
     assert rms < 1.3 * rms_told + 1e-3
 
 
-def test_identification_without_latency_changes_nothing():
-    """No latency, no noise: d̂ stays 0 and the run is the one without identification."""
-    found = run_scenario(_with_identification("helix"), plots=False, duration=4.0)
-    plain = run_scenario("helix", plots=False, duration=4.0)
-    assert found.summary.to_dict()["disturbance_estimate"]["delay_steps"]["final"] == 0
+def _initial(name: str, initial: int | None):
+    scenario = _with_identification(name)
+    return dataclasses.replace(scenario, estimator=dataclasses.replace(scenario.estimator, initial_delay_steps=initial))
+
+
+def test_identification_without_latency_settles_on_zero():
+    """No latency, no noise. By default (d̂ = 0 until a candidate wins) the run is the one without
+    identification (torques to 1e-9); from the hedge d̂ = 3 the identification is at 0 within 0.3 s and
+    tracks as well."""
+    found = run_scenario(_with_identification("helix"), plots=False, duration=6.0)
+    from_three = run_scenario(_initial("helix", 3), plots=False, duration=6.0)
+    plain = run_scenario("helix", plots=False, duration=6.0, identify_latency=False)
     assert np.all(found.simulation.log.extra["delay_steps"] == 0)
     np.testing.assert_allclose(found.simulation.log.tau, plain.simulation.log.tau, atol=1e-9)
+    d_hat, t = from_three.simulation.log.extra["delay_steps"], from_three.simulation.log.t
+    assert d_hat[0] == 3 and np.all(d_hat[t >= 0.3] == 0)
+    rms, rms_plain = (r.summary.to_dict()["tracking_error_m"]["rms_after_transient"] for r in (from_three, plain))
+    assert rms < 1.05 * rms_plain + 2e-4
+
+
+def test_a_hard_start_needs_the_latency_hedged():
+    """navigation-setpoint starts with its wheels near their limit. With 2 steps of delay nobody told it and
+    d̂ = 0 until identified (at 0.18 s) the pitch was already past 0.4 rad and the robot fell (0.38 s);
+    from the hedge d̂ = 3 (``initial_delay_steps``) it reaches the set-point, the latency identified as 2."""
+    common = dict(delay_steps=2, plots=False, duration=5.0)
+    low = run_scenario(_with_identification("navigation-setpoint"), **common).summary.to_dict()
+    high = run_scenario(_initial("navigation-setpoint", 3), **common).summary.to_dict()
+    assert low["status"] == "fell"
+    assert high["status"] == "ok", high["message"]
+    assert high["disturbance_estimate"]["delay_steps"]["final"] == 2
+    assert high["disturbance_estimate"]["delay_steps"]["settled_s"] < 0.5
+
+
+def test_a_switch_continues_from_the_winning_pairings_estimate():
+    """navigation-circle, 2 untold steps, d̂ = 0 until identified: its wheels swing from −8 to +10 N·m in the
+    first 0.15 s, and the wrong pairing's residuals carry those torque changes (ŵ on v reached 66 N). At the
+    switch the estimate continues from the filter of the identified pairing, which saw the same intervals
+    with the right torques: a few N on v instead of the −47 N the old pairing had then."""
+    run = run_scenario(_with_identification("navigation-circle"), delay_steps=2, plots=False, duration=6.0)
+    log = run.simulation.log
+    d_hat, w = log.extra["delay_steps"], log.extra["disturbance"]
+    k = int(np.flatnonzero(d_hat == 2)[0])  # the first step planned with d̂ = 2
+    assert np.all(d_hat[k:] == 2)
+    assert abs(w[k, 0]) < 5.0, w[k]
+    assert run.summary.to_dict()["status"] == "ok", run.summary.to_dict()["message"]
 
 
 @pytest.mark.parametrize(
@@ -67,6 +105,8 @@ def test_identification_without_latency_changes_nothing():
         ("max_delay_steps = 51", "max_delay_steps: must be ≤ 50"),
         ("delay_filter_s = -1", "delay_filter_s"),
         ('identify_delay = "yes"', "identify_delay"),
+        ("initial_delay_steps = 4", "initial_delay_steps: must be ≤ max_delay_steps"),
+        ("initial_delay_steps = -1", "initial_delay_steps"),
     ],
 )
 def test_bad_identification_settings_are_one_line_errors(tmp_path, line, says):

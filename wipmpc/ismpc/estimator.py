@@ -120,6 +120,16 @@ class EstimatorConfig:
             71 runs at 0, 27 of 63 at 1 (34 stayed at 0: arm tasks, whose torques change slowly) and
             62 of 66 at 2; the full mix (latency told, its delay-0 runs identify) stayed at 95.
         max_delay_steps: The largest latency identified [control steps].
+        initial_delay_steps: The latency assumed until one is identified [control steps] (≤
+            ``max_delay_steps``). One assumed too small can make the robot fall before the evidence
+            is in: with 2 untold steps and d̂ = 0 at the start, navigation-setpoint and
+            navigation-circle (whose wheels swing from −8 to +10 N·m in their first 0.15 s) fell on
+            MuJoCo at 0.36 and 0.5-2.6 s, the pitch past 0.4 rad when 2 steps were identified at
+            0.18 s; from 3 they track (0.1, 0.6 mm). One assumed too large costs tracking while it
+            lasts: from 3, the unknown-latency campaign went from 149 successes to 138 (a kick of the
+            idle arms in the first 0.18 s put 9 navigation-sine runs past an elbow limit), hence 0 by
+            default (docs/ROBUSTNESS.md). Above 0 it is a hedge: any better-scoring candidate replaces
+            it (:mod:`wipmpc.ismpc.latency_id`).
         delay_filter_s: Time constant of the identification's scores [s].
         friction: Whether to estimate corrections of the joints' damping and Coulomb friction too;
             None: exactly when the joint map does not model the URDF's (``model_joint_friction = false``).
@@ -204,6 +214,7 @@ class EstimatorConfig:
     identify_delay: bool = True
     max_delay_steps: int = 3
     delay_filter_s: float = 0.5
+    initial_delay_steps: int = 0
     friction: bool | None = None
     friction_process_noise: float = 1e-6
     friction_initial_covariance: float = 0.25
@@ -316,7 +327,11 @@ class DisturbanceEstimator:
         self.arm_chains = arm_chains(robot)
         identify = config.identify_delay and config.delay_steps == 0 and not config.observer
         identify = identify and self.adaptation is None
-        self.delay_identifier = DelayIdentifier(config.max_delay_steps, config.delay_filter_s) if identify else None
+        self.delay_identifier = (
+            DelayIdentifier(config.max_delay_steps, config.delay_filter_s, config.initial_delay_steps)
+            if identify
+            else None
+        )
         self.observer: StateObserver | None = None
         if config.observer:
             if self.adaptation is not None:
@@ -347,6 +362,10 @@ class DisturbanceEstimator:
         self._torques: collections.deque = collections.deque(maxlen=kept + 1)
         if self.delay_identifier is not None:
             self.delay_identifier.reset()
+        self._paired = self.delay  # the pairing ŵ was last updated with (identify_delay)
+        n_candidates = self.config.max_delay_steps + 1
+        self._candidate_w = np.zeros((n_candidates, self.robot.nv))  # ŵ of each candidate pairing (identify_delay)
+        self._candidate_P = np.tile(self.P0, (n_candidates, 1))
         # a gap of lost measurements: (the last measured state before it, [(torque, Δt) of its intervals])
         self._gap: tuple[RobotState | None, list[tuple[np.ndarray, float]]] | None = None
         self.nu_filtered: np.ndarray | None = None  # ν̂ of the observer at the last measurement
@@ -414,7 +433,6 @@ class DisturbanceEstimator:
         dt = float(t) - float(previous_plan.t)
         if not dt > 0.0:
             return self.w
-        d = self.delay
         tau = self._applied(previous_plan)  # applied, whatever was measured; None: not known yet
         intervals = 1
         if getattr(previous_plan, "predicted_state", False):  # after a dropout: x_{k−1} was the controller's own
@@ -438,10 +456,15 @@ class DisturbanceEstimator:
             if identifier is not None and intervals == 1 and len(self._torques) == self._torques.maxlen:
                 base = y + self.E @ tau  # the residual without its torque: scored with every candidate
                 newest_first = list(reversed(self._torques))
-                d_new = identifier.update(base, newest_first, self.E, self.residual_noise(), dt)
-                if d_new != d:
-                    tau = newest_first[d_new]
-                    y = base - self.E @ tau
+                R = self.residual_noise()
+                d_new = identifier.update(base, newest_first, self.E, R, dt)
+                # until the initial guess is replaced, ŵ is the best-scoring pairing's (d̂ keeps its hysteresis)
+                paired = d_new if identifier.confirmed else identifier.best
+                if paired != self._paired:
+                    self._adopt_candidate(paired)
+                    self._paired = paired
+                y = base - self.E @ newest_first[paired]
+                self._update_candidates(base, newest_first, R)
         else:  # the same residual through the regressor (2''): θ̂ from it, and ŵ from what θ̂ leaves
             self._M_mean, self._dt_last = 0.5 * (self._terms(q0, nu0)[0] + self._terms(q1, nu1)[0]), dt  # for R
             Y_pi, columns = self.adaptation.residual_and_columns(q0, nu0, q1, nu1, dt)
@@ -474,6 +497,33 @@ class DisturbanceEstimator:
             self.theta[: self.robot.nv] = self.w
         self.updates += 1
         return self.w
+
+    def _update_candidates(self, base: np.ndarray, newest_first: list[np.ndarray], R: np.ndarray) -> None:
+        """Advances the residual filter of every candidate pairing j by its residual y_j = base − E τ_{k−1−j}."""
+        for j, tau_j in enumerate(newest_first):
+            w, P = kalman_random_walk(self._candidate_w[j], self._candidate_P[j], base - self.E @ tau_j, self.Q, R)
+            self._candidate_w[j], self._candidate_P[j] = np.clip(w, -self.w_max, self.w_max), P
+
+    def _adopt_candidate(self, d: int) -> None:
+        """ŵ and P as the filter of pairing d has them: the identified latency's estimate, not the old pairing's.
+
+        An untold latency pairs each interval with the wrong torque until it is identified, and the
+        residuals then carry the torque changes E (τ_{k−1−d} − τ_{k−1}): on navigation-circle, whose
+        wheels swing from −8 to +10 N·m in its first 0.15 s, ŵ on v reached 66 N and −47 N before 2
+        untold steps were identified at 0.18 s, and the phantom force then decayed over the
+        filter's 0.2 s while the robot fell on MuJoCo (0.5-1.3 s). Each candidate pairing keeps its
+        own residual filter from the identification's first interval on; at a switch the estimate
+        continues from the winner's. With the friction estimated too, w's block of θ̂ takes the
+        candidate's ŵ (w's cross-covariances with the friction corrections are dropped): the
+        corrections stay where they are, near their start in the first second where switches happen.
+        """
+        self.w, self.P = self._candidate_w[d].copy(), self._candidate_P[d].copy()
+        if self.estimates_friction:
+            nv = self.robot.nv
+            self.theta[:nv] = self.w
+            self.P_theta[:nv, :] = 0.0
+            self.P_theta[:, :nv] = 0.0
+            self.P_theta[np.arange(nv), np.arange(nv)] = self.P
 
     def skip(self, t: float, previous_plan: Any | None) -> None:
         """A step without a measurement (a sensor dropout, :mod:`wipmpc.ismpc.measurement`).

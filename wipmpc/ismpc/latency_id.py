@@ -19,6 +19,15 @@ intervals (after ``DELAY_MIN_INTERVALS``), and past the first ``DELAY_SETTLED_S`
 ``DELAY_OUTLIER`` times the current mean (its innovation shrunk alike in the means), so that a
 push, to which the torques respond, does not pick an older torque.
 
+Until a candidate wins, d̂ is ``initial`` (0 by default). A latency assumed too small can make the
+robot fall before the evidence is in: navigation-setpoint, whose wheels start near their limit,
+fell at 0.38 s with 2 untold steps from d̂ = 0, and from ``initial = 3`` it identifies 2 at 0.18 s
+and reaches its set-point. One assumed too large costs tracking while it lasts, and on the
+unknown-latency campaign starting from 3 lost more runs than it won (docs/ROBUSTNESS.md), hence
+the default. The estimator keeps one residual filter per candidate pairing
+(:class:`~wipmpc.ismpc.estimator.DisturbanceEstimator`), so that at a switch ŵ continues from the
+winner's estimate rather than from the one the wrong torques drove.
+
 The score does not separate the controller's response to the noise from a latency: with sensor
 noise the candidates' scores differ by ~10 % once the robot tracks, against 1.5-50 × (most
 wrong candidates) over its first 0.4 s, when the torques move the most (helix runs of the
@@ -62,16 +71,25 @@ class DelayIdentifier:
     Args:
         max_steps: d_max [control steps].
         filter_s: Time constant of the candidates' means and of their scores [s].
+        initial: d̂ until a candidate wins [control steps]. Above 0 it is a hedge without evidence: until
+            the first switch (or the end of the start, ``DELAY_SETTLED_S``) any candidate whose score
+            stays below its own for ``DELAY_DWELL`` intervals replaces it, and the estimator pairs its
+            residual with the best-scoring candidate meanwhile.
     """
 
-    def __init__(self, max_steps: int, filter_s: float) -> None:
+    def __init__(self, max_steps: int, filter_s: float, initial: int = 0) -> None:
         self.max_steps = int(max_steps)
         self.filter_s = float(filter_s)
+        self.initial = int(initial)
+        if not 0 <= self.initial <= self.max_steps:
+            raise ValueError(f"initial latency {self.initial} is outside 0..{self.max_steps}")
         self.reset()
 
     def reset(self) -> None:
-        """d̂ = 0 and the scores forgotten."""
-        self.delay = 0
+        """d̂ = the initial latency and the scores forgotten."""
+        self.delay = self.initial
+        self.confirmed = self.initial == 0  # a hedge above 0 holds until a candidate replaces it (or the start ends)
+        self.best = self.initial  # the candidate of the lowest score at the last interval
         self.intervals = 0
         self._mean: np.ndarray | None = None  # ȳ_j, shape (d_max + 1, nv)
         self.scores = np.zeros(self.max_steps + 1)
@@ -105,11 +123,15 @@ class DelayIdentifier:
         self.scores += beta * (s - self.scores)
         self.intervals += 1
         best = int(np.argmin(self.scores))
+        self.best = best
         settled = self.intervals * dt > DELAY_SETTLED_S  # past the start: stronger evidence to switch
+        self.confirmed = self.confirmed or settled
         ratio, dwell = (DELAY_SETTLED_RATIO, DELAY_SETTLED_DWELL) if settled else (DELAY_SWITCH_RATIO, DELAY_DWELL)
+        if not self.confirmed:  # the initial guess has no evidence for it: any better candidate replaces it
+            ratio = 1.0
         better = best != self.delay and self.scores[best] < ratio * self.scores[self.delay]
         self._dwell = self._dwell + 1 if better and best == self._candidate else int(better)
         self._candidate = best if better else None
         if self.intervals >= DELAY_MIN_INTERVALS and self._dwell >= dwell:
-            self.delay, self._dwell, self._candidate = best, 0, None
+            self.delay, self._dwell, self._candidate, self.confirmed = best, 0, None, True
         return self.delay

@@ -13,6 +13,7 @@ Every key is optional::
     identify_delay = true         # identify an untold latency from the residuals (wipmpc.ismpc.latency_id)
     max_delay_steps = 3           # the largest latency identified [control steps] (1..50)
     delay_filter_s = 0.5          # time constant of the identification's scores [s] (> 0)
+    initial_delay_steps = 0       # the latency assumed until one is identified (≤ max_delay_steps)
     friction = true               # also estimate joint damping/friction [default: iff model_joint_friction = false]
     observer = false              # filter ν with the model, a Kalman filter on (ν, w) (wipmpc.ismpc.observer)
     observer_process_noise = 1e-6 # its process noise on ν [(m/s)², (rad/s)²] per step (≥ 0; a number or one per ν)
@@ -80,6 +81,10 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
     delay_filter = tab.number("delay_filter_s", default.delay_filter_s, positive=True)
     if max_delay > 50:
         raise tab.error("max_delay_steps", f"must be ≤ 50 control steps, got {max_delay}")
+    initial_delay = tab.number("initial_delay_steps", default.initial_delay_steps, integer=True, nonnegative=True)
+    if initial_delay > max_delay:
+        bound = f"must be ≤ max_delay_steps ({int(max_delay)})"
+        raise tab.error("initial_delay_steps", f"{bound}, got {int(initial_delay)}")
     friction = tab.boolean("friction") if tab.has("friction") else None
     observer = tab.boolean("observer", default.observer)
     for key in OBSERVER_KEYS:
@@ -104,6 +109,7 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
         identify_delay=identify,
         max_delay_steps=int(max_delay),
         delay_filter_s=delay_filter,
+        initial_delay_steps=int(initial_delay),
         friction=friction,
         adaptation=adaptation,
         observer=observer,
