@@ -281,6 +281,7 @@ class CondensedQPBuilder:
         """
         G = self._G
         T = scipy.sparse.csr_matrix((G.data[:nnz], G.indices[:nnz], G.indptr[: n + 1]), shape=(n, n))
+        T.data = G.data[:nnz]  # the view itself: scipy copies a view of less than half its base
         self._G_T = T if np.shares_memory(T.data, G.data) else None  # else G @ x (a copy would go stale)
         self._G_C = None if G.shape[0] == 2 * n else G[2 * n :]
 

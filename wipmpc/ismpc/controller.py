@@ -310,19 +310,19 @@ class ISMPC:
         memory = {} if self._previous is None else self._previous.memory
         self._trust.load(memory.get("trust_region"))
         self._shaper.load(memory.get("shaped_reference"))
-        lost = not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.nu)))
+        lost = not (np.isfinite(state.q).all() and np.isfinite(state.nu).all())
         failures = self._qp_failures
         with np.errstate(over="ignore", invalid="ignore"):
             plan = self._plan(t, state)
         if lost:  # a lost measurement (not bridged) is no QP failure
             self._qp_failures = failures
-        if not np.all(np.isfinite(plan.tau_commanded)):
+        if not np.isfinite(plan.tau_commanded).all():
             self._qp_failures += int(plan.qp_ok and not lost)
             zero = np.zeros(self.robot.n_u)
             status = "no measurement" if lost else "non-finite"
             plan = dataclasses.replace(plan, tau=zero, tau_commanded=zero, qp_ok=False, qp_status=status)
         pred = plan.prediction
-        if not (np.all(np.isfinite(pred.q)) and np.all(np.isfinite(pred.nu))):
+        if not (np.isfinite(pred.q).all() and np.isfinite(pred.nu).all()):
             self._previous = None
         if self.latency is not None:
             self.latency.record(plan.tau)
@@ -469,7 +469,7 @@ class ISMPC:
         robot = self.robot
         c0, t0, t1, t2, t3 = clocks
         tau_cmd = model.Psi_inv[0] @ U[0] - model.Psi_inv_alpha[0]  # eq. (17): aux sample 0 is x^k
-        tau = np.clip(tau_cmd, -robot.tau_limit, robot.tau_limit)
+        tau = np.minimum(np.maximum(tau_cmd, -robot.tau_limit), robot.tau_limit)  # saturated at ±τ_M
         prediction = rollout(q, nu, U, model, self.config.delta_p)
         self._previous = prediction
         self._trust.update(U, aux.u if result.ok else None)

@@ -109,7 +109,6 @@ class CondensedCost:
         # the heading terms' stage indices (:meth:`_add_heading_terms`), fixed by N and n_u
         r = np.arange(N)
         self._c_steps = (r + 1) * cfg.delta_p  # i δ, i = r + 1
-        self._w_cols = 1 + n_u * r  # the ω̇ entries of U
         # Ê[j, r] = δ² (r + ½ − j) for j ≤ r: θ^{k+r+1}'s weight of ω̇^{k+j}; L[l, r] = 1 for l ≤ r
         dt = cfg.delta_p
         upper = r[:, None] <= r[None, :]
@@ -159,12 +158,12 @@ class CondensedCost:
         b = r_dot_r - J_lin @ nu_lin0 - J[:, :, 2] * v_phi_bar[:, None]
         WJ = J_lin * W[None, :, None]
         P = np.matmul(J_lin.transpose(0, 2, 1), WJ)  # J_rᵀ W_r J_r, (N, n_u, n_u)
-        S = np.cumsum(P[::-1], axis=0)  # S_j = Σ_{r ≥ j} P_r at row N − 1 − j
+        S = np.add.accumulate(P[::-1], axis=0)  # S_j = Σ_{r ≥ j} P_r at row N − 1 − j
         S *= cfg.delta_p * cfg.delta_p  # before the gather: N n_u² products instead of (N n_u)²
         H = np.take(S, self._gather)
         H += self.H_const
         y = np.einsum("rmk,rm->rk", WJ, b)  # J_rᵀ W_r b_r
-        g_r = -cfg.delta_p * np.cumsum(y[::-1], axis=0)[::-1].reshape(-1)
+        g_r = -cfg.delta_p * np.add.accumulate(y[::-1], axis=0)[::-1].reshape(-1)
         q_pref = cfg.q_a_preferred if q_a_preferred is None else q_a_preferred
         g = g_r + self._K_q @ (q_a0 - q_pref) + self._K_v @ v_a0
         if heading_lin is not None:
@@ -201,10 +200,9 @@ class CondensedCost:
         V *= self._V_mask  # V / δ
         strip = E_hat @ V  # Ê V / δ: rows ω̇^{k+j}, columns (l, a)
         strip *= self.cfg.delta_p
-        w = self._w_cols
-        H[w] += strip
+        H[1::n_u] += strip  # the rows of ω̇^{k+j} (a view)
         H4 = H.reshape(N, n_u, N, n_u)  # a view (H is the fresh C-contiguous array of update)
         H4[:, :, :, 1] += strip.reshape(N, N, n_u).transpose(1, 2, 0)  # H[:, w] += stripᵀ
         H4[:, 1, :, 1] += (E_hat * s_r) @ E_hat.T
         g += (self._L_dt @ (c[:, None] * v0)).reshape(-1)
-        g[w] -= E_hat @ z
+        g[1::n_u] -= E_hat @ z

@@ -65,7 +65,7 @@ import pinocchio as pin
 import scipy.linalg
 import scipy.optimize
 
-from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix
+from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix, upper_triangle_gather
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.adaptation import AdaptationConfig, InertialAdaptation, make_adaptation
 from wipmpc.ismpc.latency_id import DelayIdentifier
@@ -296,6 +296,7 @@ class DisturbanceEstimator:
         friction = robot.friction
         self._friction = friction if friction is not None and friction.modeled and not friction.is_zero else None
         self._data = robot.model.createData()
+        self._sym = upper_triangle_gather(robot.model.nv)
         # the actuated joints (wheels, q_a): their Pinocchio velocity rows G_j of G_pin
         self._joints = np.array([int(np.flatnonzero(robot.B_pin[:, k])[0]) for k in range(robot.n_u)])
         self._G_j = robot.G_pin[self._joints]
@@ -340,7 +341,7 @@ class DisturbanceEstimator:
         self.theta = np.zeros(self._Q_theta.size)  # (w, Δb, Δτ_c) when friction is estimated
         self.P_theta = self._P0_theta.copy()
         self.updates = 0
-        self._cache: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._cache: tuple[bytes, np.ndarray, np.ndarray] | None = None  # (bits of (q, ν), M, c)
         kept = self.config.max_delay_steps if self.delay_identifier is not None else self.config.delay_steps
         self._torques: collections.deque = collections.deque(maxlen=kept + 1)
         if self.delay_identifier is not None:
@@ -359,16 +360,16 @@ class DisturbanceEstimator:
 
     def _terms(self, q: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(M, c) of eq. (2) at (q, ν), c with the modelled friction; reused for the same state."""
-        if self._cache is not None and np.array_equal(self._cache[0], q) and np.array_equal(self._cache[1], nu):
-            return self._cache[2], self._cache[3]
+        key = np.asarray(q, dtype=float).tobytes() + np.asarray(nu, dtype=float).tobytes()  # same bits, same (M, c)
+        if self._cache is not None and self._cache[0] == key:
+            return self._cache[1], self._cache[2]
         robot = self.robot
         q_pin = robot.pin_configuration(q)
-        M_pin = pin.crba(robot.model, self._data, q_pin)
-        M_pin = np.triu(M_pin) + np.triu(M_pin, 1).T
+        M_pin = pin.crba(robot.model, self._data, q_pin).take(self._sym)  # M_pin from its upper triangle
         M = robot.G_pin.T @ M_pin @ robot.G_pin
         c = robot.G_pin.T @ pin.nonLinearEffects(robot.model, self._data, q_pin, robot.G_pin @ nu)
         c = c + friction_in_reduced(self._friction, robot.G_pin, nu)
-        self._cache = (q.copy(), nu.copy(), M, c)
+        self._cache = (key, M, c)
         return M, c
 
     def residual(self, q0: np.ndarray, nu0: np.ndarray, tau: np.ndarray, q1: np.ndarray, nu1: np.ndarray, dt: float):
@@ -427,16 +428,18 @@ class DisturbanceEstimator:
             dt = sum(h for _, h in gap[1])
             tau = np.sum([h * tau_j for tau_j, h in gap[1]], axis=0) / dt
             intervals = len(gap[1])
-        finite = np.all(np.isfinite(q1)) and np.all(np.isfinite(nu1)) and np.all(np.isfinite(q0))
-        if not (finite and np.all(np.isfinite(nu0))) or tau is None:
+        finite = np.isfinite(q1).all() and np.isfinite(nu1).all() and np.isfinite(q0).all()
+        if not (finite and np.isfinite(nu0).all()) or tau is None:
             return self.w
+        noise = None  # R of this interval's residual, once it is known (the filter's below)
         if self.adaptation is None:
             y = self.residual(q0, nu0, tau, q1, nu1, dt)
             identifier = self.delay_identifier
             if identifier is not None and intervals == 1 and len(self._torques) == self._torques.maxlen:
                 base = y + self.E @ tau  # the residual without its torque: scored with every candidate
                 newest_first = list(reversed(self._torques))
-                d_new = identifier.update(base, newest_first, self.E, self.residual_noise(), dt)
+                noise = self.residual_noise()
+                d_new = identifier.update(base, newest_first, self.E, noise, dt)
                 if d_new != d:
                     tau = newest_first[d_new]
                     y = base - self.E @ tau
@@ -452,7 +455,7 @@ class DisturbanceEstimator:
                 return self.w
             self.adaptation.update(y, columns, dt)
             y = y + columns @ self.adaptation.xi  # the residual of the adapted model
-        if not np.all(np.isfinite(y)):
+        if not np.isfinite(y).all():
             return self.w
         # over a gap of n intervals the mean residual y counts for each of them: n updates with it,
         # each with one interval's R; that keeps the weights of the velocity noise telescoping
@@ -461,11 +464,11 @@ class DisturbanceEstimator:
             if self.estimates_friction:
                 gain = self._update_with_friction(y, 0.5 * (nu0 + nu1))
             else:
-                R = self.residual_noise()
+                R = self.residual_noise() if noise is None else noise  # one interval: the same R
                 P_prior = self.P + self.Q
                 gain = P_prior / (P_prior + R)
                 self.w, self.P = kalman_random_walk(self.w, self.P, y, self.Q, R)
-        self.w = np.clip(self.w, -self.w_max, self.w_max)
+        self.w = np.minimum(np.maximum(self.w, -self.w_max), self.w_max)  # np.clip's numbers
         if self.config.posture_extrapolation:
             self._filter_gravity(0.5 * (self.gravity(q0) + self.gravity(q1)), gain, dt)
         if self.estimates_friction:

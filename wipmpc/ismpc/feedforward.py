@@ -75,4 +75,4 @@ def add_reference_inputs(g: np.ndarray, u_ref: np.ndarray | None, W_u: np.ndarra
     """
     if u_ref is None:
         return
-    g -= np.tile(W_u, u_ref.shape[0]) * u_ref.reshape(-1)
+    g -= (u_ref * W_u).reshape(-1)  # W_u on each stage's row

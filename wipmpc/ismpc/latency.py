@@ -56,7 +56,7 @@ def integrate_held(
     for tau, duration in held:
         substeps = max(SUBSTEPS, math.ceil(duration / dt - 1e-9))
         q, nu = dynamics.rk4(q, nu, tau, duration, substeps, force, friction)
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(nu))):
+    if not (np.isfinite(q).all() and np.isfinite(nu).all()):
         return None
     return q, nu
 
@@ -99,7 +99,7 @@ class LatencyCompensation:
         q = np.asarray(measured.q, dtype=float)
         nu = np.asarray(measured.nu, dtype=float)
         torques = list(self._torques)[max(0, len(self._torques) - self.active) :] if self.active > 0 else []
-        if not torques or not (np.all(np.isfinite(q)) and np.all(np.isfinite(nu))):
+        if not torques or not (np.isfinite(q).all() and np.isfinite(nu).all()):
             return RobotState(q=q, nu=nu)
         x = integrate_held(self.dynamics, q, nu, ((tau, self.dt) for tau in torques), self.dt, w, friction)
         return RobotState(q=q, nu=nu) if x is None else RobotState(q=x[0], nu=x[1])

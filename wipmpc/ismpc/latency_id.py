@@ -89,14 +89,14 @@ class DelayIdentifier:
             dt: The interval [s].
         """
         Y = base[None, :] - np.array(torques[: self.max_steps + 1]) @ E.T  # y_j, one row per candidate
-        if not np.all(np.isfinite(Y)):
+        if not np.isfinite(Y).all():
             return self.delay
         beta = dt / (self.filter_s + dt)
         beta_m = dt / (DELAY_MEAN_S + dt)
         if self._mean is None:
             self._mean = Y.copy()
         e = Y - self._mean
-        s = np.sum(e * e / R[None, :], axis=1)
+        s = (e * e / R[None, :]).sum(axis=1)
         if self.intervals >= DELAY_MIN_INTERVALS:  # a burst (a push, an impact) is capped alike for all
             cap = DELAY_OUTLIER * max(float(self.scores[self.delay]), 1e-12)
             e = e * np.sqrt(np.minimum(1.0, cap / np.maximum(s, 1e-300)))[:, None]  # in the means too
@@ -104,7 +104,7 @@ class DelayIdentifier:
         self._mean += beta_m * e
         self.scores += beta * (s - self.scores)
         self.intervals += 1
-        best = int(np.argmin(self.scores))
+        best = int(self.scores.argmin())
         settled = self.intervals * dt > DELAY_SETTLED_S  # past the start: stronger evidence to switch
         ratio, dwell = (DELAY_SETTLED_RATIO, DELAY_SETTLED_DWELL) if settled else (DELAY_SWITCH_RATIO, DELAY_DWELL)
         better = best != self.delay and self.scores[best] < ratio * self.scores[self.delay]

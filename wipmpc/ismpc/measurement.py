@@ -96,7 +96,7 @@ class DropoutBridge:
 
         None also for a finite state (which resets the count of consecutive dropouts).
         """
-        if np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.nu)):
+        if np.isfinite(state.q).all() and np.isfinite(state.nu).all():
             self.consecutive = 0
             return None
         if self._dynamics is None or last_plan is None or self.consecutive >= self.max_steps:
@@ -104,7 +104,7 @@ class DropoutBridge:
         q0, nu0 = last_plan.prediction.q[0], last_plan.prediction.nu[0]
         tau = np.asarray(last_plan.tau, dtype=float)
         duration = t - float(last_plan.t)
-        if not (duration > 0.0 and np.all(np.isfinite(q0)) and np.all(np.isfinite(nu0)) and np.all(np.isfinite(tau))):
+        if not (duration > 0.0 and np.isfinite(q0).all() and np.isfinite(nu0).all() and np.isfinite(tau).all()):
             return None
         q0, nu0 = np.array(q0, dtype=float), np.array(nu0, dtype=float)
         x = integrate_held(self._dynamics, q0, nu0, [(tau, duration)], self.dt, w, friction)

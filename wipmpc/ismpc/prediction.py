@@ -262,7 +262,7 @@ def rollout(q0: np.ndarray, nu0: np.ndarray, U: np.ndarray, model: HorizonModel,
     q[0], nu[0] = q0, nu0
     dU = dt * U
     # (v, ω, v_a) += δ u: one cumulative sum over the columns of U (u = (v̇, ω̇, v̇_a))
-    cum = np.cumsum(dU, axis=0)
+    cum = np.add.accumulate(dU, axis=0)
     nu[1:, :2] = nu0[:2] + cum[:, :2]
     nu[1:, 3:] = nu0[3:] + cum[:, 2:]
     # (θ, q_a) += δ (ω, v_a) + δ²/2 (ω̇, u_a): the entries 1, 3, 4, .. of ν and 1, 2, .. of u
@@ -271,7 +271,7 @@ def rollout(q0: np.ndarray, nu0: np.ndarray, U: np.ndarray, model: HorizonModel,
     inc[:, 1:] = nu[:-1, 3:]
     inc *= dt
     inc += 0.5 * dt * dU[:, 1:]
-    cum = np.cumsum(inc, axis=0)
+    cum = np.add.accumulate(inc, axis=0)
     q[1:, 2] = q0[2] + cum[:, 0]
     q[1:, 4:] = q0[4:] + cum[:, 1:]
     # (x, y): midpoint rule on eq. (1)
@@ -281,7 +281,7 @@ def rollout(q0: np.ndarray, nu0: np.ndarray, U: np.ndarray, model: HorizonModel,
     steps = np.empty((N, 2))
     np.multiply(ds, np.cos(th_mid), out=steps[:, 0])
     np.multiply(ds, np.sin(th_mid), out=steps[:, 1])
-    q[1:, :2] = q0[:2] + np.cumsum(steps, axis=0)
+    q[1:, :2] = q0[:2] + np.add.accumulate(steps, axis=0)
     # pitch, eq. (9) discretized: η_{i+1} = Φ_i η_i + Γ_i (B_i u_i + f̄_i [+ C̄_i (z_m,i − z̄_m,i)])
     force = np.einsum("kij,kj->ki", model.B, U) + model.f_bar
     if model.C is not None:

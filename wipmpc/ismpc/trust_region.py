@@ -40,10 +40,10 @@ def add_trust_region(H: np.ndarray, g: np.ndarray, u_bar: np.ndarray | None, W_u
     """
     if rho <= 0 or u_bar is None:
         return
-    w = rho * np.tile(W_u, u_bar.shape[0])
-    idx = np.arange(w.size)
-    H[idx, idx] += w
-    g -= w * np.asarray(u_bar, dtype=float).reshape(-1)
+    w = rho * np.asarray(W_u, dtype=float)  # ρ W_u, the same on every stage
+    diagonal = np.einsum("ii->i", H).reshape(-1, w.size)  # a view of H's diagonal, one row per stage
+    diagonal += w
+    g -= (np.asarray(u_bar, dtype=float).reshape(-1, w.size) * w).reshape(-1)
 
 
 class TrustRegion:
