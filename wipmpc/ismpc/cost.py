@@ -196,7 +196,7 @@ class CondensedCost:
         v0 = np.einsum("rmk,rm->rk", J_lin, Wj)  # J_rᵀ W j_r, (N, n_u)
         s_r = np.einsum("rm,rm->r", j_th, Wj)  # j_rᵀ W j_r
         z = np.einsum("rm,rm->r", Wj, b) - s_r * c  # j_rᵀ W b'_r
-        V = v0[:, self._V_cols]
+        V = v0.take(self._V_cols, axis=1)
         V *= self._V_mask  # V / δ
         strip = E_hat @ V  # Ê V / δ: rows ω̇^{k+j}, columns (l, a)
         strip *= self.cfg.delta_p

@@ -147,9 +147,9 @@ def _resampled(q: np.ndarray, nu: np.ndarray, previous: Trajectory, shift: float
     aux_q = np.empty_like(previous.q)
     aux_nu = np.empty_like(previous.nu)
     aux_q[0], aux_nu[0] = q, nu
-    aux_q[1:] = rest * previous.q[lo] + frac * previous.q[hi]
-    aux_nu[1:] = rest * previous.nu[lo] + frac * previous.nu[hi]
-    return Trajectory(q=aux_q, nu=aux_nu, u=previous.u[held])
+    aux_q[1:] = rest * previous.q.take(lo, axis=0) + frac * previous.q.take(hi, axis=0)
+    aux_nu[1:] = rest * previous.nu.take(lo, axis=0) + frac * previous.nu.take(hi, axis=0)
+    return Trajectory(q=aux_q, nu=aux_nu, u=previous.u.take(held, axis=0))
 
 
 @functools.lru_cache(maxsize=16)

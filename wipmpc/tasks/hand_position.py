@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from wipmpc.dynamics.feedback_linearization import pin_configurations
 from wipmpc.robot.description import Robot
 from wipmpc.tasks.task import (
     Task,
@@ -68,23 +69,19 @@ class HandPositionTask(Task):
 
     def values_and_jacobians(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """h and J at a stack of configurations: one kinematics pass each, the products batched."""
-        from wipmpc.dynamics.feedback_linearization import pin_configurations
-
         model, data, fid = self.robot.model, self.data, self.frame_id
         q_pin = pin_configurations(self.robot, q)
         K = q.shape[0]
         h = np.empty((K, 3))
         J6 = np.empty((K, 6, model.nv))
-        jacobian, frame, world = pin.computeFrameJacobian, data.oMf, pin.LOCAL_WORLD_ALIGNED
+        jacobian, placement, world = pin.computeFrameJacobian, pin.updateFramePlacement, pin.LOCAL_WORLD_ALIGNED
         for k, q_k in enumerate(q_pin):
             J6[k] = jacobian(model, data, q_k, fid, world)
-            h[k] = frame[fid].translation
+            h[k] = placement(model, data, fid).translation  # oMf again: the same numbers, faster than data.oMf[fid]
         return h, J6[:, :3] @ self.robot.G_pin
 
     def values(self, q: np.ndarray) -> np.ndarray:
         """h at a stack of configurations: the frame placements only (the same numbers as with J)."""
-        from wipmpc.dynamics.feedback_linearization import pin_configurations
-
         model, data, fid = self.robot.model, self.data, self.frame_id
         h = np.empty((q.shape[0], 3))
         kinematics, placement = pin.forwardKinematics, pin.updateFramePlacement

@@ -63,10 +63,13 @@ class NavigationTask(Task):
     def values_and_jacobians(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """h and J at a stack of configurations, as array operations."""
         c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
-        h = np.stack([q[:, 0] + self.d * c, q[:, 1] + self.d * s], axis=1)
+        dc, ds = self.d * c, self.d * s
+        h = np.empty((q.shape[0], 2))
+        np.add(q[:, 0], dc, out=h[:, 0])
+        np.add(q[:, 1], ds, out=h[:, 1])
         J = np.zeros((q.shape[0], 2, q.shape[1] - 1))
-        J[:, 0, 0], J[:, 0, 1] = c, -self.d * s
-        J[:, 1, 0], J[:, 1, 1] = s, self.d * c
+        J[:, 0, 0], J[:, 0, 1] = c, -ds  # −d sin θ
+        J[:, 1, 0], J[:, 1, 1] = s, dc
         return h, J
 
     def heading_derivative(self, q: np.ndarray, nu: np.ndarray, J: np.ndarray) -> np.ndarray:
