@@ -48,7 +48,10 @@ def base_velocities(J_b: np.ndarray, r_d_dot: np.ndarray) -> np.ndarray:
     a, b, c, d = J_b[:, 0, 0], J_b[:, 0, 1], J_b[:, 1, 0], J_b[:, 1, 1]
     x, y = r_d_dot[:, 0], r_d_dot[:, 1]
     det = a * d - b * c  # the navigation task: d (the displacement of P)
-    return np.stack([(d * x - b * y) / det, (a * y - c * x) / det], axis=1)
+    nu_b = np.empty((J_b.shape[0], 2))
+    np.divide(d * x - b * y, det, out=nu_b[:, 0])
+    np.divide(a * y - c * x, det, out=nu_b[:, 1])
+    return nu_b
 
 
 def reference_inputs(J_b: np.ndarray, r_d_dot: np.ndarray, dt: float, n_u: int) -> np.ndarray:

@@ -118,12 +118,12 @@ def stability_row(
     N = model.B.shape[0]
     phi = model.Phi.reshape(N, 4).tolist()
     p0, p1 = float(tail.w[0]), float(tail.w[1])
-    p_next: list[tuple[float, float]] = [(0.0, 0.0)] * N  # p_{i+1}: the row that multiplies η^{k+i+1}
+    p_next = [0.0] * (2 * N)  # p_{i+1}, the row that multiplies η^{k+i+1}, at entries 2i, 2i + 1
     for i in range(N - 1, -1, -1):
-        p_next[i] = (p0, p1)
+        p_next[2 * i], p_next[2 * i + 1] = p0, p1
         a00, a01, a10, a11 = phi[i]
         p0, p1 = p0 * a00 + p1 * a10, p0 * a01 + p1 * a11
-    P = np.array(p_next)
+    P = np.array(p_next).reshape(N, 2)
     pG = np.einsum("ki,kij->kj", P, model.Gamma)
     row = np.einsum("kj,kju->ku", pG, model.B)
     const = float(np.einsum("kj,kj->", pG, model.f_bar)) + p0 * float(eta0[0]) + p1 * float(eta0[1])
