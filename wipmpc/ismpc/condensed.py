@@ -277,11 +277,14 @@ class CondensedQPBuilder:
     def _split_rows(self, n: int, nnz: int) -> None:
         """G = [T; −T; C] as its two distinct blocks, for G x = (T x, −T x, C x) (:meth:`_G_times`).
 
-        T shares G's data (the builder writes them in place), so it is always this step's.
+        T is used only if it shares G's data (the builder writes them in place), so that it is
+        always this step's. scipy copies a slice of less than half its base's data (its prune
+        step), so here it does not, and the check reads G whole (G @ x): measured in closed loop
+        that is 4-8 µs faster on navigation-sine than T x and C x as two scipy products, and the
+        same on helix, so T is left as scipy makes it.
         """
         G = self._G
         T = scipy.sparse.csr_matrix((G.data[:nnz], G.indices[:nnz], G.indptr[: n + 1]), shape=(n, n))
-        T.data = G.data[:nnz]  # the view itself: scipy copies a view of less than half its base
         self._G_T = T if np.shares_memory(T.data, G.data) else None  # else G @ x (a copy would go stale)
         self._G_C = None if G.shape[0] == 2 * n else G[2 * n :]
 
