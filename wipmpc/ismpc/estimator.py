@@ -513,9 +513,12 @@ class DisturbanceEstimator:
         residuals then carry the torque changes E (τ_{k−1−d} − τ_{k−1}): on navigation-circle, whose
         wheels swing from −8 to +10 N·m in its first 0.15 s, ŵ on v reached 66 N and −47 N before 2
         untold steps were identified at 0.18 s, and the phantom force then decayed over the
-        filter's 0.2 s while the robot fell on MuJoCo (0.5-1.3 s). Each candidate pairing keeps its
-        own residual filter from the identification's first interval on; at a switch the estimate
-        continues from the winner's. With the friction estimated too, w's block of θ̂ takes the
+        filter's 0.2 s while the arms swung past their limits (reduced plant) or the robot fell
+        (MuJoCo, 0.5-1.3 s). Each candidate pairing keeps its own residual filter from the
+        identification's first interval on; at a switch the estimate continues from the winner's:
+        a few N on v, and the reduced-plant run tracks (1.3 mm). On MuJoCo that start still falls
+        (0.7-2.6 s): the first 0.18 s planned without the latency already tilted it past
+        0.4 rad (``initial_delay_steps``). With the friction estimated too, w's block of θ̂ takes the
         candidate's ŵ (w's cross-covariances with the friction corrections are dropped): the
         corrections stay where they are, near their start in the first second where switches happen.
         """
