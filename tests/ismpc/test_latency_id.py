@@ -57,18 +57,27 @@ def _initial(name: str, initial: int | None):
 
 
 def test_identification_without_latency_settles_on_zero():
-    """No latency, no noise. By default (d̂ = 0 until a candidate wins) the run is the one without
-    identification (torques to 1e-9); from the hedge d̂ = 3 the identification is at 0 within 0.3 s and
-    tracks as well."""
-    found = run_scenario(_with_identification("helix"), plots=False, duration=6.0)
+    """No latency, no noise. With one Q on every row (the base rows' faster Q waits for a trusted pairing,
+    which the run without identification has from the start) and d̂ = 0 until a candidate wins, the run is
+    the one without identification (torques to 1e-9); by default it tracks as well; from the hedge d̂ = 3
+    the identification is at 0 within 0.3 s and tracks as well."""
+
+    def one_q(scenario):
+        return dataclasses.replace(scenario, estimator=dataclasses.replace(scenario.estimator, base_process_noise=None))
+
+    found = run_scenario(one_q(_with_identification("helix")), plots=False, duration=6.0)
+    plain_one_q = run_scenario(one_q(load_scenario("helix")), plots=False, duration=6.0, identify_latency=False)
+    assert np.all(found.simulation.log.extra["delay_steps"] == 0)
+    np.testing.assert_allclose(found.simulation.log.tau, plain_one_q.simulation.log.tau, atol=1e-9)
+    default = run_scenario(_with_identification("helix"), plots=False, duration=6.0)
     from_three = run_scenario(_initial("helix", 3), plots=False, duration=6.0)
     plain = run_scenario("helix", plots=False, duration=6.0, identify_latency=False)
-    assert np.all(found.simulation.log.extra["delay_steps"] == 0)
-    np.testing.assert_allclose(found.simulation.log.tau, plain.simulation.log.tau, atol=1e-9)
+    assert np.all(default.simulation.log.extra["delay_steps"] == 0)
     d_hat, t = from_three.simulation.log.extra["delay_steps"], from_three.simulation.log.t
     assert d_hat[0] == 3 and np.all(d_hat[t >= 0.3] == 0)
-    rms, rms_plain = (r.summary.to_dict()["tracking_error_m"]["rms_after_transient"] for r in (from_three, plain))
-    assert rms < 1.05 * rms_plain + 2e-4
+    rms_plain = plain.summary.to_dict()["tracking_error_m"]["rms_after_transient"]
+    for run in (default, from_three):
+        assert run.summary.to_dict()["tracking_error_m"]["rms_after_transient"] < 1.05 * rms_plain + 2e-4
 
 
 def test_a_hard_start_needs_the_latency_hedged():

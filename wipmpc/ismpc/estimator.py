@@ -20,11 +20,13 @@ integrated by the trapezoidal rule,
 
 with c including the modelled joint friction. Each entry of w is an independent random walk
 (variance Q per step) measured with noise R: P⁻ = P + Q, K = P⁻/(P⁻ + R), ŵ ← ŵ + K (y − ŵ),
-P ← (1 − K) P⁻. The steady gain is K∞ ≈ √(Q/R) for Q ≪ R: the defaults give K∞ ≈ 0.095, a time
-constant δ/K∞ ≈ 0.2 s at δ = 0.02 s. With a measurement latency of d steps the measured states
-lag the torques; ``delay_steps = d`` pairs them with the torque applied d steps earlier. The
-controller's ``latency_steps = d`` (:mod:`wipmpc.ismpc.latency`) sets it, and the residual then
-pairs two *measured* states (:attr:`Plan.measured`), not the latency prediction the plan starts from.
+P ← (1 − K) P⁻. The steady gain is K∞ ≈ √(Q/R) for Q ≪ R: the defaults give K∞ ≈ 0.27 on the
+base and pitch rows (Q = 0.1, a time constant δ/K∞ ≈ 0.07 s at δ = 0.02 s) and K∞ ≈ 0.095 (0.2 s)
+at R = 1 with Q = 0.01 on the arm rows, whose R is smaller when σ_ν is untold (below). With a
+measurement latency of d steps the measured states lag the torques; ``delay_steps = d`` pairs
+them with the torque applied d steps earlier. The controller's ``latency_steps = d``
+(:mod:`wipmpc.ismpc.latency`) sets it, and the residual then pairs two *measured* states
+(:attr:`Plan.measured`), not the latency prediction the plan starts from.
 
 Joint friction that the model lacks (``model_joint_friction = false``, or a URDF that is wrong) is
 no constant: it follows the joint velocities. With ``friction = true`` (by default: when the joint
@@ -83,7 +85,18 @@ class EstimatorConfig:
     Attributes:
         enabled: Whether the controller estimates and compensates w.
         process_noise: Q, variance of each entry's random walk per control step
-            ([N²] or [(N·m)²]), one number or one per ν entry.
+            ([N²] or [(N·m)²]), one number or one per ν entry. One number applies to the arm rows
+            (v_a) and, if ``base_process_noise`` is None, to the base rows too.
+        base_process_noise: Q of the base and pitch rows (v, ω, v_φ) when ``process_noise`` is one
+            number; None: ``process_noise`` there too. A payload or a mass error makes a force
+            there that follows the accelerations (its inertia), which the constant-w model follows
+            with its lag: with Q = 0.01 navigation-sine with 2 kg in the left hand tracked at 11.4
+            mm (10.8 with sensor noise), with 0.1 on these rows 9.2 (8.8), nominal 1.5 mm either
+            way (3.3 → 4.2 with noise). In the 200-run MuJoCo campaigns: known latency 154 → 159
+            successes (falls 1 → 0), unknown latency 149 → 156 (1 → 1), the gains all on
+            navigation-sine with a payload and on helix. 0.1 on every row instead (the arm rows
+            too) lost hand-circle runs and, with an untold latency, made 9 runs fall
+            (docs/ROBUSTNESS.md).
         measurement_noise: R, variance of the measured residual y, one number or one per ν entry.
         initial_covariance: P₀, variance of the initial estimate ŵ = 0, one number or one per ν entry.
             The default, 1e4, is a diffuse prior: the first residuals set ŵ (a running mean), so an
@@ -206,6 +219,7 @@ class EstimatorConfig:
 
     enabled: bool = True
     process_noise: float | tuple[float, ...] = 1e-2
+    base_process_noise: float | None = 1e-1
     measurement_noise: float | tuple[float, ...] = 1.0
     measurement_noise_min: float = 0.1
     initial_covariance: float | tuple[float, ...] = 1e4
@@ -229,8 +243,10 @@ class EstimatorConfig:
     warmup_steps: int = 3
 
     def arrays(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(Q, R, P₀) as arrays of size ``nv`` (scalars broadcast)."""
+        """(Q, R, P₀) as arrays of size ``nv`` (scalars broadcast; Q's base rows: ``base_process_noise``)."""
         Q, R, P0 = (per_coordinate(v, nv) for v in self._values())
+        if self.base_process_noise is not None and np.ndim(self.process_noise) == 0:
+            Q[: min(3, nv)] = self.base_process_noise  # v, ω, v_φ
         return Q, R, P0
 
     def _values(self) -> tuple:
@@ -294,7 +310,8 @@ class DisturbanceEstimator:
     def __init__(self, robot: Robot, config: EstimatorConfig) -> None:
         self.robot = robot
         self.config = config
-        self.Q, self.R, self.P0 = config.arrays(robot.nv)
+        self._Q_fast, self.R, self.P0 = config.arrays(robot.nv)
+        self._Q_slow = per_coordinate(config.process_noise, robot.nv)  # before the pairing is trusted
         sigma = config.velocity_noise
         self._sigma_nu = None if sigma is None else per_coordinate(sigma, robot.nv)
         # σ_ν behind R when the sensor's is not told: the default's, capped by measurement_noise
@@ -317,8 +334,12 @@ class DisturbanceEstimator:
         f_on = config.friction if config.friction is not None else friction is not None and not friction.modeled
         self.estimates_friction = bool(f_on)
         n_f = 2 * robot.n_u if self.estimates_friction else 0
-        self.adaptation: InertialAdaptation | None = make_adaptation(robot, config.adaptation, self.Q)
-        self._Q_theta = np.r_[self.Q, np.full(n_f, config.friction_process_noise)]
+        # the adaptation's bias b keeps one Q (process_noise): a faster b on the base rows took the share of a
+        # payload from θ̂ (2 kg in the left hand: m̂ at 1.29 kg after 3 s, against 2 ± 0.4)
+        self.adaptation: InertialAdaptation | None = make_adaptation(
+            robot, config.adaptation, per_coordinate(config.process_noise, robot.nv)
+        )
+        self._Q_theta = np.r_[self._Q_fast, np.full(n_f, config.friction_process_noise)]  # w's part: scaled
         self._P0_theta = np.diag(np.r_[self.P0, np.full(n_f, config.friction_initial_covariance)])
         # the corrections keep each joint's damping and Coulomb friction ≥ 0 (w unbounded here)
         b0 = np.zeros(robot.model.nv) if self._friction is None else self._friction.damping
@@ -378,6 +399,19 @@ class DisturbanceEstimator:
             self.adaptation.reset()
         if self.observer is not None:
             self.observer.reset()
+
+    @property
+    def Q(self) -> np.ndarray:
+        """Q of the next update: ``base_process_noise`` on the base rows once the measurement pairing is trusted.
+
+        Trusted: the latency told (or not identified), or its identification past its start or switched
+        once (:attr:`DelayIdentifier.trusted`); before, ``process_noise`` on every row. A wrong pairing
+        leaves the torque changes in the residual, and a faster estimate follows them faster:
+        navigation-circle with 2 untold steps fell at 0.38 s on the reduced plant with the faster base
+        rows from the start, and tracks (1.3 mm) with them from its switch to 2 steps at 0.18 s.
+        """
+        identifier = self.delay_identifier
+        return self._Q_fast if identifier is None or identifier.trusted else self._Q_slow
 
     def _terms(self, q: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(M, c) of eq. (2) at (q, ν), c with the modelled friction; reused for the same state."""

@@ -90,11 +90,18 @@ class DelayIdentifier:
         self.delay = self.initial
         self.confirmed = self.initial == 0  # a hedge above 0 holds until a candidate replaces it (or the start ends)
         self.best = self.initial  # the candidate of the lowest score at the last interval
+        self.settled = False  # past the start (DELAY_SETTLED_S of scored intervals)
+        self.switched = False  # d̂ has changed at least once
         self.intervals = 0
         self._mean: np.ndarray | None = None  # ȳ_j, shape (d_max + 1, nv)
         self.scores = np.zeros(self.max_steps + 1)
         self._candidate: int | None = None  # the candidate that has been better, and for how long
         self._dwell = 0
+
+    @property
+    def trusted(self) -> bool:
+        """Whether the pairing d̂ rests on evidence: a switch to it, or the start over without one."""
+        return self.switched or self.settled
 
     def update(self, base: np.ndarray, torques: list[np.ndarray], E: np.ndarray, R: np.ndarray, dt: float) -> int:
         """Scores one interval and returns d̂.
@@ -125,6 +132,7 @@ class DelayIdentifier:
         best = int(self.scores.argmin())
         self.best = best
         settled = self.intervals * dt > DELAY_SETTLED_S  # past the start: stronger evidence to switch
+        self.settled = settled
         self.confirmed = self.confirmed or settled
         ratio, dwell = (DELAY_SETTLED_RATIO, DELAY_SETTLED_DWELL) if settled else (DELAY_SWITCH_RATIO, DELAY_DWELL)
         if not self.confirmed:  # the initial guess has no evidence for it: any better candidate replaces it
@@ -133,5 +141,5 @@ class DelayIdentifier:
         self._dwell = self._dwell + 1 if better and best == self._candidate else int(better)
         self._candidate = best if better else None
         if self.intervals >= DELAY_MIN_INTERVALS and self._dwell >= dwell:
-            self.delay, self._dwell, self._candidate, self.confirmed = best, 0, None, True
+            self.delay, self._dwell, self._candidate, self.confirmed, self.switched = best, 0, None, True, True
         return self.delay
