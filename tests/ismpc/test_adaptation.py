@@ -175,8 +175,8 @@ def test_reset_restores_the_nominal_model_and_the_caller_model_is_untouched():
 
 @pytest.mark.parametrize("adaptation", [False, True])
 def test_navigation_sine_with_a_2kg_payload_tracks_within_nominal_plus_5mm_with_adaptation(adaptation):
-    """Nominal 1.5 mm; 2 kg in the left hand: 9.2 mm with ŵ alone (11.4 with Q = 0.01 on the base rows too),
-    2.2 mm with the adaptation (bound: nominal + 5 mm)."""
+    """Nominal 1.5 mm; 2 kg in the left hand: 11.4 mm with ŵ alone, 2.2 mm with the adaptation (bound: nominal
+    + 5 mm)."""
     s = run_scenario("navigation-sine", plots=False, adaptation=adaptation, payload_kg=2.0, payload_frame="left")
     summary = s.summary.to_dict()
     rms = summary["tracking_error_m"]["rms_after_transient"]

@@ -60,24 +60,24 @@ def test_random_walk_filter_reaches_its_steady_gain_and_a_constant():
 
 
 def test_base_rows_get_their_own_random_walk():
-    """One number for process_noise: the base and pitch rows (v, ω, v_φ) take base_process_noise, the arm
-    rows process_noise; a list sets every entry itself, and base_process_noise = None gives one Q."""
-    Q = EstimatorConfig().arrays(7)[0]
+    """One number for process_noise: with base_process_noise the base and pitch rows (v, ω, v_φ) take it, the
+    arm rows process_noise; a list sets every entry itself; by default one Q."""
+    Q = EstimatorConfig(base_process_noise=0.1).arrays(7)[0]
     np.testing.assert_array_equal(Q, [0.1, 0.1, 0.1, 0.01, 0.01, 0.01, 0.01])
-    listed = EstimatorConfig(process_noise=(1e-3,) * 7).arrays(7)[0]
+    listed = EstimatorConfig(process_noise=(1e-3,) * 7, base_process_noise=0.1).arrays(7)[0]
     np.testing.assert_array_equal(listed, np.full(7, 1e-3))
-    np.testing.assert_array_equal(EstimatorConfig(base_process_noise=None).arrays(7)[0], np.full(7, 0.01))
+    np.testing.assert_array_equal(EstimatorConfig().arrays(7)[0], np.full(7, 0.01))
     assert steady_gain(Q[:3], np.ones(3))[0] > 2.5 * steady_gain(Q[3:], np.ones(4))[0]  # a faster base estimate
 
 
 def test_a_payloads_inertia_is_followed_faster_on_the_base_rows():
     """2 kg in the left hand of navigation-sine: the payload's force follows the base's accelerations, which a
-    constant ŵ follows with its lag. With Q = 0.01 on every row: 11.4 mm RMS; with 0.1 on v, ω, v_φ (the
-    default): 9.2 mm; the nominal run is the same either way (1.5 mm)."""
-    slow = EstimatorConfig(base_process_noise=None)
+    constant ŵ follows with its lag. With Q = 0.01 on every row (the default): 11.4 mm RMS; with
+    base_process_noise = 0.1 on v, ω, v_φ: 9.2 mm; the nominal run is the same either way (1.5 mm)."""
     scenario = load_scenario("navigation-sine")
+    fast = dataclasses.replace(scenario.estimator, base_process_noise=0.1)
     runs = {}
-    for label, estimator in (("default", scenario.estimator), ("slow", slow)):
+    for label, estimator in (("fast", fast), ("slow", scenario.estimator)):
         for payload in (0.0, 2.0):
             s = run_scenario(
                 dataclasses.replace(scenario, estimator=estimator), transient=5.0, payload_kg=payload,
@@ -85,8 +85,8 @@ def test_a_payloads_inertia_is_followed_faster_on_the_base_rows():
             ).summary.to_dict()  # fmt: skip
             assert s["status"] == "ok", s["message"]
             runs[label, payload] = s["tracking_error_m"]["rms_after_transient"]
-    assert runs["default", 2.0] < runs["slow", 2.0] - 0.0015
-    assert abs(runs["default", 0.0] - runs["slow", 0.0]) < 2e-4
+    assert runs["fast", 2.0] < runs["slow", 2.0] - 0.0015
+    assert abs(runs["fast", 0.0] - runs["slow", 0.0]) < 2e-4
 
 
 # --- the estimate in the model ------------------------------------------------------------------
@@ -570,8 +570,7 @@ def test_estimated_friction_stays_physical_under_a_static_mismatch():
     Unprojected, the filter fitted a negative damping on the idle right shoulder (−0.14 N·m·s/rad, a motor
     that pushes); the model clipped it at 0 but ŵ kept the value fitted with it, and the arm swung to its
     limits: 130 mm RMS on the reduced plant (26 mm over 10 s on MuJoCo). Projected onto b, τ_c ≥ 0 it tracks
-    (7 mm) and the wheels' estimate is the injected friction within 25 % (within 20 % with Q = 0.01 on the base
-    rows; their faster ŵ takes a share of the wheels' Coulomb friction: 0.093 N·m of 0.12). The idle right
+    (7 mm) and the wheels' estimate is the injected friction within 20 %. The idle right
     elbow still passes its lower limit (−0.2 rad, 0.2 below hanging) on the reduced plant by 0.04 rad, beyond
     the summary's 0.01 tolerance, so the status is off-track there (0.014 rad without the estimator's
     warm-up); on MuJoCo the run is ok."""
@@ -586,8 +585,8 @@ def test_estimated_friction_stays_physical_under_a_static_mismatch():
     assert np.all(friction >= 0.0)
     final = s["disturbance_estimate"]["friction"]["final"]
     for wheel in WHEELS:
-        assert abs(final[wheel]["damping"] - 0.72) < 0.25 * 0.72
-        assert abs(final[wheel]["friction"] - 0.12) < 0.25 * 0.12
+        assert abs(final[wheel]["damping"] - 0.72) < 0.2 * 0.72
+        assert abs(final[wheel]["friction"] - 0.12) < 0.2 * 0.12
 
 
 def test_friction_figure_draws_each_joints_estimate_against_the_plant(tmp_path):

@@ -57,10 +57,10 @@ def _initial(name: str, initial: int | None):
 
 
 def test_identification_without_latency_settles_on_zero():
-    """No latency, no noise. With one Q on every row (the base rows' faster Q waits for a trusted pairing,
-    which the run without identification has from the start) and d̂ = 0 until a candidate wins, the run is
-    the one without identification (torques to 1e-9); by default it tracks as well; from the hedge d̂ = 3
-    the identification is at 0 within 0.3 s and tracks as well."""
+    """No latency, no noise. With one Q on every row (the default; a faster base_process_noise waits for a
+    trusted pairing, which the run without identification has from the start) and d̂ = 0 until a candidate
+    wins, the run is the one without identification (torques to 1e-9); from the hedge d̂ = 3 the
+    identification is at 0 within 0.3 s and tracks as well."""
 
     def one_q(scenario):
         return dataclasses.replace(scenario, estimator=dataclasses.replace(scenario.estimator, base_process_noise=None))

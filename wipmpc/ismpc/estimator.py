@@ -20,9 +20,9 @@ integrated by the trapezoidal rule,
 
 with c including the modelled joint friction. Each entry of w is an independent random walk
 (variance Q per step) measured with noise R: P⁻ = P + Q, K = P⁻/(P⁻ + R), ŵ ← ŵ + K (y − ŵ),
-P ← (1 − K) P⁻. The steady gain is K∞ ≈ √(Q/R) for Q ≪ R: the defaults give K∞ ≈ 0.27 on the
-base and pitch rows (Q = 0.1, a time constant δ/K∞ ≈ 0.07 s at δ = 0.02 s) and K∞ ≈ 0.095 (0.2 s)
-at R = 1 with Q = 0.01 on the arm rows, whose R is smaller when σ_ν is untold (below). With a
+P ← (1 − K) P⁻. The steady gain is K∞ ≈ √(Q/R) for Q ≪ R: the defaults give K∞ ≈ 0.095, a time
+constant δ/K∞ ≈ 0.2 s at δ = 0.02 s (at R = 1; the light arm joints get a smaller R when σ_ν is
+untold, below; ``base_process_noise`` gives the base rows their own Q). With a
 measurement latency of d steps the measured states lag the torques; ``delay_steps = d`` pairs
 them with the torque applied d steps earlier. The controller's ``latency_steps = d``
 (:mod:`wipmpc.ismpc.latency`) sets it, and the residual then pairs two *measured* states
@@ -88,15 +88,17 @@ class EstimatorConfig:
             ([N²] or [(N·m)²]), one number or one per ν entry. One number applies to the arm rows
             (v_a) and, if ``base_process_noise`` is None, to the base rows too.
         base_process_noise: Q of the base and pitch rows (v, ω, v_φ) when ``process_noise`` is one
-            number; None: ``process_noise`` there too. A payload or a mass error makes a force
-            there that follows the accelerations (its inertia), which the constant-w model follows
-            with its lag: with Q = 0.01 navigation-sine with 2 kg in the left hand tracked at 11.4
-            mm (10.8 with sensor noise), with 0.1 on these rows 9.2 (8.8), nominal 1.5 mm either
-            way (3.3 → 4.2 with noise). In the 200-run MuJoCo campaigns: known latency 154 → 159
-            successes (falls 1 → 0), unknown latency 149 → 156 (1 → 1), the gains all on
-            navigation-sine with a payload and on helix. 0.1 on every row instead (the arm rows
-            too) lost hand-circle runs and, with an untold latency, made 9 runs fall
-            (docs/ROBUSTNESS.md).
+            number, once the measurement pairing is trusted (:attr:`DisturbanceEstimator.Q`); None
+            (the default): ``process_noise`` there too. A payload or a mass error makes a force there
+            that follows the accelerations (its inertia), which the constant-w model follows with
+            its lag: with Q = 0.01 navigation-sine with 2 kg in the left hand tracks at 11.4 mm
+            (10.8 with sensor noise), with 0.1 on these rows at 9.2 (8.8), nominal 1.5 mm either
+            way. In the 200-run MuJoCo campaigns 0.1 gave known latency 154 → 159 successes,
+            unknown latency 149 → 156, the full mix 103 → 106, the faults campaign 152 → 152, with
+            fewer falls. Not the default: the ŵ it gives is noisier, and hand-sine (its elbow at the
+            limit for a quarter of the run) with the default sensor noise went off-track in each
+            of 3 seeds (28-32 mm against 20-23 and a 25 mm criterion); 0.03 still 24.4 mm, 0.05
+            25.8 (docs/ROBUSTNESS.md).
         measurement_noise: R, variance of the measured residual y, one number or one per ν entry.
         initial_covariance: P₀, variance of the initial estimate ŵ = 0, one number or one per ν entry.
             The default, 1e4, is a diffuse prior: the first residuals set ŵ (a running mean), so an
@@ -219,7 +221,7 @@ class EstimatorConfig:
 
     enabled: bool = True
     process_noise: float | tuple[float, ...] = 1e-2
-    base_process_noise: float | None = 1e-1
+    base_process_noise: float | None = None
     measurement_noise: float | tuple[float, ...] = 1.0
     measurement_noise_min: float = 0.1
     initial_covariance: float | tuple[float, ...] = 1e4

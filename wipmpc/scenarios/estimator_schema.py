@@ -5,7 +5,7 @@ Every key is optional::
     [estimator]
     enabled = true                # offset-free IS-MPC: estimate and compensate w
     process_noise = 1e-2          # Q [N², (N·m)²] per control step: one number or one per ν entry
-    base_process_noise = 0.1      # Q of v, ω, v_φ when process_noise is one number (≥ 0)
+    base_process_noise = 0.1      # opt-in: Q of v, ω, v_φ when process_noise is one number [default: the same]
     measurement_noise = 1.0       # R, the same shapes (> 0); with velocity_noise untold, R's upper end
     measurement_noise_min = 0.1   # with velocity_noise untold, R's lower end (light joints, ≥ 0, ≤ measurement_noise)
     initial_covariance = 1e4      # P₀, the same shapes (the default: a diffuse prior)
@@ -72,7 +72,8 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
     if tab.has("measurement_noise_min") and r_min > float(np.min(values["measurement_noise"])):
         raise tab.error("measurement_noise_min", f"{r_min} is above measurement_noise (R's upper end)")
     values["measurement_noise_min"] = r_min  # unset, the cap wins where measurement_noise is below it
-    values["base_process_noise"] = tab.number("base_process_noise", default.base_process_noise, nonnegative=True)
+    if tab.has("base_process_noise"):
+        values["base_process_noise"] = tab.number("base_process_noise", 0.0, nonnegative=True)
     enabled = tab.boolean("enabled", True)
     if tab.has("velocity_noise"):
         sigma = tab.numbers("velocity_noise", 0.0, positive=True)
