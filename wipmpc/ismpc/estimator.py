@@ -341,7 +341,7 @@ class DisturbanceEstimator:
         self.adaptation: InertialAdaptation | None = make_adaptation(
             robot, config.adaptation, per_coordinate(config.process_noise, robot.nv)
         )
-        self._Q_theta = np.r_[self._Q_fast, np.full(n_f, config.friction_process_noise)]  # w's part: scaled
+        self._Q_friction = np.full(n_f, config.friction_process_noise)  # (Δb, Δτ_c); w's: friction_filter_process_noise
         self._P0_theta = np.diag(np.r_[self.P0, np.full(n_f, config.friction_initial_covariance)])
         # the corrections keep each joint's damping and Coulomb friction ≥ 0 (w unbounded here)
         b0 = np.zeros(robot.model.nv) if self._friction is None else self._friction.damping
@@ -369,7 +369,7 @@ class DisturbanceEstimator:
                 self.E,
                 per_coordinate(sigma_nu, nv),
                 per_coordinate(config.observer_process_noise, nv),
-                np.r_[per_coordinate(config.observer_disturbance_noise, nv), self._Q_theta[nv:]],
+                np.r_[per_coordinate(config.observer_disturbance_noise, nv), self._Q_friction],
                 self._P0_theta,
             )
         self.reset()
@@ -378,7 +378,7 @@ class DisturbanceEstimator:
         """Forgets the estimate: ŵ = 0, P = P₀."""
         self.w = np.zeros(self.robot.nv)
         self.P = self.P0.copy()
-        self.theta = np.zeros(self._Q_theta.size)  # (w, Δb, Δτ_c) when friction is estimated
+        self.theta = np.zeros(self.robot.nv + self._Q_friction.size)  # (w, Δb, Δτ_c) when friction is estimated
         self.P_theta = self._P0_theta.copy()
         self.updates = 0
         self._cache: tuple[bytes, np.ndarray, np.ndarray] | None = None  # (bits of (q, ν), M, c)
@@ -540,7 +540,7 @@ class DisturbanceEstimator:
         """Advances the residual filter of every candidate pairing j by its residual y_j = base − E τ_{k−1−j}."""
         for j, tau_j in enumerate(newest_first):
             w, P = kalman_random_walk(self._candidate_w[j], self._candidate_P[j], base - self.E @ tau_j, self.Q, R)
-            self._candidate_w[j], self._candidate_P[j] = np.clip(w, -self.w_max, self.w_max), P
+            self._candidate_w[j], self._candidate_P[j] = np.minimum(np.maximum(w, -self.w_max), self.w_max), P
 
     def _adopt_candidate(self, d: int) -> None:
         """ŵ and P as the filter of pairing d has them: the identified latency's estimate, not the old pairing's.
@@ -712,10 +712,7 @@ class DisturbanceEstimator:
         corrections keep ``friction_process_noise``: a faster w takes more of each innovation, so they
         move no faster than before (a faster R on those rows had moved them too, docs/ROBUSTNESS.md).
         """
-        Q = self._Q_theta.copy()
-        nv = self.robot.nv
-        Q[:nv] = self.Q * R / self.residual_noise()
-        return Q
+        return np.r_[self.Q * R / self.residual_noise(), self._Q_friction]
 
     def _update_with_friction(self, y: np.ndarray, nu_mean: np.ndarray) -> np.ndarray:
         H = self.regressor(nu_mean)

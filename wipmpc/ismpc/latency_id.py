@@ -88,7 +88,6 @@ class DelayIdentifier:
     def reset(self) -> None:
         """d̂ = the initial latency and the scores forgotten."""
         self.delay = self.initial
-        self.confirmed = self.initial == 0  # a hedge above 0 holds until a candidate replaces it (or the start ends)
         self.best = self.initial  # the candidate of the lowest score at the last interval
         self.settled = False  # past the start (DELAY_SETTLED_S of scored intervals)
         self.switched = False  # d̂ has changed at least once
@@ -102,6 +101,11 @@ class DelayIdentifier:
     def trusted(self) -> bool:
         """Whether the pairing d̂ rests on evidence: a switch to it, or the start over without one."""
         return self.switched or self.settled
+
+    @property
+    def confirmed(self) -> bool:
+        """Whether d̂ follows the usual switching rules: not a hedge above 0 still waiting for its first evidence."""
+        return self.initial == 0 or self.trusted
 
     def update(self, base: np.ndarray, torques: list[np.ndarray], E: np.ndarray, R: np.ndarray, dt: float) -> int:
         """Scores one interval and returns d̂.
@@ -133,7 +137,6 @@ class DelayIdentifier:
         self.best = best
         settled = self.intervals * dt > DELAY_SETTLED_S  # past the start: stronger evidence to switch
         self.settled = settled
-        self.confirmed = self.confirmed or settled
         ratio, dwell = (DELAY_SETTLED_RATIO, DELAY_SETTLED_DWELL) if settled else (DELAY_SWITCH_RATIO, DELAY_DWELL)
         if not self.confirmed:  # the initial guess has no evidence for it: any better candidate replaces it
             ratio = 1.0
@@ -141,5 +144,5 @@ class DelayIdentifier:
         self._dwell = self._dwell + 1 if better and best == self._candidate else int(better)
         self._candidate = best if better else None
         if self.intervals >= DELAY_MIN_INTERVALS and self._dwell >= dwell:
-            self.delay, self._dwell, self._candidate, self.confirmed, self.switched = best, 0, None, True, True
+            self.delay, self._dwell, self._candidate, self.switched = best, 0, None, True
         return self.delay
