@@ -8,7 +8,6 @@ tests assert that it computes the same (qpmpc's "update equals rebuild").
 
 from __future__ import annotations
 
-import dataclasses
 import time
 
 import numpy as np
@@ -267,12 +266,11 @@ class ReferenceISMPC(ISMPC):
             j_theta = heading_jacobian(self.task, aux.q[1:], aux.nu[1:], J, h, cfg.K)
             heading_lin = (j_theta, aux.q[1:, 2], float(q[2]))
         H_r, g_r = task_cost(J, h, aux.nu[1:, 2], r_d, r_d_dot, np.r_[nu[:2], nu[3:]], cfg, heading_lin)
-        cfg_a = cfg
-        if self.posture is not None:  # the preferred posture of L_a with torque margin (the library's)
-            target = self.reference.evaluate(np.array([t + dt * N]))[0][0]
-            q_pref = self.posture.update(q, self.pitch.w if self.estimator is not None else None, target)
-            cfg_a = dataclasses.replace(cfg, q_a_preferred=q_pref)
-        H_a, g_a = arm_cost(q[4:], nu[3:], N, robot.n_u, cfg_a)
+        q_pref = None
+        if self.posture is not None:  # the preferred postures of L_a with torque margin (the library's)
+            w = self.pitch.w if self.estimator is not None else None
+            q_pref = self.posture.update(q, w, t + dt * np.arange(N), self.reference.evaluate)
+        H_a, g_a = arm_cost(q[4:], nu[3:], N, robot.n_u, cfg, q_pref)
         if cfg.W_pitch > 0:
             H_p, g_p = pitch_cost(model, np.array([q[3], nu[2]]), tail.eta_star, cfg.W_pitch)
             H_a, g_a = H_a + H_p, g_a + g_p

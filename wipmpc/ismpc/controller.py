@@ -367,12 +367,13 @@ class ISMPC:
         if feedforward:  # L_u about the inputs the reference needs, from the samples i = 0..N
             u_ref = reference_inputs(J[:, :, :2], r_d_dot, dt, robot.n_u)
             h, J, r_d, r_d_dot = h[1:], J[1:], r_d[1:], r_d_dot[1:]
-        target = r_d[-1]  # r_d(t_k + N δ_p) (the shaping below returns new arrays, this one stays)
         heading = heading_of_step(q, aux, r_d, h, cfg)
         r_d, r_d_dot = self._shaper(r_d, r_d_dot, h, J, nu, heading)
         q_pref = None
-        if self.posture is not None:  # L_a's preferred posture with torque margin at the horizon's end
-            q_pref = self.posture.update(q, self.pitch.w if self.estimator is not None else None, target)
+        if self.posture is not None:  # L_a's preferred postures with torque margin, stage by stage
+            q_pref = self.posture.update(
+                q, self.pitch.w if self.estimator is not None else None, t + dt * np.arange(N), self.reference.evaluate
+            )
         problem = self._builder.build(
             StageData(
                 model=model,

@@ -32,8 +32,13 @@ def input_cost(N: int, cfg: ISMPCConfig) -> np.ndarray:
     return np.diag(np.tile(cfg.W_u, N))
 
 
-def arm_cost(q_a0: np.ndarray, v_a0: np.ndarray, N: int, n_u: int, cfg: ISMPCConfig) -> tuple[np.ndarray, np.ndarray]:
-    """L_a = Σ_{i=0..N−1} ‖q_a^{k+i} − q_pref‖²_{W_p} + ‖v_a^{k+i}‖²_{W_v} (the i = 0 term is constant)."""
+def arm_cost(
+    q_a0: np.ndarray, v_a0: np.ndarray, N: int, n_u: int, cfg: ISMPCConfig, q_pref: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """L_a = Σ_{i=0..N−1} ‖q_a^{k+i} − q_pref,i‖²_{W_p} + ‖v_a^{k+i}‖²_{W_v} (the i = 0 term is constant).
+
+    q_pref: shape (n_a,) for every stage or (N, n_a) stage by stage; None: ``cfg.q_a_preferred``.
+    """
     n_a = q_a0.size
     if n_a == 0:
         return np.zeros((N * n_u, N * n_u)), np.zeros(N * n_u)
@@ -46,7 +51,8 @@ def arm_cost(q_a0: np.ndarray, v_a0: np.ndarray, N: int, n_u: int, cfg: ISMPCCon
     Ap = np.kron(Sp, sel)  # (N n_a, N n_u)
     Av = np.kron(Sv, sel)
     i = np.arange(N)[:, None]
-    bp = -(q_a0[None, :] + i * dt * v_a0[None, :] - cfg.q_a_preferred[None, :]).reshape(-1)
+    q_pref = np.broadcast_to(cfg.q_a_preferred if q_pref is None else q_pref, (N, n_a))
+    bp = -(q_a0[None, :] + i * dt * v_a0[None, :] - q_pref).reshape(-1)
     bv = -np.tile(v_a0, N)
     wp = np.tile(cfg.W_p, N)
     wv = np.tile(cfg.W_v, N)
@@ -101,6 +107,14 @@ class CondensedCost:
             e[a] = 1.0
             self._K_q[:, a] = arm_cost(e + cfg.q_a_preferred, np.zeros(n_a), N, n_u, cfg)[1]
             self._K_v[:, a] = arm_cost(cfg.q_a_preferred, e, N, n_u, cfg)[1]
+        # a q_pref per stage: g_a = K_q q_a^k + K_v v_a^k − M vec(q_pref,i), M's column (i, a) the
+        # gradient's change with q_pref,i[a] (arm_cost is affine in it too)
+        base = arm_cost(np.zeros(n_a), np.zeros(n_a), N, n_u, cfg, np.zeros((N, n_a)))[1]
+        self._M = np.zeros((N * n_u, N * n_a))
+        for col in range(N * n_a):
+            pref = np.zeros(N * n_a)
+            pref[col] = 1.0
+            self._M[:, col] = base - arm_cost(np.zeros(n_a), np.zeros(n_a), N, n_u, cfg, pref.reshape(N, n_a))[1]
         # H_r[(j, a), (l, b)] = δ² S[max(j, l), a, b]: one gather from the stacked S, which update
         # holds in reverse stage order (S_j at row N − 1 − j, as the reverse cumulative sum leaves it)
         stage = np.repeat(np.arange(N), n_u)
@@ -145,8 +159,8 @@ class CondensedCost:
             heading_lin: (∂(J ν̄)/∂θ per stage, shape (N, m); θ^k − θ̄^{k+i}, shape (N,)), or None.
                 With it the stage residual is J_r ν^{k+i} + j_r (θ^{k+i} − θ̄^{k+i}) − ṙ_r, where
                 θ^{k+i} = θ^k + i δ ω^k + δ² Σ_{j<i} (i − j − ½) ω̇^{k+j} (see the class docstring).
-            q_a_preferred: q_pref of L_a for this step (:mod:`wipmpc.ismpc.posture`), or None for
-                the configured one.
+            q_a_preferred: q_pref of L_a for this step (:mod:`wipmpc.ismpc.posture`), shape (n_a,)
+                or per stage (N, n_a), or None for the configured one.
         """
         cfg = self.cfg
         nv = J.shape[2]
@@ -165,7 +179,10 @@ class CondensedCost:
         y = np.einsum("rmk,rm->rk", WJ, b)  # J_rᵀ W_r b_r
         g_r = -cfg.delta_p * np.add.accumulate(y[::-1], axis=0)[::-1].reshape(-1)
         q_pref = cfg.q_a_preferred if q_a_preferred is None else q_a_preferred
-        g = g_r + self._K_q @ (q_a0 - q_pref) + self._K_v @ v_a0
+        if q_pref.ndim == 2:  # stage by stage
+            g = g_r + self._K_q @ q_a0 - self._M @ q_pref.reshape(-1) + self._K_v @ v_a0
+        else:
+            g = g_r + self._K_q @ (q_a0 - q_pref) + self._K_v @ v_a0
         if heading_lin is not None:
             self._add_heading_terms(H, g, J_lin, b, heading_lin, float(nu_lin0[1]))
         return H, g

@@ -28,6 +28,7 @@ must lead the arm across postures that need more torque, e.g. the horizontal for
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,6 +54,7 @@ class PostureMargin:
     release_s: float = 5.0  # β falls back by at most (update period) / release_s per update (it rises at once)
     period_steps: int = 5  # control steps between updates (the target moves slowly)
     limit_weight: float = 1e4  # joint-limit hinge
+    starts_per_update: int = 3  # grid points whose q¹ may be started in one update (bounds the step time)
 
 
 class TorqueMarginPosture:
@@ -75,8 +77,9 @@ class TorqueMarginPosture:
         self.tau_a = np.asarray(robot.tau_limit, dtype=float)[2:]
         self.lower = np.asarray(robot.q_a_lower, dtype=float)
         self.upper = np.asarray(robot.q_a_upper, dtype=float)
-        self.p0: np.ndarray | None = None
-        self.p1: np.ndarray | None = None
+        self._grid: dict[int, _GridPoint] = {}
+        self._spacing = settings.period_steps * dt  # [s] between the grid's times
+        self._turn = 0
         self.scale = 1.0
         self.beta = 0.0
         self.dt = dt
@@ -85,7 +88,8 @@ class TorqueMarginPosture:
 
     def reset(self) -> None:
         """Forgets the warm starts (the next update starts from the measured posture)."""
-        self.p0 = self.p1 = None
+        self._grid.clear()
+        self._turn = 0
         self.beta = 0.0
         self._count = 0
         self._out = None
@@ -140,17 +144,17 @@ class TorqueMarginPosture:
                 step = 0.5 * step
         return p
 
-    def _start(self, target: np.ndarray) -> np.ndarray:
+    def _start(self, p0: np.ndarray, target: np.ndarray) -> np.ndarray:
         """q¹ from three starts: q⁰ and q⁰ with its most loaded arm joint turned by ±0.5 rad; the best.
 
         The problem is not convex: at q⁰ a joint's gravity torque may be at its maximum over the
         joint's angle (the forearm horizontal), where its gradient vanishes and one start stays.
         """
-        util = self.scale * np.abs(self._gravity(self._q(self.p0))) / self.tau_a
+        util = self.scale * np.abs(self._gravity(self._q(p0))) / self.tau_a
         a = int(np.argmax(util))
-        starts = [self.p0.copy()]
+        starts = [p0.copy()]
         for d in (-0.5, 0.5):
-            p = self.p0.copy()
+            p = p0.copy()
             p[3 + a] = np.clip(p[3 + a] + d, self.lower[a], self.upper[a])
             starts.append(p)
         best, best_cost = starts[0], np.inf
@@ -165,13 +169,30 @@ class TorqueMarginPosture:
         """max_j ŝ |g_j| / τ_M,j at the posture p."""
         return float(np.max(self.scale * np.abs(self._gravity(self._q(p))) / self.tau_a))
 
-    def update(self, q: np.ndarray, w: np.ndarray | None, target: np.ndarray) -> np.ndarray:
-        """The preferred posture for this step's L_a, from the measured q, ŵ and the target r_d.
+    def update(
+        self,
+        q: np.ndarray,
+        w: np.ndarray | None,
+        times: np.ndarray,
+        reference: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    ) -> np.ndarray:
+        """The preferred posture of L_a at each stage time, from the measured q, ŵ and the reference.
 
-        A non-finite q or r_d (a lost measurement the controller could not bridge) leaves the
-        state as it is and returns the last posture (q_pref before the first).
+        Args:
+            q: The measured configuration at t_k.
+            w: ŵ, or None without an estimator (ŝ = 1).
+            times: The stage times t_k + i δ_p of L_a's terms, i = 0..N−1.
+            reference: r_d at an array of times (``Reference.evaluate``).
+
+        Returns:
+            q_pref + β (q¹_a − q⁰_a) interpolated to each stage time, shape (N, n_a); q_pref itself,
+            shape (n_a,), while β = 0 (every stage the same).
+
+        A non-finite q (a lost measurement the controller could not bridge) leaves the state as it
+        is and returns the last postures (q_pref before the first).
         """
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(target))):
+        times = np.asarray(times, dtype=float)
+        if not np.all(np.isfinite(q)):
             return self.q_pref if self._out is None else self._out
         if w is not None:
             g = self._gravity(q)
@@ -179,22 +200,83 @@ class TorqueMarginPosture:
             if gg > 1e-6:
                 self.scale = min(max(1.0 - float(g @ w[3:]) / gg, 0.5), 2.0)  # clipped (a float: no array call)
         self._count += 1
-        if self._out is not None and (self._count - 1) % self.s.period_steps:
-            return self._out  # between updates: the last one
-        if self.p0 is None:
-            self.p0 = self._gauss_newton(np.r_[q[:3], q[4:]], target, False, 5)
-        else:
-            self.p0 = self._gauss_newton(self.p0, target, False)
-        u0 = self.utilization(self.p0)
+        if self._out is None or (self._count - 1) % self.s.period_steps == 0:
+            self._update_grid(q, times, reference)
+        if self.beta == 0.0:
+            self._out = self.q_pref
+            return self._out
+        grid = sorted(self._grid.items())
+        tj = np.array([j * self._spacing for j, _ in grid])
+        shift = np.array([(pt.p1 - pt.p0)[3:] if pt.p1 is not None else np.zeros(self.q_pref.size) for _, pt in grid])
+        out = np.empty((times.size, self.q_pref.size))
+        for a in range(self.q_pref.size):
+            out[:, a] = np.interp(times, tj, shift[:, a])
+        self._out = self.q_pref[None, :] + self.beta * out
+        return self._out
+
+    def _update_grid(
+        self, q: np.ndarray, times: np.ndarray, reference: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+    ) -> None:
+        """Brings the grid of postures to cover the stage times, refines one point, sets β."""
+        d = self._spacing
+        lo, hi = int(np.floor(times[0] / d + 1e-9)), int(np.ceil(times[-1] / d - 1e-9))
+        for j in [j for j in self._grid if j < lo or j > hi]:
+            del self._grid[j]
+        new = [j for j in range(lo, hi + 1) if j not in self._grid]
+        if new:
+            targets = reference(np.array(new, dtype=float) * d)[0]
+            if not np.all(np.isfinite(targets)):
+                return
+        for j, target in zip(new, targets if new else []):
+            before = self._grid.get(j - 1)
+            if before is None:  # the first point (or a jump in time): from the measured posture
+                p0 = self._gauss_newton(np.r_[q[:3], q[4:]], target, False, 5)
+            else:
+                p0 = self._gauss_newton(before.p0, target, False, 2)
+            self._grid[j] = _GridPoint(target, p0, self.utilization(p0))
+        old = [j for j in sorted(self._grid) if j not in new]
+        if old:  # the load scale and the warm starts move: one more iteration on one older point
+            self._turn = (self._turn + 1) % len(old)
+            pt = self._grid[old[self._turn]]
+            pt.p0 = self._gauss_newton(pt.p0, pt.target, False)
+            pt.u0 = self.utilization(pt.p0)
+            if pt.p1 is not None:
+                pt.p1 = self._gauss_newton(pt.p1, pt.target, True)
+        u0 = max(pt.u0 for pt in self._grid.values())
         beta = min(max((u0 - self.s.activation) / self.s.blend, 0.0), 1.0)
         self.beta = max(beta, self.beta - self.s.period_steps * self.dt / self.s.release_s)
         if self.beta == 0.0 and u0 < self.s.activation - self.s.blend:
-            self.p1 = None  # far from the activation: q¹ is not needed (nor computed)
-            self._out = self.q_pref
-            return self._out
-        if self.p1 is None:
-            self.p1 = self._start(target)
-        else:
-            self.p1 = self._gauss_newton(self.p1, target, True)
-        self._out = self.q_pref + self.beta * (self.p1[3:] - self.p0[3:])
-        return self._out
+            for pt in self._grid.values():
+                pt.p1 = None  # far from the activation: q¹ is not needed (nor computed)
+            return
+        budget = self.s.starts_per_update
+        previous = None
+        for j in sorted(self._grid):  # in time order, each from the one before: one branch of postures
+            pt = self._grid[j]
+            if pt.p1 is None and budget > 0:
+                budget -= 1
+                if previous is not None and previous.p1 is not None:
+                    pt.p1 = self._gauss_newton(previous.p1, pt.target, True, 2)
+                else:
+                    pt.p1 = self._start(pt.p0, pt.target)
+            previous = pt
+
+    @property
+    def p0(self) -> np.ndarray | None:
+        """q⁰ at the last point of the grid (the end of the horizon), or None before the first update."""
+        return self._grid[max(self._grid)].p0 if self._grid else None
+
+    @property
+    def p1(self) -> np.ndarray | None:
+        """q¹ at the last point of the grid, or None where it is not computed."""
+        return self._grid[max(self._grid)].p1 if self._grid else None
+
+
+@dataclass
+class _GridPoint:
+    """The two static postures at one time of the grid: its target, q⁰ and its load, q¹ (or None)."""
+
+    target: np.ndarray
+    p0: np.ndarray
+    u0: float
+    p1: np.ndarray | None = None
