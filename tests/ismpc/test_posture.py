@@ -155,3 +155,15 @@ def test_on_by_default_for_a_hand_task_and_in_the_controller(helix):
     assert controller.posture is not None
     plan = controller.plan(0.0, helix.initial_state)
     assert plan.qp_ok
+
+
+def test_one_posture_per_stage_tracks_hand_circle_under_heavier_links():
+    """Masses × 1.13, inertias × 0.90 and 0.19 kg in the left hand (campaign run #119 without its noise and
+    push), reduced plant: with the end of the horizon's posture for every stage the elbow saturated at the
+    bottom of the circle and the hand lagged (37.9 mm RMS after 5 s); with one posture per stage 26.0 mm."""
+    from wipmpc.run import run_scenario
+
+    run = run_scenario("hand-circle", mass_scale=1.1313, inertia_scale=0.9005, payload_kg=0.19333, payload_frame="left")
+    s = run.summary.to_dict()
+    assert s["status"] in ("ok", "off-track"), s["message"]  # it stays up
+    assert s["tracking_error_m"]["rms_after_transient"] < 0.030

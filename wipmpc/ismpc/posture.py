@@ -11,19 +11,32 @@ at the same point unload it (the forearm near vertical, the base supplying the h
 position). The linearized QP cannot find them: its torque rows know the torque only near the
 auxiliary trajectory, and the way there crosses postures that need more torque still.
 
-This module solves, once per control step, two small static problems at the task target r_d at the
-end of the horizon, over p = (x, y, θ, q_a) with the pitch at the equilibrium φ*(q_a):
+This module solves two small static problems at points of the reference along the horizon, over
+p = (x, y, θ, q_a) with the pitch at the equilibrium φ*(q_a), for the target r_d(τ_j):
 
-    q⁰ = argmin  W_t ‖h(q) − r_d‖² + ‖q_a − q_pref‖²_{W_p}                (the posture L_a asks for)
-    q¹ = argmin  the same + W_g Σ_j max(0, ŝ |g_j(q)| / τ_M,j − μ)²            (with torque margin)
+    q⁰_j = argmin  W_t ‖h(q) − r_d(τ_j)‖² + ‖q_a − q_pref‖²_{W_p}                (the posture L_a asks for)
+    q¹_j = argmin  the same + W_g Σ_i max(0, ŝ |g_i(q)| / τ_M,i − μ)²            (with torque margin)
 
-g_j the gravity torque of arm joint j at rest, ŝ the load scale that the disturbance estimate ŵ
-implies on the arm joints (ŵ = (1 − s) g: ŝ = 1 − gᵀŵ_a / gᵀg), μ the allowed share of the limit;
-each by a Gauss-Newton step per control step from the previous solution (finite differences of h
-and g). L_a then uses q_pref + β (q¹_a − q⁰_a) with β = clip((max_j ŝ|g_j(q⁰)|/τ_M,j − ν)/0.05, 0, 1),
-ν = 0.97 the activation share: nothing changes while the posture L_a asks for is feasible with 3 %
-to spare; beyond, L_a is pulled toward the posture with the margin μ (which may be far: the shift
-must lead the arm across postures that need more torque, e.g. the horizontal forearm).
+g_i the gravity torque of arm joint i at rest, ŝ the load scale that the disturbance estimate ŵ
+implies on the arm joints (ŵ = (1 − s) g: ŝ = 1 − gᵀŵ_a / gᵀg), μ the allowed share of the limit.
+The points τ_j = j Δ lie on a fixed time grid, Δ = ``period_steps`` control steps (0.1 s), that
+covers the stage times t_k + i δ_p of L_a; each new point (one per Δ as the horizon moves) starts
+from the point before it (Gauss-Newton steps with finite differences of h and g, a few per point),
+so the postures along the horizon are one branch, and one older point gets one more step per update
+(ŝ and the warm starts move). Stage i of L_a then uses
+q_pref + β (q¹_a − q⁰_a)(t_k + i δ_p), the shift interpolated linearly between the grid's points,
+with β = clip((max_j max_i ŝ|g_i(q⁰_j)|/τ_M,i − ν)/0.05, 0, 1) over the grid's points, ν = 0.97 the
+activation share: nothing changes while every posture L_a asks for is feasible with 3 % to spare;
+beyond, L_a is pulled toward the postures with the margin μ (which may be far: the shift must lead
+the arm across postures that need more torque, e.g. the horizontal forearm).
+
+One posture per stage, not the end of the horizon's for every stage: a turn of hand-circle asks for
+different postures at the bottom and at the front of the circle, and one posture chosen for the
+point 0.9 s ahead does not say what the stages before it need. Reduced plant, RMS after 5 s
+[mm], the end-of-horizon posture → per stage: hand-circle with links × 1.1 (masses and inertias)
+26.5 → 24.6, × 1.2 62.2 → 47.4, × 1.3 60.4 → 53.7, masses × 1.13 and inertias × 0.90 with 0.19 kg
+in the left hand 37.9 → 26.0; helix × 1.2 3.5 → 2.3; the nominal runs' torques bit-identical
+(docs/ROBUSTNESS.md).
 """
 
 from __future__ import annotations
