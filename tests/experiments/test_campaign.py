@@ -123,6 +123,44 @@ def test_table_reports_success_rate_percentiles_and_failures(pool_run):
         assert table[r["index"]]["latency_identified"] == str(r["latency_identified"])
     # a 60 N·s push at the head: the wheels spend a share of the run at ±τ_M before the fall
     assert all(result.records[i]["wheel_at_limit"] > 0.0 for i in heavy)
+    assert all("static_load" not in r for r in records)  # a ground task carries no static arm load
+    assert "| ℓ |" in (out / "results.md").read_text()
+
+
+HAND = """
+name = "hand"
+scenarios = ["hand-circle"]
+runs = 1
+seed = 3
+plant = "reduced"
+duration = 0.5
+transient = 0.2
+
+[criterion]          # cannot be met from the hanging start: a failed run
+kind = "rms"
+bound = 0.001
+
+[mismatch]
+mass_scale = 1.3
+inertia_scale = 1.3
+"""
+
+
+def test_a_failed_arm_task_reports_the_least_static_load_of_its_path(tmp_path):
+    """The record of a failed hand-circle run carries ℓ of its path on its plant (masses × 1.3: the bottom of
+    the circle needs 1.09 of the elbow's limit in the best posture, > 1: no controller can hold it), equal
+    to :func:`path_load` of the run's problem, and the report shows it."""
+    from wipmpc.experiments.feasibility import path_load
+    from wipmpc.run import run_scenario
+
+    campaign = load_campaign(_write(tmp_path, HAND))
+    result = run_campaign(campaign, tmp_path / "out", workers=1, progress=False)
+    record = result.records[0]
+    assert not record["success"] and record["static_load"] > 1.0
+    run = run_scenario("hand-circle", duration=0.5, transient=0.2, mass_scale=1.3, inertia_scale=1.3)
+    expected = path_load(run.problem)
+    assert record["static_load"] == pytest.approx(expected.load, rel=1e-9)
+    assert f"| {record['static_load']:.2f} |" in (result.out / "results.md").read_text()
 
 
 def test_resume_runs_only_the_missing_runs(pool_run, tmp_path):

@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 from wipmpc.dynamics.feedback_linearization import PitchDynamics
-from wipmpc.experiments.feasibility import StaticLoadProblem, least_loads
+from wipmpc.experiments.feasibility import StaticLoadProblem, least_loads, path_load
 from wipmpc.robot.perturb import perturb_robot
 from wipmpc.robot.perturbation import ModelPerturbation
 from wipmpc.tasks.hand_position import HandPositionTask
@@ -60,3 +60,20 @@ def test_heavier_links_scale_the_load(robot, task):
 def test_a_target_out_of_reach_has_no_posture(robot, task):
     found = StaticLoadProblem(robot, task).solve(np.array([0.3, -0.2, 2.0]))
     assert found.q is None and found.load == np.inf and found.reach_error_m > 0.5
+
+
+def test_the_path_load_is_the_worst_point_of_the_reference_on_the_plant():
+    """path_load: the largest ℓ over one period of the reference, on the plant the scenario's mismatch makes
+    (masses × 1.3: 1.3 times the nominal path's, the gravity torques scale); None for a ground task."""
+    from wipmpc.problem import build_problem
+    from wipmpc.run import apply_overrides
+    from wipmpc.scenarios.schema import load_scenario
+
+    scenario = load_scenario("hand-circle")
+    nominal = build_problem(scenario)
+    found = path_load(nominal, step_s=0.5)
+    targets, _ = nominal.reference.evaluate(np.arange(0.0, nominal.reference.period, 0.5))
+    assert found.load == pytest.approx(max(s.load for s in least_loads(nominal.robot, nominal.task, targets)))
+    heavy = build_problem(apply_overrides(scenario, mass_scale=1.3, inertia_scale=1.3))
+    assert path_load(heavy, step_s=0.5).load == pytest.approx(1.3 * found.load, rel=1e-3)
+    assert path_load(build_problem(load_scenario("navigation-sine"))) is None

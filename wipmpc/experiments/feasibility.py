@@ -20,6 +20,7 @@ torque peaks, may be needed and not be possible): ℓ ≤ 1 everywhere is necess
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
@@ -145,3 +146,25 @@ def least_loads(robot: Robot, task: Task, targets: np.ndarray, follow_starts: in
         out.append(found)
     problem.starts = every
     return out
+
+
+def path_load(problem: Any, step_s: float = 0.15) -> StaticLoad | None:
+    """The worst ℓ along a run's path, on the run's plant model (its mismatch and payload).
+
+    The reference is sampled every ``step_s`` over one period from t = 0 (its ``period``, else the
+    run's duration). None for a task whose value is not a point in space (a ground task: the base
+    carries no static load of the arms).
+
+    Args:
+        problem: The run's :class:`wipmpc.problem.Problem` (its scenario's disturbances give the plant).
+        step_s: The reference's sampling [s].
+    """
+    from wipmpc.robot.perturb import perturb_robot
+
+    if problem.task.dim != 3 or problem.robot.n_a == 0:
+        return None
+    period = float(getattr(problem.reference, "period", None) or problem.scenario.simulation.duration)
+    targets, _ = problem.reference.evaluate(np.arange(0.0, period, step_s))
+    plant = perturb_robot(problem.robot, problem.scenario.disturbances.perturbation)
+    loads = least_loads(plant, problem.task, targets)
+    return max(loads, key=lambda s: s.load)

@@ -34,7 +34,17 @@ def aggregate(campaign: Campaign, records: dict[int, dict[str, Any]]) -> dict[st
     failures = [
         {
             k: r.get(k)
-            for k in ("index", "run_seed", "scenario", "status", "message", "wheel_at_limit", "arm_at_limit", "sampled")
+            for k in (
+                "index",
+                "run_seed",
+                "scenario",
+                "status",
+                "message",
+                "wheel_at_limit",
+                "arm_at_limit",
+                "static_load",
+                "sampled",
+            )
         }
         | {"command": r.get("command")}
         for r in rs
@@ -107,6 +117,7 @@ CSV_COLUMNS = (
     "tracking_max_m",
     "wheel_at_limit",
     "arm_at_limit",
+    "static_load",
     "mass_scale",
     "inertia_scale",
     "com_offset_x_m",
@@ -202,18 +213,23 @@ def format_markdown(agg: dict[str, Any]) -> str:
     if agg["failures"]:
         out += [
             "Wheels / arms at τ_M: the largest share of the run a wheel / an arm joint spent at its torque"
-            " limit (a run with its wheels at the limit much of the time asked more than the motors have).",
+            " limit (a run with its wheels at the limit much of the time asked more than the motors have)."
+            " ℓ (arm tasks): the least static load of the path on the run's plant, the largest share of a torque"
+            " limit that the best posture needs at the path's worst point (wipmpc/experiments/feasibility.py);"
+            " ℓ ≥ 1: no posture holds that point within the limits, whatever the controller does.",
             "",
-            "| run | seed | status | why | impulse [N·s] | wheels / arms at τ_M [%] | command |",
-            "| --- | --- | --- | --- | --- | --- | --- |",
+            "| run | seed | status | why | impulse [N·s] | wheels / arms at τ_M [%] | ℓ | command |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |",
         ]
         for f in agg["failures"]:
             impulse = (f.get("sampled") or {}).get("push_impulse_ns")
             shares = (f.get("wheel_at_limit"), f.get("arm_at_limit"))
             share = "/".join("" if x is None else f"{100 * x:.0f}" for x in shares)
+            load = f.get("static_load")
+            shown = "" if load is None else f"{load:.2f}"
             out.append(
                 f"| {f['index']} | {f['run_seed']} | {f['status']} | {f['message']} | "
-                f"{'' if impulse is None else f'{impulse:.2f}'} | {share} | `{f['command']}` |"
+                f"{'' if impulse is None else f'{impulse:.2f}'} | {share} | {shown} | `{f['command']}` |"
             )
     return "\n".join(out) + "\n"
 
