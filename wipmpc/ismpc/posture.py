@@ -21,9 +21,10 @@ g_i the gravity torque of arm joint i at rest, ŝ the load scale that the distur
 implies on the arm joints (ŵ = (1 − s) g: ŝ = 1 − gᵀŵ_a / gᵀg), μ the allowed share of the limit.
 The points τ_j = j Δ lie on a fixed time grid, Δ = ``period_steps`` control steps (0.1 s), that
 covers the stage times t_k + i δ_p of L_a; each new point (one per Δ as the horizon moves) starts
-from the point before it (Gauss-Newton steps with finite differences of h and g, a few per point),
-so the postures along the horizon are one branch, and one older point gets one more step per update
-(ŝ and the warm starts move). Stage i of L_a then uses
+from the point before it (a Gauss-Newton step with finite differences of h and g), so the
+postures along the horizon are one branch, and half a period later one older point, in turn, gets
+one more step (ŝ and the warm starts move; the two in different control steps keep the worst
+step's time down). Stage i of L_a then uses
 q_pref + β (q¹_a − q⁰_a)(t_k + i δ_p), the shift interpolated linearly between the grid's points,
 with β = clip((max_j max_i ŝ|g_i(q⁰_j)|/τ_M,i − ν)/0.05, 0, 1) over the grid's points, ν = 0.97 the
 activation share: nothing changes while every posture L_a asks for is feasible with 3 % to spare;
@@ -64,8 +65,8 @@ class PostureMargin:
     torque_weight: float = 1e3  # W_g
     activation: float = 0.97  # share of τ_M at q⁰ from which the shift begins
     blend: float = 0.05  # excess over the activation share at q⁰ for the full shift
-    release_s: float = 5.0  # β falls back by at most (update period) / release_s per update (it rises at once)
-    period_steps: int = 5  # control steps between updates (the target moves slowly)
+    release_s: float = 5.0  # β falls back by at most (time since it was set) / release_s (it rises at once)
+    period_steps: int = 5  # control steps between the grid's points, Δ / δ (the target moves slowly)
     limit_weight: float = 1e4  # joint-limit hinge
     starts_per_update: int = 3  # grid points whose q¹ may be started in one update (bounds the step time)
 
@@ -93,6 +94,7 @@ class TorqueMarginPosture:
         self._grid: dict[int, _GridPoint] = {}
         self._spacing = settings.period_steps * dt  # [s] between the grid's times
         self._turn = 0
+        self._beta_step = 0
         self.scale = 1.0
         self.beta = 0.0
         self.dt = dt
@@ -103,6 +105,7 @@ class TorqueMarginPosture:
         """Forgets the warm starts (the next update starts from the measured posture)."""
         self._grid.clear()
         self._turn = 0
+        self._beta_step = 0
         self.beta = 0.0
         self._count = 0
         self._out = None
@@ -213,8 +216,11 @@ class TorqueMarginPosture:
             if gg > 1e-6:
                 self.scale = min(max(1.0 - float(g @ w[3:]) / gg, 0.5), 2.0)  # clipped (a float: no array call)
         self._count += 1
-        if self._out is None or (self._count - 1) % self.s.period_steps == 0:
-            self._update_grid(q, times, reference)
+        phase = (self._count - 1) % self.s.period_steps
+        if self._out is None or phase == 0:
+            self._extend(q, times, reference)
+        elif phase == self.s.period_steps // 2:  # in another step than the extension: a lower worst step
+            self._refine()
         if self.beta == 0.0:
             self._out = self.q_pref
             return self._out
@@ -227,10 +233,10 @@ class TorqueMarginPosture:
         self._out = self.q_pref[None, :] + self.beta * out
         return self._out
 
-    def _update_grid(
+    def _extend(
         self, q: np.ndarray, times: np.ndarray, reference: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
     ) -> None:
-        """Brings the grid of postures to cover the stage times, refines one point, sets β."""
+        """Brings the grid of postures to cover the stage times (the new points from the ones before), sets β."""
         d = self._spacing
         lo, hi = int(np.floor(times[0] / d + 1e-9)), int(np.ceil(times[-1] / d - 1e-9))
         for j in [j for j in self._grid if j < lo or j > hi]:
@@ -240,24 +246,34 @@ class TorqueMarginPosture:
             targets = reference(np.array(new, dtype=float) * d)[0]
             if not np.all(np.isfinite(targets)):
                 return
-        for j, target in zip(new, targets if new else []):
-            before = self._grid.get(j - 1)
-            if before is None:  # the first point (or a jump in time): from the measured posture
-                p0 = self._gauss_newton(np.r_[q[:3], q[4:]], target, False, 5)
-            else:
-                p0 = self._gauss_newton(before.p0, target, False, 2)
-            self._grid[j] = _GridPoint(target, p0, self.utilization(p0))
-        old = [j for j in sorted(self._grid) if j not in new]
-        if old:  # the load scale and the warm starts move: one more iteration on one older point
-            self._turn = (self._turn + 1) % len(old)
-            pt = self._grid[old[self._turn]]
-            pt.p0 = self._gauss_newton(pt.p0, pt.target, False)
-            pt.u0 = self.utilization(pt.p0)
-            if pt.p1 is not None:
-                pt.p1 = self._gauss_newton(pt.p1, pt.target, True)
+            for j, target in zip(new, targets):
+                before = self._grid.get(j - 1)
+                if before is None:  # the first point (or a jump in time): from the measured posture
+                    p0 = self._gauss_newton(np.r_[q[:3], q[4:]], target, False, 5)
+                else:  # its neighbour Δ before is close: one step
+                    p0 = self._gauss_newton(before.p0, target, False)
+                self._grid[j] = _GridPoint(target, p0, self.utilization(p0))
+        self._set_beta()
+
+    def _refine(self) -> None:
+        """One more Gauss-Newton step on one point of the grid, in turn (ŝ and the warm starts move), and β."""
+        if not self._grid:
+            return
+        points = sorted(self._grid)
+        self._turn = (self._turn + 1) % len(points)
+        pt = self._grid[points[self._turn]]
+        pt.p0 = self._gauss_newton(pt.p0, pt.target, False)
+        pt.u0 = self.utilization(pt.p0)
+        if pt.p1 is not None:
+            pt.p1 = self._gauss_newton(pt.p1, pt.target, True)
+        self._set_beta()
+
+    def _set_beta(self) -> None:
+        """β from the grid's most loaded q⁰ (it rises at once, falls over ``release_s``); q¹ where it is needed."""
         u0 = max(pt.u0 for pt in self._grid.values())
         beta = min(max((u0 - self.s.activation) / self.s.blend, 0.0), 1.0)
-        self.beta = max(beta, self.beta - self.s.period_steps * self.dt / self.s.release_s)
+        steps, self._beta_step = self._count - self._beta_step, self._count  # since β was last set
+        self.beta = max(beta, self.beta - steps * self.dt / self.s.release_s)
         if self.beta == 0.0 and u0 < self.s.activation - self.s.blend:
             for pt in self._grid.values():
                 pt.p1 = None  # far from the activation: q¹ is not needed (nor computed)
