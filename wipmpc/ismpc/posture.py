@@ -35,8 +35,9 @@ One posture per stage, not the end of the horizon's for every stage: a turn of h
 different postures at the bottom and at the front of the circle, and one posture chosen for the
 point 0.9 s ahead does not say what the stages before it need. Reduced plant, RMS after 5 s
 [mm], the end-of-horizon posture → per stage: hand-circle with links × 1.1 (masses and inertias)
-26.5 → 24.6, × 1.2 62.2 → 47.4, × 1.3 60.4 → 53.7, masses × 1.13 and inertias × 0.90 with 0.19 kg
-in the left hand 37.9 → 26.0; helix × 1.2 3.5 → 2.3; the nominal runs' torques bit-identical
+26.5 → 23.4, × 1.2 62.2 → 49.2, × 1.3 60.4 → 53.5, masses × 1.13 and inertias × 0.90 with 0.19 kg
+in the left hand 37.9 → 25.1; helix × 1.2 3.5 → 2.3; the nominal runs' torques bit-identical; the
+200-run MuJoCo campaigns 154 / 103 / 149 / 152 → 155 / 102 / 151 / 153 successes and 6 → 2 falls
 (docs/ROBUSTNESS.md).
 """
 
