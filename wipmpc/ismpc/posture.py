@@ -222,7 +222,7 @@ class TorqueMarginPosture:
             self._extend(q, times, reference)
         elif phase == self.s.period_steps // 2:  # in another step than the extension: a lower worst step
             self._refine()
-        if self.beta == 0.0:
+        if self.beta == 0.0 or not self._grid:  # (no grid: its reference was not finite)
             self._out = self.q_pref
             return self._out
         grid = sorted(self._grid.items())
@@ -271,6 +271,8 @@ class TorqueMarginPosture:
 
     def _set_beta(self) -> None:
         """β from the grid's most loaded q⁰ (it rises at once, falls over ``release_s``); q¹ where it is needed."""
+        if not self._grid:
+            return
         u0 = max(pt.u0 for pt in self._grid.values())
         beta = min(max((u0 - self.s.activation) / self.s.blend, 0.0), 1.0)
         steps, self._beta_step = self._count - self._beta_step, self._count  # since β was last set
