@@ -1,12 +1,14 @@
 """The least static load ℓ of each hand-task run of a campaign (wipmpc/experiments/feasibility.py).
 
-For every run of a hand task (helix, hand-circle, ...) of a campaign's results.csv, the plant of
-that run (its mass and inertia scales, CoM offset and payload) and the reference sampled over
-``--period`` seconds from t = 0: ℓ = max over the samples of the least-loaded posture's largest
-|g_j| / τ_M,j. ℓ > 1: some point of the path cannot be held at rest within the torque limits by
-any posture, whatever the controller does.
+For every run of a hand task (helix, hand-circle, ...) of a campaign's results.csv: run i's
+scenario as the campaign ran it (its plant, mismatch and payload, drawn again from the campaign
+file) and ℓ = :func:`~wipmpc.experiments.feasibility.path_load`, the least-loaded posture's largest
+|g_j| / τ_M,j at the worst point of one period of the reference. ℓ > 1: some point of the path
+cannot be held at rest within the torque limits by any posture, whatever the controller does.
+A campaign records the same ℓ for its failed arm-task runs (``static_load``); this also gives it
+for the successes.
 
-    .venv/bin/python benchmarks/static_feasibility.py out/campaign [--failed] [--period 3] [--step 0.15]
+    .venv/bin/python benchmarks/static_feasibility.py out/campaign [--failed] [--step 0.15]
 """
 
 from __future__ import annotations
@@ -16,58 +18,33 @@ import csv
 import json
 from pathlib import Path
 
-import numpy as np
-
-from wipmpc.experiments.feasibility import least_loads
+from wipmpc.experiments.campaign import load_campaign, sample_run
+from wipmpc.experiments.campaign.execute import _scenario_of
+from wipmpc.experiments.feasibility import path_load
 from wipmpc.problem import build_problem
-from wipmpc.robot.perturb import perturb_robot
-from wipmpc.robot.perturbation import ModelPerturbation
-from wipmpc.scenarios.schema import load_scenario
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("campaign", type=Path, help="A campaign's output folder (its results.csv).")
     parser.add_argument("--failed", action="store_true", help="Only the runs that did not succeed.")
-    parser.add_argument("--period", type=float, default=None, help="Seconds of reference [default: one turn].")
     parser.add_argument("--step", type=float, default=0.15, help="Sampling of the reference [s].")
+    parser.add_argument("--file", type=Path, default=None, help="The campaign file [default: its recorded source].")
     args = parser.parse_args()
+    source = args.file or Path(json.loads((args.campaign / "campaign.json").read_text())["source"])
+    campaign = load_campaign(source)
     rows = list(csv.DictReader((args.campaign / "results.csv").open()))
-    problems = {}
-    print(f"{'run':>4} {'scenario':12} {'mass':>5} {'payload':>9} {'status':9} {'rms mm':>7} {'ℓ':>5}  joint, where")
+    print(f"{'run':>4} {'scenario':12} {'mass':>5} {'payload':>9} {'status':9} {'rms mm':>7} {'ℓ':>5}")
     for r in rows:
         if args.failed and r["success"] == "True":
             continue
-        name = r["scenario"]
-        if name not in problems:
-            problems[name] = build_problem(load_scenario(name))
-        problem = problems[name]
-        if problem.task.dim != 3:
+        problem = build_problem(_scenario_of(sample_run(campaign, int(r["index"]))))
+        load = path_load(problem, args.step)
+        if load is None:  # a ground task
             continue
-        period = args.period or float(getattr(problem.reference, "period", 3.0))
-        t = np.arange(0.0, period, args.step)
-        targets, _ = problem.reference.evaluate(t)
-        com = tuple(float(r[f"com_offset_{a}_m"]) for a in "xyz")
-        payload = float(r["payload_kg"] or 0.0)
-        run = json.loads((args.campaign / "runs" / f"run-{int(r['index']):05d}.json").read_text())
-        frame = run["disturbances"]["payload"]["frame"]
-        plant = perturb_robot(
-            problem.robot,
-            ModelPerturbation(
-                mass_scale=float(r["mass_scale"]),
-                inertia_scale=float(r["inertia_scale"]),
-                com_offset=com,
-                payload_mass=payload,
-                payload_frame=frame,
-            ),
-        )
-        loads = least_loads(plant, problem.task, targets)
-        worst = max(range(len(loads)), key=lambda i: loads[i].load)
-        w = loads[worst]
         print(
-            f"{r['index']:>4} {name:12} {float(r['mass_scale']):5.2f} {payload:6.1f} kg {r['status']:9} "
-            f"{1000 * float(r['tracking_rms_m'] or 'nan'):7.1f} {w.load:5.2f}  "
-            f"{w.joint}, r_d z = {targets[worst][2]:.2f} m",
+            f"{r['index']:>4} {r['scenario']:12} {float(r['mass_scale']):5.2f} {float(r['payload_kg'] or 0):6.1f} kg "
+            f"{r['status']:9} {1000 * float(r['tracking_rms_m'] or 'nan'):7.1f} {load.load:5.2f}",
             flush=True,
         )
 
