@@ -32,6 +32,16 @@ def input_cost(N: int, cfg: ISMPCConfig) -> np.ndarray:
     return np.diag(np.tile(cfg.W_u, N))
 
 
+def arm_maps(N: int, n_u: int, n_a: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A_p, A_v): q_a^{k+i} and v_a^{k+i} (i = 0..N−1) as A U plus their values at U = 0, each (N n_a, N n_u)."""
+    pos_w = dt * dt * (np.arange(N + 1) - 0.5)  # weight of u_j in q_a^i is δ²(i − j − ½)
+    Sp = lower_sum(N, pos_w)
+    Sv = lower_sum(N, np.full(N + 1, dt))
+    sel = np.zeros((n_a, n_u))
+    sel[:, 2:] = np.eye(n_a)
+    return np.kron(Sp, sel), np.kron(Sv, sel)
+
+
 def arm_cost(
     q_a0: np.ndarray, v_a0: np.ndarray, N: int, n_u: int, cfg: ISMPCConfig, q_pref: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -43,13 +53,7 @@ def arm_cost(
     if n_a == 0:
         return np.zeros((N * n_u, N * n_u)), np.zeros(N * n_u)
     dt = cfg.delta_p
-    pos_w = dt * dt * (np.arange(N + 1) - 0.5)  # weight of u_j in q_a^i is δ²(i − j − ½)
-    Sp = lower_sum(N, pos_w)
-    Sv = lower_sum(N, np.full(N + 1, dt))
-    sel = np.zeros((n_a, n_u))
-    sel[:, 2:] = np.eye(n_a)
-    Ap = np.kron(Sp, sel)  # (N n_a, N n_u)
-    Av = np.kron(Sv, sel)
+    Ap, Av = arm_maps(N, n_u, n_a, dt)
     i = np.arange(N)[:, None]
     q_pref = np.broadcast_to(cfg.q_a_preferred if q_pref is None else q_pref, (N, n_a))
     bp = -(q_a0[None, :] + i * dt * v_a0[None, :] - q_pref).reshape(-1)
@@ -107,14 +111,10 @@ class CondensedCost:
             e[a] = 1.0
             self._K_q[:, a] = arm_cost(e + cfg.q_a_preferred, np.zeros(n_a), N, n_u, cfg)[1]
             self._K_v[:, a] = arm_cost(cfg.q_a_preferred, e, N, n_u, cfg)[1]
-        # a q_pref per stage: g_a = K_q q_a^k + K_v v_a^k − M vec(q_pref,i), M's column (i, a) the
-        # gradient's change with q_pref,i[a] (arm_cost is affine in it too)
-        base = arm_cost(np.zeros(n_a), np.zeros(n_a), N, n_u, cfg, np.zeros((N, n_a)))[1]
-        self._M = np.zeros((N * n_u, N * n_a))
-        for col in range(N * n_a):
-            pref = np.zeros(N * n_a)
-            pref[col] = 1.0
-            self._M[:, col] = base - arm_cost(np.zeros(n_a), np.zeros(n_a), N, n_u, cfg, pref.reshape(N, n_a))[1]
+        # a q_pref per stage: g_a = K_q q_a^k + K_v v_a^k − M vec(q_pref,i), M = A_pᵀ W_p (arm_cost's
+        # gradient −A_pᵀ W_p b_p has q_pref in b_p with the sign +)
+        A_p, _ = arm_maps(N, n_u, n_a, cfg.delta_p)
+        self._M = A_p.T * np.tile(cfg.W_p, N)[None, :] if n_a else np.zeros((N * n_u, 0))
         # H_r[(j, a), (l, b)] = δ² S[max(j, l), a, b]: one gather from the stacked S, which update
         # holds in reverse stage order (S_j at row N − 1 − j, as the reverse cumulative sum leaves it)
         stage = np.repeat(np.arange(N), n_u)
