@@ -169,3 +169,20 @@ def test_a_hand_target_out_of_reach_is_off_track_and_balanced(tmp_path: Path) ->
     assert data["status"] == "off-track" and not data["fell"]
     assert data["criterion"]["kind"] == "final" and data["criterion"]["value"] > 0.03  # the shelf is ~6 cm away
     assert data["sim_time_s"] == pytest.approx(6.0)
+
+
+def test_an_arm_task_that_misses_its_criterion_reports_the_static_load_of_its_path() -> None:
+    """hand-circle with links × 1.3 (off-track): the summary carries ℓ of its path on the plant, > 1 (no
+    posture holds the bottom of the circle within the torque limits: the run could not have met its
+    criterion), and the terminal says so; a run that meets its criterion carries none."""
+    from wipmpc.cli.run import format_summary
+    from wipmpc.experiments.feasibility import path_load
+
+    run = run_scenario("hand-circle", duration=1.0, transient=0.5, mass_scale=1.3, inertia_scale=1.3)
+    s = run.summary
+    assert s.status == "off-track"
+    assert s.static_load == pytest.approx(path_load(run.problem).load, rel=1e-12) and s.static_load > 1.0
+    assert s.to_dict()["static_load"] == s.static_load
+    assert f"ℓ = {s.static_load:.2f}: no posture holds its worst point" in format_summary(s)
+    ok = run_scenario("helix", duration=6.0, transient=5.0).summary
+    assert ok.status == "ok" and ok.static_load is None and "ℓ =" not in format_summary(ok)

@@ -241,12 +241,25 @@ def run_scenario(
     from wipmpc.metrics import summarize
 
     summary = summarize(result, problem, wall_s=time.perf_counter() - start)
+    if summary.status in ("off-track", "fell"):  # could any posture have held the path?
+        summary = dataclasses.replace(summary, static_load=_static_load(problem))
     run = RunResult(scenario=scenario, problem=problem, simulation=result, summary=summary, out=folder)
     if folder is not None:
         from wipmpc.outputs import write_outputs
 
         run.written = write_outputs(run, folder, plots=plots, video=video)
     return run
+
+
+def _static_load(problem: Any) -> float | None:
+    """ℓ of the run's path on its plant (an arm task), or None (a ground task, or not computable)."""
+    from wipmpc.experiments.feasibility import path_load
+
+    try:
+        load = path_load(problem)
+    except Exception:  # an explanation that could not be computed does not fail the run
+        return None
+    return None if load is None or not np.isfinite(load.load) else float(load.load)
 
 
 def prepare_out(out: Path, where: str = "out") -> Path:

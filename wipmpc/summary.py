@@ -106,6 +106,9 @@ class Summary:
             the arms), and the posture margin μ (``[mpc] posture_margin``, 0: off).
         latency_steps: The measurement latency the controller was told and compensated
             (``[mpc] latency_steps``, ``--latency``; :mod:`wipmpc.ismpc.latency`) [control steps].
+        static_load: For an arm task that missed its criterion or fell: ℓ, the least static load
+            of its path on the plant (:func:`wipmpc.experiments.feasibility.path_load`); ℓ ≥ 1: no
+            posture holds the path's worst point within the torque limits. None otherwise.
         extra: Blocks added by extensions (written at the top level of summary.json).
     """
 
@@ -134,6 +137,7 @@ class Summary:
     latency_steps: int = 0
     stage_dt_s: float = 0.0
     state_aware_model: dict[str, bool | float] = field(default_factory=dict)
+    static_load: float | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property

@@ -84,6 +84,15 @@ def format_summary(summary: Summary, out: Path | None = None) -> str:
         f"  tracking error after {s.transient_s:.1f} s: RMS {mm(e.rms_after_transient)}, "
         f"max {mm(e.max_after_transient)}, final {mm(e.final)}",
     ]
+    if s.static_load is not None:
+        lines.append(
+            f"  least static load of the path ℓ = {s.static_load:.2f}: "
+            + (
+                "no posture holds its worst point within the torque limits"
+                if s.static_load >= 1.0
+                else f"postures exist that hold every point ({100 * (1 - s.static_load):.0f} % of a limit to spare)"
+            )
+        )
     if tq.max_abs:
         worst = max(range(len(tq.limit)), key=lambda i: tq.max_abs[i] / tq.limit[i])
         lines.append(

@@ -60,7 +60,6 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
 
     Top-level and free of state so that a process pool or a Dask worker can call it.
     """
-    from wipmpc.experiments.feasibility import path_load
     from wipmpc.run import run_scenario
 
     start = time.perf_counter()
@@ -73,8 +72,7 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
         "sampled": spec.sampled,
     }
     try:
-        run = run_scenario(_scenario_of(spec))
-        summary = run.summary.to_dict()
+        summary = run_scenario(_scenario_of(spec)).summary.to_dict()
         err = summary["tracking_error_m"]
         status, message = summary["status"], summary["message"]
         success = status == "ok"  # the scenario's criterion met, no fall
@@ -99,13 +97,8 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
             criterion=summary["criterion"],
             disturbances=summary["disturbances"],
         )
-        if not success and status in ("off-track", "fell"):  # could any posture have held the path?
-            try:
-                load = path_load(run.problem)
-            except Exception:  # an explanation that could not be computed is not a failed run
-                load = None
-            if load is not None:
-                record["static_load"] = load.load  # (its joint is not reported: in the best posture several tie)
+        if summary.get("static_load") is not None:  # an arm task that failed: could any posture hold it?
+            record["static_load"] = summary["static_load"]
     except Exception as e:  # a broken run is a result too, not the end of the campaign
         record.update(status="error", success=False, message=f"{type(e).__name__}: {e}".splitlines()[0])
     record["wall_s"] = time.perf_counter() - start
