@@ -90,7 +90,8 @@ def format_summary(summary: Summary, out: Path | None = None) -> str:
             + (
                 "no posture holds its worst point within the torque limits"
                 if s.static_load >= 1.0
-                else f"postures exist that hold every point ({100 * (1 - s.static_load):.0f} % of a limit to spare)"
+                else f"postures exist that hold each point at rest with {100 * (1 - s.static_load):.0f} % of a limit"
+                " to spare (the way from one to the next is not checked)"
             )
         )
     if tq.max_abs:
