@@ -241,7 +241,7 @@ def run_scenario(
     from wipmpc.metrics import summarize
 
     summary = summarize(result, problem, wall_s=time.perf_counter() - start)
-    if summary.status in ("off-track", "fell"):  # could any posture have held the path?
+    if summary.status == "off-track":  # balanced but off its path: could any posture have held it?
         summary = dataclasses.replace(summary, static_load=_static_load(problem))
     run = RunResult(scenario=scenario, problem=problem, simulation=result, summary=summary, out=folder)
     if folder is not None:

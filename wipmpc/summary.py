@@ -106,7 +106,7 @@ class Summary:
             the arms), and the posture margin μ (``[mpc] posture_margin``, 0: off).
         latency_steps: The measurement latency the controller was told and compensated
             (``[mpc] latency_steps``, ``--latency``; :mod:`wipmpc.ismpc.latency`) [control steps].
-        static_load: For an arm task that missed its criterion or fell: ℓ, the least static load
+        static_load: For an arm task that stayed up but missed its criterion: ℓ, the least static load
             of its path on the plant (:func:`wipmpc.experiments.feasibility.path_load`); ℓ ≥ 1: no
             posture holds the path's worst point within the torque limits. None otherwise.
         extra: Blocks added by extensions (written at the top level of summary.json).

@@ -128,11 +128,14 @@ class StaticLoadProblem:
         return best
 
 
-def least_loads(robot: Robot, task: Task, targets: np.ndarray, follow_starts: int = 2) -> list[StaticLoad]:
+def least_loads(
+    robot: Robot, task: Task, targets: np.ndarray, follow_starts: int = 2, stop_out_of_reach: bool = False
+) -> list[StaticLoad]:
     """ℓ at each target (rows of ``targets``, e.g. samples of a path).
 
     The first from every start, each next one from the last posture found and the first
-    ``follow_starts`` starts (q_a = 0 first).
+    ``follow_starts`` starts (q_a = 0 first). ``stop_out_of_reach``: stop after the first target
+    no posture reaches (ℓ = inf; the search for one is the slowest).
     """
     problem = StaticLoadProblem(robot, task)
     every = problem.starts
@@ -144,27 +147,34 @@ def least_loads(robot: Robot, task: Task, targets: np.ndarray, follow_starts: in
         if found.q is not None:
             last = found.q[4:]
         out.append(found)
+        if stop_out_of_reach and found.q is None:
+            break
     problem.starts = every
     return out
 
 
-def path_load(problem: Any, step_s: float = 0.15) -> StaticLoad | None:
+def path_load(problem: Any, step_s: float = 0.15, max_points: int = 24) -> StaticLoad | None:
     """The worst ℓ along a run's path, on the run's plant model (its mismatch and payload).
 
     The reference is sampled every ``step_s`` over one period from t = 0 (its ``period``, else the
-    run's duration). None for a task whose value is not a point in space (a ground task: the base
-    carries no static load of the arms).
+    run's duration), at most ``max_points`` times (evenly over that window when more would be
+    needed), and the search stops at a point out of reach (ℓ = inf). None for a task whose value is
+    not a point in space (a ground task: the base carries no static load of the arms).
 
     Args:
         problem: The run's :class:`wipmpc.problem.Problem` (its scenario's disturbances give the plant).
         step_s: The reference's sampling [s].
+        max_points: The most points sampled (each is a small optimization, ~0.1 s).
     """
     from wipmpc.robot.perturb import perturb_robot
 
     if problem.task.dim != 3 or problem.robot.n_a == 0:
         return None
     period = float(getattr(problem.reference, "period", None) or problem.scenario.simulation.duration)
-    targets, _ = problem.reference.evaluate(np.arange(0.0, period, step_s))
+    times = np.arange(0.0, period, step_s)
+    if times.size > max_points:
+        times = np.linspace(0.0, period, max_points, endpoint=False)
+    targets, _ = problem.reference.evaluate(times)
     plant = perturb_robot(problem.robot, problem.scenario.disturbances.perturbation)
-    loads = least_loads(plant, problem.task, targets)
+    loads = least_loads(plant, problem.task, targets, stop_out_of_reach=True)
     return max(loads, key=lambda s: s.load)
