@@ -528,7 +528,7 @@ class DisturbanceEstimator:
                 P_prior = self.P + self.Q
                 gain = P_prior / (P_prior + R)
                 self.w, self.P = kalman_random_walk(self.w, self.P, y, self.Q, R)
-        self.w = np.minimum(np.maximum(self.w, -self.w_max), self.w_max)  # np.clip's numbers
+        self.w = self._bounded(self.w)
         if self.config.posture_extrapolation:
             self._filter_gravity(0.5 * (self.gravity(q0) + self.gravity(q1)), gain, dt)
         if self.estimates_friction:
@@ -536,11 +536,15 @@ class DisturbanceEstimator:
         self.updates += 1
         return self.w
 
+    def _bounded(self, w: np.ndarray) -> np.ndarray:
+        """w within ±``w_max`` entrywise (np.clip's numbers)."""
+        return np.minimum(np.maximum(w, -self.w_max), self.w_max)
+
     def _update_candidates(self, base: np.ndarray, newest_first: list[np.ndarray], R: np.ndarray) -> None:
         """Advances the residual filter of every candidate pairing j by its residual y_j = base − E τ_{k−1−j}."""
         for j, tau_j in enumerate(newest_first):
             w, P = kalman_random_walk(self._candidate_w[j], self._candidate_P[j], base - self.E @ tau_j, self.Q, R)
-            self._candidate_w[j], self._candidate_P[j] = np.minimum(np.maximum(w, -self.w_max), self.w_max), P
+            self._candidate_w[j], self._candidate_P[j] = self._bounded(w), P
 
     def _adopt_candidate(self, d: int) -> None:
         """ŵ and P as the filter of pairing d has them: the identified latency's estimate, not the old pairing's.

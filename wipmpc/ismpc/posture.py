@@ -211,16 +211,13 @@ class TorqueMarginPosture:
         times = np.asarray(times, dtype=float)
         if not np.all(np.isfinite(q)):
             return self.q_pref if self._out is None else self._out
-        if w is not None:
-            g = self._gravity(q)
-            gg = float(g @ g)
-            if gg > 1e-6:
-                self.scale = min(max(1.0 - float(g @ w[3:]) / gg, 0.5), 2.0)  # clipped (a float: no array call)
         self._count += 1
         phase = (self._count - 1) % self.s.period_steps
         if self._out is None or phase == 0:
+            self._set_scale(q, w)
             self._extend(q, times, reference)
         elif phase == self.s.period_steps // 2:  # in another step than the extension: a lower worst step
+            self._set_scale(q, w)
             self._refine()
         if self.beta == 0.0 or not self._grid:  # (no grid: its reference was not finite)
             self._out = self.q_pref
@@ -233,6 +230,18 @@ class TorqueMarginPosture:
             out[:, a] = np.interp(times, tj, shift[:, a])
         self._out = self.q_pref[None, :] + self.beta * out
         return self._out
+
+    def _set_scale(self, q: np.ndarray, w: np.ndarray | None) -> None:
+        """ŝ from ŵ at the measured q, in the steps that solve the static problems (the only ones that read it).
+
+        Kept as it is without an estimate, or with the arms' gravity torques ≈ 0.
+        """
+        if w is None:
+            return
+        g = self._gravity(q)
+        gg = float(g @ g)
+        if gg > 1e-6:
+            self.scale = min(max(1.0 - float(g @ w[3:]) / gg, 0.5), 2.0)  # clipped (a float: no array call)
 
     def _extend(
         self, q: np.ndarray, times: np.ndarray, reference: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
