@@ -183,6 +183,9 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = Non
     if "observer" in given:  # the state observer on/off ([estimator] observer)
         estimator = dataclasses.replace(scenario.estimator, observer=bool(given["observer"]))
         scenario = dataclasses.replace(scenario, estimator=estimator)
+    if given.get("adaptation") and scenario.estimator.observer:  # asked for both (else the observer wins)
+        where = "adaptation" if label is None else label("adaptation")
+        raise ConfigError(where, "does not combine with the state observer ([estimator] observer)")
     rest = {k: v for k, v in given.items() if k in DISTURBANCE_OVERRIDES}
     if rest:
         scenario = dataclasses.replace(scenario, disturbances=with_overrides(scenario.disturbances, **rest))

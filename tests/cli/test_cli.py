@@ -162,7 +162,8 @@ def test_robot_without_arms_or_hands_tracks_on_both_plants(tmp_path: Path, plant
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "ok" and len(s["torque_nm"]["limit"]) == 2
     assert s["tracking_error_m"]["rms_after_transient"] < 0.008  # 3.9 mm measured with the 3-cm CoM offset
-    assert set(s["disturbance_estimate"]["inertial"]["final"]) == {"body.mass", "body.mc_x", "body.mc_y", "body.mc_z"}
+    names = {"body.mass", "body.mc_x", "body.mc_y", "body.mc_z", "scale"}  # no payload: no hand
+    assert set(s["disturbance_estimate"]["inertial"]["final"]) == names
 
 
 def test_run_reports_the_identified_latency_and_the_lost_measurements(tmp_path: Path):

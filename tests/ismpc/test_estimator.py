@@ -73,7 +73,8 @@ def test_base_rows_get_their_own_random_walk():
 def test_a_payloads_inertia_is_followed_faster_on_the_base_rows():
     """2 kg in the left hand of navigation-sine: the payload's force follows the base's accelerations, which a
     constant ŵ follows with its lag. With Q = 0.01 on every row (the default): 11.4 mm RMS; with
-    base_process_noise = 0.1 on v, ω, v_φ: 9.2 mm; the nominal run is the same either way (1.5 mm)."""
+    base_process_noise = 0.1 on v, ω, v_φ: 9.2 mm; the nominal run is the same either way (1.5 mm). ŵ alone
+    (the inertial adaptation, which fits the payload, off)."""
     scenario = load_scenario("navigation-sine")
     fast = dataclasses.replace(scenario.estimator, base_process_noise=0.1)
     runs = {}
@@ -81,7 +82,7 @@ def test_a_payloads_inertia_is_followed_faster_on_the_base_rows():
         for payload in (0.0, 2.0):
             s = run_scenario(
                 dataclasses.replace(scenario, estimator=estimator), transient=5.0, payload_kg=payload,
-                payload_frame="left", plots=False,
+                payload_frame="left", plots=False, adaptation=False,
             ).summary.to_dict()  # fmt: skip
             assert s["status"] == "ok", s["message"]
             runs[label, payload] = s["tracking_error_m"]["rms_after_transient"]
@@ -123,8 +124,9 @@ def test_disturbance_enters_torque_map_pitch_and_equilibrium(robot):
 
 
 def test_estimate_converges_within_two_seconds_on_a_constant_disturbance():
-    """Robot holding still (set-point) with its torso CoM 3 cm forward: ŵ → the true w in < 2 s."""
-    problem, result, s = _run("navigation-setpoint", duration=3.0, com_offset=(0.03, 0.0, 0.0))
+    """Robot holding still (set-point) with its torso CoM 3 cm forward: ŵ → the true w in < 2 s (ŵ alone: with
+    the inertial adaptation the first moment moves into the model, test_adaptation.py)."""
+    problem, result, s = _run("navigation-setpoint", duration=3.0, com_offset=(0.03, 0.0, 0.0), adaptation=False)
     assert s["status"] in ("ok", "off-track")  # balanced (3 s: the set-point is still being reached)
     w = result.log.extra["disturbance"]
     plant_robot = perturb_robot(problem.robot, problem.scenario.disturbances.perturbation)
@@ -182,12 +184,12 @@ def test_diffuse_prior_catches_an_offset_present_from_the_start():
 def test_a_known_velocity_noise_keeps_the_estimate_from_feeding_it_back():
     """helix with the default sensor noise on the paper's grid (δ_p = δ, nominal 6.1 mm): off-track with
     R = 1, within nominal + 10 mm with R from σ_ν, at the paper's K = I. (On the files' grid, δ_p = 0.036 s,
-    and K = 2 I, both are within 4 mm.)"""
+    and K = 2 I, both are within 4 mm.) ŵ alone: the inertial adaptation off."""
     base = load_scenario("helix").with_overrides(mpc={"stage_dt": 0.02, "K": 1.0})
     told = dataclasses.replace(base, estimator=dataclasses.replace(base.estimator, velocity_noise=0.01))
     rms = {}
     for key, scenario in (("untold", base), ("told", told)):
-        s = run_scenario(scenario, noise=1.0, seed=3).summary.to_dict()
+        s = run_scenario(scenario, noise=1.0, seed=3, adaptation=False).summary.to_dict()
         rms[key] = s["tracking_error_m"]["rms_after_transient"]
         assert s["status"] in ("ok", "off-track")
     assert rms["told"] <= 0.0061 + 0.01 < rms["untold"], rms
@@ -239,7 +241,8 @@ def test_the_model_gets_the_estimate_after_its_warmup_steps():
 def test_a_warmup_keeps_the_first_noisy_residual_out_of_the_plan():
     """helix, known-latency campaign run #97 on the reduced plant (masses × 0.89, inertias × 1.13, CoM +2.6 cm,
     1.65 kg in the left hand, sensor noise, no push): taking the first noisy residual as ŵ (5.6 N·m standard
-    deviation on the pitch) the plan sets off on a branch 538 mm from the helix; with 3 steps of warm-up 2 mm."""
+    deviation on the pitch) the plan sets off on a branch 538 mm from the helix; with 3 steps of warm-up 2 mm.
+    ŵ alone (the inertial adaptation off: its model enters after the latency identification has settled)."""
     scenario = load_scenario("helix")
     mismatch = dict(
         mass_scale=0.8899674742754158, inertia_scale=1.1308980207364132,
@@ -249,7 +252,7 @@ def test_a_warmup_keeps_the_first_noisy_residual_out_of_the_plan():
     rms = {}
     for warmup in (0, 3):
         s = dataclasses.replace(scenario, estimator=dataclasses.replace(scenario.estimator, warmup_steps=warmup))
-        summary = run_scenario(s, plant="reduced", **mismatch).summary.to_dict()
+        summary = run_scenario(s, plant="reduced", adaptation=False, **mismatch).summary.to_dict()
         rms[warmup] = (summary["status"], summary["tracking_error_m"]["rms_after_transient"])
     assert rms[3][0] == "ok" and rms[3][1] < 0.005
     assert rms[0][0] == "off-track" and rms[0][1] > 0.1
@@ -277,7 +280,8 @@ def test_posture_extrapolation_keeps_the_idle_arm_of_helix_within_its_limits(ext
     scenario = load_scenario("helix")
     estimator = dataclasses.replace(scenario.estimator, posture_extrapolation=extrapolate)
     scenario = dataclasses.replace(scenario, estimator=estimator)
-    run = run_scenario(scenario, duration=8.0, transient=5.0, mass_scale=0.7, inertia_scale=0.7)
+    # ŵ alone: the inertial adaptation's scale (on by default) holds the idle arm too
+    run = run_scenario(scenario, duration=8.0, transient=5.0, mass_scale=0.7, inertia_scale=0.7, adaptation=False)
     s = run.summary.to_dict()
     left = [s["joint_limits"]["joints"].index(j) for j in ARMS[2:]]
     swing = max(max(abs(s["joint_limits"]["min"][i]), abs(s["joint_limits"]["max"][i])) for i in left)

@@ -110,15 +110,16 @@ def test_reset_clears_the_torque_buffer():
 
 
 def test_delay_two_tracks_with_the_latency_told_or_identified_and_not_without():
-    """navigation-sine, 2 steps of delay, reduced plant: told 9.8 mm (the nominal figure), identified
-    alike (wipmpc.ismpc.latency_id), neither told nor identified 59 mm."""
+    """navigation-sine, 2 steps of delay, reduced plant: told 1.5 mm (the nominal figure), identified
+    alike (wipmpc.ismpc.latency_id), neither told nor identified off its path (109 mm with ŵ alone; with
+    the inertial adaptation, fitted to the wrong torques, it falls)."""
     told = run_scenario("navigation-sine", delay_steps=2, latency_steps=2).summary
     found = run_scenario("navigation-sine", delay_steps=2).summary
     blind = run_scenario("navigation-sine", delay_steps=2, identify_latency=False).summary
     assert told.status == "ok" and told.latency_steps == 2
     assert told.tracking_error_m.rms_after_transient < 0.0115
     assert found.status == "ok" and found.tracking_error_m.rms_after_transient < 0.0115
-    assert blind.tracking_error_m.rms_after_transient > 0.03
+    assert blind.status != "ok" and not blind.tracking_error_m.rms_after_transient <= 0.03
 
 
 def test_config_rejects_bad_latencies():

@@ -211,6 +211,11 @@ def test_observer_lists_need_one_entry_per_nu_and_adaptation_is_refused(tmp_path
     with pytest.raises(ConfigError) as e:  # the adaptation switched on from the command line
         ISMPC(*_controller_args(apply_overrides(ok, adaptation=True)))
     assert "\n" not in str(e.value) and "observer" in str(e.value)
+    # the adaptation is on by default: the observer alone replaces it, in a file and from the command line
+    assert ISMPC(*_controller_args(ok)).estimator.adaptation is None
+    cli = apply_overrides(load_scenario("navigation-sine"), observer=True)
+    assert ISMPC(*_controller_args(cli)).estimator.adaptation is None
+    assert ISMPC(*_controller_args(load_scenario("navigation-sine"))).estimator.adaptation is not None
 
 
 def _controller_args(scenario):

@@ -16,7 +16,9 @@ small vector of physical quantities. Three kinds of column of C:
 - ``body``: the mass and first moment (m, m c) of one joint's inertia (the body: the URDF's root
   link and every link locked to it) — a CoM offset and a mass error of that body;
 - ``payload``: a point mass at a frame's origin (a hand), added to its parent joint — a payload;
-- ``scale``: one factor on all of π₀ — masses and inertias wrong by the same factor.
+- ``scale``: one factor on π₀ of every link but the adapted bodies — the arms' and the wheels' masses
+  and inertias wrong by the same factor (on the adapted bodies too, it ran against their own mass:
+  body −6.5 kg, scale +0.42 on a robot whose links were all × 0.72, and the robot fell).
 
 θ is estimated in units of its typical size (``InertialParameterSet.size``), so that one
 covariance setting fits kilograms and kilogram-metres alike.
@@ -111,7 +113,7 @@ def parameter_set(
         bodies: "body" (the root link) or frame/link names: the mass and first moment of the
             inertia of each one's joint.
         payloads: Hand labels or frame names: a point mass at each frame's origin.
-        scale: One factor on all of π₀.
+        scale: One factor on π₀ of every link but the adapted bodies.
 
     Raises:
         UnknownNameError: A name is neither "body", a hand label nor a frame of the model.
@@ -158,8 +160,11 @@ def parameter_set(
         size.append(0.05 * total)
         lower.append(0.0)
         upper.append(0.5 * total)
-    if scale:
-        columns.append(pi0.copy())
+    if scale:  # the links whose mass and first moment are not adapted on their own (arms, wheels)
+        col = pi0.copy()
+        for body_joint in {int(np.flatnonzero(c)[0]) // 10 + 1 for c in columns[: 4 * len(bodies)]}:
+            col[10 * (body_joint - 1) : 10 * body_joint] = 0.0
+        columns.append(col)
         names.append("scale")
         units.append("1")
         size.append(0.3)

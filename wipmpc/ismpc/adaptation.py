@@ -14,11 +14,18 @@ states (the trapezoidal rule of the estimator) and w what θ does not explain.
 y₀ and Φ hold the measured acceleration (ν₁ − ν₀)/Δt, whose sensor noise is large and enters
 both: fitted as they are, the noise pulls θ toward the values that cancel it (errors in
 variables: a mass scale toward −1). Both are passed through the same first-order low-pass
-filter (time constant ``filter_s``), which keeps y₀,f = b − Φ_f θ exact for a constant θ and
-a constant b, and averages the noise. A Kalman filter on (b, θ) — b a random walk like ŵ's,
-θ a slow one (a forgetting factor) from a prior θ ~ N(0, P_θ) (a regularization toward the
-URDF) — estimates θ; the estimator's ŵ filter then runs on the residual of the adapted model,
-y₀ + Φ θ̂, as it did on y₀ (so that with θ̂ = 0 nothing changes). The controller writes
+filter (time constant ``filter_s``, 1 s), which keeps y₀,f = b − Φ_f θ exact for a constant θ and
+a constant b, and averages the noise: the velocity differences telescope, so the filtered
+acceleration carries σ_ν √2 / ``filter_s`` of it. Both filters start at zero, which keeps the
+relation exact from the first interval (started at the first residual, the filter held that
+one noisy interval for a time constant: with the default sensor noise, navigation-sine #66 of
+the known-latency campaign, whose body is 0.9 kg heavier, read −2.4 kg at 0.4 s). A Kalman
+filter on (b, θ) — b a slow random walk (``bias_process_noise``), θ a slower one (a forgetting
+factor) from a prior θ ~ N(0, P_θ) (a regularization toward the URDF) — estimates θ. A push is
+a force no inertial parameter explains: θ̂ is frozen while one acts
+(:meth:`InertialAdaptation.impulsive`). The estimator's ŵ filter then runs on the residual of
+the model the controller holds, y₀ + Φ θ̂_model, as it did on y₀ (so that with θ̂ = 0 nothing
+changes), and moves by Φ Δθ̂ when that model is rewritten. The controller writes
 π₀ + C θ̂ into its own copy of the Pinocchio model whenever θ̂ has moved by more than a
 threshold, so that everything downstream — Ψ, α, f̄_η of (9), φ*, the tail (11) and the target
 of (13), the torque rows (15) and eq. (17) — uses the adapted model; ŵ keeps only the rest.
@@ -45,12 +52,21 @@ class AdaptationConfig:
     """Settings of the inertial-parameter adaptation (``[estimator.adaptation]`` of a scenario).
 
     Attributes:
-        enabled: Whether the controller adapts its inertial parameters (needs the estimator on).
+        enabled: Whether the controller adapts its inertial parameters (needs the estimator on);
+            None: exactly when neither the state observer nor the friction estimate is on (the
+            observer filters (ν, w) with the nominal model; a friction estimate beside θ̂ leaves
+            both fitting the same velocity-correlated force: with θ̂ fitted to the residual less
+            the friction estimate, navigation-sine with unknown wheel damping 1.6 N·m·s/rad stays
+            up, but θ̂ reads 1.3 kg of body mass that is not there).
         bodies: "body" (the root link and the links locked to it) or frame names: the mass and
             first moment (m, m c) of each one's joint are adapted.
         payloads: Hand labels or frame names: a point mass at each frame's origin is adapted; None:
             every hand of the robot's joint map (none for a robot without hands).
-        scale: Whether one factor on all the model's inertial parameters is adapted.
+        scale: Whether one factor on the inertial parameters of every link but the adapted bodies
+            (arms, wheels) is adapted (:func:`~wipmpc.dynamics.inertial_parameters.parameter_set`). With links
+            lighter than the URDF the body and the hands' point masses (≥ 0) cannot say that the
+            arms are lighter; with the scale, 7 of the 10 known-latency campaign runs that the
+            adaptation without it lost (masses × 0.71-0.78 among them) track again.
         process_noise: Variance of θ's random walk per control step, in units of θ's typical size
             (30 % of a body's mass, 5 cm of its CoM, 5 % of the robot's mass for a payload, 0.3
             for the scale): the forgetting factor.
@@ -58,22 +74,44 @@ class AdaptationConfig:
         refresh_threshold: The model is rewritten when an entry of θ̂ has moved by more than this
             (same units) since it last was.
         measurement_noise: R of the filtered residual [N², (N·m)²] per ν entry.
-        filter_s: Time constant of the low-pass filter on the residual and the regressor [s].
+        filter_s: Time constant of the low-pass filter on the residual and the regressor [s]. The
+            filtered acceleration's sensor noise falls as 1/``filter_s`` while y₀,f = b − Φ_f θ stays
+            exact; 1 s against 0.2 s took navigation-sine with 2 kg in the left hand and the default
+            sensor noise from 10.1 to 7.6 mm (reduced plant, measured before the zero start and the
+            impulse gate, docs/ROBUSTNESS.md).
         static: θ's columns from the gravity part of the regressor alone, Y(q, 0, 0) (no measured
             velocity or acceleration in them: sensor noise and latency do not bias θ̂); False: the
             full Y(q, ν, ν̇).
+        bias_process_noise: Variance of b's random walk per step [N², (N·m)²]; None: the
+            estimator's ``process_noise`` (ŵ's, 0.01). A b as fast as ŵ takes the share of the
+            acceleration-correlated force that θ should explain: 1e-3 against 0.01 took the run
+            of ``filter_s`` from 7.6 to 6.3 mm.
+        impulse_gate: An interval whose innovation (the adapted model's residual less ŵ), low-passed
+            over ``IMPULSE_FILTER_S``, exceeds this many times its running RMS on any coordinate is
+            an impulsive force (a push, a collision) that no inertial parameter explains: θ̂ is not
+            updated from it nor for ``impulse_hold_s`` after (ŵ still is). None: no gate.
+        impulse_hold_s: How long θ̂ stays frozen after an impulsive interval [s].
     """
 
-    enabled: bool = False
+    enabled: bool | None = None
     bodies: tuple[str, ...] = ("body",)
     payloads: tuple[str, ...] | None = None
-    scale: bool = False
+    scale: bool = True
     process_noise: float = 1e-5
     initial_covariance: float = 1.0
     refresh_threshold: float = 0.01
     measurement_noise: float = 1.0
-    filter_s: float = 0.2
+    filter_s: float = 1.0
     static: bool = False
+    bias_process_noise: float | None = 1e-3
+    impulse_gate: float | None = 4.0
+    impulse_hold_s: float = 0.3
+
+
+#: Time constant of the innovation's low-pass filter of the impulse gate [s] (a push lasts ~0.1 s).
+IMPULSE_FILTER_S = 0.1
+#: Time constant of the running RMS the gate compares it with [s].
+IMPULSE_SCALE_S = 1.0
 
 
 class InertialAdaptation:
@@ -95,6 +133,8 @@ class InertialAdaptation:
         self._data = robot.model.createData()
         self._CS = self.parameters.C * self.parameters.size  # π = π₀ + C S ξ, ξ = θ / size
         Q_b = np.full(nv, 1e-2) if bias_process_noise is None else np.asarray(bias_process_noise, dtype=float)
+        if config.bias_process_noise is not None:
+            Q_b = np.full(nv, config.bias_process_noise)
         self._Q = np.r_[Q_b, np.full(self.parameters.p, config.process_noise)]
         self._P0 = np.diag(np.r_[np.full(nv, 1.0), np.full(self.parameters.p, config.initial_covariance)])
         self._R = np.full(nv, config.measurement_noise)
@@ -109,10 +149,21 @@ class InertialAdaptation:
     def reset(self) -> None:
         """Forgets the estimate (θ̂ = 0, b̂ = 0, P = P₀) and what was written: the next :meth:`apply` writes."""
         self._applied: np.ndarray | None = None
+        self.restarts = 0
+        nv = self.robot.nv
+        self._e_f: np.ndarray | None = None  # the impulse gate's low-passed innovation, its mean square
+        self._e_ms = np.zeros(nv)
+        self._n = 0
+        self._t0: float | None = None
+        self.frozen_until = -np.inf
+        self._restart()
+
+    def _restart(self) -> None:
+        """θ̂ = 0, b̂ = 0, P = P₀ and the filters from zero (what was written stays until the next :meth:`apply`)."""
         nv = self.robot.nv
         self.state = np.zeros(nv + self.p)  # (b, ξ)
         self.P = self._P0.copy()
-        self._y_f: np.ndarray | None = None
+        self._y_f = np.zeros(nv)  # both filters start at 0: y₀,f = b − Φ_f S ξ holds from the first interval
         self._Phi_f = np.zeros((nv, self.p))
 
     @property
@@ -120,14 +171,33 @@ class InertialAdaptation:
         """ξ̂ = θ̂ / size."""
         return self.state[self.robot.nv :]
 
+    def impulsive(self, t: float, innovation: np.ndarray, dt: float) -> bool:
+        """Whether θ̂ is frozen at ``t``: the impulse gate of :class:`AdaptationConfig` on this interval's innovation.
+
+        The gate compares the innovation low-passed over :data:`IMPULSE_FILTER_S` (a push's 100 N
+        for 0.1 s stands out of the ~20 N of one interval's velocity noise on v) with its RMS over
+        :data:`IMPULSE_SCALE_S`; it opens after that first second.
+        """
+        e = np.asarray(innovation, dtype=float)
+        self._e_f = e.copy() if self._e_f is None else self._e_f + (dt / (IMPULSE_FILTER_S + dt)) * (e - self._e_f)
+        if self._t0 is None:
+            self._t0, self._n, self._e_ms = t, 0, np.zeros_like(e)
+        gate = self.config.impulse_gate
+        if gate is not None and t - self._t0 >= IMPULSE_SCALE_S and np.any(self._e_f**2 > gate**2 * self._e_ms):
+            self.frozen_until = t + self.config.impulse_hold_s
+        # the mean square learns from every interval (its plain mean over the first second, then
+        # forgetting): a lasting change (a fall, a new payload) raises it and reopens the gate
+        # within ~IMPULSE_SCALE_S instead of freezing θ̂ for good
+        self._n += 1
+        weight = max(1.0 / self._n, dt / (IMPULSE_SCALE_S + dt))
+        self._e_ms = self._e_ms + weight * (self._e_f**2 - self._e_ms)
+        return t < self.frozen_until
+
     def update(self, y0: np.ndarray, columns: np.ndarray, dt: float) -> None:
         """Folds in one interval: the nominal residual y₀ and θ's columns Φ S (both low-pass filtered)."""
-        if self._y_f is None:
-            self._y_f, self._Phi_f = y0.copy(), columns.copy()
-        else:
-            beta = dt / (self.config.filter_s + dt)
-            self._y_f += beta * (y0 - self._y_f)
-            self._Phi_f += beta * (columns - self._Phi_f)
+        beta = dt / (self.config.filter_s + dt)
+        self._y_f += beta * (y0 - self._y_f)
+        self._Phi_f += beta * (columns - self._Phi_f)
         H = np.hstack([np.eye(self.robot.nv), -self._Phi_f])  # y₀,f = b − Φ_f S ξ
         P = self.P + np.diag(self._Q)
         PHt = P @ H.T
@@ -137,7 +207,17 @@ class InertialAdaptation:
         P = P - K @ PHt.T
         self.P = 0.5 * (P + P.T)
         nv = self.robot.nv
-        self.state[nv:] = np.clip(self.state[nv:], self._lo, self._hi)  # a payload's mass ≥ 0, ...
+        xi = self.state[nv:]
+        # at a bound other than 0 (half or twice a body's mass, its CoM 20 cm off, a scale of ½ or 2)
+        # the estimate has run away along a direction the motion does not excite (with sensor noise,
+        # navigation-sine at masses × 0.72 took the body to −6.6 kg and the scale to +1.0 and fell):
+        # it starts over from the prior
+        far = ((xi <= self._lo) & (self._lo != 0.0)) | ((xi >= self._hi) & (self._hi != 0.0))
+        if np.any(far):
+            self.restarts += 1
+            self._restart()
+            return
+        self.state[nv:] = np.clip(xi, self._lo, self._hi)  # a payload's mass ≥ 0, ...
 
     def residual_and_columns(
         self, q0: np.ndarray, nu0: np.ndarray, q1: np.ndarray, nu1: np.ndarray, dt: float
@@ -189,10 +269,16 @@ class InertialAdaptation:
 
 
 def make_adaptation(
-    robot: Robot, config: AdaptationConfig | None, bias_process_noise: np.ndarray | None = None
+    robot: Robot,
+    config: AdaptationConfig | None,
+    bias_process_noise: np.ndarray | None = None,
+    by_default: bool = True,
 ) -> InertialAdaptation | None:
-    """The adaptation of ``config``, or None when it is absent, disabled or adapts nothing."""
-    if config is None or not config.enabled:
+    """The adaptation of ``config``, or None when it is absent, disabled or adapts nothing.
+
+    ``by_default``: whether ``enabled = None`` (unset) means on.
+    """
+    if config is None or not (by_default if config.enabled is None else config.enabled):
         return None
     adaptation = InertialAdaptation(robot, config, bias_process_noise)
     return adaptation if adaptation.p > 0 else None

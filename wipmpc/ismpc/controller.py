@@ -286,6 +286,8 @@ class ISMPC:
                 self.estimator.skip(t, self._last_plan)
         elif self.estimator is not None:  # ŵ from the last interval, into eqs. (9), (10)-(13), (15), (17)
             self.estimator.update(t, state, self._last_plan)
+            if self.estimator.apply_adaptation(self.robot.model):  # π₀ + C θ̂ into Ψ, α, φ*, (9)-(17)
+                self.pitch.model_changed()  # (and ŵ less what the new model explains)
             friction = self.estimator.friction_estimate
             if friction is not None:  # (b, τ_c) of each actuated joint, for Plan.friction
                 self._friction = np.array([friction.by_joint[n] for n in self.robot.actuator_names]).T
@@ -294,8 +296,6 @@ class ISMPC:
                 self.pitch.set_disturbance(w, friction)
             else:  # the first, noisiest estimates stay out of the model ([estimator] warmup_steps)
                 self.pitch.set_disturbance(None)
-            if self.estimator.apply_adaptation(self.robot.model):  # π₀ + C θ̂ into Ψ, α, φ*, (9)-(17)
-                self.pitch.model_changed()
             if self.estimator.nu_filtered is not None:  # the observer's ν̂ of eq. (2') replaces ν̃
                 self._nu_filtered = self.estimator.nu_filtered.copy()
                 state = RobotState(q=measured.q.copy(), nu=self._nu_filtered.copy())

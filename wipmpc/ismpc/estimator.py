@@ -129,7 +129,9 @@ class EstimatorConfig:
             interval's residual is scored with every candidate d ∈ 0..``max_delay_steps`` and the
             estimator pairs its states with the best one's torque (:mod:`wipmpc.ismpc.latency_id`);
             the controller also predicts the measured state through the last d̂ torques. Not with
-            the observer or the inertial adaptation. On by default: the 200-run MuJoCo campaign with
+            the observer. With the inertial adaptation the candidates are scored on the adapted
+            model's residual, and θ̂ starts over at each change of the pairing (it was fitted to
+            the wrong torques). On by default: the 200-run MuJoCo campaign with
             0-2 untold steps of delay (``campaigns/offset-free-robustness.toml``) went from 120
             successes and 17 falls to 149 and none (told: 155), identifying the drawn delay in 66 of
             71 runs at 0, 27 of 63 at 1 (34 stayed at 0: arm tasks, whose torques change slowly) and
@@ -151,14 +153,14 @@ class EstimatorConfig:
         friction_process_noise: Variance of their random walk per step [(N·m·s/rad)², (N·m)²].
         friction_initial_covariance: Variance of their initial value 0.
         adaptation: The online adaptation of inertial parameters (:mod:`wipmpc.ismpc.adaptation`),
-            estimated jointly with w.
+            estimated jointly with w; on by default unless the observer or the friction estimate is.
         observer: Whether to filter ν with the model (:mod:`wipmpc.ismpc.observer`): a Kalman
             filter on (ν, w) replaces the residual of two measured states, and the controller
             plans from the filtered ν̂. Its measurement noise is ``velocity_noise`` (default
             :data:`~wipmpc.ismpc.observer.DEFAULT_VELOCITY_NOISE`); w's random walk is
             ``observer_disturbance_noise`` and its prior ``initial_covariance``
             (``process_noise`` and ``measurement_noise`` belong to the residual filter and are
-            not used). Not with the inertial adaptation.
+            not used). The inertial adaptation is then off by default (asked for: an error).
         observer_process_noise: The observer's process noise on ν, variance per control step
             [(m/s)², (rad/s)²] (unmodelled accelerations a: δ² σ_a²), one number or one per ν entry.
             Measured with the default sensor noise: 1e-6 tracks best, 1e-4 is
@@ -336,10 +338,17 @@ class DisturbanceEstimator:
         f_on = config.friction if config.friction is not None else friction is not None and not friction.modeled
         self.estimates_friction = bool(f_on)
         n_f = 2 * robot.n_u if self.estimates_friction else 0
-        # the adaptation's bias b keeps one Q (process_noise): a faster b on the base rows took the share of a
-        # payload from θ̂ (2 kg in the left hand: m̂ at 1.29 kg after 3 s, against 2 ± 0.4)
+        # the adaptation's bias b gets one Q on every row (its bias_process_noise, else process_noise): a faster
+        # b on the base rows took the share of a payload from θ̂ (2 kg in the left hand: m̂ at 1.29 kg after 3 s)
+        if config.observer and config.adaptation.enabled:
+            raise ConfigError(
+                "[estimator] observer", "does not combine with the inertial adaptation ([estimator.adaptation])"
+            )
         self.adaptation: InertialAdaptation | None = make_adaptation(
-            robot, config.adaptation, per_coordinate(config.process_noise, robot.nv)
+            robot,
+            config.adaptation,
+            per_coordinate(config.process_noise, robot.nv),
+            by_default=not (config.observer or self.estimates_friction),
         )
         self._Q_friction = np.full(n_f, config.friction_process_noise)  # (Δb, Δτ_c); w's: friction_filter_process_noise
         self._P0_theta = np.diag(np.r_[self.P0, np.full(n_f, config.friction_initial_covariance)])
@@ -350,7 +359,6 @@ class DisturbanceEstimator:
         self._theta_lower = np.r_[np.full(robot.nv, -np.inf), lower_f]
         self.arm_chains = arm_chains(robot)
         identify = config.identify_delay and config.delay_steps == 0 and not config.observer
-        identify = identify and self.adaptation is None
         self.delay_identifier = (
             DelayIdentifier(config.max_delay_steps, config.delay_filter_s, config.initial_delay_steps)
             if identify
@@ -358,10 +366,6 @@ class DisturbanceEstimator:
         )
         self.observer: StateObserver | None = None
         if config.observer:
-            if self.adaptation is not None:
-                raise ConfigError(
-                    "[estimator] observer", "does not combine with the inertial adaptation ([estimator.adaptation])"
-                )
             nv = robot.nv
             sigma_nu = DEFAULT_VELOCITY_NOISE if self._sigma_nu is None else self._sigma_nu
             self.observer = StateObserver(
@@ -382,6 +386,9 @@ class DisturbanceEstimator:
         self.P_theta = self._P0_theta.copy()
         self.updates = 0
         self._cache: tuple[bytes, np.ndarray, np.ndarray] | None = None  # (bits of (q, ν), M, c)
+        p = 0 if self.adaptation is None else self.adaptation.p
+        self._xi_model = np.zeros(p)  # the ξ̂ written into the controller's model
+        self._columns: np.ndarray | None = None  # the last interval's Φ S
         kept = self.config.max_delay_steps if self.delay_identifier is not None else self.config.delay_steps
         self._torques: collections.deque = collections.deque(maxlen=kept + 1)
         if self.delay_identifier is not None:
@@ -488,21 +495,10 @@ class DisturbanceEstimator:
         if not (finite and np.isfinite(nu0).all()) or tau is None:
             return self.w
         noise = None  # R of this interval's residual, once it is known (the filter's below)
+        columns = None
         if self.adaptation is None:
             y = self.residual(q0, nu0, tau, q1, nu1, dt)
-            identifier = self.delay_identifier
-            if identifier is not None and intervals == 1 and len(self._torques) == self._torques.maxlen:
-                base = y + self.E @ tau  # the residual without its torque: scored with every candidate
-                newest_first = list(reversed(self._torques))
-                noise = self.residual_noise()
-                d_new = identifier.update(base, newest_first, self.E, noise, dt)
-                # until the initial guess is replaced, ŵ is the best-scoring pairing's (d̂ keeps its hysteresis)
-                paired = d_new if identifier.confirmed else identifier.best
-                if paired != self._paired:
-                    self._adopt_candidate(paired)
-                    self._paired = paired
-                y = base - self.E @ newest_first[paired]
-                self._update_candidates(base, newest_first, noise)
+            base = y + self.E @ tau  # the residual without its torque: scored with every candidate
         else:  # the same residual through the regressor (2''): θ̂ from it, and ŵ from what θ̂ leaves
             self._M_mean, self._dt_last = 0.5 * (self._terms(q0, nu0)[0] + self._terms(q1, nu1)[0]), dt  # for R
             Y_pi, columns = self.adaptation.residual_and_columns(q0, nu0, q1, nu1, dt)
@@ -510,11 +506,35 @@ class DisturbanceEstimator:
                 friction_in_reduced(self._friction, self.robot.G_pin, nu0)
                 + friction_in_reduced(self._friction, self.robot.G_pin, nu1)
             )
-            y = Y_pi + c_f - self.E @ tau  # y₀ of the nominal model
-            if not (np.all(np.isfinite(y)) and np.all(np.isfinite(columns))):
+            if not (np.all(np.isfinite(Y_pi)) and np.all(np.isfinite(columns))):
                 return self.w
-            self.adaptation.update(y, columns, dt)
-            y = y + columns @ self.adaptation.xi  # the residual of the adapted model
+            self._columns = columns
+            base = Y_pi + c_f + columns @ self._xi_model  # M̄ ν̇ + c̄ of the model the controller holds
+            y = base - self.E @ tau
+        identifier = self.delay_identifier
+        if identifier is not None and intervals == 1 and len(self._torques) == self._torques.maxlen:
+            newest_first = list(reversed(self._torques))
+            noise = self.residual_noise()
+            d_new = identifier.update(base, newest_first, self.E, noise, dt)
+            # until the initial guess is replaced, ŵ is the best-scoring pairing's (d̂ keeps its hysteresis)
+            paired = d_new if identifier.confirmed else identifier.best
+            if paired != self._paired:
+                self._adopt_candidate(paired)
+                self._paired = paired
+                if self.adaptation is not None:  # θ̂ was fitted with the wrong torques: start it over
+                    self.adaptation.reset()
+            tau = newest_first[paired]
+            y = base - self.E @ tau
+            self._update_candidates(base, newest_first, noise)
+        if self.adaptation is not None and columns is not None:  # θ̂ from y₀, not from an impulsive force
+            y0 = y - columns @ self._xi_model  # y₀ of the nominal model
+            # less the friction corrections as estimated so far: fitted by θ too, a wheel damping
+            # (a force ∝ ν) ran θ̂ to its bounds and navigation-sine fell within 2 s
+            nv = self.robot.nv
+            f = self.regressor(0.5 * (nu0 + nu1))[:, nv:] @ self.theta[nv:] if self.estimates_friction else 0.0
+            if not self.adaptation.impulsive(float(t), y - f - self.w, dt):
+                self.adaptation.update(y0 - f, columns, dt)
+            y = y0 + columns @ self._xi_model  # ŵ: what the controller's model misses
         if not np.isfinite(y).all():
             return self.w
         # over a gap of n intervals the mean residual y counts for each of them: n updates with it,
@@ -741,10 +761,29 @@ class DisturbanceEstimator:
         return self.adaptation.physical(self.adaptation.xi)
 
     def apply_adaptation(self, model: object) -> bool:
-        """Writes π₀ + C θ̂ into ``model`` (the controller's copy) if θ̂ moved enough; whether it did."""
+        """Writes π₀ + C θ̂ into ``model`` (the controller's copy) if θ̂ moved enough; whether it did.
+
+        While an untold latency's pairing is not trusted (:attr:`DelayIdentifier.trusted`) the model
+        stays the nominal one: θ̂ learns from the start but may be fitted to the wrong torques (it
+        starts over at a switch). Written from the start, that θ̂ kicked the arms of the
+        unknown-latency campaign's 2-step runs past their joint limits in their first 0.2 s.
+        """
         if self.adaptation is None:
             return False
-        return self.adaptation.apply(model, self.adaptation.xi)
+        identifier = self.delay_identifier
+        trusted = identifier is None or identifier.trusted
+        target = self.adaptation.xi if trusted else np.zeros_like(self.adaptation.xi)
+        if not self.adaptation.apply(model, target):
+            return False
+        # bumpless: ŵ runs on the residual of the model the controller holds, y₀ + Φ ξ_model, which
+        # moves by Φ Δξ (Φ of the last interval) when the model does; ŵ moves with it instead of
+        # following it with its 0.2-s lag
+        if self._columns is not None:
+            self.w = self._bounded(self.w + self._columns @ (target - self._xi_model))  # y = y₀ + Φ ξ
+            if self.estimates_friction:
+                self.theta[: self.robot.nv] = self.w
+        self._xi_model = np.array(target, dtype=float)
+        return True
 
     @property
     def friction_estimate(self) -> JointFriction | None:

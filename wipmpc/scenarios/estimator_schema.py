@@ -26,16 +26,19 @@ Every key is optional::
     warmup_steps = 3              # updates before ŵ enters the model (a whole number ≥ 0; the first are the noisiest)
 
     [estimator.adaptation]        # online inertial parameters (wipmpc.ismpc.adaptation), every key optional
-    enabled = false               # off by default: an unknown sensor latency biases θ̂ (docs/ROBUSTNESS.md)
+    enabled = true                # unset: on unless observer or friction is (docs/ROBUSTNESS.md)
     bodies = ["body"]             # mass and first moment of each ("body": the root link; or frame names)
     payloads = ["left", "right"]  # a point mass at each frame (hand labels or frame names); default: every hand
-    scale = false                 # one factor on all the model's inertial parameters
+    scale = true                  # one factor on all the model's inertial parameters
     process_noise = 1e-5          # random walk of θ per step, in units of θ's typical size (≥ 0)
     initial_covariance = 1.0      # prior variance of θ = 0, same units (> 0)
     refresh_threshold = 0.01      # rewrite the model when θ̂ moved by more (≥ 0)
     measurement_noise = 1.0       # R of the low-pass filtered residual (> 0)
-    filter_s = 0.2                # time constant of that low-pass filter [s] (≥ 0)
+    filter_s = 1.0                # time constant of that low-pass filter [s] (≥ 0)
     static = false                # θ's columns from gravity alone, Y(q, 0, 0)
+    bias_process_noise = 1e-3     # random walk of the filter's bias b per step [N², (N·m)²] (≥ 0; unset: process_noise)
+    impulse_gate = 4.0            # θ̂ frozen when the 0.1-s innovation exceeds this × its 1-s RMS (a push; 0: never)
+    impulse_hold_s = 0.3          # for this long after [s] (≥ 0)
 
 The sizes of lists are checked against the robot (ν has 3 + n_a entries) by :func:`check_sizes`.
 """
@@ -139,7 +142,7 @@ def adaptation_from_table(tab: Table) -> AdaptationConfig:
             raise tab.error(key, f"names a frame twice: {value!r}")
         names[key] = tuple(value)
     config = AdaptationConfig(
-        enabled=tab.boolean("enabled", default.enabled),
+        enabled=tab.boolean("enabled") if tab.has("enabled") else None,
         scale=tab.boolean("scale", default.scale),
         process_noise=tab.number("process_noise", default.process_noise, nonnegative=True),
         initial_covariance=tab.number("initial_covariance", default.initial_covariance, positive=True),
@@ -147,6 +150,17 @@ def adaptation_from_table(tab: Table) -> AdaptationConfig:
         measurement_noise=tab.number("measurement_noise", default.measurement_noise, positive=True),
         filter_s=tab.number("filter_s", default.filter_s, nonnegative=True),
         static=tab.boolean("static", default.static),
+        bias_process_noise=(
+            tab.number("bias_process_noise", 0.0, nonnegative=True)
+            if tab.has("bias_process_noise")
+            else default.bias_process_noise
+        ),
+        impulse_gate=(
+            (tab.number("impulse_gate", 0.0, nonnegative=True) or None)  # 0: no gate
+            if tab.has("impulse_gate")
+            else default.impulse_gate
+        ),
+        impulse_hold_s=tab.number("impulse_hold_s", default.impulse_hold_s, nonnegative=True),
         **names,
     )
     tab.finish()
