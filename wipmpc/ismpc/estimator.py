@@ -257,6 +257,10 @@ class EstimatorConfig:
         return self.process_noise, self.measurement_noise, self.initial_covariance
 
 
+#: Time constant of the average of the adaptation's columns that a model write moves ŵ by [s] (ŵ's own, ~0.2 s).
+COLUMNS_FILTER_S = 0.2
+
+
 def per_coordinate(value: float | tuple[float, ...] | np.ndarray, n: int) -> np.ndarray:
     """One number or one per coordinate, as a fresh float array of size ``n`` (scalars broadcast)."""
     return np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
@@ -388,7 +392,7 @@ class DisturbanceEstimator:
         self._cache: tuple[bytes, np.ndarray, np.ndarray] | None = None  # (bits of (q, ν), M, c)
         p = 0 if self.adaptation is None else self.adaptation.p
         self._xi_model = np.zeros(p)  # the ξ̂ written into the controller's model
-        self._columns: np.ndarray | None = None  # the last interval's Φ S
+        self._columns: np.ndarray | None = None  # Φ S over the last COLUMNS_FILTER_S
         kept = self.config.max_delay_steps if self.delay_identifier is not None else self.config.delay_steps
         self._torques: collections.deque = collections.deque(maxlen=kept + 1)
         if self.delay_identifier is not None:
@@ -508,7 +512,11 @@ class DisturbanceEstimator:
             )
             if not (np.all(np.isfinite(Y_pi)) and np.all(np.isfinite(columns))):
                 return self.w
-            self._columns = columns
+            # Φ S averaged like ŵ averages the residual (its 0.2-s filter): what a model write moves ŵ by
+            if self._columns is None:
+                self._columns = columns.copy()
+            else:
+                self._columns += (dt / (COLUMNS_FILTER_S + dt)) * (columns - self._columns)
             base = Y_pi + c_f + columns @ self._xi_model  # M̄ ν̇ + c̄ of the model the controller holds
             y = base - self.E @ tau
         identifier = self.delay_identifier
@@ -776,8 +784,8 @@ class DisturbanceEstimator:
         if not self.adaptation.apply(model, target):
             return False
         # bumpless: ŵ runs on the residual of the model the controller holds, y₀ + Φ ξ_model, which
-        # moves by Φ Δξ (Φ of the last interval) when the model does; ŵ moves with it instead of
-        # following it with its 0.2-s lag
+        # moves by Φ Δξ when the model does; ŵ moves with it (by Φ averaged as ŵ averages y: the
+        # last interval's Φ carries its acceleration noise) instead of following it with its lag
         if self._columns is not None:
             self.w = self._bounded(self.w + self._columns @ (target - self._xi_model))  # y = y₀ + Φ ξ
             if self.estimates_friction:
