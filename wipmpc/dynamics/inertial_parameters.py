@@ -131,8 +131,10 @@ def parameter_set(
     def column() -> np.ndarray:
         return np.zeros(pi0.size)
 
+    body_joints: set[int] = set()
     for body in bodies:
         joint = model.getJointId(BODY_JOINT) if body == "body" else model.frames[robot.frame_id(body)].parentJoint
+        body_joints.add(joint)
         m_j = float(model.inertias[joint].mass)
         m_ref = m_j if m_j > 0.0 else 0.1 * total
         for k, (label, unit) in enumerate((("mass", "kg"), ("mc_x", "kg·m"), ("mc_y", "kg·m"), ("mc_z", "kg·m"))):
@@ -162,8 +164,8 @@ def parameter_set(
         upper.append(0.5 * total)
     if scale:  # the links whose mass and first moment are not adapted on their own (arms, wheels)
         col = pi0.copy()
-        for body_joint in {int(np.flatnonzero(c)[0]) // 10 + 1 for c in columns[: 4 * len(bodies)]}:
-            col[10 * (body_joint - 1) : 10 * body_joint] = 0.0
+        for joint in body_joints:
+            col[10 * (joint - 1) : 10 * joint] = 0.0
         columns.append(col)
         names.append("scale")
         units.append("1")

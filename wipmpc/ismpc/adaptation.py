@@ -132,9 +132,10 @@ class InertialAdaptation:
         )
         self._data = robot.model.createData()
         self._CS = self.parameters.C * self.parameters.size  # π = π₀ + C S ξ, ξ = θ / size
-        Q_b = np.full(nv, 1e-2) if bias_process_noise is None else np.asarray(bias_process_noise, dtype=float)
         if config.bias_process_noise is not None:
             Q_b = np.full(nv, config.bias_process_noise)
+        else:
+            Q_b = np.full(nv, 1e-2) if bias_process_noise is None else np.asarray(bias_process_noise, dtype=float)
         self._Q = np.r_[Q_b, np.full(self.parameters.p, config.process_noise)]
         self._P0 = np.diag(np.r_[np.full(nv, 1.0), np.full(self.parameters.p, config.initial_covariance)])
         self._R = np.full(nv, config.measurement_noise)
@@ -181,7 +182,7 @@ class InertialAdaptation:
         e = np.asarray(innovation, dtype=float)
         self._e_f = e.copy() if self._e_f is None else self._e_f + (dt / (IMPULSE_FILTER_S + dt)) * (e - self._e_f)
         if self._t0 is None:
-            self._t0, self._n, self._e_ms = t, 0, np.zeros_like(e)
+            self._t0 = t
         gate = self.config.impulse_gate
         if gate is not None and t - self._t0 >= IMPULSE_SCALE_S and np.any(self._e_f**2 > gate**2 * self._e_ms):
             self.frozen_until = t + self.config.impulse_hold_s

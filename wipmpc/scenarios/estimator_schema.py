@@ -29,7 +29,7 @@ Every key is optional::
     enabled = true                # unset: on unless observer or friction is (docs/ROBUSTNESS.md)
     bodies = ["body"]             # mass and first moment of each ("body": the root link; or frame names)
     payloads = ["left", "right"]  # a point mass at each frame (hand labels or frame names); default: every hand
-    scale = true                  # one factor on all the model's inertial parameters
+    scale = true                  # one factor on the links not adapted one by one (arms, wheels)
     process_noise = 1e-5          # random walk of θ per step, in units of θ's typical size (≥ 0)
     initial_covariance = 1.0      # prior variance of θ = 0, same units (> 0)
     refresh_threshold = 0.01      # rewrite the model when θ̂ moved by more (≥ 0)
