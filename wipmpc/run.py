@@ -18,6 +18,8 @@ joint damping and Coulomb friction terms on/off, ``[estimator] friction``) and t
 ``pushes``, ``payload_kg``, ``payload_frame``, ``mass_scale``, ``inertia_scale``, ``com_offset``,
 ``wheel_radius_scale``, ``friction_scale``, the plant's extra joint friction ``wheel_damping``,
 ``wheel_friction``, ``arm_damping``, ``arm_friction``, ``noise``, ``delay_steps``, ``seed``.
+``urdf_friction`` (same keys as the plant's extra friction) writes the joint friction into a copy of
+the robot's URDF instead: both plants apply it and the controller models it (:func:`with_urdf_friction`).
 """
 
 from __future__ import annotations
@@ -192,6 +194,47 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = Non
     return scenario
 
 
+#: The keys of ``urdf_friction`` (:func:`with_urdf_friction`), as the plant's extra friction's.
+URDF_FRICTION_KEYS = ("wheel_damping", "wheel_friction", "arm_damping", "arm_friction")
+
+
+def with_urdf_friction(
+    scenario: Scenario, values: dict[str, float], folder: Path, where: str = "urdf_friction"
+) -> Scenario:
+    """``scenario`` on a copy of its robot whose URDF carries the joint friction ``values``.
+
+    ``values``: ``wheel_damping`` [N·m·s/rad] and ``wheel_friction`` [N·m] (Coulomb) on each wheel
+    joint, ``arm_damping`` and ``arm_friction`` on each joint of q_a (missing keys: 0). They replace
+    the URDF's ``<dynamics>`` of those joints in the copy (written into ``folder``, its meshes the
+    original's), so that the reduced plant and MuJoCo apply them and the controller models them,
+    as it models a URDF's friction (unless the joint map says ``model_joint_friction = false``).
+    This is a robot whose URDF is right about its friction, unlike ``wheel_damping`` & co. of the
+    disturbances, which only the plant has.
+
+    Raises:
+        ConfigError: An unknown key or a value out of range (named by ``where``).
+    """
+    from wipmpc.disturbances import MAX_JOINT_DAMPING, MAX_JOINT_FRICTION
+    from wipmpc.robot.joint_dynamics import write_with_joint_dynamics
+    from wipmpc.robot.joint_map import load_joint_map, resolve_robot_file
+    from wipmpc.scenarios import checks as ck
+
+    unknown = sorted(set(values) - set(URDF_FRICTION_KEYS))
+    if unknown:
+        raise UnknownNameError(f"{where} key", unknown[0], list(URDF_FRICTION_KEYS))
+    for key, value in values.items():
+        high = MAX_JOINT_DAMPING if key.endswith("damping") else MAX_JOINT_FRICTION
+        if isinstance(value, bool) or not (ck.is_finite_number(value) and 0.0 <= value <= high):
+            raise ConfigError(where, f"{key} out of range: {ck.shown(value)} (valid: [0, {high:g}])")
+    map_file = resolve_robot_file(scenario.robot, scenario.source.parent, f"{scenario.source}: [robot] description")
+    joint_map = load_joint_map(map_file)
+    wheel = (float(values.get("wheel_damping", 0.0)), float(values.get("wheel_friction", 0.0)))
+    arm = (float(values.get("arm_damping", 0.0)), float(values.get("arm_friction", 0.0)))
+    joints = {joint_map.wheel_right: wheel, joint_map.wheel_left: wheel} | {j: arm for j in joint_map.actuated}
+    copy = write_with_joint_dynamics(map_file, folder, joints, joint_map.model_joint_friction)
+    return dataclasses.replace(scenario, robot=str(copy.resolve()))
+
+
 def run_scenario(
     scenario: str | Path | Scenario,
     *,
@@ -201,6 +244,7 @@ def run_scenario(
     progress: Callable[[int, int], None] | None = None,
     handle_signals: bool = False,
     label: Callable[[str], str] | None = None,
+    urdf_friction: dict[str, float] | None = None,
     **overrides: Any,
 ) -> RunResult:
     """Loads, simulates and summarizes one scenario; writes its files when ``out`` is given.
@@ -216,6 +260,9 @@ def run_scenario(
             "interrupted", results kept); only from the main thread. Without it a
             KeyboardInterrupt still ends the run as "interrupted".
         label: The command-line option of each override (see :func:`apply_overrides`).
+        urdf_friction: Joint friction written into a copy of the robot's URDF, known to the
+            controller (:func:`with_urdf_friction`; the copy is in a temporary folder kept for
+            the run).
         **overrides: The command line's options (see the module docstring).
 
     Returns:
@@ -228,8 +275,28 @@ def run_scenario(
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(str(scenario))
     scenario = apply_overrides(scenario, label, **overrides)
-    problem = build_problem(scenario)
-    folder = None if out is None else prepare_out(Path(out), "out" if label is None else label("out"))
+    with contextlib.ExitStack() as files:
+        if urdf_friction:  # the robot copy lives as long as the run (MuJoCo reads its URDF)
+            import tempfile
+
+            robot_dir = Path(files.enter_context(tempfile.TemporaryDirectory(prefix="wipmpc-robot-")))
+            where = "urdf_friction" if label is None else label("urdf_friction")
+            scenario = with_urdf_friction(scenario, urdf_friction, robot_dir, where)
+        problem = build_problem(scenario)
+        folder = None if out is None else prepare_out(Path(out), "out" if label is None else label("out"))
+        return _run(problem, folder, plots, video, progress, handle_signals)
+
+
+def _run(
+    problem: Problem,
+    folder: Path | None,
+    plots: bool,
+    video: bool,
+    progress: Callable[[int, int], None] | None,
+    handle_signals: bool,
+) -> RunResult:
+    """:func:`run_scenario` once the problem is built and ``folder`` prepared."""
+    scenario = problem.scenario
     plant = make_plant(problem)
     start = time.perf_counter()
     try:
@@ -245,13 +312,24 @@ def run_scenario(
 
     summary = summarize(result, problem, wall_s=time.perf_counter() - start)
     if summary.status == "off-track":  # balanced but off its path: could any posture have held it?
-        summary = dataclasses.replace(summary, static_load=_static_load(problem))
+        summary = dataclasses.replace(summary, static_load=_static_load(problem), way_load=_way_load(problem))
     run = RunResult(scenario=scenario, problem=problem, simulation=result, summary=summary, out=folder)
     if folder is not None:
         from wipmpc.outputs import write_outputs
 
         run.written = write_outputs(run, folder, plots=plots, video=video)
     return run
+
+
+def _way_load(problem: Any) -> float | None:
+    """ℓ_way of the run's start onto its path on its plant (an arm task), or None."""
+    from wipmpc.experiments.feasibility import way_load
+
+    try:
+        load = way_load(problem)
+    except Exception:  # an explanation that could not be computed does not fail the run
+        return None
+    return None if load is None or not np.isfinite(load.load) else float(load.load)
 
 
 def _static_load(problem: Any) -> float | None:

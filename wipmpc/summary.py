@@ -109,6 +109,9 @@ class Summary:
         static_load: For an arm task that stayed up but missed its criterion: ℓ, the least static load
             of its path on the plant (:func:`wipmpc.experiments.feasibility.path_load`); ℓ ≥ 1: no
             posture holds the path's worst point within the torque limits. None otherwise.
+        way_load: With ``static_load``: ℓ_way, the least largest load of a quasi-static way from the
+            start posture onto the path (:func:`wipmpc.experiments.feasibility.way_load`); ℓ_way ≥ 1:
+            the arm can get onto the path only with a swing. None otherwise.
         extra: Blocks added by extensions (written at the top level of summary.json).
     """
 
@@ -138,6 +141,7 @@ class Summary:
     stage_dt_s: float = 0.0
     state_aware_model: dict[str, bool | float] = field(default_factory=dict)
     static_load: float | None = None
+    way_load: float | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property

@@ -161,6 +161,8 @@ def test_a_failed_arm_task_reports_the_least_static_load_of_its_path(tmp_path):
     expected = path_load(run.problem)
     assert record["static_load"] == pytest.approx(expected.load, rel=1e-9)
     assert f"| {record['static_load']:.2f} |" in (result.out / "results.md").read_text()
+    assert record["way_load"] == pytest.approx(run.summary.way_load, rel=1e-9)
+    assert f"| {record['way_load']:.2f} |" in (result.out / "results.md").read_text()
 
 
 def test_resume_runs_only_the_missing_runs(pool_run, tmp_path):

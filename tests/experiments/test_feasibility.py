@@ -77,3 +77,75 @@ def test_the_path_load_is_the_worst_point_of_the_reference_on_the_plant():
     heavy = build_problem(apply_overrides(scenario, mass_scale=1.3, inertia_scale=1.3))
     assert path_load(heavy, step_s=0.5).load == pytest.approx(1.3 * found.load, rel=1e-3)
     assert path_load(build_problem(load_scenario("navigation-sine"))) is None
+
+
+def _problem(name: str, **overrides):
+    from wipmpc.problem import build_problem
+    from wipmpc.run import apply_overrides
+    from wipmpc.scenarios.schema import load_scenario
+
+    return build_problem(apply_overrides(load_scenario(name), **overrides))
+
+
+@pytest.fixture(scope="module")
+def helix():
+    return _problem("helix")
+
+
+def test_way_load_is_the_bottleneck_of_the_posture_grid(helix):
+    """An independent oracle: the least threshold at which the start's connected set of grid postures
+    (load ≤ threshold, 4-neighbours) holds a posture at a height of the path is ℓ_way."""
+    from scipy import ndimage
+
+    from wipmpc.experiments.feasibility import posture_grid, way_load
+
+    grid, found = posture_grid(helix), way_load(helix)
+    assert grid.chain == [0, 1] and found.joints == ("right_shoulder_pitch_joint", "right_elbow_joint")
+    oracle = None
+    for threshold in np.unique(grid.load):  # increasing
+        labels, _ = ndimage.label(grid.load <= threshold)
+        if labels[grid.start] and np.any(grid.reaches & (labels == labels[grid.start])):
+            oracle = float(threshold)
+            break
+    assert found.load == oracle
+    q = np.asarray(helix.initial_state.q, dtype=float).copy()
+    q[:3], q[4:] = 0.0, found.q_a
+    q[3] = PitchDynamics(helix.robot).equilibrium_pitch(q)
+    util = np.abs(
+        np.asarray(
+            pin.computeGeneralizedGravity(
+                helix.robot.model, helix.robot.model.createData(), helix.robot.pin_configuration(q)
+            )
+        )[np.asarray(helix.robot.idx_v_a)]
+    )
+    util = util / np.asarray(helix.robot.tau_limit)[2:]
+    assert float(np.max(util)) == pytest.approx(found.load, rel=1e-9)  # the bottleneck posture carries it
+
+
+def test_raising_the_forearm_costs_the_elbow_its_horizontal_load(helix):
+    """helix starts with the arm hanging and tracks above the shoulder: every way passes the forearm's
+    horizontal, where the elbow holds the forearm's whole gravity moment, its largest static torque
+    anywhere (:func:`static_gravity_torque`): ℓ_way = that / τ_M within a grid step (61 per joint)."""
+    from wipmpc.dynamics.static_loads import static_gravity_torque
+    from wipmpc.experiments.feasibility import way_load
+
+    found = way_load(helix)
+    elbow = list(helix.robot.actuated_names).index("right_elbow_joint")
+    largest = static_gravity_torque(helix.robot, samples=121)[elbow] / helix.robot.tau_limit[2 + elbow]
+    print(f"ℓ_way = {found.load:.4f} at {found.joint} {found.q_a}; the elbow's largest static share {largest:.4f}")
+    assert found.joint == "right_elbow_joint"
+    assert found.load == pytest.approx(largest, rel=0.01)
+    assert found.load < 1.0  # nominal: a way at rest exists (6 % to spare) ...
+
+
+def test_heavier_links_leave_no_way_at_rest_onto_the_helix(helix):
+    """Masses × s scale every gravity torque by s and leave φ* (the CoM's place) as it is: ℓ_way × s;
+    at × 1.1 it passes 1: the arm can reach the helix only with a swing (the campaigns' helix failures)."""
+    from wipmpc.experiments.feasibility import way_load
+
+    nominal = way_load(helix).load
+    for s in (1.1, 1.2):
+        heavier = way_load(_problem("helix", mass_scale=s, inertia_scale=s)).load
+        assert heavier == pytest.approx(s * nominal, rel=1e-9)
+    assert way_load(_problem("helix", mass_scale=1.1, inertia_scale=1.1)).load > 1.0
+    assert way_load(_problem("navigation-sine")) is None  # a ground task holds no arm

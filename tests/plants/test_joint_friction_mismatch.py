@@ -208,6 +208,7 @@ def test_campaigns_without_friction_keep_their_fingerprint(name):
         "observer",
         "identify_delay",
         "dropout",
+        "friction_known",
     )
     for key in (*new, *(() if c.latency_known else ("latency_known",))):
         del parts[key]

@@ -91,7 +91,18 @@ def format_summary(summary: Summary, out: Path | None = None) -> str:
                 "no posture holds its worst point within the torque limits"
                 if s.static_load >= 1.0
                 else f"postures exist that hold each point at rest with {100 * (1 - s.static_load):.0f} % of a limit"
-                " to spare (the way from one to the next is not checked)"
+                " to spare"
+            )
+        )
+    if s.way_load is not None:
+        lines.append(
+            f"  least load of a way onto the path ℓ_way = {s.way_load:.2f}: "
+            + (
+                "no posture-by-posture way from the start onto the path stays within the torque limits"
+                " (the forearm's horizontal); only a swing gets there"
+                if s.way_load >= 1.0
+                else "a way at rest from the start onto the path exists with "
+                f"{100 * (1 - s.way_load):.0f} % of a limit to spare"
             )
         )
     if tq.max_abs:
@@ -243,6 +254,12 @@ def option_label(key: str) -> str:
     "[N·m·s/rad] and Coulomb [N·m] on each wheel, then on each arm joint [0].",
 )
 @click.option(
+    "--urdf-friction",
+    metavar="DAMPING,COULOMB[,ARM_DAMPING,ARM_COULOMB]",
+    help="Joint friction written into a copy of the robot's URDF (<dynamics>): both plants apply it and "
+    "the controller models it. Viscous [N·m·s/rad] and Coulomb [N·m] on each wheel, then on each arm joint [0].",
+)
+@click.option(
     "--noise",
     metavar="SCALE|Q,../NU,..",
     help="Sensor noise: a scale of the default standard deviations, "
@@ -287,6 +304,7 @@ def run(
     no_plots: bool,
     quiet: bool,
     latency: int | None,
+    urdf_friction: str | None,
     **disturbance_options: object,
 ) -> None:
     """Simulate SCENARIO (a built-in name or a .toml file) and write results and plots."""
@@ -300,7 +318,7 @@ def run(
         raise ConfigError("--transient", f"must be ≥ 0 s, got {transient}")
     if max_steps is not None and not 1 <= max_steps <= 10**9:
         raise ConfigError("--max-steps", f"must be in [1, 1e9], got {max_steps}")
-    from wipmpc.cli.disturbance_options import cli_overrides
+    from wipmpc.cli.disturbance_options import cli_overrides, parse_joint_friction_option
     from wipmpc.criterion import parse_criterion
     from wipmpc.run import run_scenario
     from wipmpc.scenarios.schema import load_scenario
@@ -334,6 +352,9 @@ def run(
             velocity_noise=velocity_noise,
             observer=observer,
             latency_steps=latency,
+            urdf_friction=None
+            if urdf_friction is None
+            else parse_joint_friction_option(urdf_friction, "--urdf-friction"),
             **cli_overrides(**disturbance_options),  # type: ignore[arg-type]
         )
     if not quiet:

@@ -178,3 +178,177 @@ def path_load(problem: Any, step_s: float = 0.15, max_points: int = 24) -> Stati
     plant = perturb_robot(problem.robot, problem.scenario.disturbances.perturbation)
     loads = least_loads(plant, problem.task, targets, stop_out_of_reach=True)
     return max(loads, key=lambda s: s.load)
+
+
+@dataclass(frozen=True)
+class WayLoad:
+    """ℓ_way: the least, over quasi-static ways from the start posture onto the path, of the largest load on the way.
+
+    Attributes:
+        load: The bottleneck max_j |g_j| / τ_M,j (inf: no posture of the grid reaches the path's heights).
+        joint: The actuated joint that carries it at the bottleneck.
+        q_a: The arm posture of the bottleneck.
+        joints: The arm coordinates (names) the grid spans: the chain that moves the task's frame.
+        points_per_joint: The grid's resolution.
+    """
+
+    load: float
+    joint: str
+    q_a: np.ndarray | None
+    joints: tuple[str, ...]
+    points_per_joint: int
+
+
+def task_chain(robot: Robot, frame_id: int) -> list[int]:
+    """The arm coordinates (indices into q_a) whose joints move the frame ``frame_id`` (its ancestors)."""
+    model = robot.model
+    frame = model.frames[frame_id]
+    joint = int(frame.parentJoint if hasattr(frame, "parentJoint") else frame.parent)
+    ancestors = set()
+    while joint > 0:
+        ancestors.add(joint)
+        joint = int(model.parents[joint])
+    out = []
+    for i in range(robot.n_a):
+        v = int(np.flatnonzero(robot.G_pin[:, 3 + i])[0])  # q_a's Pinocchio velocity
+        owners = [
+            j
+            for j in range(1, model.njoints)
+            if model.joints[j].idx_v <= v < model.joints[j].idx_v + model.joints[j].nv
+        ]
+        if owners and owners[0] in ancestors:
+            out.append(i)
+    return out
+
+
+@dataclass(frozen=True)
+class PostureGrid:
+    """The rest loads of a grid of postures of the chain that moves the task's frame (:func:`posture_grid`).
+
+    Attributes:
+        load: max_j |g_j(q)| / τ_M,j at each node (shape (n,) * len(chain)).
+        joint: Which arm joint (index into q_a) carries it.
+        reaches: Whether the node's hand is at a height of the path (a neighbour on the other side of it).
+        start: The node nearest the start posture.
+        axes: Each chain joint's grid values [rad].
+        chain: The chain's arm coordinates (indices into q_a).
+        q_a0: The start's arm posture (the other joints stay there).
+    """
+
+    load: np.ndarray
+    joint: np.ndarray
+    reaches: np.ndarray
+    start: tuple[int, ...]
+    axes: list[np.ndarray]
+    chain: list[int]
+    q_a0: np.ndarray
+
+
+def posture_grid(problem: Any, max_nodes: int = 4000, step_s: float = 0.15) -> PostureGrid | None:
+    """The grid of :func:`way_load` on the run's plant model, or None (no frame task, no chain)."""
+    import itertools
+
+    from wipmpc.robot.perturb import perturb_robot
+
+    task = problem.task
+    if task.dim != 3 or problem.robot.n_a == 0 or not hasattr(task, "frame_id"):
+        return None
+    robot = perturb_robot(problem.robot, problem.scenario.disturbances.perturbation)
+    chain = task_chain(robot, task.frame_id)
+    if not chain:
+        return None
+    period = float(getattr(problem.reference, "period", None) or problem.scenario.simulation.duration)
+    targets, _ = problem.reference.evaluate(np.arange(0.0, period, step_s))
+    heights = np.asarray(targets, dtype=float)[:, 2]
+    n = int(min(61, max(5, round(max_nodes ** (1.0 / len(chain))))))
+    lower = np.maximum(np.asarray(robot.q_a_lower, dtype=float)[chain], -np.pi)
+    upper = np.minimum(np.asarray(robot.q_a_upper, dtype=float)[chain], np.pi)
+    axes = [np.linspace(lo, hi, n) for lo, hi in zip(lower, upper, strict=True)]
+    pitch, data = PitchDynamics(robot), robot.model.createData()
+    tau = np.asarray(robot.tau_limit, dtype=float)[2:]
+    q0 = np.asarray(problem.initial_state.q, dtype=float)
+    shape = (n,) * len(chain)
+    load, arg, z = np.empty(shape), np.empty(shape, dtype=int), np.empty(shape)
+    for idx in itertools.product(range(n), repeat=len(chain)):
+        q = q0.copy()
+        q[:3] = 0.0
+        q[[4 + c for c in chain]] = [axes[k][i] for k, i in enumerate(idx)]
+        q[3] = pitch.equilibrium_pitch(q)  # eq. (10)
+        util = np.abs(arm_gravity(robot, data, q)) / tau
+        load[idx], arg[idx], z[idx] = float(np.max(util)), int(np.argmax(util)), float(task.value(q)[2])
+    # a node reaches the path when a height of the path lies between its hand's and a neighbour's
+    lo_z, hi_z = z.copy(), z.copy()
+    for axis in range(len(chain)):
+        for shift in (1, -1):
+            moved = np.roll(z, shift, axis=axis)
+            edge = [slice(None)] * len(chain)
+            edge[axis] = 0 if shift == 1 else -1
+            moved[tuple(edge)] = z[tuple(edge)]  # no wrap-around
+            lo_z, hi_z = np.minimum(lo_z, moved), np.maximum(hi_z, moved)
+    reaches = np.zeros(shape, dtype=bool)
+    for h in heights:
+        reaches |= (lo_z <= h) & (h <= hi_z)
+    start = tuple(int(np.argmin(np.abs(axes[k] - q0[4 + c]))) for k, c in enumerate(chain))
+    return PostureGrid(load, arg, reaches, start, axes, chain, q0[4:].copy())
+
+
+def way_load(problem: Any, max_nodes: int = 4000, step_s: float = 0.15) -> WayLoad | None:
+    """ℓ_way of a run on its plant model: can the arm get onto the path at all without a swing?
+
+    ℓ (:func:`path_load`) asks for each point of the path whether some posture holds it; it does not
+    ask whether the arm can go from its start posture to such a posture. Every way there passes
+    postures in between, and at rest each of them costs the joints their gravity torques: raising
+    a forearm from hanging to above its horizontal passes the horizontal, where the elbow's gravity
+    torque peaks. ℓ_way is the bottleneck (minimax) over the ways on a grid of the postures of the
+    chain that moves the task's frame (the other joints at their start, the pitch at its
+    equilibrium φ* of eq. (10), the base free in x, y, θ, so a posture reaches a point of the path
+    when its hand has the point's height; :func:`posture_grid`):
+
+        ℓ_way = min over grid paths from q_a(0) to a posture at a height of the path
+                of max over the path's postures of max_j |g_j(q)| / τ_M,j,
+
+    computed with Dijkstra's algorithm on the bottleneck. ℓ_way > 1: no quasi-static way onto the
+    path exists; only a swing (momentum the controller does not plan) can get there. On a grid:
+    exact up to the load's change over one grid step.
+
+    Args:
+        problem: The run's :class:`wipmpc.problem.Problem` (its disturbances give the plant).
+        max_nodes: The grid's size: points per joint = max_nodes^(1/joints), at most 61.
+        step_s: The reference's sampling for the path's heights [s] (over one period).
+
+    Returns:
+        None for a task that is not a frame's position or a robot without arm joints on its chain.
+    """
+    import heapq
+
+    grid = posture_grid(problem, max_nodes, step_s)
+    if grid is None:
+        return None
+    load, shape = grid.load, grid.load.shape
+    names = tuple(problem.robot.actuated_names[c] for c in grid.chain)
+    best = np.full(shape, np.inf)
+    best[grid.start] = load[grid.start]
+    bottleneck = {grid.start: grid.start}  # the node of the way's largest load, per node reached
+    heap = [(float(load[grid.start]), grid.start)]
+    while heap:
+        value, node = heapq.heappop(heap)
+        if value > best[node]:
+            continue
+        if grid.reaches[node]:
+            where = bottleneck[node]
+            q_a = grid.q_a0.copy()
+            q_a[grid.chain] = [grid.axes[k][i] for k, i in enumerate(where)]
+            return WayLoad(value, problem.robot.actuated_names[int(grid.joint[where])], q_a, names, shape[0])
+        for axis in range(len(shape)):
+            for step in (-1, 1):
+                nxt = list(node)
+                nxt[axis] += step
+                if not 0 <= nxt[axis] < shape[axis]:
+                    continue
+                key = tuple(nxt)
+                candidate = max(value, float(load[key]))
+                if candidate < best[key]:
+                    best[key] = candidate
+                    bottleneck[key] = key if load[key] > value else bottleneck[node]
+                    heapq.heappush(heap, (candidate, key))
+    return WayLoad(np.inf, "", None, names, shape[0])

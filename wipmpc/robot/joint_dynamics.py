@@ -160,8 +160,10 @@ def write_with_joint_dynamics(
 ) -> Path:
     """A copy of a robot description whose URDF carries ``<dynamics damping friction>`` on the named joints.
 
-    For studies and tests of friction (the built-in URDF has none). ``values`` maps joint names to
-    (damping [N·m·s/rad], friction [N·m]); existing ``<dynamics>`` tags of those joints are replaced.
+    For studies and tests of friction (the built-in URDF has none) and for ``wipmpc run
+    --urdf-friction``. ``values`` maps joint names to (damping [N·m·s/rad], friction [N·m]);
+    existing ``<dynamics>`` tags of those joints are replaced. Relative mesh file names of the copy
+    point at the original's meshes; the joint map's ``model_joint_friction`` is set to the argument.
 
     Returns:
         The new joint-map file in ``out_dir`` (its URDF next to it).
@@ -180,11 +182,19 @@ def write_with_joint_dynamics(
             joint.remove(old)
         d, f = values[name]
         ET.SubElement(joint, "dynamics", {"damping": repr(float(d)), "friction": repr(float(f))})
+    for mesh in tree.getroot().iter("mesh"):  # the copy lives elsewhere: its meshes stay the original's
+        filename = mesh.get("filename", "")
+        if filename and "://" not in filename and not Path(filename).is_absolute():
+            mesh.set("filename", str((urdf.parent / filename).resolve()))
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     tree.write(out_dir / urdf.name)
     text = map_file.read_text()
-    lines = [f'urdf = "{urdf.name}"' if line.startswith("urdf") else line for line in text.splitlines()]
+    lines = [
+        f'urdf = "{urdf.name}"' if line.startswith("urdf") else line
+        for line in text.splitlines()
+        if not line.replace(" ", "").startswith("model_joint_friction=")
+    ]
     lines.insert(1, f"model_joint_friction = {'true' if model_joint_friction else 'false'}")
     out = out_dir / map_file.name
     out.write_text("\n".join(lines) + "\n")

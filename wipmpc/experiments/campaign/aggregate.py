@@ -43,6 +43,7 @@ def aggregate(campaign: Campaign, records: dict[int, dict[str, Any]]) -> dict[st
                 "wheel_at_limit",
                 "arm_at_limit",
                 "static_load",
+                "way_load",
                 "sampled",
             )
         }
@@ -98,6 +99,7 @@ def describe(c: Campaign) -> dict[str, str]:
             if part
         )
         or "the scenario's",
+        **({"joint_friction": joint_friction_text(c)} if c.draws_joint_friction else {}),
         "pushes": (
             f"{push.count} x impulse {push.impulse_ns.describe()} N·s over {push.duration_s.describe()} s at "
             f"t {push.time_s.describe()} s, direction {push.direction}, on {push.body}"
@@ -105,6 +107,21 @@ def describe(c: Campaign) -> dict[str, str]:
         if push.count
         else "none",
     }
+
+
+def joint_friction_text(c: Campaign) -> str:
+    """The joint friction's distributions and who knows it, in words."""
+    wheels = f"each wheel {c.wheel_damping.describe()} N·m·s/rad, {c.wheel_friction.describe()} N·m Coulomb"
+    if c.arm_friction_share is not None:
+        arms = f"each arm joint {c.arm_friction_share:g} x the wheels'"
+    else:
+        arms = f"each arm joint {c.arm_damping.describe()} N·m·s/rad, {c.arm_friction.describe()} N·m"
+    who = (
+        "in the robot's URDF: both plants apply it, the controller models it"
+        if c.friction_known
+        else "the plant's only: the controller's model does not have it"
+    )
+    return f"{wheels}; {arms}; {who}"
 
 
 CSV_COLUMNS = (
@@ -118,6 +135,7 @@ CSV_COLUMNS = (
     "wheel_at_limit",
     "arm_at_limit",
     "static_load",
+    "way_load",
     "mass_scale",
     "inertia_scale",
     "com_offset_x_m",
@@ -216,20 +234,23 @@ def format_markdown(agg: dict[str, Any]) -> str:
             " limit (a run with its wheels at the limit much of the time asked more than the motors have)."
             " ℓ (arm tasks): the least static load of the path on the run's plant, the largest share of a torque"
             " limit that the best posture needs at the path's worst point (wipmpc/experiments/feasibility.py);"
-            " ℓ ≥ 1: no posture holds that point within the limits, whatever the controller does.",
+            " ℓ ≥ 1: no posture holds that point within the limits, whatever the controller does."
+            " ℓ_way: the least largest load of a way at rest from the start posture onto the path"
+            " (wipmpc.experiments.feasibility.way_load); ℓ_way ≥ 1: only a swing gets the arm there.",
             "",
-            "| run | seed | status | why | impulse [N·s] | wheels / arms at τ_M [%] | ℓ | command |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- |",
+            "| run | seed | status | why | impulse [N·s] | wheels / arms at τ_M [%] | ℓ | ℓ_way | command |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         ]
         for f in agg["failures"]:
             impulse = (f.get("sampled") or {}).get("push_impulse_ns")
             shares = (f.get("wheel_at_limit"), f.get("arm_at_limit"))
             share = "/".join("" if x is None else f"{100 * x:.0f}" for x in shares)
-            load = f.get("static_load")
+            load, way = f.get("static_load"), f.get("way_load")
             shown = "" if load is None else f"{load:.2f}"
+            way_shown = "" if way is None else f"{way:.2f}"
             out.append(
                 f"| {f['index']} | {f['run_seed']} | {f['status']} | {f['message']} | "
-                f"{'' if impulse is None else f'{impulse:.2f}'} | {share} | {shown} | `{f['command']}` |"
+                f"{'' if impulse is None else f'{impulse:.2f}'} | {share} | {shown} | {way_shown} | `{f['command']}` |"
             )
     return "\n".join(out) + "\n"
 

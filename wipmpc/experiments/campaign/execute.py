@@ -72,7 +72,7 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
         "sampled": spec.sampled,
     }
     try:
-        summary = run_scenario(_scenario_of(spec)).summary.to_dict()
+        summary = run_scenario(_scenario_of(spec), urdf_friction=spec.urdf_friction).summary.to_dict()
         err = summary["tracking_error_m"]
         status, message = summary["status"], summary["message"]
         success = status == "ok"  # the scenario's criterion met, no fall
@@ -99,6 +99,8 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
         )
         if summary.get("static_load") is not None:  # an arm task that failed: could any posture hold it?
             record["static_load"] = summary["static_load"]
+        if summary.get("way_load") is not None:  # ... and get onto the path without a swing?
+            record["way_load"] = summary["way_load"]
     except Exception as e:  # a broken run is a result too, not the end of the campaign
         record.update(status="error", success=False, message=f"{type(e).__name__}: {e}".splitlines()[0])
     record["wall_s"] = time.perf_counter() - start

@@ -34,6 +34,8 @@ class RunSpec:
         velocity_noise: The estimator's ``velocity_noise`` (σ_ν), or None for the scenario's.
         observer: The estimator's ``observer`` (the state observer on/off), or None for the scenario's.
         identify_delay: The estimator's ``identify_delay`` (an untold latency identified), or None.
+        urdf_friction: The joint friction written into the robot's URDF (``friction_known``: the
+            drawn values, known to the controller; the disturbances then add none), or None.
     """
 
     index: int
@@ -51,6 +53,7 @@ class RunSpec:
     velocity_noise: float | None = None
     observer: bool | None = None
     identify_delay: bool | None = None
+    urdf_friction: dict[str, float] | None = None
 
 
 def sample_run(campaign: Campaign, index: int) -> RunSpec:
@@ -91,6 +94,10 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
     else:
         arm_damping, arm_friction = c.arm_damping.sample(rng), c.arm_friction.sample(rng)
     dropout = c.dropout.sample(rng)  # after the friction: the campaigns without it keep their draws
+    joint = {"wheel_damping": wheel_damping, "wheel_friction": wheel_friction}
+    joint |= {"arm_damping": arm_damping, "arm_friction": arm_friction}
+    urdf_friction = joint if c.friction_known and any(joint.values()) else None
+    extra = {k: 0.0 for k in joint} if c.friction_known else joint  # the plant's friction beyond the URDF's
     disturbances = Disturbances(
         pushes=tuple(pushes),
         perturbation=ModelPerturbation(
@@ -100,10 +107,7 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
             wheel_radius_scale=wheel,
             payload_mass=payload,
             payload_frame=c.payload_frame,
-            wheel_damping=wheel_damping,
-            wheel_friction=wheel_friction,
-            arm_damping=arm_damping,
-            arm_friction=arm_friction,
+            **extra,
         ),
         noise=SensorNoise(scale=noise),
         delay_steps=delay,
@@ -126,8 +130,7 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
         "push_direction": _direction_text(pushes[0].direction) if pushes else None,
     }
     if c.draws_joint_friction:
-        joint = (wheel_damping, wheel_friction, arm_damping, arm_friction)
-        sampled.update(zip(("wheel_damping", "wheel_friction", "arm_damping", "arm_friction"), joint, strict=True))
+        sampled.update(joint)
     if dropout > 0:
         sampled["dropout"] = dropout
     return RunSpec(
@@ -146,6 +149,7 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
         velocity_noise=c.velocity_noise,
         observer=c.observer,
         identify_delay=c.identify_delay,
+        urdf_friction=urdf_friction,
     )
 
 
@@ -185,6 +189,9 @@ def reproduce_command(spec: RunSpec) -> str:
     extra = (p.wheel_damping, p.wheel_friction, p.arm_damping, p.arm_friction)
     if any(extra):
         parts.append("--joint-friction " + ",".join(repr(float(v)) for v in extra))
+    if spec.urdf_friction:
+        keys = ("wheel_damping", "wheel_friction", "arm_damping", "arm_friction")
+        parts.append("--urdf-friction " + ",".join(repr(float(spec.urdf_friction.get(k, 0.0))) for k in keys))
     if spec.estimate_friction is not None:
         parts.append("--friction-estimate" if spec.estimate_friction else "--no-friction-estimate")
     if spec.velocity_noise is not None:

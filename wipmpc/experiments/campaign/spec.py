@@ -33,6 +33,7 @@ Example (every section optional)::
     wheel_friction = { uniform = [0.0, 1.0] }  # [N·m] Coulomb, the same
     arm_friction_share = 0.1          # each arm joint gets this x the run's wheel values (drawn: none)
     # or arm_damping = ..., arm_friction = ... (distributions of their own; not with the share)
+    friction_known = false            # true: the drawn friction is in the robot's URDF, the controller models it
 
     [payload]
     mass = { uniform = [0.0, 0.5] }   # [kg]
@@ -170,6 +171,9 @@ class Campaign:
         arm_damping, arm_friction: The same on each joint of q_a (ignored with ``arm_friction_share``).
         arm_friction_share: The arm joints get this times the run's drawn wheel values, or None:
             their own distributions.
+        friction_known: Whether the drawn joint friction is the robot's URDF's (``<dynamics>`` of a
+            copy, :func:`wipmpc.run.with_urdf_friction`): both plants apply it and the controller
+            models it; else only the plant has it.
         estimate_friction: The ``[estimator] friction`` of every run, or None for the scenario's.
         observer: The ``[estimator] observer`` of every run (the state observer), or None for the scenario's.
         identify_delay: The ``[estimator] identify_delay`` of every run, or None for the scenario's.
@@ -207,6 +211,7 @@ class Campaign:
     arm_damping: Distribution = field(default_factory=lambda: constant(0.0))
     arm_friction: Distribution = field(default_factory=lambda: constant(0.0))
     arm_friction_share: float | None = None
+    friction_known: bool = False
     estimate_friction: bool | None = None
     velocity_noise: float | None = None
     observer: bool | None = None
@@ -353,6 +358,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
     share = ck.bounded(mm, "arm_friction_share", None, 0, 1e3, "a factor on the wheel values", nonnegative=True)
     if share is not None and (mm.has("arm_damping") or mm.has("arm_friction")):
         raise mm.error("arm_friction_share", "give arm_friction_share or arm_damping/arm_friction, not both")
+    friction_known = mm.boolean("friction_known", False)
     mm.finish()
 
     pl = top.table("payload")
@@ -408,6 +414,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
         dropout=dropout,
         push=push,
         arm_friction_share=share,
+        friction_known=friction_known,
         estimate_friction=estimate_friction,
         velocity_noise=velocity_noise,
         observer=observer,
@@ -449,6 +456,8 @@ def fingerprint(c: Campaign) -> str:
     if not c.draws_joint_friction and c.arm_friction_share is None:  # the same for the joint friction
         for key in ("wheel_damping", "wheel_friction", "arm_damping", "arm_friction", "arm_friction_share"):
             del parts[key]
+    if not c.friction_known:  # the campaigns from before the key keep their fingerprint
+        del parts["friction_known"]
     if c.estimate_friction is None:
         del parts["estimate_friction"]
     if c.velocity_noise is None:

@@ -1,0 +1,181 @@
+"""Joint friction the robot's URDF is right about (``wipmpc run --urdf-friction``, campaigns' ``friction_known``).
+
+The values are written into a copy of the URDF (:func:`wipmpc.run.with_urdf_friction`): the reduced
+plant, MuJoCo and the controller's model all read them from there.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from wipmpc.cli import main
+from wipmpc.errors import ConfigError, UnknownNameError
+from wipmpc.run import run_scenario, with_urdf_friction
+from wipmpc.scenarios.schema import load_scenario
+
+CAMPAIGNS = Path(__file__).resolve().parents[2] / "campaigns"
+VALUES = {"wheel_damping": 1.2, "wheel_friction": 0.6, "arm_damping": 0.12, "arm_friction": 0.06}
+
+
+def _expected(name: str) -> tuple[float, float]:
+    return (1.2, 0.6) if name.endswith("wheel_joint") else (0.12, 0.06)
+
+
+def test_the_copy_carries_the_friction_for_the_model_and_both_plants(tmp_path):
+    """The controller's robot models the values; the reduced plant and MuJoCo apply the same ones."""
+    from wipmpc.problem import build_problem
+    from wipmpc.simulation import make_plant
+
+    scenario = with_urdf_friction(load_scenario("navigation-sine"), VALUES, tmp_path)
+    problem = build_problem(scenario)
+    friction = problem.robot.friction
+    assert friction is not None and friction.modeled
+    for name in problem.robot.actuator_names:
+        assert friction.by_joint[name] == _expected(name)
+        iv = problem.robot.model.joints[problem.robot.model.getJointId(name)].idx_v
+        assert (friction.damping[iv], friction.coulomb[iv]) == _expected(name)
+    reduced = make_plant(problem, "reduced")
+    assert reduced.robot.friction.by_joint == friction.by_joint
+    pytest.importorskip("mujoco")
+    mj = make_plant(problem, "mujoco")
+    try:
+        for name in problem.robot.actuator_names:
+            dof = mj.model.joint(name).dofadr[0]
+            assert float(mj.model.dof_damping[dof]) == pytest.approx(_expected(name)[0])
+            assert float(mj.model.dof_frictionloss[dof]) == pytest.approx(_expected(name)[1])
+    finally:
+        mj.close()
+
+
+def test_the_summary_says_plant_and_controller_assume_the_same_friction():
+    s = run_scenario("navigation-sine", duration=0.1, urdf_friction=VALUES).summary.to_dict()
+    model = s["disturbances"]["model"]
+    assert model["plant_joint_friction"] == model["controller_joint_friction"]
+    assert model["controller_joint_friction"]["left_wheel_joint"] == {"damping": 1.2, "friction": 0.6}
+    assert model["controller_joint_friction"]["right_elbow_joint"] == {"damping": 0.12, "friction": 0.06}
+
+
+def test_known_friction_tracks_within_the_nominal_bound_and_unknown_does_not():
+    """navigation-sine, 1.6 N·m·s/rad and 0.88 N·m per wheel, reduced plant, no estimator: modelled, it tracks.
+
+    The same friction only the plant has (``wheel_damping`` & co.) and no estimator ends far off the
+    path; in the URDF the controller's model compensates it (the wheels then need up to their 10 N·m:
+    the tracking is not the nominal one, but within the scenario's criterion).
+    """
+    friction = {"wheel_damping": 1.6, "wheel_friction": 0.88, "arm_damping": 0.16, "arm_friction": 0.088}
+    known = run_scenario("navigation-sine", estimator=False, urdf_friction=friction).summary.to_dict()
+    unknown = run_scenario("navigation-sine", estimator=False, **friction).summary.to_dict()
+    rms = known["tracking_error_m"]["rms_after_transient"]
+    print(f"known {known['status']} {rms}; unknown {unknown['status']} {unknown['tracking_error_m']}")
+    assert known["status"] == "ok" and rms < 0.015
+    assert unknown["status"] != "ok"
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("-1,0", "--urdf-friction: wheel_damping out of range: -1"),
+        ("1,2000", "--urdf-friction: wheel_friction out of range: 2000"),
+        ("1,x", "--urdf-friction: expected DAMPING,COULOMB"),
+        ("1,2,3", "--urdf-friction: expected 2 or 4 finite numbers"),
+        ("1,nan", "--urdf-friction: expected 2 or 4 finite numbers"),
+    ],
+)
+def test_bad_urdf_friction_is_a_one_line_error(tmp_path, text, expected):
+    result = CliRunner().invoke(main, ["run", "navigation-sine", "--urdf-friction", text, "--out", str(tmp_path / "o")])
+    assert result.exit_code == 2, result.output
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and expected in lines[0] and "Traceback" not in result.output, result.output
+    assert not (tmp_path / "o").exists()  # nothing written before the input is checked
+
+
+def test_library_errors_name_the_key(tmp_path):
+    scenario = load_scenario("navigation-sine")
+    with pytest.raises(UnknownNameError, match="wheel_dampng"):
+        with_urdf_friction(scenario, {"wheel_dampng": 1.0}, tmp_path)
+    with pytest.raises(ConfigError, match="arm_friction out of range: True"):
+        with_urdf_friction(scenario, {"arm_friction": True}, tmp_path)
+
+
+def test_a_campaign_with_friction_known_puts_the_draw_in_the_urdf():
+    """offset-free-urdf-friction: run i has run i of offset-free-full's friction, in the URDF (not the plant's only)."""
+    from wipmpc.cli.disturbance_options import parse_joint_friction_option
+    from wipmpc.experiments.campaign import load_campaign
+    from wipmpc.experiments.campaign.sampling import reproduce_command, sample_run
+
+    known = load_campaign(CAMPAIGNS / "offset-free-urdf-friction.toml")
+    full = load_campaign(CAMPAIGNS / "offset-free-full.toml")
+    base = load_campaign(CAMPAIGNS / "offset-free-robustness-known-latency.toml")
+    assert known.friction_known and not full.friction_known
+    assert len({known.fingerprint, full.fingerprint, base.fingerprint}) == 3
+    for i in range(8):
+        a, f, b = sample_run(known, i), sample_run(full, i), sample_run(base, i)
+        p = f.disturbances.perturbation
+        drawn = {k: getattr(p, k) for k in VALUES}
+        assert a.urdf_friction == drawn and f.urdf_friction is None
+        assert a.disturbances == b.disturbances  # the plant gets no friction beyond the URDF's
+        command = reproduce_command(a)
+        assert "--joint-friction" not in command
+        assert parse_joint_friction_option(command.split("--urdf-friction ")[1].split()[0]) == drawn
+
+
+def test_a_campaign_run_records_the_modelled_friction(tmp_path):
+    from wipmpc.experiments.campaign import load_campaign
+    from wipmpc.experiments.campaign.execute import execute_run
+    from wipmpc.experiments.campaign.sampling import sample_run
+
+    text = (CAMPAIGNS / "offset-free-urdf-friction.toml").read_text().replace('plant = "mujoco"', 'plant = "reduced"')
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    spec = sample_run(load_campaign(path), 0)
+    no_push = dataclasses.replace(spec.disturbances, pushes=())
+    spec = dataclasses.replace(spec, duration_s=0.2, transient_s=0.0, disturbances=no_push)
+    record = json.loads(json.dumps(execute_run(spec)))
+    model = record["disturbances"]["model"]
+    assert record["status"] in ("ok", "off-track"), record["message"]
+    wheel = model["controller_joint_friction"]["right_wheel_joint"]
+    assert (wheel["damping"], wheel["friction"]) == pytest.approx(
+        (spec.urdf_friction["wheel_damping"], spec.urdf_friction["wheel_friction"])
+    )
+    assert model["plant_joint_friction"] == model["controller_joint_friction"]
+
+
+def test_bad_friction_known_is_a_one_line_error(tmp_path):
+    text = (
+        (CAMPAIGNS / "offset-free-urdf-friction.toml")
+        .read_text()
+        .replace("friction_known = true", "friction_known = 1")
+    )
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    result = CliRunner().invoke(main, ["campaign", str(path), "--out", str(tmp_path / "o"), "-q"])
+    assert result.exit_code == 2, result.output
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and "friction_known" in lines[0] and "Traceback" not in result.output, result.output
+
+
+def test_mesh_paths_of_the_copy_point_at_the_original(tmp_path):
+    """A URDF with relative mesh files still finds them from its copy."""
+    import xml.etree.ElementTree as ET
+
+    from wipmpc.robot.description import DATA_DIR
+    from wipmpc.robot.joint_dynamics import write_with_joint_dynamics
+
+    src = tmp_path / "src"
+    src.mkdir()
+    tree = ET.parse(DATA_DIR / "alter_ego.urdf")
+    link = tree.getroot().find("link")
+    visual = ET.SubElement(link, "visual")
+    ET.SubElement(ET.SubElement(visual, "geometry"), "mesh", {"filename": "meshes/body.stl"})
+    tree.write(src / "alter_ego.urdf")
+    text = (DATA_DIR / "alter_ego.toml").read_text() + "\nmodel_joint_friction = false\n"
+    (src / "alter_ego.toml").write_text(text)
+    copy = write_with_joint_dynamics(src / "alter_ego.toml", tmp_path / "copy", {"right_wheel_joint": (1.0, 0.5)}, True)
+    mesh = ET.parse(copy.parent / "alter_ego.urdf").getroot().find("link/visual/geometry/mesh")
+    assert mesh.get("filename") == str((src / "meshes" / "body.stl").resolve())
+    assert copy.read_text().count("model_joint_friction") == 1 and "model_joint_friction = true" in copy.read_text()
