@@ -281,7 +281,7 @@ def posture_grid(problem: Any, max_nodes: int = 4000, step_s: float = 0.15) -> P
     for axis in range(len(chain)):
         for shift in (1, -1):
             moved = np.roll(z, shift, axis=axis)
-            edge = [slice(None)] * len(chain)
+            edge: list[slice | int] = [slice(None)] * len(chain)
             edge[axis] = 0 if shift == 1 else -1
             moved[tuple(edge)] = z[tuple(edge)]  # no wrap-around
             lo_z, hi_z = np.minimum(lo_z, moved), np.maximum(hi_z, moved)

@@ -53,6 +53,7 @@ from wipmpc.ismpc.task_reference import ShapedReference
 from wipmpc.ismpc.trust_region import TrustRegion
 from wipmpc.references.trajectories import Reference
 from wipmpc.robot.description import Robot
+from wipmpc.robot.joint_dynamics import held_torque_friction
 from wipmpc.solvers import make_workspace, sparse_solvers
 from wipmpc.solvers.backend import QPBackend
 from wipmpc.solvers.lazy import LazyRowsWorkspace
@@ -194,6 +195,7 @@ class ISMPC:
         self._dropout = DropoutBridge(robot, config.dropout_steps, config.dt)  # a non-finite measurement: x̂(t_k)
         self._nu_filtered: np.ndarray | None = None
         self._friction: np.ndarray | None = None  # (b, τ_c) per actuator as estimated (Plan.friction)
+        self._actuator_v = np.array([robot.model.joints[robot.model.getJointId(n)].idx_v for n in robot.actuator_names])
         self.posture = None
         if config.posture_margin > 0:
             self.posture = TorqueMarginPosture(
@@ -470,8 +472,11 @@ class ISMPC:
         robot = self.robot
         c0, t0, t1, t2, t3 = clocks
         tau_cmd = model.Psi_inv[0] @ U[0] - model.Psi_inv_alpha[0]  # eq. (17): aux sample 0 is x^k
-        tau = np.minimum(np.maximum(tau_cmd, -robot.tau_limit), robot.tau_limit)  # saturated at ±τ_M
         prediction = rollout(q, nu, U, model, self.config.delta_p)
+        if self.pitch.friction is not None:  # τ is held over δ while the friction follows the velocity
+            nu_bar = nu + (0.5 * self.config.dt / self.config.delta_p) * (prediction.nu[1] - nu)  # ν at t_k + δ/2
+            tau_cmd = tau_cmd + held_torque_friction(self.pitch.friction, robot.G_pin, self._actuator_v, nu, nu_bar)
+        tau = np.minimum(np.maximum(tau_cmd, -robot.tau_limit), robot.tau_limit)  # saturated at ±τ_M
         self._previous = prediction
         self._trust.update(U, aux.u if result.ok else None)
         prediction.memory.update(trust_region=self._trust.state(), shaped_reference=self._shaper.state())
