@@ -234,3 +234,16 @@ def test_modelled_friction_costs_navigation_almost_nothing():
         f"nominal {1e3 * nominal:.2f} mm, modelled friction {1e3 * known.tracking_error_m.rms_after_transient:.2f} mm"
     )
     assert known.status == "ok" and known.tracking_error_m.rms_after_transient < nominal + 0.001
+
+
+def test_modelled_friction_on_an_arm_task_stays_within_the_torque_limits():
+    """hand-circle with the issue's largest friction in the URDF (2 N·m·s/rad and 1 N·m per wheel, a tenth on
+    the arms), reduced plant: within 2 mm of the frictionless run (measured 9.1 against 8.4 mm; 31.9 with eq.
+    (17)'s friction at x^k only) and no commanded torque beyond its limit (the held-interval friction is
+    kept within ±τ_M)."""
+    friction = {"wheel_damping": 2.0, "wheel_friction": 1.0, "arm_damping": 0.2, "arm_friction": 0.1}
+    nominal = run_scenario("hand-circle").summary.tracking_error_m.rms_after_transient
+    s = run_scenario("hand-circle", urdf_friction=friction).summary
+    rms = s.tracking_error_m.rms_after_transient
+    print(f"nominal {1e3 * nominal:.2f} mm, modelled friction {1e3 * rms:.2f} mm, {s.message}")
+    assert s.status == "ok" and s.torque_limit_violations == 0 and rms < nominal + 0.002

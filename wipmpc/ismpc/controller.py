@@ -475,7 +475,10 @@ class ISMPC:
         prediction = rollout(q, nu, U, model, self.config.delta_p)
         if self.pitch.friction is not None:  # τ is held over δ while the friction follows the velocity
             nu_bar = nu + (0.5 * self.config.dt / self.config.delta_p) * (prediction.nu[1] - nu)  # ν at t_k + δ/2
-            tau_cmd = tau_cmd + held_torque_friction(self.pitch.friction, robot.G_pin, self._actuator_v, nu, nu_bar)
+            held = tau_cmd + held_torque_friction(self.pitch.friction, robot.G_pin, self._actuator_v, nu, nu_bar)
+            # within ±τ_M (the QP's rows (15) hold eq. (17) there), or no further out than eq. (17) itself
+            limit = robot.tau_limit
+            tau_cmd = np.minimum(np.maximum(held, np.minimum(-limit, tau_cmd)), np.maximum(limit, tau_cmd))
         tau = np.minimum(np.maximum(tau_cmd, -robot.tau_limit), robot.tau_limit)  # saturated at ±τ_M
         self._previous = prediction
         self._trust.update(U, aux.u if result.ok else None)

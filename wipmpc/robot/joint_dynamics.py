@@ -167,7 +167,9 @@ def held_torque_friction(
     range of E, so it has no moment in the pitch row nᵀ), so adding each actuated joint's friction
     at the interval's mean velocity ν̄ minus the one at ν₀ makes the mean net torque the one eq.
     (17) asked for (exactly for viscous damping and a constant acceleration; to first order for the
-    smooth Coulomb term). Measured on the reduced plant with the friction in the URDF (RMS after
+    smooth Coulomb term). The controller keeps the sum within ±τ_M (or no further out than eq. (17)
+    itself): the QP's torque rows (15) bound eq. (17)'s torque, not this correction, and near a
+    limit the motor cannot give it anyway. Measured on the reduced plant with the friction in the URDF (RMS after
     5 s): hand-circle with wheel damping 1.68 N·m·s/rad 15.6 → 8.4 mm (8.4 without friction),
     navigation-sine with 1.6 / 0.88 on the wheels and a tenth on the arms 6.4 → 1.7 (1.5).
 
