@@ -325,19 +325,20 @@ def _way_load(problem: Any) -> float | None:
     """ℓ_way of the run's start onto its path on its plant (an arm task), or None."""
     from wipmpc.experiments.feasibility import way_load
 
-    try:
-        load = way_load(problem)
-    except Exception:  # an explanation that could not be computed does not fail the run
-        return None
-    return None if load is None or not np.isfinite(load.load) else float(load.load)
+    return _explanation(way_load, problem)
 
 
 def _static_load(problem: Any) -> float | None:
     """ℓ of the run's path on its plant (an arm task), or None (a ground task, or not computable)."""
     from wipmpc.experiments.feasibility import path_load
 
+    return _explanation(path_load, problem)
+
+
+def _explanation(compute: Callable[[Any], Any], problem: Any) -> float | None:
+    """``compute(problem).load`` as a float, or None when there is none or it could not be computed."""
     try:
-        load = path_load(problem)
+        load = compute(problem)
     except Exception:  # an explanation that could not be computed does not fail the run
         return None
     return None if load is None or not np.isfinite(load.load) else float(load.load)
