@@ -207,6 +207,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         estimator=scenario.estimator,
         latency_steps=mpc.latency_steps,
         dropout_steps=mpc.dropout_steps,
+        held_torque=mpc.held_torque,
         torque_configuration=torque_rows_in_state(robot, scenario, moves_arms),
         posture_margin=posture_margin(scenario, moves_arms),
         pitch_coupling=state_aware(mpc.pitch_coupling, robot, scenario),

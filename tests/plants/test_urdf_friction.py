@@ -182,45 +182,44 @@ def test_mesh_paths_of_the_copy_point_at_the_original(tmp_path):
     assert copy.read_text().count("model_joint_friction") == 1 and "model_joint_friction = true" in copy.read_text()
 
 
-def test_the_held_torque_gets_the_interval_mean_friction(tmp_path):
-    """Eq. (17) at x^k, held over δ = 20 ms on the reduced plant with 2 N·m·s/rad on each wheel (in the
-    model), the body accelerating at 1 m/s²: the interval's mean accelerations miss u by the damping's
-    change b Δq̇ over the interval (through the inertia, the arms' too); with the friction at the
-    interval's mean velocity added (:func:`held_torque_friction`) the miss is a fifth or less on every
-    row (measured 0.32 → 0.04 m/s² on v̇, 1.5 → 0.2 rad/s² on the elbows), and it vanishes with δ."""
-    from wipmpc.dynamics.feedback_linearization import PitchDynamics
+@pytest.mark.parametrize("friction", [{}, {"wheel_damping": 1.0}], ids=["none", "wheel-damping"])
+def test_the_held_torque_gives_the_planned_mean_acceleration(tmp_path, friction):
+    """One step of the controller, its torque held for δ = 20 ms on the reduced plant, the arms moving at up to
+    0.6 rad/s: eq. (17) at x^k ([mpc] held_torque = "start", the paper's) misses the interval's mean
+    accelerations u⁰ of the plan by what Ψ, α, gravity and the friction change over the interval (measured,
+    no friction: 1.35 rad/s² on an elbow, 7.9 with 1 N·m·s/rad on each wheel); at the plan's middle state
+    (the default) the largest miss is a seventh or less (0.11, 0.63), every row's a fifth or under 0.03."""
     from wipmpc.dynamics.reduced_model import RobotState
+    from wipmpc.ismpc.controller import ISMPC
     from wipmpc.plants.reduced import ReducedModelPlant
     from wipmpc.problem import build_problem
-    from wipmpc.robot.joint_dynamics import held_torque_friction
 
-    robot = build_problem(with_urdf_friction(load_scenario("navigation-sine"), {"wheel_damping": 2.0}, tmp_path)).robot
-    pitch = PitchDynamics(robot)
-    q = np.zeros(robot.nq)
-    q[3] = pitch.equilibrium_pitch(q)
-    nu0 = np.zeros(robot.nv)
-    nu0[0] = 0.5  # the wheels spin at ~4 rad/s relative to the body
-    u = np.zeros(robot.n_u)
-    u[0] = 1.0  # v̇; ω̇ and v̇_a = 0
-    rows = np.r_[0, 1, 3 : robot.nv]
-    joints = np.array([robot.model.joints[robot.model.getJointId(n)].idx_v for n in robot.actuator_names])
-
-    def miss(dt: float, corrected: bool) -> np.ndarray:
-        tau = pitch.torque(q, nu0, u)  # eq. (17) at x^k
-        if corrected:
-            nu_dot = np.zeros(robot.nv)
-            nu_dot[rows], nu_dot[2] = u, pitch.f_eta(q, nu0, u)[1]
-            tau = tau + held_torque_friction(robot.friction, robot.G_pin, joints, nu0, nu0 + 0.5 * dt * nu_dot)
+    base = load_scenario("navigation-sine")
+    if friction:
+        base = with_urdf_friction(base, friction, tmp_path)
+    misses = {}
+    for held in ("start", "midpoint"):
+        scenario = base.with_overrides(mpc={"held_torque": held})
+        scenario = dataclasses.replace(scenario, estimator=dataclasses.replace(scenario.estimator, enabled=False))
+        problem = build_problem(scenario)
+        robot = problem.robot
+        q = problem.initial_state.q.copy()
+        q[4:] = [0.3, 0.2, 0.0, 0.2]
+        nu = np.zeros(robot.nv)
+        nu[0], nu[3:] = 0.3, [0.6, -0.3, 0.2, 0.5]
+        controller = ISMPC(robot, problem.task, problem.reference, problem.config)
+        controller.step(0.0, RobotState(q, nu))
+        plan = controller.last_plan
+        assert np.all(np.abs(plan.tau) < robot.tau_limit)  # not at a limit: the torque is eq. (17)'s
         plant = ReducedModelPlant(robot, substep_s=0.0005)
-        plant.reset(RobotState(q, nu0))
-        return np.abs((plant.step(tau, dt).nu - nu0)[rows] / dt - u)
-
-    plain, held = miss(0.02, False), miss(0.02, True)
-    print(f"mean acceleration miss over 20 ms: at x^k {plain.round(3)}, at the mean velocity {held.round(3)}")
-    assert plain.max() > 0.3  # the damping's change over δ matters ...
-    moved = plain > 0.01
-    assert np.all(held[moved] < 0.2 * plain[moved]) and np.all(held[~moved] < 0.01)  # ... and is mostly gone
-    assert miss(0.002, True).max() < 0.02 * miss(0.002, False).max() + 1e-3  # second order in δ
+        plant.reset(RobotState(q, nu))
+        dt = problem.config.dt
+        rows = np.r_[0, 1, 3 : robot.nv]
+        misses[held] = np.abs((plant.step(plan.tau, dt).nu - nu)[rows] / dt - plan.U[0])
+    start, mid = misses["start"], misses["midpoint"]
+    print(f"mean acceleration miss over δ: at x^k {start.round(3)}, at the middle state {mid.round(3)}")
+    assert start.max() > 0.3  # holding eq. (17) of x^k for δ matters ...
+    assert mid.max() < 0.15 * start.max() and np.all(mid < np.maximum(0.2 * start, 0.03))  # ... the midpoint fixes it
 
 
 def test_modelled_friction_costs_navigation_almost_nothing():
@@ -239,7 +238,7 @@ def test_modelled_friction_costs_navigation_almost_nothing():
 def test_modelled_friction_on_an_arm_task_stays_within_the_torque_limits():
     """hand-circle with the issue's largest friction in the URDF (2 N·m·s/rad and 1 N·m per wheel, a tenth on
     the arms), reduced plant: within 2 mm of the frictionless run (measured 9.1 against 8.4 mm; 31.9 with eq.
-    (17)'s friction at x^k only) and no commanded torque beyond its limit (the held-interval friction is
+    (17) held from x^k, held_torque = start) and no commanded torque beyond its limit (the held-interval friction is
     kept within ±τ_M)."""
     friction = {"wheel_damping": 2.0, "wheel_friction": 1.0, "arm_damping": 0.2, "arm_friction": 0.1}
     nominal = run_scenario("hand-circle").summary.tracking_error_m.rms_after_transient

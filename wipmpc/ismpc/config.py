@@ -81,6 +81,12 @@ class ISMPCConfig:
         reference_feedforward: Measure L_u from the inputs the reference needs, Σ ‖u − u_r‖²_{W_u},
             instead of from zero (:mod:`wipmpc.ismpc.feedforward`): u_r are the differences of the
             least-W_u velocities that give ṙ_d at the auxiliary samples. Off: the paper's L_u.
+        held_torque: Where eq. (17) is evaluated for the torque held over the control interval:
+            "midpoint", at the plan's state x̄ = x(t_k + δ/2) (the torque then gives the interval's
+            mean acceleration u: Ψ, α, the friction and gravity change while it is held); "start",
+            at x^k as the paper writes it. Measured: holding the torque of x^k for 20 ms with the
+            arms at 1 rad/s misses the interval's mean accelerations by up to 2.3 rad/s², the
+            midpoint's by 0.02 (docs/ROBUSTNESS.md).
     """
 
     horizon: int = 25
@@ -111,6 +117,7 @@ class ISMPCConfig:
     pitch_coupling: bool = False
     reference_feedforward: bool = False
     dropout_steps: int = DEFAULT_DROPOUT_STEPS
+    held_torque: str = "midpoint"
 
     def __post_init__(self) -> None:
         sd = self.stage_dt
@@ -195,6 +202,7 @@ class ISMPCConfig:
         pitch_coupling: bool = False,
         reference_feedforward: bool = False,
         dropout_steps: int = DEFAULT_DROPOUT_STEPS,
+        held_torque: str = "midpoint",
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 
@@ -231,4 +239,5 @@ class ISMPCConfig:
             pitch_coupling=bool(pitch_coupling),
             reference_feedforward=bool(reference_feedforward),
             dropout_steps=dropout_steps,
+            held_torque=held_torque,
         )

@@ -53,7 +53,6 @@ from wipmpc.ismpc.task_reference import ShapedReference
 from wipmpc.ismpc.trust_region import TrustRegion
 from wipmpc.references.trajectories import Reference
 from wipmpc.robot.description import Robot
-from wipmpc.robot.joint_dynamics import held_torque_friction
 from wipmpc.solvers import make_workspace, sparse_solvers
 from wipmpc.solvers.backend import QPBackend
 from wipmpc.solvers.lazy import LazyRowsWorkspace
@@ -195,7 +194,6 @@ class ISMPC:
         self._dropout = DropoutBridge(robot, config.dropout_steps, config.dt)  # a non-finite measurement: x̂(t_k)
         self._nu_filtered: np.ndarray | None = None
         self._friction: np.ndarray | None = None  # (b, τ_c) per actuator as estimated (Plan.friction)
-        self._actuator_v = np.array([robot.model.joints[robot.model.getJointId(n)].idx_v for n in robot.actuator_names])
         self.posture = None
         if config.posture_margin > 0:
             self.posture = TorqueMarginPosture(
@@ -473,12 +471,12 @@ class ISMPC:
         c0, t0, t1, t2, t3 = clocks
         tau_cmd = model.Psi_inv[0] @ U[0] - model.Psi_inv_alpha[0]  # eq. (17): aux sample 0 is x^k
         prediction = rollout(q, nu, U, model, self.config.delta_p)
-        if self.pitch.friction is not None:  # τ is held over δ while the friction follows the velocity
-            nu_bar = nu + (0.5 * self.config.dt / self.config.delta_p) * (prediction.nu[1] - nu)  # ν at t_k + δ/2
-            held = tau_cmd + held_torque_friction(self.pitch.friction, robot.G_pin, self._actuator_v, nu, nu_bar)
-            # within ±τ_M (the QP's rows (15) hold eq. (17) there), or no further out than eq. (17) itself
-            limit = robot.tau_limit
-            tau_cmd = np.minimum(np.maximum(held, np.minimum(-limit, tau_cmd)), np.maximum(limit, tau_cmd))
+        if self.config.held_torque == "midpoint" and np.isfinite(tau_cmd).all():
+            # τ is held over δ while Ψ, α (gravity, Coriolis, friction) follow the state: eq. (17) at the
+            # plan's middle state x̄ = x(t_k + δ/2) gives the interval's mean acceleration u
+            s = 0.5 * self.config.dt / self.config.delta_p  # the first stage is δ_p long
+            held = self.pitch.torque(q + s * (prediction.q[1] - q), nu + s * (prediction.nu[1] - nu), U[0])
+            tau_cmd = within_limits(held, tau_cmd, robot.tau_limit)
         tau = np.minimum(np.maximum(tau_cmd, -robot.tau_limit), robot.tau_limit)  # saturated at ±τ_M
         self._previous = prediction
         self._trust.update(U, aux.u if result.ok else None)
@@ -555,3 +553,13 @@ def make_builder(robot: Robot, config: ISMPCConfig, workspace: QPBackend) -> Con
     return CondensedQPBuilder(
         robot.n_u, robot.nq, robot.nv, robot.tau_limit, config, bounds=bounds, actuated_names=robot.actuated_names
     )
+
+
+def within_limits(tau: np.ndarray, tau_start: np.ndarray, limit: np.ndarray) -> np.ndarray:
+    """``tau`` within ±τ_M, or no further out than ``tau_start`` (eq. (17) at x^k, which the QP's rows (15) bound).
+
+    The held torque (``held_torque = "midpoint"``) differs from the one the rows (15) bounded by what
+    the state changes over half an interval: near a limit the motor cannot give that difference, and
+    a run's commanded torque stays what the QP asked for at most.
+    """
+    return np.minimum(np.maximum(tau, np.minimum(-limit, tau_start)), np.maximum(limit, tau_start))
