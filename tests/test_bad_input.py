@@ -160,6 +160,8 @@ scenario("solver gurobi", "[mpc] solver", SOLVER, 'solver = "gurobi"')
 scenario("solver number", "[mpc] solver", SOLVER, "solver = 3")
 scenario("formulation dense", "[mpc] formulation", SOLVER, f'{SOLVER}\nformulation = "dense"')
 scenario("sparse with a dense solver", "[mpc] solver", SOLVER, f'{SOLVER}\nformulation = "sparse"')
+scenario("held_torque end", "[mpc] held_torque", SOLVER, f'{SOLVER}\nheld_torque = "end"')
+scenario("held_torque number", "[mpc] held_torque", SOLVER, f"{SOLVER}\nheld_torque = 1")
 scenario(
     "stability_constraint yes", "stability_constraint", "stability_constraint = true", 'stability_constraint = "yes"'
 )

@@ -182,13 +182,80 @@ def test_mesh_paths_of_the_copy_point_at_the_original(tmp_path):
     assert copy.read_text().count("model_joint_friction") == 1 and "model_joint_friction = true" in copy.read_text()
 
 
+def test_the_held_torque_gets_the_interval_mean_friction(tmp_path):
+    """Eq. (17) at x^k, held over δ = 20 ms on the reduced plant with 2 N·m·s/rad on each wheel (in the
+    model), the body accelerating at 1 m/s²: the interval's mean accelerations miss u by the damping's
+    change b Δq̇ over the interval (through the inertia, the arms' too); with the friction at the
+    interval's mean velocity added (:func:`held_torque_friction`) the miss is a fifth or less on every
+    row (measured 0.32 → 0.04 m/s² on v̇, 1.5 → 0.2 rad/s² on the elbows), and it vanishes with δ."""
+    from wipmpc.dynamics.feedback_linearization import PitchDynamics
+    from wipmpc.dynamics.reduced_model import RobotState
+    from wipmpc.plants.reduced import ReducedModelPlant
+    from wipmpc.problem import build_problem
+    from wipmpc.robot.joint_dynamics import held_torque_friction
+
+    robot = build_problem(with_urdf_friction(load_scenario("navigation-sine"), {"wheel_damping": 2.0}, tmp_path)).robot
+    pitch = PitchDynamics(robot)
+    q = np.zeros(robot.nq)
+    q[3] = pitch.equilibrium_pitch(q)
+    nu0 = np.zeros(robot.nv)
+    nu0[0] = 0.5  # the wheels spin at ~4 rad/s relative to the body
+    u = np.zeros(robot.n_u)
+    u[0] = 1.0  # v̇; ω̇ and v̇_a = 0
+    rows = np.r_[0, 1, 3 : robot.nv]
+    joints = np.array([robot.model.joints[robot.model.getJointId(n)].idx_v for n in robot.actuator_names])
+
+    def miss(dt: float, corrected: bool) -> np.ndarray:
+        tau = pitch.torque(q, nu0, u)  # eq. (17) at x^k
+        if corrected:
+            nu_dot = np.zeros(robot.nv)
+            nu_dot[rows], nu_dot[2] = u, pitch.f_eta(q, nu0, u)[1]
+            tau = tau + held_torque_friction(robot.friction, robot.G_pin, joints, nu0, nu0 + 0.5 * dt * nu_dot)
+        plant = ReducedModelPlant(robot, substep_s=0.0005)
+        plant.reset(RobotState(q, nu0))
+        return np.abs((plant.step(tau, dt).nu - nu0)[rows] / dt - u)
+
+    plain, held = miss(0.02, False), miss(0.02, True)
+    print(f"mean acceleration miss over 20 ms: at x^k {plain.round(3)}, at the mean velocity {held.round(3)}")
+    assert plain.max() > 0.3  # the damping's change over δ matters ...
+    moved = plain > 0.01
+    assert np.all(held[moved] < 0.2 * plain[moved]) and np.all(held[~moved] < 0.01)  # ... and is mostly gone
+    assert miss(0.002, True).max() < 0.02 * miss(0.002, False).max() + 1e-3  # second order in δ
+
+
+def test_modelled_friction_costs_navigation_almost_nothing():
+    """navigation-sine, reduced plant, 1.6 N·m·s/rad and 0.88 N·m on each wheel (a tenth on the arms) in the
+    URDF: within 1 mm of the frictionless run (measured 1.7 against 1.5 mm; 6.4 with eq. (17)'s friction
+    at x^k only)."""
+    friction = {"wheel_damping": 1.6, "wheel_friction": 0.88, "arm_damping": 0.16, "arm_friction": 0.088}
+    nominal = run_scenario("navigation-sine").summary.tracking_error_m.rms_after_transient
+    known = run_scenario("navigation-sine", urdf_friction=friction).summary
+    print(
+        f"nominal {1e3 * nominal:.2f} mm, modelled friction {1e3 * known.tracking_error_m.rms_after_transient:.2f} mm"
+    )
+    assert known.status == "ok" and known.tracking_error_m.rms_after_transient < nominal + 0.001
+
+
+def test_modelled_friction_on_an_arm_task_stays_within_the_torque_limits():
+    """hand-circle with the issue's largest friction in the URDF (2 N·m·s/rad and 1 N·m per wheel, a tenth on
+    the arms), reduced plant: within 2 mm of the frictionless run (measured 9.1 against 8.4 mm; 31.9 with eq.
+    (17)'s friction at x^k only) and no commanded torque beyond its limit (the held-interval friction is
+    kept within ±τ_M)."""
+    friction = {"wheel_damping": 2.0, "wheel_friction": 1.0, "arm_damping": 0.2, "arm_friction": 0.1}
+    nominal = run_scenario("hand-circle").summary.tracking_error_m.rms_after_transient
+    s = run_scenario("hand-circle", urdf_friction=friction).summary
+    rms = s.tracking_error_m.rms_after_transient
+    print(f"nominal {1e3 * nominal:.2f} mm, modelled friction {1e3 * rms:.2f} mm, {s.message}")
+    assert s.status == "ok" and s.torque_limit_violations == 0 and rms < nominal + 0.002
+
+
 @pytest.mark.parametrize("friction", [{}, {"wheel_damping": 1.0}], ids=["none", "wheel-damping"])
 def test_the_held_torque_gives_the_planned_mean_acceleration(tmp_path, friction):
     """One step of the controller, its torque held for δ = 20 ms on the reduced plant, the arms moving at up to
     0.6 rad/s: eq. (17) at x^k ([mpc] held_torque = "start", the paper's) misses the interval's mean
     accelerations u⁰ of the plan by what Ψ, α, gravity and the friction change over the interval (measured,
     no friction: 1.35 rad/s² on an elbow, 7.9 with 1 N·m·s/rad on each wheel); at the plan's middle state
-    (the default) the largest miss is a seventh or less (0.11, 0.63), every row's a fifth or under 0.03."""
+    (``"midpoint"``) the largest miss is a seventh or less (0.11, 0.63), every row's a fifth or under 0.03."""
     from wipmpc.dynamics.reduced_model import RobotState
     from wipmpc.ismpc.controller import ISMPC
     from wipmpc.plants.reduced import ReducedModelPlant
@@ -220,29 +287,3 @@ def test_the_held_torque_gives_the_planned_mean_acceleration(tmp_path, friction)
     print(f"mean acceleration miss over δ: at x^k {start.round(3)}, at the middle state {mid.round(3)}")
     assert start.max() > 0.3  # holding eq. (17) of x^k for δ matters ...
     assert mid.max() < 0.15 * start.max() and np.all(mid < np.maximum(0.2 * start, 0.03))  # ... the midpoint fixes it
-
-
-def test_modelled_friction_costs_navigation_almost_nothing():
-    """navigation-sine, reduced plant, 1.6 N·m·s/rad and 0.88 N·m on each wheel (a tenth on the arms) in the
-    URDF: within 1 mm of the frictionless run (measured 1.7 against 1.5 mm; 6.4 with eq. (17)'s friction
-    at x^k only)."""
-    friction = {"wheel_damping": 1.6, "wheel_friction": 0.88, "arm_damping": 0.16, "arm_friction": 0.088}
-    nominal = run_scenario("navigation-sine").summary.tracking_error_m.rms_after_transient
-    known = run_scenario("navigation-sine", urdf_friction=friction).summary
-    print(
-        f"nominal {1e3 * nominal:.2f} mm, modelled friction {1e3 * known.tracking_error_m.rms_after_transient:.2f} mm"
-    )
-    assert known.status == "ok" and known.tracking_error_m.rms_after_transient < nominal + 0.001
-
-
-def test_modelled_friction_on_an_arm_task_stays_within_the_torque_limits():
-    """hand-circle with the issue's largest friction in the URDF (2 N·m·s/rad and 1 N·m per wheel, a tenth on
-    the arms), reduced plant: within 2 mm of the frictionless run (measured 9.1 against 8.4 mm; 31.9 with eq.
-    (17) held from x^k, held_torque = start) and no commanded torque beyond its limit (the held-interval friction is
-    kept within ±τ_M)."""
-    friction = {"wheel_damping": 2.0, "wheel_friction": 1.0, "arm_damping": 0.2, "arm_friction": 0.1}
-    nominal = run_scenario("hand-circle").summary.tracking_error_m.rms_after_transient
-    s = run_scenario("hand-circle", urdf_friction=friction).summary
-    rms = s.tracking_error_m.rms_after_transient
-    print(f"nominal {1e3 * nominal:.2f} mm, modelled friction {1e3 * rms:.2f} mm, {s.message}")
-    assert s.status == "ok" and s.torque_limit_violations == 0 and rms < nominal + 0.002

@@ -81,12 +81,16 @@ class ISMPCConfig:
         reference_feedforward: Measure L_u from the inputs the reference needs, Σ ‖u − u_r‖²_{W_u},
             instead of from zero (:mod:`wipmpc.ismpc.feedforward`): u_r are the differences of the
             least-W_u velocities that give ṙ_d at the auxiliary samples. Off: the paper's L_u.
-        held_torque: Where eq. (17) is evaluated for the torque held over the control interval:
-            "midpoint", at the plan's state x̄ = x(t_k + δ/2) (the torque then gives the interval's
-            mean acceleration u: Ψ, α, the friction and gravity change while it is held); "start",
-            at x^k as the paper writes it. Measured: holding the torque of x^k for 20 ms with the
-            arms at 1 rad/s misses the interval's mean accelerations by up to 2.3 rad/s², the
-            midpoint's by 0.02 (docs/ROBUSTNESS.md).
+        held_torque: What of eq. (17) is evaluated at the plan's state of the control interval's
+            middle, x̄ = x(t_k + δ/2), for the torque held over it (Ψ, α change while it is held):
+            "friction" (the default), each actuated joint's friction at the interval's mean
+            velocity (:func:`~wipmpc.robot.joint_dynamics.held_torque_friction`; nothing without
+            friction in the model); "midpoint" (opt-in), all of eq. (17) at x̄: the interval's mean
+            acceleration is then u (from a state with the arms at 0.6 rad/s eq. (17) of x^k misses
+            it by 1.35 rad/s², x̄'s by 0.11), but the model's gravity at the posture ahead drives an
+            idle arm lighter than its model further from hanging (navigation-sine at links × 0.85:
+            an arm 1.08 rad from hanging, where the default keeps both within 0.3); "start": all at
+            x^k, the paper's (docs/ROBUSTNESS.md).
     """
 
     horizon: int = 25
@@ -117,7 +121,7 @@ class ISMPCConfig:
     pitch_coupling: bool = False
     reference_feedforward: bool = False
     dropout_steps: int = DEFAULT_DROPOUT_STEPS
-    held_torque: str = "midpoint"
+    held_torque: str = "friction"
 
     def __post_init__(self) -> None:
         sd = self.stage_dt
@@ -202,7 +206,7 @@ class ISMPCConfig:
         pitch_coupling: bool = False,
         reference_feedforward: bool = False,
         dropout_steps: int = DEFAULT_DROPOUT_STEPS,
-        held_torque: str = "midpoint",
+        held_torque: str = "friction",
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
 

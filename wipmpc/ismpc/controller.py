@@ -53,6 +53,7 @@ from wipmpc.ismpc.task_reference import ShapedReference
 from wipmpc.ismpc.trust_region import TrustRegion
 from wipmpc.references.trajectories import Reference
 from wipmpc.robot.description import Robot
+from wipmpc.robot.joint_dynamics import held_torque_friction
 from wipmpc.solvers import make_workspace, sparse_solvers
 from wipmpc.solvers.backend import QPBackend
 from wipmpc.solvers.lazy import LazyRowsWorkspace
@@ -194,6 +195,7 @@ class ISMPC:
         self._dropout = DropoutBridge(robot, config.dropout_steps, config.dt)  # a non-finite measurement: x̂(t_k)
         self._nu_filtered: np.ndarray | None = None
         self._friction: np.ndarray | None = None  # (b, τ_c) per actuator as estimated (Plan.friction)
+        self._actuator_v = np.array([robot.model.joints[robot.model.getJointId(n)].idx_v for n in robot.actuator_names])
         self.posture = None
         if config.posture_margin > 0:
             self.posture = TorqueMarginPosture(
@@ -471,12 +473,19 @@ class ISMPC:
         c0, t0, t1, t2, t3 = clocks
         tau_cmd = model.Psi_inv[0] @ U[0] - model.Psi_inv_alpha[0]  # eq. (17): aux sample 0 is x^k
         prediction = rollout(q, nu, U, model, self.config.delta_p)
-        if self.config.held_torque == "midpoint" and np.isfinite(tau_cmd).all():
-            # τ is held over δ while Ψ, α (gravity, Coriolis, friction) follow the state: eq. (17) at the
-            # plan's middle state x̄ = x(t_k + δ/2) gives the interval's mean acceleration u
+        held_torque = self.config.held_torque
+        if held_torque != "start" and np.isfinite(tau_cmd).all():
+            # τ is held over δ while Ψ, α (friction; with "midpoint" gravity, Coriolis too) follow the
+            # state: evaluated at the plan's middle state x̄ = x(t_k + δ/2), the interval's mean acceleration is u
             s = 0.5 * self.config.dt / self.config.delta_p  # the first stage is δ_p long
-            held = self.pitch.torque(q + s * (prediction.q[1] - q), nu + s * (prediction.nu[1] - nu), U[0])
-            tau_cmd = within_limits(held, tau_cmd, robot.tau_limit)
+            nu_bar = nu + s * (prediction.nu[1] - nu)
+            held = None
+            if held_torque == "midpoint":
+                held = self.pitch.torque(q + s * (prediction.q[1] - q), nu_bar, U[0])
+            elif self.pitch.friction is not None:  # "friction": the friction at the mean velocity
+                held = tau_cmd + held_torque_friction(self.pitch.friction, robot.G_pin, self._actuator_v, nu, nu_bar)
+            if held is not None:
+                tau_cmd = within_limits(held, tau_cmd, robot.tau_limit)
         tau = np.minimum(np.maximum(tau_cmd, -robot.tau_limit), robot.tau_limit)  # saturated at ±τ_M
         self._previous = prediction
         self._trust.update(U, aux.u if result.ok else None)

@@ -98,7 +98,7 @@ class MPCSpec:
     posture_margin: float | None = None  # μ of wipmpc.ismpc.posture (0: off); None: 0.7 on tasks that move the arms
     pitch_coupling: bool | None = None  # eq. (9) linearized in (q_a, v, ω, v_a); None: with modelled friction
     reference_feedforward: bool | None = None  # L_u about the base inputs ṙ_d needs; None: on for ground tasks
-    held_torque: str = "midpoint"  # eq. (17) at the interval's middle state x(t_k + δ/2), or "start": at x^k
+    held_torque: str = "friction"  # eq. (17)'s friction at the step's middle; "midpoint": all of it; "start": x^k
 
 
 @dataclass(frozen=True)
@@ -295,7 +295,7 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         else None,
         pitch_coupling=m.boolean("pitch_coupling", None),
         reference_feedforward=m.boolean("reference_feedforward", None),
-        held_torque=m.string("held_torque", "midpoint", choices=("midpoint", "start")),
+        held_torque=m.string("held_torque", "friction", choices=("friction", "midpoint", "start")),
         latency_steps=ck.bounded(
             m, "latency_steps", 0, 0, ck.MAX_DELAY_STEPS, "control steps", nonnegative=True, integer=True
         ),
