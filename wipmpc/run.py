@@ -228,6 +228,8 @@ def with_urdf_friction(
             raise ConfigError(where, f"{key} out of range: {ck.shown(value)} (valid: [0, {high:g}])")
     map_file = resolve_robot_file(scenario.robot, scenario.source.parent, f"{scenario.source}: [robot] description")
     joint_map = load_joint_map(map_file)
+    if not joint_map.urdf_path.is_file():
+        raise ConfigError(joint_map.source, f"URDF file not found: {joint_map.urdf_path}")
     wheel = (float(values.get("wheel_damping", 0.0)), float(values.get("wheel_friction", 0.0)))
     arm = (float(values.get("arm_damping", 0.0)), float(values.get("arm_friction", 0.0)))
     joints = {joint_map.wheel_right: wheel, joint_map.wheel_left: wheel} | {j: arm for j in joint_map.actuated}

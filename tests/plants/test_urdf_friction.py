@@ -287,3 +287,21 @@ def test_the_held_torque_gives_the_planned_mean_acceleration(tmp_path, friction)
     print(f"mean acceleration miss over δ: at x^k {start.round(3)}, at the middle state {mid.round(3)}")
     assert start.max() > 0.3  # holding eq. (17) of x^k for δ matters ...
     assert mid.max() < 0.15 * start.max() and np.all(mid < np.maximum(0.2 * start, 0.03))  # ... the midpoint fixes it
+
+
+@pytest.mark.parametrize(("urdf", "expected"), [(None, "URDF file not found"), ("<robot><link", "unreadable URDF")])
+def test_urdf_friction_on_a_broken_robot_is_a_one_line_error(tmp_path, urdf, expected):
+    """A joint map whose URDF is missing or malformed: the same one-line error as a run without the option."""
+    from wipmpc.robot.description import DATA_DIR
+
+    (tmp_path / "alter_ego.toml").write_text((DATA_DIR / "alter_ego.toml").read_text())
+    if urdf is not None:
+        (tmp_path / "alter_ego.urdf").write_text(urdf)
+    text = (Path(load_scenario("navigation-sine").source)).read_text()
+    text = text.replace('description = "alter_ego"', 'description = "alter_ego.toml"')
+    (tmp_path / "s.toml").write_text(text)
+    args = ["run", str(tmp_path / "s.toml"), "--urdf-friction", "1,0.5", "--out", str(tmp_path / "o")]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 2, result.output
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and expected in lines[0] and "Traceback" not in result.output, result.output

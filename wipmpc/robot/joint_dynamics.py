@@ -204,7 +204,10 @@ def write_with_joint_dynamics(
     map_file = Path(map_file)
     raw = tomllib.loads(map_file.read_text())
     urdf = (map_file.parent / raw["urdf"]).resolve()
-    tree = ET.parse(urdf)
+    try:
+        tree = ET.parse(urdf)
+    except (ET.ParseError, OSError) as e:
+        raise ConfigError(str(urdf), f"unreadable URDF ({e})") from e
     for joint in tree.getroot().iter("joint"):
         name = joint.get("name")
         if name not in values:
