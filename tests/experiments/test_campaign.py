@@ -290,3 +290,19 @@ def test_shipped_campaign_files_load(path):
     campaign = load_campaign(path)
     assert campaign.runs >= 1 and campaign.fingerprint
     assert sample_run(campaign, 0).disturbances.dropout == campaign.dropout.a  # constant in every shipped file
+
+
+def test_campaign_adaptation_reaches_each_run_and_its_command(tmp_path):
+    """[estimator] adaptation: each run's inertial adaptation on or off; the reproduce command says so."""
+    from wipmpc.experiments.campaign.execute import _scenario_of
+    from wipmpc.experiments.campaign.sampling import reproduce_command
+
+    plain = load_campaign(_write(tmp_path, CAMPAIGN, "plain.toml"))
+    for on in (True, False):
+        campaign = load_campaign(_write(tmp_path, CAMPAIGN + f"\n[estimator]\nadaptation = {str(on).lower()}\n"))
+        assert campaign.adaptation is on and campaign.fingerprint != plain.fingerprint
+        spec = sample_run(campaign, 0)
+        assert _scenario_of(spec).estimator.adaptation.enabled is on
+        assert ("--adaptation" if on else "--no-adaptation") in reproduce_command(spec)
+    assert _scenario_of(sample_run(plain, 0)).estimator.adaptation.enabled is None  # the scenario's
+    assert "adaptation" not in reproduce_command(sample_run(plain, 0))

@@ -209,6 +209,7 @@ def test_campaigns_without_friction_keep_their_fingerprint(name):
         "identify_delay",
         "dropout",
         "friction_known",
+        "adaptation",
     )
     for key in (*new, *(() if c.latency_known else ("latency_known",))):
         del parts[key]

@@ -94,6 +94,7 @@ def describe(c: Campaign) -> dict[str, str]:
                 None if c.estimate_friction is None else f"friction estimate {'on' if c.estimate_friction else 'off'}",
                 None if c.velocity_noise is None else f"told the sensor's velocity noise σ_ν = {c.velocity_noise:g}",
                 None if c.observer is None else f"state observer {'on' if c.observer else 'off'}",
+                None if c.adaptation is None else f"inertial adaptation {'on' if c.adaptation else 'off'}",
                 None if c.identify_delay is None else f"latency identification {'on' if c.identify_delay else 'off'}",
             )
             if part

@@ -44,6 +44,11 @@ def _scenario_of(spec: RunSpec) -> Any:
         scenario = dataclasses.replace(
             scenario, estimator=dataclasses.replace(scenario.estimator, velocity_noise=spec.velocity_noise)
         )
+    if spec.adaptation is not None:
+        adaptation = dataclasses.replace(scenario.estimator.adaptation, enabled=spec.adaptation)
+        scenario = dataclasses.replace(
+            scenario, estimator=dataclasses.replace(scenario.estimator, adaptation=adaptation)
+        )
     if spec.observer is not None:
         scenario = dataclasses.replace(
             scenario, estimator=dataclasses.replace(scenario.estimator, observer=spec.observer)

@@ -33,6 +33,7 @@ class RunSpec:
         estimate_friction: The estimator's ``friction`` setting, or None for the scenario's.
         velocity_noise: The estimator's ``velocity_noise`` (σ_ν), or None for the scenario's.
         observer: The estimator's ``observer`` (the state observer on/off), or None for the scenario's.
+        adaptation: The estimator's inertial adaptation on/off, or None for the scenario's.
         identify_delay: The estimator's ``identify_delay`` (an untold latency identified), or None.
         urdf_friction: The joint friction written into the robot's URDF (``friction_known``: the
             drawn values, known to the controller; the disturbances then add none), or None.
@@ -52,6 +53,7 @@ class RunSpec:
     estimate_friction: bool | None = None
     velocity_noise: float | None = None
     observer: bool | None = None
+    adaptation: bool | None = None
     identify_delay: bool | None = None
     urdf_friction: dict[str, float] | None = None
 
@@ -148,6 +150,7 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
         estimate_friction=c.estimate_friction,
         velocity_noise=c.velocity_noise,
         observer=c.observer,
+        adaptation=c.adaptation,
         identify_delay=c.identify_delay,
         urdf_friction=urdf_friction,
     )
@@ -198,6 +201,8 @@ def reproduce_command(spec: RunSpec) -> str:
         parts.append(f"--velocity-noise {spec.velocity_noise!r}")
     if spec.observer is not None:
         parts.append("--observer" if spec.observer else "--no-observer")
+    if spec.adaptation is not None:
+        parts.append("--adaptation" if spec.adaptation else "--no-adaptation")
     if spec.identify_delay is not None:
         parts.append("--identify-latency" if spec.identify_delay else "--no-identify-latency")
     return " ".join(parts)

@@ -57,6 +57,7 @@ Example (every section optional)::
     friction = true                   # each run's estimator also estimates joint damping/friction (optional)
     velocity_noise = 0.01             # each run's estimator knows the sensor's velocity noise σ_ν (optional)
     observer = true                   # each run's estimator filters ν with the model (wipmpc.ismpc.observer; optional)
+    adaptation = true                 # each run's inertial adaptation on/off (wipmpc.ismpc.adaptation; optional)
     identify_delay = true             # each run's estimator identifies an untold latency (latency_id; optional)
 
 The joint friction is drawn after everything else (and its draws are skipped when constant), so
@@ -176,6 +177,7 @@ class Campaign:
             models it; else only the plant has it.
         estimate_friction: The ``[estimator] friction`` of every run, or None for the scenario's.
         observer: The ``[estimator] observer`` of every run (the state observer), or None for the scenario's.
+        adaptation: The ``[estimator.adaptation] enabled`` of every run, or None for the scenario's.
         identify_delay: The ``[estimator] identify_delay`` of every run, or None for the scenario's.
         velocity_noise: The ``[estimator] velocity_noise`` of every run (the sensor's σ_ν, known to
             the estimator), or None for the scenario's.
@@ -215,6 +217,7 @@ class Campaign:
     estimate_friction: bool | None = None
     velocity_noise: float | None = None
     observer: bool | None = None
+    adaptation: bool | None = None
     identify_delay: bool | None = None
     fingerprint: str = ""
 
@@ -387,6 +390,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
     estimate_friction = es.boolean("friction") if es.has("friction") else None
     velocity_noise = es.number("velocity_noise", positive=True) if es.has("velocity_noise") else None
     observer = es.boolean("observer") if es.has("observer") else None
+    adaptation = es.boolean("adaptation") if es.has("adaptation") else None
     identify_delay = es.boolean("identify_delay") if es.has("identify_delay") else None
     es.finish()
     top.finish()
@@ -418,6 +422,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
         estimate_friction=estimate_friction,
         velocity_noise=velocity_noise,
         observer=observer,
+        adaptation=adaptation,
         identify_delay=identify_delay,
         wheel_damping=joint["wheel_damping"],
         wheel_friction=joint["wheel_friction"],
@@ -464,6 +469,8 @@ def fingerprint(c: Campaign) -> str:
         del parts["velocity_noise"]
     if c.observer is None:  # the campaigns from before the key keep their fingerprint
         del parts["observer"]
+    if c.adaptation is None:
+        del parts["adaptation"]
     if c.identify_delay is None:
         del parts["identify_delay"]
     texts = [resolve_scenario(s).read_text() for s in c.scenarios]
