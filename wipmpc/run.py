@@ -194,10 +194,6 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = Non
     return scenario
 
 
-#: The keys of ``urdf_friction`` (:func:`with_urdf_friction`), as the plant's extra friction's.
-URDF_FRICTION_KEYS = ("wheel_damping", "wheel_friction", "arm_damping", "arm_friction")
-
-
 def with_urdf_friction(
     scenario: Scenario, values: dict[str, float], folder: Path, where: str = "urdf_friction"
 ) -> Scenario:
@@ -217,11 +213,12 @@ def with_urdf_friction(
     from wipmpc.disturbances import MAX_JOINT_DAMPING, MAX_JOINT_FRICTION
     from wipmpc.robot.joint_dynamics import write_with_joint_dynamics
     from wipmpc.robot.joint_map import load_joint_map, resolve_robot_file
+    from wipmpc.robot.perturbation import JOINT_FRICTION_KEYS
     from wipmpc.scenarios import checks as ck
 
-    unknown = sorted(set(values) - set(URDF_FRICTION_KEYS))
+    unknown = sorted(set(values) - set(JOINT_FRICTION_KEYS))
     if unknown:
-        raise UnknownNameError(f"{where} key", unknown[0], list(URDF_FRICTION_KEYS))
+        raise UnknownNameError(f"{where} key", unknown[0], list(JOINT_FRICTION_KEYS))
     for key, value in values.items():
         high = MAX_JOINT_DAMPING if key.endswith("damping") else MAX_JOINT_FRICTION
         if isinstance(value, bool) or not (ck.is_finite_number(value) and 0.0 <= value <= high):

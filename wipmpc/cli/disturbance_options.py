@@ -7,6 +7,7 @@ from typing import Any
 
 from wipmpc.disturbances import DIRECTIONS, Push, SensorNoise
 from wipmpc.errors import ConfigError
+from wipmpc.robot.perturbation import JOINT_FRICTION_KEYS
 
 
 def parse_push_option(text: str) -> Push:
@@ -93,7 +94,7 @@ def parse_joint_friction_option(text: str, where: str = "--joint-friction") -> d
     if len(values) not in (2, 4) or not all(math.isfinite(v) for v in values):
         raise ConfigError(where, f"expected 2 or 4 finite numbers DAMPING,COULOMB[,ARM_...], got '{text}'")
     values += [0.0] * (4 - len(values))
-    return dict(zip(("wheel_damping", "wheel_friction", "arm_damping", "arm_friction"), values, strict=True))
+    return dict(zip(JOINT_FRICTION_KEYS, values, strict=True))
 
 
 def cli_overrides(

@@ -208,17 +208,8 @@ def task_chain(robot: Robot, frame_id: int) -> list[int]:
     while joint > 0:
         ancestors.add(joint)
         joint = int(model.parents[joint])
-    out = []
-    for i in range(robot.n_a):
-        v = int(np.flatnonzero(robot.G_pin[:, 3 + i])[0])  # q_a's Pinocchio velocity
-        owners = [
-            j
-            for j in range(1, model.njoints)
-            if model.joints[j].idx_v <= v < model.joints[j].idx_v + model.joints[j].nv
-        ]
-        if owners and owners[0] in ancestors:
-            out.append(i)
-    return out
+    joint_of = {model.joints[j].idx_v: j for j in range(1, model.njoints) if model.joints[j].nv == 1}
+    return [i for i, v in enumerate(robot.idx_v_a) if joint_of.get(int(v)) in ancestors]
 
 
 @dataclass(frozen=True)

@@ -195,7 +195,7 @@ class ISMPC:
         self._dropout = DropoutBridge(robot, config.dropout_steps, config.dt)  # a non-finite measurement: x̂(t_k)
         self._nu_filtered: np.ndarray | None = None
         self._friction: np.ndarray | None = None  # (b, τ_c) per actuator as estimated (Plan.friction)
-        self._actuator_v = np.array([robot.model.joints[robot.model.getJointId(n)].idx_v for n in robot.actuator_names])
+        self._actuator_v = robot.idx_v_actuators
         self.posture = None
         if config.posture_margin > 0:
             self.posture = TorqueMarginPosture(
@@ -567,8 +567,8 @@ def make_builder(robot: Robot, config: ISMPCConfig, workspace: QPBackend) -> Con
 def within_limits(tau: np.ndarray, tau_start: np.ndarray, limit: np.ndarray) -> np.ndarray:
     """``tau`` within ±τ_M, or no further out than ``tau_start`` (eq. (17) at x^k, which the QP's rows (15) bound).
 
-    The held torque (``held_torque = "midpoint"``) differs from the one the rows (15) bounded by what
-    the state changes over half an interval: near a limit the motor cannot give that difference, and
-    a run's commanded torque stays what the QP asked for at most.
+    The held torque (``held_torque`` "friction" or "midpoint") differs from the one the rows (15)
+    bounded by what the state changes over half an interval: near a limit the motor cannot give that
+    difference, and a run's commanded torque stays what the QP asked for at most.
     """
     return np.minimum(np.maximum(tau, np.minimum(-limit, tau_start)), np.maximum(limit, tau_start))

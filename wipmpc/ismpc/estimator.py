@@ -336,7 +336,7 @@ class DisturbanceEstimator:
         self._data = robot.model.createData()
         self._sym = upper_triangle_gather(robot.model.nv)
         # the actuated joints (wheels, q_a): their Pinocchio velocity rows G_j of G_pin
-        self._joints = np.array([int(np.flatnonzero(robot.B_pin[:, k])[0]) for k in range(robot.n_u)])
+        self._joints = robot.idx_v_actuators
         self._G_j = robot.G_pin[self._joints]
         self._eps = friction.smoothing_rad_s if friction is not None else FRICTION_SMOOTHING_RAD_S
         f_on = config.friction if config.friction is not None else friction is not None and not friction.modeled

@@ -108,6 +108,11 @@ class Robot:
         return 2 + self.n_a
 
     @property
+    def idx_v_actuators(self) -> np.ndarray:
+        """The Pinocchio velocity index of each actuated joint, in τ order (the wheels, then q_a)."""
+        return np.array([int(np.flatnonzero(self.B_pin[:, k])[0]) for k in range(self.n_u)])
+
+    @property
     def total_mass(self) -> float:
         """Mass of the whole robot [kg]."""
         return float(sum(inertia.mass for inertia in self.model.inertias))

@@ -16,7 +16,7 @@ import numpy as np
 from wipmpc.errors import ConfigError
 from wipmpc.robot.description import Robot, build_robot, load_joint_map
 from wipmpc.robot.joint_dynamics import JointFriction
-from wipmpc.robot.perturbation import ModelPerturbation
+from wipmpc.robot.perturbation import JOINT_FRICTION_KEYS, ModelPerturbation
 
 #: The Pinocchio joint that carries the body (the URDF's root link and every link locked to it).
 BODY_JOINT = "base_pitch"
@@ -34,7 +34,7 @@ def check_perturbation(perturbation: ModelPerturbation, where: str = "perturbati
             raise ConfigError(where, f"{key} must be > 0, got {value!r}")
     if not (math.isfinite(perturbation.friction_scale) and perturbation.friction_scale >= 0):
         raise ConfigError(where, f"friction_scale must be ≥ 0, got {perturbation.friction_scale!r}")
-    for key in ("wheel_damping", "wheel_friction", "arm_damping", "arm_friction"):
+    for key in JOINT_FRICTION_KEYS:
         value = getattr(perturbation, key)
         if not (math.isfinite(value) and value >= 0):
             raise ConfigError(where, f"{key} must be ≥ 0, got {value!r}")

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+#: The joint-friction fields of :class:`ModelPerturbation`, in the order of --joint-friction and --urdf-friction.
+JOINT_FRICTION_KEYS = ("wheel_damping", "wheel_friction", "arm_damping", "arm_friction")
+
 
 @dataclass(frozen=True)
 class ModelPerturbation:

@@ -11,7 +11,7 @@ import numpy as np
 from wipmpc.criterion import Criterion
 from wipmpc.disturbances import DIRECTIONS, Disturbances, Push, SensorNoise
 from wipmpc.experiments.campaign.spec import Campaign
-from wipmpc.robot.perturbation import ModelPerturbation
+from wipmpc.robot.perturbation import JOINT_FRICTION_KEYS, ModelPerturbation
 
 
 @dataclass(frozen=True)
@@ -193,8 +193,8 @@ def reproduce_command(spec: RunSpec) -> str:
     if any(extra):
         parts.append("--joint-friction " + ",".join(repr(float(v)) for v in extra))
     if spec.urdf_friction:
-        keys = ("wheel_damping", "wheel_friction", "arm_damping", "arm_friction")
-        parts.append("--urdf-friction " + ",".join(repr(float(spec.urdf_friction.get(k, 0.0))) for k in keys))
+        values = (spec.urdf_friction.get(k, 0.0) for k in JOINT_FRICTION_KEYS)
+        parts.append("--urdf-friction " + ",".join(repr(float(v)) for v in values))
     if spec.estimate_friction is not None:
         parts.append("--friction-estimate" if spec.estimate_friction else "--no-friction-estimate")
     if spec.velocity_noise is not None:
