@@ -434,6 +434,11 @@ BASE = tomllib.loads((SCENARIO_DIR / "navigation-sine.toml").read_text())
         ({"warmup_steps": -1}, ["warmup_steps", "≥ 0"]),
         ({"warmup_steps": 2.5}, ["warmup_steps", "whole number"]),
         ({"warmup_steps": "five"}, ["warmup_steps", "number"]),
+        ({"friction_process_noise": -1e-6}, ["friction_process_noise", "≥ 0"]),
+        ({"friction_initial_covariance": 0.0}, ["friction_initial_covariance", "> 0"]),
+        ({"friction_impulse_gate": -4.0}, ["friction_impulse_gate", "≥ 0"]),
+        ({"friction_impulse_gate": "on"}, ["friction_impulse_gate", "number"]),
+        ({"friction_impulse_hold_s": -0.3}, ["friction_impulse_hold_s", "≥ 0"]),
     ],
 )
 def test_bad_estimator_settings_are_one_line_errors(tmp_path, table, words):
@@ -441,6 +446,16 @@ def test_bad_estimator_settings_are_one_line_errors(tmp_path, table, words):
         scenario_from_dict(BASE | {"estimator": table}, tmp_path / "s.toml")
     text = str(e.value)
     assert "\n" not in text and "[estimator]" in text and all(w in text for w in words)
+
+
+def test_friction_filter_settings_reach_the_estimator(tmp_path):
+    table = {"friction_process_noise": 2e-6, "friction_initial_covariance": 0.5, "friction_impulse_hold_s": 0.5}
+    config = scenario_from_dict(BASE | {"estimator": table}, tmp_path / "s.toml").estimator
+    assert (config.friction_process_noise, config.friction_initial_covariance) == (2e-6, 0.5)
+    default_gate = EstimatorConfig().friction_impulse_gate
+    assert (config.friction_impulse_gate, config.friction_impulse_hold_s) == (default_gate, 0.5)
+    off = scenario_from_dict(BASE | {"estimator": {"friction_impulse_gate": 0}}, tmp_path / "s.toml").estimator
+    assert off.friction_impulse_gate is None  # 0: no gate
 
 
 def test_estimator_lists_need_one_entry_per_nu(tmp_path):
@@ -552,10 +567,50 @@ def test_the_friction_estimate_keeps_the_residual_filters_gain_on_w(robot):
     est.residual(q, zero, np.zeros(robot.n_u), q, zero, 0.02)  # sets M̄ and Δt, hence R_res
     R_res, R = est.residual_noise(), est.friction_filter_noise()
     assert np.any(R > 5.0 * R_res)  # the arm joints: R = 1 against R_res = 0.1
-    for _ in range(600):
-        gain = est._update_with_friction(rng.normal(size=robot.nv), zero)
+    for k in range(600):
+        gain = est._update_with_friction(rng.normal(size=robot.nv), zero, 0.02 * k, 0.02)
     np.testing.assert_allclose(gain, steady_gain(est.Q, R_res), rtol=1e-3)
     assert np.all(gain > steady_gain(est.Q, R) * (1.0 - 1e-9))
+
+
+def test_a_push_leaves_the_friction_corrections_where_they_are(robot):
+    """Residuals of a joint friction the model lacks, y = H(ν) θ + noise, ν sweeping, then 0.1 s of a 100 N push
+    on v. With the impulse gate the corrections do not move through the push and its hold (the Schmidt-Kalman
+    gain: their rows are zero) while ŵ on v takes the push, P stays symmetric positive definite, and after
+    the hold the corrections are still the injected friction within 10 %; without the gate the push moves
+    a wheel's damping estimate by more than a quarter of its value."""
+    from wipmpc.ismpc.estimator import DisturbanceEstimator
+
+    n_u, nv, dt = robot.n_u, robot.nv, 0.02
+    true = np.r_[np.zeros(nv), np.full(n_u, 0.5), np.full(n_u, 0.3)]  # Δb, Δτ_c of every actuated joint
+    true[nv + 2 : nv + n_u] *= 0.1  # the arm joints a tenth
+    true[nv + n_u + 2 :] *= 0.1
+    estimates = {}
+    for gate in (4.0, None):
+        est = DisturbanceEstimator(robot, EstimatorConfig(friction=True, friction_impulse_gate=gate))
+        rng = np.random.default_rng(11)
+        history = []
+        for k in range(300):
+            t = k * dt
+            nu = np.r_[4.0 * np.sin(1.3 * t), 1.5 * np.cos(0.7 * t), 0.0, 1.5 * np.sin(np.arange(nv - 3) + 2.1 * t)]
+            y = est.regressor(nu) @ true + rng.normal(0.0, 0.3, nv)
+            if 4.0 <= t < 4.1:  # on the torso, 0.5 m above the axle
+                y[0] += 100.0
+                y[2] += 50.0
+            est._update_with_friction(y, nu, t, dt)
+            history.append((t, est.theta.copy()))
+        estimates[gate] = history
+        assert np.allclose(est.P_theta, est.P_theta.T) and np.all(np.linalg.eigvalsh(est.P_theta) > 0.0)
+    gated = dict(estimates[4.0])
+    before = gated[3.98][nv:]
+    for t, theta in estimates[4.0]:
+        if 4.0 <= t < 4.36:  # the push's last interval (4.08) + the 0.3-s hold
+            np.testing.assert_array_equal(theta[nv:], before)
+    assert gated[4.08][0] > 20.0  # ŵ on v follows the push
+    np.testing.assert_allclose(estimates[4.0][-1][1][nv : nv + 2], true[nv : nv + 2], rtol=0.1)
+    ungated = dict(estimates[None])
+    moved = max(abs(theta[nv] - ungated[3.98][nv]) for t, theta in estimates[None] if 4.0 <= t < 4.36)
+    assert moved > 0.25 * true[nv]  # 0.17 N·m·s/rad of 0.5
 
 
 def test_heavier_arms_with_the_friction_estimate_track_helix():

@@ -44,6 +44,7 @@ from wipmpc.dynamics.inertial_parameters import (
     reduced_regressor,
     set_dynamic_parameters,
 )
+from wipmpc.ismpc.impulse_gate import ImpulseGate
 from wipmpc.robot.description import Robot
 
 
@@ -87,9 +88,10 @@ class AdaptationConfig:
             acceleration-correlated force that θ should explain: 1e-3 against 0.01 took the run
             of ``filter_s`` from 7.6 to 6.3 mm.
         impulse_gate: An interval whose innovation (the adapted model's residual less ŵ), low-passed
-            over ``IMPULSE_FILTER_S``, exceeds this many times its running RMS on any coordinate is
-            an impulsive force (a push, a collision) that no inertial parameter explains: θ̂ is not
-            updated from it nor for ``impulse_hold_s`` after (ŵ still is). None: no gate.
+            over :data:`~wipmpc.ismpc.impulse_gate.IMPULSE_FILTER_S`, exceeds this many times its
+            running RMS on any coordinate is an impulsive force (a push, a collision) that no inertial
+            parameter explains: θ̂ is not updated from it nor for ``impulse_hold_s`` after (ŵ still
+            is). None: no gate.
         impulse_hold_s: How long θ̂ stays frozen after an impulsive interval [s].
     """
 
@@ -106,12 +108,6 @@ class AdaptationConfig:
     bias_process_noise: float | None = 1e-3
     impulse_gate: float | None = 4.0
     impulse_hold_s: float = 0.3
-
-
-#: Time constant of the innovation's low-pass filter of the impulse gate [s] (a push lasts ~0.1 s).
-IMPULSE_FILTER_S = 0.1
-#: Time constant of the running RMS the gate compares it with [s].
-IMPULSE_SCALE_S = 1.0
 
 
 class InertialAdaptation:
@@ -140,6 +136,7 @@ class InertialAdaptation:
         self._P0 = np.diag(np.r_[np.full(nv, 1.0), np.full(self.parameters.p, config.initial_covariance)])
         self._R = np.full(nv, config.measurement_noise)
         self._lo, self._hi = self.bounds()
+        self.gate = ImpulseGate(config.impulse_gate, config.impulse_hold_s)
         self.reset()
 
     @property
@@ -151,12 +148,7 @@ class InertialAdaptation:
         """Forgets the estimate (θ̂ = 0, b̂ = 0, P = P₀) and what was written: the next :meth:`apply` writes."""
         self._applied: np.ndarray | None = None
         self.restarts = 0
-        nv = self.robot.nv
-        self._e_f: np.ndarray | None = None  # the impulse gate's low-passed innovation, its mean square
-        self._e_ms = np.zeros(nv)
-        self._n = 0
-        self._t0: float | None = None
-        self.frozen_until = -np.inf
+        self.gate.reset()
         self._restart()
 
     def _restart(self) -> None:
@@ -173,26 +165,8 @@ class InertialAdaptation:
         return self.state[self.robot.nv :]
 
     def impulsive(self, t: float, innovation: np.ndarray, dt: float) -> bool:
-        """Whether θ̂ is frozen at ``t``: the impulse gate of :class:`AdaptationConfig` on this interval's innovation.
-
-        The gate compares the innovation low-passed over :data:`IMPULSE_FILTER_S` (a push's 100 N
-        for 0.1 s stands out of the ~20 N of one interval's velocity noise on v) with its RMS over
-        :data:`IMPULSE_SCALE_S`; it opens after that first second.
-        """
-        e = np.asarray(innovation, dtype=float)
-        self._e_f = e.copy() if self._e_f is None else self._e_f + (dt / (IMPULSE_FILTER_S + dt)) * (e - self._e_f)
-        if self._t0 is None:
-            self._t0 = t
-        gate = self.config.impulse_gate
-        if gate is not None and t - self._t0 >= IMPULSE_SCALE_S and np.any(self._e_f**2 > gate**2 * self._e_ms):
-            self.frozen_until = t + self.config.impulse_hold_s
-        # the mean square learns from every interval (its plain mean over the first second, then
-        # forgetting): a lasting change (a fall, a new payload) raises it and reopens the gate
-        # within ~IMPULSE_SCALE_S instead of freezing θ̂ for good
-        self._n += 1
-        weight = max(1.0 / self._n, dt / (IMPULSE_SCALE_S + dt))
-        self._e_ms = self._e_ms + weight * (self._e_f**2 - self._e_ms)
-        return t < self.frozen_until
+        """Whether θ̂ is frozen at ``t``: the impulse gate (:class:`~wipmpc.ismpc.impulse_gate.ImpulseGate`)."""
+        return self.gate.closed(t, innovation, dt)
 
     def update(self, y0: np.ndarray, columns: np.ndarray, dt: float) -> None:
         """Folds in one interval: the nominal residual y₀ and θ's columns Φ S (both low-pass filtered)."""

@@ -72,6 +72,7 @@ import scipy.optimize
 from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix, upper_triangle_gather
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.adaptation import AdaptationConfig, InertialAdaptation, make_adaptation
+from wipmpc.ismpc.impulse_gate import ImpulseGate
 from wipmpc.ismpc.latency_id import DelayIdentifier
 from wipmpc.ismpc.observer import DEFAULT_VELOCITY_NOISE, StateObserver
 from wipmpc.robot.description import Robot
@@ -152,6 +153,20 @@ class EstimatorConfig:
             None: exactly when the joint map does not model the URDF's (``model_joint_friction = false``).
         friction_process_noise: Variance of their random walk per step [(N·m·s/rad)², (N·m)²].
         friction_initial_covariance: Variance of their initial value 0.
+        friction_impulse_gate: The impulse gate of the friction corrections
+            (:class:`~wipmpc.ismpc.impulse_gate.ImpulseGate`): an interval whose innovation y − H θ̂,
+            low-passed over 0.1 s, exceeds this many times its running RMS on any coordinate carries
+            an impulsive force (a push, a collision) that no damping or Coulomb friction explains;
+            through it and ``friction_impulse_hold_s`` after, the update leaves the corrections
+            where they are and moves ŵ alone (the Schmidt-Kalman gain, friction as a consider
+            parameter). None: no gate. Without it, the 8.3 N·s push of a full-mix run took a wheel's
+            damping estimate from 0.55 to 0.08 N·m·s/rad (true 0.49), and its slow random walk kept it
+            there for seconds. The full-mix MuJoCo campaign (200 runs): 122 → 127 successes, no fall.
+            Freezing ŵ too through the push (only the state feedback meets it) gave 124 and made the
+            arm tasks worse (the gate also closes at torque and joint limits, not only at pushes);
+            ŵ given a 10-times faster gain through it, 5 falls in the first 105 runs
+            (docs/ROBUSTNESS.md).
+        friction_impulse_hold_s: How long the corrections stay frozen after an impulsive interval [s].
         adaptation: The online adaptation of inertial parameters (:mod:`wipmpc.ismpc.adaptation`),
             estimated jointly with w; on by default unless the observer or the friction estimate is.
         observer: Whether to filter ν with the model (:mod:`wipmpc.ismpc.observer`): a Kalman
@@ -236,6 +251,8 @@ class EstimatorConfig:
     friction: bool | None = None
     friction_process_noise: float = 1e-6
     friction_initial_covariance: float = 0.25
+    friction_impulse_gate: float | None = 4.0
+    friction_impulse_hold_s: float = 0.3
     adaptation: AdaptationConfig = field(default_factory=AdaptationConfig)
     observer: bool = False
     observer_process_noise: float | tuple[float, ...] = 1e-6
@@ -354,6 +371,7 @@ class DisturbanceEstimator:
             per_coordinate(config.process_noise, robot.nv),
             by_default=not (config.observer or self.estimates_friction),
         )
+        self.friction_gate = ImpulseGate(config.friction_impulse_gate, config.friction_impulse_hold_s)
         self._Q_friction = np.full(n_f, config.friction_process_noise)  # (Δb, Δτ_c); w's: friction_filter_process_noise
         self._P0_theta = np.diag(np.r_[self.P0, np.full(n_f, config.friction_initial_covariance)])
         # the corrections keep each joint's damping and Coulomb friction ≥ 0 (w unbounded here)
@@ -389,6 +407,7 @@ class DisturbanceEstimator:
         self.theta = np.zeros(self.robot.nv + self._Q_friction.size)  # (w, Δb, Δτ_c) when friction is estimated
         self.P_theta = self._P0_theta.copy()
         self.updates = 0
+        self.friction_gate.reset()
         self._cache: tuple[bytes, np.ndarray, np.ndarray] | None = None  # (bits of (q, ν), M, c)
         p = 0 if self.adaptation is None else self.adaptation.p
         self._xi_model = np.zeros(p)  # the ξ̂ written into the controller's model
@@ -550,7 +569,7 @@ class DisturbanceEstimator:
         self._dt_last = dt / intervals
         for _ in range(intervals):
             if self.estimates_friction:
-                gain = self._update_with_friction(y, 0.5 * (nu0 + nu1))
+                gain = self._update_with_friction(y, 0.5 * (nu0 + nu1), float(t), self._dt_last)
             else:
                 R = self.residual_noise() if noise is None else noise  # one interval: the same R
                 P_prior = self.P + self.Q
@@ -746,19 +765,30 @@ class DisturbanceEstimator:
         """
         return np.r_[self.Q * R / self.residual_noise(), self._Q_friction]
 
-    def _update_with_friction(self, y: np.ndarray, nu_mean: np.ndarray) -> np.ndarray:
+    def _update_with_friction(self, y: np.ndarray, nu_mean: np.ndarray, t: float, dt: float) -> np.ndarray:
+        """One Kalman update of θ = (w, Δb, Δτ_c) with the residual y; ŵ's gains on their own residuals.
+
+        Through an impulsive interval (:attr:`friction_gate`) the corrections' rows of the gain are
+        zero (the Schmidt-Kalman filter: Δb, Δτ_c are consider parameters) and P follows the Joseph
+        form of that gain, P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ.
+        """
         H = self.regressor(nu_mean)
         R = self.friction_filter_noise()
         P = self.P_theta + np.diag(self.friction_filter_process_noise(R))
         PHt = P @ H.T
         S = H @ PHt + np.diag(R)
         K = np.linalg.solve(S, PHt.T).T
-        P = P - K @ PHt.T
+        nv = self.robot.nv
+        if self.friction_gate.closed(t, y - H @ self.theta, dt):
+            K[nv:, :] = 0.0
+            A = np.eye(K.shape[0]) - K @ H
+            P = A @ P @ A.T + (K * R) @ K.T
+        else:
+            P = P - K @ PHt.T
         self.P_theta = 0.5 * (P + P.T)
         self.theta = project_onto_lower_bounds(self.theta + K @ (y - H @ self.theta), self.P_theta, self._theta_lower)
-        self.w = self.theta[: self.robot.nv].copy()
-        self.P = np.diag(self.P_theta)[: self.robot.nv].copy()
-        nv = self.robot.nv
+        self.w = self.theta[:nv].copy()
+        self.P = np.diag(self.P_theta)[:nv].copy()
         return np.clip(np.diag(K[:nv, :]), 0.0, 1.0)  # ŵ_i's gain on its own residual y_i
 
     @property

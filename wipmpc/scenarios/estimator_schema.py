@@ -16,6 +16,10 @@ Every key is optional::
     delay_filter_s = 0.5          # time constant of the identification's scores [s] (> 0)
     initial_delay_steps = 0       # the latency assumed until one is identified (≤ max_delay_steps)
     friction = true               # also estimate joint damping/friction [default: iff model_joint_friction = false]
+    friction_process_noise = 1e-6 # their random walk per step [(N·m·s/rad)², (N·m)²] (≥ 0)
+    friction_initial_covariance = 0.25  # the prior variance of their corrections 0 (> 0)
+    friction_impulse_gate = 4.0   # corrections frozen when the 0.1-s innovation exceeds this × its 1-s RMS (0: never)
+    friction_impulse_hold_s = 0.3 # for this long after [s] (≥ 0)
     observer = false              # filter ν with the model, a Kalman filter on (ν, w) (wipmpc.ismpc.observer)
     observer_process_noise = 1e-6 # its process noise on ν [(m/s)², (rad/s)²] per step (≥ 0; a number or one per ν)
     observer_disturbance_noise = 0.1  # its random walk of w [N², (N·m)²] per step (≥ 0; the same shapes)
@@ -92,6 +96,20 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
         bound = f"must be ≤ max_delay_steps ({int(max_delay)})"
         raise tab.error("initial_delay_steps", f"{bound}, got {int(initial_delay)}")
     friction = tab.boolean("friction") if tab.has("friction") else None
+    values["friction_process_noise"] = tab.number(
+        "friction_process_noise", default.friction_process_noise, nonnegative=True
+    )
+    values["friction_initial_covariance"] = tab.number(
+        "friction_initial_covariance", default.friction_initial_covariance, positive=True
+    )
+    values["friction_impulse_gate"] = (
+        (tab.number("friction_impulse_gate", 0.0, nonnegative=True) or None)  # 0: no gate
+        if tab.has("friction_impulse_gate")
+        else default.friction_impulse_gate
+    )
+    values["friction_impulse_hold_s"] = tab.number(
+        "friction_impulse_hold_s", default.friction_impulse_hold_s, nonnegative=True
+    )
     observer = tab.boolean("observer", default.observer)
     for key in OBSERVER_KEYS:
         noise = tab.numbers(key, getattr(default, key), nonnegative=True)
