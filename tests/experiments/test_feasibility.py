@@ -20,8 +20,21 @@ def task(robot):
     return HandPositionTask(robot, "right")
 
 
+def test_a_joint_pressed_into_its_stop_loads_its_motor_with_nothing():
+    """motor_loads: |g| inside the range and on a stop the load pulls the joint off; 0 on a stop the load
+    presses the joint into (g > 0 at the lower stop: toward −q; g < 0 at the upper one)."""
+    from wipmpc.dynamics.static_loads import motor_loads
+
+    lower, upper = np.array([-0.2, -0.2, -1.0, -1.0]), np.array([2.4, 2.4, 3.0, 3.0])
+    q_a = np.array([-0.2, -0.2, 3.0, 1.0])
+    g = np.array([0.9, -0.9, -2.0, 1.5])  # into the lower stop, off it, into the upper stop, inside
+    np.testing.assert_array_equal(motor_loads(g, q_a, lower, upper), [0.0, 0.9, 0.0, 1.5])
+    np.testing.assert_array_equal(motor_loads(-g, q_a, lower, upper), [0.9, 0.0, 2.0, 1.5])
+
+
 def test_the_posture_found_holds_the_target_at_its_load(robot, task):
-    """h(q) = r_d, φ = φ*(q_a), q_a within its limits, and ℓ = max_j |g_j(q)| / τ_M,j at that q."""
+    """h(q) = r_d, φ = φ*(q_a), q_a within its limits, and ℓ = max_j |g_j(q)| / τ_M,j at that q, a joint on a
+    stop that its weight presses it into carrying nothing (the stop does)."""
     found = StaticLoadProblem(robot, task).solve(LOW)
     q = found.q
     assert q is not None and found.reach_error_m < 1e-6
@@ -29,7 +42,10 @@ def test_the_posture_found_holds_the_target_at_its_load(robot, task):
     assert q[3] == pytest.approx(PitchDynamics(robot).equilibrium_pitch(q), abs=1e-9)
     assert np.all(q[4:] >= np.asarray(robot.q_a_lower) - 1e-9) and np.all(q[4:] <= np.asarray(robot.q_a_upper) + 1e-9)
     g = pin.computeGeneralizedGravity(robot.model, robot.model.createData(), robot.pin_configuration(q))
-    util = np.abs(np.asarray(g)[np.asarray(robot.idx_v_a)]) / np.asarray(robot.tau_limit)[2:]
+    g_a = np.asarray(g)[np.asarray(robot.idx_v_a)]
+    lower, upper = np.asarray(robot.q_a_lower), np.asarray(robot.q_a_upper)
+    on_stop = ((q[4:] <= lower + 1e-9) & (g_a > 0)) | ((q[4:] >= upper - 1e-9) & (g_a < 0))
+    util = np.where(on_stop, 0.0, np.abs(g_a)) / np.asarray(robot.tau_limit)[2:]
     assert found.load == pytest.approx(float(np.max(util)), rel=1e-9)
     assert found.joint == robot.actuated_names[int(np.argmax(util))]
 
@@ -53,8 +69,9 @@ def test_heavier_links_scale_the_load(robot, task):
     """Every mass × s (inertias alike): the CoM, hence φ* and the postures, are unchanged and g scales by s."""
     nominal = least_loads(robot, task, LOW[None])[0].load
     heavy = least_loads(perturb_robot(robot, ModelPerturbation(mass_scale=1.3, inertia_scale=1.3)), task, LOW[None])
-    assert heavy[0].load == pytest.approx(1.3 * nominal, rel=2e-3)
-    assert 0.8 < nominal < 1.0 < heavy[0].load  # the bottom of the circle: held nominally, not at × 1.3
+    assert heavy[0].load == pytest.approx(1.3 * nominal, rel=5e-3)
+    # the bottom of the circle: held even at × 1.3 (0.68 / 0.88), the elbow resting on its stop (0.84 / 1.09 without)
+    assert nominal < heavy[0].load < 1.0
 
 
 def test_a_target_out_of_reach_has_no_posture(robot, task):
@@ -111,41 +128,41 @@ def test_way_load_is_the_bottleneck_of_the_posture_grid(helix):
     q = np.asarray(helix.initial_state.q, dtype=float).copy()
     q[:3], q[4:] = 0.0, found.q_a
     q[3] = PitchDynamics(helix.robot).equilibrium_pitch(q)
-    util = np.abs(
-        np.asarray(
-            pin.computeGeneralizedGravity(
-                helix.robot.model, helix.robot.model.createData(), helix.robot.pin_configuration(q)
-            )
-        )[np.asarray(helix.robot.idx_v_a)]
-    )
-    util = util / np.asarray(helix.robot.tau_limit)[2:]
+    robot = helix.robot
+    g_a = np.asarray(pin.computeGeneralizedGravity(robot.model, robot.model.createData(), robot.pin_configuration(q)))
+    g_a = g_a[np.asarray(robot.idx_v_a)]
+    lower, upper = np.asarray(helix.robot.q_a_lower), np.asarray(helix.robot.q_a_upper)
+    on_stop = ((q[4:] <= lower + 1e-9) & (g_a > 0)) | ((q[4:] >= upper - 1e-9) & (g_a < 0))
+    util = np.where(on_stop, 0.0, np.abs(g_a)) / np.asarray(helix.robot.tau_limit)[2:]
     assert float(np.max(util)) == pytest.approx(found.load, rel=1e-9)  # the bottleneck posture carries it
 
 
-def test_raising_the_forearm_costs_the_elbow_its_horizontal_load(helix):
-    """helix starts with the arm hanging and tracks above the shoulder: every way passes the forearm's
-    horizontal, where the elbow holds the forearm's whole gravity moment, its largest static torque
-    anywhere (:func:`static_gravity_torque`): ℓ_way = that / τ_M within a grid step (61 per joint)."""
+def test_the_way_onto_the_helix_rests_the_elbow_on_its_stop(helix):
+    """helix starts with the arm hanging and tracks above the shoulder. Bending the elbow up passes the forearm's
+    horizontal, where the elbow holds the forearm's whole gravity moment, its largest static torque anywhere
+    (:func:`static_gravity_torque`, 0.94 of its limit); raising the arm straight, the forearm's weight presses
+    the elbow into its lower stop, which carries it, and the way's bottleneck is the shoulder's, lower."""
     from wipmpc.dynamics.static_loads import static_gravity_torque
     from wipmpc.experiments.feasibility import way_load
 
     found = way_load(helix)
     elbow = list(helix.robot.actuated_names).index("right_elbow_joint")
-    largest = static_gravity_torque(helix.robot, samples=121)[elbow] / helix.robot.tau_limit[2 + elbow]
-    print(f"ℓ_way = {found.load:.4f} at {found.joint} {found.q_a}; the elbow's largest static share {largest:.4f}")
-    assert found.joint == "right_elbow_joint"
-    assert found.load == pytest.approx(largest, rel=0.01)
-    assert found.load < 1.0  # nominal: a way at rest exists (6 % to spare) ...
+    horizontal = static_gravity_torque(helix.robot, samples=121)[elbow] / helix.robot.tau_limit[2 + elbow]
+    print(f"ℓ_way = {found.load:.4f} at {found.joint} {found.q_a}; the elbow's largest static share {horizontal:.4f}")
+    assert found.joint == "right_shoulder_pitch_joint"
+    assert found.q_a[elbow] == pytest.approx(helix.robot.q_a_lower[elbow])  # on its stop at the bottleneck
+    assert found.load < horizontal - 0.1
 
 
-def test_heavier_links_leave_no_way_at_rest_onto_the_helix(helix):
-    """Masses × s scale every gravity torque by s and leave φ* (the CoM's place) as it is: ℓ_way × s;
-    at × 1.1 it passes 1: the arm can reach the helix only with a swing (the campaigns' helix failures)."""
+def test_heavier_links_scale_the_way_load_and_leave_a_way_on_the_stop(helix):
+    """Masses × s scale every gravity torque by s and leave φ* (the CoM's place) and which way a joint is pressed
+    as they are: ℓ_way × s. The way on the elbow's stop still holds at × 1.3 (the campaigns' links): no helix
+    failure there is the torque limits' at rest."""
     from wipmpc.experiments.feasibility import way_load
 
     nominal = way_load(helix).load
-    for s in (1.1, 1.2):
+    for s in (1.1, 1.3):
         heavier = way_load(_problem("helix", mass_scale=s, inertia_scale=s)).load
         assert heavier == pytest.approx(s * nominal, rel=1e-9)
-    assert way_load(_problem("helix", mass_scale=1.1, inertia_scale=1.1)).load > 1.0
+    assert 1.3 * nominal < 1.0
     assert way_load(_problem("navigation-sine")) is None  # a ground task holds no arm

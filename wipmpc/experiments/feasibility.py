@@ -12,6 +12,11 @@ tells a run that failed because no posture could hold the path from one the cont
 slow reference is close to rest (hand-circle's centripetal acceleration is 7 % of g), so ℓ > 1
 means the limit is exceeded at that point of the path whatever the controller does.
 
+A joint at a position limit that its gravity torque presses it into rests on the stop, which
+carries that torque: its motor needs nothing there (:func:`~wipmpc.dynamics.static_loads.motor_loads`;
+an arm raised straight on its elbow's stop). The robot's limits are taken as mechanical stops, as
+the MuJoCo plant has them.
+
 ℓ is a minimum over postures at each target separately; it does not ask whether one posture can
 follow another along the path (crossing the forearm's horizontal, where the elbow's gravity
 torque peaks, may be needed and not be possible): ℓ ≤ 1 everywhere is necessary, not sufficient.
@@ -26,7 +31,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from wipmpc.dynamics.feedback_linearization import PitchDynamics
-from wipmpc.dynamics.static_loads import arm_gravity
+from wipmpc.dynamics.static_loads import arm_gravity, motor_loads
 from wipmpc.robot.description import Robot
 from wipmpc.tasks.task import Task
 
@@ -82,8 +87,8 @@ class StaticLoadProblem:
         return q
 
     def utilization(self, q: np.ndarray) -> np.ndarray:
-        """|g_j(q)| / τ_M,j of the arm joints at rest."""
-        return np.abs(arm_gravity(self.robot, self.data, q)) / self.tau
+        """|g_j(q)| / τ_M,j of the arm joints at rest (0 for a joint on a stop its weight presses it into)."""
+        return motor_loads(arm_gravity(self.robot, self.data, q), q[4:], self.lower, self.upper) / self.tau
 
     def solve(self, target: np.ndarray, base: np.ndarray | None = None, start: np.ndarray | None = None) -> StaticLoad:
         """ℓ at ``target``.
@@ -95,8 +100,10 @@ class StaticLoadProblem:
         b0 = np.array([target[0], target[1] if target.size > 1 else 0.0, 0.0]) if base is None else base
         n = 3 + self.robot.n_a
 
-        def signed(x: np.ndarray) -> np.ndarray:
-            return arm_gravity(self.robot, self.data, self._q(x[:n])) / self.tau
+        def signed(x: np.ndarray) -> np.ndarray:  # g_j / τ_M,j, 0 on a stop its weight presses it into
+            q = self._q(x[:n])
+            g = arm_gravity(self.robot, self.data, q)
+            return np.where(motor_loads(g, q[4:], self.lower, self.upper) == 0.0, 0.0, g) / self.tau
 
         constraints = [
             {"type": "eq", "fun": lambda x: self.task.value(self._q(x[:n])) - target},
@@ -265,7 +272,7 @@ def posture_grid(problem: Any, max_nodes: int = 4000, step_s: float = 0.15) -> P
         q[:3] = 0.0
         q[[4 + c for c in chain]] = [axes[k][i] for k, i in enumerate(idx)]
         q[3] = pitch.equilibrium_pitch(q)  # eq. (10)
-        util = np.abs(arm_gravity(robot, data, q)) / tau
+        util = motor_loads(arm_gravity(robot, data, q), q[4:], robot.q_a_lower, robot.q_a_upper) / tau
         load[idx], arg[idx], z[idx] = float(np.max(util)), int(np.argmax(util)), float(task.value(q)[2])
     # a node reaches the path when a height of the path lies between its hand's and a neighbour's
     lo_z, hi_z = z.copy(), z.copy()
@@ -288,11 +295,13 @@ def way_load(problem: Any, max_nodes: int = 4000, step_s: float = 0.15) -> WayLo
 
     ℓ (:func:`path_load`) asks for each point of the path whether some posture holds it; it does not
     ask whether the arm can go from its start posture to such a posture. Every way there passes
-    postures in between, and at rest each of them costs the joints their gravity torques: raising
+    postures in between, and at rest each of them costs the joints their gravity torques: bending
     a forearm from hanging to above its horizontal passes the horizontal, where the elbow's gravity
-    torque peaks. ℓ_way is the bottleneck (minimax) over the ways on a grid of the postures of the
-    chain that moves the task's frame (the other joints at their start, the pitch at its
-    equilibrium φ* of eq. (10), the base free in x, y, θ, so a posture reaches a point of the path
+    torque peaks, unless the way raises the arm straight with the elbow resting on its stop (a
+    joint on a stop its weight presses it into loads its motor with nothing). ℓ_way is the
+    bottleneck (minimax) over the ways on a grid of the postures of the chain that moves the
+    task's frame (the other joints at their start, the pitch at its equilibrium φ* of eq. (10),
+    the base free in x, y, θ, so a posture reaches a point of the path
     when its hand has the point's height; :func:`posture_grid`):
 
         ℓ_way = min over grid paths from q_a(0) to a posture at a height of the path

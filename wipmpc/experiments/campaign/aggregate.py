@@ -237,7 +237,8 @@ def format_markdown(agg: dict[str, Any]) -> str:
             " limit that the best posture needs at the path's worst point (wipmpc/experiments/feasibility.py);"
             " ℓ ≥ 1: no posture holds that point within the limits, whatever the controller does."
             " ℓ_way: the least largest load of a way at rest from the start posture onto the path"
-            " (wipmpc.experiments.feasibility.way_load); ℓ_way ≥ 1: only a swing gets the arm there.",
+            " (wipmpc.experiments.feasibility.way_load); ℓ_way ≥ 1: only a swing gets the arm there."
+            " Both count a joint resting on a stop that its weight presses it into as loading its motor with nothing.",
             "",
             "| run | seed | status | why | impulse [N·s] | wheels / arms at τ_M [%] | ℓ | ℓ_way | command |",
             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
