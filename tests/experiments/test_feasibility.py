@@ -20,6 +20,15 @@ def task(robot):
     return HandPositionTask(robot, "right")
 
 
+def _rest_utilization(robot, q):
+    """|g_j(q)| / τ_M,j straight from Pinocchio, 0 for a joint on a stop its gravity torque presses it into."""
+    g = pin.computeGeneralizedGravity(robot.model, robot.model.createData(), robot.pin_configuration(q))
+    g_a = np.asarray(g)[np.asarray(robot.idx_v_a)]
+    lower, upper = np.asarray(robot.q_a_lower), np.asarray(robot.q_a_upper)
+    on_stop = ((q[4:] <= lower + 1e-9) & (g_a > 0)) | ((q[4:] >= upper - 1e-9) & (g_a < 0))
+    return np.where(on_stop, 0.0, np.abs(g_a)) / np.asarray(robot.tau_limit)[2:]
+
+
 def test_a_joint_pressed_into_its_stop_loads_its_motor_with_nothing():
     """motor_loads: |g| inside the range and on a stop the load pulls the joint off; 0 on a stop the load
     presses the joint into (g > 0 at the lower stop: toward −q; g < 0 at the upper one)."""
@@ -41,11 +50,7 @@ def test_the_posture_found_holds_the_target_at_its_load(robot, task):
     np.testing.assert_allclose(task.value(q), LOW, atol=1e-6)
     assert q[3] == pytest.approx(PitchDynamics(robot).equilibrium_pitch(q), abs=1e-9)
     assert np.all(q[4:] >= np.asarray(robot.q_a_lower) - 1e-9) and np.all(q[4:] <= np.asarray(robot.q_a_upper) + 1e-9)
-    g = pin.computeGeneralizedGravity(robot.model, robot.model.createData(), robot.pin_configuration(q))
-    g_a = np.asarray(g)[np.asarray(robot.idx_v_a)]
-    lower, upper = np.asarray(robot.q_a_lower), np.asarray(robot.q_a_upper)
-    on_stop = ((q[4:] <= lower + 1e-9) & (g_a > 0)) | ((q[4:] >= upper - 1e-9) & (g_a < 0))
-    util = np.where(on_stop, 0.0, np.abs(g_a)) / np.asarray(robot.tau_limit)[2:]
+    util = _rest_utilization(robot, q)
     assert found.load == pytest.approx(float(np.max(util)), rel=1e-9)
     assert found.joint == robot.actuated_names[int(np.argmax(util))]
 
@@ -128,12 +133,7 @@ def test_way_load_is_the_bottleneck_of_the_posture_grid(helix):
     q = np.asarray(helix.initial_state.q, dtype=float).copy()
     q[:3], q[4:] = 0.0, found.q_a
     q[3] = PitchDynamics(helix.robot).equilibrium_pitch(q)
-    robot = helix.robot
-    g_a = np.asarray(pin.computeGeneralizedGravity(robot.model, robot.model.createData(), robot.pin_configuration(q)))
-    g_a = g_a[np.asarray(robot.idx_v_a)]
-    lower, upper = np.asarray(helix.robot.q_a_lower), np.asarray(helix.robot.q_a_upper)
-    on_stop = ((q[4:] <= lower + 1e-9) & (g_a > 0)) | ((q[4:] >= upper - 1e-9) & (g_a < 0))
-    util = np.where(on_stop, 0.0, np.abs(g_a)) / np.asarray(helix.robot.tau_limit)[2:]
+    util = _rest_utilization(helix.robot, q)
     assert float(np.max(util)) == pytest.approx(found.load, rel=1e-9)  # the bottleneck posture carries it
 
 

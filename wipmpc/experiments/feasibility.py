@@ -31,7 +31,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from wipmpc.dynamics.feedback_linearization import PitchDynamics
-from wipmpc.dynamics.static_loads import arm_gravity, motor_loads
+from wipmpc.dynamics.static_loads import arm_gravity, motor_loads, motor_torques
 from wipmpc.robot.description import Robot
 from wipmpc.tasks.task import Task
 
@@ -102,8 +102,7 @@ class StaticLoadProblem:
 
         def signed(x: np.ndarray) -> np.ndarray:  # g_j / τ_M,j, 0 on a stop its weight presses it into
             q = self._q(x[:n])
-            g = arm_gravity(self.robot, self.data, q)
-            return np.where(motor_loads(g, q[4:], self.lower, self.upper) == 0.0, 0.0, g) / self.tau
+            return motor_torques(arm_gravity(self.robot, self.data, q), q[4:], self.lower, self.upper) / self.tau
 
         constraints = [
             {"type": "eq", "fun": lambda x: self.task.value(self._q(x[:n])) - target},

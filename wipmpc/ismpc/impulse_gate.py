@@ -41,7 +41,6 @@ class ImpulseGate:
         self._n = 0
         self._t0: float | None = None
         self.closed_until = -np.inf
-        self.closings = 0  # impulsive intervals seen since the reset
 
     def closed(self, t: float, innovation: np.ndarray, dt: float) -> bool:
         """Folds in this interval's innovation; whether the slow estimates hold still at ``t``."""
@@ -58,7 +57,6 @@ class ImpulseGate:
             and np.any(self._e_f**2 > self.gate**2 * self._e_ms)
         ):
             self.closed_until = t + self.hold_s
-            self.closings += 1
         # the mean square learns from every interval (its plain mean over the first second, then
         # forgetting): a lasting change (a fall, a new payload) raises it and reopens the gate
         # within ~IMPULSE_SCALE_S instead of freezing the estimates for good
