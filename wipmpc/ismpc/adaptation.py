@@ -36,6 +36,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 
 from wipmpc.dynamics.inertial_parameters import (
     InertialParameterSet,
@@ -135,6 +136,8 @@ class InertialAdaptation:
         self._Q = np.r_[Q_b, np.full(self.parameters.p, config.process_noise)]
         self._P0 = np.diag(np.r_[np.full(nv, 1.0), np.full(self.parameters.p, config.initial_covariance)])
         self._R = np.full(nv, config.measurement_noise)
+        self._H = np.hstack([np.eye(nv), np.zeros((nv, self.parameters.p))])  # the measurement matrix's buffer
+        self._diag, self._diag_nv = np.arange(nv + self.parameters.p), np.arange(nv)
         self._lo, self._hi = self.bounds()
         self.gate = ImpulseGate(config.impulse_gate, config.impulse_hold_s)
         self.reset()
@@ -173,15 +176,18 @@ class InertialAdaptation:
         beta = dt / (self.config.filter_s + dt)
         self._y_f += beta * (y0 - self._y_f)
         self._Phi_f += beta * (columns - self._Phi_f)
-        H = np.hstack([np.eye(self.robot.nv), -self._Phi_f])  # y₀,f = b − Φ_f S ξ
-        P = self.P + np.diag(self._Q)
-        PHt = P @ H.T
-        S = H @ PHt + np.diag(self._R)
-        K = np.linalg.solve(S, PHt.T).T
-        self.state = self.state + K @ (self._y_f - H @ self.state)
-        P = P - K @ PHt.T
-        self.P = 0.5 * (P + P.T)
         nv = self.robot.nv
+        H = self._H
+        H[:, nv:] = -self._Phi_f  # y₀,f = b − Φ_f S ξ (H = [I | −Φ_f])
+        P = self.P
+        P[self._diag, self._diag] += self._Q
+        PHt = P @ H.T
+        S = H @ PHt
+        S[self._diag_nv, self._diag_nv] += self._R
+        K = scipy.linalg.solve(S, PHt.T, assume_a="pos", check_finite=False).T  # S symmetric positive definite
+        self.state = self.state + K @ (self._y_f - H @ self.state)
+        P -= K @ PHt.T
+        self.P = 0.5 * (P + P.T)
         xi = self.state[nv:]
         # at a bound other than 0 (half or twice a body's mass, its CoM 20 cm off, a scale of ½ or 2)
         # the estimate has run away along a direction the motion does not excite (with sensor noise,

@@ -77,8 +77,10 @@ class Plan:
         qp_ok: Whether the QP was solved (else U is the shifted previous solution, projected on
             the stability row (13)).
         qp_status: The backend's word.
-        timing_ms: Wall time per phase: "linearization", "build", "solve", "total"; and
-            "total_cpu", the CPU time of the step's thread (what the step cost without preemption).
+        timing_ms: Wall time per phase: "estimation" (the measurement check, the dropout bridge and the
+            estimator's update), "linearization", "build", "solve", with the latency prediction
+            "latency"; "total", the whole :meth:`ISMPC.plan` call (what a real-time loop waits for);
+            and "total_cpu", the CPU time of that call on its thread (what it cost without preemption).
         model: The prediction model (9) along the auxiliary trajectory.
         slack: Slacks of the soft state limits (zero when every limit holds in the prediction).
         qp_factory: Returns the step's QP (see :attr:`qp`).
@@ -182,6 +184,7 @@ class ISMPC:
         set_iteration_limit(self._workspace, config.step_budget.solver_iterations)
         self._previous: Trajectory | None = None
         self._qp_failures = 0
+        self._clock_in = time.thread_time()  # CPU clock at the current plan() call's start
         self._overruns = 0
         self._last_plan: Plan | None = None
         self._trust = TrustRegion(config.trust_region, config.trust_region_adaptive, config.W_u)
@@ -277,6 +280,8 @@ class ISMPC:
         Raises:
             ValueError: ``state`` does not have the robot's sizes, or ``t`` is not a finite time.
         """
+        self._clock_in = c_in = time.thread_time()  # the step's clocks start here: the estimator is part of it
+        t_in = time.perf_counter()
         t, state = checked_input(self.robot, t, state)
         measured = state
         bridged = self._dropout.bridge(t, state, self._last_plan, self.pitch.w, self.pitch.friction)
@@ -301,14 +306,14 @@ class ISMPC:
             if self.estimator.nu_filtered is not None:  # the observer's ν̂ of eq. (2') replaces ν̃
                 self._nu_filtered = self.estimator.nu_filtered.copy()
                 state = RobotState(q=measured.q.copy(), nu=self._nu_filtered.copy())
-        latency_ms = latency_cpu_ms = 0.0
+        t_estimated = time.perf_counter()
+        latency_ms = 0.0
         if self.latency is not None and bridged is None:  # the measured (old) state predicted forward to t
-            c0, t0 = time.thread_time(), time.perf_counter()
             if self._identifier is not None:
                 self.latency.active = self._identifier.delay  # d̂ ([estimator] identify_delay)
             start = measured if self._nu_filtered is None else state
             state = self.latency.predict(start, self.pitch.w, self.pitch.friction)
-            latency_ms, latency_cpu_ms = 1e3 * (time.perf_counter() - t0), 1e3 * (time.thread_time() - c0)
+            latency_ms = 1e3 * (time.perf_counter() - t_estimated)
         memory = {} if self._previous is None else self._previous.memory
         self._trust.load(memory.get("trust_region"))
         self._shaper.load(memory.get("shaped_reference"))
@@ -329,8 +334,9 @@ class ISMPC:
         if self.latency is not None:
             self.latency.record(plan.tau)
             plan.timing_ms["latency"] = latency_ms
-            plan.timing_ms["total"] += latency_ms
-            plan.timing_ms["total_cpu"] += latency_cpu_ms
+        plan.timing_ms["estimation"] = 1e3 * (t_estimated - t_in)
+        plan.timing_ms["total"] = 1e3 * (time.perf_counter() - t_in)  # the whole call, as a real-time loop sees it
+        plan.timing_ms["total_cpu"] = 1e3 * (time.thread_time() - c_in)
         self._last_plan = plan
         return plan
 
@@ -342,7 +348,7 @@ class ISMPC:
         cfg, robot, pitch = self.config, self.robot, self.pitch
         N, dt = cfg.horizon, cfg.delta_p  # the prediction stage δ_p (δ unless stage_dt is set)
         q, nu = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
-        c0 = time.thread_time()
+        c0 = self._clock_in  # the budget counts from the call's start (estimation, latency prediction)
         t0 = time.perf_counter()
 
         # Auxiliary trajectory, eq. (8) (zero inputs at the first iteration).
