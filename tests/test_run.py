@@ -191,3 +191,35 @@ def test_an_arm_task_that_misses_its_criterion_reports_the_static_load_of_its_pa
     ok = run_scenario("helix", duration=6.0, transient=5.0).summary
     assert ok.status == "ok" and ok.static_load is None and "ℓ =" not in format_summary(ok)
     assert ok.way_load is None and "ℓ_way" not in format_summary(ok)
+
+
+def test_the_controller_on_the_plants_model_removes_the_mismatch_it_was_given() -> None:
+    """[mpc] controller_model = "plant" (an oracle): the CoM offset and the masses are in the model.
+
+    Without the estimator a 4-cm CoM offset and masses × 1.2 take navigation-sine far off its path
+    (the description's model: 0.23 m); the same run with the plant's own model tracks as the
+    nominal robot does (1.6 mm): the model it is given is the plant's.
+    """
+    kw = dict(plots=False, estimator=False, duration=7.0)
+    mismatch = dict(com_offset=(0.04, 0.0, 0.0), mass_scale=1.2)
+    nominal = run_scenario("navigation-sine", **kw).summary
+    blind = run_scenario("navigation-sine", **kw, **mismatch).summary
+    oracle = run_scenario("navigation-sine", controller_model="plant", **kw, **mismatch)
+    rms = oracle.summary.tracking_error_m.rms_after_transient
+    assert blind.tracking_error_m.rms_after_transient > 0.05 and blind.status == "off-track"
+    assert oracle.summary.status == "ok" and rms <= nominal.tracking_error_m.rms_after_transient + 1e-3
+    assert oracle.summary.disturbances["model"]["controller_model"] == "plant"
+    assert blind.disturbances["model"]["controller_model"] == "nominal"
+    problem = oracle.problem
+    total = sum(i.mass for i in problem.model_robot.model.inertias)
+    assert total == pytest.approx(1.2 * sum(i.mass for i in problem.robot.model.inertias))
+
+
+def test_a_bad_controller_model_is_a_one_line_error(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"controller_model.*nominal, plant"):
+        run_scenario("navigation-sine", controller_model="exact", plots=False)
+    path = tmp_path / "s.toml"
+    text = (Path(__file__).parents[1] / "wipmpc/scenarios/data/navigation-sine.toml").read_text()
+    path.write_text(text.replace("[mpc]", '[mpc]\ncontroller_model = "exact"', 1))
+    with pytest.raises(ConfigError, match="controller_model"):
+        load_scenario(str(path))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,7 +24,7 @@ from wipmpc.robot.description import Robot, load_robot
 from wipmpc.scenarios import checks
 from wipmpc.scenarios.estimator_schema import check_names as check_adaptation_names
 from wipmpc.scenarios.estimator_schema import check_sizes as check_estimator_sizes
-from wipmpc.scenarios.schema import MPCSpec, Scenario
+from wipmpc.scenarios.schema import CONTROLLER_MODELS, MPCSpec, Scenario
 from wipmpc.solvers import sparse_solvers
 from wipmpc.solvers.registry import check_solver
 from wipmpc.tasks import TASKS, Task
@@ -39,6 +40,18 @@ class Problem:
     reference: Reference
     config: ISMPCConfig
     initial_state: RobotState
+    controller_robot: Robot | None = None  # the controller's model when it is not ``robot`` ([mpc] controller_model)
+    controller_task: Task | None = None  # the task on it
+
+    @property
+    def model_robot(self) -> Robot:
+        """The robot the controller is built on: ``robot`` (the description), or the plant's own."""
+        return self.robot if self.controller_robot is None else self.controller_robot
+
+    @property
+    def model_task(self) -> Task:
+        """The task on :attr:`model_robot`."""
+        return self.task if self.controller_task is None else self.controller_task
 
 
 def make_task(robot: Robot, scenario: Scenario) -> Task:
@@ -216,7 +229,33 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     checks.check_initial_pitch(scenario, float(start.q[3]))
     limits = config.state_limits or measured_limits(robot, scenario)
     checks.check_posture(scenario, robot.actuated_names, start.q[4:], limits.q_a_lower, limits.q_a_upper)
-    return Problem(scenario, robot, task, reference, config, start)
+    if mpc.controller_model not in CONTROLLER_MODELS:
+        raise ConfigError(
+            checks.where_of(scenario, "mpc.controller_model"),
+            f"'{mpc.controller_model}' is not one of: {', '.join(CONTROLLER_MODELS)}",
+        )
+    controller_robot = controller_task = None
+    if mpc.controller_model == "plant":  # an oracle: the controller gets the plant's masses, CoM, payload, friction
+        controller_robot = plant_model(robot, scenario)
+        controller_task = make_task(controller_robot, scenario)
+    return Problem(scenario, robot, task, reference, config, start, controller_robot, controller_task)
+
+
+def plant_model(robot: Robot, scenario: Scenario) -> Robot:
+    """The robot as the scenario's plant has it, as a controller model (``[mpc] controller_model = "plant"``).
+
+    :func:`~wipmpc.robot.perturb.perturb_robot` of the scenario's mismatch and payload, with the
+    plant's joint friction (the URDF's × ``friction_scale`` plus the extra values) in the model.
+    What a perfect estimate would give the controller: a run that fails with it fails for a reason
+    other than the model error (the task asks more than the motors have, or more than the
+    controller can do with any model).
+    """
+    from wipmpc.robot.perturb import perturb_robot
+
+    true = perturb_robot(robot, scenario.disturbances.perturbation, checks.where_of(scenario, "disturbances"))
+    if true.friction is not None and not true.friction.modeled:
+        true = dataclasses.replace(true, friction=dataclasses.replace(true.friction, modeled=True))
+    return true
 
 
 def arm_task(task: Task, q: np.ndarray) -> bool:

@@ -10,18 +10,24 @@ from typing import Any
 import numpy as np
 
 
-def model_assumptions(robot: Any, perturbation: Any, estimator_on: bool) -> dict[str, Any]:
+def model_assumptions(
+    robot: Any, perturbation: Any, estimator_on: bool, controller_robot: Any | None = None
+) -> dict[str, Any]:
     """What the plant applied and what the controller's model held: joint friction and the estimator.
 
     Args:
-        robot: The controller's robot (its ``friction`` is the URDF's).
+        robot: The robot of the description (its ``friction`` is the URDF's).
         perturbation: The plant's :class:`~wipmpc.robot.perturbation.ModelPerturbation`: its
             ``friction_scale`` on the URDF's damping and friction and the extra wheel and arm values.
         estimator_on: Whether the controller estimated a disturbance.
+        controller_robot: The controller's model when it is not ``robot`` (``[mpc] controller_model
+            = "plant"``: the plant's own), or None.
+
+    ``controller_model`` says which: "nominal" (the description's) or "plant".
     """
     from wipmpc.robot.perturb import plant_friction
 
-    f = getattr(robot, "friction", None)
+    f = getattr(robot if controller_robot is None else controller_robot, "friction", None)
     urdf = None if f is None else f.summary()
     applied = plant_friction(robot, perturbation)
     plant = None if applied is None else applied.summary()
@@ -31,6 +37,7 @@ def model_assumptions(robot: Any, perturbation: Any, estimator_on: bool) -> dict
         "controller_joint_friction": urdf["joints"] if modeled else {},
         "friction_smoothing_rad_s": None if applied is None else applied.smoothing_rad_s,
         "disturbance_estimator": bool(estimator_on),
+        "controller_model": "nominal" if controller_robot is None else "plant",
     }
 
 

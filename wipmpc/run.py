@@ -9,6 +9,7 @@ Overrides are the command line's options as keyword arguments: ``duration``, ``t
 ``horizon``, ``dt``, ``stage_dt`` (δ_p of a prediction stage), ``solver``, ``formulation``,
 ``stability_constraint``, ``W_pitch``, ``plant``,
 ``fall_pitch``, ``max_steps``, ``latency_steps`` (the known latency, :mod:`wipmpc.ismpc.latency`),
+``controller_model`` ("plant": the controller gets the plant's own model, :func:`wipmpc.problem.plant_model`),
 ``criterion`` (a :class:`~wipmpc.criterion.Criterion`), ``estimator`` (on/off), ``observer`` (the
 estimator's state observer on/off, :mod:`wipmpc.ismpc.observer`), ``adaptation``
 (the estimator's inertial-parameter adaptation on/off), ``velocity_noise`` (the sensor's σ_ν, known
@@ -53,6 +54,7 @@ SCENARIO_OVERRIDES = {
     "stability_constraint": ("mpc", "stability_constraint"),
     "W_pitch": ("mpc", "W_pitch"),
     "latency_steps": ("mpc", "latency_steps"),
+    "controller_model": ("mpc", "controller_model"),
     "duration": ("simulation", "duration"),
     "transient": ("simulation", "transient"),
     "plant": ("simulation", "plant"),

@@ -124,7 +124,7 @@ def simulate(
 
     scenario = problem.scenario
     robot = problem.robot
-    controller = controller or ISMPC(robot, problem.task, problem.reference, problem.config)
+    controller = controller or ISMPC(problem.model_robot, problem.model_task, problem.reference, problem.config)
     plant = plant or make_plant(problem)
     dt = problem.config.dt
     duration = scenario.simulation.duration if duration_s is None else duration_s
@@ -291,7 +291,7 @@ def simulate(
         log.extra["inertial_units"] = np.array(adaptation.parameters.units)
     block = disturbances.summary(robot.n_a, heading, dt)
     estimator_on = getattr(controller, "estimator", None) is not None
-    block["model"] = model_assumptions(robot, disturbances.perturbation, estimator_on)
+    block["model"] = model_assumptions(robot, disturbances.perturbation, estimator_on, problem.controller_robot)
     block["measurements_lost"] = lost
     block["measurements_bridged"] = bridged
     for entry, impulse in zip(block["pushes"], applied):

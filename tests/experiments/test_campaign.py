@@ -306,3 +306,28 @@ def test_campaign_adaptation_reaches_each_run_and_its_command(tmp_path):
         assert ("--adaptation" if on else "--no-adaptation") in reproduce_command(spec)
     assert _scenario_of(sample_run(plain, 0)).estimator.adaptation.enabled is None  # the scenario's
     assert "adaptation" not in reproduce_command(sample_run(plain, 0))
+
+
+def test_campaign_controller_model_reaches_each_run_and_keeps_the_draws(tmp_path):
+    """controller_model = "plant": the same draws, each run's controller on its plant's model; the command says so."""
+    from wipmpc.experiments.campaign.execute import _scenario_of
+    from wipmpc.experiments.campaign.sampling import reproduce_command
+
+    plain = load_campaign(_write(tmp_path, CAMPAIGN, "plain.toml"))
+    oracle = load_campaign(
+        _write(tmp_path, CAMPAIGN.replace('plant = "reduced"', 'plant = "reduced"\ncontroller_model = "plant"'))
+    )
+    assert oracle.controller_model == "plant" and plain.controller_model == "nominal"
+    assert oracle.fingerprint != plain.fingerprint
+    a, b = sample_run(oracle, 2), sample_run(plain, 2)
+    assert a.disturbances == b.disturbances and a.sampled == b.sampled  # the same draws
+    assert _scenario_of(a).mpc.controller_model == "plant" and _scenario_of(b).mpc.controller_model == "nominal"
+    assert "--controller-model plant" in reproduce_command(a) and "--controller-model" not in reproduce_command(b)
+    with pytest.raises(ConfigError, match="controller_model"):
+        load_campaign(
+            _write(
+                tmp_path,
+                CAMPAIGN.replace('plant = "reduced"', 'plant = "reduced"\ncontroller_model = "exact"'),
+                "bad.toml",
+            )
+        )

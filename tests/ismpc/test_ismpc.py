@@ -232,3 +232,25 @@ def test_unknown_solver_lists_installed(nav_problem):
             nav_problem.reference,
             dataclasses.replace(nav_problem.config, solver="nope"),
         )
+
+
+def test_the_step_time_covers_the_whole_call(nav_problem):
+    """Plan.timing_ms["total"] is the whole plan() call: the estimator's update and every phase are in it.
+
+    The estimator's update ran before the clock started (0.4-0.6 ms of a 2-2.8 ms step were missing
+    from ``wipmpc bench``); now it is its own phase and the total is measured around the call.
+    """
+    import time
+
+    p = nav_problem
+    ctrl = ISMPC(p.robot, p.task, p.reference, p.config)
+    assert ctrl.estimator is not None
+    state, dt = p.initial_state, p.config.dt
+    for k in range(6):
+        t0 = time.perf_counter()
+        plan = ctrl.plan(k * dt, state)
+        wall_ms = 1e3 * (time.perf_counter() - t0)
+        state = RobotState(q=plan.prediction.q[1], nu=plan.prediction.nu[1])
+        phases = sum(plan.timing_ms[key] for key in ("estimation", "linearization", "build", "solve"))
+        assert phases <= plan.timing_ms["total"] <= wall_ms
+    assert ctrl.estimator.updates > 0  # the estimator did run inside the timed calls

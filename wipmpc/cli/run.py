@@ -80,7 +80,8 @@ def format_summary(summary: Summary, out: Path | None = None) -> str:
         f"(preview {s.horizon * s.stage_dt_s:.2f} s), {s.formulation} QP, "
         f"{s.simulation_wall_s:.2f} s wall"
         + (f", known latency {s.latency_steps} steps compensated" if s.latency_steps else "")
-        + _identified_latency(s),
+        + _identified_latency(s)
+        + (", controller on the plant's own model (an oracle)" if _oracle(s) else ""),
         f"  tracking error after {s.transient_s:.1f} s: RMS {mm(e.rms_after_transient)}, "
         f"max {mm(e.max_after_transient)}, final {mm(e.final)}",
     ]
@@ -141,6 +142,11 @@ def format_summary(summary: Summary, out: Path | None = None) -> str:
     if out is not None:
         lines.append(f"  results in {out}/")
     return "\n".join(lines)
+
+
+def _oracle(s: Summary) -> bool:
+    """Whether the run's controller had the plant's own model (``[mpc] controller_model = "plant"``)."""
+    return ((s.disturbances or {}).get("model") or {}).get("controller_model") == "plant"
 
 
 def _identified_latency(s: Summary) -> str:
@@ -281,6 +287,13 @@ def option_label(key: str) -> str:
     help="The measurement latency the controller knows, in control steps: it predicts each measured "
     "state forward through the torques it applied since [default: the scenario's [mpc] latency_steps].",
 )
+@click.option(
+    "--controller-model",
+    type=click.Choice(["nominal", "plant"]),
+    help="The controller's model: the robot file's (nominal), or the plant's own with this run's mismatch, "
+    "payload and joint friction (plant: an oracle; a run that fails with it fails for another reason than "
+    "the model error) [default: the scenario's [mpc] controller_model].",
+)
 def run(
     scenario: str,
     out: Path | None,
@@ -304,6 +317,7 @@ def run(
     no_plots: bool,
     quiet: bool,
     latency: int | None,
+    controller_model: str | None,
     urdf_friction: str | None,
     **disturbance_options: object,
 ) -> None:
@@ -352,6 +366,7 @@ def run(
             velocity_noise=velocity_noise,
             observer=observer,
             latency_steps=latency,
+            controller_model=controller_model,
             urdf_friction=None
             if urdf_friction is None
             else parse_joint_friction_option(urdf_friction, "--urdf-friction"),

@@ -2,12 +2,13 @@
 
 Every case runs the scenario's closed loop (the reduced-model plant) for a number of steps and
 records :attr:`Plan.timing_ms` of every step but the first (one-off set-up work), split into
-estimation / linearization / QP build / solve / total (the whole ``plan()`` call). The baseline of each (scenario, horizon) is measured in
-the same run: the paper's formulation and solver family — the condensed QP with the torque limits
-as general inequality rows and the slacks of the soft limits, handed whole to quadprog through
-qpsolvers once per step (no workspace, no constraint generation, no warm start). It is a backend
-choice of the same controller, not a second controller. BLAS is pinned to one thread and garbage
-collection is kept out of the timed steps (both by :func:`~wipmpc.simulation.simulate`).
+estimation / linearization / QP build / solve / total (the whole ``plan()`` call). The baseline
+of each (scenario, horizon) is measured in the same run: the paper's formulation and solver
+family — the condensed QP with the torque limits as general inequality rows and the slacks of the
+soft limits, handed whole to quadprog through qpsolvers once per step (no workspace, no
+constraint generation, no warm start). It is a backend choice of the same controller, not a
+second controller. BLAS is pinned to one thread and garbage collection is kept out of the timed
+steps (both by :func:`~wipmpc.simulation.simulate`).
 
 Accuracy is checked, not assumed: every ``check_every`` steps, outside the timed step, an exact
 controller (the condensed QP with quadprog, an active-set solver, every row) plans from the same state
@@ -284,7 +285,8 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     """A plain-text table: one line per row, times in ms."""
     head = (
         f"{'scenario':16s} {'N':>4s} {'formulation':11s} {'solver':26s} "
-        f"{'est':>6s} {'lin':>6s} {'build':>6s} {'solve':>6s} {'total':>6s} {'p99':>6s} {'max':>6s} {'cpu99':>6s} {'x base':>6s} "
+        f"{'est':>6s} {'lin':>6s} {'build':>6s} {'solve':>6s} {'total':>6s} {'p99':>6s} {'max':>6s} "
+        f"{'cpu99':>6s} {'x base':>6s} "
         f"{'tau err':>8s} {'calls':>5s} {'status':6s}"
     )
     lines = [head, "-" * len(head)]
@@ -294,14 +296,16 @@ def format_table(rows: list[dict[str, Any]]) -> str:
         calls = r.get("backend_calls_per_solve")
         lines.append(
             f"{r['scenario']:16s} {r['horizon']:4d} {r['formulation']:11s} {_label(r):26s} "
-            f"{r['estimation_ms']['median']:6.2f} {r['linearization_ms']['median']:6.2f} {r['build_ms']['median']:6.2f} {r['solve_ms']['median']:6.2f} "
+            f"{r['estimation_ms']['median']:6.2f} {r['linearization_ms']['median']:6.2f} "
+            f"{r['build_ms']['median']:6.2f} {r['solve_ms']['median']:6.2f} "
             f"{r['total_ms']['median']:6.2f} {r['total_ms']['p99']:6.2f} {r['total_ms']['max']:6.2f} "
             f"{r['total_cpu_ms']['p99']:6.2f} "
             f"{'' if ratio is None else f'{ratio:6.1f}':>6s} {'' if err is None else f'{err:8.1e}':>8s} "
             f"{'' if calls is None else f'{calls:5.2f}':>5s} {r['status']:6s}"
         )
     lines.append(
-        "est/lin/build/solve: medians over the timed steps [ms] (wall) of the estimator's update, eqs. (8)-(11), the QP, its solve;\n"
+        "est/lin/build/solve: medians over the timed steps [ms] (wall) of the estimator's update, eqs. (8)-(11), "
+        "the QP, its solve;\n"
         "total: of the whole step (with the latency prediction and eq. (17)); p99, max: of the total (wall); "
         "cpu99: p99 of the step's thread CPU time (no preemption);\n"
         "x base: baseline median / median (wall); tau err: largest |τ − τ_exact| [N·m] over the checked steps;\n"

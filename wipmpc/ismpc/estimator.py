@@ -589,9 +589,9 @@ class DisturbanceEstimator:
 
     def _update_candidates(self, base: np.ndarray, newest_first: list[np.ndarray], R: np.ndarray) -> None:
         """Advances the residual filter of every candidate pairing j by its residual y_j = base − E τ_{k−1−j}."""
-        for j, tau_j in enumerate(newest_first):
-            w, P = kalman_random_walk(self._candidate_w[j], self._candidate_P[j], base - self.E @ tau_j, self.Q, R)
-            self._candidate_w[j], self._candidate_P[j] = self._bounded(w), P
+        Y = base[None, :] - np.asarray(newest_first) @ self.E.T  # one row per candidate (the filter is elementwise)
+        w, P = kalman_random_walk(self._candidate_w, self._candidate_P, Y, self.Q, R)
+        self._candidate_w, self._candidate_P = self._bounded(w), P
 
     def _adopt_candidate(self, d: int) -> None:
         """ŵ and P as the filter of pairing d has them: the identified latency's estimate, not the old pairing's.

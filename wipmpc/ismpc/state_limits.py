@@ -25,8 +25,8 @@ Infeasibility behaviour:
   auxiliary inputs of eq. 8; zero inputs at the first step), saturates the resulting torque at
   ±τ_M, sets ``Plan.qp_ok = False`` and counts it in ``ISMPC.qp_failures`` (the ``qp_failures``
   of summary.json).
-* The plants have no joint stops: the limits hold only through the controller. Each run's
-  summary.json reports the largest excursion beyond each limit, measured in the plant
+* The reduced plant has no joint stops: there the limits hold only through the controller (the
+  MuJoCo plant has the URDF's limits as MuJoCo's soft stops). Each run's summary.json reports the largest excursion beyond each limit, measured in the plant
   (``joint_limits``), and joints.png draws the limits dashed.
 """
 

@@ -59,6 +59,9 @@ class ReferenceSpec:
     params: dict[str, Any]
 
 
+CONTROLLER_MODELS = ("nominal", "plant")  # [mpc] controller_model
+
+
 @dataclass(frozen=True)
 class MPCSpec:
     """Horizon N, δ [s], gain K, weights (diagonals or scalars), stability switch, solver.
@@ -99,6 +102,7 @@ class MPCSpec:
     pitch_coupling: bool | None = None  # eq. (9) linearized in (q_a, v, ω, v_a); None: with modelled friction
     reference_feedforward: bool | None = None  # L_u about the base inputs ṙ_d needs; None: on for ground tasks
     held_torque: str = "friction"  # eq. (17)'s friction at the step's middle; "midpoint": all of it; "start": x^k
+    controller_model: str = "nominal"  # the robot file's model; "plant": the plant's own (wipmpc.problem.plant_model)
 
 
 @dataclass(frozen=True)
@@ -296,6 +300,7 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         pitch_coupling=m.boolean("pitch_coupling", None),
         reference_feedforward=m.boolean("reference_feedforward", None),
         held_torque=m.string("held_torque", "friction", choices=("friction", "midpoint", "start")),
+        controller_model=m.string("controller_model", "nominal", choices=CONTROLLER_MODELS),
         latency_steps=ck.bounded(
             m, "latency_steps", 0, 0, ck.MAX_DELAY_STEPS, "control steps", nonnegative=True, integer=True
         ),

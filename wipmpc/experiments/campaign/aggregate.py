@@ -70,6 +70,7 @@ def aggregate(campaign: Campaign, records: dict[int, dict[str, Any]]) -> dict[st
         "failure_seeds": [f["run_seed"] for f in failures],
         "distributions": describe(campaign),
         "latency_known": campaign.latency_known,
+        "controller_model": campaign.controller_model,
     }
 
 
@@ -88,6 +89,9 @@ def describe(c: Campaign) -> dict[str, str]:
         "latency_known": "yes: each run's controller is told its drawn delay and predicts over it"
         if c.latency_known
         else "no: the controller is not told the delay",
+        "controller_model": "the plant's own (an oracle: mismatch, payload and friction known)"
+        if c.controller_model == "plant"
+        else "the robot file's (the mismatch unknown)",
         "estimator": ", ".join(
             part
             for part in (
@@ -172,7 +176,8 @@ def format_table(agg: dict[str, Any]) -> str:
         f"{agg['campaign']}: {agg['successes']}/{agg['done']} runs succeeded "
         f"({'n/a' if rate is None else f'{100 * rate:.1f} %'}) on the {agg['plant']} plant, "
         f"base seed {agg['base_seed']}",
-        f"  latency known to the controller: {'yes' if agg.get('latency_known') else 'no'}",
+        f"  latency known to the controller: {'yes' if agg.get('latency_known') else 'no'}"
+        + (", controller on each plant's own model (an oracle)" if agg.get("controller_model") == "plant" else ""),
         f"  {'tracking error [mm]':24s} {'p50':>8s} {'p90':>8s} {'p99':>8s} {'max':>8s}",
     ]
     for key, label in (("tracking_rms_m", "RMS after transient"), ("tracking_max_m", "max after transient")):

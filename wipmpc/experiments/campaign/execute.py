@@ -34,7 +34,9 @@ def _scenario_of(spec: RunSpec) -> Any:
         sim["duration"] = spec.duration_s
     if spec.transient_s is not None:
         sim["transient"] = spec.transient_s
-    mpc = {"latency_steps": spec.latency_steps} if spec.latency_steps else {}
+    mpc: dict[str, Any] = {"latency_steps": spec.latency_steps} if spec.latency_steps else {}
+    if spec.controller_model != "nominal":
+        mpc["controller_model"] = spec.controller_model
     scenario = scenario.with_overrides(simulation=sim, mpc=mpc)
     if spec.estimate_friction is not None:
         scenario = dataclasses.replace(

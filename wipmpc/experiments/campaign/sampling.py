@@ -37,6 +37,7 @@ class RunSpec:
         identify_delay: The estimator's ``identify_delay`` (an untold latency identified), or None.
         urdf_friction: The joint friction written into the robot's URDF (``friction_known``: the
             drawn values, known to the controller; the disturbances then add none), or None.
+        controller_model: The controller's model, "nominal" or "plant" (the campaign's).
     """
 
     index: int
@@ -56,6 +57,7 @@ class RunSpec:
     adaptation: bool | None = None
     identify_delay: bool | None = None
     urdf_friction: dict[str, float] | None = None
+    controller_model: str = "nominal"
 
 
 def sample_run(campaign: Campaign, index: int) -> RunSpec:
@@ -153,6 +155,7 @@ def sample_run(campaign: Campaign, index: int) -> RunSpec:
         adaptation=c.adaptation,
         identify_delay=c.identify_delay,
         urdf_friction=urdf_friction,
+        controller_model=c.controller_model,
     )
 
 
@@ -205,4 +208,6 @@ def reproduce_command(spec: RunSpec) -> str:
         parts.append("--adaptation" if spec.adaptation else "--no-adaptation")
     if spec.identify_delay is not None:
         parts.append("--identify-latency" if spec.identify_delay else "--no-identify-latency")
+    if spec.controller_model != "nominal":
+        parts.append(f"--controller-model {spec.controller_model}")
     return " ".join(parts)

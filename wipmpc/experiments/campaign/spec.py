@@ -15,6 +15,7 @@ Example (every section optional)::
     runs = 100                        # in total
     seed = 2026                       # base seed
     plant = "reduced"                 # or "mujoco"
+    controller_model = "nominal"      # "plant": each run's controller gets its plant's own model (an oracle)
     duration = 6.0                    # [s] overrides the scenarios' (optional)
     transient = 2.0                   # [s] excluded from the tracking metrics (optional)
     max_tracking_error = 0.3          # [m] success also needs max error after the transient ≤ this (optional)
@@ -81,6 +82,7 @@ from wipmpc.criterion import Criterion, criterion_from_table
 from wipmpc.disturbances import DIRECTIONS
 from wipmpc.plants import PLANTS
 from wipmpc.scenarios import checks as ck
+from wipmpc.scenarios.schema import CONTROLLER_MODELS
 
 PUSH_DIRECTIONS = ("random", "forward_backward", "any", *DIRECTIONS)
 
@@ -181,6 +183,10 @@ class Campaign:
         identify_delay: The ``[estimator] identify_delay`` of every run, or None for the scenario's.
         velocity_noise: The ``[estimator] velocity_noise`` of every run (the sensor's σ_ν, known to
             the estimator), or None for the scenario's.
+        controller_model: "nominal" (the robot file's model) or "plant": every run's controller gets
+            its plant's own model, mismatch, payload and friction included (``[mpc] controller_model``,
+            :func:`wipmpc.problem.plant_model`): the same draws with a perfect estimate, to tell the
+            failures the model error causes from those it does not.
         fingerprint: Hash of everything that determines run i (not ``runs``), to refuse resuming
             into a results folder of another campaign.
     """
@@ -191,6 +197,7 @@ class Campaign:
     runs: int
     seed: int
     plant: str = "reduced"
+    controller_model: str = "nominal"
     duration_s: float | None = None
     transient_s: float | None = None
     max_tracking_error_m: float | None = None
@@ -324,6 +331,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
     runs = ck.bounded(top, "runs", None, 1, 1e6, "a million runs is days of computation", positive=True, integer=True)
     seed = ck.bounded(top, "seed", 0, 0, ck.MAX_SEED, "a 64-bit seed", nonnegative=True, integer=True)
     plant = top.string("plant", "reduced", choices=tuple(PLANTS))
+    controller_model = top.string("controller_model", "nominal", choices=CONTROLLER_MODELS)
     duration = ck.bounded(top, "duration", None, 0, 1e7, "more than 100 days", positive=True)
     transient = ck.bounded(top, "transient", None, 0, 1e7, "more than 100 days", nonnegative=True)
     if duration is not None and transient is not None and transient >= duration:
@@ -402,6 +410,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
         runs=runs,
         seed=seed,
         plant=plant,
+        controller_model=controller_model,
         duration_s=duration,
         transient_s=transient,
         max_tracking_error_m=max_err,
@@ -463,6 +472,8 @@ def fingerprint(c: Campaign) -> str:
             del parts[key]
     if not c.friction_known:  # the campaigns from before the key keep their fingerprint
         del parts["friction_known"]
+    if c.controller_model == "nominal":  # the same
+        del parts["controller_model"]
     if c.estimate_friction is None:
         del parts["estimate_friction"]
     if c.velocity_noise is None:
