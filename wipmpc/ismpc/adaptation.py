@@ -36,7 +36,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from wipmpc.dynamics.inertial_parameters import (
     InertialParameterSet,
@@ -46,6 +45,7 @@ from wipmpc.dynamics.inertial_parameters import (
     set_dynamic_parameters,
 )
 from wipmpc.ismpc.impulse_gate import ImpulseGate
+from wipmpc.ismpc.kalman import kalman_gain
 from wipmpc.robot.description import Robot
 
 
@@ -184,7 +184,7 @@ class InertialAdaptation:
         PHt = P @ H.T
         S = H @ PHt
         S[self._diag_nv, self._diag_nv] += self._R
-        K = scipy.linalg.solve(S, PHt.T, assume_a="pos", check_finite=False).T  # S symmetric positive definite
+        K = kalman_gain(PHt, S)
         self.state = self.state + K @ (self._y_f - H @ self.state)
         P -= K @ PHt.T
         self.P = 0.5 * (P + P.T)
@@ -198,7 +198,7 @@ class InertialAdaptation:
             self.restarts += 1
             self._restart()
             return
-        self.state[nv:] = np.clip(xi, self._lo, self._hi)  # a payload's mass ≥ 0, ...
+        self.state[nv:] = np.minimum(np.maximum(xi, self._lo), self._hi)  # a payload's mass ≥ 0, ... (np.clip)
 
     def residual_and_columns(
         self, q0: np.ndarray, nu0: np.ndarray, q1: np.ndarray, nu1: np.ndarray, dt: float

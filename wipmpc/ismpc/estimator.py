@@ -73,6 +73,7 @@ from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix, upper_tr
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.adaptation import AdaptationConfig, InertialAdaptation, make_adaptation
 from wipmpc.ismpc.impulse_gate import ImpulseGate
+from wipmpc.ismpc.kalman import kalman_gain
 from wipmpc.ismpc.latency_id import DelayIdentifier
 from wipmpc.ismpc.observer import DEFAULT_VELOCITY_NOISE, StateObserver
 from wipmpc.robot.description import Robot
@@ -777,7 +778,7 @@ class DisturbanceEstimator:
         P = self.P_theta + np.diag(self.friction_filter_process_noise(R))
         PHt = P @ H.T
         S = H @ PHt + np.diag(R)
-        K = np.linalg.solve(S, PHt.T).T
+        K = kalman_gain(PHt, S)
         nv = self.robot.nv
         if self.friction_gate.closed(t, y - H @ self.theta, dt):
             K[nv:, :] = 0.0
