@@ -192,6 +192,16 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         robot.hand_frame(payload.payload_frame, checks.where_of(scenario, "disturbances.payload.frame"))
     for push in scenario.disturbances.pushes:  # bad names fail here, before the run
         robot.frame_id(robot.hands.get(push.body, push.body), push.origin or f"{where}: [disturbances] push body")
+    if mpc.controller_model not in CONTROLLER_MODELS:
+        raise ConfigError(
+            checks.where_of(scenario, "mpc.controller_model"),
+            f"'{mpc.controller_model}' is not one of: {', '.join(CONTROLLER_MODELS)}",
+        )
+    controller_robot = controller_task = None
+    if mpc.controller_model == "plant":  # an oracle: the controller gets the plant's masses, CoM, payload, friction
+        controller_robot = plant_model(robot, scenario)
+        controller_task = make_task(controller_robot, scenario)
+    model = robot if controller_robot is None else controller_robot  # what the derived settings see
     start = initial_state(robot, scenario)
     moves_arms = arm_task(task, start.q)
     config = ISMPCConfig.make(
@@ -221,23 +231,14 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         latency_steps=mpc.latency_steps,
         dropout_steps=mpc.dropout_steps,
         held_torque=mpc.held_torque,
-        torque_configuration=torque_rows_in_state(robot, scenario, moves_arms),
+        torque_configuration=torque_rows_in_state(model, scenario, moves_arms),
         posture_margin=posture_margin(scenario, moves_arms),
-        pitch_coupling=state_aware(mpc.pitch_coupling, robot, scenario),
+        pitch_coupling=state_aware(mpc.pitch_coupling, model, scenario),
         reference_feedforward=reference_feedforward(task, scenario),
     )
     checks.check_initial_pitch(scenario, float(start.q[3]))
     limits = config.state_limits or measured_limits(robot, scenario)
     checks.check_posture(scenario, robot.actuated_names, start.q[4:], limits.q_a_lower, limits.q_a_upper)
-    if mpc.controller_model not in CONTROLLER_MODELS:
-        raise ConfigError(
-            checks.where_of(scenario, "mpc.controller_model"),
-            f"'{mpc.controller_model}' is not one of: {', '.join(CONTROLLER_MODELS)}",
-        )
-    controller_robot = controller_task = None
-    if mpc.controller_model == "plant":  # an oracle: the controller gets the plant's masses, CoM, payload, friction
-        controller_robot = plant_model(robot, scenario)
-        controller_task = make_task(controller_robot, scenario)
     return Problem(scenario, robot, task, reference, config, start, controller_robot, controller_task)
 
 
