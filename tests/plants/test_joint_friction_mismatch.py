@@ -210,6 +210,7 @@ def test_campaigns_without_friction_keep_their_fingerprint(name):
         "dropout",
         "friction_known",
         "adaptation",
+        "controller_model",
     )
     for key in (*new, *(() if c.latency_known else ("latency_known",))):
         del parts[key]
