@@ -331,3 +331,33 @@ def test_campaign_controller_model_reaches_each_run_and_keeps_the_draws(tmp_path
                 "bad.toml",
             )
         )
+
+
+def test_compare_pairs_two_campaigns_run_by_run(pool_run, tmp_path):
+    """`wipmpc compare A B`: the 2 × 2 table of verdicts over the same draws; other draws are refused."""
+    from wipmpc.experiments.campaign.compare import compare_campaigns
+
+    _, result = pool_run
+    a = result.out
+    b = tmp_path / "b"
+    shutil.copytree(a, b)
+    records = {i: json.loads((b / "runs" / f"run-{i:05d}.json").read_text()) for i in result.records}
+    flipped = sorted(records)[0]  # B passes what A failed and fails what A passed on this one run
+    records[flipped]["success"] = not records[flipped]["success"]
+    (b / "runs" / f"run-{flipped:05d}.json").write_text(json.dumps(records[flipped]))
+    c = compare_campaigns(a, b)
+    n = len(result.records)
+    ok = sum(r["success"] for r in result.records.values())
+    assert c.paired == n and sum(c.by_scenario["navigation-sine"].values()) == n
+    assert c.successes()[0] == ok and abs(c.successes()[1] - ok) == 1
+    assert c.outcomes["fail/ok"] + c.outcomes["ok/fail"] == 1 and [d[0] for d in c.differ] == [flipped]
+    assert c.outcomes["ok/ok"] + c.outcomes["fail/fail"] == n - 1
+    out = CliRunner().invoke(main, ["compare", str(a), str(b), "--json", str(tmp_path / "c.json")])
+    assert out.exit_code == 0 and "fail/ok" in out.output and f"#{flipped} " in out.output
+    assert json.loads((tmp_path / "c.json").read_text())["paired"] == n
+    records[flipped]["run_seed"] += 1  # another draw: not comparable
+    (b / "runs" / f"run-{flipped:05d}.json").write_text(json.dumps(records[flipped]))
+    with pytest.raises(ConfigError, match=f"run {flipped} is not the same draw"):
+        compare_campaigns(a, b)
+    bad = CliRunner().invoke(main, ["compare", str(a), str(tmp_path / "nothing")])
+    assert bad.exit_code == 2 and "not a campaign results folder" in bad.output

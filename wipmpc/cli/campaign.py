@@ -62,3 +62,28 @@ def campaign(
     rate = result.aggregate["success_rate"]
     if rate is None or math.isnan(rate):
         raise SystemExit(1)
+
+
+@click.command()
+@click.argument("a", type=click.Path(file_okay=False, path_type=Path))
+@click.argument("b", type=click.Path(file_okay=False, path_type=Path))
+@click.option(
+    "--json", "json_file", type=click.Path(dir_okay=False, path_type=Path), help="Also save the comparison here."
+)
+def compare(a: Path, b: Path, json_file: Path | None) -> None:
+    """Compare two campaigns' results folders A and B run by run (the same draws).
+
+    Prints the runs both pass, only one passes, neither passes, per scenario, and the runs whose
+    verdicts differ. With B the oracle of A (the same campaign with controller_model = "plant"),
+    "fail/ok" are the failures A's model error makes and "fail/fail" the ones it does not.
+    """
+    from wipmpc.experiments.campaign.compare import compare_campaigns, format_comparison
+    from wipmpc.experiments.files import write_json_atomic
+
+    result = compare_campaigns(a, b)
+    click.echo(format_comparison(result))
+    if json_file is not None:
+        try:
+            write_json_atomic(json_file, result.to_dict())
+        except OSError as e:
+            raise ConfigError("--json", f"cannot write '{json_file}' ({e.strerror or type(e).__name__})") from e

@@ -66,6 +66,7 @@ def _register() -> None:
     main.add_command(_study.study)
     main.add_command(_report.report)
     main.add_command(_campaign.campaign)
+    main.add_command(_campaign.compare)
     main.add_command(_bench.bench)
 
 
