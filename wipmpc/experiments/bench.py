@@ -128,7 +128,9 @@ def run_case(case: BenchCase, steps: int | None = None, check_every: int = 10) -
 
     problem = make_problem(case)
     config = dataclasses.replace(problem.config, lazy_rows=case.lazy_rows and not case.baseline)
-    controller = ISMPC(problem.robot, problem.task, problem.reference, config, workspace=_baseline_workspace(case))
+    controller = ISMPC(
+        problem.model_robot, problem.model_task, problem.reference, config, workspace=_baseline_workspace(case)
+    )
     exact = None
     if not case.baseline:
         exact_config = dataclasses.replace(
@@ -139,7 +141,7 @@ def run_case(case: BenchCase, steps: int | None = None, check_every: int = 10) -
             estimator=None,
             latency_steps=0,
         )  # it takes the controller's disturbance estimate (and latency prediction) at each check
-        exact = ISMPC(problem.robot, problem.task, problem.reference, exact_config)
+        exact = ISMPC(problem.model_robot, problem.model_task, problem.reference, exact_config)
     recorder = _Recorder(controller, exact, check_every)
     duration = None if steps is None else steps * config.dt
     result = simulate(problem, controller=recorder, plant=make_plant(problem), duration_s=duration)  # type: ignore[arg-type]
@@ -343,10 +345,10 @@ def conditioning(scenario: str, horizons: Iterable[int], at_step: int = 100) -> 
     for N in horizons:
         problem = make_problem(BenchCase(scenario, DEFAULT_SOLVER, "condensed", N))
         cfg = problem.config.with_paper_rows()  # the QP both formulations build
-        dense = ISMPC(problem.robot, problem.task, problem.reference, cfg)
+        dense = ISMPC(problem.model_robot, problem.model_task, problem.reference, cfg)
         sparse = ISMPC(
-            problem.robot,
-            problem.task,
+            problem.model_robot,
+            problem.model_task,
             problem.reference,
             dataclasses.replace(cfg, formulation="sparse", solver=DEFAULT_SPARSE_SOLVER),
         )
