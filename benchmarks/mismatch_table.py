@@ -2,10 +2,13 @@
 
 Each run: the scenario's duration (10 s), RMS tracking error after its transient (5 s). A row
 passes when the run stays up and its RMS is within 5 mm of the nominal run without the estimator
-(today's figure) on the same plant. Prints a Markdown table; ``--json`` keeps the rows.
+(today's figure) on the same plant. Prints a Markdown table; ``--json`` keeps the rows. ``--oracle``
+adds a column: the controller on the plant's own model (``[mpc] controller_model = "plant"``, with the
+estimator), which tells a cell the model error keeps off its bound from one no model would bring in.
 
     .venv/bin/python benchmarks/mismatch_table.py                       # everything (~15 min)
     .venv/bin/python benchmarks/mismatch_table.py --plants reduced --scenarios navigation-sine
+    .venv/bin/python benchmarks/mismatch_table.py --oracle --scenarios helix --mismatches "payload 2 kg right"
 """
 
 from __future__ import annotations
@@ -44,12 +47,18 @@ MISMATCHES: dict[str, tuple[dict, tuple[float, float, bool] | None]] = {
 }
 
 
-def run_one(scenario_name: str, plant: str, estimator: bool, mismatch: dict, robot_file: Path | None) -> dict:
-    """One closed-loop run; returns status, RMS after the transient and the final estimate."""
+def run_one(
+    scenario_name: str, plant: str, estimator: bool, mismatch: dict, robot_file: Path | None, oracle: bool = False
+) -> dict:
+    """One closed-loop run; returns status, RMS after the transient and the final estimate.
+
+    ``oracle``: the controller on the plant's own model (``controller_model = "plant"``).
+    """
     scenario = load_scenario(scenario_name)
     if robot_file is not None:
         scenario = dataclasses.replace(scenario, robot=str(robot_file))
-    s = run_scenario(scenario, plant=plant, estimator=estimator, **mismatch).summary.to_dict()
+    model = "plant" if oracle else None
+    s = run_scenario(scenario, plant=plant, estimator=estimator, controller_model=model, **mismatch).summary.to_dict()
     est = s.get("disturbance_estimate") or {}
     return {
         "status": s["status"],
@@ -66,6 +75,7 @@ def main() -> None:
     parser.add_argument("--plants", default="reduced,mujoco")
     parser.add_argument("--mismatches", default=",".join(MISMATCHES), help="Comma-separated labels.")
     parser.add_argument("--json", type=Path, help="Write the rows here.")
+    parser.add_argument("--oracle", action="store_true", help="Also run each cell on the plant's own model.")
     args = parser.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="wipmpc-friction-"))
     robots: dict[tuple, Path] = {}
@@ -88,6 +98,8 @@ def main() -> None:
                 start = time.perf_counter()
                 for on in (False, True):
                     row["on" if on else "off"] = run_one(scen, plant, on, mismatch, robot_file)
+                if args.oracle:
+                    row["oracle"] = run_one(scen, plant, True, mismatch, robot_file, oracle=True)
                 row["wall_s"] = time.perf_counter() - start
                 if label == "nominal":
                     nominal = row["off"]["rms_m"]
@@ -97,8 +109,10 @@ def main() -> None:
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1, default=float) + "\n")
     print()
-    print("| plant | scenario | mismatch | RMS without estimator | RMS with estimator | bound (nominal + 5 mm) |")
-    print("|---|---|---|---|---|---|")
+    oracle = " RMS on the plant's model |" if args.oracle else ""
+    head = "| plant | scenario | mismatch | RMS without estimator | RMS with estimator |"
+    print(f"{head}{oracle} bound (nominal + 5 mm) |")
+    print("|---|---|---|---|---|---|" + ("---|" if args.oracle else ""))
     for row in rows:
         print(_line(row))
 
@@ -113,9 +127,10 @@ def _cell(r: dict, bound: float | None) -> str:
 
 def _line(row: dict) -> str:
     bound = row["bound_m"]
+    oracle = f" {_cell(row['oracle'], bound)} |" if "oracle" in row else ""
     return (
         f"| {row['plant']} | {row['scenario']} | {row['mismatch']} | {_cell(row['off'], bound)} | "
-        f"{_cell(row['on'], bound)} | {'' if bound is None else f'{1e3 * bound:.1f} mm'} |"
+        f"{_cell(row['on'], bound)} |{oracle} {'' if bound is None else f'{1e3 * bound:.1f} mm'} |"
     )
 
 
