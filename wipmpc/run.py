@@ -313,7 +313,10 @@ def _run(
 
     summary = summarize(result, problem, wall_s=time.perf_counter() - start)
     if summary.status == "off-track":  # balanced but off its path: could any posture have held it?
-        summary = dataclasses.replace(summary, static_load=_static_load(problem), way_load=_way_load(problem))
+        stops = bool(getattr(plant, "joint_stops", True))  # the reduced plant's limits carry no load
+        summary = dataclasses.replace(
+            summary, static_load=_static_load(problem, stops), way_load=_way_load(problem, stops)
+        )
     run = RunResult(scenario=scenario, problem=problem, simulation=result, summary=summary, out=folder)
     if folder is not None:
         from wipmpc.outputs import write_outputs
@@ -322,18 +325,18 @@ def _run(
     return run
 
 
-def _way_load(problem: Any) -> float | None:
+def _way_load(problem: Any, stops: bool = True) -> float | None:
     """ℓ_way of the run's start onto its path on its plant (an arm task), or None."""
     from wipmpc.experiments.feasibility import way_load
 
-    return _explanation(way_load, problem)
+    return _explanation(lambda p: way_load(p, stops=stops), problem)
 
 
-def _static_load(problem: Any) -> float | None:
+def _static_load(problem: Any, stops: bool = True) -> float | None:
     """ℓ of the run's path on its plant (an arm task), or None (a ground task, or not computable)."""
     from wipmpc.experiments.feasibility import path_load
 
-    return _explanation(path_load, problem)
+    return _explanation(lambda p: path_load(p, stops=stops), problem)
 
 
 def _explanation(compute: Callable[[Any], Any], problem: Any) -> float | None:

@@ -166,3 +166,29 @@ def test_heavier_links_scale_the_way_load_and_leave_a_way_on_the_stop(helix):
         assert heavier == pytest.approx(s * nominal, rel=1e-9)
     assert 1.3 * nominal < 1.0
     assert way_load(_problem("navigation-sine")) is None  # a ground task holds no arm
+
+
+def test_without_stops_the_way_onto_the_helix_crosses_the_forearms_horizontal(helix):
+    """A plant without joint stops (the reduced plant) carries no load on its limits: the straight arm is then
+    held by the elbow's motor too, and the least way onto the helix is the one through the forearm's horizontal,
+    where the elbow holds the forearm's whole gravity moment (its largest static share anywhere). At links × 1.3
+    that is more than the elbow has (no way at rest: the run reports only a swing gets there); with stops (MuJoCo,
+    a real arm) the straight arm on the stop is a way within the limits. The run's summary follows its plant."""
+    from wipmpc.dynamics.static_loads import static_gravity_torque
+    from wipmpc.experiments.feasibility import path_load, way_load
+    from wipmpc.run import run_scenario
+
+    elbow = list(helix.robot.actuated_names).index("right_elbow_joint")
+    horizontal = static_gravity_torque(helix.robot, samples=121)[elbow] / helix.robot.tau_limit[2 + elbow]
+    bare = way_load(helix, stops=False)
+    assert bare.joint == "right_elbow_joint" and bare.load == pytest.approx(horizontal, abs=0.01)
+    assert bare.load > way_load(helix, stops=True).load + 0.1
+    heavy = _problem("helix", mass_scale=1.3, inertia_scale=1.3)
+    assert way_load(heavy, stops=False).load > 1.0 > way_load(heavy, stops=True).load
+    assert path_load(heavy, stops=False).load >= path_load(heavy, stops=True).load  # a stop only ever helps
+    from wipmpc.plants.reduced import ReducedModelPlant
+
+    assert ReducedModelPlant.joint_stops is False
+    run = run_scenario("helix", plots=False, mass_scale=1.3, inertia_scale=1.3, controller_model="plant")
+    if run.summary.status == "off-track":  # (today: the exact model lifts the arm straight and stays there)
+        assert run.summary.way_load == pytest.approx(way_load(heavy, stops=False).load)

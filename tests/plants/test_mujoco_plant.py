@@ -309,3 +309,24 @@ def test_closed_loop_navigation_on_mujoco():
     assert np.max(np.abs(err_mj - err_ref)) < 2e-3
     assert err_mj[-1] < 1e-2
     assert np.max(np.abs(mj.log.q[:, 3])) < 0.2
+
+
+def test_joint_stops_are_the_mujoco_plants_only(robot):
+    """``joint_stops``: the arm raised forward straight, its elbow on the lower limit, no torque.
+
+    The forearm's weight presses the elbow into its limit. MuJoCo's limit constraint holds it there
+    (a soft stop: a little penetration); the reduced plant has no stop, and the elbow passes its limit.
+    """
+    assert MujocoPlant.joint_stops is True and ReducedModelPlant.joint_stops is False
+    names = list(robot.actuated_names)
+    shoulder, elbow = names.index("right_shoulder_pitch_joint"), names.index("right_elbow_joint")
+    q0 = np.zeros(robot.nq)
+    q0[4 + shoulder], q0[4 + elbow] = 1.2, robot.q_a_lower[elbow]
+    q0[3] = PitchDynamics(robot).equilibrium_pitch(q0)
+    tau = np.zeros(robot.n_u)
+    tau[2 + shoulder] = float(robot.tau_limit[2 + shoulder])  # hold the upper arm up, nothing on the elbow
+    ref, mj = trajectories(robot, RobotState(q=q0, nu=np.zeros(robot.nv)), tau, 0.2)
+    lower = robot.q_a_lower[elbow]
+    print(f"elbow after 0.2 s: reduced {ref[-1, 4 + elbow]:.4f}, MuJoCo {mj[-1, 4 + elbow]:.4f} (limit {lower})")
+    assert np.min(mj[:, 4 + elbow]) > lower - 0.02  # held by the stop
+    assert ref[-1, 4 + elbow] < lower - 0.1  # no stop: the forearm falls through

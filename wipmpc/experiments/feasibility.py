@@ -14,8 +14,9 @@ means the limit is exceeded at that point of the path whatever the controller do
 
 A joint at a position limit that its gravity torque presses it into rests on the stop, which
 carries that torque: its motor needs nothing there (:func:`~wipmpc.dynamics.static_loads.motor_loads`;
-an arm raised straight on its elbow's stop). The robot's limits are taken as mechanical stops, as
-the MuJoCo plant has them.
+an arm raised straight on its elbow's stop). The limits are taken as mechanical stops where the
+plant has them (the MuJoCo plant, a real arm: ``stops = True``, the default); on the reduced plant,
+which has none (its ``joint_stops`` is False), every load is the motor's.
 
 ℓ is a minimum over postures at each target separately; it does not ask whether one posture can
 follow another along the path (crossing the forearm's horizontal, where the elbow's gravity
@@ -64,10 +65,13 @@ class StaticLoadProblem:
             with the same kinematics).
         starts: Arm postures to start the search from besides q_a = 0 (the problem is not
             convex: one start may end at the forearm's horizontal); None: a seeded spread.
+        stops: Whether the joint limits are mechanical stops that carry a load pressing into them
+            (the MuJoCo plant's, a real arm's); False: every load is the motor's (the reduced plant).
     """
 
-    def __init__(self, robot: Robot, task: Task, starts: np.ndarray | None = None) -> None:
+    def __init__(self, robot: Robot, task: Task, starts: np.ndarray | None = None, stops: bool = True) -> None:
         self.robot, self.task = robot, task
+        self.stops = stops
         self.pitch = PitchDynamics(robot)
         self.data = robot.model.createData()
         self.tau = np.asarray(robot.tau_limit, dtype=float)[2:]
@@ -88,7 +92,8 @@ class StaticLoadProblem:
 
     def utilization(self, q: np.ndarray) -> np.ndarray:
         """|g_j(q)| / τ_M,j of the arm joints at rest (0 for a joint on a stop its weight presses it into)."""
-        return motor_loads(arm_gravity(self.robot, self.data, q), q[4:], self.lower, self.upper) / self.tau
+        g = arm_gravity(self.robot, self.data, q)
+        return (motor_loads(g, q[4:], self.lower, self.upper) if self.stops else np.abs(g)) / self.tau
 
     def solve(self, target: np.ndarray, base: np.ndarray | None = None, start: np.ndarray | None = None) -> StaticLoad:
         """ℓ at ``target``.
@@ -102,7 +107,8 @@ class StaticLoadProblem:
 
         def signed(x: np.ndarray) -> np.ndarray:  # g_j / τ_M,j, 0 on a stop its weight presses it into
             q = self._q(x[:n])
-            return motor_torques(arm_gravity(self.robot, self.data, q), q[4:], self.lower, self.upper) / self.tau
+            g = arm_gravity(self.robot, self.data, q)
+            return (motor_torques(g, q[4:], self.lower, self.upper) if self.stops else g) / self.tau
 
         constraints = [
             {"type": "eq", "fun": lambda x: self.task.value(self._q(x[:n])) - target},
@@ -135,15 +141,21 @@ class StaticLoadProblem:
 
 
 def least_loads(
-    robot: Robot, task: Task, targets: np.ndarray, follow_starts: int = 2, stop_out_of_reach: bool = False
+    robot: Robot,
+    task: Task,
+    targets: np.ndarray,
+    follow_starts: int = 2,
+    stop_out_of_reach: bool = False,
+    stops: bool = True,
 ) -> list[StaticLoad]:
     """ℓ at each target (rows of ``targets``, e.g. samples of a path).
 
     The first from every start, each next one from the last posture found and the first
     ``follow_starts`` starts (q_a = 0 first). ``stop_out_of_reach``: stop after the first target
-    no posture reaches (ℓ = inf; the search for one is the slowest).
+    no posture reaches (ℓ = inf; the search for one is the slowest). ``stops``: see
+    :class:`StaticLoadProblem`.
     """
-    problem = StaticLoadProblem(robot, task)
+    problem = StaticLoadProblem(robot, task, stops=stops)
     every = problem.starts
     out: list[StaticLoad] = []
     last = None
@@ -159,7 +171,7 @@ def least_loads(
     return out
 
 
-def path_load(problem: Any, step_s: float = 0.15, max_points: int = 24) -> StaticLoad | None:
+def path_load(problem: Any, step_s: float = 0.15, max_points: int = 24, stops: bool = True) -> StaticLoad | None:
     """The worst ℓ along a run's path, on the run's plant model (its mismatch and payload).
 
     The reference is sampled every ``step_s`` over one period from t = 0 (its ``period``, else the
@@ -171,6 +183,8 @@ def path_load(problem: Any, step_s: float = 0.15, max_points: int = 24) -> Stati
         problem: The run's :class:`wipmpc.problem.Problem` (its scenario's disturbances give the plant).
         step_s: The reference's sampling [s].
         max_points: The most points sampled (each is a small optimization, ~0.1 s).
+        stops: Whether the plant's joint limits are stops that carry a load (see
+            :class:`StaticLoadProblem`; the run's plant says: ``joint_stops``).
     """
     from wipmpc.robot.perturb import perturb_robot
 
@@ -182,7 +196,7 @@ def path_load(problem: Any, step_s: float = 0.15, max_points: int = 24) -> Stati
         times = np.linspace(0.0, period, max_points, endpoint=False)
     targets, _ = problem.reference.evaluate(times)
     plant = perturb_robot(problem.robot, problem.scenario.disturbances.perturbation)
-    loads = least_loads(plant, problem.task, targets, stop_out_of_reach=True)
+    loads = least_loads(plant, problem.task, targets, stop_out_of_reach=True, stops=stops)
     return max(loads, key=lambda s: s.load)
 
 
@@ -241,8 +255,12 @@ class PostureGrid:
     q_a0: np.ndarray
 
 
-def posture_grid(problem: Any, max_nodes: int = 4000, step_s: float = 0.15) -> PostureGrid | None:
-    """The grid of :func:`way_load` on the run's plant model, or None (no frame task, no chain)."""
+def posture_grid(problem: Any, max_nodes: int = 4000, step_s: float = 0.15, stops: bool = True) -> PostureGrid | None:
+    """The grid of :func:`way_load` on the run's plant model, or None (no frame task, no chain).
+
+    ``stops``: whether a joint on a limit its load presses it into rests on a stop (see
+    :class:`StaticLoadProblem`).
+    """
     import itertools
 
     from wipmpc.robot.perturb import perturb_robot
@@ -271,7 +289,8 @@ def posture_grid(problem: Any, max_nodes: int = 4000, step_s: float = 0.15) -> P
         q[:3] = 0.0
         q[[4 + c for c in chain]] = [axes[k][i] for k, i in enumerate(idx)]
         q[3] = pitch.equilibrium_pitch(q)  # eq. (10)
-        util = motor_loads(arm_gravity(robot, data, q), q[4:], robot.q_a_lower, robot.q_a_upper) / tau
+        g = arm_gravity(robot, data, q)
+        util = (motor_loads(g, q[4:], robot.q_a_lower, robot.q_a_upper) if stops else np.abs(g)) / tau
         load[idx], arg[idx], z[idx] = float(np.max(util)), int(np.argmax(util)), float(task.value(q)[2])
     # a node reaches the path when a height of the path lies between its hand's and a neighbour's
     lo_z, hi_z = z.copy(), z.copy()
@@ -289,7 +308,7 @@ def posture_grid(problem: Any, max_nodes: int = 4000, step_s: float = 0.15) -> P
     return PostureGrid(load, arg, reaches, start, axes, chain, q0[4:].copy())
 
 
-def way_load(problem: Any, max_nodes: int = 4000, step_s: float = 0.15) -> WayLoad | None:
+def way_load(problem: Any, max_nodes: int = 4000, step_s: float = 0.15, stops: bool = True) -> WayLoad | None:
     """ℓ_way of a run on its plant model: can the arm get onto the path at all without a swing?
 
     ℓ (:func:`path_load`) asks for each point of the path whether some posture holds it; it does not
@@ -314,13 +333,15 @@ def way_load(problem: Any, max_nodes: int = 4000, step_s: float = 0.15) -> WayLo
         problem: The run's :class:`wipmpc.problem.Problem` (its disturbances give the plant).
         max_nodes: The grid's size: points per joint = max_nodes^(1/joints), at most 61.
         step_s: The reference's sampling for the path's heights [s] (over one period).
+        stops: Whether the plant's joint limits are stops that carry a load (the straight arm on its
+            elbow's stop is a way only then; see :class:`StaticLoadProblem`).
 
     Returns:
         None for a task that is not a frame's position or a robot without arm joints on its chain.
     """
     import heapq
 
-    grid = posture_grid(problem, max_nodes, step_s)
+    grid = posture_grid(problem, max_nodes, step_s, stops)
     if grid is None:
         return None
     load, shape = grid.load, grid.load.shape

@@ -96,6 +96,7 @@ class MujocoPlant:
     """
 
     name = "mujoco"
+    joint_stops = True  # the URDF's joint limits are MuJoCo limit constraints: they carry a load pressing into them
 
     def __init__(
         self,

@@ -31,6 +31,7 @@ class ReducedModelPlant:
     """
 
     name = "reduced"
+    joint_stops = False  # no mechanical joint limits: a load beyond the motors moves the joint past its limit
 
     def __init__(self, robot: Robot, substep_s: float = 0.005) -> None:
         self.robot = robot
