@@ -177,16 +177,19 @@ def test_an_arm_task_that_misses_its_criterion_reports_the_static_load_of_its_pa
     criterion), and the terminal says so; a run that meets its criterion carries none."""
     from wipmpc.cli.run import format_summary
     from wipmpc.experiments.feasibility import path_load
+    from wipmpc.plants.reduced import ReducedModelPlant
 
+    stops = ReducedModelPlant.joint_stops  # the run's plant: its limits carry no load
     run = run_scenario("hand-circle", duration=1.0, transient=0.5, mass_scale=1.3, inertia_scale=1.3)
     s = run.summary
     assert s.status == "off-track"
-    assert s.static_load == pytest.approx(path_load(run.problem).load, rel=1e-12) and s.static_load > 1.0
+    assert s.static_load == pytest.approx(path_load(run.problem, stops=stops).load, rel=1e-12) and s.static_load > 1.0
     assert s.to_dict()["static_load"] == s.static_load
     assert f"ℓ = {s.static_load:.2f}: no posture holds its worst point" in format_summary(s)
     from wipmpc.experiments.feasibility import way_load
 
-    assert s.way_load == pytest.approx(way_load(run.problem).load, rel=1e-12) and s.to_dict()["way_load"] == s.way_load
+    assert s.way_load == pytest.approx(way_load(run.problem, stops=stops).load, rel=1e-12)
+    assert s.to_dict()["way_load"] == s.way_load
     assert f"ℓ_way = {s.way_load:.2f}" in format_summary(s)
     ok = run_scenario("helix", duration=6.0, transient=5.0).summary
     assert ok.status == "ok" and ok.static_load is None and "ℓ =" not in format_summary(ok)

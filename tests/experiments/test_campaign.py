@@ -158,7 +158,7 @@ def test_a_failed_arm_task_reports_the_least_static_load_of_its_path(tmp_path):
     record = result.records[0]
     assert not record["success"] and record["static_load"] > 1.0
     run = run_scenario("hand-circle", duration=0.5, transient=0.2, mass_scale=1.3, inertia_scale=1.3)
-    expected = path_load(run.problem)
+    expected = path_load(run.problem, stops=False)  # the reduced plant: no joint stops
     assert record["static_load"] == pytest.approx(expected.load, rel=1e-9)
     assert f"| {record['static_load']:.2f} |" in (result.out / "results.md").read_text()
     assert record["way_load"] == pytest.approx(run.summary.way_load, rel=1e-9)
