@@ -44,21 +44,24 @@ def static_gravity_torque(robot: Robot, samples: int = 41) -> list[float]:
 
 
 def motor_torques(
-    g_a: np.ndarray, q_a: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float = 1e-9
+    g_a: np.ndarray, q_a: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float = 1e-9, stops: bool = True
 ) -> np.ndarray:
     """The torques the arm motors give to hold gravity torques g_a at q_a: g_a, 0 on a stop pressed into.
 
     At its lower stop (q_j ≤ q_min,j + ``tol``) a joint whose gravity torque is positive (the weight
     pulls toward −q, into the stop) rests on the stop, which gives a reaction ≥ 0; at its upper stop
-    alike with g_j < 0. Elsewhere the motor holds g_j.
+    alike with g_j < 0. Elsewhere the motor holds g_j. ``stops`` False: the limits are no stops (the
+    reduced plant's), the motors hold every g_j.
     """
     g_a, q_a = np.asarray(g_a, dtype=float), np.asarray(q_a, dtype=float)
+    if not stops:
+        return g_a
     on_stop = ((q_a <= np.asarray(lower) + tol) & (g_a > 0.0)) | ((q_a >= np.asarray(upper) - tol) & (g_a < 0.0))
     return np.where(on_stop, 0.0, g_a)
 
 
 def motor_loads(
-    g_a: np.ndarray, q_a: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float = 1e-9
+    g_a: np.ndarray, q_a: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float = 1e-9, stops: bool = True
 ) -> np.ndarray:
     """|τ| of :func:`motor_torques`: what holding g_a at q_a asks of each arm motor, nothing on a stop pressed into."""
-    return np.abs(motor_torques(g_a, q_a, lower, upper, tol))
+    return np.abs(motor_torques(g_a, q_a, lower, upper, tol, stops))

@@ -93,7 +93,7 @@ class StaticLoadProblem:
     def utilization(self, q: np.ndarray) -> np.ndarray:
         """|g_j(q)| / τ_M,j of the arm joints at rest (0 for a joint on a stop its weight presses it into)."""
         g = arm_gravity(self.robot, self.data, q)
-        return (motor_loads(g, q[4:], self.lower, self.upper) if self.stops else np.abs(g)) / self.tau
+        return motor_loads(g, q[4:], self.lower, self.upper, stops=self.stops) / self.tau
 
     def solve(self, target: np.ndarray, base: np.ndarray | None = None, start: np.ndarray | None = None) -> StaticLoad:
         """ℓ at ``target``.
@@ -108,7 +108,7 @@ class StaticLoadProblem:
         def signed(x: np.ndarray) -> np.ndarray:  # g_j / τ_M,j, 0 on a stop its weight presses it into
             q = self._q(x[:n])
             g = arm_gravity(self.robot, self.data, q)
-            return (motor_torques(g, q[4:], self.lower, self.upper) if self.stops else g) / self.tau
+            return motor_torques(g, q[4:], self.lower, self.upper, stops=self.stops) / self.tau
 
         constraints = [
             {"type": "eq", "fun": lambda x: self.task.value(self._q(x[:n])) - target},
@@ -289,8 +289,7 @@ def posture_grid(problem: Any, max_nodes: int = 4000, step_s: float = 0.15, stop
         q[:3] = 0.0
         q[[4 + c for c in chain]] = [axes[k][i] for k, i in enumerate(idx)]
         q[3] = pitch.equilibrium_pitch(q)  # eq. (10)
-        g = arm_gravity(robot, data, q)
-        util = (motor_loads(g, q[4:], robot.q_a_lower, robot.q_a_upper) if stops else np.abs(g)) / tau
+        util = motor_loads(arm_gravity(robot, data, q), q[4:], robot.q_a_lower, robot.q_a_upper, stops=stops) / tau
         load[idx], arg[idx], z[idx] = float(np.max(util)), int(np.argmax(util)), float(task.value(q)[2])
     # a node reaches the path when a height of the path lies between its hand's and a neighbour's
     lo_z, hi_z = z.copy(), z.copy()

@@ -35,18 +35,26 @@ def write_text_atomic(path: Path, text: str) -> None:
         raise
 
 
-def load_done(runs_dir: Path, fingerprint: str) -> dict[int, dict[str, Any]]:
-    """The records already in ``runs_dir`` (leftover temporary files are removed)."""
-    done: dict[int, dict[str, Any]] = {}
-    if not runs_dir.is_dir():
-        return done
-    for tmp in runs_dir.glob(".*.tmp"):
-        tmp.unlink(missing_ok=True)
+def run_records(runs_dir: Path) -> dict[int, dict[str, Any]]:
+    """Every readable run record in ``runs_dir`` by index.
+
+    An unreadable file cannot happen with atomic writes; it is skipped (a campaign runs it again).
+    """
+    records: dict[int, dict[str, Any]] = {}
     for path in sorted(runs_dir.glob("run-*.json")):
         try:
             record = json.loads(path.read_text())
         except (OSError, json.JSONDecodeError):
-            continue  # cannot happen with atomic writes; run it again if it does
-        if record.get("fingerprint") == fingerprint and isinstance(record.get("index"), int):
-            done[record["index"]] = record
-    return done
+            continue
+        if isinstance(record, dict) and isinstance(record.get("index"), int):
+            records[record["index"]] = record
+    return records
+
+
+def load_done(runs_dir: Path, fingerprint: str) -> dict[int, dict[str, Any]]:
+    """The records of the campaign ``fingerprint`` already in ``runs_dir`` (leftover temporary files are removed)."""
+    if not runs_dir.is_dir():
+        return {}
+    for tmp in runs_dir.glob(".*.tmp"):
+        tmp.unlink(missing_ok=True)
+    return {i: r for i, r in run_records(runs_dir).items() if r.get("fingerprint") == fingerprint}

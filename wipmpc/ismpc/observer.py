@@ -30,6 +30,8 @@ from collections.abc import Callable
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 
+from wipmpc.ismpc.kalman import kalman_gain
+
 #: σ_ν [m/s, rad/s] the observer assumes when ``[estimator] velocity_noise`` is not given: the
 #: default sensor's (:data:`wipmpc.disturbances.DEFAULT_NOISE_NU` at ``noise = 1``).
 DEFAULT_VELOCITY_NOISE = 1e-2
@@ -119,7 +121,7 @@ class StateObserver:
         P_prior += self.Q
         S = P_prior[:nv, :nv] + np.diag(self.R)
         PHt = P_prior[:, :nv]
-        K = np.linalg.solve(S, PHt.T).T
+        K = kalman_gain(PHt, S)
         x = np.r_[nu_prior, theta] + K @ (nu1 - nu_prior)
         P_post = P_prior - K @ PHt.T
         self.P = 0.5 * (P_post + P_post.T)

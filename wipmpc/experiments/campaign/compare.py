@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from wipmpc.errors import ConfigError
+from wipmpc.experiments.files import run_records
 
 OUTCOMES = ("ok/ok", "fail/ok", "ok/fail", "fail/fail")  # A's verdict / B's verdict
 
@@ -80,14 +81,7 @@ def _records(folder: Path, where: str) -> tuple[str, dict[int, dict[str, Any]]]:
     runs = folder / "runs"
     if not runs.is_dir():
         raise ConfigError(where, f"'{folder}' is not a campaign results folder (no runs/ in it)")
-    records: dict[int, dict[str, Any]] = {}
-    for path in sorted(runs.glob("run-*.json")):
-        try:
-            record = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as e:
-            raise ConfigError(where, f"cannot read {path} ({type(e).__name__})") from None
-        if isinstance(record, dict) and isinstance(record.get("index"), int):
-            records[record["index"]] = record
+    records = run_records(runs)
     if not records:
         raise ConfigError(where, f"'{folder}' has no finished runs")
     name = folder.name
