@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from wipmpc.cli.choices import plant_choice
+from wipmpc.cli.choices import RegistryChoice, plant_choice
 from wipmpc.errors import ConfigError
 from wipmpc.scenarios.checks import MAX_STEPS
 
@@ -289,7 +289,7 @@ def option_label(key: str) -> str:
 )
 @click.option(
     "--controller-model",
-    type=click.Choice(["nominal", "plant"]),
+    type=RegistryChoice("wipmpc.scenarios.schema", "CONTROLLER_MODELS"),  # read on use: the CLI imports stay light
     help="The controller's model: the robot file's (nominal), or the plant's own with this run's mismatch, "
     "payload and joint friction (plant: an oracle; a run that fails with it fails for another reason than "
     "the model error) [default: the scenario's [mpc] controller_model].",

@@ -184,6 +184,7 @@ class ISMPC:
         set_iteration_limit(self._workspace, config.step_budget.solver_iterations)
         self._previous: Trajectory | None = None
         self._qp_failures = 0
+        self._clock_in = time.thread_time()  # CPU clock at the current plan() call's start (the step budget's origin)
         self._overruns = 0
         self._last_plan: Plan | None = None
         self._trust = TrustRegion(config.trust_region, config.trust_region_adaptive, config.W_u)
@@ -279,7 +280,7 @@ class ISMPC:
         Raises:
             ValueError: ``state`` does not have the robot's sizes, or ``t`` is not a finite time.
         """
-        c_in = time.thread_time()  # the step's clocks start here: the estimator is part of it
+        self._clock_in = c_in = time.thread_time()  # the step's clocks start here: the estimator is part of it
         t_in = time.perf_counter()
         t, state = checked_input(self.robot, t, state)
         measured = state
@@ -319,7 +320,7 @@ class ISMPC:
         lost = not (np.isfinite(state.q).all() and np.isfinite(state.nu).all())
         failures = self._qp_failures
         with np.errstate(over="ignore", invalid="ignore"):
-            plan = self._plan(t, state, c_in)
+            plan = self._plan(t, state)
         if lost:  # a lost measurement (not bridged) is no QP failure
             self._qp_failures = failures
         if not np.isfinite(plan.tau_commanded).all():
@@ -339,17 +340,15 @@ class ISMPC:
         self._last_plan = plan
         return plan
 
-    def _plan(self, t: float, state: RobotState, cpu_start: float) -> Plan:
+    def _plan(self, t: float, state: RobotState) -> Plan:
         """Eqs. (8)-(17) from batched evaluations and the QP builder made once.
-
-        ``cpu_start``: the thread CPU time at the start of the :meth:`plan` call (the step budget's origin).
 
         The tests compare it with the straightforward per-stage construction of ``tests/oracles.py``.
         """
         cfg, robot, pitch = self.config, self.robot, self.pitch
         N, dt = cfg.horizon, cfg.delta_p  # the prediction stage δ_p (δ unless stage_dt is set)
         q, nu = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
-        c0 = cpu_start  # the budget counts from the call's start (estimation, latency prediction)
+        c0 = self._clock_in  # the budget counts from the call's start (estimation, latency prediction)
         t0 = time.perf_counter()
 
         # Auxiliary trajectory, eq. (8) (zero inputs at the first iteration).
