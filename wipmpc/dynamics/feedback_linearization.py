@@ -25,6 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 from wipmpc.dynamics.reduced_model import actuation_matrix, dynamics_terms
+from wipmpc.jit import kernel
 from wipmpc.robot.description import Robot
 from wipmpc.robot.joint_dynamics import JointFriction
 
@@ -283,9 +284,10 @@ class BatchPitchDynamics(PitchDynamics):
     """:meth:`PitchDynamics.linearize` over many samples with two Pinocchio passes per sample.
 
     Pass 1 is CRBA and the bias forces (M, c); everything that is algebra on them (v̇_φ, Ψ⁻¹, Ψ⁻¹α)
-    runs once on the stacked arrays. Pass 2 is one ``computeRNEADerivatives`` per sample at the
-    acceleration of the linearization point (it needs v̇_φ from pass 1, since ∂rnea/∂q depends on
-    the acceleration). The result is the same function as the per-sample route (a test checks it).
+    runs in one compiled loop over the samples (:func:`_pass_one`). Pass 2 is one
+    ``computeRNEADerivatives`` per sample at the acceleration of the linearization point (it needs
+    v̇_φ from pass 1, since ∂rnea/∂q depends on the acceleration), then :func:`_pass_two`.
+    The result is the same function as the per-sample route (a test checks it).
     """
 
     def __init__(self, robot: Robot) -> None:
@@ -295,27 +297,15 @@ class BatchPitchDynamics(PitchDynamics):
         self._GT = np.ascontiguousarray(G.T)
         self._G2 = G[:, 2].copy()
         self._nv_pin = robot.model.nv
-        self._GT_rows = np.ascontiguousarray(G[:, self.rows].T)
         self._E_pinv_T_neg = -np.ascontiguousarray(self.E_pinv.T)
         self._diag_pin = np.arange(self._nv_pin)
         self._data_upper = robot.model.createData()  # CRBA and bias forces only (see linearize_many)
         self._q_pin_rest = pin_configurations(robot, np.zeros((1, robot.nq)))[0]  # (x, y, θ, φ) = 0
-        # Pinocchio 3 fills the upper triangle of M only, Pinocchio 4 all of it: check which
-        probe = robot.model.createData()
-        try:
-            q_probe = pin.randomConfiguration(robot.model)
-        except Exception:  # unbounded joints: a perturbed reference configuration
-            q_probe = robot.q_pin_reference + 0.1
-        M_probe = pin.crba(robot.model, probe, q_probe)
-        self._crba_fills_lower = bool(np.any(np.tril(M_probe, -1) != 0.0))
+        self._rows = np.asarray(self.rows, dtype=np.int64)
         self._idx_v_a = np.asarray(robot.idx_v_a, dtype=int)
         self._dq_cols = np.r_[robot.pitch_v_index, self._idx_v_a]  # ∂rnea/∂(φ, q_a) in ∂rnea/∂q
         self._G_cols = np.column_stack([G[:, self.rows], self._G2, G @ self.n])  # M_pin times these
         self._W = self.E_pinv @ self._GT  # E⁺ G_pinᵀ
-        e_phi = np.zeros(self._nv_pin)
-        e_phi[robot.pitch_v_index] = 1.0
-        self._nG_phi = np.outer(self._G_nT, e_phi).reshape(-1)  # Σ_ij (G n)_i X_ij [j = φ]
-        self._nG_vphi = np.outer(self._G_nT, self._G2).reshape(-1)  # Σ_ij (G n)_i X_ij (G_φ)_j
 
     def linearize_many(
         self,
@@ -341,31 +331,26 @@ class BatchPitchDynamics(PitchDynamics):
         nvp, n_u = self._nv_pin, self.rows.size
         q_pin = pin_configurations(robot, q)
         v_pin = nu @ self._GT
-        M_pin = np.empty((K, nvp, nvp))
+        M_pin = np.empty((K, nvp, nvp))  # its upper triangle is read (Pinocchio 3 fills only that)
         h_pin = np.empty((K, nvp))
         crba, nle, data = pin.crba, pin.nonLinearEffects, self._data_upper
         for k, (q_k, v_k) in enumerate(zip(q_pin, v_pin)):
             M_pin[k] = crba(model, data, q_k)
             h_pin[k] = nle(model, data, q_k, v_k)
-        if not self._crba_fills_lower:
-            # CRBA filled the upper triangle; this Data's lower triangle is never written (zeros)
-            M_pin += M_pin.transpose(0, 2, 1)
-            M_pin[:, self._diag_pin, self._diag_pin] *= 0.5
-        # M = G_pinᵀ M_pin G_pin (eq. 2) only as far as it is used: M_pin times the columns
-        # [G_rows | G_φ | G_pin n] in one product, then W = E⁺G_pinᵀ or G_pinᵀ on the left
-        X = (M_pin.reshape(K * nvp, nvp) @ self._G_cols).reshape(K, nvp, n_u + 2)
-        nM = X[:, :, n_u + 1] @ self._G  # M n = nᵀM (M symmetric)
-        c = h_pin @ self._G - self.w
         friction = self.friction
-        if friction is not None:
-            c += friction.torque_pin(v_pin) @ self._G
-        # v̇_φ = a0 + b·u from nᵀ(M ν̇ + c) = 0
-        inv_g = -1.0 / nM[:, 2]  # −1 / nᵀM_{:,φ}
-        a0 = (c @ self.n) * inv_g
-        b = nM[:, self.rows] * inv_g[:, None]
-        bu = np.einsum("kj,kj->k", b, u)
-        a_phi = a0 + bu
-        a_pin = u @ self._GT_rows + a_phi[:, None] * self._G2  # G_pin ν̇ with ν̇ = (u, v̇_φ)
+        c_extra = np.zeros((K, self.n.size)) if friction is None else friction.torque_pin(v_pin) @ self._G
+        # v̇_φ = a0 + b·u, Ψ⁻¹, Ψ⁻¹α, G_pin ν̇ of every sample (pass 1's algebra, compiled)
+        B = np.zeros((K, 2, n_u))
+        Psi_inv = np.empty((K, n_u, n_u))
+        Psi_inv_alpha = np.empty((K, n_u))
+        EM_phi = np.empty((K, n_u))
+        a_pin = np.empty((K, nvp))
+        scalars = np.empty((K, 4))  # inv_g, a0, b·u, v̇_φ
+        _pass_one(
+            M_pin, h_pin, c_extra, np.asarray(u, dtype=float), self.w, self._G, self._G_cols, self.n, self._rows,
+            self._W, self._E_pinv_T_neg, B, Psi_inv, Psi_inv_alpha, EM_phi, a_pin, scalars,
+        )  # fmt: skip
+        inv_g = scalars[:, 0]
         dq = np.empty((K, nvp, nvp))
         dv = np.empty((K, nvp, nvp))
         derivatives, data = pin.computeRNEADerivatives, self.data
@@ -373,26 +358,12 @@ class BatchPitchDynamics(PitchDynamics):
             dq[k], dv[k], _ = derivatives(model, data, q_k, v_k, a_k)
         if friction is not None:
             dv[:, self._diag_pin, self._diag_pin] += friction.torque_pin_derivative(v_pin)
-        # implicit differentiation of nᵀ G_pinᵀ rnea(q, G_pin ν, G_pin ν̇) = 0, as in linearize():
-        # nᵀG_pinᵀ ∂rnea/∂φ and nᵀG_pinᵀ ∂rnea/∂v G_φ as one product each with the raveled outer products
-        A = np.zeros((K, 2, 2))
-        A[:, 0, 1] = 1.0
-        A[:, 1, 0] = (dq.reshape(K, nvp * nvp) @ self._nG_phi) * inv_g
-        A[:, 1, 1] = (dv.reshape(K, nvp * nvp) @ self._nG_vphi) * inv_g
-        B = np.zeros((K, 2, n_u))
-        B[:, 1] = b
+        A = np.empty((K, 2, 2))
         f_value = np.empty((K, 2))
-        f_value[:, 0] = nu[:, 2]
-        f_value[:, 1] = a_phi
-        # f̄ = f − A η̄ − B ū, with A's first row (0, 1) and B's first row 0
         f_bar = np.empty((K, 2))
-        f_bar[:, 0] = 0.0
-        f_bar[:, 1] = a_phi - A[:, 1, 0] * q[:, 3] - A[:, 1, 1] * nu[:, 2] - bu
-        # Ψ⁻¹ = E⁺ M P and Ψ⁻¹α = −E⁺(M_{:,φ} a0 + c), as in torque_map(), with E⁺M = W M_pin G_pin
-        WX = self._W @ X[:, :, : n_u + 1]  # (E⁺ M_{:,rows} | E⁺ M_{:,φ})
-        EM_phi = WX[:, :, n_u]
-        Psi_inv = WX[:, :, :n_u] + EM_phi[:, :, None] * b[:, None, :]
-        Psi_inv_alpha = c @ self._E_pinv_T_neg - EM_phi * a0[:, None]
+        _pass_two(
+            dq, dv, self._G_nT, self._G2, self.robot.pitch_v_index, q, nu, scalars, A, f_value, f_bar
+        )  # fmt: skip
         dtau_dqa = None
         if torque_configuration:
             # columns: φ, q_a (Pinocchio's tangent), then ν through G_pin
@@ -425,3 +396,105 @@ class BatchPitchDynamics(PitchDynamics):
         q_pin[self.robot.idx_q_a] = q[4:]
         com = pin.centerOfMass(self.robot.model, self.data, q_pin)
         return self._tilted(math.atan2(-float(com[0]), float(com[2]) - self.robot.R), com)
+
+
+@kernel(
+    "void(f8[:, :, :], f8[:, :], f8[:, :], f8[:, :], f8[:], f8[:, :], f8[:, :], f8[:], i8[:], f8[:, :], f8[:, :],"
+    " f8[:, :, :], f8[:, :, :], f8[:, :], f8[:, :], f8[:, :], f8[:, :])"
+)
+def _pass_one(
+    M_pin, h_pin, c_extra, u, w, G, G_cols, n, rows, W, E_pinv_T_neg, B, Psi_inv, Psi_inv_alpha, EM_phi, a_pin, scalars
+):
+    """The algebra on (M_pin, h_pin) of :meth:`BatchPitchDynamics.linearize_many`, sample by sample.
+
+    M = G_pinᵀ M_pin G_pin and c = G_pinᵀ h_pin − w (+ friction) of eq. (2) as far as they are used:
+    X = M_pin [G_rows | G_φ | G_pin n] (M_pin from its upper triangle), nᵀM = (M_pin G_pin n)ᵀ G_pin;
+    v̇_φ = a0 + b·u from nᵀ(M ν̇ + c) = 0 (B's second row is b); Ψ⁻¹ = E⁺ M P and
+    Ψ⁻¹α = −E⁺(M_{:,φ} a0 + c) of eq. (5) with E⁺M = W X (W = E⁺ G_pinᵀ); G_pin ν̇ with ν̇ = (u, v̇_φ).
+    ``scalars[k]`` = (−1 / nᵀM_{:,φ}, a0, b·u, v̇_φ).
+    """
+    K, nvp = h_pin.shape
+    nv, n_u, n_c = G.shape[1], rows.size, G_cols.shape[1]
+    X = np.empty((nvp, n_c))
+    nM = np.empty(nv)
+    c = np.empty(nv)
+    for k in range(K):
+        for i in range(nvp):
+            for j in range(n_c):
+                acc = 0.0
+                for m in range(nvp):
+                    acc += (M_pin[k, i, m] if i <= m else M_pin[k, m, i]) * G_cols[m, j]
+                X[i, j] = acc
+        for j in range(nv):
+            acc_m = 0.0
+            acc_c = 0.0
+            for i in range(nvp):
+                acc_m += X[i, n_c - 1] * G[i, j]
+                acc_c += h_pin[k, i] * G[i, j]
+            nM[j] = acc_m
+            c[j] = acc_c - w[j] + c_extra[k, j]
+        inv_g = -1.0 / nM[2]
+        cn = 0.0
+        for j in range(nv):
+            cn += c[j] * n[j]
+        a0 = cn * inv_g
+        bu = 0.0
+        for j in range(n_u):
+            b_j = nM[rows[j]] * inv_g
+            B[k, 1, j] = b_j
+            bu += b_j * u[k, j]
+        a_phi = a0 + bu
+        for i in range(nvp):
+            acc = a_phi * G[i, 2]
+            for j in range(n_u):
+                acc += G[i, rows[j]] * u[k, j]
+            a_pin[k, i] = acc
+        for r in range(n_u):
+            em = 0.0
+            for i in range(nvp):
+                em += W[r, i] * X[i, n_u]
+            EM_phi[k, r] = em
+            for j in range(n_u):
+                acc = 0.0
+                for i in range(nvp):
+                    acc += W[r, i] * X[i, j]
+                Psi_inv[k, r, j] = acc + em * B[k, 1, j]
+            acc = 0.0
+            for i in range(nv):
+                acc += c[i] * E_pinv_T_neg[i, r]
+            Psi_inv_alpha[k, r] = acc - em * a0
+        scalars[k, 0] = inv_g
+        scalars[k, 1] = a0
+        scalars[k, 2] = bu
+        scalars[k, 3] = a_phi
+
+
+@kernel(
+    "void(f8[:, :, :], f8[:, :, :], f8[:], f8[:], i8, f8[:, :], f8[:, :], f8[:, :], f8[:, :, :], f8[:, :], f8[:, :])"
+)
+def _pass_two(dq, dv, G_n, G_phi, pitch, q, nu, scalars, A, f_value, f_bar):
+    """Eq. (9) from the RNEA derivatives, sample by sample.
+
+    A_η by implicit differentiation of nᵀ G_pinᵀ rnea(q, G_pin ν, G_pin ν̇) = 0, f = (v_φ, v̇_φ) and
+    f̄ = f − A η̄ − B ū (A's first row (0, 1), B's first row 0).
+    """
+    K, nvp = dq.shape[0], dq.shape[1]
+    for k in range(K):
+        inv_g, bu, a_phi = scalars[k, 0], scalars[k, 2], scalars[k, 3]
+        g_phi = 0.0
+        g_v = 0.0
+        for i in range(nvp):
+            g_phi += G_n[i] * dq[k, i, pitch]
+            acc = 0.0
+            for j in range(nvp):
+                acc += dv[k, i, j] * G_phi[j]
+            g_v += G_n[i] * acc
+        a10, a11 = g_phi * inv_g, g_v * inv_g
+        A[k, 0, 0] = 0.0
+        A[k, 0, 1] = 1.0
+        A[k, 1, 0] = a10
+        A[k, 1, 1] = a11
+        f_value[k, 0] = nu[k, 2]
+        f_value[k, 1] = a_phi
+        f_bar[k, 0] = 0.0
+        f_bar[k, 1] = a_phi - a10 * q[k, 3] - a11 * nu[k, 2] - bu

@@ -16,12 +16,14 @@ integrator's, affine in U (:class:`CouplingMap`).
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
 
 from wipmpc.dynamics.feedback_linearization import StackedLinearization, coupling_coordinates
+from wipmpc.jit import kernel
 
 
 @dataclass
@@ -186,42 +188,42 @@ def zoh_closed_form(A: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     Stages with q ≤ 1e-6 (complex or nearly repeated eigenvalues) use Van Loan's expm instead.
     """
     A = np.asarray(A, dtype=float)
-    X = dt * A
-    x00, x01, x10, x11 = X[:, 0, 0], X[:, 0, 1], X[:, 1, 0], X[:, 1, 1]
-    s = 0.5 * (x00 + x11)
-    q = 0.25 * (x00 - x11) ** 2 + x01 * x10  # s² − det X
-    good = q > _Q_MIN
-    all_good = bool(good.all())
-    r = np.sqrt(q if all_good else np.where(good, q, 1.0))
-    es = np.exp(s)
-    ch = es * np.cosh(r)
-    sh = es * np.sinh(r) / r
     Phi = np.empty_like(A)
-    Phi[:, 0, 0] = ch + sh * (x00 - s)
-    Phi[:, 0, 1] = sh * x01
-    Phi[:, 1, 0] = sh * x10
-    Phi[:, 1, 1] = ch + sh * (x11 - s)
-    lam_m = s - r
-    f_m, f_p = _phi1(np.concatenate([lam_m, s + r])).reshape(2, -1)  # φ₁(λ₋), φ₁(λ₊) in one pass
-    dd = (f_p - f_m) / (2.0 * r)
     Gamma = np.empty_like(A)
-    Gamma[:, 0, 0] = dt * (f_m + dd * (x00 - lam_m))
-    Gamma[:, 0, 1] = dt * dd * x01
-    Gamma[:, 1, 0] = dt * dd * x10
-    Gamma[:, 1, 1] = dt * (f_m + dd * (x11 - lam_m))
-    if not all_good:
+    good = np.empty(A.shape[0], dtype=np.bool_)
+    _zoh_stages(A, float(dt), _Q_MIN, Phi, Gamma, good)
+    if not good.all():
         bad = ~good
         Phi[bad], Gamma[bad] = zoh_discretize(A[bad], dt)
     return Phi, Gamma
 
 
-def _phi1(z: np.ndarray) -> np.ndarray:
-    """φ₁(z) = (e^z − 1)/z, with φ₁(0) = 1 (expm1 keeps it accurate near 0)."""
-    if z.all():  # no zero (the common case): the quotient itself
-        return np.expm1(z) / z
-    zero = z == 0.0
-    safe = np.where(zero, 1.0, z)
-    return np.where(zero, 1.0, np.expm1(safe) / safe)
+@kernel("void(f8[:, :, :], f8, f8, f8[:, :, :], f8[:, :, :], b1[:])")
+def _zoh_stages(A, dt, q_min, Phi, Gamma, good):
+    """The closed form of :func:`zoh_closed_form` stage by stage; ``good[i]``: q > q_min (else Φ_i, Γ_i unset)."""
+    for i in range(A.shape[0]):
+        x00, x01, x10, x11 = dt * A[i, 0, 0], dt * A[i, 0, 1], dt * A[i, 1, 0], dt * A[i, 1, 1]
+        s = 0.5 * (x00 + x11)
+        q = 0.25 * (x00 - x11) ** 2 + x01 * x10  # s² − det X
+        good[i] = q > q_min
+        if not good[i]:
+            continue
+        r = math.sqrt(q)
+        es = math.exp(s)
+        ch = es * math.cosh(r)
+        sh = es * math.sinh(r) / r
+        Phi[i, 0, 0] = ch + sh * (x00 - s)
+        Phi[i, 0, 1] = sh * x01
+        Phi[i, 1, 0] = sh * x10
+        Phi[i, 1, 1] = ch + sh * (x11 - s)
+        lam_m, lam_p = s - r, s + r
+        f_m = math.expm1(lam_m) / lam_m if lam_m != 0.0 else 1.0  # φ₁(λ₋), φ₁(0) = 1
+        f_p = math.expm1(lam_p) / lam_p if lam_p != 0.0 else 1.0
+        dd = (f_p - f_m) / (2.0 * r)
+        Gamma[i, 0, 0] = dt * (f_m + dd * (x00 - lam_m))
+        Gamma[i, 0, 1] = dt * dd * x01
+        Gamma[i, 1, 0] = dt * dd * x10
+        Gamma[i, 1, 1] = dt * (f_m + dd * (x11 - lam_m))
 
 
 def horizon_model(lin: StackedLinearization, dt: float, N: int, aux: Trajectory | None = None) -> HorizonModel:
@@ -253,46 +255,60 @@ def horizon_model(lin: StackedLinearization, dt: float, N: int, aux: Trajectory 
 def rollout(q0: np.ndarray, nu0: np.ndarray, U: np.ndarray, model: HorizonModel, dt: float) -> Trajectory:
     """Predicted states x^{k+i|k}, i = 0..N, from the current state and inputs U (shape (N, n_u)).
 
-    v, ω, v_a, q_a follow the double integrator exactly (cumulative sums); η follows the discretized
-    eq. (9) (a recursion on Python floats); (x, y, θ) follow eq. (1) with a midpoint rule.
+    v, ω, v_a, q_a follow the double integrator exactly; η follows the discretized eq. (9);
+    (x, y, θ) follow eq. (1) with a midpoint rule (both as compiled loops over the stages).
     """
     N = U.shape[0]
     q = np.empty((N + 1, q0.size))
     nu = np.empty((N + 1, nu0.size))
-    q[0], nu[0] = q0, nu0
-    dU = dt * U
-    # (v, ω, v_a) += δ u: one cumulative sum over the columns of U (u = (v̇, ω̇, v̇_a))
-    cum = np.add.accumulate(dU, axis=0)
-    nu[1:, :2] = nu0[:2] + cum[:, :2]
-    nu[1:, 3:] = nu0[3:] + cum[:, 2:]
-    # (θ, q_a) += δ (ω, v_a) + δ²/2 (ω̇, u_a): the entries 1, 3, 4, .. of ν and 1, 2, .. of u
-    inc = np.empty((N, U.shape[1] - 1))
-    inc[:, 0] = nu[:-1, 1]
-    inc[:, 1:] = nu[:-1, 3:]
-    inc *= dt
-    inc += 0.5 * dt * dU[:, 1:]
-    cum = np.add.accumulate(inc, axis=0)
-    q[1:, 2] = q0[2] + cum[:, 0]
-    q[1:, 4:] = q0[4:] + cum[:, 1:]
-    # (x, y): midpoint rule on eq. (1)
-    v_mid = nu[:-1, 0] + 0.5 * dU[:, 0]
-    th_mid = q[:-1, 2] + 0.5 * dt * nu[:-1, 1] + 0.125 * dt * dU[:, 1]
-    ds = dt * v_mid
-    steps = np.empty((N, 2))
-    np.multiply(ds, np.cos(th_mid), out=steps[:, 0])
-    np.multiply(ds, np.sin(th_mid), out=steps[:, 1])
-    q[1:, :2] = q0[:2] + np.add.accumulate(steps, axis=0)
-    # pitch, eq. (9) discretized: η_{i+1} = Φ_i η_i + Γ_i (B_i u_i + f̄_i [+ C̄_i (z_m,i − z̄_m,i)])
-    force = np.einsum("kij,kj->ki", model.B, U) + model.f_bar
-    if model.C is not None:
-        force[:, 1] += np.einsum("kj,kj->k", model.C, stage_middles(q, nu, N) - model.z_bar)
-    drive = np.einsum("kij,kj->ki", model.Gamma, force)
-    e0, e1 = float(q0[3]), float(nu0[2])
-    phis, vphis = [], []
-    for (p00, p01, p10, p11), (d0, d1) in zip(model.Phi.reshape(N, 4).tolist(), drive.tolist()):
-        e0, e1 = p00 * e0 + p01 * e1 + d0, p10 * e0 + p11 * e1 + d1
-        phis.append(e0)
-        vphis.append(e1)
-    q[1:, 3] = phis
-    nu[1:, 2] = vphis
+    _integrate_kinematics(q0, nu0, U, float(dt), q, nu)
+    extra = np.zeros(N)
+    if model.C is not None:  # C̄_i (z_m,i − z̄_m,i): z_m from the double integrator just integrated
+        extra = np.einsum("kj,kj->k", model.C, stage_middles(q, nu, N) - model.z_bar)
+    _integrate_pitch(float(q0[3]), float(nu0[2]), U, model.B, model.f_bar, extra, model.Phi, model.Gamma, q, nu)
     return Trajectory(q=q, nu=nu, u=U.copy())
+
+
+@kernel("void(f8[:], f8[:], f8[:, :], f8, f8[:, :], f8[:, :])")
+def _integrate_kinematics(q0, nu0, U, dt, q, nu):
+    """Rows 0..N of q, ν but the pitch: the double integrator and eq. (1).
+
+    (v, ω, v_a) += δ u exactly (u = (v̇, ω̇, u_a)), (θ, q_a) += δ (ω, v_a) + δ²/2 (ω̇, u_a), (x, y)
+    by the midpoint rule on eq. (1).
+    """
+    N, n_u = U.shape
+    q[0, :] = q0
+    nu[0, :] = nu0
+    for i in range(N):
+        v, w = nu[i, 0], nu[i, 1]
+        u_v, u_w = U[i, 0], U[i, 1]
+        th = q[i, 2]
+        th_mid = th + 0.5 * dt * w + 0.125 * dt * dt * u_w
+        ds = dt * (v + 0.5 * dt * u_v)
+        q[i + 1, 0] = q[i, 0] + ds * math.cos(th_mid)
+        q[i + 1, 1] = q[i, 1] + ds * math.sin(th_mid)
+        q[i + 1, 2] = th + dt * w + 0.5 * dt * dt * u_w
+        nu[i + 1, 0] = v + dt * u_v
+        nu[i + 1, 1] = w + dt * u_w
+        for j in range(2, n_u):  # the arm: q_a at q index j + 2, v_a at ν index j + 1
+            va = nu[i, j + 1]
+            q[i + 1, j + 2] = q[i, j + 2] + dt * va + 0.5 * dt * dt * U[i, j]
+            nu[i + 1, j + 1] = va + dt * U[i, j]
+
+
+@kernel("void(f8, f8, f8[:, :], f8[:, :, :], f8[:, :], f8[:], f8[:, :, :], f8[:, :, :], f8[:, :], f8[:, :])")
+def _integrate_pitch(phi, v_phi, U, B, f_bar, extra, Phi, Gamma, q, nu):
+    """Eq. (9) discretized: η_{i+1} = Φ_i η_i + Γ_i (B_i u_i + f̄_i + (0, extra_i)), into q[:, 3], ν[:, 2]."""
+    N, n_u = U.shape
+    q[0, 3] = phi
+    nu[0, 2] = v_phi
+    for i in range(N):
+        f0, f1 = f_bar[i, 0], f_bar[i, 1] + extra[i]
+        for j in range(n_u):
+            f0 += B[i, 0, j] * U[i, j]
+            f1 += B[i, 1, j] * U[i, j]
+        d0 = Gamma[i, 0, 0] * f0 + Gamma[i, 0, 1] * f1
+        d1 = Gamma[i, 1, 0] * f0 + Gamma[i, 1, 1] * f1
+        phi, v_phi = Phi[i, 0, 0] * phi + Phi[i, 0, 1] * v_phi + d0, Phi[i, 1, 0] * phi + Phi[i, 1, 1] * v_phi + d1
+        q[i + 1, 3] = phi
+        nu[i + 1, 2] = v_phi

@@ -1,0 +1,39 @@
+"""Compiled kernels: the one place that configures Numba for the controller's per-step algebra.
+
+The step's arithmetic is on arrays of a few dozen entries (25 stages of 2×2 pitch models, a
+10-joint mass matrix), where NumPy spends more time dispatching each operation (1-3 µs apiece on
+a 2-core EPYC) than computing it. The hot loops of the step are therefore written once as plain
+loops over stages and compiled by Numba (``njit``), beside the equation they implement.
+
+- Each kernel has its signature, so it is compiled when its module is imported, never in the middle
+  of a control step; ``cache=True`` keeps the machine code next to the sources (``__pycache__``),
+  so only the first import on a machine compiles (a few seconds), later ones load it.
+- ``error_model="numpy"``: a division by zero gives ±inf / nan as NumPy does (a diverging
+  prediction without the stability constraint is detected downstream, never raised).
+- no ``fastmath``: the IEEE semantics of the NumPy code the kernels replace.
+- ``nogil=True``: a caller's other threads run while a kernel does.
+
+``NUMBA_DISABLE_JIT=1`` runs the same functions as Python (for a debugger or coverage).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import numba
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def kernel(signature: str) -> Callable[[F], F]:
+    """Compiles the decorated function for ``signature`` with the project's settings.
+
+    ``signature`` is Numba's, e.g. ``"void(f8[:], f8)"``; arrays typed ``f8[:, :]`` accept any
+    layout (views too). See the module docstring for the settings.
+    """
+
+    def compile_(function: F) -> F:
+        return numba.njit(signature, cache=True, error_model="numpy", nogil=True)(function)  # type: ignore[return-value]
+
+    return compile_
