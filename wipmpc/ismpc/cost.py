@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from wipmpc.ismpc.config import ISMPCConfig
+from wipmpc.jit import kernel
 
 if TYPE_CHECKING:
     from wipmpc.tasks.task import Task
@@ -165,61 +166,124 @@ class CondensedCost:
         cfg = self.cfg
         nv = J.shape[2]
         if self._lin is None:
-            self._lin = np.r_[0, 1, 3:nv]
-        J_lin = J[:, :, self._lin]  # (N, m, n_u)
-        W = cfg.W_r
-        r_dot_r = r_d_dot + cfg.K * (r_d - h)  # eq. (16)
-        b = r_dot_r - J_lin @ nu_lin0 - J[:, :, 2] * v_phi_bar[:, None]
-        WJ = J_lin * W[None, :, None]
-        P = np.matmul(J_lin.transpose(0, 2, 1), WJ)  # J_rᵀ W_r J_r, (N, n_u, n_u)
-        S = np.add.accumulate(P[::-1], axis=0)  # S_j = Σ_{r ≥ j} P_r at row N − 1 − j
-        S *= cfg.delta_p * cfg.delta_p  # before the gather: N n_u² products instead of (N n_u)²
-        H = np.take(S, self._gather)
-        H += self.H_const
-        y = np.einsum("rmk,rm->rk", WJ, b)  # J_rᵀ W_r b_r
-        g_r = -cfg.delta_p * np.add.accumulate(y[::-1], axis=0)[::-1].reshape(-1)
+            self._lin = np.r_[0, 1, 3:nv].astype(np.int64)
+        H = np.empty_like(self.H_const)
+        g = np.empty(self.H_const.shape[0])
+        b = np.empty(h.shape)
+        _tracking_terms(
+            J, self._lin, v_phi_bar, r_d, r_d_dot, h, cfg.K, cfg.W_r, nu_lin0, cfg.delta_p, self.H_const, H, g, b
+        )  # fmt: skip
         q_pref = cfg.q_a_preferred if q_a_preferred is None else q_a_preferred
         if q_pref.ndim == 2:  # stage by stage
-            g = g_r + self._K_q @ q_a0 - self._M @ q_pref.reshape(-1) + self._K_v @ v_a0
+            g += self._K_q @ q_a0 - self._M @ q_pref.reshape(-1) + self._K_v @ v_a0
         else:
-            g = g_r + self._K_q @ (q_a0 - q_pref) + self._K_v @ v_a0
+            g += self._K_q @ (q_a0 - q_pref) + self._K_v @ v_a0
         if heading_lin is not None:
-            self._add_heading_terms(H, g, J_lin, b, heading_lin, float(nu_lin0[1]))
+            j_th, dtheta0 = heading_lin
+            _heading_terms(J, self._lin, b, j_th, dtheta0, float(nu_lin0[1]), cfg.W_r, cfg.delta_p, self._E_hat, H, g)
         return H, g
 
-    def _add_heading_terms(
-        self,
-        H: np.ndarray,
-        g: np.ndarray,
-        J_lin: np.ndarray,
-        b: np.ndarray,
-        heading_lin: tuple[np.ndarray, np.ndarray],
-        omega0: float,
-    ) -> None:
-        """Adds to (H, g) what the heading part j_r (θ^{k+i} − θ̄^{k+i}) of the task velocity brings.
 
-        Stage r (i = r + 1) has the residual A0_r U + E_r U − b'_r: A0_r has δ J_r in the blocks
-        j ≤ r (the plain L_r), E_r = j_r ê_rᵀ has Ê[j, r] = δ² (r + ½ − j) in the ω̇ column of block
-        j ≤ r (θ^{k+i} of the class docstring), and b'_r = b_r − j_r (θ^k − θ̄^{k+i} + i δ ω^k). E_r
-        touches the ω̇ columns only, so the additions A0ᵀWE + EᵀWA0 + EᵀWE are an N × (N n_u) strip
-        Ê V (V[r, (l, a)] = δ [l ≤ r] (J_rᵀ W j_r)[a]), its transpose, and Ê diag(j_rᵀ W j_r) Êᵀ in
-        the ω̇ × ω̇ entries; the gradient gets −A0ᵀW j_r c_r and −Ê (j_rᵀ W b'_r).
-        """
-        N, n_u = self.N, self.n_u
-        j_th, dtheta0 = heading_lin
-        E_hat = self._E_hat
-        c = dtheta0 + self._c_steps * omega0  # θ^{k+i} − θ̄^{k+i} at U = 0
-        Wj = j_th * self.cfg.W_r
-        v0 = np.einsum("rmk,rm->rk", J_lin, Wj)  # J_rᵀ W j_r, (N, n_u)
-        s_r = np.einsum("rm,rm->r", j_th, Wj)  # j_rᵀ W j_r
-        z = np.einsum("rm,rm->r", Wj, b) - s_r * c  # j_rᵀ W b'_r
-        V = v0.take(self._V_cols, axis=1)
-        V *= self._V_mask  # V / δ
-        strip = E_hat @ V  # Ê V / δ: rows ω̇^{k+j}, columns (l, a)
-        strip *= self.cfg.delta_p
-        H[1::n_u] += strip  # the rows of ω̇^{k+j} (a view)
-        H4 = H.reshape(N, n_u, N, n_u)  # a view (H is the fresh C-contiguous array of update)
-        H4[:, :, :, 1] += strip.reshape(N, N, n_u).transpose(1, 2, 0)  # H[:, w] += stripᵀ
-        H4[:, 1, :, 1] += (E_hat * s_r) @ E_hat.T
-        g += (self._L_dt @ (c[:, None] * v0)).reshape(-1)
-        g[1::n_u] -= E_hat @ z
+@kernel(
+    "void(f8[:, :, :], i8[:], f8[:], f8[:, :], f8[:, :], f8[:, :], f8[:], f8[:], f8[:], f8, f8[:, :], f8[:, :], f8[:],"
+    " f8[:, :])"
+)
+def _tracking_terms(J, lin, v_phi_bar, r_d, r_d_dot, h, K, W, nu_lin0, dt, H_const, H, g, b):
+    """L_r of eq. (16) into H = H_const + H_r and g = g_r; b_r, the stage residual at U = 0, into ``b``.
+
+    Stage r (i = r + 1) has the residual δ J_r Σ_{j ≤ r} u^{k+j} − b_r with J_r = J[r][:, lin] (the
+    columns of (v, ω, v_a)) and b_r = ṙ_d + K (r_d − h) − J_r ν_lin^k − J_{r,φ} v̄_φ^{k+i}. So block
+    (j, l) of H_r is δ² S_{max(j, l)}, S_j = Σ_{r ≥ j} J_rᵀ W J_r (a reverse cumulative sum), and
+    g_r of block j is −δ Σ_{r ≥ j} J_rᵀ W b_r.
+    """
+    N, m = h.shape
+    n_u = lin.size
+    S = np.zeros((N + 1, n_u, n_u))  # S[N] = 0
+    y = np.zeros((N + 1, n_u))  # Σ_{r ≥ j} J_rᵀ W b_r at row j
+    for r in range(N - 1, -1, -1):
+        for i in range(m):
+            acc = r_d_dot[r, i] + K[i] * (r_d[r, i] - h[r, i]) - J[r, i, 2] * v_phi_bar[r]
+            for a in range(n_u):
+                acc -= J[r, i, lin[a]] * nu_lin0[a]
+            b[r, i] = acc
+        for a in range(n_u):
+            ya = 0.0
+            for i in range(m):
+                ya += J[r, i, lin[a]] * W[i] * b[r, i]
+            y[r, a] = y[r + 1, a] + ya
+            for c in range(a, n_u):
+                pa = 0.0
+                for i in range(m):
+                    pa += J[r, i, lin[a]] * W[i] * J[r, i, lin[c]]
+                S[r, a, c] = S[r + 1, a, c] + pa
+                S[r, c, a] = S[r, a, c]
+    dt2 = dt * dt
+    for j in range(N):
+        for a in range(n_u):
+            row = j * n_u + a
+            g[row] = -dt * y[j, a]
+            for l in range(N):
+                s = j if j > l else l
+                for c in range(n_u):
+                    col = l * n_u + c
+                    H[row, col] = H_const[row, col] + dt2 * S[s, a, c]
+
+
+@kernel("void(f8[:, :, :], i8[:], f8[:, :], f8[:, :], f8[:], f8, f8[:], f8, f8[:, :], f8[:, :], f8[:])")
+def _heading_terms(J, lin, b, j_th, dtheta0, omega0, W, dt, E_hat, H, g):
+    """Adds to (H, g) what the heading part j_r (θ^{k+i} − θ̄^{k+i}) of the task velocity brings.
+
+    Stage r (i = r + 1) has the residual A0_r U + E_r U − b'_r: A0_r has δ J_r in the blocks
+    j ≤ r (the plain L_r), E_r = j_r ê_rᵀ has Ê[j, r] = δ² (r + ½ − j) in the ω̇ column of block
+    j ≤ r (θ^{k+i} of the class docstring), and b'_r = b_r − j_r (θ^k − θ̄^{k+i} + i δ ω^k). E_r
+    touches the ω̇ columns only, so the additions A0ᵀWE + EᵀWA0 + EᵀWE are an N × (N n_u) strip
+    (strip[j, (l, a)] = δ Σ_{r ≥ max(j, l)} Ê[j, r] (J_rᵀ W j_r)[a]), its transpose, and
+    Ê diag(j_rᵀ W j_r) Êᵀ in the ω̇ × ω̇ entries; the gradient gets −A0ᵀW j_r c_r and −Ê (j_rᵀ W b'_r).
+    """
+    N, m = b.shape
+    n_u = lin.size
+    v0 = np.empty((N, n_u))  # J_rᵀ W j_r
+    s_r = np.empty(N)  # j_rᵀ W j_r
+    z = np.empty(N)  # j_rᵀ W b'_r
+    c = np.empty(N)  # θ^{k+i} − θ̄^{k+i} at U = 0
+    for r in range(N):
+        c[r] = dtheta0[r] + (r + 1) * dt * omega0
+        sr = 0.0
+        zr = 0.0
+        for i in range(m):
+            wj = j_th[r, i] * W[i]
+            sr += j_th[r, i] * wj
+            zr += wj * b[r, i]
+        s_r[r] = sr
+        z[r] = zr - sr * c[r]
+        for a in range(n_u):
+            acc = 0.0
+            for i in range(m):
+                acc += J[r, i, lin[a]] * W[i] * j_th[r, i]
+            v0[r, a] = acc
+    tail = np.empty(n_u)  # Σ_{r ≥ l} Ê[j, r] v0[r, :], for l from N − 1 down to 0
+    for j in range(N):
+        tail[:] = 0.0
+        for l in range(N - 1, -1, -1):
+            if l >= j:
+                for a in range(n_u):
+                    tail[a] += E_hat[j, l] * v0[l, a]
+            for a in range(n_u):
+                v = dt * tail[a]  # strip[j, (l, a)]: r ≥ max(j, l)
+                H[j * n_u + 1, l * n_u + a] += v
+                H[l * n_u + a, j * n_u + 1] += v
+        for l in range(N):
+            acc = 0.0
+            for r in range(j if j > l else l, N):
+                acc += E_hat[j, r] * s_r[r] * E_hat[l, r]
+            H[j * n_u + 1, l * n_u + 1] += acc
+        acc = 0.0
+        for r in range(j, N):
+            acc += E_hat[j, r] * z[r]
+        g[j * n_u + 1] -= acc
+    for l in range(N):  # −A0ᵀ W j_r c_r: δ Σ_{r ≥ l} c_r v0[r, a] (the sign of b'_r)
+        for a in range(n_u):
+            acc = 0.0
+            for r in range(l, N):
+                acc += c[r] * v0[r, a]
+            g[l * n_u + a] += dt * acc
