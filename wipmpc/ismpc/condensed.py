@@ -25,6 +25,7 @@ from wipmpc.ismpc.qp import QP, SoftRows, solve_with_soft_rows, with_soft_rows
 from wipmpc.ismpc.stability import TerminalPitch, stability_row
 from wipmpc.ismpc.state_limits import LimitRowsBuilder
 from wipmpc.ismpc.trust_region import add_trust_region
+from wipmpc.jit import kernel
 
 if TYPE_CHECKING:
     from wipmpc.solvers.registry import QPResult, Workspace
@@ -259,7 +260,7 @@ class CondensedQPBuilder:
             m = 2 * n + (0 if C is None else C.shape[0])
             self._G = scipy.sparse.csr_matrix((np.concatenate(data), np.concatenate(indices), indptr), shape=(m, n))
             self._nnz_torque = nnz_t
-            self._split_rows(n, nnz_t)
+            self._split_rows()
         elif not bounds:
             # G = [D⁻¹; −D⁻¹; C] as CSR with a fixed pattern: D⁻¹'s row (i, a) holds Ψ̄_i⁻¹[a, :] at
             # the columns of stage i, so its data are Ψ̄⁻¹ raveled; the rows C are constant.
@@ -272,28 +273,20 @@ class CondensedQPBuilder:
             m = 2 * n + (0 if C is None else C.shape[0])
             self._G = scipy.sparse.csr_matrix((np.concatenate(data), np.concatenate(indices), indptr), shape=(m, n))
             self._nnz_torque = n * n_u
-            self._split_rows(n, n * n_u)
+            self._split_rows()
 
-    def _split_rows(self, n: int, nnz: int) -> None:
-        """G = [T; −T; C] as its two distinct blocks, for G x = (T x, −T x, C x) (:meth:`_G_times`).
-
-        T is used only if it shares G's data (the builder writes them in place), so that it is
-        always this step's. scipy copies a slice of less than half its base's data (its prune
-        step), so here it does not, and the check reads G whole (G @ x): measured in closed loop
-        that is 4-8 µs faster on navigation-sine than T x and C x as two scipy products, and the
-        same on helix, so T is left as scipy makes it.
-        """
+    def _split_rows(self) -> None:
+        """G's fixed pattern for :meth:`_G_times` (its data are written in place each step)."""
         G = self._G
-        T = scipy.sparse.csr_matrix((G.data[:nnz], G.indices[:nnz], G.indptr[: n + 1]), shape=(n, n))
-        self._G_T = T if np.shares_memory(T.data, G.data) else None  # else G @ x (a copy would go stale)
-        self._G_C = None if G.shape[0] == 2 * n else G[2 * n :]
+        self._G_indices = G.indices.astype(np.int64)
+        self._G_indptr = G.indptr.astype(np.int64)
 
     def _G_times(self, x: np.ndarray) -> np.ndarray:
-        """G x from T and C: every nonzero read once (the same sums as G @ x, row by row)."""
-        if self._G_T is None:
-            return self._G @ x
-        t = self._G_T @ x
-        return np.concatenate([t, -t] if self._G_C is None else [t, -t, self._G_C @ x])
+        """G x, a compiled CSR product on G's own data (scipy's costs ≈ 10 µs of dispatch here)."""
+        G = self._G
+        out = np.empty(G.shape[0])
+        _csr_times(G.data, self._G_indices, self._G_indptr, np.asarray(x, dtype=float), out)
+        return out
 
     def stability_row(
         self, model: HorizonModel, q: np.ndarray, nu: np.ndarray, tail: TerminalPitch
@@ -406,3 +399,13 @@ class CondensedQPBuilder:
         offset = np.zeros((N, n_u))
         offset[:] = (D @ (z0 - zbar)[:, cols, None])[:, :, 0]
         return T, offset
+
+
+@kernel("void(f8[:], i8[:], i8[:], f8[:], f8[:])")
+def _csr_times(data, indices, indptr, x, out):
+    """out = G x for G in CSR form (data, indices, indptr), row by row."""
+    for r in range(out.size):
+        acc = 0.0
+        for k in range(indptr[r], indptr[r + 1]):
+            acc += data[k] * x[indices[k]]
+        out[r] = acc

@@ -16,6 +16,7 @@ import numpy as np
 
 from wipmpc.dynamics.feedback_linearization import PitchDynamics
 from wipmpc.ismpc.prediction import HorizonModel
+from wipmpc.jit import kernel
 
 
 @dataclass(frozen=True)
@@ -109,24 +110,19 @@ def stability_row(
     """Eq. (13) as a_s·U = b_s over U = (u^k, ..., u^{k+N−1}) stacked.
 
     η^{k+N} = Φ_{N−1}⋯Φ_0 η^k + Σ_i Φ_{N−1}⋯Φ_{i+1} Γ_i (B_i u_i + f̄_i): the backward recursion
-    pᵢ = pᵢ₊₁ Φᵢ of wᵀ gives each stage's row in O(N), on Python floats.
+    pᵢ = pᵢ₊₁ Φᵢ of wᵀ gives each stage's row in O(N) (:func:`_stability_terms`).
 
     Only the second row of B_i is nonzero (u enters η̇ through v̇_φ), so row_i = (pᵢ₊₁Γᵢ)₁ B_i[1].
     With the coupled model (``model.C``), ``z_affine`` = (Z0, Z_u) of :class:`CouplingMap` gives the
     stage-middle z = Z0 + Z_u U, and the term C̄_i (z_m,i − z̄_m,i) adds (pᵢ₊₁Γᵢ)₁ C̄_i Z_u,i to the row.
     """
-    N = model.B.shape[0]
-    phi = model.Phi.reshape(N, 4).tolist()
-    p0, p1 = float(tail.w[0]), float(tail.w[1])
-    p_next = [0.0] * (2 * N)  # p_{i+1}, the row that multiplies η^{k+i+1}, at entries 2i, 2i + 1
-    for i in range(N - 1, -1, -1):
-        p_next[2 * i], p_next[2 * i + 1] = p0, p1
-        a00, a01, a10, a11 = phi[i]
-        p0, p1 = p0 * a00 + p1 * a10, p0 * a01 + p1 * a11
-    P = np.array(p_next).reshape(N, 2)
-    pG = np.einsum("ki,kij->kj", P, model.Gamma)
-    row = np.einsum("kj,kju->ku", pG, model.B)
-    const = float(np.einsum("kj,kj->", pG, model.f_bar)) + p0 * float(eta0[0]) + p1 * float(eta0[1])
+    N, _, n_u = model.B.shape
+    row = np.empty((N, n_u))
+    pG = np.empty((N, 2))
+    const = _stability_terms(
+        model.Phi, model.Gamma, model.B, model.f_bar, float(tail.w[0]), float(tail.w[1]),
+        float(eta0[0]), float(eta0[1]), row, pG,
+    )  # fmt: skip
     row = row.reshape(-1)
     if model.C is not None:
         if z_affine is None:
@@ -136,3 +132,24 @@ def stability_row(
         row = row + g.reshape(-1) @ Zu
         const += float(np.einsum("kj,kj->", g, Z0 - model.z_bar))
     return row, float(tail.eta_u_target - const)
+
+
+@kernel("f8(f8[:, :, :], f8[:, :, :], f8[:, :, :], f8[:, :], f8, f8, f8, f8, f8[:, :], f8[:, :])")
+def _stability_terms(Phi, Gamma, B, f_bar, w0, w1, eta0, eta1, row, pG):
+    """Rows (pᵢ₊₁Γᵢ)₁ B_i[1] of eq. (13) into ``row`` and pᵢ₊₁Γᵢ into ``pG``; returns the constant.
+
+    The constant is Σ_i pᵢ₊₁Γᵢ f̄_i + p₀ η^k, the backward recursion pᵢ = pᵢ₊₁ Φᵢ from p_N = wᵀ.
+    """
+    N, _, n_u = B.shape
+    p0, p1 = w0, w1
+    const = 0.0
+    for i in range(N - 1, -1, -1):
+        g0 = p0 * Gamma[i, 0, 0] + p1 * Gamma[i, 1, 0]
+        g1 = p0 * Gamma[i, 0, 1] + p1 * Gamma[i, 1, 1]
+        pG[i, 0] = g0
+        pG[i, 1] = g1
+        for j in range(n_u):
+            row[i, j] = g0 * B[i, 0, j] + g1 * B[i, 1, j]
+        const += g0 * f_bar[i, 0] + g1 * f_bar[i, 1]
+        p0, p1 = p0 * Phi[i, 0, 0] + p1 * Phi[i, 1, 0], p0 * Phi[i, 0, 1] + p1 * Phi[i, 1, 1]
+    return const + p0 * eta0 + p1 * eta1
