@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from wipmpc.jit import kernel
 from wipmpc.robot.description import Robot
 
 
@@ -73,6 +74,25 @@ def upper_triangle_gather(n: int) -> np.ndarray:
     """
     i, j = np.indices((n, n))
     return np.minimum(i, j) * n + np.maximum(i, j)
+
+
+@kernel("void(f8[:, :], f8[:, :], f8[:, :])")
+def reduced_inertia(M_pin, G, M):
+    """M = G_pinᵀ M_pin G_pin of eq. (2) into ``M``, M_pin read off its upper triangle (CRBA's)."""
+    nvp, nv = G.shape
+    MG = np.empty((nvp, nv))
+    for i in range(nvp):
+        for c in range(nv):
+            acc = 0.0
+            for k in range(nvp):
+                acc += (M_pin[i, k] if i <= k else M_pin[k, i]) * G[k, c]
+            MG[i, c] = acc
+    for r in range(nv):
+        for c in range(nv):
+            acc = 0.0
+            for k in range(nvp):
+                acc += G[k, r] * MG[k, c]
+            M[r, c] = acc
 
 
 def mass_matrix(robot: Robot, data: object, q: np.ndarray) -> np.ndarray:

@@ -36,6 +36,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
 from wipmpc.dynamics.inertial_parameters import (
     InertialParameterSet,
@@ -45,7 +46,7 @@ from wipmpc.dynamics.inertial_parameters import (
     set_dynamic_parameters,
 )
 from wipmpc.ismpc.impulse_gate import ImpulseGate
-from wipmpc.ismpc.kalman import kalman_gain
+from wipmpc.ismpc.kalman import measurement_update
 from wipmpc.robot.description import Robot
 
 
@@ -129,6 +130,7 @@ class InertialAdaptation:
         )
         self._data = robot.model.createData()
         self._CS = self.parameters.C * self.parameters.size  # π = π₀ + C S ξ, ξ = θ / size
+        self._pi_CS = np.column_stack([self.parameters.pi_nominal, self._CS])
         if config.bias_process_noise is not None:
             Q_b = np.full(nv, config.bias_process_noise)
         else:
@@ -181,13 +183,9 @@ class InertialAdaptation:
         H[:, nv:] = -self._Phi_f  # y₀,f = b − Φ_f S ξ (H = [I | −Φ_f])
         P = self.P
         P[self._diag, self._diag] += self._Q
-        PHt = P @ H.T
-        S = H @ PHt
-        S[self._diag_nv, self._diag_nv] += self._R
-        K = kalman_gain(PHt, S)
-        self.state = self.state + K @ (self._y_f - H @ self.state)
-        P -= K @ PHt.T
-        self.P = 0.5 * (P + P.T)
+        state = self.state.copy()  # a new array, as before: a caller may hold the last one
+        measurement_update(state, P, H, self._R, self._y_f)
+        self.state = state
         xi = self.state[nv:]
         # at a bound other than 0 (half or twice a body's mass, its CoM 20 cm off, a scale of ½ or 2)
         # the estimate has run away along a direction the motion does not excite (with sensor noise,
@@ -207,14 +205,20 @@ class InertialAdaptation:
 
         Ȳ = (Y(q₀, ν₀, ν̇) + Y(q₁, ν₁, ν̇))/2 with ν̇ = (ν₁ − ν₀)/Δt: the trapezoidal rule of the residual.
         """
-        a = (nu1 - nu0) / dt
         robot, data = self.robot, self._data
-        Y0, Y1 = reduced_regressor(robot, data, q0, nu0, a), reduced_regressor(robot, data, q1, nu1, a)
-        Y_pi = 0.5 * (Y0 + Y1) @ self.parameters.pi_nominal
+        G = robot.G_pin
+        a_pin = G @ ((nu1 - nu0) / dt)
+        regressor = pin.computeJointTorqueRegressor
+        Y = np.array(regressor(robot.model, data, robot.pin_configuration(q0), G @ nu0, a_pin))  # Y(q₀, ν₀, ν̇)
+        Y += regressor(robot.model, data, robot.pin_configuration(q1), G @ nu1, a_pin)  # + Y(q₁, ν₁, ν̇)
         if self.config.static:
+            Y_pi = 0.5 * G.T @ (Y @ self.parameters.pi_nominal)
             zero = np.zeros(robot.nv)
             Y0, Y1 = reduced_regressor(robot, data, q0, zero, zero), reduced_regressor(robot, data, q1, zero, zero)
-        return Y_pi, 0.5 * (Y0 + Y1) @ self._CS
+            return Y_pi, 0.5 * (Y0 + Y1) @ self._CS
+        Z = G.T @ (Y @ self._pi_CS)  # (π₀ | C S) first: 1 + p columns instead of 10 (njoints − 1)
+        Z *= 0.5
+        return Z[:, 0], Z[:, 1:]
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """The physical bounds of ξ = θ / size."""

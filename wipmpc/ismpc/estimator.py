@@ -69,7 +69,7 @@ import pinocchio as pin
 import scipy.linalg
 import scipy.optimize
 
-from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix, upper_triangle_gather
+from wipmpc.dynamics.reduced_model import RobotState, actuation_matrix, reduced_inertia
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.adaptation import AdaptationConfig, InertialAdaptation, make_adaptation
 from wipmpc.ismpc.impulse_gate import ImpulseGate
@@ -352,7 +352,6 @@ class DisturbanceEstimator:
         friction = robot.friction
         self._friction = friction if friction is not None and friction.modeled and not friction.is_zero else None
         self._data = robot.model.createData()
-        self._sym = upper_triangle_gather(robot.model.nv)
         # the actuated joints (wheels, q_a): their Pinocchio velocity rows G_j of G_pin
         self._joints = robot.idx_v_actuators
         self._G_j = robot.G_pin[self._joints]
@@ -453,8 +452,8 @@ class DisturbanceEstimator:
             return self._cache[1], self._cache[2]
         robot = self.robot
         q_pin = robot.pin_configuration(q)
-        M_pin = pin.crba(robot.model, self._data, q_pin).take(self._sym)  # M_pin from its upper triangle
-        M = robot.G_pin.T @ M_pin @ robot.G_pin
+        M = np.empty((robot.nv, robot.nv))
+        reduced_inertia(pin.crba(robot.model, self._data, q_pin), robot.G_pin, M)  # M_pin from its upper triangle
         c = robot.G_pin.T @ pin.nonLinearEffects(robot.model, self._data, q_pin, robot.G_pin @ nu)
         c = c + friction_in_reduced(self._friction, robot.G_pin, nu)
         self._cache = (key, M, c)
@@ -543,7 +542,8 @@ class DisturbanceEstimator:
         if identifier is not None and intervals == 1 and len(self._torques) == self._torques.maxlen:
             newest_first = list(reversed(self._torques))
             noise = self.residual_noise()
-            d_new = identifier.update(base, newest_first, self.E, noise, dt)
+            Y = base[None, :] - np.asarray(newest_first) @ self.E.T  # y_j = base − E τ_{k−1−j}, one row per pairing j
+            d_new = identifier.update_residuals(Y, noise, dt)
             # until the initial guess is replaced, ŵ is the best-scoring pairing's (d̂ keeps its hysteresis)
             paired = d_new if identifier.confirmed else identifier.best
             if paired != self._paired:
@@ -553,7 +553,7 @@ class DisturbanceEstimator:
                     self.adaptation.reset()
             tau = newest_first[paired]
             y = base - self.E @ tau
-            self._update_candidates(base, newest_first, noise)
+            self._update_candidates(Y, noise)
         if self.adaptation is not None and columns is not None:  # θ̂ from y₀, not from an impulsive force
             y0 = y - columns @ self._xi_model  # y₀ of the nominal model
             # less the friction corrections as estimated so far: fitted by θ too, a wheel damping
@@ -588,9 +588,8 @@ class DisturbanceEstimator:
         """w within ±``w_max`` entrywise (np.clip's numbers)."""
         return np.minimum(np.maximum(w, -self.w_max), self.w_max)
 
-    def _update_candidates(self, base: np.ndarray, newest_first: list[np.ndarray], R: np.ndarray) -> None:
-        """Advances the residual filter of every candidate pairing j by its residual y_j = base − E τ_{k−1−j}."""
-        Y = base[None, :] - np.asarray(newest_first) @ self.E.T  # one row per candidate (the filter is elementwise)
+    def _update_candidates(self, Y: np.ndarray, R: np.ndarray) -> None:
+        """Advances the residual filter of every candidate pairing j by its residual y_j (row j of Y)."""
         w, P = kalman_random_walk(self._candidate_w, self._candidate_P, Y, self.Q, R)
         self._candidate_w, self._candidate_P = self._bounded(w), P
 

@@ -40,6 +40,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from wipmpc.jit import kernel
+
 #: A candidate replaces the current latency when its score is below this share of the current's.
 DELAY_SWITCH_RATIO = 0.5
 #: Intervals scored before the first switch (the scores' means need a few samples).
@@ -118,20 +120,23 @@ class DelayIdentifier:
             dt: The interval [s].
         """
         Y = base[None, :] - np.array(torques[: self.max_steps + 1]) @ E.T  # y_j, one row per candidate
-        if not np.isfinite(Y).all():
-            return self.delay
-        beta = dt / (self.filter_s + dt)
-        beta_m = dt / (DELAY_MEAN_S + dt)
+        return self.update_residuals(Y, R, dt)
+
+    def update_residuals(self, Y: np.ndarray, R: np.ndarray, dt: float) -> int:
+        """:meth:`update` from the candidates' residuals y_j = base − E τ_{k−1−j} (rows j = 0..d_max)."""
+        Y = Y[: self.max_steps + 1]
         if self._mean is None:
+            if not np.isfinite(Y).all():
+                return self.delay
             self._mean = Y.copy()
-        e = Y - self._mean
-        s = (e * e / R[None, :]).sum(axis=1)
-        if self.intervals >= DELAY_MIN_INTERVALS:  # a burst (a push, an impact) is capped alike for all
-            cap = DELAY_OUTLIER * max(float(self.scores[self.delay]), 1e-12)
-            e = e * np.sqrt(np.minimum(1.0, cap / np.maximum(s, 1e-300)))[:, None]  # in the means too
-            s = np.minimum(s, cap)
-        self._mean += beta_m * e
-        self.scores += beta * (s - self.scores)
+        # a burst (a push, an impact) is capped alike for all
+        cap = (
+            DELAY_OUTLIER * max(float(self.scores[self.delay]), 1e-12)
+            if self.intervals >= DELAY_MIN_INTERVALS
+            else np.inf
+        )
+        if not _score(Y, self._mean, self.scores, R, dt / (self.filter_s + dt), dt / (DELAY_MEAN_S + dt), cap):
+            return self.delay
         self.intervals += 1
         best = int(self.scores.argmin())
         self.best = best
@@ -146,3 +151,27 @@ class DelayIdentifier:
         if self.intervals >= DELAY_MIN_INTERVALS and self._dwell >= dwell:
             self.delay, self._dwell, self._candidate, self.switched = best, 0, None, True
         return self.delay
+
+
+@kernel("b1(f8[:, :], f8[:, :], f8[:], f8[:], f8, f8, f8)")
+def _score(Y, mean, scores, R, beta, beta_m, cap):
+    """The candidates' scores and means advanced by one interval in place; False (and nothing done) if Y is not finite.
+
+    Candidate j's score is s_j = Σ e²/R with e = y_j − ȳ_j, capped at ``cap`` (e scaled alike, so
+    the means see the capped interval too); ȳ_j += β_m e and the score's filter += β (s_j − score).
+    """
+    C, nv = Y.shape
+    for j in range(C):
+        for i in range(nv):
+            if not np.isfinite(Y[j, i]):
+                return False
+    for j in range(C):
+        s = 0.0
+        for i in range(nv):
+            e = Y[j, i] - mean[j, i]
+            s += e * e / R[i]
+        f = np.sqrt(min(1.0, cap / max(s, 1e-300)))
+        for i in range(nv):
+            mean[j, i] += beta_m * f * (Y[j, i] - mean[j, i])
+        scores[j] += beta * (min(s, cap) - scores[j])
+    return True
