@@ -7,7 +7,7 @@ loops over stages and compiled by Numba (``njit``), beside the equation they imp
 
 - Each kernel has its signature, so it is compiled when its module is imported, never in the middle
   of a control step; ``cache=True`` keeps the machine code next to the sources (``__pycache__``),
-  so only the first import on a machine compiles (a few seconds), later ones load it.
+  so only the first import on a machine compiles (about half a minute for all), later ones load it.
 - ``error_model="numpy"``: a division by zero gives ±inf / nan as NumPy does (a diverging
   prediction without the stability constraint is detected downstream, never raised).
 - no ``fastmath``: the IEEE semantics of the NumPy code the kernels replace.
@@ -18,6 +18,7 @@ loops over stages and compiled by Numba (``njit``), beside the equation they imp
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -29,11 +30,16 @@ F = TypeVar("F", bound=Callable[..., Any])
 def kernel(signature: str) -> Callable[[F], F]:
     """Compiles the decorated function for ``signature`` with the project's settings.
 
-    ``signature`` is Numba's, e.g. ``"void(f8[:], f8)"``; arrays typed ``f8[:, :]`` accept any
-    layout (views too). See the module docstring for the settings.
+    ``signature`` is Numba's, e.g. ``"void(f8[:], f8)"``. Each kernel is compiled twice: for
+    C-contiguous arrays (the usual case, about twice as fast in the inner loops) and for any
+    layout (views), which Numba picks when an argument is not contiguous.
     """
 
     def compile_(function: F) -> F:
-        return numba.njit(signature, cache=True, error_model="numpy", nogil=True)(function)  # type: ignore[return-value]
+        contiguous = _ARRAY_END.sub(r"\1::1]", signature)
+        return numba.njit([contiguous, signature], cache=True, error_model="numpy", nogil=True)(function)  # type: ignore[return-value]
 
     return compile_
+
+
+_ARRAY_END = re.compile(r"(\[[:, ]*):\]")  # the last axis of an array type: "f8[:, :]" -> "f8[:, ::1]"

@@ -117,13 +117,13 @@ def stability_row(
     stage-middle z = Z0 + Z_u U, and the term C̄_i (z_m,i − z̄_m,i) adds (pᵢ₊₁Γᵢ)₁ C̄_i Z_u,i to the row.
     """
     N, _, n_u = model.B.shape
-    row = np.empty((N, n_u))
+    rows = np.empty((N, n_u))
     pG = np.empty((N, 2))
     const = _stability_terms(
         model.Phi, model.Gamma, model.B, model.f_bar, float(tail.w[0]), float(tail.w[1]),
-        float(eta0[0]), float(eta0[1]), row, pG,
+        float(eta0[0]), float(eta0[1]), rows, pG,
     )  # fmt: skip
-    row = row.reshape(-1)
+    row = rows.reshape(-1)
     if model.C is not None:
         if z_affine is None:
             raise ValueError("the coupled pitch model needs z_affine = (Z0, Z_u)")
