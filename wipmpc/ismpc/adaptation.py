@@ -47,6 +47,7 @@ from wipmpc.dynamics.inertial_parameters import (
 )
 from wipmpc.ismpc.impulse_gate import ImpulseGate
 from wipmpc.ismpc.kalman import measurement_update
+from wipmpc.jit import kernel
 from wipmpc.robot.description import Robot
 
 
@@ -176,27 +177,19 @@ class InertialAdaptation:
     def update(self, y0: np.ndarray, columns: np.ndarray, dt: float) -> None:
         """Folds in one interval: the nominal residual y₀ and θ's columns Φ S (both low-pass filtered)."""
         beta = dt / (self.config.filter_s + dt)
-        self._y_f += beta * (y0 - self._y_f)
-        self._Phi_f += beta * (columns - self._Phi_f)
-        nv = self.robot.nv
-        H = self._H
-        H[:, nv:] = -self._Phi_f  # y₀,f = b − Φ_f S ξ (H = [I | −Φ_f])
-        P = self.P
-        P[self._diag, self._diag] += self._Q
         state = self.state.copy()  # a new array, as before: a caller may hold the last one
-        measurement_update(state, P, H, self._R, self._y_f)
-        self.state = state
-        xi = self.state[nv:]
         # at a bound other than 0 (half or twice a body's mass, its CoM 20 cm off, a scale of ½ or 2)
         # the estimate has run away along a direction the motion does not excite (with sensor noise,
         # navigation-sine at masses × 0.72 took the body to −6.6 kg and the scale to +1.0 and fell):
-        # it starts over from the prior
-        far = ((xi <= self._lo) & (self._lo != 0.0)) | ((xi >= self._hi) & (self._hi != 0.0))
-        if np.any(far):
+        # it starts over from the prior; else ξ̂ is clipped to its bounds (a payload's mass ≥ 0, ...)
+        far = _filtered_update(
+            y0, columns, beta, self._y_f, self._Phi_f, self._H, self.P, self._Q, self._R, state, self._lo, self._hi
+        )  # fmt: skip
+        if far:
             self.restarts += 1
             self._restart()
             return
-        self.state[nv:] = np.minimum(np.maximum(xi, self._lo), self._hi)  # a payload's mass ≥ 0, ... (np.clip)
+        self.state = state
 
     def residual_and_columns(
         self, q0: np.ndarray, nu0: np.ndarray, q1: np.ndarray, nu1: np.ndarray, dt: float
@@ -267,3 +260,30 @@ def make_adaptation(
         return None
     adaptation = InertialAdaptation(robot, config, bias_process_noise)
     return adaptation if adaptation.p > 0 else None
+
+
+@kernel("b1(f8[:], f8[:, :], f8, f8[:], f8[:, :], f8[:, :], f8[:, :], f8[:], f8[:], f8[:], f8[:], f8[:])")
+def _filtered_update(y0, columns, beta, y_f, Phi_f, H, P, Q, R, state, lo, hi):
+    """:meth:`InertialAdaptation.update` in place; whether ξ̂ reached a bound other than 0 (then ξ̂ is not clipped).
+
+    y₀,f += β (y₀ − y₀,f), Φ_f += β (Φ S − Φ_f), H = [I | −Φ_f], P += diag Q, the Kalman update of
+    (b, ξ) from y₀,f = b − Φ_f S ξ (:func:`~wipmpc.ismpc.kalman.measurement_update`).
+    """
+    nv, p = Phi_f.shape
+    for i in range(nv):
+        y_f[i] += beta * (y0[i] - y_f[i])
+        for j in range(p):
+            Phi_f[i, j] += beta * (columns[i, j] - Phi_f[i, j])
+            H[i, nv + j] = -Phi_f[i, j]
+    for i in range(nv + p):
+        P[i, i] += Q[i]
+    measurement_update(state, P, H, R, y_f)
+    far = False
+    for j in range(p):
+        x = state[nv + j]
+        if (x <= lo[j] and lo[j] != 0.0) or (x >= hi[j] and hi[j] != 0.0):
+            far = True
+    if not far:
+        for j in range(p):
+            state[nv + j] = min(max(state[nv + j], lo[j]), hi[j])
+    return far

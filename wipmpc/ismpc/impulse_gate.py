@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from wipmpc.jit import kernel
+
 #: Time constant of the innovation's low-pass filter [s] (a push lasts ~0.1 s).
 IMPULSE_FILTER_S = 0.1
 #: Time constant of the running RMS the gate compares it with [s].
@@ -45,22 +47,33 @@ class ImpulseGate:
     def closed(self, t: float, innovation: np.ndarray, dt: float) -> bool:
         """Folds in this interval's innovation; whether the slow estimates hold still at ``t``."""
         e = np.asarray(innovation, dtype=float)
-        if self._e_f is None or self._e_ms is None:
-            self._e_f, self._e_ms = e.copy(), np.zeros_like(e)
-        else:
-            self._e_f = self._e_f + (dt / (IMPULSE_FILTER_S + dt)) * (e - self._e_f)
         if self._t0 is None:
             self._t0 = t
-        if (
-            self.gate is not None
-            and t - self._t0 >= IMPULSE_SCALE_S
-            and np.any(self._e_f**2 > self.gate**2 * self._e_ms)
-        ):
-            self.closed_until = t + self.hold_s
+        if self._e_f is None or self._e_ms is None:
+            self._e_f, self._e_ms = e.copy(), np.zeros_like(e)
+            beta = 1.0  # e_f = e
+        else:
+            beta = dt / (IMPULSE_FILTER_S + dt)
         # the mean square learns from every interval (its plain mean over the first second, then
         # forgetting): a lasting change (a fall, a new payload) raises it and reopens the gate
         # within ~IMPULSE_SCALE_S instead of freezing the estimates for good
         self._n += 1
         weight = max(1.0 / self._n, dt / (IMPULSE_SCALE_S + dt))
-        self._e_ms = self._e_ms + weight * (self._e_f**2 - self._e_ms)
+        armed = self.gate is not None and t - self._t0 >= IMPULSE_SCALE_S
+        threshold = 0.0 if self.gate is None else float(self.gate) ** 2
+        if _filter_and_test(e, self._e_f, self._e_ms, beta, weight, threshold, armed):
+            self.closed_until = t + self.hold_s
         return t < self.closed_until
+
+
+@kernel("b1(f8[:], f8[:], f8[:], f8, f8, f8, b1)")
+def _filter_and_test(e, e_f, e_ms, beta, weight, threshold, armed):
+    """e_f += β (e − e_f); whether (``armed``) some e_f² > threshold · e_ms; then e_ms += weight (e_f² − e_ms)."""
+    exceeded = False
+    for i in range(e.size):
+        e_f[i] += beta * (e[i] - e_f[i])
+        f2 = e_f[i] * e_f[i]
+        if armed and f2 > threshold * e_ms[i]:
+            exceeded = True
+        e_ms[i] += weight * (f2 - e_ms[i])
+    return exceeded
