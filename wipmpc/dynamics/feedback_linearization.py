@@ -302,9 +302,12 @@ class BatchPitchDynamics(PitchDynamics):
         self._data_upper = robot.model.createData()  # CRBA and bias forces only (see linearize_many)
         self._q_pin_rest = pin_configurations(robot, np.zeros((1, robot.nq)))[0]  # (x, y, θ, φ) = 0
         self._rows = np.asarray(self.rows, dtype=np.int64)
-        self._idx_v_a = np.asarray(robot.idx_v_a, dtype=int)
-        self._dq_cols = np.r_[robot.pitch_v_index, self._idx_v_a]  # ∂rnea/∂(φ, q_a) in ∂rnea/∂q
-        self._G_cols = np.column_stack([G[:, self.rows], self._G2, G @ self.n])  # M_pin times these
+        self._idx_v_a = np.asarray(robot.idx_v_a, dtype=np.int64)
+        self._dq_cols = np.r_[robot.pitch_v_index, self._idx_v_a].astype(np.int64)  # ∂rnea/∂(φ, q_a) in ∂rnea/∂q
+        self._all_nu = np.arange(robot.nv, dtype=np.int64)
+        self._G_cols = np.ascontiguousarray(
+            np.column_stack([G[:, self.rows], self._G2, G @ self.n])
+        )  # M_pin times these
         self._W = self.E_pinv @ self._GT  # E⁺ G_pinᵀ
 
     def linearize_many(
@@ -345,12 +348,12 @@ class BatchPitchDynamics(PitchDynamics):
         Psi_inv_alpha = np.empty((K, n_u))
         EM_phi = np.empty((K, n_u))
         a_pin = np.empty((K, nvp))
-        scalars = np.empty((K, 4))  # inv_g, a0, b·u, v̇_φ
+        scalars = np.empty((4, K))  # rows: inv_g, a0, b·u, v̇_φ
         _pass_one(
             M_pin, h_pin, c_extra, np.asarray(u, dtype=float), self.w, self._G, self._G_cols, self.n, self._rows,
             self._W, self._E_pinv_T_neg, B, Psi_inv, Psi_inv_alpha, EM_phi, a_pin, scalars,
         )  # fmt: skip
-        inv_g = scalars[:, 0]
+        inv_g = scalars[0]
         dq = np.empty((K, nvp, nvp))
         dv = np.empty((K, nvp, nvp))
         derivatives, data = pin.computeRNEADerivatives, self.data
@@ -366,15 +369,14 @@ class BatchPitchDynamics(PitchDynamics):
         )  # fmt: skip
         dtau_dqa = None
         if torque_configuration:
-            # columns: φ, q_a (Pinocchio's tangent), then ν through G_pin
-            R = np.concatenate([dq[:, :, self._dq_cols], dv @ self._G], axis=2)
-            da_phi = (self._G_nT @ R) * inv_g[:, None]
-            dtau_dqa = self._W @ R + EM_phi[:, :, None] * da_phi[:, None, :]  # E⁺(G_pinᵀ R + M_{:,φ} ∂v̇_φ)
+            # columns: φ, q_a (Pinocchio's tangent), then ν through G_pin: R = [∂rnea/∂q | ∂rnea/∂v G_pin]
+            R, da_phi = _rnea_columns(dq, dv, self._G, self._dq_cols, self._all_nu, self._G_nT, inv_g)
+            dtau_dqa = np.empty((K, n_u, R.shape[2]))
+            _torque_columns(self._W, R, EM_phi, da_phi, dtau_dqa)  # E⁺(G_pinᵀ R + M_{:,φ} ∂v̇_φ)
         C = None
         if pitch_coupling:
             _, z_nu = coupling_coordinates(robot.n_a)
-            Rz = np.concatenate([dq[:, :, self._idx_v_a], dv @ self._G[:, z_nu]], axis=2)
-            C = (self._G_nT @ Rz) * inv_g[:, None]
+            _, C = _rnea_columns(dq, dv, self._G, self._idx_v_a, z_nu.astype(np.int64), self._G_nT, inv_g)
         return StackedLinearization(
             A=A,
             B=B,
@@ -411,7 +413,7 @@ def _pass_one(
     X = M_pin [G_rows | G_φ | G_pin n] (M_pin from its upper triangle), nᵀM = (M_pin G_pin n)ᵀ G_pin;
     v̇_φ = a0 + b·u from nᵀ(M ν̇ + c) = 0 (B's second row is b); Ψ⁻¹ = E⁺ M P and
     Ψ⁻¹α = −E⁺(M_{:,φ} a0 + c) of eq. (5) with E⁺M = W X (W = E⁺ G_pinᵀ); G_pin ν̇ with ν̇ = (u, v̇_φ).
-    ``scalars[k]`` = (−1 / nᵀM_{:,φ}, a0, b·u, v̇_φ).
+    ``scalars[:, k]`` = (−1 / nᵀM_{:,φ}, a0, b·u, v̇_φ).
     """
     K, nvp = h_pin.shape
     nv, n_u, n_c = G.shape[1], rows.size, G_cols.shape[1]
@@ -463,10 +465,10 @@ def _pass_one(
             for i in range(nv):
                 acc += c[i] * E_pinv_T_neg[i, r]
             Psi_inv_alpha[k, r] = acc - em * a0
-        scalars[k, 0] = inv_g
-        scalars[k, 1] = a0
-        scalars[k, 2] = bu
-        scalars[k, 3] = a_phi
+        scalars[0, k] = inv_g
+        scalars[1, k] = a0
+        scalars[2, k] = bu
+        scalars[3, k] = a_phi
 
 
 @kernel(
@@ -480,7 +482,7 @@ def _pass_two(dq, dv, G_n, G_phi, pitch, q, nu, scalars, A, f_value, f_bar):
     """
     K, nvp = dq.shape[0], dq.shape[1]
     for k in range(K):
-        inv_g, bu, a_phi = scalars[k, 0], scalars[k, 2], scalars[k, 3]
+        inv_g, bu, a_phi = scalars[0, k], scalars[2, k], scalars[3, k]
         g_phi = 0.0
         g_v = 0.0
         for i in range(nvp):
@@ -498,3 +500,45 @@ def _pass_two(dq, dv, G_n, G_phi, pitch, q, nu, scalars, A, f_value, f_bar):
         f_value[k, 1] = a_phi
         f_bar[k, 0] = 0.0
         f_bar[k, 1] = a_phi - a10 * q[k, 3] - a11 * nu[k, 2] - bu
+
+
+@kernel("Tuple((f8[:, :, :], f8[:, :]))(f8[:, :, :], f8[:, :, :], f8[:, :], i8[:], i8[:], f8[:], f8[:])")
+def _rnea_columns(dq, dv, G, q_cols, nu_cols, G_n, inv_g):
+    """R = [∂rnea/∂q[:, q_cols] | ∂rnea/∂v G_pin[:, nu_cols]] per sample and ∂v̇_φ along its columns.
+
+    ∂v̇_φ = −nᵀG_pinᵀ R / nᵀM_{:,φ} (the implicit differentiation of nᵀ G_pinᵀ rnea = 0), ``inv_g``
+    holding −1 / nᵀM_{:,φ}. Returns (R, ∂v̇_φ), shapes (K, nvp, c) and (K, c).
+    """
+    K, nvp = dq.shape[0], dq.shape[1]
+    nq, nn = q_cols.size, nu_cols.size
+    R = np.empty((K, nvp, nq + nn))
+    da = np.empty((K, nq + nn))
+    for k in range(K):
+        for i in range(nvp):
+            for j in range(nq):
+                R[k, i, j] = dq[k, i, q_cols[j]]
+            for j in range(nn):
+                acc = 0.0
+                for m in range(nvp):
+                    acc += dv[k, i, m] * G[m, nu_cols[j]]
+                R[k, i, nq + j] = acc
+        for j in range(nq + nn):
+            acc = 0.0
+            for i in range(nvp):
+                acc += G_n[i] * R[k, i, j]
+            da[k, j] = acc * inv_g[k]
+    return R, da
+
+
+@kernel("void(f8[:, :], f8[:, :, :], f8[:, :], f8[:, :], f8[:, :, :])")
+def _torque_columns(W, R, EM_phi, da_phi, out):
+    """∂τ/∂(φ, q_a, ν) = E⁺(G_pinᵀ R + M_{:,φ} ∂v̇_φ) = W R + (E⁺M_{:,φ}) ∂v̇_φ per sample, into ``out``."""
+    K, nvp, c = R.shape
+    n_u = W.shape[0]
+    for k in range(K):
+        for r in range(n_u):
+            for j in range(c):
+                acc = 0.0
+                for i in range(nvp):
+                    acc += W[r, i] * R[k, i, j]
+                out[k, r, j] = acc + EM_phi[k, r] * da_phi[k, j]

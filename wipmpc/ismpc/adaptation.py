@@ -211,7 +211,7 @@ class InertialAdaptation:
             return Y_pi, 0.5 * (Y0 + Y1) @ self._CS
         Z = G.T @ (Y @ self._pi_CS)  # (π₀ | C S) first: 1 + p columns instead of 10 (njoints − 1)
         Z *= 0.5
-        return Z[:, 0], Z[:, 1:]
+        return Z[:, 0], np.ascontiguousarray(Z[:, 1:])
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """The physical bounds of ξ = θ / size."""

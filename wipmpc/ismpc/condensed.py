@@ -243,8 +243,8 @@ class CondensedQPBuilder:
             arm = sb >= 2
             self._T_S1 = S1[si, sj]
             self._T_Wq = np.where(arm, self._Wq[si, sj], 0.0)
-            self._T_nu = (si * n_u + sa) * nd + n_a + sb  # flat indices into D
-            self._T_q = (si * n_u + sa) * nd + np.where(arm, sb - 2, 0)
+            self._T_nu = ((si * n_u + sa) * nd + n_a + sb).astype(np.int64)  # flat indices into D
+            self._T_q = ((si * n_u + sa) * nd + np.where(arm, sb - 2, 0)).astype(np.int64)
             self._T_diag = np.flatnonzero(si == sj)  # in (i, a, b) order: Ψ̄⁻¹ raveled
             self._stage_i = np.arange(N)
         if not bounds and self.torque_configuration:
@@ -392,9 +392,8 @@ class CondensedQPBuilder:
         z0[:, 1 : 1 + n_a] = s.q[None, 4:] + (i * self.cfg.delta_p)[:, None] * s.nu[None, 3:]
         z0[:, 1 + n_a :] = s.nu[None, :]
         zbar = np.concatenate([s.q_bar[:, 3:4], s.q_bar[:, 4:], s.nu_bar], axis=1)
-        T = np.take(D, self._T_nu)  # a fresh array: the QP keeps it
-        T *= self._T_S1
-        T += np.take(D, self._T_q) * self._T_Wq
+        T = np.empty(self._T_nu.size)  # a fresh array: the QP keeps it
+        _gather_torque_rows(D.reshape(-1), self._T_nu, self._T_S1, self._T_q, self._T_Wq, T)
         T[self._T_diag] = m.Psi_inv.reshape(-1)
         offset = np.zeros((N, n_u))
         offset[:] = (D @ (z0 - zbar)[:, cols, None])[:, :, 0]
@@ -409,3 +408,10 @@ def _csr_times(data, indices, indptr, x, out):
         for k in range(indptr[r], indptr[r + 1]):
             acc += data[k] * x[indices[k]]
         out[r] = acc
+
+
+@kernel("void(f8[:], i8[:], f8[:], i8[:], f8[:], f8[:])")
+def _gather_torque_rows(D, i_nu, S1, i_q, Wq, T):
+    """T = D[i_nu] S1 + D[i_q] Wq entrywise: the torque rows' data through the held inputs (D raveled)."""
+    for k in range(T.size):
+        T[k] = D[i_nu[k]] * S1[k] + D[i_q[k]] * Wq[k]

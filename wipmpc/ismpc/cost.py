@@ -170,6 +170,7 @@ class CondensedCost:
         H = np.empty_like(self.H_const)
         g = np.empty(self.H_const.shape[0])
         b = np.empty(h.shape)
+        v_phi_bar = np.ascontiguousarray(v_phi_bar)  # a column of the auxiliary ν: the kernel's fast layout
         _tracking_terms(
             J, self._lin, v_phi_bar, r_d, r_d_dot, h, cfg.K, cfg.W_r, nu_lin0, cfg.delta_p, self.H_const, H, g, b
         )  # fmt: skip
