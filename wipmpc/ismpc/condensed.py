@@ -282,10 +282,10 @@ class CondensedQPBuilder:
         self._G_indptr = G.indptr.astype(np.int64)
 
     def _G_times(self, x: np.ndarray) -> np.ndarray:
-        """G x, a compiled CSR product on G's own data (scipy's costs ≈ 10 µs of dispatch here)."""
+        """G x for G = [T; −T; C], a compiled CSR product on G's own data: T x once, negated for −T."""
         G = self._G
         out = np.empty(G.shape[0])
-        _csr_times(G.data, self._G_indices, self._G_indptr, np.asarray(x, dtype=float), out)
+        _csr_times(G.data, self._G_indices, self._G_indptr, np.asarray(x, dtype=float), G.shape[1], out)
         return out
 
     def stability_row(
@@ -400,10 +400,16 @@ class CondensedQPBuilder:
         return T, offset
 
 
-@kernel("void(f8[:], i8[:], i8[:], f8[:], f8[:])")
-def _csr_times(data, indices, indptr, x, out):
-    """out = G x for G in CSR form (data, indices, indptr), row by row."""
-    for r in range(out.size):
+@kernel("void(f8[:], i8[:], i8[:], f8[:], i8, f8[:])")
+def _csr_times(data, indices, indptr, x, n, out):
+    """out = G x for G = [T; −T; C] in CSR form (data, indices, indptr), T of n rows."""
+    for r in range(n):
+        acc = 0.0
+        for k in range(indptr[r], indptr[r + 1]):
+            acc += data[k] * x[indices[k]]
+        out[r] = acc
+        out[n + r] = -acc
+    for r in range(2 * n, out.size):
         acc = 0.0
         for k in range(indptr[r], indptr[r + 1]):
             acc += data[k] * x[indices[k]]

@@ -24,6 +24,7 @@ import scipy.sparse
 from scipy.linalg import lapack
 
 from wipmpc.ismpc.qp import QP
+from wipmpc.jit import kernel
 from wipmpc.solvers.backend import QPBackend, QPResult
 from wipmpc.solvers.registry import dense
 
@@ -73,7 +74,7 @@ class LazyRowsWorkspace(QPBackend):
         m = qp.G.shape[0]
         key = qp.G.shape
         rows = self._active.get(key, np.zeros(0, dtype=int))
-        tol = _FEASIBILITY_TOL * np.maximum(1.0, np.abs(qp.h))
+        h = np.ascontiguousarray(qp.h, dtype=float)
         self.rounds = 0
         sparse = scipy.sparse.issparse(qp.G)
         n = qp.H.shape[0]
@@ -90,7 +91,7 @@ class LazyRowsWorkspace(QPBackend):
                     return result
                 return self._solve_whole(qp, key, warm_start)  # let the solver see everything
             Gx = qp.G @ result.x if qp.G_times is None else qp.G_times(result.x)
-            violated = np.flatnonzero(Gx - qp.h > tol)
+            violated = _violated(np.ascontiguousarray(Gx, dtype=float), h, _FEASIBILITY_TOL)
             if violated.size == 0:  # the common case: the candidate satisfies every row
                 break
             new = np.setdiff1d(violated, rows, assume_unique=True)
@@ -242,3 +243,19 @@ def _solve_r(R: np.ndarray, v: np.ndarray, lower: bool) -> np.ndarray:
 def _cho_solve(R: np.ndarray, v: np.ndarray, lower: bool = False) -> np.ndarray:
     """H⁻¹ v for H = RᵀR: two triangular solves (cheaper than LAPACK's dpotrs for one vector)."""
     return _solve_r(R, _solve_rt(R, v, lower), lower)
+
+
+@kernel("i8[:](f8[:], f8[:], f8)")
+def _violated(Gx, h, tol):
+    """The rows i with (G x)_i − h_i > tol · max(1, |h_i|), in increasing order."""
+    count = 0
+    for i in range(h.size):
+        if Gx[i] - h[i] > tol * max(1.0, abs(h[i])):
+            count += 1
+    out = np.empty(count, dtype=np.int64)
+    count = 0
+    for i in range(h.size):
+        if Gx[i] - h[i] > tol * max(1.0, abs(h[i])):
+            out[count] = i
+            count += 1
+    return out
