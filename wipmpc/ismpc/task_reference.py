@@ -16,10 +16,11 @@ The shaped reference enters the cost as (r_d, ṙ_d) = (h, ṙ_r), so that eq. (
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from wipmpc.jit import kernel
 
 GRAVITY = 9.81  # [m/s²]
 SPEED_SHARE = 0.5  # default speed bound: this share of R ψ̇_max
@@ -45,17 +46,6 @@ class ReferenceLimits:
         return bool(np.isfinite(self.speed) or np.isfinite(self.accel))
 
 
-def _clip_norm(v: np.ndarray, bound: float) -> np.ndarray:
-    """Rows of v scaled down to norm ≤ bound."""
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    return v * np.minimum(1.0, bound / np.maximum(n, 1e-300))
-
-
-def _max_sq_norm(v: np.ndarray) -> float:
-    """The largest squared norm of the rows of v."""
-    return float(np.einsum("im,im->i", v, v).max())
-
-
 def bounded_velocity_reference(
     r_d: np.ndarray,
     r_d_dot: np.ndarray,
@@ -79,35 +69,80 @@ def bounded_velocity_reference(
     Returns:
         ṙ_r, shape (N, m).
     """
-    ff = np.asarray(r_d_dot, dtype=float)
-    fb = K * (np.asarray(r_d, dtype=float) - h)  # eq. (16)
-    if math.isfinite(limits.speed) and _max_sq_norm(ff + fb) > limits.speed**2:
-        ff = _clip_norm(ff, limits.speed)
-        # the largest s ∈ [0, 1] with ‖ff + s fb‖ ≤ speed (ff already within it)
-        a = np.einsum("im,im->i", fb, fb)
-        b = np.einsum("im,im->i", ff, fb)
-        c = np.einsum("im,im->i", ff, ff) - limits.speed**2
-        disc = np.sqrt(np.maximum(b * b - a * c, 0.0))
-        s = np.where(a > 0, (-b + disc) / np.maximum(a, 1e-300), 1.0)
-        fb = fb * np.clip(s, 0.0, 1.0)[:, None]
-    if math.isfinite(limits.accel):
-        # the feedback part starts from what it is now, ṙ^k − ṙ_d, and changes by ≤ accel δ a stage
-        step = limits.accel * dt
-        start = np.asarray(r_dot0, dtype=float) - ff[0]
-        d = np.empty_like(fb)  # the changes from start, stage by stage
-        np.subtract(fb[0], start, out=d[0])
-        np.subtract(fb[1:], fb[:-1], out=d[1:])
-        if _max_sq_norm(d) > step * step:  # else within the bound already
-            prev = start.tolist()
-            rows = fb.tolist()
-            for i, row in enumerate(rows):
-                delta = [x - p for x, p in zip(row, prev)]
-                norm = math.sqrt(sum(x * x for x in delta))
+    out = np.empty(np.shape(h))
+    _bounded_reference(
+        np.ascontiguousarray(r_d, dtype=float), np.ascontiguousarray(r_d_dot, dtype=float),
+        np.ascontiguousarray(h, dtype=float), np.asarray(K, dtype=float), np.asarray(r_dot0, dtype=float),
+        float(dt), float(limits.speed), float(limits.accel), out,
+    )  # fmt: skip
+    return out
+
+
+@kernel("void(f8[:, :], f8[:, :], f8[:, :], f8[:], f8[:], f8, f8, f8, f8[:, :])")
+def _bounded_reference(r_d, r_d_dot, h, K, r_dot0, dt, speed, accel, out):
+    """:func:`bounded_velocity_reference` into ``out`` (an infinite bound is no bound).
+
+    The feed-forward ṙ_d and the feedback K (r_d − h) of eq. (16): where some stage's sum is faster
+    than ``speed``, ṙ_d is clipped to it and the feedback scaled by the largest s ∈ [0, 1] with
+    ‖ṙ_d + s K (r_d − h)‖ ≤ speed; then the feedback part changes by ≤ accel δ a stage, from
+    ṙ^k − ṙ_d^{k+1} on (a rate limiter, only where some change exceeds it).
+    """
+    N, m = h.shape
+    ff = r_d_dot.copy()
+    fb = np.empty((N, m))
+    for i in range(N):
+        for j in range(m):
+            fb[i, j] = K[j] * (r_d[i, j] - h[i, j])
+    if np.isfinite(speed):
+        fastest = 0.0
+        for i in range(N):
+            acc = 0.0
+            for j in range(m):
+                acc += (ff[i, j] + fb[i, j]) ** 2
+            fastest = max(fastest, acc)
+        if fastest > speed * speed:
+            for i in range(N):
+                nf = 0.0
+                for j in range(m):
+                    nf += ff[i, j] * ff[i, j]
+                scale = min(1.0, speed / max(np.sqrt(nf), 1e-300))
+                a = 0.0
+                b = 0.0
+                c = -speed * speed
+                for j in range(m):
+                    ff[i, j] *= scale
+                    a += fb[i, j] * fb[i, j]
+                    b += ff[i, j] * fb[i, j]
+                    c += ff[i, j] * ff[i, j]
+                s = (-b + np.sqrt(max(b * b - a * c, 0.0))) / max(a, 1e-300) if a > 0 else 1.0
+                s = min(max(s, 0.0), 1.0)
+                for j in range(m):
+                    fb[i, j] *= s
+    if np.isfinite(accel):
+        step = accel * dt
+        prev = np.empty(m)
+        for j in range(m):
+            prev[j] = r_dot0[j] - ff[0, j]
+        largest = 0.0
+        for i in range(N):
+            acc = 0.0
+            for j in range(m):
+                d = fb[i, j] - (prev[j] if i == 0 else fb[i - 1, j])
+                acc += d * d
+            largest = max(largest, acc)
+        if largest > step * step:  # else within the bound already
+            for i in range(N):
+                norm = 0.0
+                for j in range(m):
+                    norm += (fb[i, j] - prev[j]) ** 2
+                norm = np.sqrt(norm)
                 scale = min(1.0, step / norm) if norm > 0 else 1.0
-                prev = [p + scale * x for p, x in zip(prev, delta)]
-                rows[i] = prev
-            fb = np.array(rows)
-    return ff + fb
+                for j in range(m):
+                    prev[j] += scale * (fb[i, j] - prev[j])
+                    fb[i, j] = prev[j]
+    for i in range(N):
+        for j in range(m):
+            out[i, j] = ff[i, j] + fb[i, j]
 
 
 class ShapedReference:
