@@ -409,6 +409,7 @@ class DisturbanceEstimator:
         self.updates = 0
         self.friction_gate.reset()
         self._cache: tuple[bytes, np.ndarray, np.ndarray] | None = None  # (bits of (q, ν), M, c)
+        self._inertia_cache: tuple[bytes, np.ndarray] | None = None  # (bits of q, M)
         p = 0 if self.adaptation is None else self.adaptation.p
         self._xi_model = np.zeros(p)  # the ξ̂ written into the controller's model
         self._columns: np.ndarray | None = None  # Φ S over the last COLUMNS_FILTER_S
@@ -444,6 +445,17 @@ class DisturbanceEstimator:
         """
         identifier = self.delay_identifier
         return self._Q_fast if identifier is None or identifier.trusted else self._Q_slow
+
+    def _inertia(self, q: np.ndarray) -> np.ndarray:
+        """M(q) of eq. (2); reused for the same configuration (the interval's end is the next one's start)."""
+        key = np.asarray(q, dtype=float).tobytes()
+        if self._inertia_cache is not None and self._inertia_cache[0] == key:
+            return self._inertia_cache[1]
+        robot = self.robot
+        M = np.empty((robot.nv, robot.nv))
+        reduced_inertia(pin.crba(robot.model, self._data, robot.pin_configuration(q)), robot.G_pin, M)
+        self._inertia_cache = (key, M)
+        return M
 
     def _terms(self, q: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(M, c) of eq. (2) at (q, ν), c with the modelled friction; reused for the same state."""
@@ -523,13 +535,13 @@ class DisturbanceEstimator:
             y = self.residual(q0, nu0, tau, q1, nu1, dt)
             base = y + self.E @ tau  # the residual without its torque: scored with every candidate
         else:  # the same residual through the regressor (2''): θ̂ from it, and ŵ from what θ̂ leaves
-            self._M_mean, self._dt_last = 0.5 * (self._terms(q0, nu0)[0] + self._terms(q1, nu1)[0]), dt  # for R
+            self._M_mean, self._dt_last = 0.5 * (self._inertia(q0) + self._inertia(q1)), dt  # for R
             Y_pi, columns = self.adaptation.residual_and_columns(q0, nu0, q1, nu1, dt)
             c_f = 0.5 * (
                 friction_in_reduced(self._friction, self.robot.G_pin, nu0)
                 + friction_in_reduced(self._friction, self.robot.G_pin, nu1)
             )
-            if not (np.all(np.isfinite(Y_pi)) and np.all(np.isfinite(columns))):
+            if not np.isfinite(Y_pi.sum() + columns.sum()):  # (a NaN or ±inf anywhere makes the sum one)
                 return self.w
             # Φ S averaged like ŵ averages the residual (its 0.2-s filter): what a model write moves ŵ by
             if self._columns is None:
