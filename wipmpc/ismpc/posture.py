@@ -50,7 +50,6 @@ import numpy as np
 
 from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics
 from wipmpc.dynamics.static_loads import arm_gravity
-from wipmpc.ismpc.kalman import spd_solve
 from wipmpc.robot.description import Robot
 from wipmpc.tasks.task import Task
 
@@ -151,7 +150,7 @@ class TorqueMarginPosture:
             r0 = R[0]
             Jr = (R[1:] - r0[None, :]).T / eps
             H = Jr.T @ Jr + 1e-6 * np.eye(n)
-            step = -spd_solve(H, Jr.T @ r0)  # H = JᵀJ + 10⁻⁶ I: positive definite
+            step = -np.linalg.solve(H, Jr.T @ r0)
             step *= min(1.0, 0.3 / max(float(np.max(np.abs(step))), 1e-12))  # scaled: still a descent direction
             cost0 = float(r0 @ r0)
             for _ in range(4):  # backtracking: the hinge terms make plain Gauss-Newton steps overshoot
