@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import os
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from wipmpc.ismpc.prediction import HorizonModel, rollout, zoh_closed_form, zoh_discretize
 from wipmpc.ismpc.stability import stability_row
@@ -76,6 +78,7 @@ def test_the_closed_form_zoh_equals_van_loan_on_views_and_falls_back_where_it_mu
     np.testing.assert_allclose(Gamma, Gamma_ref, rtol=1e-12, atol=1e-14)
 
 
+@pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1", reason="without the JIT, Python's arithmetic")
 def test_kernels_divide_by_zero_as_numpy_does():
     @kernel("f8(f8, f8)")
     def ratio(a, b):

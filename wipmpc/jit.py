@@ -13,7 +13,8 @@ loops over stages and compiled by Numba (``njit``), beside the equation they imp
 - no ``fastmath``: the IEEE semantics of the NumPy code the kernels replace.
 - ``nogil=True``: a caller's other threads run while a kernel does.
 
-``NUMBA_DISABLE_JIT=1`` runs the same functions as Python (for a debugger or coverage).
+``NUMBA_DISABLE_JIT=1`` runs the same functions as Python (for a debugger or coverage; with
+Python's arithmetic then: a division by zero raises).
 """
 
 from __future__ import annotations
