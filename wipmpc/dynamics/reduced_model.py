@@ -66,16 +66,6 @@ def actuation_matrix(robot: Robot) -> np.ndarray:
     return robot.G_pin.T @ robot.B_pin
 
 
-def upper_triangle_gather(n: int) -> np.ndarray:
-    """Flat indices that read a symmetric n × n matrix off its upper triangle.
-
-    ``M.take(idx)[i, j] = M[min(i, j), max(i, j)]``: the values of ``np.triu(M) + np.triu(M, 1).T``
-    (CRBA's M_pin, of which Pinocchio 3 fills the upper triangle only) in one gather.
-    """
-    i, j = np.indices((n, n))
-    return np.minimum(i, j) * n + np.maximum(i, j)
-
-
 @kernel("void(f8[:, :], f8[:, :], f8[:, :])")
 def reduced_inertia(M_pin, G, M):
     """M = G_pinᵀ M_pin G_pin of eq. (2) into ``M``, M_pin read off its upper triangle (CRBA's)."""

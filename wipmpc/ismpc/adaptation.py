@@ -140,7 +140,6 @@ class InertialAdaptation:
         self._P0 = np.diag(np.r_[np.full(nv, 1.0), np.full(self.parameters.p, config.initial_covariance)])
         self._R = np.full(nv, config.measurement_noise)
         self._H = np.hstack([np.eye(nv), np.zeros((nv, self.parameters.p))])  # the measurement matrix's buffer
-        self._diag, self._diag_nv = np.arange(nv + self.parameters.p), np.arange(nv)
         self._lo, self._hi = self.bounds()
         self.gate = ImpulseGate(config.impulse_gate, config.impulse_hold_s)
         self.reset()

@@ -74,7 +74,7 @@ from wipmpc.errors import ConfigError
 from wipmpc.ismpc.adaptation import AdaptationConfig, InertialAdaptation, make_adaptation
 from wipmpc.ismpc.impulse_gate import ImpulseGate
 from wipmpc.ismpc.kalman import kalman_gain
-from wipmpc.ismpc.latency_id import DelayIdentifier
+from wipmpc.ismpc.latency_id import DelayIdentifier, pairing_residuals
 from wipmpc.ismpc.observer import DEFAULT_VELOCITY_NOISE, StateObserver
 from wipmpc.robot.description import Robot
 from wipmpc.robot.joint_dynamics import FRICTION_SMOOTHING_RAD_S, JointFriction, friction_in_reduced
@@ -446,14 +446,18 @@ class DisturbanceEstimator:
         identifier = self.delay_identifier
         return self._Q_fast if identifier is None or identifier.trusted else self._Q_slow
 
-    def _inertia(self, q: np.ndarray) -> np.ndarray:
-        """M(q) of eq. (2); reused for the same configuration (the interval's end is the next one's start)."""
+    def _inertia(self, q: np.ndarray, q_pin: np.ndarray | None = None) -> np.ndarray:
+        """M(q) of eq. (2); reused for the same configuration (the interval's end is the next one's start).
+
+        ``q_pin``: q's Pinocchio configuration, if the caller has it.
+        """
         key = np.asarray(q, dtype=float).tobytes()
         if self._inertia_cache is not None and self._inertia_cache[0] == key:
             return self._inertia_cache[1]
         robot = self.robot
         M = np.empty((robot.nv, robot.nv))
-        reduced_inertia(pin.crba(robot.model, self._data, robot.pin_configuration(q)), robot.G_pin, M)
+        q_pin = robot.pin_configuration(q) if q_pin is None else q_pin
+        reduced_inertia(pin.crba(robot.model, self._data, q_pin), robot.G_pin, M)  # M_pin from its upper triangle
         self._inertia_cache = (key, M)
         return M
 
@@ -464,8 +468,7 @@ class DisturbanceEstimator:
             return self._cache[1], self._cache[2]
         robot = self.robot
         q_pin = robot.pin_configuration(q)
-        M = np.empty((robot.nv, robot.nv))
-        reduced_inertia(pin.crba(robot.model, self._data, q_pin), robot.G_pin, M)  # M_pin from its upper triangle
+        M = self._inertia(q, q_pin)
         c = robot.G_pin.T @ pin.nonLinearEffects(robot.model, self._data, q_pin, robot.G_pin @ nu)
         c = c + friction_in_reduced(self._friction, robot.G_pin, nu)
         self._cache = (key, M, c)
@@ -554,7 +557,7 @@ class DisturbanceEstimator:
         if identifier is not None and intervals == 1 and len(self._torques) == self._torques.maxlen:
             newest_first = list(reversed(self._torques))
             noise = self.residual_noise()
-            Y = base[None, :] - np.asarray(newest_first) @ self.E.T  # y_j = base − E τ_{k−1−j}, one row per pairing j
+            Y = pairing_residuals(base, newest_first, self.E)  # for the identifier and the candidate filters
             d_new = identifier.update_residuals(Y, noise, dt)
             # until the initial guess is replaced, ŵ is the best-scoring pairing's (d̂ keeps its hysteresis)
             paired = d_new if identifier.confirmed else identifier.best

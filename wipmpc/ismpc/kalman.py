@@ -15,17 +15,12 @@ from scipy.linalg import lapack
 from wipmpc.jit import kernel
 
 
-def spd_solve(S: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """X = S⁻¹ B for a symmetric positive definite S (its Cholesky factor; the LU solve if that fails)."""
-    _, X, info = lapack.dposv(S, B)
-    if info != 0:  # not positive definite in floating point
-        X = np.linalg.solve(S, B)
-    return X
-
-
 def kalman_gain(PHt: np.ndarray, S: np.ndarray) -> np.ndarray:
     """K = PHt S⁻¹ for a symmetric positive definite S (a general solve if its Cholesky fails)."""
-    return spd_solve(S, PHt.T).T  # S X = (P Hᵀ)ᵀ, X = S⁻¹ H P
+    _, X, info = lapack.dposv(S, PHt.T)  # S X = (P Hᵀ)ᵀ, X = S⁻¹ H P
+    if info != 0:  # not positive definite in floating point: the LU solve
+        X = np.linalg.solve(S, PHt.T)
+    return X.T
 
 
 @kernel("void(f8[:], f8[:, :], f8[:, :], f8[:], f8[:])")
@@ -80,7 +75,7 @@ def measurement_update(x, P, H, R, y):
                     acc -= L[k, i] * X[k, c]
                 X[i, c] = acc / L[i, i]
     else:
-        X = np.linalg.solve(S, np.ascontiguousarray(PHt.T))
+        X = np.linalg.solve(S, X)  # X is still (P Hᵀ)ᵀ: the factorization stopped before the solves
     innovation = np.empty(m)
     for r in range(m):
         acc = y[r]

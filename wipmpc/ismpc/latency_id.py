@@ -67,6 +67,11 @@ DELAY_MEAN_S = 0.1
 DELAY_OUTLIER = 10.0
 
 
+def pairing_residuals(base: np.ndarray, torques: list[np.ndarray], E: np.ndarray) -> np.ndarray:
+    """y_j = base − E τ_{k−1−j}, one row per pairing j of ``torques`` (newest first)."""
+    return base[None, :] - np.asarray(torques) @ E.T
+
+
 class DelayIdentifier:
     """The latency d̂ ∈ {0 .. d_max} that best pairs measured intervals with torques (module docstring).
 
@@ -119,8 +124,7 @@ class DelayIdentifier:
             R: The residual's noise variance per coordinate.
             dt: The interval [s].
         """
-        Y = base[None, :] - np.array(torques[: self.max_steps + 1]) @ E.T  # y_j, one row per candidate
-        return self.update_residuals(Y, R, dt)
+        return self.update_residuals(pairing_residuals(base, torques[: self.max_steps + 1], E), R, dt)
 
     def update_residuals(self, Y: np.ndarray, R: np.ndarray, dt: float) -> int:
         """:meth:`update` from the candidates' residuals y_j = base − E τ_{k−1−j} (rows j = 0..d_max)."""
