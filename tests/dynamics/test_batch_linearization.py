@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics, PitchDynamics
+from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics, PitchDynamics, RigidBodySamples
 from wipmpc.robot.description import load_robot
+from wipmpc.robot.joint_dynamics import JointFriction
 
 
 def _per_sample(pitch: PitchDynamics, q: np.ndarray, nu: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -56,3 +59,62 @@ def test_linearize_many_equals_the_per_sample_construction(disturbed: bool):
         np.testing.assert_allclose(lin.Psi_inv[k], Psi_inv, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(lin.Psi_inv_alpha[k], Psi_inv_alpha, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(lin.dtau_dqa[k], dtau, rtol=1e-12, atol=1e-11)
+
+
+def _samples(robot, K: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    q = np.zeros((K, robot.nq))
+    q[:, :3] = rng.normal(0, 1, (K, 3))
+    q[:, 3] = rng.normal(0, 0.2, K)
+    q[:, 4:] = rng.uniform(-1.0, 1.5, (K, robot.n_a))
+    return q, rng.normal(0, 0.5, (K, robot.nv)), rng.normal(0, 1, (K, robot.n_u))
+
+
+def _friction(robot, damping: float, coulomb: float) -> JointFriction:
+    nvp = robot.model.nv
+    return JointFriction(np.full(nvp, damping), np.full(nvp, coulomb), {}, modeled=True)
+
+
+def test_samples_made_at_another_estimate_linearize_as_if_made_now():
+    """The preparation's identity: ∂rnea/∂q moved along ∂(M_pin G_φ)/∂q equals the derivatives at the new v̇_φ."""
+    robot = load_robot("alter_ego")
+    batch = BatchPitchDynamics(robot)
+    rng = np.random.default_rng(5)
+    q, nu, u = _samples(robot, 6, 11)
+    batch.set_disturbance(rng.normal(0, 2, robot.nv), _friction(robot, 0.3, 0.2))
+    early = batch.rigid_body_samples(q, nu, u, sensitivity=True)
+    batch.set_disturbance(rng.normal(0, 2, robot.nv), _friction(robot, 0.8, 0.5))  # the next estimate
+    late = batch.linearize_samples(early, torque_configuration=True, pitch_coupling=True)
+    now = batch.linearize_many(q, nu, u, torque_configuration=True, pitch_coupling=True)
+    for name in ("A", "B", "f_value", "f_bar", "Psi_inv", "Psi_inv_alpha", "dtau_dqa", "C"):
+        np.testing.assert_allclose(getattr(late, name), getattr(now, name), rtol=1e-10, atol=1e-10, err_msg=name)
+    # without the move, A_η's pitch row would be the old acceleration's: the test can tell them apart
+    stale = dataclasses.replace(early, dq_dvphi=np.zeros_like(early.dq))
+    assert np.max(np.abs(batch.linearize_samples(stale).A[:, 1, 0] - now.A[:, 1, 0])) > 1e-6
+
+
+def test_concatenated_samples_and_their_guards():
+    robot = load_robot("alter_ego")
+    batch = BatchPitchDynamics(robot)
+    q, nu, u = _samples(robot, 5, 2)
+    batch.set_disturbance(np.full(robot.nv, 0.5))
+    middle = batch.rigid_body_samples(q[1:4], nu[1:4], u[1:4], sensitivity=True)
+    batch.set_disturbance(np.full(robot.nv, -0.7))
+    ends = batch.rigid_body_samples(q[[0, 4]], nu[[0, 4]], u[[0, 4]])
+    parts = [
+        batch.rigid_body_samples(q[:1], nu[:1], u[:1]),
+        middle,
+        batch.rigid_body_samples(q[4:], nu[4:], u[4:]),
+    ]
+    joined = batch.linearize_samples(RigidBodySamples.concatenate(parts), torque_configuration=True)
+    now = batch.linearize_many(q, nu, u, torque_configuration=True)
+    np.testing.assert_allclose(joined.A, now.A, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(joined.dtau_dqa, now.dtau_dqa, rtol=1e-10, atol=1e-10)
+    fresh = batch.linearize_many(q[[0, 4]], nu[[0, 4]], u[[0, 4]])
+    np.testing.assert_array_equal(batch.linearize_samples(ends).A, fresh.A)  # made at this estimate: as is
+    batch.set_disturbance(np.full(robot.nv, 0.1))
+    with pytest.raises(ValueError, match="dq_dvphi"):  # made at another estimate without the sensitivity
+        batch.linearize_samples(ends)
+    batch.model_changed()
+    with pytest.raises(ValueError, match="model"):  # an adaptation rewrote the inertias since
+        batch.linearize_samples(middle)

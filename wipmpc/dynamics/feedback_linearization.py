@@ -120,6 +120,8 @@ class PitchDynamics:
         self._modeled_friction = self.friction
         self.w = np.zeros(robot.nv)
         self._gravity_moment: float | None = None
+        self.model_version = 0  # counts the rewrites of the model's inertias (model_changed)
+        self.estimate_version = 0  # counts the changes of (w, friction) and of the model
 
     def set_disturbance(self, w: np.ndarray | None, friction: JointFriction | None = None) -> None:
         """Sets the generalized disturbance force w of M ν̇ + c = E τ + w [N or N·m per ν entry] (None: 0).
@@ -131,10 +133,13 @@ class PitchDynamics:
             self.friction = self._modeled_friction
         else:
             self.friction = None if friction.is_zero else friction
+        self.estimate_version += 1
 
     def model_changed(self) -> None:
         """Forgets what was derived from the model's inertias (after an adaptation rewrote them)."""
         self._gravity_moment = None
+        self.model_version += 1
+        self.estimate_version += 1
 
     def _extra_c(self, nu: np.ndarray) -> np.ndarray:
         """c_f(ν) − w: what joint friction and the disturbance add to c (eq. 2)."""
@@ -271,6 +276,84 @@ class StackedLinearization:
     C: np.ndarray | None = None  # (K, 2 + 2 n_a): ∂v̇_φ/∂z, z = (q_a, v, ω, v_a), at (x̄, ū)
 
 
+@dataclass(frozen=True)
+class RigidBodySamples:
+    """Pinocchio's terms of eq. (9) at K samples (x̄_k, ū_k), made before the estimate they serve.
+
+    Everything :meth:`BatchPitchDynamics.linearize_samples` takes from the rigid-body model: M_pin
+    and h_pin (CRBA, bias forces) and the RNEA derivatives. None of them depends on the disturbance
+    w or the joint friction but ∂rnea/∂q, through the acceleration G_pin ν̇ with ν̇ = (u, v̇_φ) and
+    v̇_φ = a0(w, friction) + b·u. rnea is affine in the acceleration, so with
+    ``dq_dvphi`` = ∂(∂rnea/∂q)/∂v̇_φ = ∂(M_pin G_φ)/∂q the derivatives move exactly to the v̇_φ of a
+    later estimate: ∂rnea/∂q(v̇_φ') = ``dq`` + (v̇_φ' − ``v_phi_dot``) ``dq_dvphi`` (the real-time
+    iteration's preparation, :meth:`wipmpc.ismpc.controller.ISMPC.prepare`).
+
+    Attributes:
+        q, nu, u: The samples, shapes (K, 4 + n_a), (K, 3 + n_a), (K, n_u).
+        q_pin, v_pin: Their Pinocchio configurations and velocities G_pin ν.
+        M_pin: CRBA's mass matrices (upper triangles), (K, nv_pin, nv_pin).
+        h_pin: Pinocchio's bias forces, (K, nv_pin).
+        dq: ∂rnea/∂q at the acceleration of ``v_phi_dot``.
+        dv: ∂rnea/∂v (the rigid bodies only: the joint friction's derivative is added later).
+        v_phi_dot: The v̇_φ of each sample when ``dq`` was evaluated, (K,).
+        dq_dvphi: ∂(M_pin G_φ)/∂q, or None where ``dq`` is only used at ``v_phi_dot``; in a
+            concatenation, zero for the parts made without it.
+        model_version: :attr:`PitchDynamics.model_version` when made (an adaptation voids them).
+        estimate_version: :attr:`PitchDynamics.estimate_version` when made; while it holds, the
+            pass-one results below are those of the current estimate.
+        pass_one: (B, Ψ⁻¹, Ψ⁻¹α, E⁺M_{:,φ}, scalars) of :func:`_pass_one` at that estimate.
+    """
+
+    q: np.ndarray
+    nu: np.ndarray
+    u: np.ndarray
+    q_pin: np.ndarray
+    v_pin: np.ndarray
+    M_pin: np.ndarray
+    h_pin: np.ndarray
+    dq: np.ndarray
+    dv: np.ndarray
+    v_phi_dot: np.ndarray
+    dq_dvphi: np.ndarray | None
+    model_version: int
+    estimate_version: int | None
+    pass_one: tuple[np.ndarray, ...] | None = None
+
+    @property
+    def size(self) -> int:
+        """K, the number of samples."""
+        return int(self.q.shape[0])
+
+    @staticmethod
+    def concatenate(parts: list[RigidBodySamples]) -> RigidBodySamples:
+        """The samples of ``parts`` in order (their pass-one results dropped: recomputed at use)."""
+        versions = {p.model_version for p in parts}
+        if len(versions) != 1:
+            raise ValueError("RigidBodySamples.concatenate: the parts were made with different models")
+        sensitivity = None
+        if any(p.dq_dvphi is not None for p in parts):
+            sensitivity = np.concatenate([np.zeros_like(p.dq) if p.dq_dvphi is None else p.dq_dvphi for p in parts])
+
+        def cat(name: str) -> np.ndarray:
+            return np.concatenate([getattr(p, name) for p in parts])
+
+        return RigidBodySamples(
+            q=cat("q"),
+            nu=cat("nu"),
+            u=cat("u"),
+            q_pin=cat("q_pin"),
+            v_pin=cat("v_pin"),
+            M_pin=cat("M_pin"),
+            h_pin=cat("h_pin"),
+            dq=cat("dq"),
+            dv=cat("dv"),
+            v_phi_dot=cat("v_phi_dot"),
+            dq_dvphi=sensitivity,
+            model_version=versions.pop(),
+            estimate_version=None,
+        )
+
+
 def coupling_coordinates(n_a: int) -> tuple[np.ndarray, np.ndarray]:
     """The coordinates z = (q_a, v, ω, v_a) of the coupled pitch model: (indices in q, in ν).
 
@@ -288,6 +371,9 @@ class BatchPitchDynamics(PitchDynamics):
     ``computeRNEADerivatives`` per sample at the acceleration of the linearization point (it needs
     v̇_φ from pass 1, since ∂rnea/∂q depends on the acceleration), then :func:`_pass_two`.
     The result is the same function as the per-sample route (a test checks it).
+
+    The passes can be made ahead of the estimate they serve (:meth:`rigid_body_samples` with
+    ``sensitivity``, then :meth:`linearize_samples`): the controller's preparation of the next step.
     """
 
     def __init__(self, robot: Robot) -> None:
@@ -329,9 +415,19 @@ class BatchPitchDynamics(PitchDynamics):
         (:func:`coupling_coordinates`), by the same implicit differentiation as A_η: what eq. (9)
         freezes at x̄ (joint damping makes ∂v̇_φ/∂v large; arm motion moves the pitch equilibrium).
         """
+        return self.linearize_samples(self.rigid_body_samples(q, nu, u), torque_configuration, pitch_coupling)
+
+    def rigid_body_samples(
+        self, q: np.ndarray, nu: np.ndarray, u: np.ndarray, sensitivity: bool = False
+    ) -> RigidBodySamples:
+        """Pinocchio's passes at K samples (x̄_k, ū_k) for :meth:`linearize_samples`, at the current estimate.
+
+        ``sensitivity``: also ∂(∂rnea/∂q)/∂v̇_φ (one more RNEA derivative per sample, at the
+        acceleration moved by G_φ), so that the samples serve a later estimate exactly.
+        """
         robot, model = self.robot, self.robot.model
         K = q.shape[0]
-        nvp, n_u = self._nv_pin, self.rows.size
+        nvp = self._nv_pin
         q_pin = pin_configurations(robot, q)
         v_pin = nu @ self._GT
         M_pin = np.empty((K, nvp, nvp))  # its upper triangle is read (Pinocchio 3 fills only that)
@@ -340,6 +436,40 @@ class BatchPitchDynamics(PitchDynamics):
         for k, (q_k, v_k) in enumerate(zip(q_pin, v_pin)):
             M_pin[k] = crba(model, data, q_k)
             h_pin[k] = nle(model, data, q_k, v_k)
+        u = np.asarray(u, dtype=float)
+        first = self._pass_one(M_pin, h_pin, v_pin, u)
+        a_pin = first[-1]
+        dq = np.empty((K, nvp, nvp))
+        dv = np.empty((K, nvp, nvp))
+        derivatives, data = pin.computeRNEADerivatives, self.data
+        for k, (q_k, v_k, a_k) in enumerate(zip(q_pin, v_pin, a_pin)):
+            dq[k], dv[k], _ = derivatives(model, data, q_k, v_k, a_k)
+        dq_dvphi = None
+        if sensitivity:  # rnea is affine in the acceleration: the difference is ∂(M_pin G_φ)/∂q exactly
+            dq_dvphi = np.empty((K, nvp, nvp))
+            for k, (q_k, v_k, a_k) in enumerate(zip(q_pin, v_pin, a_pin + self._G2)):
+                dq_dvphi[k] = derivatives(model, data, q_k, v_k, a_k)[0]
+            dq_dvphi -= dq
+        return RigidBodySamples(
+            q=np.asarray(q, dtype=float),
+            nu=np.asarray(nu, dtype=float),
+            u=u,
+            q_pin=q_pin,
+            v_pin=v_pin,
+            M_pin=M_pin,
+            h_pin=h_pin,
+            dq=dq,
+            dv=dv,
+            v_phi_dot=first[-2][3].copy(),
+            dq_dvphi=dq_dvphi,
+            model_version=self.model_version,
+            estimate_version=self.estimate_version,
+            pass_one=first[:-1],
+        )
+
+    def _pass_one(self, M_pin: np.ndarray, h_pin: np.ndarray, v_pin: np.ndarray, u: np.ndarray) -> tuple:
+        """(B, Ψ⁻¹, Ψ⁻¹α, E⁺M_{:,φ}, scalars, G_pin ν̇) of :func:`_pass_one` at the current estimate."""
+        K, n_u = M_pin.shape[0], self.rows.size
         friction = self.friction
         c_extra = np.zeros((K, self.n.size)) if friction is None else friction.torque_pin(v_pin) @ self._G
         # v̇_φ = a0 + b·u, Ψ⁻¹, Ψ⁻¹α, G_pin ν̇ of every sample (pass 1's algebra, compiled)
@@ -347,25 +477,51 @@ class BatchPitchDynamics(PitchDynamics):
         Psi_inv = np.empty((K, n_u, n_u))
         Psi_inv_alpha = np.empty((K, n_u))
         EM_phi = np.empty((K, n_u))
-        a_pin = np.empty((K, nvp))
+        a_pin = np.empty((K, self._nv_pin))
         scalars = np.empty((4, K))  # rows: inv_g, a0, b·u, v̇_φ
         _pass_one(
-            M_pin, h_pin, c_extra, np.asarray(u, dtype=float), self.w, self._G, self._G_cols, self.n, self._rows,
+            M_pin, h_pin, c_extra, u, self.w, self._G, self._G_cols, self.n, self._rows,
             self._W, self._E_pinv_T_neg, B, Psi_inv, Psi_inv_alpha, EM_phi, a_pin, scalars,
         )  # fmt: skip
+        return B, Psi_inv, Psi_inv_alpha, EM_phi, scalars, a_pin
+
+    def linearize_samples(
+        self, samples: RigidBodySamples, torque_configuration: bool = False, pitch_coupling: bool = False
+    ) -> StackedLinearization:
+        """:meth:`linearize_many` from Pinocchio's passes made earlier, at the current (w, friction).
+
+        The samples must come from the current model (:attr:`model_version`); made at another
+        estimate, their ∂rnea/∂q is moved to the current v̇_φ through ``dq_dvphi`` (which they must
+        then have).
+        """
+        if samples.model_version != self.model_version:
+            raise ValueError("linearize_samples: the samples were made before the model's inertias changed")
+        robot = self.robot
+        K, n_u = samples.size, self.rows.size
+        if samples.estimate_version == self.estimate_version and samples.pass_one is not None:
+            B, Psi_inv, Psi_inv_alpha, EM_phi, scalars = samples.pass_one
+            dq = samples.dq
+        else:
+            B, Psi_inv, Psi_inv_alpha, EM_phi, scalars, _ = self._pass_one(
+                samples.M_pin, samples.h_pin, samples.v_pin, samples.u
+            )
+            dq = samples.dq
+            if samples.dq_dvphi is not None:  # ∂rnea/∂q at this estimate's v̇_φ (rnea is affine in ν̇)
+                dq = np.empty_like(samples.dq)
+                _moved_derivatives(samples.dq, samples.dq_dvphi, scalars[3], samples.v_phi_dot, dq)
+            elif not np.array_equal(scalars[3], samples.v_phi_dot):
+                raise ValueError("linearize_samples: samples of another estimate need their dq_dvphi")
         inv_g = scalars[0]
-        dq = np.empty((K, nvp, nvp))
-        dv = np.empty((K, nvp, nvp))
-        derivatives, data = pin.computeRNEADerivatives, self.data
-        for k, (q_k, v_k, a_k) in enumerate(zip(q_pin, v_pin, a_pin)):
-            dq[k], dv[k], _ = derivatives(model, data, q_k, v_k, a_k)
+        dv = samples.dv
+        friction = self.friction
         if friction is not None:
-            dv[:, self._diag_pin, self._diag_pin] += friction.torque_pin_derivative(v_pin)
+            dv = dv.copy()
+            dv[:, self._diag_pin, self._diag_pin] += friction.torque_pin_derivative(samples.v_pin)
         A = np.empty((K, 2, 2))
         f_value = np.empty((K, 2))
         f_bar = np.empty((K, 2))
         _pass_two(
-            dq, dv, self._G_nT, self._G2, self.robot.pitch_v_index, q, nu, scalars, A, f_value, f_bar
+            dq, dv, self._G_nT, self._G2, self.robot.pitch_v_index, samples.q, samples.nu, scalars, A, f_value, f_bar
         )  # fmt: skip
         dtau_dqa = None
         if torque_configuration:
@@ -528,6 +684,17 @@ def _rnea_columns(dq, dv, G, q_cols, nu_cols, G_n, inv_g):
                 acc += G_n[i] * R[k, i, j]
             da[k, j] = acc * inv_g[k]
     return R, da
+
+
+@kernel("void(f8[:, :, :], f8[:, :, :], f8[:], f8[:], f8[:, :, :])")
+def _moved_derivatives(dq, dq_dvphi, v_phi_dot, v_phi_dot_then, out):
+    """∂rnea/∂q at v̇_φ from its value at v̇_φ then: dq + (v̇_φ − v̇_φ then) ∂(M_pin G_φ)/∂q, per sample."""
+    K, nvp = dq.shape[0], dq.shape[1]
+    for k in range(K):
+        d = v_phi_dot[k] - v_phi_dot_then[k]
+        for i in range(nvp):
+            for j in range(nvp):
+                out[k, i, j] = dq[k, i, j] + d * dq_dvphi[k, i, j]
 
 
 @kernel("void(f8[:, :], f8[:, :, :], f8[:, :], f8[:, :], f8[:, :, :])")
