@@ -1,7 +1,8 @@
 """Drive the IS-MPC controller from your own loop, with no simulator: ``controller.step(t, state)``.
 
 Here the "robot" is the reduced-model plant; on hardware, replace ``plant.step`` by sending the
-torques to the motors and reading back the state estimate.
+torques to the motors and reading back the state estimate. ``controller.prepare()`` between two
+steps is optional: the same torques (to rounding), and the next ``step`` returns sooner.
 """
 
 from __future__ import annotations
@@ -34,7 +35,8 @@ def main() -> None:
     for k in range(250):  # 5 s at 50 Hz
         t = k * config.dt
         tau = controller.step(t, state)  # [N·m]: right wheel, left wheel, then q_a
-        state = plant.step(tau, config.dt)
+        state = plant.step(tau, config.dt)  # on hardware: send tau, then wait for the next state ...
+        controller.prepare(t + config.dt)  # ... and meanwhile do the next step's measurement-free part
     error = np.linalg.norm(task.value(state.q) - reference.evaluate(np.array([5.0]))[0][0])
     print(f"after 5 s: pitch {state.q[3]:+.3f} rad, tracking error {1e3 * error:.1f} mm")
 

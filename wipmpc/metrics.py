@@ -80,6 +80,8 @@ def summarize(result: SimulationResult, problem: Problem, wall_s: float = math.n
     elif not verdict.met:
         status, message = "off-track", f"criterion {scenario.acceptance().describe()} not met: {verdict.why}"
     timing = log.mpc_ms[1:] if log.mpc_ms.size > 1 else log.mpc_ms  # the first step includes set-up work
+    prepared = log.extra.get("preparation_ms")
+    preparation = None if prepared is None else StepTimes.of(prepared[np.isfinite(prepared)])
     return Summary(
         scenario=scenario.name,
         status=status,
@@ -91,6 +93,7 @@ def summarize(result: SimulationResult, problem: Problem, wall_s: float = math.n
         torque_nm=torque_stats(log),
         torque_limit_violations=violations,
         mpc_ms=StepTimes.of(timing),
+        preparation_ms=preparation,
         qp_failures=int(result.qp_failures),
         overruns=int(result.overruns),
         stability_constraint=bool(scenario.mpc.stability_constraint),

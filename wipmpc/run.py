@@ -8,7 +8,8 @@ This is the one pipeline every front end uses (the CLI, the report, the studies,
 Overrides are the command line's options as keyword arguments: ``duration``, ``transient``,
 ``horizon``, ``dt``, ``stage_dt`` (δ_p of a prediction stage), ``solver``, ``formulation``,
 ``stability_constraint``, ``W_pitch``, ``plant``,
-``fall_pitch``, ``max_steps``, ``latency_steps`` (the known latency, :mod:`wipmpc.ismpc.latency`),
+``fall_pitch``, ``max_steps``, ``prepare`` (the loop calls the controller's ``prepare()`` between
+steps, :mod:`wipmpc.ismpc.preparation`), ``latency_steps`` (the known latency, :mod:`wipmpc.ismpc.latency`),
 ``controller_model`` ("plant": the controller gets the plant's own model, :func:`wipmpc.problem.plant_model`),
 ``criterion`` (a :class:`~wipmpc.criterion.Criterion`), ``estimator`` (on/off), ``observer`` (the
 estimator's state observer on/off, :mod:`wipmpc.ismpc.observer`), ``adaptation``
@@ -60,6 +61,7 @@ SCENARIO_OVERRIDES = {
     "plant": ("simulation", "plant"),
     "fall_pitch": ("simulation", "fall_pitch"),
     "max_steps": ("simulation", "max_steps"),
+    "prepare": ("simulation", "prepare"),
 }
 #: Where a disturbance override lands in the scenario (for messages that name the option).
 _DISTURBANCE_KEYS = {

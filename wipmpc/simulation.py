@@ -119,12 +119,15 @@ def simulate(
     The run stops early when the robot falls, a step raises, ``stop()`` returns a reason (e.g.
     "SIGTERM"; checked before each step) or a KeyboardInterrupt arrives; what was computed is kept.
     BLAS is pinned to one thread and garbage collection is kept out of the timed steps.
+    With the scenario's ``[simulation] prepare`` the loop calls ``controller.prepare(t_next)`` after
+    each step (a controller without the method is run without).
     """
     from threadpoolctl import threadpool_limits
 
     scenario = problem.scenario
     robot = problem.robot
     controller = controller or ISMPC(problem.model_robot, problem.model_task, problem.reference, problem.config)
+    prepare = scenario.simulation.prepare and hasattr(controller, "prepare")
     plant = plant or make_plant(problem)
     dt = problem.config.dt
     duration = scenario.simulation.duration if duration_s is None else duration_s
@@ -164,6 +167,7 @@ def simulate(
     frictions: list[np.ndarray] = []  # its (b, τ_c) per actuated joint, when it estimates friction
     inertial: list[np.ndarray] = []  # θ̂ of the inertial-parameter adaptation, per step
     delays: list[int] = []  # the identified latency d̂ per step ([estimator] identify_delay)
+    preparations: list[float] = []  # the wall time of the prepare() each step used [ms] (NaN: none)
     plant.reset(problem.initial_state)
     state: RobotState = plant.state
     gc_was_enabled = gc.isenabled()
@@ -219,6 +223,8 @@ def simulate(
                 rows["eta_u_target"].append(plan.tail.eta_u_target)
                 rows["skeleton"].append(skeleton.points(state.q))
                 rows["mpc_ms"].append(plan.timing_ms["total"])
+                if prepare:
+                    preparations.append(plan.timing_ms.get("preparation", np.nan))
                 rows["qp_ok"].append(plan.qp_ok)
                 if progress is not None:
                     progress(k, steps)
@@ -234,6 +240,8 @@ def simulate(
                         state = plant.step(plan.tau, length)
                 else:
                     state = plant.step(plan.tau, dt)
+                if prepare:  # the next step's measurement-free part, as a real-time loop does meanwhile
+                    controller.prepare((k + 1) * dt)
                 if k % 50 == 49:
                     gc.collect(0)
         except KeyboardInterrupt:
@@ -280,6 +288,8 @@ def simulate(
         log.extra["disturbance"] = np.array(estimates[:n], dtype=float).reshape(-1, nv)
     if delays:
         log.extra["delay_steps"] = np.array(delays[:n], dtype=float)
+    if prepare:
+        log.extra["preparation_ms"] = np.array(preparations[:n], dtype=float)
     if frictions:
         log.extra["friction"] = np.array(frictions[:n], dtype=float).reshape(-1, 2, len(robot.actuator_names))
         log.extra["friction_joints"] = np.array(robot.actuator_names)

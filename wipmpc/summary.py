@@ -81,7 +81,9 @@ class Summary:
         tracking_error_m: Task error.
         torque_nm: Torques.
         torque_limit_violations: Steps × actuators whose commanded torque exceeded τ_M.
-        mpc_ms: Controller step times.
+        mpc_ms: Controller step times (with ``preparation_ms``: the steps' feedback, state to torque).
+        preparation_ms: When the loop called the controller's ``prepare()`` between steps
+            (``[simulation] prepare``): its times, else None.
         qp_failures: QPs that failed (each fell back on the shifted previous plan, projected onto
             the stability row (13)).
         overruns: Steps over their time budget (``[mpc] step_budget_ms``; see :mod:`wipmpc.ismpc.budget`).
@@ -142,6 +144,7 @@ class Summary:
     state_aware_model: dict[str, bool | float] = field(default_factory=dict)
     static_load: float | None = None
     way_load: float | None = None
+    preparation_ms: StepTimes | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property

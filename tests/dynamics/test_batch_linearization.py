@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics, PitchDynamics, RigidBodySamples
+from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics, PitchDynamics
 from wipmpc.robot.description import load_robot
 from wipmpc.robot.joint_dynamics import JointFriction
 
@@ -93,28 +93,29 @@ def test_samples_made_at_another_estimate_linearize_as_if_made_now():
     assert np.max(np.abs(batch.linearize_samples(stale).A[:, 1, 0] - now.A[:, 1, 0])) > 1e-6
 
 
-def test_concatenated_samples_and_their_guards():
+def test_samples_completed_at_the_current_estimate_and_their_guards():
+    """The preparation's shape: rows 1..K−2 made at an old estimate, rows 0 and K−1 completed now."""
     robot = load_robot("alter_ego")
     batch = BatchPitchDynamics(robot)
     q, nu, u = _samples(robot, 5, 2)
-    batch.set_disturbance(np.full(robot.nv, 0.5))
-    middle = batch.rigid_body_samples(q[1:4], nu[1:4], u[1:4], sensitivity=True)
-    batch.set_disturbance(np.full(robot.nv, -0.7))
-    ends = batch.rigid_body_samples(q[[0, 4]], nu[[0, 4]], u[[0, 4]])
-    parts = [
-        batch.rigid_body_samples(q[:1], nu[:1], u[:1]),
-        middle,
-        batch.rigid_body_samples(q[4:], nu[4:], u[4:]),
-    ]
-    joined = batch.linearize_samples(RigidBodySamples.concatenate(parts), torque_configuration=True)
-    now = batch.linearize_many(q, nu, u, torque_configuration=True)
-    np.testing.assert_allclose(joined.A, now.A, rtol=1e-10, atol=1e-10)
-    np.testing.assert_allclose(joined.dtau_dqa, now.dtau_dqa, rtol=1e-10, atol=1e-10)
-    fresh = batch.linearize_many(q[[0, 4]], nu[[0, 4]], u[[0, 4]])
-    np.testing.assert_array_equal(batch.linearize_samples(ends).A, fresh.A)  # made at this estimate: as is
+    batch.set_disturbance(np.full(robot.nv, 0.5), _friction(robot, 0.4, 0.3))
+    placeholder = q.copy(), nu.copy(), u.copy()
+    for a in placeholder:
+        a[[0, 4]] = 0.0
+    early = batch.rigid_body_samples(*placeholder, sensitivity=True, pending=(0, 4))
+    batch.set_disturbance(np.full(robot.nv, -0.7), _friction(robot, 0.9, 0.1))
+    done = batch.complete_samples(early, (0, 4), q[[0, 4]], nu[[0, 4]], u[[0, 4]])
+    joined = batch.linearize_samples(done, torque_configuration=True, pitch_coupling=True)
+    now = batch.linearize_many(q, nu, u, torque_configuration=True, pitch_coupling=True)
+    for name in ("A", "B", "f_bar", "Psi_inv", "Psi_inv_alpha", "dtau_dqa", "C"):
+        np.testing.assert_allclose(getattr(joined, name), getattr(now, name), rtol=1e-10, atol=1e-10, err_msg=name)
+    np.testing.assert_array_equal(joined.A[[0, 4]], now.A[[0, 4]])  # the completed rows: made now, as is
+    fresh = batch.rigid_body_samples(q, nu, u)
     batch.set_disturbance(np.full(robot.nv, 0.1))
     with pytest.raises(ValueError, match="dq_dvphi"):  # made at another estimate without the sensitivity
-        batch.linearize_samples(ends)
+        batch.linearize_samples(fresh)
     batch.model_changed()
     with pytest.raises(ValueError, match="model"):  # an adaptation rewrote the inertias since
-        batch.linearize_samples(middle)
+        batch.linearize_samples(done)
+    with pytest.raises(ValueError, match="model"):
+        batch.complete_samples(early, (0, 4), q[[0, 4]], nu[[0, 4]], u[[0, 4]])

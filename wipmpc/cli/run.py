@@ -125,6 +125,9 @@ def format_summary(summary: Summary, out: Path | None = None) -> str:
         f"  controller step: median {ms(m.median)}, p99 {ms(m.p99)}, max {ms(m.max)}; QP failures {s.qp_failures}, "
         f"over budget {s.overruns}"
     )
+    if s.preparation_ms is not None:
+        p = s.preparation_ms
+        lines.append(f"  (the step's feedback; prepare() between steps: median {ms(p.median)}, p99 {ms(p.p99)})")
     pushes = (s.disturbances or {}).get("pushes")
     if pushes:
         lines.append(
@@ -202,6 +205,12 @@ def option_label(key: str) -> str:
     help="QP formulation [default: the scenario's]; sparse uses piqp unless --solver (or the scenario) names another.",
 )
 @click.option("--video", is_flag=True, help="Also write animation.mp4.")
+@click.option(
+    "--prepare/--no-prepare",
+    default=None,
+    help="Call the controller's prepare() between steps, as a real-time loop does while it waits for the "
+    "next state: the same torques, each step's feedback shorter [default: the scenario's [simulation] prepare].",
+)
 @click.option(
     "--estimator/--no-estimator", default=None, help="Disturbance estimation (offset-free) [default: the scenario's]."
 )
@@ -308,6 +317,7 @@ def run(
     plant: str | None,
     formulation: str | None,
     video: bool,
+    prepare: bool | None,
     estimator: bool | None,
     adaptation: bool | None,
     friction_estimate: bool | None,
@@ -359,6 +369,7 @@ def run(
             criterion=None if criterion is None else parse_criterion(criterion, "--criterion"),
             plant=plant,
             formulation=formulation,
+            prepare=prepare,
             estimator=estimator,
             adaptation=adaptation,
             friction_estimate=friction_estimate,

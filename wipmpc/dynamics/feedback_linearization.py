@@ -18,7 +18,9 @@ disturbance force w that the controller's estimator sets every step (:meth:`Pitc
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -296,8 +298,8 @@ class RigidBodySamples:
         dq: ∂rnea/∂q at the acceleration of ``v_phi_dot``.
         dv: ∂rnea/∂v (the rigid bodies only: the joint friction's derivative is added later).
         v_phi_dot: The v̇_φ of each sample when ``dq`` was evaluated, (K,).
-        dq_dvphi: ∂(M_pin G_φ)/∂q, or None where ``dq`` is only used at ``v_phi_dot``; in a
-            concatenation, zero for the parts made without it.
+        dq_dvphi: ∂(M_pin G_φ)/∂q, or None where ``dq`` is only used at ``v_phi_dot`` (zero in the
+            rows :meth:`BatchPitchDynamics.complete_samples` made at the current estimate).
         model_version: :attr:`PitchDynamics.model_version` when made (an adaptation voids them).
         estimate_version: :attr:`PitchDynamics.estimate_version` when made; while it holds, the
             pass-one results below are those of the current estimate.
@@ -323,35 +325,6 @@ class RigidBodySamples:
     def size(self) -> int:
         """K, the number of samples."""
         return int(self.q.shape[0])
-
-    @staticmethod
-    def concatenate(parts: list[RigidBodySamples]) -> RigidBodySamples:
-        """The samples of ``parts`` in order (their pass-one results dropped: recomputed at use)."""
-        versions = {p.model_version for p in parts}
-        if len(versions) != 1:
-            raise ValueError("RigidBodySamples.concatenate: the parts were made with different models")
-        sensitivity = None
-        if any(p.dq_dvphi is not None for p in parts):
-            sensitivity = np.concatenate([np.zeros_like(p.dq) if p.dq_dvphi is None else p.dq_dvphi for p in parts])
-
-        def cat(name: str) -> np.ndarray:
-            return np.concatenate([getattr(p, name) for p in parts])
-
-        return RigidBodySamples(
-            q=cat("q"),
-            nu=cat("nu"),
-            u=cat("u"),
-            q_pin=cat("q_pin"),
-            v_pin=cat("v_pin"),
-            M_pin=cat("M_pin"),
-            h_pin=cat("h_pin"),
-            dq=cat("dq"),
-            dv=cat("dv"),
-            v_phi_dot=cat("v_phi_dot"),
-            dq_dvphi=sensitivity,
-            model_version=versions.pop(),
-            estimate_version=None,
-        )
 
 
 def coupling_coordinates(n_a: int) -> tuple[np.ndarray, np.ndarray]:
@@ -418,54 +391,98 @@ class BatchPitchDynamics(PitchDynamics):
         return self.linearize_samples(self.rigid_body_samples(q, nu, u), torque_configuration, pitch_coupling)
 
     def rigid_body_samples(
-        self, q: np.ndarray, nu: np.ndarray, u: np.ndarray, sensitivity: bool = False
+        self,
+        q: np.ndarray,
+        nu: np.ndarray,
+        u: np.ndarray,
+        sensitivity: bool = False,
+        pending: tuple[int, ...] = (),
     ) -> RigidBodySamples:
         """Pinocchio's passes at K samples (x̄_k, ū_k) for :meth:`linearize_samples`, at the current estimate.
 
         ``sensitivity``: also ∂(∂rnea/∂q)/∂v̇_φ (one more RNEA derivative per sample, at the
         acceleration moved by G_φ), so that the samples serve a later estimate exactly.
+        ``pending``: rows left to :meth:`complete_samples` (their q, ν, u are placeholders).
         """
-        robot, model = self.robot, self.robot.model
-        K = q.shape[0]
-        nvp = self._nv_pin
-        q_pin = pin_configurations(robot, q)
-        v_pin = nu @ self._GT
+        K, nvp = q.shape[0], self._nv_pin
+        q = np.array(q, dtype=float)
+        nu = np.array(nu, dtype=float)
+        u = np.array(u, dtype=float)
         M_pin = np.empty((K, nvp, nvp))  # its upper triangle is read (Pinocchio 3 fills only that)
         h_pin = np.empty((K, nvp))
-        crba, nle, data = pin.crba, pin.nonLinearEffects, self._data_upper
-        for k, (q_k, v_k) in enumerate(zip(q_pin, v_pin)):
-            M_pin[k] = crba(model, data, q_k)
-            h_pin[k] = nle(model, data, q_k, v_k)
-        u = np.asarray(u, dtype=float)
-        first = self._pass_one(M_pin, h_pin, v_pin, u)
-        a_pin = first[-1]
         dq = np.empty((K, nvp, nvp))
         dv = np.empty((K, nvp, nvp))
-        derivatives, data = pin.computeRNEADerivatives, self.data
-        for k, (q_k, v_k, a_k) in enumerate(zip(q_pin, v_pin, a_pin)):
-            dq[k], dv[k], _ = derivatives(model, data, q_k, v_k, a_k)
-        dq_dvphi = None
-        if sensitivity:  # rnea is affine in the acceleration: the difference is ∂(M_pin G_φ)/∂q exactly
-            dq_dvphi = np.empty((K, nvp, nvp))
-            for k, (q_k, v_k, a_k) in enumerate(zip(q_pin, v_pin, a_pin + self._G2)):
-                dq_dvphi[k] = derivatives(model, data, q_k, v_k, a_k)[0]
-            dq_dvphi -= dq
-        return RigidBodySamples(
-            q=np.asarray(q, dtype=float),
-            nu=np.asarray(nu, dtype=float),
+        samples = RigidBodySamples(
+            q=q,
+            nu=nu,
             u=u,
-            q_pin=q_pin,
-            v_pin=v_pin,
+            q_pin=pin_configurations(self.robot, q),
+            v_pin=nu @ self._GT,
             M_pin=M_pin,
             h_pin=h_pin,
             dq=dq,
             dv=dv,
-            v_phi_dot=first[-2][3].copy(),
-            dq_dvphi=dq_dvphi,
+            v_phi_dot=np.zeros(K),
+            dq_dvphi=np.zeros((K, nvp, nvp)) if sensitivity else None,
             model_version=self.model_version,
             estimate_version=self.estimate_version,
-            pass_one=first[:-1],
         )
+        rows = np.setdiff1d(np.arange(K), pending) if pending else np.arange(K)
+        self._bias_passes(samples, rows)
+        if pending:
+            first = self._pass_one(M_pin[rows], h_pin[rows], samples.v_pin[rows], u[rows])
+        else:
+            first = self._pass_one(M_pin, h_pin, samples.v_pin, u)
+            object.__setattr__(samples, "pass_one", first[:-1])
+        samples.v_phi_dot[rows] = first[-2][3]
+        self._derivative_passes(samples, rows, first[-1])
+        if sensitivity:  # rnea is affine in the acceleration: the difference is ∂(M_pin G_φ)/∂q exactly
+            derivatives, model, data = pin.computeRNEADerivatives, self.robot.model, self.data
+            S = samples.dq_dvphi
+            for i, a_i in zip(rows, first[-1] + self._G2):
+                S[i] = derivatives(model, data, samples.q_pin[i], samples.v_pin[i], a_i)[0]
+                S[i] -= dq[i]
+        return samples
+
+    def complete_samples(
+        self, samples: RigidBodySamples, rows: tuple[int, ...], q: np.ndarray, nu: np.ndarray, u: np.ndarray
+    ) -> RigidBodySamples:
+        """``samples`` with its pending ``rows`` made at the current estimate from (q, ν, u) of those rows.
+
+        Pass one then runs on all rows at this estimate (its results kept for :meth:`linearize_samples`),
+        the other rows keep the passes they were made with. The arrays are filled in place.
+        """
+        if samples.model_version != self.model_version:
+            raise ValueError("complete_samples: the samples were made before the model's inertias changed")
+        index = list(rows)
+        samples.q[index] = q
+        samples.nu[index] = nu
+        samples.u[index] = u
+        samples.q_pin[index] = pin_configurations(self.robot, np.asarray(q, dtype=float))
+        samples.v_pin[index] = np.asarray(nu, dtype=float) @ self._GT
+        self._bias_passes(samples, index)
+        first = self._pass_one(samples.M_pin, samples.h_pin, samples.v_pin, samples.u)
+        scalars = first[-2]
+        samples.v_phi_dot[index] = scalars[3][index]  # these rows: the derivatives at this estimate's v̇_φ
+        self._derivative_passes(samples, index, first[-1][index])
+        if samples.dq_dvphi is not None:
+            samples.dq_dvphi[index] = 0.0
+        return dataclasses.replace(samples, estimate_version=self.estimate_version, pass_one=first[:-1])
+
+    def _bias_passes(self, samples: RigidBodySamples, rows: Iterable[int]) -> None:
+        """M_pin (CRBA) and h_pin (the bias forces) of ``rows``."""
+        crba, nle, model, data = pin.crba, pin.nonLinearEffects, self.robot.model, self._data_upper
+        q_pin, v_pin, M_pin, h_pin = samples.q_pin, samples.v_pin, samples.M_pin, samples.h_pin
+        for i in rows:
+            M_pin[i] = crba(model, data, q_pin[i])
+            h_pin[i] = nle(model, data, q_pin[i], v_pin[i])
+
+    def _derivative_passes(self, samples: RigidBodySamples, rows: Iterable[int], a_pin: np.ndarray) -> None:
+        """∂rnea/∂q and ∂rnea/∂v of ``rows`` at the accelerations ``a_pin`` (one row each)."""
+        derivatives, model, data = pin.computeRNEADerivatives, self.robot.model, self.data
+        q_pin, v_pin, dq, dv = samples.q_pin, samples.v_pin, samples.dq, samples.dv
+        for i, a_i in zip(rows, a_pin):
+            dq[i], dv[i], _ = derivatives(model, data, q_pin[i], v_pin[i], a_i)
 
     def _pass_one(self, M_pin: np.ndarray, h_pin: np.ndarray, v_pin: np.ndarray, u: np.ndarray) -> tuple:
         """(B, Ψ⁻¹, Ψ⁻¹α, E⁺M_{:,φ}, scalars, G_pin ν̇) of :func:`_pass_one` at the current estimate."""
@@ -500,17 +517,16 @@ class BatchPitchDynamics(PitchDynamics):
         K, n_u = samples.size, self.rows.size
         if samples.estimate_version == self.estimate_version and samples.pass_one is not None:
             B, Psi_inv, Psi_inv_alpha, EM_phi, scalars = samples.pass_one
-            dq = samples.dq
         else:
             B, Psi_inv, Psi_inv_alpha, EM_phi, scalars, _ = self._pass_one(
                 samples.M_pin, samples.h_pin, samples.v_pin, samples.u
             )
-            dq = samples.dq
-            if samples.dq_dvphi is not None:  # ∂rnea/∂q at this estimate's v̇_φ (rnea is affine in ν̇)
-                dq = np.empty_like(samples.dq)
-                _moved_derivatives(samples.dq, samples.dq_dvphi, scalars[3], samples.v_phi_dot, dq)
-            elif not np.array_equal(scalars[3], samples.v_phi_dot):
-                raise ValueError("linearize_samples: samples of another estimate need their dq_dvphi")
+        dq = samples.dq
+        if samples.dq_dvphi is not None:  # ∂rnea/∂q at this estimate's v̇_φ (rnea is affine in ν̇)
+            dq = np.empty_like(samples.dq)
+            _moved_derivatives(samples.dq, samples.dq_dvphi, scalars[3], samples.v_phi_dot, dq)
+        elif samples.estimate_version != self.estimate_version and not np.array_equal(scalars[3], samples.v_phi_dot):
+            raise ValueError("linearize_samples: samples of another estimate need their dq_dvphi")
         inv_g = scalars[0]
         dv = samples.dv
         friction = self.friction

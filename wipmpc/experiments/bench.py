@@ -53,6 +53,8 @@ class BenchCase:
         horizon: N.
         baseline: The whole condensed QP to quadprog through qpsolvers (the ratio's denominator).
         lazy_rows: Constraint generation on the fast condensed path.
+        prepared: The loop calls ``controller.prepare()`` between steps (the real-time iteration's
+            preparation, :mod:`wipmpc.ismpc.preparation`): the step's total is then its feedback.
     """
 
     scenario: str
@@ -61,6 +63,7 @@ class BenchCase:
     horizon: int
     baseline: bool = False
     lazy_rows: bool = True
+    prepared: bool = False
 
 
 class _Recorder:
@@ -81,6 +84,9 @@ class _Recorder:
     @property
     def estimator(self) -> object:
         return self.controller.estimator
+
+    def prepare(self, t_next: float | None = None) -> None:
+        self.controller.prepare(t_next)
 
     def plan(self, t: float, state: RobotState) -> Plan:
         previous = self.controller.previous
@@ -116,7 +122,8 @@ def _stats(values: np.ndarray) -> dict[str, float]:
 def make_problem(case: BenchCase) -> Problem:
     """The scenario with the case's solver, formulation and horizon."""
     scenario = load_scenario(case.scenario).with_overrides(
-        mpc={"solver": case.solver, "formulation": case.formulation, "horizon": case.horizon}
+        mpc={"solver": case.solver, "formulation": case.formulation, "horizon": case.horizon},
+        simulation={"prepare": case.prepared},
     )
     return build_problem(scenario)
 
@@ -155,10 +162,15 @@ def run_case(case: BenchCase, steps: int | None = None, check_every: int = 10) -
         "baseline": case.baseline,
         "backend": "whole QP via qpsolvers" if case.baseline else "workspace",
         "lazy_rows": bool(case.lazy_rows and not case.baseline and case.formulation == "condensed"),
+        "prepared": case.prepared,
         "steps_timed": len(timing),
     }
     for phase in PHASES:
         row[f"{phase}_ms"] = _stats(np.array([t[phase] for t in timing]))
+    preparation = np.array([t.get("preparation", 0.0) for t in timing])  # 0: the step did all of it
+    row["preparation_ms"] = _stats(preparation)
+    row["cycle_ms"] = _stats(np.array([t["total"] for t in timing]) + preparation)
+    row["steps_prepared"] = int(sum("preparation" in t for t in timing))
     row["total_cpu_ms"] = _stats(np.array([t.get("total_cpu", np.nan) for t in timing]))
     calls = _backend_calls(controller)
     if calls is not None:
@@ -216,6 +228,7 @@ def default_cases(
                     if formulation == "sparse" and name not in sparse_ok:
                         continue
                     cases.append(BenchCase(scenario, name, formulation, N))
+                    cases.append(BenchCase(scenario, name, formulation, N, prepared=True))
                     if all_rows and formulation == "condensed":
                         cases.append(BenchCase(scenario, name, formulation, N, lazy_rows=False))
     return cases
@@ -280,7 +293,7 @@ def _label(r: dict[str, Any]) -> str:
         return f"{r['solver']} via qpsolvers, whole QP (baseline)"
     if r["formulation"] == "condensed" and not r["lazy_rows"]:
         return f"{r['solver']} (all rows)"
-    return r["solver"]
+    return r["solver"] + (" + prepare()" if r.get("prepared") else "")
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:
@@ -288,11 +301,12 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     head = (
         f"{'scenario':16s} {'N':>4s} {'formulation':11s} {'solver':26s} "
         f"{'est':>6s} {'lin':>6s} {'build':>6s} {'solve':>6s} {'total':>6s} {'p99':>6s} {'max':>6s} "
-        f"{'cpu99':>6s} {'x base':>6s} "
+        f"{'cpu99':>6s} {'prep':>6s} {'cycle':>6s} {'x base':>6s} "
         f"{'tau err':>8s} {'calls':>5s} {'status':6s}"
     )
     lines = [head, "-" * len(head)]
     for r in rows:
+        prep = r["preparation_ms"]["median"] if r.get("prepared") else float("nan")
         err = r.get("tau_error_max_nm")
         ratio = r.get("ratio_to_baseline")
         calls = r.get("backend_calls_per_solve")
@@ -302,6 +316,7 @@ def format_table(rows: list[dict[str, Any]]) -> str:
             f"{r['build_ms']['median']:6.2f} {r['solve_ms']['median']:6.2f} "
             f"{r['total_ms']['median']:6.2f} {r['total_ms']['p99']:6.2f} {r['total_ms']['max']:6.2f} "
             f"{r['total_cpu_ms']['p99']:6.2f} "
+            f"{prep:6.2f} {r['cycle_ms']['median']:6.2f} "
             f"{'' if ratio is None else f'{ratio:6.1f}':>6s} {'' if err is None else f'{err:8.1e}':>8s} "
             f"{'' if calls is None else f'{calls:5.2f}':>5s} {r['status']:6s}"
         )
@@ -310,6 +325,9 @@ def format_table(rows: list[dict[str, Any]]) -> str:
         "the QP, its solve;\n"
         "total: of the whole step (with the latency prediction and eq. (17)); p99, max: of the total (wall); "
         "cpu99: p99 of the step's thread CPU time (no preemption);\n"
+        "prep: median of the prepare() calls between steps (+ prepare(): the loop makes them, as a real-time loop "
+        "does while it waits for the next state; total is then the step's feedback, state to torque);\n"
+        "cycle: median of total + prep (the controller's work per control interval);\n"
         "x base: baseline median / median (wall); tau err: largest |τ − τ_exact| [N·m] over the checked steps;\n"
         "calls: backend calls per QP with constraint generation (0: every QP was settled by the KKT solve)"
     )

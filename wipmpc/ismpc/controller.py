@@ -46,6 +46,7 @@ from wipmpc.ismpc.prediction import (
     rollout,
     zoh_closed_form,
 )
+from wipmpc.ismpc.preparation import Preparation
 from wipmpc.ismpc.qp import QP
 from wipmpc.ismpc.sparse import SparseQPBuilder
 from wipmpc.ismpc.stability import TerminalPitch, terminal_pitch_closed_form
@@ -80,7 +81,9 @@ class Plan:
         timing_ms: Wall time per phase: "estimation" (the measurement check, the dropout bridge and the
             estimator's update), "linearization", "build", "solve", with the latency prediction
             "latency"; "total", the whole :meth:`ISMPC.plan` call (what a real-time loop waits for);
-            and "total_cpu", the CPU time of that call on its thread (what it cost without preemption).
+            and "total_cpu", the CPU time of that call on its thread (what it cost without preemption);
+            "preparation", when the step used one, the wall time :meth:`ISMPC.prepare` took before it
+            (not in "total").
         model: The prediction model (9) along the auxiliary trajectory.
         slack: Slacks of the soft state limits (zero when every limit holds in the prediction).
         qp_factory: Returns the step's QP (see :attr:`qp`).
@@ -183,6 +186,9 @@ class ISMPC:
         self._builder = make_builder(robot, config, self._workspace)
         set_iteration_limit(self._workspace, config.step_budget.solver_iterations)
         self._previous: Trajectory | None = None
+        self._prepared: Preparation | None = None  # the next step's measurement-free part (prepare())
+        self._preparation_ms: float | None = None
+        self._adaptation_due = False  # an update's θ̂ not yet written into the model (_write_adaptation)
         self._qp_failures = 0
         self._clock_in = time.thread_time()  # CPU clock at the current plan() call's start (the step budget's origin)
         self._overruns = 0
@@ -240,10 +246,13 @@ class ISMPC:
     def restore(self, previous: Trajectory | None) -> None:
         """Sets the previous prediction, so that the next step linearizes along it (for checks)."""
         self._previous = previous
+        self._prepared = None
 
     def reset(self) -> None:
         """Forgets the previous solution: the next step starts from zero inputs (footnote 2)."""
         self._previous = None
+        self._prepared = None
+        self._adaptation_due = False
         self._qp_failures = 0
         self._overruns = 0
         self._last_plan = None
@@ -264,6 +273,65 @@ class ISMPC:
         """Computes the torques to apply over [t, t + δ) [N·m], in τ order (wheels, then q_a) (see :meth:`plan`)."""
         return self.plan(t, state).tau
 
+    def prepare(self, t_next: float | None = None) -> None:
+        """Does the next step's work that needs no measurement, now (the real-time iteration's preparation).
+
+        Call it after sending the torque of :meth:`step`, while waiting for the next state: the next
+        :meth:`step` then only adds what the measurement changes (its own linearization sample, the
+        estimator's update, the QP), and returns its torque sooner. It computes the same torques
+        as without the call, to rounding (:mod:`wipmpc.ismpc.preparation`); a step that finds no
+        preparation made for it does all of the work itself.
+
+        Args:
+            t_next: The next step's time [s] (default: this step's + δ); a step at another time
+                evaluates its reference itself.
+        """
+        started = time.perf_counter()
+        self._prepared = None
+        self._write_adaptation()
+        previous, last = self._previous, self._last_plan
+        if previous is None or last is None:
+            return
+        cfg, pitch = self.config, self.pitch
+        N, dt = cfg.horizon, cfg.delta_p
+        t = last.t + cfg.dt if t_next is None else float(t_next)
+        placeholder = np.zeros(self.robot.nq), np.zeros(self.robot.nv)  # x^{k+1}: not known yet
+        aux = auxiliary_trajectory(*placeholder, previous, cfg.dt / dt)  # eq. (8), samples 1..N
+        u_lin = np.vstack([aux.u, np.zeros(self.robot.n_u)])
+        # eq. (9)'s Pinocchio passes at samples 1..N − 1, movable to the next estimate; 0 and N pending
+        samples = pitch.rigid_body_samples(aux.q, aux.nu, u_lin, sensitivity=True, pending=(0, N))
+        h, J = self.task.values_and_jacobians(aux.q[1:])
+        r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(0 if cfg.reference_feedforward else 1, N + 1))
+        J_theta = None
+        if cfg.heading_linearization:
+            J_theta = heading_jacobian(self.task, aux.q[1:], aux.nu[1:], J, h, cfg.K)
+        self._prepared = Preparation(
+            previous=previous,
+            t=t,
+            model_version=pitch.model_version,
+            samples=samples,
+            h=h,
+            J=J,
+            r_d=r_d,
+            r_d_dot=r_d_dot,
+            J_theta=J_theta,
+            milliseconds=1e3 * (time.perf_counter() - started),
+        )
+
+    def _write_adaptation(self) -> None:
+        """π₀ + C θ̂ of the last update into the model, if θ̂ moved enough (and ŵ less what it explains).
+
+        Between two steps (in :meth:`prepare`, else at the next step's start): a step plans with
+        the model of the θ̂ before its own update and the ŵ that update made relative to it (the
+        residual's ξ_model), so that the model does not change between a step's preparation and
+        its feedback. Into Ψ, α, φ* and eqs. (9)-(17) from the next step on.
+        """
+        if not self._adaptation_due:
+            return
+        self._adaptation_due = False
+        if self.estimator is not None and self.estimator.apply_adaptation(self.robot.model):
+            self.pitch.model_changed()
+
     def plan(self, t: float, state: RobotState) -> Plan:
         """One IS-MPC iteration; returns the torques and everything computed on the way.
 
@@ -283,6 +351,7 @@ class ISMPC:
         self._clock_in = c_in = time.thread_time()  # the step's clocks start here: the estimator is part of it
         t_in = time.perf_counter()
         t, state = checked_input(self.robot, t, state)
+        self._write_adaptation()  # the last step's θ̂, unless prepare() wrote it
         measured = state
         bridged = self._dropout.bridge(t, state, self._last_plan, self.pitch.w, self.pitch.friction)
         self._measured = None if bridged is not None else measured
@@ -293,8 +362,7 @@ class ISMPC:
                 self.estimator.skip(t, self._last_plan)
         elif self.estimator is not None:  # ŵ from the last interval, into eqs. (9), (10)-(13), (15), (17)
             self.estimator.update(t, state, self._last_plan)
-            if self.estimator.apply_adaptation(self.robot.model):  # π₀ + C θ̂ into Ψ, α, φ*, (9)-(17)
-                self.pitch.model_changed()  # (and ŵ less what the new model explains)
+            self._adaptation_due = True  # θ̂ enters the model after this step (_write_adaptation)
             friction = self.estimator.friction_estimate
             if friction is not None:  # (b, τ_c) of each actuated joint, for Plan.friction
                 self._friction = np.array([friction.by_joint[n] for n in self.robot.actuator_names]).T
@@ -335,6 +403,8 @@ class ISMPC:
             self.latency.record(plan.tau)
             plan.timing_ms["latency"] = latency_ms
         plan.timing_ms["estimation"] = 1e3 * (t_estimated - t_in)
+        if self._preparation_ms is not None:
+            plan.timing_ms["preparation"] = self._preparation_ms
         plan.timing_ms["total"] = 1e3 * (time.perf_counter() - t_in)  # the whole call, as a real-time loop sees it
         plan.timing_ms["total_cpu"] = 1e3 * (time.thread_time() - c_in)
         self._last_plan = plan
@@ -363,14 +433,30 @@ class ISMPC:
         nu_lin[N] = 0.0
         u_lin[:N] = aux.u
         u_lin[N] = 0.0
-        lin = pitch.linearize_many(q_lin, nu_lin, u_lin, cfg.torque_configuration, cfg.pitch_coupling)
+        prep, self._prepared = self._prepared, None
+        if prep is not None and not prep.serves(self._previous, pitch.model_version):
+            prep = None
+        self._preparation_ms = None if prep is None else prep.milliseconds
+        feedforward = cfg.reference_feedforward
+        if prep is None:
+            lin = pitch.linearize_many(q_lin, nu_lin, u_lin, cfg.torque_configuration, cfg.pitch_coupling)
+            h, J = self.task.values_and_jacobians(aux.q if feedforward else aux.q[1:])
+        else:  # samples 0 (x^k) and N (φ*) here, 1..N − 1 prepared at the last estimate
+            ends = (0, N)
+            samples = pitch.complete_samples(prep.samples, ends, q_lin[[0, N]], nu_lin[[0, N]], u_lin[[0, N]])
+            lin = pitch.linearize_samples(samples, cfg.torque_configuration, cfg.pitch_coupling)
+            h, J = prep.h, prep.J
+            if feedforward:  # the reference feed-forward also takes sample 0's
+                h0, J0 = self.task.values_and_jacobians(aux.q[:1])
+                h, J = np.concatenate([h0, h]), np.concatenate([J0, J])
         model = horizon_model(lin, dt, N, aux)
         tail = terminal_pitch_closed_form(pitch, float(q_star[3]), lin.A[N], lin.f_value[N], q_star)
-        feedforward = cfg.reference_feedforward
-        h, J = self.task.values_and_jacobians(aux.q if feedforward else aux.q[1:])
         t1 = time.perf_counter()
 
-        r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(0 if feedforward else 1, N + 1))
+        if prep is not None and prep.t == t:
+            r_d, r_d_dot = prep.r_d, prep.r_d_dot
+        else:
+            r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(0 if feedforward else 1, N + 1))
         u_ref = None
         if feedforward:  # L_u about the inputs the reference needs, from the samples i = 0..N
             u_ref = reference_inputs(J[:, :, :2], r_d_dot, dt, robot.n_u)
@@ -396,7 +482,9 @@ class ISMPC:
                 u_bar=aux.u,
                 rho=self._trust.rho,
                 heading=None if heading is None else heading[:2],
-                J_theta=heading_jacobian(self.task, aux.q[1:], aux.nu[1:], J, h, cfg.K)
+                J_theta=(
+                    heading_jacobian(self.task, aux.q[1:], aux.nu[1:], J, h, cfg.K) if prep is None else prep.J_theta
+                )
                 if cfg.heading_linearization
                 else None,
                 theta_bar=aux.q[1:, 2],

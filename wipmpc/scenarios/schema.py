@@ -107,7 +107,12 @@ class MPCSpec:
 
 @dataclass(frozen=True)
 class SimulationSpec:
-    """Duration [s], transient excluded from the metrics [s], fall threshold on |φ| [rad], plant."""
+    """Duration [s], transient excluded from the metrics [s], fall threshold on |φ| [rad], plant.
+
+    ``prepare``: the loop calls the controller's ``prepare()`` after each step, as a real-time
+    loop does while it waits for the next state (the same torques to rounding, each step's
+    feedback shorter; :mod:`wipmpc.ismpc.preparation`).
+    """
 
     duration: float = 10.0
     transient: float = 5.0
@@ -115,6 +120,7 @@ class SimulationSpec:
     plant: str = "reduced"
     substep: float = 0.005
     max_steps: int = ck.MAX_STEPS
+    prepare: bool = False
 
 
 @dataclass(frozen=True)
@@ -326,6 +332,7 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         plant=s.string("plant", "reduced", choices=tuple(PLANTS)),
         substep=ck.bounded(s, "substep", 0.005, ck.MIN_DT, 0.1, "an RK4 step [s]", positive=True),
         max_steps=s.number("max_steps", ck.MAX_STEPS, positive=True, integer=True),
+        prepare=s.boolean("prepare", False),
     )
     s.finish()
 
