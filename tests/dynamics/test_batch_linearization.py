@@ -114,6 +114,10 @@ def test_samples_completed_at_the_current_estimate_and_their_guards():
     batch.set_disturbance(np.full(robot.nv, 0.1))
     with pytest.raises(ValueError, match="dq_dvphi"):  # made at another estimate without the sensitivity
         batch.linearize_samples(fresh)
+    plain = batch.rigid_body_samples(*placeholder, pending=(0, 4))
+    batch.set_disturbance(np.full(robot.nv, 0.2))
+    with pytest.raises(ValueError, match="dq_dvphi"):
+        batch.complete_samples(plain, (0, 4), q[[0, 4]], nu[[0, 4]], u[[0, 4]])
     batch.model_changed()
     with pytest.raises(ValueError, match="model"):  # an adaptation rewrote the inertias since
         batch.linearize_samples(done)

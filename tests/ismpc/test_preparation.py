@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -25,6 +27,8 @@ CASES = {
     "navigation-sine, stage_dt": ("navigation-sine", {"stage_dt": 0.04}),
     # a known latency (the state predicted forward) and sensor noise
     "helix, latency, noise": ("helix", {"delay_steps": 1, "latency_steps": 1, "noise": 1.0}),
+    # no estimator: nothing moves between a preparation and its step (made without the sensitivity)
+    "navigation-sine, no estimator": ("navigation-sine", {"estimator": False}),
 }
 
 
@@ -72,6 +76,12 @@ def test_a_preparation_serves_only_the_step_it_was_made_for():
     ctrl.prepare()
     ctrl.reset()
     assert ctrl._prepared is None
+    plain, problem = _controller("navigation-sine")  # no estimator: the samples are made without the sensitivity
+    plain = ISMPC(problem.model_robot, problem.model_task, problem.reference, replace(problem.config, estimator=None))
+    plain.plan(0.0, problem.initial_state)
+    plain.prepare()
+    plain.pitch.set_disturbance(np.full(plain.robot.nv, 0.3))  # a model change the samples cannot follow
+    assert "preparation" not in plain.plan(dt, problem.initial_state).timing_ms
     # a step at another time than prepared for evaluates its own reference: the same plan as unprepared
     ctrl.plan(0.0, state)
     ctrl.prepare(t_next=dt)

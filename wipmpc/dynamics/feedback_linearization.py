@@ -454,6 +454,8 @@ class BatchPitchDynamics(PitchDynamics):
         """
         if samples.model_version != self.model_version:
             raise ValueError("complete_samples: the samples were made before the model's inertias changed")
+        if samples.dq_dvphi is None and samples.estimate_version != self.estimate_version:
+            raise ValueError("complete_samples: samples of another estimate need their dq_dvphi")
         index = list(rows)
         samples.q[index] = q
         samples.nu[index] = nu

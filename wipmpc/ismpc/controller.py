@@ -298,8 +298,10 @@ class ISMPC:
         placeholder = np.zeros(self.robot.nq), np.zeros(self.robot.nv)  # x^{k+1}: not known yet
         aux = auxiliary_trajectory(*placeholder, previous, cfg.dt / dt)  # eq. (8), samples 1..N
         u_lin = np.vstack([aux.u, np.zeros(self.robot.n_u)])
-        # eq. (9)'s Pinocchio passes at samples 1..N − 1, movable to the next estimate; 0 and N pending
-        samples = pitch.rigid_body_samples(aux.q, aux.nu, u_lin, sensitivity=True, pending=(0, N))
+        # eq. (9)'s Pinocchio passes at samples 1..N − 1, movable to the next estimate (without an
+        # estimator there is none); samples 0 and N pending
+        movable = self.estimator is not None
+        samples = pitch.rigid_body_samples(aux.q, aux.nu, u_lin, sensitivity=movable, pending=(0, N))
         h, J = self.task.values_and_jacobians(aux.q[1:])
         r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(0 if cfg.reference_feedforward else 1, N + 1))
         J_theta = None
@@ -434,7 +436,7 @@ class ISMPC:
         u_lin[:N] = aux.u
         u_lin[N] = 0.0
         prep, self._prepared = self._prepared, None
-        if prep is not None and not prep.serves(self._previous, pitch.model_version):
+        if prep is not None and not prep.serves(self._previous, pitch.model_version, pitch.estimate_version):
             prep = None
         self._preparation_ms = None if prep is None else prep.milliseconds
         feedforward = cfg.reference_feedforward

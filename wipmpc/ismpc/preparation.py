@@ -54,6 +54,10 @@ class Preparation:
     J_theta: np.ndarray | None
     milliseconds: float
 
-    def serves(self, previous: Trajectory | None, model_version: int) -> bool:
-        """Whether the step about to run linearizes along what this was made from."""
-        return previous is self.previous and model_version == self.model_version
+    def serves(self, previous: Trajectory | None, model_version: int, estimate_version: int) -> bool:
+        """Whether the step about to run linearizes along what this was made from, with its model.
+
+        Samples made without the sensitivity (no estimator) serve only the estimate they were made at.
+        """
+        movable = self.samples.dq_dvphi is not None or self.samples.estimate_version == estimate_version
+        return previous is self.previous and model_version == self.model_version and movable
