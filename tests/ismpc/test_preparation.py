@@ -27,6 +27,8 @@ CASES = {
     "navigation-sine, stage_dt": ("navigation-sine", {"stage_dt": 0.04}),
     # a known latency (the state predicted forward) and sensor noise
     "helix, latency, noise": ("helix", {"delay_steps": 1, "latency_steps": 1, "noise": 1.0}),
+    # the sparse QP (the same StageData from the prepared and the fresh parts)
+    "helix, sparse": ("helix", {"formulation": "sparse"}),
     # no estimator: nothing moves between a preparation and its step (made without the sensitivity)
     "navigation-sine, no estimator": ("navigation-sine", {"estimator": False}),
 }
