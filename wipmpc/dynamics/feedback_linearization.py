@@ -433,7 +433,7 @@ class BatchPitchDynamics(PitchDynamics):
             first = self._pass_one(M_pin[rows], h_pin[rows], samples.v_pin[rows], u[rows])
         else:
             first = self._pass_one(M_pin, h_pin, samples.v_pin, u)
-            object.__setattr__(samples, "pass_one", first[:-1])
+            object.__setattr__(samples, "pass_one", first[:-1])  # made here, before anyone reads it
         samples.v_phi_dot[rows] = first[-2][3]
         self._derivative_passes(samples, rows, first[-1])
         if sensitivity:  # rnea is affine in the acceleration: the difference is ∂(M_pin G_φ)/∂q exactly

@@ -94,8 +94,9 @@ class Plan:
             actuated joint (columns in ``robot.actuator_names`` order; the URDF's modelled values plus
             the estimated corrections, ``[estimator] friction``; the estimate, also over the warm-up
             steps while the model keeps the URDF's), or None when friction is not estimated.
-        inertial: The estimate θ̂ of the adapted inertial parameters (:mod:`wipmpc.ismpc.adaptation`;
-            names in ``controller.estimator.adaptation.parameters.names``), or None without adaptation.
+        inertial: The estimate θ̂ of the adapted inertial parameters after this step's update
+            (:mod:`wipmpc.ismpc.adaptation`; names in ``controller.estimator.adaptation.parameters.names``;
+            the model enters it between this step and the next), or None without adaptation.
         measured: The state the step received (x(t_{k−d}) under a latency of d steps; the plan starts
             from its prediction to t_k, :mod:`wipmpc.ismpc.latency`), or None for ``prediction`` x^k.
         delay_steps: The latency the step assumed [control steps] when the estimator identifies it
