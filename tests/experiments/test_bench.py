@@ -27,6 +27,12 @@ def test_bench_json_rows(tmp_path):
             assert r["status"] in ("ok", "off-track")  # balanced; 4 steps end before the transient
         if not r["baseline"]:
             assert r["tau_error_max_nm"] < 1e-6
+        # the rows with prepare() between steps: every timed step used one, and the cycle adds it
+        assert r["steps_prepared"] == (r["steps_timed"] if r["prepared"] else 0)
+        if r["prepared"]:
+            assert r["preparation_ms"]["median"] > 0.0
+            assert r["cycle_ms"]["median"] >= r["total_ms"]["median"]
+    assert {(r["solver"], r["formulation"]) for r in rows if r["prepared"]} == {("daqp", "condensed"), ("piqp", "sparse")}
 
 
 def test_conditioning_builds_both_formulations_of_the_same_qp():

@@ -42,8 +42,10 @@ def bench(
 
     Per solver and horizon: linearization / QP build / solve / total (median, p99, max) and the
     total's ratio to the baseline measured in the same run (the reference path with quadprog on
-    the condensed QP, torque limits as general rows). BLAS runs on one thread; garbage collection
-    stays out of the timed steps.
+    the condensed QP, torque limits as general rows); each solver also with the loop calling
+    prepare() between steps, as a real-time loop does (its total is then the step's feedback, with
+    the preparation and the cycle beside it). BLAS runs on one thread; garbage collection stays out
+    of the timed steps.
     """
     from wipmpc.experiments import bench as b
     from wipmpc.solvers.registry import check_solver

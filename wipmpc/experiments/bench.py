@@ -205,7 +205,7 @@ def default_cases(
     horizons: Iterable[int],
     all_rows: bool = False,
 ) -> list[BenchCase]:
-    """Baseline first, then every solver × formulation that applies, per scenario and horizon.
+    """Baseline first, then every solver × formulation that applies (each also with ``prepared``), per scenario and N.
 
     Without ``solvers``: the default solver on the condensed QP and PIQP on the sparse one.
     Dense-only solvers are skipped for the sparse formulation. ``all_rows`` adds, for the
