@@ -32,7 +32,8 @@ def test_bench_json_rows(tmp_path):
         if r["prepared"]:
             assert r["preparation_ms"]["median"] > 0.0
             assert r["cycle_ms"]["median"] >= r["total_ms"]["median"]
-    assert {(r["solver"], r["formulation"]) for r in rows if r["prepared"]} == {("daqp", "condensed"), ("piqp", "sparse")}
+    prepared = {(r["solver"], r["formulation"]) for r in rows if r["prepared"]}
+    assert prepared == {("daqp", "condensed"), ("piqp", "sparse")}
 
 
 def test_conditioning_builds_both_formulations_of_the_same_qp():
