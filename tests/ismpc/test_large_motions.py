@@ -14,7 +14,7 @@ from oracles import ReferenceISMPC
 
 from wipmpc.chatter import alternating_share
 from wipmpc.errors import ConfigError
-from wipmpc.ismpc.budget import StepBudget, stability_projection
+from wipmpc.ismpc.budget import StepBudget, saturated_stability_projection, stability_projection
 from wipmpc.ismpc.controller import ISMPC
 from wipmpc.ismpc.heading import HeadingSettings, heading_cost, heading_terms
 from wipmpc.ismpc.task_reference import ReferenceLimits, bounded_velocity_reference
@@ -245,6 +245,28 @@ def test_stability_projection_is_the_closest_point_on_the_row():
         other = U.reshape(-1) + 0.1 * z
         assert np.sum(w * (other - U_bar.reshape(-1)) ** 2) >= np.sum(w * (U - U_bar).reshape(-1) ** 2) - 1e-12
     np.testing.assert_array_equal(stability_projection(U_bar, None, None, W), U_bar)
+
+
+def test_a_saturated_first_torque_stays_on_the_stability_row():
+    """The fallback's first input is the one of the torque the motors give (saturated), the rest meets (13)."""
+    rng = np.random.default_rng(4)
+    N, n_u = 6, 4
+    U_bar, a, W = rng.normal(size=(N, n_u)), rng.normal(size=N * n_u), rng.uniform(0.1, 2, n_u)
+    P = np.eye(n_u) + 0.1 * rng.normal(size=(n_u, n_u))  # Ψ̄₀⁻¹
+    Pa = rng.normal(size=n_u)  # Ψ̄₀⁻¹ᾱ₀
+    limit = np.full(n_u, 0.5)
+    b = 40.0  # far from Ū: the plain projection's first torque is past its limits
+    plain = stability_projection(U_bar, a, b, W)
+    assert np.any(np.abs(P @ plain[0] - Pa) > limit)
+    U = saturated_stability_projection(U_bar, a, b, W, P, Pa, limit)
+    tau0 = P @ U[0] - Pa
+    np.testing.assert_allclose(tau0, np.clip(P @ plain[0] - Pa, -limit, limit), atol=1e-12)
+    assert a @ U.reshape(-1) == pytest.approx(b)
+    # the later inputs: the closest to Ū's on the row given u⁰
+    np.testing.assert_allclose(U[1:], stability_projection(U_bar[1:], a[n_u:], b - a[:n_u] @ U[0], W), atol=1e-12)
+    # within its limits the first torque is left as the plain projection has it
+    near = saturated_stability_projection(U_bar, a, a @ U_bar.reshape(-1) + 0.01, W, P, Pa, np.full(n_u, 1e3))
+    np.testing.assert_array_equal(near, stability_projection(U_bar, a, a @ U_bar.reshape(-1) + 0.01, W))
 
 
 def test_new_mpc_keys_are_validated():

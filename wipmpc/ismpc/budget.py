@@ -6,9 +6,11 @@ work. The budget is measured on the step's CPU time (``time.thread_time``): what
 itself computed, without the preemption of a loaded machine, which no controller can prevent.
 With ``hard``, if the budget is spent before the solve (linearization and build took it) the
 solve is skipped and the step falls back on the previous plan shifted by one sample (eq. 8's auxiliary inputs)
-projected on the stability constraint (13), so the applied input still keeps the pitch bounded
-(the row holds exactly; torque limits are then only met through the saturation of eq. 17), as
-does a failed solve. The work of a solve is bounded deterministically, so that a simulation gives
+projected on the stability constraint (13), so the applied input still keeps the pitch bounded,
+as does a failed solve. Where that projection's first torque is past its limits, the first input is
+the one of the saturated torque the motors give and the later inputs meet the row with it
+(:func:`saturated_stability_projection`): the plan is the one carried out. The work of a solve is
+bounded deterministically, so that a simulation gives
 the same result on a loaded machine: the iteration limit of the backend and the round limit of
 constraint generation (:attr:`~wipmpc.solvers.lazy.LazyRowsWorkspace.max_rounds`; past it the
 whole QP goes to the solver once). With ``hard`` (for a real-time loop) constraint generation also
@@ -75,3 +77,35 @@ def stability_projection(u_bar: np.ndarray, row: np.ndarray | None, rhs: float |
         return U
     step = (float(rhs) - float(a @ U.reshape(-1))) / denom
     return (U.reshape(-1) + step * w_inv * a).reshape(U.shape)
+
+
+def saturated_stability_projection(
+    u_bar: np.ndarray,
+    row: np.ndarray,
+    rhs: float,
+    W_u: np.ndarray,
+    Psi_inv0: np.ndarray,
+    Psi_inv_alpha0: np.ndarray,
+    tau_limit: np.ndarray,
+) -> np.ndarray:
+    """:func:`stability_projection` with the first input the one the motors give: its torque saturated.
+
+    The projection moves the first inputs most (the row weighs them most), and its torque of eq. (17)
+    τ⁰ = Ψ̄₀⁻¹u⁰ − Ψ̄₀⁻¹ᾱ₀ can be far past ±τ_M; the motors then give the saturated torque, and a plan
+    that counts on τ⁰ is not the one carried out. Here u⁰ = Ψ̄₀ (sat(τ⁰) + Ψ̄₀⁻¹ᾱ₀), the input of the
+    saturated torque, and the later inputs are the ones closest to Ū's that meet a·U = b (13) with it;
+    where τ⁰ is within its limits this is :func:`stability_projection` itself.
+    """
+    U = stability_projection(u_bar, row, rhs, W_u)
+    P = np.asarray(Psi_inv0, dtype=float)
+    tau0 = P @ U[0] - Psi_inv_alpha0
+    limit = np.asarray(tau_limit, dtype=float)
+    if not np.any(np.abs(tau0) > limit) or U.shape[0] < 2:
+        return U
+    u0 = np.linalg.solve(P, np.minimum(np.maximum(tau0, -limit), limit) + Psi_inv_alpha0)
+    a = np.asarray(row, dtype=float).reshape(U.shape)
+    rest = stability_projection(
+        np.asarray(u_bar, dtype=float)[1:], a[1:].reshape(-1), float(rhs) - float(a[0] @ u0), W_u
+    )
+    out = np.vstack([u0[None, :], rest])
+    return out if np.all(np.isfinite(out)) else U

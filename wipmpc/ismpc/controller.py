@@ -27,7 +27,7 @@ import pinocchio as pin
 from wipmpc.dynamics.feedback_linearization import BatchPitchDynamics
 from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.errors import ConfigError
-from wipmpc.ismpc.budget import set_iteration_limit, stability_projection
+from wipmpc.ismpc.budget import saturated_stability_projection, set_iteration_limit, stability_projection
 from wipmpc.ismpc.condensed import CondensedQPBuilder, StageData
 from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.cost import heading_jacobian
@@ -540,7 +540,10 @@ class ISMPC:
         """A failed (``count``: counted) or skipped QP: the shifted previous solution, zero slacks.
 
         With the stability constraint on, the shifted solution is projected on its row (13) at this
-        step's linearization ``linear`` = (model, q, ν, tail) (:func:`budget.stability_projection`).
+        step's linearization ``linear`` = (model, q, ν, tail) (:func:`budget.stability_projection`),
+        its first input then replaced by the one of the saturated torque the motors give, and the
+        later inputs projected again so that the plan meets (13) with it
+        (:func:`budget.saturated_stability_projection`).
         """
         self._qp_failures += int(count)
         logger.debug("QP at t=%.3f s: %s; using the shifted previous solution", t, result.status)
@@ -548,6 +551,11 @@ class ISMPC:
         if self.config.stability_constraint:
             model, q, nu, tail = linear
             row, rhs = self._builder.stability_row(model, q, nu, tail)  # eq. (13)
+            # the first input the one of the saturated torque the motors give; the later ones meet (13) with it
+            U = saturated_stability_projection(
+                aux.u, row, rhs, self.config.W_u, model.Psi_inv[0], model.Psi_inv_alpha[0], self.robot.tau_limit
+            )
+            return U, np.zeros(n_slack)
         return stability_projection(aux.u, row, rhs, self.config.W_u), np.zeros(n_slack)
 
     def _finish(
