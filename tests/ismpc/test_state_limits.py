@@ -12,6 +12,7 @@ import pytest
 
 from wipmpc.dynamics.feedback_linearization import PitchDynamics
 from wipmpc.dynamics.reduced_model import RobotState
+from wipmpc.ismpc.budget import stability_projection
 from wipmpc.ismpc.controller import ISMPC
 from wipmpc.ismpc.prediction import auxiliary_trajectory
 from wipmpc.ismpc.qp import QP
@@ -148,8 +149,17 @@ def test_failed_qp_falls_back_on_the_shifted_previous_solution(monkeypatch) -> N
             ).u
             A, b = plan.qp.A[:, : plan.U.size], plan.qp.b
             np.testing.assert_allclose(A @ plan.U.reshape(-1), b, atol=1e-8)
-            step = (plan.U - shifted).reshape(-1) * np.tile(problem.config.W_u, plan.U.shape[0])
-            np.testing.assert_allclose(step, (step @ A[0]) / (A[0] @ A[0]) * A[0], atol=1e-9)
+            plain = stability_projection(shifted, A[0], float(b[0]), cfg.W_u)
+            P, Pa, limit = plan.model.Psi_inv[0], plan.model.Psi_inv_alpha[0], problem.robot.tau_limit
+            tau0 = P @ plain[0] - Pa
+            if np.all(np.abs(tau0) <= limit):  # the plain projection: a step along W⁻¹a
+                step = (plan.U - shifted).reshape(-1) * np.tile(cfg.W_u, plan.U.shape[0])
+                np.testing.assert_allclose(step, (step @ A[0]) / (A[0] @ A[0]) * A[0], atol=1e-9)
+            else:  # its first torque past a limit: the saturated torque's input, the rest on the row with it
+                np.testing.assert_allclose(P @ plan.U[0] - Pa, np.clip(tau0, -limit, limit), atol=1e-9)
+                n_u = plan.U.shape[1]
+                rest = stability_projection(shifted[1:], A[0, n_u:], float(b[0] - A[0, :n_u] @ plan.U[0]), cfg.W_u)
+                np.testing.assert_allclose(plan.U[1:], rest, atol=1e-9)
             assert np.all(np.abs(plan.tau) <= problem.robot.tau_limit + 1e-12)
         else:
             assert plan.qp_ok
