@@ -12,8 +12,12 @@ The estimate ŵ (and the joint friction's) is updated from x^{k+1}, after the pr
 the linearization only through v̇_φ, and the prepared ∂rnea/∂q is moved to the new v̇_φ exactly
 (:class:`~wipmpc.dynamics.feedback_linearization.RigidBodySamples`). The step is therefore the same
 function of its inputs with or without the preparation, to rounding (a test runs both closed
-loops). An adaptation that rewrites the model's inertias voids the preparation, and so does
-anything that replaces the previous plan (``reset``, ``restore``, a non-finite prediction).
+loops). The inertial adaptation writes its θ̂ into the model between steps, before the
+preparation; a model rewritten after it voids the preparation, and so does anything that replaces
+the previous plan (``reset``, ``restore``, a non-finite prediction).
+
+The paper names Real Time Iteration among its future work (Sect. VI); this is its preparation /
+feedback split applied to the paper's one QP per step, not an SQP iteration.
 """
 
 from __future__ import annotations
