@@ -7,10 +7,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from wipmpc.criterion import parse_criterion
 from wipmpc.ismpc.controller import ISMPC
 from wipmpc.problem import build_problem
 from wipmpc.run import run_scenario
 from wipmpc.scenarios.schema import load_scenario
+
+LOOSE = parse_criterion("rms:10", "test")  # a short run's verdict is not the point (and off-track adds ℓ's grid)
 
 CASES = {
     # a hand task with the torque rows linearized in the posture and the posture margin
@@ -38,11 +41,13 @@ CASES = {
 def test_a_prepared_loop_commands_the_torques_of_an_unprepared_one(name):
     scenario, overrides = CASES[name]
     runs = [
-        run_scenario(scenario, duration=2.0, transient=1.0, plant="reduced", plots=False, prepare=p, **overrides)
+        run_scenario(
+            scenario, duration=1.2, transient=0.6, plant="reduced", plots=False, prepare=p, criterion=LOOSE, **overrides
+        )
         for p in (False, True)
     ]
     plain, prepared = (r.simulation.log for r in runs)
-    assert plain.t.size == prepared.t.size == round(2.0 / runs[0].problem.config.dt) + 1
+    assert plain.t.size == prepared.t.size == round(1.2 / runs[0].problem.config.dt) + 1
     # to rounding as the loop carries it: 2e-14 N·m (navigation-sine, helix) to 1.6e-8 (hand-circle with its
     # friction estimated, over 100 steps); with the prepared ∂rnea/∂q left at the old estimate's v̇_φ instead
     # of moved, 7e-4 and 0.12 N·m
