@@ -408,41 +408,43 @@ class BatchPitchDynamics(PitchDynamics):
         q = np.array(q, dtype=float)
         nu = np.array(nu, dtype=float)
         u = np.array(u, dtype=float)
+        q_pin, v_pin = pin_configurations(self.robot, q), nu @ self._GT
         M_pin = np.empty((K, nvp, nvp))  # its upper triangle is read (Pinocchio 3 fills only that)
         h_pin = np.empty((K, nvp))
         dq = np.empty((K, nvp, nvp))
         dv = np.empty((K, nvp, nvp))
-        samples = RigidBodySamples(
+        v_phi_dot = np.zeros(K)
+        rows = np.setdiff1d(np.arange(K), pending) if pending else np.arange(K)
+        self._bias_passes(q_pin, v_pin, M_pin, h_pin, rows)
+        if pending:
+            first = self._pass_one(M_pin[rows], h_pin[rows], v_pin[rows], u[rows])
+        else:
+            first = self._pass_one(M_pin, h_pin, v_pin, u)
+        v_phi_dot[rows] = first[-2][3]
+        self._derivative_passes(q_pin, v_pin, first[-1], dq, dv, rows)
+        dq_dvphi = None
+        if sensitivity:  # rnea is affine in the acceleration: the difference is ∂(M_pin G_φ)/∂q exactly
+            dq_dvphi = np.zeros((K, nvp, nvp))
+            derivatives, model, data = pin.computeRNEADerivatives, self.robot.model, self.data
+            for i, a_i in zip(rows, first[-1] + self._G2):
+                dq_dvphi[i] = derivatives(model, data, q_pin[i], v_pin[i], a_i)[0]
+                dq_dvphi[i] -= dq[i]
+        return RigidBodySamples(
             q=q,
             nu=nu,
             u=u,
-            q_pin=pin_configurations(self.robot, q),
-            v_pin=nu @ self._GT,
+            q_pin=q_pin,
+            v_pin=v_pin,
             M_pin=M_pin,
             h_pin=h_pin,
             dq=dq,
             dv=dv,
-            v_phi_dot=np.zeros(K),
-            dq_dvphi=np.zeros((K, nvp, nvp)) if sensitivity else None,
+            v_phi_dot=v_phi_dot,
+            dq_dvphi=dq_dvphi,
             model_version=self.model_version,
             estimate_version=self.estimate_version,
+            pass_one=None if pending else first[:-1],  # with pending rows, pass one runs again at completion
         )
-        rows = np.setdiff1d(np.arange(K), pending) if pending else np.arange(K)
-        self._bias_passes(samples, rows)
-        if pending:
-            first = self._pass_one(M_pin[rows], h_pin[rows], samples.v_pin[rows], u[rows])
-        else:
-            first = self._pass_one(M_pin, h_pin, samples.v_pin, u)
-            object.__setattr__(samples, "pass_one", first[:-1])  # made here, before anyone reads it
-        samples.v_phi_dot[rows] = first[-2][3]
-        self._derivative_passes(samples, rows, first[-1])
-        if sensitivity:  # rnea is affine in the acceleration: the difference is ∂(M_pin G_φ)/∂q exactly
-            derivatives, model, data = pin.computeRNEADerivatives, self.robot.model, self.data
-            S = samples.dq_dvphi
-            for i, a_i in zip(rows, first[-1] + self._G2):
-                S[i] = derivatives(model, data, samples.q_pin[i], samples.v_pin[i], a_i)[0]
-                S[i] -= dq[i]
-        return samples
 
     def complete_samples(
         self, samples: RigidBodySamples, rows: tuple[int, ...], q: np.ndarray, nu: np.ndarray, u: np.ndarray
@@ -462,27 +464,35 @@ class BatchPitchDynamics(PitchDynamics):
         samples.u[index] = u
         samples.q_pin[index] = pin_configurations(self.robot, np.asarray(q, dtype=float))
         samples.v_pin[index] = np.asarray(nu, dtype=float) @ self._GT
-        self._bias_passes(samples, index)
+        self._bias_passes(samples.q_pin, samples.v_pin, samples.M_pin, samples.h_pin, index)
         first = self._pass_one(samples.M_pin, samples.h_pin, samples.v_pin, samples.u)
         scalars = first[-2]
         samples.v_phi_dot[index] = scalars[3][index]  # these rows: the derivatives at this estimate's v̇_φ
-        self._derivative_passes(samples, index, first[-1][index])
+        self._derivative_passes(samples.q_pin, samples.v_pin, first[-1][index], samples.dq, samples.dv, index)
         if samples.dq_dvphi is not None:
             samples.dq_dvphi[index] = 0.0
         return dataclasses.replace(samples, estimate_version=self.estimate_version, pass_one=first[:-1])
 
-    def _bias_passes(self, samples: RigidBodySamples, rows: Iterable[int]) -> None:
-        """M_pin (CRBA) and h_pin (the bias forces) of ``rows``."""
+    def _bias_passes(
+        self, q_pin: np.ndarray, v_pin: np.ndarray, M_pin: np.ndarray, h_pin: np.ndarray, rows: Iterable[int]
+    ) -> None:
+        """M_pin (CRBA) and h_pin (the bias forces) of ``rows``, in place."""
         crba, nle, model, data = pin.crba, pin.nonLinearEffects, self.robot.model, self._data_upper
-        q_pin, v_pin, M_pin, h_pin = samples.q_pin, samples.v_pin, samples.M_pin, samples.h_pin
         for i in rows:
             M_pin[i] = crba(model, data, q_pin[i])
             h_pin[i] = nle(model, data, q_pin[i], v_pin[i])
 
-    def _derivative_passes(self, samples: RigidBodySamples, rows: Iterable[int], a_pin: np.ndarray) -> None:
-        """∂rnea/∂q and ∂rnea/∂v of ``rows`` at the accelerations ``a_pin`` (one row each)."""
+    def _derivative_passes(
+        self,
+        q_pin: np.ndarray,
+        v_pin: np.ndarray,
+        a_pin: np.ndarray,
+        dq: np.ndarray,
+        dv: np.ndarray,
+        rows: Iterable[int],
+    ) -> None:
+        """∂rnea/∂q and ∂rnea/∂v of ``rows`` at the accelerations ``a_pin`` (one row each), in place."""
         derivatives, model, data = pin.computeRNEADerivatives, self.robot.model, self.data
-        q_pin, v_pin, dq, dv = samples.q_pin, samples.v_pin, samples.dq, samples.dv
         for i, a_i in zip(rows, a_pin):
             dq[i], dv[i], _ = derivatives(model, data, q_pin[i], v_pin[i], a_i)
 

@@ -188,7 +188,6 @@ class ISMPC:
         set_iteration_limit(self._workspace, config.step_budget.solver_iterations)
         self._previous: Trajectory | None = None
         self._prepared: Preparation | None = None  # the next step's measurement-free part (prepare())
-        self._preparation_ms: float | None = None
         self._adaptation_due = False  # an update's θ̂ not yet written into the model (_write_adaptation)
         self._qp_failures = 0
         self._clock_in = time.thread_time()  # CPU clock at the current plan() call's start (the step budget's origin)
@@ -304,7 +303,7 @@ class ISMPC:
         movable = self.estimator is not None
         samples = pitch.rigid_body_samples(aux.q, aux.nu, u_lin, sensitivity=movable, pending=(0, N))
         h, J = self.task.values_and_jacobians(aux.q[1:])
-        r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(0 if cfg.reference_feedforward else 1, N + 1))
+        r_d, r_d_dot = self._stage_reference(t)
         J_theta = None
         if cfg.heading_linearization:
             J_theta = heading_jacobian(self.task, aux.q[1:], aux.nu[1:], J, h, cfg.K)
@@ -320,6 +319,12 @@ class ISMPC:
             J_theta=J_theta,
             milliseconds=1e3 * (time.perf_counter() - started),
         )
+
+    def _stage_reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(r_d, ṙ_d) at the stage times t + i δ_p of a step at ``t``: i = 0..N with the feed-forward, else 1..N."""
+        cfg = self.config
+        first = 0 if cfg.reference_feedforward else 1
+        return self.reference.evaluate(t + cfg.delta_p * np.arange(first, cfg.horizon + 1))
 
     def _write_adaptation(self) -> None:
         """π₀ + C θ̂ of the last update into the model, if θ̂ moved enough (and ŵ less what it explains).
@@ -406,8 +411,6 @@ class ISMPC:
             self.latency.record(plan.tau)
             plan.timing_ms["latency"] = latency_ms
         plan.timing_ms["estimation"] = 1e3 * (t_estimated - t_in)
-        if self._preparation_ms is not None:
-            plan.timing_ms["preparation"] = self._preparation_ms
         plan.timing_ms["total"] = 1e3 * (time.perf_counter() - t_in)  # the whole call, as a real-time loop sees it
         plan.timing_ms["total_cpu"] = 1e3 * (time.thread_time() - c_in)
         self._last_plan = plan
@@ -439,7 +442,6 @@ class ISMPC:
         prep, self._prepared = self._prepared, None
         if prep is not None and not prep.serves(self._previous, pitch.model_version, pitch.estimate_version):
             prep = None
-        self._preparation_ms = None if prep is None else prep.milliseconds
         feedforward = cfg.reference_feedforward
         if prep is None:
             lin = pitch.linearize_many(q_lin, nu_lin, u_lin, cfg.torque_configuration, cfg.pitch_coupling)
@@ -456,10 +458,7 @@ class ISMPC:
         tail = terminal_pitch_closed_form(pitch, float(q_star[3]), lin.A[N], lin.f_value[N], q_star)
         t1 = time.perf_counter()
 
-        if prep is not None and prep.t == t:
-            r_d, r_d_dot = prep.r_d, prep.r_d_dot
-        else:
-            r_d, r_d_dot = self.reference.evaluate(t + dt * np.arange(0 if feedforward else 1, N + 1))
+        r_d, r_d_dot = (prep.r_d, prep.r_d_dot) if prep is not None and prep.t == t else self._stage_reference(t)
         u_ref = None
         if feedforward:  # L_u about the inputs the reference needs, from the samples i = 0..N
             u_ref = reference_inputs(J[:, :, :2], r_d_dot, dt, robot.n_u)
@@ -519,7 +518,7 @@ class ISMPC:
         else:
             skipped = result.status == "over budget"  # not solved at all: not a failed solve
             U, slack = self._fallback(t, aux, result, n_slack, (model, q, nu, tail), count=not skipped)
-        return self._finish(
+        plan = self._finish(
             t,
             q,
             nu,
@@ -533,6 +532,9 @@ class ISMPC:
             qp_factory=problem.full_qp,
             qp_solution=self._solution_of_full_qp(problem, result, U, slack),
         )
+        if prep is not None:  # done before the call, not in its total
+            plan.timing_ms["preparation"] = prep.milliseconds
+        return plan
 
     def _fallback(
         self, t: float, aux: Trajectory, result: object, n_slack: int, linear: tuple, count: bool = True
