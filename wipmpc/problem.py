@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -19,6 +20,7 @@ from wipmpc.ismpc.posture import DEFAULT_SHARE
 from wipmpc.ismpc.state_limits import StateLimits
 from wipmpc.ismpc.task_reference import ReferenceLimits, default_reference_limits
 from wipmpc.ismpc.trust_region import DEFAULT_TRUST_REGION
+from wipmpc.ismpc.weights import paper_weights
 from wipmpc.references import REFERENCES, Reference
 from wipmpc.robot.description import Robot, load_robot
 from wipmpc.scenarios import checks
@@ -120,13 +122,26 @@ def reference_limits(robot: Robot, task: Task, mpc: MPCSpec) -> ReferenceLimits:
     return default_reference_limits(robot, task, mpc.reference_speed, mpc.reference_accel)
 
 
-def heading_settings(task: Task, mpc: MPCSpec) -> HeadingSettings:
+WEIGHTS = ("W_r", "W_u", "W_p", "W_v")  # the cost's weights a scenario may leave to the defaults
+
+
+def heading_settings(task: Task, mpc: MPCSpec, W_r: Any) -> HeadingSettings:
     """The heading-aware term (:mod:`wipmpc.ismpc.heading`): W_θ = mean(W_r) (0.5 m)² unless the scenario sets it."""
     if mpc.heading_weight is not None:
         return HeadingSettings(weight=mpc.heading_weight)
     if task.kind not in ("navigation", "hand_position"):
         return HeadingSettings()  # a user's task need not have a ground point first
-    return HeadingSettings(weight=float(np.mean(mpc.W_r)) * 0.25)
+    return HeadingSettings(weight=float(np.mean(W_r)) * 0.25)
+
+
+def cost_weights(robot: Robot, task: Task, mpc: MPCSpec, q: np.ndarray) -> dict[str, Any]:
+    """W_r, W_u, W_p, W_v as the scenario sets them; each one it does not set, the paper's for this task.
+
+    :func:`~wipmpc.ismpc.weights.paper_weights` of the task's Jacobian at the start ``q``: Sect. V-A's
+    for a task that moves no arm joint, Sect. V-B's by joint role for one that does.
+    """
+    paper = paper_weights(robot, task.dim, task.jacobian(q))
+    return {key: getattr(paper, key) if getattr(mpc, key) is None else getattr(mpc, key) for key in WEIGHTS}
 
 
 def step_budget(mpc: MPCSpec) -> StepBudget:
@@ -204,6 +219,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     model = robot if controller_robot is None else controller_robot  # what the derived settings see
     start = initial_state(robot, scenario)
     moves_arms = arm_task(task, start.q)
+    weights = cost_weights(robot, task, mpc, start.q)
     config = ISMPCConfig.make(
         task_dim=task.dim,
         n_a=robot.n_a,
@@ -211,10 +227,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         dt=mpc.dt,
         stage_dt=mpc.stage_dt,
         K=mpc.K,
-        W_r=mpc.W_r,
-        W_u=mpc.W_u,
-        W_p=mpc.W_p,
-        W_v=mpc.W_v,
+        **weights,
         q_a_preferred=mpc.q_a_preferred,
         stability_constraint=mpc.stability_constraint,
         solver=mpc.solver,
@@ -224,7 +237,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         reference_limits=reference_limits(robot, task, mpc),
         trust_region=DEFAULT_TRUST_REGION if mpc.trust_region is None else mpc.trust_region,
         trust_region_adaptive=mpc.trust_region_adaptive,
-        heading=heading_settings(task, mpc),
+        heading=heading_settings(task, mpc, weights["W_r"]),
         heading_linearization=mpc.heading_linearization,
         step_budget=step_budget(mpc),
         estimator=scenario.estimator,

@@ -208,7 +208,12 @@ class ISMPCConfig:
         dropout_steps: int = DEFAULT_DROPOUT_STEPS,
         held_torque: str = "friction",
     ) -> ISMPCConfig:
-        """Builds a config, broadcasting scalar weights to the diagonal of the right size."""
+        """Builds a config, broadcasting scalar weights to the diagonal of the right size.
+
+        The unit weights here are placeholders: :func:`wipmpc.ismpc.weights.paper_weights` gives
+        the paper's of Sect. V for a robot and task (what a scenario file without ``[weights]``
+        gets), e.g. ``ISMPCConfig.make(..., **vars(paper_weights(robot, task.dim, task.jacobian(q))))``.
+        """
 
         def diag(value: float | list[float], size: int) -> np.ndarray:
             arr = np.asarray(value, dtype=float)

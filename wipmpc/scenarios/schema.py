@@ -78,10 +78,11 @@ class MPCSpec:
     # (docs/LARGE_MOTIONS.md, "Prediction stages"): a scenario setting, like the weights.
     stage_dt: float | None = None
     K: Any = 1.0
-    W_r: Any = 1.0
-    W_u: Any = 1.0
-    W_p: Any = 1.0
-    W_v: Any = 1.0
+    # The cost's weights; None: the paper's of Sect. V for the task and robot (wipmpc.ismpc.weights)
+    W_r: Any = None
+    W_u: Any = None
+    W_p: Any = None
+    W_v: Any = None
     q_a_preferred: Any = 0.0
     stability_constraint: bool = True
     solver: str = "daqp"
@@ -283,10 +284,10 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         stability_constraint=m.boolean("stability_constraint", True),
         solver=m.string("solver", "daqp"),
         formulation=m.string("formulation", "condensed", choices=("condensed", "sparse")),
-        W_r=ck.weight(w, "W_r", 1.0),
-        W_u=ck.weight(w, "W_u", 1.0, positive=True),
-        W_p=ck.weight(w, "W_p", 1.0),
-        W_v=ck.weight(w, "W_v", 1.0),
+        W_r=ck.weight(w, "W_r", None),
+        W_u=ck.weight(w, "W_u", None, positive=True),
+        W_p=ck.weight(w, "W_p", None),
+        W_v=ck.weight(w, "W_v", None),
         q_a_preferred=ck.bounded(w, "q_a_preferred", 0.0, -100.0, 100.0, "joint angles [rad]", many=True),
         W_pitch=ck.weight(w, "W_pitch", 0.0, scalar=True),
         reference_speed=ck.bounded(m, "reference_speed", None, 0.0, 100.0, "speeds [m/s]", nonnegative=True),

@@ -1,0 +1,84 @@
+"""The cost weights W_r, W_u, W_p, W_v a scenario gets when it sets none: the paper's, for any robot.
+
+The paper gives two sets (Sect. V): for navigation (V-A) W_r = 50 I, W_u = diag{0.05, 0.05, 1, 1, 1, 1},
+W_p = W_v = I; for the hand task (V-B) W_r = 20 I, W_u = diag{0.1, 0.025, 0.05, 0.01, 1, 1},
+W_p = diag{10⁻⁴, 0.8, 1, 1}, W_v = diag{0.01, 0.1, 1, 1}, in the order (v̇, ω̇, right shoulder,
+right elbow, left shoulder, left elbow) of ALTER-EGO's u. A robot of another shape gets the same
+sets by the role of each joint rather than its place:
+
+- a task that moves no arm joint (its Jacobian has no q_a column at the start): Sect. V-A;
+- a task that moves some: Sect. V-B, the tasked arm's first joint (a tasked joint with no tasked
+  joint between it and the body: the shoulder) gets the shoulder's entries (free to move, W_p
+  10⁻⁴), the tasked joints beyond it the elbow's (kept near the preferred posture, W_p 0.8), and
+  every joint the task does not move the idle arm's 1.
+
+On ALTER-EGO these are exactly the paper's values. Unit weights (what a scenario without
+``[weights]`` got before) weigh the base's accelerations like the tracking: ALTER-EGO on the paper's
+grid then stayed 1.7 m behind navigation-sine's path, a 9-kg robot with one 3-joint arm likewise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from wipmpc.robot.description import Robot
+
+NAVIGATION = {"W_r": 50.0, "W_u_base": (0.05, 0.05), "idle": (1.0, 1.0, 1.0)}  # Sect. V-A
+HAND = {
+    "W_r": 20.0,
+    "W_u_base": (0.1, 0.025),
+    "first": (0.05, 1e-4, 0.01),  # (W_u, W_p, W_v) of the tasked arm's first joint (the shoulder)
+    "beyond": (0.01, 0.8, 0.1),  # ... of its joints beyond it (the elbow)
+    "idle": (1.0, 1.0, 1.0),  # ... of every joint the task does not move
+}  # Sect. V-B
+
+
+@dataclass(frozen=True)
+class Weights:
+    """Diagonals of the cost's weights: W_r (m,), W_u (2 + n_a,), W_p and W_v (n_a,)."""
+
+    W_r: np.ndarray
+    W_u: np.ndarray
+    W_p: np.ndarray
+    W_v: np.ndarray
+
+
+def tasked_joints(J: np.ndarray) -> np.ndarray:
+    """Which q_a the task moves: the nonzero arm columns of its Jacobian J(q) (columns 3: of ν)."""
+    J = np.asarray(J, dtype=float)
+    return np.any(J[:, 3:] != 0.0, axis=0)
+
+
+def first_tasked(robot: Robot, tasked: np.ndarray) -> np.ndarray:
+    """Of the tasked q_a, those with no other tasked joint between them and the body (each chain's first)."""
+    model = robot.model
+    ids = [model.getJointId(name) for name in robot.actuated_names]
+    tasked_ids = {jid for jid, t in zip(ids, tasked) if t}
+    first = np.zeros(robot.n_a, dtype=bool)
+    for i, jid in enumerate(ids):
+        if tasked[i]:
+            ancestors = set(model.supports[jid]) - {jid}
+            first[i] = not (ancestors & tasked_ids)
+    return first
+
+
+def paper_weights(robot: Robot, task_dim: int, J: np.ndarray) -> Weights:
+    """The paper's weights of Sect. V for this robot and a task of Jacobian ``J`` at the start (module doc)."""
+    tasked = tasked_joints(J)
+    if not tasked.any():
+        s = NAVIGATION
+        per_joint = np.tile(s["idle"], (robot.n_a, 1))
+    else:
+        s = HAND
+        first = first_tasked(robot, tasked)
+        per_joint = np.array(
+            [s["first"] if f else s["beyond"] if t else s["idle"] for t, f in zip(tasked, first)], dtype=float
+        ).reshape(robot.n_a, 3)
+    return Weights(
+        W_r=np.full(task_dim, float(s["W_r"])),  # type: ignore[arg-type]
+        W_u=np.r_[s["W_u_base"], per_joint[:, 0]],
+        W_p=per_joint[:, 1].copy(),
+        W_v=per_joint[:, 2].copy(),
+    )
