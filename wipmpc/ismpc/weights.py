@@ -25,14 +25,12 @@ import numpy as np
 
 from wipmpc.robot.description import Robot
 
-NAVIGATION = {"W_r": 50.0, "W_u_base": (0.05, 0.05), "idle": (1.0, 1.0, 1.0)}  # Sect. V-A
-HAND = {
-    "W_r": 20.0,
-    "W_u_base": (0.1, 0.025),
-    "first": (0.05, 1e-4, 0.01),  # (W_u, W_p, W_v) of the tasked arm's first joint (the shoulder)
-    "beyond": (0.01, 0.8, 0.1),  # ... of its joints beyond it (the elbow)
-    "idle": (1.0, 1.0, 1.0),  # ... of every joint the task does not move
-}  # Sect. V-B
+# (W_u, W_p, W_v) of one arm joint, by its role
+IDLE = (1.0, 1.0, 1.0)  # a joint the task does not move (Sect. V-A: every arm joint; V-B: the left arm)
+SHOULDER = (0.05, 1e-4, 0.01)  # the tasked arm's first joint (Sect. V-B)
+ELBOW = (0.01, 0.8, 0.1)  # the tasked arm's joints beyond it (Sect. V-B)
+NAVIGATION_W_R, NAVIGATION_W_U_BASE = 50.0, (0.05, 0.05)  # Sect. V-A: W_r, W_u's (v̇, ω̇) entries
+HAND_W_R, HAND_W_U_BASE = 20.0, (0.1, 0.025)  # Sect. V-B
 
 
 @dataclass(frozen=True)
@@ -67,18 +65,13 @@ def first_tasked(robot: Robot, tasked: np.ndarray) -> np.ndarray:
 def paper_weights(robot: Robot, task_dim: int, J: np.ndarray) -> Weights:
     """The paper's weights of Sect. V for this robot and a task of Jacobian ``J`` at the start (module doc)."""
     tasked = tasked_joints(J)
-    if not tasked.any():
-        s = NAVIGATION
-        per_joint = np.tile(s["idle"], (robot.n_a, 1))
-    else:
-        s = HAND
-        first = first_tasked(robot, tasked)
-        per_joint = np.array(
-            [s["first"] if f else s["beyond"] if t else s["idle"] for t, f in zip(tasked, first)], dtype=float
-        ).reshape(robot.n_a, 3)
+    first = first_tasked(robot, tasked)
+    roles = [SHOULDER if f else ELBOW if t else IDLE for t, f in zip(tasked, first)]
+    per_joint = np.array(roles, dtype=float).reshape(robot.n_a, 3)
+    W_r, base = (HAND_W_R, HAND_W_U_BASE) if tasked.any() else (NAVIGATION_W_R, NAVIGATION_W_U_BASE)
     return Weights(
-        W_r=np.full(task_dim, float(s["W_r"])),  # type: ignore[arg-type]
-        W_u=np.r_[s["W_u_base"], per_joint[:, 0]],
+        W_r=np.full(task_dim, W_r),
+        W_u=np.r_[base, per_joint[:, 0]],
         W_p=per_joint[:, 1].copy(),
         W_v=per_joint[:, 2].copy(),
     )
