@@ -72,22 +72,9 @@ def rollout(q0: np.ndarray, nu0: np.ndarray, U: np.ndarray, model: HorizonModel,
     return Trajectory(q=q, nu=nu, u=U.copy())
 
 
-def initial_auxiliary(pitch: PitchDynamics, q: np.ndarray, nu: np.ndarray, N: int, dt: float) -> Trajectory:
-    """First iteration (footnote 2): zero inputs rolled out through eq. (9) frozen at x^k."""
-    n_u = nu.size - 1
-    U = np.zeros((N, n_u))
-    lin = pitch.linearize(q, nu, U[0])
-    Phi, Gamma = zoh_discretize(lin.A[None], dt)
-    model = HorizonModel(
-        A=np.repeat(lin.A[None], N, 0),
-        B=np.repeat(lin.B[None], N, 0),
-        f_bar=np.repeat(lin.f_bar[None], N, 0),
-        Phi=np.repeat(Phi, N, 0),
-        Gamma=np.repeat(Gamma, N, 0),
-        Psi_inv=np.repeat(lin.Psi_inv[None], N, 0),
-        Psi_inv_alpha=np.repeat(lin.Psi_inv_alpha[None], N, 0),
-    )
-    return rollout(q, nu, U, model, dt)
+def initial_auxiliary(q: np.ndarray, nu: np.ndarray, N: int) -> Trajectory:
+    """First iteration (footnote 2's zero inputs): x^k held at every sample."""
+    return Trajectory(q=np.tile(q, (N + 1, 1)), nu=np.tile(nu, (N + 1, 1)), u=np.zeros((N, nu.size - 1)))
 
 
 def stability_row(model: HorizonModel, eta0: np.ndarray, tail: TerminalPitch) -> tuple[np.ndarray, float]:
@@ -247,7 +234,7 @@ class ReferenceISMPC(ISMPC):
         q, nu = np.asarray(state.q, dtype=float), np.asarray(state.nu, dtype=float)
         c0, t0 = time.thread_time(), time.perf_counter()
         if self.previous is None:
-            aux = initial_auxiliary(self.pitch, q, nu, N, dt)  # eq. (8), first iteration
+            aux = initial_auxiliary(q, nu, N)  # eq. (8), first iteration
         else:
             aux = auxiliary_trajectory(q, nu, self.previous, cfg.dt / dt)  # eq. (8)
         model = linearize_horizon(self.pitch, aux, dt)  # eq. (9)

@@ -13,14 +13,15 @@ from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.budget import DEFAULT_SOLVER_ITERATIONS, StepBudget
 from wipmpc.ismpc.config import ISMPCConfig
+from wipmpc.ismpc.defaults import default_stage_dt, paper_weights
 from wipmpc.ismpc.feedforward import FEEDFORWARD_GROUND_ONLY
 from wipmpc.ismpc.feedforward import applies as feedforward_applies
 from wipmpc.ismpc.heading import HeadingSettings
 from wipmpc.ismpc.posture import DEFAULT_SHARE
+from wipmpc.ismpc.stability import terminal_pitch
 from wipmpc.ismpc.state_limits import StateLimits
 from wipmpc.ismpc.task_reference import ReferenceLimits, default_reference_limits
 from wipmpc.ismpc.trust_region import DEFAULT_TRUST_REGION
-from wipmpc.ismpc.weights import paper_weights
 from wipmpc.references import REFERENCES, Reference
 from wipmpc.robot.description import Robot, load_robot
 from wipmpc.scenarios import checks
@@ -134,10 +135,27 @@ def heading_settings(task: Task, mpc: MPCSpec, W_r: Any) -> HeadingSettings:
     return HeadingSettings(weight=float(np.mean(W_r)) * 0.25)
 
 
+def stage_dt(robot: Robot, mpc: MPCSpec, q: np.ndarray) -> float | None:
+    """δ_p as the scenario sets it; unset, the one whose preview suits the robot's pitch mode.
+
+    :func:`~wipmpc.ismpc.defaults.default_stage_dt` of λ_u* at the start posture ``q`` (a robot
+    with no unstable pitch mode, or none that the model can say, keeps the paper's grid, δ_p = δ).
+    """
+    if mpc.stage_dt is not None:
+        return mpc.stage_dt
+    try:
+        lambda_u = terminal_pitch(PitchDynamics(robot), q).lambda_u
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError):
+        return None
+    if not np.isfinite(lambda_u) or lambda_u <= 0:
+        return None
+    return default_stage_dt(lambda_u, mpc.horizon, mpc.dt)
+
+
 def cost_weights(robot: Robot, task: Task, mpc: MPCSpec, q: np.ndarray) -> dict[str, Any]:
     """W_r, W_u, W_p, W_v as the scenario sets them; each one it does not set, the paper's for this task.
 
-    :func:`~wipmpc.ismpc.weights.paper_weights` of the task's Jacobian at the start ``q``: Sect. V-A's
+    :func:`~wipmpc.ismpc.defaults.paper_weights` of the task's Jacobian at the start ``q``: Sect. V-A's
     for a task that moves no arm joint, Sect. V-B's by joint role for one that does.
     """
     paper = paper_weights(robot, task.dim, task.jacobian(q))
@@ -225,7 +243,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         n_a=robot.n_a,
         horizon=mpc.horizon,
         dt=mpc.dt,
-        stage_dt=mpc.stage_dt,
+        stage_dt=stage_dt(model, mpc, start.q),
         K=mpc.K,
         **weights,
         q_a_preferred=mpc.q_a_preferred,

@@ -86,14 +86,14 @@ def test_every_formulation_builds_the_same_qp_on_a_coarse_grid():
     assert gap > 1e-3  # the grid changes the plan
 
 
-def test_a_scenario_without_stage_dt_runs_on_the_papers_grid():
-    """No ``[mpc] stage_dt``: δ_p = δ (the library's default); the shipped files set 0.036 s."""
+def test_a_scenario_without_stage_dt_gets_the_robots_preview():
+    """No ``[mpc] stage_dt``: N δ_p = 3.5 / λ_u* (wipmpc.ismpc.defaults), on ALTER-EGO the shipped files' 0.036 s."""
     path = resolve_scenario("navigation-sine")
     raw = tomllib.loads(path.read_text())
     assert raw["mpc"]["stage_dt"] == pytest.approx(0.036)
     del raw["mpc"]["stage_dt"]
     cfg = build_problem(scenario_from_dict(raw, path)).config
-    assert cfg.stage_dt is None and cfg.delta_p == cfg.dt and cfg.preview_s == pytest.approx(25 * cfg.dt)
+    assert cfg.delta_p == pytest.approx(0.036, abs=5e-4) and cfg.preview_s == pytest.approx(25 * cfg.delta_p)
 
 
 def test_the_prediction_spans_n_stages_of_delta_p():
@@ -110,8 +110,8 @@ def test_the_prediction_spans_n_stages_of_delta_p():
     plan = ctrl.plan(0.0, dataclasses.replace(state, nu=nu))
     pred = plan.prediction
     v = pred.nu[:, 0]
-    travelled = np.hypot(*(pred.q[-1, :2] - pred.q[0, :2]))
-    # the trapezoid of the predicted speeds over N stages of δ_p bounds the distance (exact for a line)
+    travelled = float(np.sum(np.hypot(*np.diff(pred.q[:, :2], axis=0).T)))  # along the predicted path
+    # the trapezoid of the predicted speeds over N stages of δ_p is the distance (to second order)
     assert travelled == pytest.approx(cfg.delta_p * float(np.sum(0.5 * (v[1:] + v[:-1]))), rel=0.02)
     assert travelled > 0.25 * 0.5 * cfg.preview_s
 

@@ -46,9 +46,14 @@ def test_state_derivative_of_the_torque_map_matches_finite_differences():
 
 
 def _helix_along_its_plans(steps: int):
-    """helix with the torque rows in the state, each step started from the last plan's x^{k+1}."""
+    """helix with the torque rows in the state, each step started from the last plan's x^{k+1}.
+
+    No estimator: states taken from the plans are not the measurements its latency identification
+    expects (the plan's sample 1 is δ_p ahead, not δ), and a delay it settled on would start the
+    plan from another x^k.
+    """
     problem = build_problem(load_scenario("helix"))
-    cfg = dataclasses.replace(problem.config, torque_configuration=True)
+    cfg = dataclasses.replace(problem.config, torque_configuration=True, estimator=None)
     controller = ISMPC(problem.robot, problem.task, problem.reference, cfg)
     state = problem.initial_state
     for k in range(steps):

@@ -210,7 +210,7 @@ class ISMPCConfig:
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size.
 
-        The unit weights here are placeholders: :func:`wipmpc.ismpc.weights.paper_weights` gives
+        The unit weights here are placeholders: :func:`wipmpc.ismpc.defaults.paper_weights` gives
         the paper's of Sect. V for a robot and task (what a scenario file without ``[weights]``
         gets), e.g. ``ISMPCConfig.make(..., **vars(paper_weights(robot, task.dim, task.jacobian(q))))``.
         """

@@ -44,7 +44,6 @@ from wipmpc.ismpc.prediction import (
     auxiliary_trajectory,
     horizon_model,
     rollout,
-    zoh_closed_form,
 )
 from wipmpc.ismpc.preparation import Preparation
 from wipmpc.ismpc.qp import QP
@@ -427,11 +426,9 @@ class ISMPC:
         c0 = self._clock_in  # the budget counts from the call's start (estimation, latency prediction)
         t0 = time.perf_counter()
 
-        # Auxiliary trajectory, eq. (8) (zero inputs at the first iteration).
-        if self._previous is None:
-            aux = self.initial_auxiliary(q, nu)
-        else:
-            aux = auxiliary_trajectory(q, nu, self._previous, cfg.dt / dt)
+        # Auxiliary trajectory, eq. (8) (x^k held with zero inputs at the first iteration).
+        first = self._previous is None
+        aux = self.initial_auxiliary(q, nu) if first else auxiliary_trajectory(q, nu, self._previous, cfg.dt / dt)
         # Eq. (9) at the N auxiliary samples and eq. (11) at x* = (q*, 0), u = 0, in one batch.
         q_lin, nu_lin, u_lin = aux.q.copy(), aux.nu.copy(), np.empty((N + 1, robot.n_u))
         q_star = q_lin[N]  # a view: the last sample of the batch
@@ -501,7 +498,7 @@ class ISMPC:
         budget = cfg.step_budget
         # no time left to solve (a hard budget only: otherwise a simulation would depend on the machine's
         # load); the first step (no previous plan to fall back on) always solves
-        if budget.hard and self._previous is not None and budget.spent(c0, time.thread_time()):
+        if budget.hard and not first and budget.spent(c0, time.thread_time()):
             result = QPResult(None, "over budget")
         else:
             warm = problem.warm_start(aux.u) if self._uses_warm_start else None
@@ -643,20 +640,19 @@ class ISMPC:
         return np.concatenate([result.x, np.zeros(problem.n_slack)])
 
     def initial_auxiliary(self, q: np.ndarray, nu: np.ndarray) -> Trajectory:
-        """The first auxiliary trajectory (footnote 2): zero inputs rolled out through eq. (9) frozen at x^k."""
-        N, dt, n_u = self.config.horizon, self.config.delta_p, self.robot.n_u
-        lin = self.pitch.linearize_many(q[None], nu[None], np.zeros((1, n_u)))
-        Phi, Gamma = zoh_closed_form(lin.A, dt)
-        model = HorizonModel(
-            A=np.repeat(lin.A, N, 0),
-            B=np.repeat(lin.B, N, 0),
-            f_bar=np.repeat(lin.f_bar, N, 0),
-            Phi=np.repeat(Phi, N, 0),
-            Gamma=np.repeat(Gamma, N, 0),
-            Psi_inv=np.repeat(lin.Psi_inv, N, 0),
-            Psi_inv_alpha=np.repeat(lin.Psi_inv_alpha, N, 0),
-        )
-        return rollout(q, nu, np.zeros((N, n_u)), model, dt)
+        """The first auxiliary trajectory (footnote 2's zero inputs): x^k held at every sample.
+
+        Footnote 2 sets the first iteration's inputs to zero; rolled out from x^k (as this did until
+        2026-12-25), zero inputs let the unstable pitch run away over the preview (φ from 0.05 to
+        1.1 rad in 0.9 s on navigation-sine, to 4.2 rad from 0.25 rad), and eq. (9) linearized about
+        a robot lying on the floor asked −10 N·m of wheels that had to push forward: ALTER-EGO tilted
+        by 0.25-0.7 rad, or at φ* with a pitch rate of ±1-2 rad/s, fell within 0.2 s on both plants.
+        Linearized about x^k held (zero inputs, the state where it is) it recovers from all of those.
+        Linearizing again about the first plan (an SQP start) changed none of them and made the
+        paper's controller, without the bounded reference, cycle on a 3-m set-point.
+        """
+        N, n_u = self.config.horizon, self.robot.n_u
+        return Trajectory(q=np.repeat(q[None], N + 1, 0), nu=np.repeat(nu[None], N + 1, 0), u=np.zeros((N, n_u)))
 
 
 def make_builder(robot: Robot, config: ISMPCConfig, workspace: QPBackend) -> CondensedQPBuilder | SparseQPBuilder:

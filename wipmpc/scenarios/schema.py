@@ -72,13 +72,11 @@ class MPCSpec:
 
     horizon: int = 25
     dt: float = 0.02
-    # δ_p [s] of a prediction stage; None: δ (the paper's grid). The preview that suits a robot is the
-    # robot's: the shipped ALTER-EGO files set 0.036 s (T_c = 0.9 s at N = 25), best on all of them,
-    # while a half-scale robot tracks its half-scale sine best on the paper's grid
-    # (docs/LARGE_MOTIONS.md, "Prediction stages"): a scenario setting, like the weights.
+    # δ_p [s] of a prediction stage; None: the robot's (wipmpc.ismpc.defaults.default_stage_dt: a
+    # preview of 3.5 / λ_u*, 0.036 s on ALTER-EGO as the shipped files set it, within [δ, 10 δ]).
     stage_dt: float | None = None
     K: Any = 1.0
-    # The cost's weights; None: the paper's of Sect. V for the task and robot (wipmpc.ismpc.weights)
+    # The cost's weights; None: the paper's of Sect. V for the task and robot (wipmpc.ismpc.defaults)
     W_r: Any = None
     W_u: Any = None
     W_p: Any = None

@@ -1,4 +1,6 @@
-"""The cost weights W_r, W_u, W_p, W_v a scenario gets when it sets none: the paper's, for any robot.
+"""The settings a scenario may leave out, made for its robot: the cost's weights and the preview.
+
+**Weights.** W_r, W_u, W_p, W_v, when a scenario sets none: the paper's, for any robot.
 
 The paper gives two sets (Sect. V): for navigation (V-A) W_r = 50 I, W_u = diag{0.05, 0.05, 1, 1, 1, 1},
 W_p = W_v = I; for the hand task (V-B) W_r = 20 I, W_u = diag{0.1, 0.025, 0.05, 0.01, 1, 1},
@@ -14,7 +16,17 @@ sets by the role of each joint rather than its place:
 
 On ALTER-EGO these are exactly the paper's values. Unit weights (what a scenario without
 ``[weights]`` got before) weigh the base's accelerations like the tracking: ALTER-EGO on the paper's
-grid then stayed 1.7 m behind navigation-sine's path, a 9-kg robot with one 3-joint arm likewise.
+grid then stayed 1.7 m behind navigation-sine's path, an 11-kg robot with one 3-joint arm likewise.
+A prismatic joint (a lift) has no counterpart in the paper and keeps the idle entries (its W_p is in
+m⁻², not rad⁻²; with the shoulder's a lift ran to its limit and left a hand circle 45 mm off), and
+the arm's roles go to its revolute joints.
+
+**Preview.** The stage length δ_p, when a scenario sets none, makes the preview T_c = N δ_p
+:data:`PREVIEW_TIME_CONSTANTS` unstable time constants 1/λ_u* of the robot at the start
+(:func:`default_stage_dt`), within [δ, 10 δ]. The unstable pitch mode is what the plan must look
+past: ALTER-EGO's λ_u* = 3.9 1/s gives the shipped files' 0.036 s; on the paper's grid (T_c = 0.5 s)
+a 40-kg, 1.4-m robot (λ_u* = 3.1 1/s) stayed 0.9 m behind a navigation sine and drove away from a
+set-point, while a 2-kg one (λ_u* = 7.4 1/s) keeps the paper's grid.
 """
 
 from __future__ import annotations
@@ -24,6 +36,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from wipmpc.robot.description import Robot
+
+PREVIEW_TIME_CONSTANTS = 3.5  # T_c λ_u*: ALTER-EGO's 0.9 s preview (docs/LARGE_MOTIONS.md) over its 1/λ_u*
 
 # (W_u, W_p, W_v) of one arm joint, by its role
 IDLE = (1.0, 1.0, 1.0)  # a joint the task does not move (Sect. V-A: every arm joint; V-B: the left arm)
@@ -43,17 +57,27 @@ class Weights:
     W_v: np.ndarray
 
 
-def tasked_joints(J: np.ndarray) -> np.ndarray:
-    """Which q_a the task moves: the nonzero arm columns of its Jacobian J(q) (columns 3: of ν)."""
+def tasked_joints(robot: Robot, J: np.ndarray) -> np.ndarray:
+    """Which revolute q_a the task moves: the nonzero arm columns of its Jacobian J(q) (columns 3: of ν).
+
+    A prismatic joint is not counted (module doc): it keeps the idle weights.
+    """
     J = np.asarray(J, dtype=float)
-    return np.any(J[:, 3:] != 0.0, axis=0)
+    revolute = np.array(
+        [
+            robot.model.joints[robot.model.getJointId(n)].shortname().startswith("JointModelR")
+            for n in robot.actuated_names
+        ],
+        dtype=bool,
+    )
+    return np.any(J[:, 3:] != 0.0, axis=0) & revolute
 
 
 def first_tasked(robot: Robot, tasked: np.ndarray) -> np.ndarray:
     """Of the tasked q_a, those with no other tasked joint between them and the body (each chain's first)."""
     model = robot.model
     ids = [model.getJointId(name) for name in robot.actuated_names]
-    tasked_ids = {jid for jid, t in zip(ids, tasked) if t}
+    tasked_ids = {jid for jid, t in zip(ids, tasked) if t}  # of the revolute joints: see tasked_joints
     first = np.zeros(robot.n_a, dtype=bool)
     for i, jid in enumerate(ids):
         if tasked[i]:
@@ -64,7 +88,7 @@ def first_tasked(robot: Robot, tasked: np.ndarray) -> np.ndarray:
 
 def paper_weights(robot: Robot, task_dim: int, J: np.ndarray) -> Weights:
     """The paper's weights of Sect. V for this robot and a task of Jacobian ``J`` at the start (module doc)."""
-    tasked = tasked_joints(J)
+    tasked = tasked_joints(robot, J)
     first = first_tasked(robot, tasked)
     roles = [SHOULDER if f else ELBOW if t else IDLE for t, f in zip(tasked, first)]
     per_joint = np.array(roles, dtype=float).reshape(robot.n_a, 3)
@@ -75,3 +99,10 @@ def paper_weights(robot: Robot, task_dim: int, J: np.ndarray) -> Weights:
         W_p=per_joint[:, 1].copy(),
         W_v=per_joint[:, 2].copy(),
     )
+
+
+def default_stage_dt(lambda_u: float, horizon: int, dt: float) -> float:
+    """δ_p [s] that makes N δ_p = :data:`PREVIEW_TIME_CONSTANTS` / λ_u*, within [δ, 10 δ] (module doc)."""
+    from wipmpc.scenarios.checks import MAX_STAGE_RATIO
+
+    return float(np.clip(PREVIEW_TIME_CONSTANTS / (lambda_u * horizon), dt, MAX_STAGE_RATIO * dt))
