@@ -346,6 +346,26 @@ robot("wheel_radius negative", "wheel_radius", rmap=lambda m: "wheel_radius = -0
 robot("half_track 0", "half_track", rmap=lambda m: "half_track = 0\n" + m)
 robot("map malformed", "robot.toml", rmap=lambda m: m + "\n[wheels\n")
 robot(
+    "locked and actuated",
+    "[locked] right_elbow_joint",
+    rmap=lambda m: (
+        m + "\n[locked]\nright_elbow_joint = 0.5\n"
+        if "[locked]" not in m
+        else m.replace("[locked]", "[locked]\nright_elbow_joint = 0.5")
+    ),
+)
+robot(
+    "locked beyond its limit",
+    "[locked] neck_yaw_joint",
+    rmap=lambda m: m.replace("neck_yaw_joint = 0.0", "neck_yaw_joint = 2.0"),
+)
+robot("wheels of two radii", "radii differ", urdf=lambda u: u.replace('radius="0.13"', 'radius="0.12"', 1))
+robot(
+    "continuous arm joint",
+    "continuous",
+    urdf=lambda u: u.replace('name="right_elbow_joint" type="revolute"', 'name="right_elbow_joint" type="continuous"'),
+)
+robot(
     "prismatic wheel",
     "prismatic",
     urdf=lambda u: u.replace('name="right_wheel_joint" type="continuous"', 'name="right_wheel_joint" type="prismatic"'),

@@ -16,6 +16,7 @@ from wipmpc.cli.main import main
 from wipmpc.disturbances import Disturbances, Push, SensorNoise
 from wipmpc.dynamics.reduced_model import dynamics_terms
 from wipmpc.errors import ConfigError
+from wipmpc.plants.mujoco import MujocoPlant
 from wipmpc.plants.reduced import ReducedModelPlant
 from wipmpc.problem import build_problem
 from wipmpc.robot.description import load_robot
@@ -112,7 +113,7 @@ def test_push_direction_follows_the_initial_heading():
 
 
 def test_push_option_parsing():
-    assert parse_push_option("3:40:0.1") == Push(3.0, 40.0, 0.1, "forward", "torso")
+    assert parse_push_option("3:40:0.1") == Push(3.0, 40.0, 0.1, "forward", "body")
     assert parse_push_option("3:-40:0.1:head") == Push(3.0, 40.0, 0.1, "backward", "head")
     assert parse_push_option("3:-40:0.1:head:left") == Push(3.0, 40.0, 0.1, "right", "head")
     assert parse_push_option("1:0,20:0.2").direction == (0.0, 20.0)
@@ -483,3 +484,16 @@ def test_push_study_cli_writes_its_result(tmp_path):
     assert "| backward |" in (tmp_path / "push_study.md").read_text()
     bad = CliRunner().invoke(main, ["study", "push", "navigation-sine", "--body", "nose"])
     assert bad.exit_code == 2 and "Traceback" not in bad.output and "unknown frame 'nose'" in bad.output
+
+
+def test_the_default_push_point_is_the_robots_root_link():
+    """``body`` (a push's default) names the URDF's root link: ALTER-EGO's torso, another robot's base_link."""
+    roller = load_robot(Path(__file__).parent / "data" / "roller" / "roller.toml")
+    assert load_robot("alter_ego").point_frame("body") == "torso"
+    assert roller.point_frame("body") == "base_link" and roller.point_frame("right") == "tool"
+    reduced = ReducedModelPlant(roller)
+    reduced.set_external_force("body", np.array([5.0, 0.0, 0.0]))
+    assert list(reduced._forces) == [roller.frame_id("base_link")]
+    mujoco = MujocoPlant(roller)
+    mujoco.set_external_force("body", np.array([5.0, 0.0, 0.0]))
+    assert "wip_force_base_link" in {mujoco.spec.actuators[i].name for i in range(len(mujoco.spec.actuators))}

@@ -17,6 +17,7 @@ import pytest
 from wipmpc.chatter import alternating_share
 from wipmpc.criterion import Criterion, default_criterion, judge
 from wipmpc.errors import ConfigError, UnknownNameError
+from wipmpc.metrics import joint_limit_summary, violated_limits
 from wipmpc.run import apply_overrides, prepare_out, run_scenario
 from wipmpc.scenarios.schema import load_scenario, scenario_from_dict
 from wipmpc.summary import jsonable
@@ -39,6 +40,29 @@ def test_judge_requires_the_bound_and_the_limits() -> None:
     assert judge(rms, math.nan, 0.0, 0.0, 0, []).value is None
     assert not judge(rms, 0.001, 0.0, 0.0, 3, []).met
     assert not judge(rms, 0.001, 0.0, 0.0, 0, ["right_elbow_joint"]).met
+    # a task met and a limit passed say both (not "rms not met")
+    why = judge(rms, 0.012, 0.0, 0.0, 0, ["el 0.02 rad past its position limit"]).why
+    assert why == "rms 0.012 m within 0.015 m, but joints beyond their limits: el 0.02 rad past its position limit"
+
+
+def _limits_log():
+    """Two arm joints over two samples: a 0.03 rad past its upper limit, b at 2.5 rad/s against 2."""
+    from types import SimpleNamespace
+
+    q = np.zeros((2, 6))
+    q[1, 4] = 1.03
+    nu = np.zeros((2, 5))
+    nu[1, 4] = -2.5
+    return SimpleNamespace(q=q, nu=nu)
+
+
+def test_a_verdict_names_what_each_joint_passed() -> None:
+    joints = joint_limit_summary(_limits_log(), ["a", "b"], np.array([-1.0, -1.0]), np.array([1.0, 1.0]),
+                                 np.array([2.0, 2.0]), enforced=True)  # fmt: skip
+    assert violated_limits(joints) == [
+        "a 0.03 rad past its position limit",
+        "b 0.5 rad/s past its speed limit (tolerance 0.01 rad, 0.05 rad/s)",
+    ]
     assert judge(Criterion("final", 0.005), 1.0, 0.004, 0.0, 0, []).met
     assert judge(Criterion("limits", 0.01), 0.5, 0.5, 0.009, 0, []).met
     assert not judge(Criterion("limits", 0.01), 0.0, 0.0, 0.02, 0, []).met

@@ -123,7 +123,8 @@ def judge(
         final_m: Task error at the last step [m].
         max_joint_excursion_rad: Largest excursion of an arm joint beyond its limits [rad].
         torque_limit_violations: Steps × actuators whose commanded torque exceeded τ_M.
-        joint_violations: Joints whose excursion passed the tolerance.
+        joint_violations: Joints whose excursion passed the tolerance, each with what it passed
+            (e.g. "el_r 0.015 rad past its position limit").
     """
     value = {"rms": rms_m, "final": final_m, "limits": max_joint_excursion_rad}[criterion.kind]
     finite = value is not None and math.isfinite(value)
@@ -133,8 +134,11 @@ def judge(
     elif value > criterion.bound:
         unit = "rad" if criterion.kind == "limits" else "m"
         why = f"{criterion.kind} {value:.4g} {unit} > {criterion.bound:g} {unit}"
-    elif torque_limit_violations:
-        why = f"{torque_limit_violations} commanded torques beyond their limits"
-    elif joint_violations:
-        why = "joints beyond their limits: " + ", ".join(joint_violations)
+    elif torque_limit_violations or joint_violations:  # the task met, the limits not
+        unit = "rad" if criterion.kind == "limits" else "m"
+        met = f"{criterion.kind} {value:.4g} {unit} within {criterion.bound:g} {unit}, but "
+        if torque_limit_violations:
+            why = met + f"{torque_limit_violations} commanded torques beyond their limits"
+        else:
+            why = met + "joints beyond their limits: " + ", ".join(joint_violations)
     return Verdict(criterion.kind, criterion.bound, float(value) if finite else None, not why, why)

@@ -36,7 +36,7 @@ A scenario file may hold, every key optional::
     force = 40.0             # [N] magnitude (or impulse = ... [N·s], force = impulse / duration)
     duration = 0.1           # [s]
     direction = "forward"    # forward/backward/left/right of the initial heading, or [x, y] in world
-    body = "torso"           # frame or body name of the URDF, or a hand label
+    body = "body"            # "body" (the URDF's root link), a frame or link name, or a hand label
 """
 
 from __future__ import annotations
@@ -90,7 +90,7 @@ class Push:
     force_n: float
     duration_s: float
     direction: str | tuple[float, float] = "forward"
-    body: str = "torso"
+    body: str = "body"
     origin: str = field(default="", compare=False, repr=False)  # the file key or option, for messages
 
     @property

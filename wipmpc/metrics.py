@@ -72,7 +72,7 @@ def summarize(result: SimulationResult, problem: Problem, wall_s: float = math.n
     )
     excursion = max(joints["max_excursion_rad"], default=0.0)
     verdict = judge(
-        scenario.acceptance(), error.rms_after_transient, error.final, excursion, violations, joints["violations"]
+        scenario.acceptance(), error.rms_after_transient, error.final, excursion, violations, violated_limits(joints)
     )
     status, message = result.status, result.message
     if status != "ok":  # a run that did not end balanced meets no criterion
@@ -114,6 +114,21 @@ def summarize(result: SimulationResult, problem: Problem, wall_s: float = math.n
             "posture_margin": problem.config.posture_margin,
         },
     )
+
+
+def violated_limits(joints: dict) -> list[str]:
+    """Each joint of ``joints["violations"]`` (:func:`joint_limit_summary`) with what it passed, for a verdict."""
+    out = []
+    for name in joints["violations"]:
+        j = joints["joints"].index(name)
+        parts = []
+        if joints["max_excursion_rad"][j] > joints["tolerance_rad"]:
+            parts.append(f"{joints['max_excursion_rad'][j]:.3g} rad past its position limit")
+        if joints["max_speed_excursion_rad_s"][j] > joints["tolerance_rad_s"]:
+            parts.append(f"{joints['max_speed_excursion_rad_s'][j]:.3g} rad/s past its speed limit")
+        out.append(f"{name} " + " and ".join(parts))
+    tolerance = f"(tolerance {joints['tolerance_rad']:g} rad, {joints['tolerance_rad_s']:g} rad/s)"
+    return out[:-1] + [f"{out[-1]} {tolerance}"] if out else out
 
 
 def joint_limit_summary(

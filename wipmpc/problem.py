@@ -224,7 +224,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     if payload.payload_mass > 0:
         robot.hand_frame(payload.payload_frame, checks.where_of(scenario, "disturbances.payload.frame"))
     for push in scenario.disturbances.pushes:  # bad names fail here, before the run
-        robot.frame_id(robot.hands.get(push.body, push.body), push.origin or f"{where}: [disturbances] push body")
+        robot.frame_id(robot.point_frame(push.body), push.origin or f"{where}: [disturbances] push body")
     if mpc.controller_model not in CONTROLLER_MODELS:
         raise ConfigError(
             checks.where_of(scenario, "mpc.controller_model"),

@@ -155,7 +155,7 @@ def simulate(
     disturbances = scenario.disturbances
     heading = float(problem.initial_state.q[2])
     for push in disturbances.pushes:  # bad names fail here, before the run
-        robot.frame_id(robot.hands.get(push.body, push.body), f"{scenario.source}: [disturbances] push body")
+        robot.frame_id(robot.point_frame(push.body), f"{scenario.source}: [disturbances] push body")
     forces = [push.force_world(heading) for push in disturbances.pushes]
     applied = [0.0] * len(disturbances.pushes)
     pushes = disturbances.pushes

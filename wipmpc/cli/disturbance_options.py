@@ -36,7 +36,7 @@ def parse_push_option(text: str) -> Push:
         raise ConfigError(where, f"FORCE_N must be a nonzero number or FX,FY, got {parts[1]}")
     if math.hypot(*components) > 1e5:
         raise ConfigError(where, f"FORCE_N must be ≤ 1e5 N (beyond any push a ~50 kg robot can meet), got {parts[1]}")
-    body = parts[3] if len(parts) > 3 and parts[3] else "torso"
+    body = parts[3] if len(parts) > 3 and parts[3] else "body"
     if len(components) == 2:
         if len(parts) == 5:
             raise ConfigError(where, "give a DIRECTION or a vector FX,FY, not both")

@@ -254,7 +254,7 @@ def option_label(key: str) -> str:
     multiple=True,
     metavar="TIME:FORCE_N:DURATION_S[:BODY[:DIRECTION]]",
     help="A push (repeatable): FORCE_N signed (+ forward, - backward of the initial heading) or FX,FY "
-    "in world; BODY a frame/body or hand label [torso]; DIRECTION forward/backward/left/right.",
+    "in world; BODY a frame/link, a hand label or body (the root link) [body]; DIRECTION forward/backward/left/right.",
 )
 @click.option("--payload", metavar="KG[:FRAME]", help="Mass in a hand [right] that the controller does not know.")
 @click.option("--mass-scale", type=float, help="Plant link masses = this x the controller's.")

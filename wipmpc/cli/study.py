@@ -27,7 +27,7 @@ study.add_command(horizon)
 @click.option("--plant", type=plant_choice(), default="reduced", show_default=True)
 @click.option("--duration-s", type=float, default=0.1, show_default=True, help="Push duration [s].")
 @click.option("--at", "at_s", type=float, default=3.0, show_default=True, help="Push start [s].")
-@click.option("--body", default="torso", show_default=True, help="Frame or body pushed (or a hand label).")
+@click.option("--body", default="body", show_default=True, help="Frame or link pushed, hand label, or body (root).")
 @click.option("--settle-s", type=float, default=3.0, show_default=True, help="Simulated time after the push [s].")
 @click.option(
     "--tolerance", "tolerance_ns", type=float, default=0.1, show_default=True, help="Final bracket width [N·s]."
@@ -57,7 +57,7 @@ def push(
     from wipmpc.scenarios.schema import load_scenario
 
     problem = build_problem(load_scenario(scenario))  # bad names fail here, in one line
-    problem.robot.frame_id(problem.robot.hands.get(body, body), "--body")
+    problem.robot.frame_id(problem.robot.point_frame(body), "--body")
     if plant == "mujoco":
         from wipmpc.simulation import make_plant
 

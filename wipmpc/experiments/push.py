@@ -44,7 +44,7 @@ class PushStudy:
     direction: str = "forward"
     at_s: float = 3.0
     duration_s: float = 0.1
-    body: str = "torso"
+    body: str = "body"
     settle_s: float = 3.0
     tolerance_ns: float = 0.1
     first_force_n: float = 20.0

@@ -235,7 +235,7 @@ class MujocoPlant:
         """
         body_name, point = self._resolver.resolve(frame, "MujocoPlant.set_external_force")
         force = np.asarray(force_world, dtype=float).reshape(3)
-        key = self.robot.hands.get(frame, frame)
+        key = self.robot.point_frame(frame)
         if key not in self._force_actuators:
             if not np.any(force):
                 return

@@ -98,7 +98,7 @@ class _FrameResolver:
         """The MuJoCo body that carries frame ``name`` and the frame origin in that body [m]."""
         import pinocchio as pin
 
-        frame = self.robot.hands.get(name, name)
+        frame = self.robot.point_frame(name)
         if frame in self.body_names:
             return frame, np.zeros(3)
         model = self.robot.model

@@ -58,7 +58,7 @@ class ReducedModelPlant:
 
     def set_external_force(self, frame: str, force_world: np.ndarray) -> None:
         """Applies a world-frame force [N] at the origin of ``frame`` (held until set again)."""
-        fid = self.robot.frame_id(self.robot.hand_frame(frame) if frame in self.robot.hands else frame)
+        fid = self.robot.frame_id(self.robot.point_frame(frame))
         force = np.asarray(force_world, dtype=float)
         if np.any(force):
             self._forces[fid] = force.copy()

@@ -33,6 +33,8 @@ from wipmpc.robot.urdf_quirks import (
     wheel_radius_from_urdf,
 )
 
+BODY_LABEL = "body"  # names the URDF's root link wherever a frame is asked for (a push's point)
+
 
 @dataclass(frozen=True)
 class Robot:
@@ -63,6 +65,8 @@ class Robot:
         source: The joint-map file.
         urdf_path: The URDF file the model was built from.
         locked: Every locked joint of the URDF with its value [rad or m].
+        body_link: The URDF's root link (the body that pitches): what the label ``"body"`` names
+            (:meth:`point_frame`), e.g. a push's default point.
         friction: Damping and Coulomb friction of the wheels and q_a from the URDF
             (:mod:`wipmpc.robot.joint_dynamics`), or None for none.
     """
@@ -91,6 +95,7 @@ class Robot:
     urdf_path: Path
     locked: dict[str, float]
     friction: JointFriction | None = None
+    body_link: str = ""
 
     @property
     def nq(self) -> int:
@@ -142,6 +147,12 @@ class Robot:
             raise UnknownNameError("frame", name, [f.name for f in self.model.frames], where)
         return int(self.model.getFrameId(name))
 
+    def point_frame(self, name: str) -> str:
+        """A frame name for ``name``: a hand label's frame, the root link for ``"body"``, else ``name`` itself."""
+        if name == BODY_LABEL and self.body_link and not self.model.existFrame(BODY_LABEL):
+            return self.body_link
+        return self.hands.get(name, name)
+
     def hand_frame(self, label_or_frame: str, where: str = "") -> str:
         """A hand label of the map ("right") or a frame name, resolved to a frame name."""
         frame = self.hands.get(label_or_frame, label_or_frame)
@@ -186,6 +197,11 @@ def build_robot(jm: JointMap) -> Robot:
             joint_id(name, section)
     if jm.wheel_right in jm.actuated or jm.wheel_left in jm.actuated or jm.wheel_right == jm.wheel_left:
         raise ConfigError(where, "the two wheels must be distinct joints, not listed in 'actuated'")
+    for name in jm.locked:
+        if name in jm.actuated or name in (jm.wheel_right, jm.wheel_left):
+            kind = "actuated" if name in jm.actuated else "a wheel"
+            raise ConfigError(f"{where}: [locked] {name}", f"is {kind} too; a joint is either locked or moves")
+        info.check_locked_value(name, jm.locked[name], f"{where}: [locked] {name}")
     for name in (jm.wheel_right, jm.wheel_left):
         info.check_wheel(name, where)
     info.check_limits(jm.actuated)
@@ -254,6 +270,13 @@ def build_robot(jm: JointMap) -> Robot:
     else:
         link = child_link_of(jm.urdf_path, jm.wheel_right)
         R = wheel_radius_from_urdf(jm.urdf_path, link, where)
+        R_left = wheel_radius_from_urdf(jm.urdf_path, child_link_of(jm.urdf_path, jm.wheel_left), where)
+        if abs(R_left - R) > 1e-6 * R:  # the model (1)-(2) rolls both wheels at one R
+            raise ConfigError(
+                where,
+                f"the wheels' radii differ ({R:g} m right, {R_left:g} m left); the model rolls both at one R: "
+                "set 'wheel_radius' to the one to use",
+            )
     for name, value in (("wheel radius R", R), ("half track a", a)):
         if not (np.isfinite(value) and 1e-3 <= value <= 10.0):
             raise ConfigError(where, f"{name} = {value:g} m is not in [1 mm, 10 m] (from the URDF unless set here)")
@@ -277,7 +300,14 @@ def build_robot(jm: JointMap) -> Robot:
     for name in jm.actuated:
         j = model.joints[model.getJointId(name)]
         if j.nq != 1 or j.nv != 1:
-            raise ConfigError(where, f"actuated joint '{name}' must be revolute or prismatic (1 coordinate)")
+            kind = info.joints[name].type if name in info.joints else "a multi-coordinate joint"
+            hint = (
+                ": a continuous joint has 2 coordinates (cos, sin) in Pinocchio; give it type revolute with "
+                'limits, e.g. <limit lower="-3.1416" upper="3.1416" .../>'
+                if kind == "continuous"
+                else ""
+            )
+            raise ConfigError(where, f"actuated joint '{name}' is {kind}; it must be revolute or prismatic{hint}")
     idx_q_a = np.array([model.joints[model.getJointId(n)].idx_q for n in jm.actuated], dtype=int)
     idx_v_a = np.array([model.joints[model.getJointId(n)].idx_v for n in jm.actuated], dtype=int)
     wheel_ids = (int(model.getJointId(jm.wheel_right)), int(model.getJointId(jm.wheel_left)))
@@ -354,5 +384,6 @@ def build_robot(jm: JointMap) -> Robot:
         source=where,
         urdf_path=jm.urdf_path,
         locked=locked_values,
+        body_link=info.root_link,
         friction=joint_friction(model, jm.urdf_path, list(actuator_joints), jm.model_joint_friction),
     )

@@ -141,6 +141,13 @@ class UrdfInfo:
                 f"{self.path}: joint '{joint}'", f'<limit {key}="{elem.get(key)}"> is not a number'
             ) from e
 
+    @property
+    def root_link(self) -> str:
+        """The link that is no joint's child (the first such, in file order)."""
+        children = {j.child for j in self.joints.values()}
+        links = [link.get("name", "") for link in self.root.findall("link")]
+        return next((name for name in links if name not in children), links[0] if links else "")
+
     def unknown_joint(self, name: str, joint_names: list[str], where: str) -> Exception:
         """The error for a map's joint Pinocchio does not have: fixed in the URDF, or not there at all."""
         info = self.joints.get(name)
@@ -171,6 +178,16 @@ class UrdfInfo:
                     f"{self.path}: joint '{name}'",
                     f'<limit lower="{info.lower:g}" upper="{info.upper:g}"> is inverted (lower > upper); fix the URDF',
                 )
+
+    def check_locked_value(self, name: str, value: float, where: str) -> None:
+        """A locked joint's value lies within its URDF <limit> (revolute and prismatic joints that have one)."""
+        info = self.joints.get(name)
+        if info is None or info.type not in ("revolute", "prismatic") or info.lower is None or info.upper is None:
+            return
+        if not info.lower - 1e-9 <= value <= info.upper + 1e-9:
+            raise ConfigError(
+                where, f"{value:g} is outside the joint's limits [{info.lower:g}, {info.upper:g}] in {self.path.name}"
+            )
 
     def mass(self, link: str) -> float:
         """The link's <inertial><mass> (0 when absent)."""

@@ -110,6 +110,6 @@ def _push_from_table(t: Table) -> Push:
         if not any(vec):
             raise t.error("direction", "the vector must be nonzero")
         direction = (vec[0], vec[1])
-    body = t.string("body", "torso")
+    body = t.string("body", "body")
     t.finish()
     return Push(time_s=time_s, force_n=force, duration_s=duration, direction=direction, body=body)

@@ -149,7 +149,7 @@ def _check_campaign(campaign: Campaign) -> None:
         problem = build_problem(_with_campaign_timing(load_scenario(name), campaign))
         robot = problem.robot
         if campaign.push.count:
-            robot.frame_id(robot.hands.get(campaign.push.body, campaign.push.body), f"{where}: [push] body")
+            robot.frame_id(robot.point_frame(campaign.push.body), f"{where}: [push] body")
         robot.hand_frame(campaign.payload_frame, f"{where}: [payload] frame")
 
 

@@ -52,7 +52,7 @@ Example (every section optional)::
     duration = 0.1                    # [s]; the force is impulse / duration
     time = { uniform = [1.0, 4.0] }   # [s]
     direction = "random"              # random world angle; "forward_backward"; "any" (of the four); or one of them
-    body = "torso"
+    body = "body"
 
     [estimator]
     friction = true                   # each run's estimator also estimates joint damping/friction (optional)
@@ -141,7 +141,7 @@ class PushDistribution:
     duration_s: Distribution = field(default_factory=lambda: constant(0.1))
     time_s: Distribution = field(default_factory=lambda: constant(1.0))
     direction: str = "random"
-    body: str = "torso"
+    body: str = "body"
 
 
 @dataclass(frozen=True)
@@ -391,7 +391,7 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
         duration_s=_distribution(pu, "duration", 0.1, minimum=0.0, strict=True, maximum=1e4),
         time_s=_distribution(pu, "time", 1.0, minimum=0.0, maximum=1e7),
         direction=pu.string("direction", "random", choices=PUSH_DIRECTIONS),
-        body=pu.string("body", "torso"),
+        body=pu.string("body", "body"),
     )
     pu.finish()
     es = top.table("estimator")
