@@ -15,6 +15,7 @@ from wipmpc.summary import StepTimes, Summary, TorqueStats, TrackingError
 
 if TYPE_CHECKING:
     from wipmpc.problem import Problem
+    from wipmpc.robot.description import Robot
     from wipmpc.simulation import SimulationResult
 from wipmpc.robustness import estimate_summary
 
@@ -41,6 +42,43 @@ def torque_stats(log: SimulationLog) -> TorqueStats:
         fraction_at_limit=at_limit.mean(axis=0).tolist() if log.t.size else [],
         alternating_share=alternating_share(log.tau_commanded),
     )
+
+
+GRAVITY = 9.81  # [m/s²]
+
+
+def wheel_lift(robot: Robot, log: SimulationLog) -> dict[str, Any]:
+    """How close the run came to lifting a wheel: the roll the reduced model (1)-(2) does not have.
+
+    The planar model keeps both wheels on the ground whatever the motion; a real robot tips over the
+    outer wheel when the roll moment of its CoM's lateral acceleration outweighs its weight's. With
+    the ground forces N_r, N_l at y = ∓a under the axle, the CoM at height h and lateral offset y_c
+    in the heading frame, and its acceleration (a_lat, a_z) (central differences of Pinocchio's CoM
+    along the log), quasi-static roll balance gives N_l − N_r = m ((g + a_z) y_c − a_lat h) / a, so
+    a wheel's load reaches zero at the ratio |(g + a_z) y_c − a_lat h| / ((g + a_z) a) = 1.
+
+    Returns:
+        ``max_ratio`` (0 for fewer than three samples) and ``first_lift_s``, the first time it
+        passed 1 (None if never).
+    """
+    import pinocchio as pin
+
+    n = log.t.size
+    if n < 3:
+        return {"max_ratio": 0.0, "first_lift_s": None}
+    data = robot.model.createData()
+    buf = robot.q_pin_reference.copy()
+    com = np.array([pin.centerOfMass(robot.model, data, robot.pin_configuration(q, buf)) for q in log.q])
+    acc = np.gradient(np.gradient(com, log.t, axis=0), log.t, axis=0)
+    theta = log.q[:, 2]
+    lateral = np.column_stack([-np.sin(theta), np.cos(theta)])  # the heading frame's y in world
+    y_c = np.einsum("ij,ij->i", com[:, :2] - log.q[:, :2], lateral)
+    a_lat = np.einsum("ij,ij->i", acc[:, :2], lateral)
+    g = np.maximum(GRAVITY + acc[:, 2], 1e-6 * GRAVITY)
+    ratio = np.abs(g * y_c - a_lat * com[:, 2]) / (g * robot.a)
+    ratio[[0, -1]] = ratio[[1, -2]]  # one-sided differences at the ends
+    lifted = np.flatnonzero(ratio > 1.0)
+    return {"max_ratio": float(ratio.max()), "first_lift_s": float(log.t[lifted[0]]) if lifted.size else None}
 
 
 def summarize(result: SimulationResult, problem: Problem, wall_s: float = math.nan) -> Summary:
@@ -75,6 +113,18 @@ def summarize(result: SimulationResult, problem: Problem, wall_s: float = math.n
         scenario.acceptance(), error.rms_after_transient, error.final, excursion, violations, violated_limits(joints)
     )
     status, message = result.status, result.message
+    lift = None
+    if result.plant == "reduced":  # no roll in the model: say when the motion would have lifted a wheel
+        from wipmpc.robot.perturb import perturb_robot
+
+        lift = wheel_lift(perturb_robot(problem.robot, scenario.disturbances.perturbation), log)
+        if lift["first_lift_s"] is not None:  # first: past it the run is not the robot's
+            why = (
+                f"a wheel would lift at t = {lift['first_lift_s']:.2f} s (roll ratio {lift['max_ratio']:.2f} > 1: "
+                "the lateral acceleration's roll moment outweighs the weight's; the reduced plant has no roll, "
+                "--plant mujoco has)"
+            )
+            verdict = dataclasses.replace(verdict, met=False, why=why + ("" if verdict.met else f"; {verdict.why}"))
     if status != "ok":  # a run that did not end balanced meets no criterion
         verdict = dataclasses.replace(verdict, met=False, why=f"{status}: {message}")
     elif not verdict.met:
@@ -104,6 +154,7 @@ def summarize(result: SimulationResult, problem: Problem, wall_s: float = math.n
         formulation=scenario.mpc.formulation,
         simulation_wall_s=float(wall_s),
         joint_limits=joints,
+        wheel_lift=lift,
         criterion=verdict,
         disturbance_estimate=estimate_summary(log),
         latency_steps=int(scenario.mpc.latency_steps),

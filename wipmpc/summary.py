@@ -114,6 +114,9 @@ class Summary:
         way_load: With ``static_load``: ℓ_way, the least largest load of a quasi-static way from the
             start posture onto the path (:func:`wipmpc.experiments.feasibility.way_load`); ℓ_way ≥ 1:
             the arm can get onto the path only with a swing. None otherwise.
+        wheel_lift: On the reduced plant (no roll): how close the motion came to lifting a wheel,
+            ``max_ratio`` and ``first_lift_s`` (:func:`wipmpc.metrics.wheel_lift`); a ratio past 1
+            fails the criterion. None on MuJoCo, which simulates the roll.
         extra: Blocks added by extensions (written at the top level of summary.json).
     """
 
@@ -144,6 +147,7 @@ class Summary:
     state_aware_model: dict[str, bool | float] = field(default_factory=dict)
     static_load: float | None = None
     way_load: float | None = None
+    wheel_lift: dict[str, Any] | None = None
     preparation_ms: StepTimes | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
