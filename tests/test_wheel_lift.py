@@ -10,7 +10,6 @@ import pinocchio as pin
 import pytest
 
 from wipmpc.metrics import GRAVITY, wheel_lift
-from wipmpc.robot.description import load_robot
 from wipmpc.run import run_scenario
 from wipmpc.scenarios.schema import load_scenario
 
