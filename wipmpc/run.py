@@ -362,6 +362,14 @@ def prepare_out(out: Path, where: str = "out") -> Path:
     return out
 
 
+def check_output_file(path: Path, where: str) -> Path:
+    """Creates ``path``'s folder and checks that a file can be written there, before any computation."""
+    prepare_out(Path(path).parent, where)
+    if Path(path).is_dir():
+        raise ConfigError(where, f"'{path}' is a folder; give a file name")
+    return Path(path)
+
+
 def _rolled_over(plant: object, limit_rad: float) -> str:
     """Why the plant's robot lies on its side at the end (|roll| > limit), or "" (plants without roll: "")."""
     roll = getattr(plant, "roll", None)

@@ -64,9 +64,24 @@ def bench(
         raise ConfigError("--check-every", f"must be ≥ 1, got {check_every}")
     if steps is not None and steps < 2:
         raise ConfigError("--steps", f"must be ≥ 2, got {steps}")
+    if not formulations:
+        raise ConfigError("--formulation", f"names no formulation: {formulation!r}")
     solvers = _csv(solver)
     for name in solvers or []:
         check_solver(name, "--solver")
+    if solvers and formulations == ["sparse"]:
+        from wipmpc.solvers import sparse_solvers
+
+        if not set(solvers) & set(sparse_solvers()):
+            raise ConfigError(
+                "--solver",
+                f"{', '.join(solvers)} take dense matrices only; --formulation sparse needs one of: "
+                + ", ".join(sparse_solvers()),
+            )
+    if json_file is not None:  # before the runs: a path that cannot be written would lose them
+        from wipmpc.run import check_output_file
+
+        check_output_file(json_file, "--json")
     scenarios = [scenario] if scenario else ["navigation-sine", "helix"]
     cases = b.default_cases(scenarios, solvers, formulations, horizons, all_rows=all_rows)
     rows = b.run_bench(

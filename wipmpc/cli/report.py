@@ -55,6 +55,11 @@ def report(
 
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise ConfigError("--duration", f"must be > 0, got {duration}")
+    from wipmpc.run import check_output_file, prepare_out
+
+    prepare_out(Path(out), "--out")
+    if results_md is not None:
+        check_output_file(results_md, "--results-md")
     entries = run_report(
         out,
         duration_s=duration,

@@ -44,7 +44,7 @@ def run_records(runs_dir: Path) -> dict[int, dict[str, Any]]:
     for path in sorted(runs_dir.glob("run-*.json")):
         try:
             record = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError):
+        except (OSError, ValueError):  # unreadable, not UTF-8, not JSON
             continue
         if isinstance(record, dict) and isinstance(record.get("index"), int):
             records[record["index"]] = record

@@ -145,7 +145,10 @@ class Robot:
         """Pinocchio frame id of a frame name, with the valid names listed when absent."""
         if not self.model.existFrame(name):
             raise UnknownNameError("frame", name, [f.name for f in self.model.frames], where)
-        return int(self.model.getFrameId(name))
+        fid = int(self.model.getFrameId(name))
+        if self.model.frames[fid].parentJoint == 0:  # the world's, not the robot's: nothing moves it
+            raise ConfigError(where, f"frame '{name}' is fixed to the world, not to the robot; name one of its links")
+        return fid
 
     def point_frame(self, name: str) -> str:
         """A frame name for ``name``: a hand label's frame, the root link for ``"body"``, else ``name`` itself."""

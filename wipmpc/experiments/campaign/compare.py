@@ -89,7 +89,7 @@ def _records(folder: Path, where: str) -> tuple[str, dict[int, dict[str, Any]]]:
     if meta.is_file():
         try:
             name = str(json.loads(meta.read_text()).get("name", name))
-        except (OSError, json.JSONDecodeError):
+        except (OSError, ValueError, AttributeError):  # unreadable, not UTF-8, not JSON, not an object
             pass
     return name, records
 

@@ -196,15 +196,20 @@ def run_campaign(
         ConfigError: The results folder holds another campaign, the cluster cannot be reached, or
             the campaign cannot run (unknown frame, plant not available).
     """
+    from wipmpc.run import prepare_out
+
     out = Path(out)
-    runs_dir = out / "runs"
-    runs_dir.mkdir(parents=True, exist_ok=True)
+    runs_dir = prepare_out(out / "runs", "--out")
     meta_path = out / "campaign.json"
     if meta_path.is_file():
         try:
             previous = json.loads(meta_path.read_text()).get("fingerprint")
-        except (OSError, json.JSONDecodeError):
-            previous = None
+        except (OSError, ValueError, AttributeError):  # unreadable, not UTF-8, not JSON, not an object
+            previous = "unreadable"
+        if previous == "unreadable":
+            raise ConfigError(
+                str(meta_path), "is not a campaign's record (unreadable); choose another --out or remove that folder"
+            )
         if previous not in (None, campaign.fingerprint):
             raise ConfigError(
                 str(out),
