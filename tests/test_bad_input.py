@@ -597,6 +597,45 @@ campaign("unknown section key", "[sensing] volume", "noise = 1.0", "noise = 1.0\
 campaign("malformed TOML", "malformed TOML", text=CAMPAIGN + "\n[push\n")
 campaign("max_tracking_error 0", "max_tracking_error", "runs = 2", "runs = 2\nmax_tracking_error = 0.0")
 
+# found from outside (2026-12-25): refused before any work, not after it
+scenario(
+    "estimator variance 1e300",
+    "[estimator] friction_process_noise",
+    "",
+    "\n[estimator]\nfriction_process_noise = 1e300\n",
+)
+scenario(
+    "adaptation variance 1e300",
+    "[estimator.adaptation] process_noise",
+    "",
+    "\n[estimator.adaptation]\nprocess_noise = 1e300\n",
+)
+scenario("velocity_noise 1e300", "[estimator] velocity_noise", "", "\n[estimator]\nvelocity_noise = 1e300\n")
+scenario("payload on the world frame", "payload", "", '\n[disturbances.payload]\nmass = 1.0\nframe = "universe"\n')
+scenario(
+    "task on the world frame",
+    "[task] frame",
+    'type = "navigation"\nd = 0.2',
+    'type = "hand_position"\nframe = "universe"',
+)
+CAMPAIGN_FILE = str(Path(__file__).parents[1] / "campaigns" / "offset-free-full.toml")
+cli("campaign --out under a file", "--out", "campaign", CAMPAIGN_FILE, "-q", "--out", __file__ + "/x", "--workers", "1")
+cli("bench --json under a file", "--json", "bench", "--steps", "5", "--json", __file__ + "/rows.json")
+cli("report --results-md under a file", "--results-md", "report", "--scenario", "navigation-sine", "--duration", "0.2",
+    "--no-ablation", "--out", "{tmp}/r", "--results-md", __file__ + "/r.md")  # fmt: skip
+cli("bench --formulation empty", "--formulation", "bench", "--steps", "5", "--formulation", "")
+cli(
+    "bench sparse with a dense solver",
+    "--solver",
+    "bench",
+    "--steps",
+    "5",
+    "--solver",
+    "quadprog",
+    "--formulation",
+    "sparse",
+)
+
 
 @pytest.mark.parametrize("kind,name,args,expected", CASES, ids=[f"{k}: {n}" for k, n, _, _ in CASES])
 def test_bad_input_is_one_clear_line(tmp_path: Path, kind: str, name: str, args: Args, expected: str):

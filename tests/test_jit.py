@@ -87,3 +87,28 @@ def test_kernels_divide_by_zero_as_numpy_does():
     assert ratio(1.0, 0.0) == np.inf
     assert ratio(-1.0, 0.0) == -np.inf
     assert np.isnan(ratio(0.0, 0.0))
+
+
+def test_kernels_compile_without_a_cache_where_none_can_be_written(monkeypatch):
+    """A read-only install with no writable HOME: Numba has no cache locator; the kernel compiles uncached."""
+    import numba
+
+    from wipmpc import jit
+
+    real = numba.njit
+
+    def njit(*args, cache=False, **kwargs):
+        if cache:
+            raise RuntimeError("cannot cache function 'f': no locator available for file '/ro/f.py'")
+        return real(*args, cache=cache, **kwargs)
+
+    monkeypatch.setattr(jit.numba, "njit", njit)
+
+    @jit.kernel("f8(f8[:])")
+    def total(x):
+        s = 0.0
+        for v in x:
+            s += v
+        return s
+
+    assert total(np.arange(4.0)) == 6.0

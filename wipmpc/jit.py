@@ -7,7 +7,8 @@ loops over stages and compiled by Numba (``njit``), beside the equation they imp
 
 - Each kernel has its signature, so it is compiled when its module is imported, never in the middle
   of a control step; ``cache=True`` keeps the machine code next to the sources (``__pycache__``),
-  so only the first import on a machine compiles (about half a minute for all), later ones load it.
+  so only the first import on a machine compiles (about half a minute for all), later ones load it;
+  where nothing can be written (a read-only install and no writable HOME) each import compiles.
 - ``error_model="numpy"``: a division by zero gives ±inf / nan as NumPy does (a diverging
   prediction without the stability constraint is detected downstream, never raised).
 - no ``fastmath``: the IEEE semantics of the NumPy code the kernels replace.
@@ -38,7 +39,12 @@ def kernel(signature: str) -> Callable[[F], F]:
 
     def compile_(function: F) -> F:
         contiguous = _ARRAY_END.sub(r"\1::1]", signature)
-        return numba.njit([contiguous, signature], cache=True, error_model="numpy", nogil=True)(function)  # type: ignore[return-value]
+        try:
+            return numba.njit([contiguous, signature], cache=True, error_model="numpy", nogil=True)(function)  # type: ignore[return-value]
+        except RuntimeError as e:  # no writable cache (a read-only install, no writable HOME): compile each run
+            if "cannot cache" not in str(e):
+                raise
+            return numba.njit([contiguous, signature], cache=False, error_model="numpy", nogil=True)(function)  # type: ignore[return-value]
 
     return compile_
 

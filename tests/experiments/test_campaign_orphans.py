@@ -75,3 +75,20 @@ def test_sigkilled_campaign_leaves_no_worker_and_resumes(tmp_path: Path):
     result = run_campaign(load_campaign(path), out, workers=2, progress=False)
     assert len(result.skipped) >= done_before and len(result.records) == 4
     assert sorted(result.skipped + result.executed) == [0, 1, 2, 3]
+
+
+def test_records_that_are_not_utf8_are_skipped_and_a_foreign_campaign_json_refused(tmp_path):
+    """A run file or campaign.json of bytes that are not UTF-8: skipped, or refused as no campaign's record."""
+    from wipmpc.errors import ConfigError
+    from wipmpc.experiments.campaign import load_campaign, run_campaign
+    from wipmpc.experiments.files import run_records
+
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    (runs / "run-00000.json").write_bytes(b"\xff\xfe")
+    (runs / "run-00001.json").write_text('{"index": 1}')
+    assert list(run_records(runs)) == [1]
+    (tmp_path / "campaign.json").write_bytes(b"\xff\xfe")
+    campaign = load_campaign(Path(__file__).parents[2] / "campaigns" / "offset-free-full.toml")
+    with pytest.raises(ConfigError, match="not a campaign's record"):
+        run_campaign(campaign, tmp_path, workers=1, progress=False)
