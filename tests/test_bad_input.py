@@ -623,6 +623,8 @@ cli("campaign --out under a file", "--out", "campaign", CAMPAIGN_FILE, "-q", "--
 cli("bench --json under a file", "--json", "bench", "--steps", "5", "--json", __file__ + "/rows.json")
 cli("report --results-md under a file", "--results-md", "report", "--scenario", "navigation-sine", "--duration", "0.2",
     "--no-ablation", "--out", "{tmp}/r", "--results-md", __file__ + "/r.md")  # fmt: skip
+campaign("name with a path", "name", 'name = "fuzz"', 'name = "../../x"')
+campaign("name empty", "name", 'name = "fuzz"', 'name = ""')
 cli("bench --formulation empty", "--formulation", "bench", "--steps", "5", "--formulation", "")
 cli(
     "bench sparse with a dense solver",

@@ -250,3 +250,16 @@ def test_a_bad_controller_model_is_a_one_line_error(tmp_path: Path) -> None:
     path.write_text(text.replace("[mpc]", '[mpc]\ncontroller_model = "exact"', 1))
     with pytest.raises(ConfigError, match="controller_model"):
         load_scenario(str(path))
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [({"horizon": 0}, "horizon"), ({"horizon": 2.5}, "horizon"), ({"horizon": "25"}, "horizon"),
+     ({"dt": -1.0}, "dt"), ({"duration": -1.0}, "duration"), ({"transient": math.nan}, "transient")],
+    ids=str,
+)  # fmt: skip
+def test_bad_overrides_from_code_are_refused_before_the_run(override, key) -> None:
+    """run_scenario's keyword overrides get the file's checks (an IndexError at the first step, or a
+    negative δ blamed on stage_dt, before)."""
+    with pytest.raises(ConfigError, match=key):
+        run_scenario("navigation-sine", **override)

@@ -22,6 +22,7 @@ The bounds and why:
 from __future__ import annotations
 
 import math
+import numbers
 from typing import TYPE_CHECKING, Any
 
 from wipmpc.errors import ConfigError
@@ -175,6 +176,20 @@ def check_timing(scenario: Scenario) -> None:
     """
     sim, dt = scenario.simulation, scenario.mpc.dt
     duration = sim.duration
+    for key, value, integer in (
+        ("mpc.horizon", scenario.mpc.horizon, True),
+        ("mpc.dt", dt, False),
+        ("simulation.duration", duration, False),
+        ("simulation.transient", sim.transient, False),
+    ):  # what a file's reader checks, for values set from code (run_scenario's overrides)
+        number = isinstance(value, numbers.Real) and not isinstance(value, bool)
+        if not number or not math.isfinite(value) or (integer and value != int(value)):
+            kind = "a whole number" if integer else "a finite number"
+            raise _fail(where_of(scenario, key), f"must be {kind}, got {value!r}")
+        if value < 0 or (value == 0 and key != "simulation.transient"):
+            raise _fail(
+                where_of(scenario, key), f"must be {'≥ 0' if key == 'simulation.transient' else '> 0'}, got {value!r}"
+            )
     if dt > duration:
         blame_duration = _set_by_option(scenario, "simulation.duration") and not _set_by_option(scenario, "mpc.dt")
         raise _fail(

@@ -32,7 +32,8 @@ class Table:
         return ConfigError(file, f"{rest}: {what}")
 
     def has(self, key: str) -> bool:
-        """Whether the key is present."""
+        """Whether the key is present (asking makes it a key of this table, listed as valid)."""
+        self.used.add(key)
         return key in self.raw
 
     def get(self, key: str, default: Any = dataclasses.MISSING) -> Any:

@@ -319,6 +319,8 @@ def campaign_from_dict(raw: dict[str, Any], path: Path) -> Campaign:
     where = str(path)
     top = Table(raw, where, "")
     name = top.string("name", path.stem)
+    if not name.strip() or name in (".", "..") or any(c in name for c in "/\\\0"):
+        raise top.error("name", f"{name!r} must be a plain file name (it names the results folder out/campaign-NAME)")
     top.string("description", "")
     scen = top.get("scenarios", None)
     if scen is None:
