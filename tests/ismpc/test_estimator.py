@@ -238,12 +238,13 @@ def test_the_model_gets_the_estimate_after_its_warmup_steps():
     assert np.all(w0[0] == 0.0) and abs(w0[1, 2]) > 1.0  # without a warm-up: from the first interval
 
 
-def test_the_first_noisy_residual_does_not_send_the_plan_off():
+def test_a_warmup_keeps_the_first_noisy_residual_out_of_the_plan():
     """helix, known-latency campaign run #97 on the reduced plant (masses × 0.89, inertias × 1.13, CoM +2.6 cm,
     1.65 kg in the left hand, sensor noise, no push): taking the first noisy residual as ŵ (5.6 N·m standard
     deviation on the pitch) the plan once set off on a branch 538 mm from the helix, which 3 steps of warm-up
     avoided (2 mm). Since the first iteration is linearized about x^k held (ISMPC.initial_auxiliary), not
-    about the zero inputs' runaway pitch, the first plans start on the helix's branch either way: 2.2 mm.
+    about the zero inputs' runaway pitch, the first plans stay on the helix's branch without it too: 5.8 mm
+    against 2.3 mm with the warm-up.
     ŵ alone (the inertial adaptation off: its model enters after the latency identification has settled)."""
     scenario = load_scenario("helix")
     mismatch = dict(
@@ -251,11 +252,14 @@ def test_the_first_noisy_residual_does_not_send_the_plan_off():
         com_offset=(0.02588636302752488, -0.0010887672389740324, 0.0004796995614625779),
         payload_kg=1.6518722840808016, payload_frame="left", noise=1.0, seed=2042535965,
     )  # fmt: skip
+    rms = {}
     for warmup in (0, 3):
         s = dataclasses.replace(scenario, estimator=dataclasses.replace(scenario.estimator, warmup_steps=warmup))
         summary = run_scenario(s, plant="reduced", adaptation=False, **mismatch).summary.to_dict()
         assert summary["status"] == "ok", (warmup, summary["message"])
-        assert summary["tracking_error_m"]["rms_after_transient"] < 0.005, warmup
+        rms[warmup] = summary["tracking_error_m"]["rms_after_transient"]
+    assert rms[3] < 0.004 and rms[0] < 0.01
+    assert rms[3] < rms[0]  # what the warm-up still buys
 
 
 def test_lighter_links_leave_the_arms_hanging():

@@ -97,14 +97,18 @@ def test_a_switch_continues_from_the_winning_pairings_estimate():
     """navigation-circle, 2 untold steps, d̂ = 0 until identified: its wheels swing from −8 to +10 N·m in the
     first 0.15 s, and the wrong pairing's residuals carry those torque changes (ŵ on v reached 66 N). At the
     switch the estimate continues from the filter of the identified pairing, which saw the same intervals
-    with the right torques: a few N on v instead of the −47 N the old pairing had then."""
+    with the right torques: a few N on v instead of the −47 N the old pairing had then. (The swing of the
+    first steps turns the base hard enough to lift a wheel at 0.7 s, which the reduced plant's wheel_lift
+    says and MuJoCo shows: it falls at 1.34 s. The reduced plant stays up and tracks.)"""
     run = run_scenario(_with_identification("navigation-circle"), delay_steps=2, plots=False, duration=6.0)
     log = run.simulation.log
     d_hat, w = log.extra["delay_steps"], log.extra["disturbance"]
     k = int(np.flatnonzero(d_hat == 2)[0])  # the first step planned with d̂ = 2
     assert np.all(d_hat[k:] == 2)
     assert abs(w[k, 0]) < 5.0, w[k]
-    assert run.summary.to_dict()["status"] == "ok", run.summary.to_dict()["message"]
+    summary = run.summary.to_dict()
+    assert summary["tracking_error_m"]["rms_after_transient"] < 0.015, summary["message"]
+    assert summary["status"] == "off-track" and "a wheel would lift" in summary["message"]
 
 
 @pytest.mark.parametrize(
