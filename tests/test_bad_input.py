@@ -625,6 +625,9 @@ cli("report --results-md under a file", "--results-md", "report", "--scenario", 
     "--no-ablation", "--out", "{tmp}/r", "--results-md", __file__ + "/r.md")  # fmt: skip
 campaign("name with a path", "name", 'name = "fuzz"', 'name = "../../x"')
 campaign("name empty", "name", 'name = "fuzz"', 'name = ""')
+scenario("setpoint without target", "[reference] target", 'type = "sine"', 'type = "setpoint"\n#')
+scenario("sine at 1e4 m/s", "[reference] speed", "speed = 0.3 ", "speed = 1e4 ")
+scenario("sine of a tiny wavelength", "[reference] wavelength", "wavelength = 1.0 ", "wavelength = 1e-9 ")
 cli("bench --formulation empty", "--formulation", "bench", "--steps", "5", "--formulation", "")
 cli(
     "bench sparse with a dense solver",
