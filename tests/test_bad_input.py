@@ -628,6 +628,8 @@ campaign("name empty", "name", 'name = "fuzz"', 'name = ""')
 scenario("setpoint without target", "[reference] target", 'type = "sine"', 'type = "setpoint"\n#')
 scenario("sine at 1e4 m/s", "[reference] speed", "speed = 0.3 ", "speed = 1e4 ")
 scenario("sine of a tiny wavelength", "[reference] wavelength", "wavelength = 1.0 ", "wavelength = 1e-9 ")
+cli("campaign --cluster not an address", "--cluster", "campaign", CAMPAIGN_FILE, "-q", "--cluster", "not an address",
+    "--out", "{tmp}/c")  # fmt: skip
 cli("bench --formulation empty", "--formulation", "bench", "--steps", "5", "--formulation", "")
 cli(
     "bench sparse with a dense solver",

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import re
 import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -285,6 +286,8 @@ def _execute_dask(specs: list[RunSpec], address: str, timeout_s: float) -> Itera
         from distributed import Client, as_completed
     except ImportError as e:
         raise ConfigError("--cluster", "needs dask[distributed] (pip install 'wipmpc[cluster]')") from e
+    if not re.fullmatch(r"(?:[a-z]+://)?\[?[A-Za-z0-9._\-:]+\]?(?::\d+)?", address.strip()):
+        raise ConfigError("--cluster", f"'{address}' is not a scheduler address (e.g. tcp://10.0.0.5:8786)")
     try:
         client = Client(address, timeout=f"{timeout_s}s", set_as_default=False)
     except (OSError, TimeoutError, ValueError) as e:
