@@ -455,6 +455,25 @@ def test_push_study_brackets_then_bisects_to_the_tolerance(monkeypatch):
         study.PushStudy("navigation-sine", direction="up")
 
 
+def test_an_interrupted_push_search_keeps_its_bracket(monkeypatch):
+    """The fifth run is interrupted (SIGINT): the search stops there with the bracket of the four before."""
+    import wipmpc.experiments.push as study
+
+    calls = []
+
+    def survives(s, force):
+        calls.append(force)
+        if len(calls) == 5:
+            return False, "interrupted: SIGINT"
+        return force < 123.4, "ok" if force < 123.4 else "fell"
+
+    monkeypatch.setattr(study, "_survives", survives)
+    result = study.largest_push(study.PushStudy("navigation-sine", duration_s=0.1, tolerance_ns=0.05))
+    assert result.interrupted and len(calls) == 5 and len(result.evaluations) == 4
+    assert (result.survived_force_n, result.failed_force_n) == (80.0, 160.0)
+    assert result.as_dict()["interrupted"] and "(interrupted)" in study.format_markdown([result])
+
+
 def test_push_study_cli_writes_its_result(tmp_path):
     import json
 

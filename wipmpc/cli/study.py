@@ -6,7 +6,12 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+import signal
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -54,6 +59,7 @@ def push(
     from wipmpc.experiments.push import PushStudy, format_markdown, largest_push, study_scenario
     from wipmpc.pool import process_pool
     from wipmpc.problem import build_problem
+    from wipmpc.run import prepare_out
     from wipmpc.scenarios.schema import load_scenario
 
     problem = build_problem(load_scenario(scenario))  # bad names fail here, in one line
@@ -67,10 +73,9 @@ def push(
         for d in directions.split(",")
     ]
     build_problem(study_scenario(studies[0], studies[0].first_force_n))  # ranges (run length), before the pool
-    with process_pool(len(studies)) as pool:
+    out = prepare_out(out or Path("out") / f"study-push-{problem.scenario.name}-{plant}", "--out")
+    with process_pool(len(studies)) as pool, _forwarded_signals(pool) as received:
         limits = list(pool.map(largest_push, studies))
-    out = out or Path("out") / f"study-push-{problem.scenario.name}-{plant}"
-    out.mkdir(parents=True, exist_ok=True)
     data = {
         "scenario": problem.scenario.name,
         "plant": plant,
@@ -85,3 +90,31 @@ def push(
     text = format_markdown(limits)
     write_text_atomic(out / "push_study.md", text)
     click.echo(text + f"\nresults in {out}/ (push_study.json, push_study.md)")
+    if received or any(lim.interrupted for lim in limits):
+        click.echo(f"wipmpc: interrupted: the brackets reached so far are in {out}/", err=True)
+        raise SystemExit(143 if signal.SIGTERM in received else 130)
+
+
+@contextlib.contextmanager
+def _forwarded_signals(pool: Any) -> Iterator[list[int]]:
+    """SIGINT/SIGTERM to this process reach the pool's workers once, as SIGINT, instead of ending it.
+
+    Each worker's run then ends as interrupted and its search returns the bracket reached
+    (:func:`wipmpc.experiments.push.largest_push`), so the study writes what it has.
+    """
+    received: list[int] = []
+
+    def handler(signum: int, frame: object) -> None:
+        first = not received
+        received.append(signum)
+        if first:
+            for process in list(getattr(pool, "_processes", {}).values()):
+                with contextlib.suppress(OSError):
+                    os.kill(process.pid, signal.SIGINT)
+
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield received
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)

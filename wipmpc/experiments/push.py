@@ -88,12 +88,15 @@ class PushLimit:
         survived_force_n: Largest force survived [N] (0 if none).
         failed_force_n: Smallest force that made the robot fall [N] (None if none up to the max).
         evaluations: (force [N], impulse [N·s], survived, status message) of every run, in order.
+        interrupted: The search was stopped (SIGINT, SIGTERM) before its bracket reached the tolerance;
+            survived/failed are the bracket reached.
     """
 
     study: PushStudy
     survived_force_n: float = 0.0
     failed_force_n: float | None = None
     evaluations: list[tuple[float, float, bool, str]] = field(default_factory=list)
+    interrupted: bool = False  # stopped by SIGINT/SIGTERM: the bracket is the one reached so far
 
     @property
     def survived_impulse_ns(self) -> float:
@@ -109,6 +112,7 @@ class PushLimit:
             "largest_survived_force_n": self.survived_force_n,
             "smallest_failed_impulse_ns": None if self.failed_force_n is None else self.failed_force_n * d,
             "smallest_failed_force_n": self.failed_force_n,
+            "interrupted": self.interrupted,
             "evaluations": [
                 {"force_n": f, "impulse_ns": i, "survived": s, "status": m} for f, i, s, m in self.evaluations
             ],
@@ -136,15 +140,42 @@ def _survives(study: PushStudy, force_n: float) -> tuple[bool, str]:
     return summary.status in ("ok", "off-track"), summary.status + (f": {summary.message}" if summary.message else "")
 
 
+class _StoppedError(Exception):
+    """A run of the search ended as interrupted: the search stops with the bracket it has."""
+
+
 def largest_push(study: PushStudy) -> PushLimit:
-    """Brackets then bisects the force until the impulse bracket is within the tolerance."""
+    """Brackets then bisects the force until the impulse bracket is within the tolerance.
+
+    A run interrupted (SIGINT, SIGTERM) ends the search: the result is the bracket reached, marked
+    ``interrupted``.
+    """
     out = PushLimit(study)
+    lo, hi = 0.0, None
 
     def survives(force: float) -> bool:
-        ok, message = _survives(study, force)
+        try:
+            ok, message = _survives(study, force)
+        except KeyboardInterrupt:
+            raise _StoppedError from None
+        if message.startswith("interrupted"):
+            raise _StoppedError
         out.evaluations.append((force, force * study.duration_s, ok, message))
         return ok
 
+    try:
+        lo, hi = _search(study, survives)
+    except _StoppedError:
+        out.interrupted = True
+        passed = [f for f, _, ok, _ in out.evaluations if ok]
+        failed = [f for f, _, ok, _ in out.evaluations if not ok]
+        lo, hi = max(passed, default=0.0), min(failed, default=None)
+    out.survived_force_n, out.failed_force_n = lo, hi
+    return out
+
+
+def _search(study: PushStudy, survives: Any) -> tuple[float, float | None]:
+    """The bracketing and bisection of :func:`largest_push`: (largest force survived, smallest failed or None)."""
     force = study.first_force_n
     lo, hi = 0.0, None
     if survives(force):
@@ -170,8 +201,7 @@ def largest_push(study: PushStudy) -> PushLimit:
                 lo = mid
             else:
                 hi = mid
-    out.survived_force_n, out.failed_force_n = lo, hi
-    return out
+    return lo, hi
 
 
 def format_markdown(limits: list[PushLimit]) -> str:
@@ -189,8 +219,10 @@ def format_markdown(limits: list[PushLimit]) -> str:
     for lim in limits:
         d = lim.as_dict()
         fail = d["smallest_failed_impulse_ns"]
+        none = "none yet (interrupted)" if lim.interrupted else "none up to the max"
+        runs = f"{len(d['evaluations'])}" + (" (interrupted)" if lim.interrupted else "")
         lines.append(
             f"| {d['direction']} | {d['largest_survived_impulse_ns']:.2f} | {d['largest_survived_force_n']:.1f} | "
-            f"{'none up to the max' if fail is None else f'{fail:.2f}'} | {len(d['evaluations'])} |"
+            f"{none if fail is None else f'{fail:.2f}'} | {runs} |"
         )
     return "\n".join(lines) + "\n"

@@ -218,7 +218,7 @@ def _check_reference_speed(tab: Table, kind: str, params: dict[str, Any], cls: A
 
     A tiny period or wavelength asked 10⁷ m/s, and the run was tracked 3·10⁷ m off.
     """
-    p = {f.name: f.default for f in dataclasses.fields(cls) if f.init} | params
+    p: dict[str, Any] = {f.name: f.default for f in dataclasses.fields(cls) if f.init} | params
     two_pi = 2.0 * math.pi
     if kind == "sine":
         speed = abs(p["speed"]) * math.hypot(1.0, two_pi * p["amplitude"] / p["wavelength"])
