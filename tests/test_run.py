@@ -255,7 +255,9 @@ def test_a_bad_controller_model_is_a_one_line_error(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     "override, key",
     [({"horizon": 0}, "horizon"), ({"horizon": 2.5}, "horizon"), ({"horizon": "25"}, "horizon"),
-     ({"dt": -1.0}, "dt"), ({"duration": -1.0}, "duration"), ({"transient": math.nan}, "transient")],
+     ({"dt": -1.0}, "dt"), ({"duration": -1.0}, "duration"), ({"transient": math.nan}, "transient"),
+     ({"seed": 1.5}, "seed"), ({"estimator": "no"}, "estimator"), ({"com_offset": "1,2,3"}, "com-offset"),
+     ({"com_offset": (0.01, 0.0)}, "com-offset")],
     ids=str,
 )  # fmt: skip
 def test_bad_overrides_from_code_are_refused_before_the_run(override, key) -> None:

@@ -265,6 +265,11 @@ def with_overrides(
     for option, (value, ok, valid) in checks.items():
         if value is not None and not (ck.is_finite_number(value) and ok(value)):
             raise ConfigError(option, f"out of range: {ck.shown(value)} (valid: {valid})")
+    for option, value in (("--seed", seed), ("--delay", delay_steps)):  # whole numbers, not truncated ones
+        if value is not None and (isinstance(value, bool) or not float(value).is_integer()):
+            raise ConfigError(option, f"must be a whole number, got {ck.shown(value)}")
+    if com_offset is not None and (isinstance(com_offset, str) or len(com_offset) != 3):
+        raise ConfigError("--com-offset", f"needs 3 components (x, y, z) [m], got {com_offset!r}")
     if com_offset is not None and not all(abs(v) <= 1.0 for v in com_offset):
         raise ConfigError("--com-offset", f"each component must be within ±1 m, got {list(com_offset)}")
     changes: dict[str, Any] = {

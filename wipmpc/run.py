@@ -144,6 +144,10 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = Non
     unknown = sorted(set(given) - valid)
     if unknown:
         raise UnknownNameError("override", unknown[0], sorted(valid))
+    for key in ("estimator", "adaptation", "friction_estimate", "identify_latency", "observer"):
+        if key in given and not isinstance(given[key], (bool, np.bool_)):  # "no" is truthy
+            where = key if label is None else label(key)
+            raise ConfigError(where, f"must be True or False, got {given[key]!r}")
     sections: dict[str, dict[str, Any]] = {"mpc": {}, "simulation": {}}
     for key, value in given.items():
         if key in SCENARIO_OVERRIDES:
