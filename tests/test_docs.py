@@ -76,3 +76,16 @@ def test_files_named_in_the_docs_exist() -> None:
     assert named and not sorted(n for n in named if not (ROOT / n).is_file())
     short = {m for m in re.findall(r"`((?:ismpc|dynamics|plants|robot|solvers|scenarios)/\w+\.py)`", README)}
     assert short and not sorted(n for n in short if not (ROOT / "wipmpc" / n).is_file())
+
+
+def test_readme_minimal_scenario_runs_and_tracks(tmp_path: Path) -> None:
+    """The README's whole scenario (no [mpc], no [weights]) as written: ok, within its criterion."""
+    from wipmpc.run import run_scenario
+
+    block = re.search(r"```toml\n(name = \"my-sine\".*?)```", README, re.S)
+    assert block, "the README's minimal scenario"
+    path = tmp_path / "my-sine.toml"
+    path.write_text(block.group(1))
+    summary = run_scenario(str(path)).summary
+    assert summary.status == "ok", summary.message
+    assert summary.tracking_error_m.rms_after_transient < 0.015

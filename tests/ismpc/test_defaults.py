@@ -1,4 +1,4 @@
-"""The weights a scenario without [weights] gets: the paper's of Sect. V, for any robot (wipmpc.ismpc.defaults)."""
+"""What a scenario leaves out, made for its robot (wipmpc.ismpc.defaults): the paper's weights, the preview."""
 
 from __future__ import annotations
 
