@@ -38,6 +38,18 @@ class Reference(abc.ABC):
         return None
 
 
+MAX_SPEED = 100.0  # [m/s] of r_d: no wheeled robot's point moves faster
+
+
+def check_speed(speed: float, key: str, error: Callable[[str, str], ConfigError]) -> None:
+    """For :meth:`Reference.check_params`: a peak |ṙ_d| within :data:`MAX_SPEED`, else ``error`` at ``key``.
+
+    A tiny period or wavelength asked 10⁷ m/s, and the run was tracked 3·10⁷ m off.
+    """
+    if not speed <= MAX_SPEED:
+        raise error(key, f"the reference would move at {speed:.3g} m/s, above {MAX_SPEED:g} m/s")
+
+
 R = TypeVar("R", bound=type[Reference])
 
 REFERENCES: Registry[type[Reference]] = Registry("reference type")

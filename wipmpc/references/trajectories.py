@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from wipmpc.references.base import Reference, register
+from wipmpc.errors import ConfigError
+from wipmpc.references.base import MAX_SPEED, Reference, check_speed, register
 
 
 @register("sine")
@@ -39,6 +43,13 @@ class Sine(Reference):
         rd[:, 0] = self.speed
         rd[:, 1] = self.amplitude * k * self.speed * np.cos(ks)
         return r, rd
+
+    @classmethod
+    def check_params(cls, params: dict[str, Any], error: Callable[[str, str], ConfigError]) -> None:
+        """Its peak speed, at a zero crossing: speed √(1 + (2π A / λ)²), within the bound."""
+        ref = cls(**params)
+        speed = abs(ref.speed) * math.hypot(1.0, 2 * math.pi * ref.amplitude / ref.wavelength)
+        check_speed(speed, "speed" if abs(ref.speed) > MAX_SPEED else "wavelength", error)
 
 
 @register("circle")
@@ -84,6 +95,12 @@ class Circle(Reference):
         rd[:, j] = self.radius * w * np.cos(ang)
         return r, rd
 
+    @classmethod
+    def check_params(cls, params: dict[str, Any], error: Callable[[str, str], ConfigError]) -> None:
+        """Its speed 2π r / |period| within the bound."""
+        ref = cls(**params)
+        check_speed(2 * math.pi * ref.radius / abs(ref.period), "period", error)
+
 
 @register("helix")
 @dataclass(frozen=True)
@@ -122,6 +139,12 @@ class Helix(Reference):
         rd[:, 1] = self.radius * w * cos
         rd[:, 2] = rise
         return r, rd
+
+    @classmethod
+    def check_params(cls, params: dict[str, Any], error: Callable[[str, str], ConfigError]) -> None:
+        """Its speed, the circle's 2π r / |period| and the rise's, within the bound."""
+        ref = cls(**params)
+        check_speed(math.hypot(2 * math.pi * ref.radius, ref.rise_per_turn) / abs(ref.period), "period", error)
 
 
 @register("setpoint")
@@ -188,3 +211,11 @@ class Line(Reference):
             r += np.sin(ang)[:, None] * a[None, :]
             rd += (w * np.cos(ang))[:, None] * a[None, :]
         return r, rd
+
+    @classmethod
+    def check_params(cls, params: dict[str, Any], error: Callable[[str, str], ConfigError]) -> None:
+        """Its peak speed, at most |velocity| + 2π |amplitude| / |period|, within the bound."""
+        ref = cls(**params)
+        amplitude = math.sqrt(sum(a * a for a in ref.amplitude)) if ref.amplitude else 0.0
+        speed = math.sqrt(sum(v * v for v in ref.velocity)) + 2 * math.pi * amplitude / abs(ref.period)
+        check_speed(speed, "period" if amplitude else "velocity", error)

@@ -7,7 +7,6 @@ transient used by the metrics. See ``wipmpc/scenarios/data/*.toml`` for commente
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -210,33 +209,6 @@ def load_scenario(name_or_path: str) -> Scenario:
     return scenario_from_dict(read_toml(path, "scenario file"), path)
 
 
-MAX_REFERENCE_SPEED = 100.0  # [m/s] of r_d: no wheeled robot's point moves faster
-
-
-def _check_reference_speed(tab: Table, kind: str, params: dict[str, Any], cls: Any) -> None:
-    """The reference's peak speed |ṙ_d| of a built-in type within :data:`MAX_REFERENCE_SPEED`.
-
-    A tiny period or wavelength asked 10⁷ m/s, and the run was tracked 3·10⁷ m off.
-    """
-    p: dict[str, Any] = {f.name: f.default for f in dataclasses.fields(cls) if f.init} | params
-    two_pi = 2.0 * math.pi
-    if kind == "sine":
-        speed = abs(p["speed"]) * math.hypot(1.0, two_pi * p["amplitude"] / p["wavelength"])
-        key = "speed" if abs(p["speed"]) > MAX_REFERENCE_SPEED else "wavelength"
-    elif kind in ("circle", "helix"):
-        speed, key = two_pi * p["radius"] / abs(p["period"]), "period"
-        if kind == "helix":
-            speed = math.hypot(speed, p["rise_per_turn"] / abs(p["period"]))
-    elif kind == "line":
-        amplitude = math.sqrt(sum(a * a for a in p["amplitude"])) if p["amplitude"] else 0.0
-        speed = math.sqrt(sum(v * v for v in p["velocity"])) + two_pi * amplitude / abs(p["period"])
-        key = "period" if amplitude else "velocity"
-    else:
-        return
-    if not speed <= MAX_REFERENCE_SPEED:
-        raise tab.error(key, f"the reference would move at {speed:.3g} m/s, above {MAX_REFERENCE_SPEED:g} m/s")
-
-
 def _reference(tab: Table) -> ReferenceSpec:
     kind = tab.string("type", choices=tuple(REFERENCE_TYPES))
     cls = REFERENCE_TYPES[kind]
@@ -280,7 +252,6 @@ def _reference(tab: Table) -> ReferenceSpec:
             if key in params and len(params[key]) != n:
                 raise tab.error(key, f"needs {n} entries, as many as start")
     cls.check_params(params, tab.error)
-    _check_reference_speed(tab, kind, params, cls)
     tab.finish()
     return ReferenceSpec(type=kind, params=params)
 
