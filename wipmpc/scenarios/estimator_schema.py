@@ -70,16 +70,16 @@ MAX_VARIANCE = 1e8  # a variance beyond it leaves the filters' P/(P + R) and the
 MAX_VELOCITY_NOISE = 1000.0  # σ of ν [m/s, rad/s], as the command line's --velocity-noise
 
 
-def _bounded_variances(tab: Table, values: dict, keys: tuple[str, ...]) -> None:
-    """Each of ``keys`` in ``values`` (a number or a list of them) at most :data:`MAX_VARIANCE`."""
+def _bounded(tab: Table, values: dict, keys: tuple[str, ...], bound: float, why: str) -> None:
+    """Each of ``keys`` in ``values`` (a number or a list of them) at most ``bound``, else an error saying ``why``."""
     for key in keys:
         value = values.get(key)
-        items = value if isinstance(value, (list, tuple)) else [value]
-        for item in items:
-            if item is not None and item > MAX_VARIANCE:
-                raise tab.error(
-                    key, f"{item:g} is above {MAX_VARIANCE:g}: the filter's matrices would lose their digits"
-                )
+        for item in value if isinstance(value, (list, tuple)) else [value]:
+            if item is not None and item > bound:
+                raise tab.error(key, f"{item:g} is above {bound:g}{why}")
+
+
+VARIANCE_WHY = ": the filter's matrices would lose their digits"
 
 
 def estimator_from_table(tab: Table) -> EstimatorConfig:
@@ -139,15 +139,9 @@ def estimator_from_table(tab: Table) -> EstimatorConfig:
     warmup = tab.number("warmup_steps", default.warmup_steps, integer=True, nonnegative=True)
     if not bounds[0] <= 1.0 <= bounds[1]:
         raise tab.error("load_scale_bounds", f"must be [low, high] with 0 < low ≤ 1 ≤ high, got {bounds!r}")
-    _bounded_variances(
-        tab,
-        values,
-        (*KEYS, "base_process_noise", "friction_process_noise", "friction_initial_covariance", *OBSERVER_KEYS),
-    )
-    sigma_values = values.get("velocity_noise")
-    for item in sigma_values if isinstance(sigma_values, tuple) else [sigma_values]:
-        if item is not None and item > MAX_VELOCITY_NOISE:
-            raise tab.error("velocity_noise", f"{item:g} is above {MAX_VELOCITY_NOISE:g} (σ of ν)")
+    variances = (*KEYS, "base_process_noise", "friction_process_noise", "friction_initial_covariance", *OBSERVER_KEYS)
+    _bounded(tab, values, variances, MAX_VARIANCE, VARIANCE_WHY)
+    _bounded(tab, values, ("velocity_noise",), MAX_VELOCITY_NOISE, " (σ of ν)")
     adaptation = adaptation_from_table(tab.table("adaptation"))
     if observer and adaptation.enabled:
         raise tab.error("observer", "does not combine with the inertial adaptation ([estimator.adaptation] enabled)")
@@ -206,14 +200,8 @@ def adaptation_from_table(tab: Table) -> AdaptationConfig:
         impulse_hold_s=tab.number("impulse_hold_s", default.impulse_hold_s, nonnegative=True),
         **names,
     )
-    _bounded_variances(
-        tab,
-        {
-            k: getattr(config, k)
-            for k in ("process_noise", "initial_covariance", "measurement_noise", "bias_process_noise")
-        },
-        ("process_noise", "initial_covariance", "measurement_noise", "bias_process_noise"),
-    )
+    variances = ("process_noise", "initial_covariance", "measurement_noise", "bias_process_noise")
+    _bounded(tab, {key: getattr(config, key) for key in variances}, variances, MAX_VARIANCE, VARIANCE_WHY)
     tab.finish()
     return config
 
