@@ -211,7 +211,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
             + ", ".join(sparse_solvers()),
         )
     checks.check_timing(scenario)
-    for key in ("torque_configuration", "pitch_coupling", "posture_margin"):  # condensed QP only
+    for key in ("torque_configuration", "pitch_coupling", "posture_margin", "joint_stops"):  # condensed QP only
         value = getattr(mpc, key)
         if value and (mpc.formulation != "condensed" or (key == "pitch_coupling" and mpc.W_pitch > 0)):
             need = "the condensed formulation" + (" and W_pitch = 0" if key == "pitch_coupling" else "")
@@ -266,6 +266,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         posture_margin=posture_margin(scenario, moves_arms),
         pitch_coupling=state_aware(mpc.pitch_coupling, model, scenario),
         reference_feedforward=reference_feedforward(task, scenario),
+        joint_stops=joint_stops(scenario),
     )
     checks.check_initial_pitch(scenario, float(start.q[3]))
     limits = config.state_limits or measured_limits(robot, scenario)
@@ -325,6 +326,18 @@ def posture_margin(scenario: Scenario, moves_arms: bool) -> float:
     if mpc.posture_margin is not None:
         return float(mpc.posture_margin)
     return DEFAULT_SHARE if mpc.formulation == "condensed" and moves_arms else 0.0
+
+
+def joint_stops(scenario: Scenario) -> bool:
+    """``[mpc] joint_stops`` as set; unset, on where the plant has the URDF's limits as stops (MuJoCo).
+
+    The reduced plant has no stops (:mod:`wipmpc.ismpc.state_limits`); a real arm's mechanical
+    stops are the user's to declare. Condensed QP only (:mod:`wipmpc.ismpc.joint_stops`).
+    """
+    mpc = scenario.mpc
+    if mpc.joint_stops is not None:
+        return bool(mpc.joint_stops)
+    return mpc.formulation == "condensed" and scenario.simulation.plant == "mujoco"
 
 
 def reference_feedforward(task: Task, scenario: Scenario) -> bool:

@@ -19,6 +19,7 @@ from wipmpc.ismpc.config import ISMPCConfig
 from wipmpc.ismpc.cost import CondensedCost, lower_sum
 from wipmpc.ismpc.feedforward import add_reference_inputs
 from wipmpc.ismpc.heading import heading_cost
+from wipmpc.ismpc.joint_stops import pinned_rows
 from wipmpc.ismpc.pitch_cost import pitch_cost
 from wipmpc.ismpc.prediction import CouplingMap, HorizonModel
 from wipmpc.ismpc.qp import QP, SoftRows, solve_with_soft_rows, with_soft_rows
@@ -29,6 +30,8 @@ from wipmpc.jit import kernel
 
 if TYPE_CHECKING:
     from wipmpc.solvers.registry import QPResult, Workspace
+
+_NO_ROW = 1e9  # the right-hand side of a dropped torque row [N·m]: never active (a finite number for every backend)
 
 
 @dataclass(frozen=True)
@@ -51,6 +54,9 @@ class StageData:
             heading part of the linearized task velocity (``heading_linearization``), or None.
         u_ref: u_r^{k+i}, i = 0..N−1, the inputs the reference needs, about which L_u is measured
             (``reference_feedforward``, :mod:`wipmpc.ismpc.feedforward`), or None (about zero).
+        held: Per arm joint, +1 / −1 while it rests on its lower / upper stop, 0 when free, or None
+            (:mod:`wipmpc.ismpc.joint_stops`): its input fixed at zero over the horizon and its
+            torque row (15) on the stop's side dropped.
     """
 
     model: HorizonModel
@@ -71,6 +77,7 @@ class StageData:
     q_a_preferred: np.ndarray | None = None
     nu_bar: np.ndarray | None = None
     u_ref: np.ndarray | None = None
+    held: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -328,6 +335,13 @@ class CondensedQPBuilder:
             Psi_inv_alpha = Psi_inv_alpha - offset  # τ_i = T_i U − (Ψ̄⁻¹ᾱ_i − offset_i)
         upper = (Psi_inv_alpha + self.tau_limit).reshape(-1)  # eq. (15)
         lower = (Psi_inv_alpha - self.tau_limit).reshape(-1)
+        if s.held is not None and s.held.any():  # joints on a stop: u_j = 0, no row (15) on the stop's side
+            up, low = upper.reshape(N, n_u)[:, 2:], lower.reshape(N, n_u)[:, 2:]  # views
+            up[:, s.held > 0] = _NO_ROW  # λ_j ≥ 0 gives the rest (joint_stops)
+            low[:, s.held < 0] = -_NO_ROW
+            pins = pinned_rows(s.held, N, n_u)
+            A = pins if A is None else np.vstack([A, pins])
+            b = np.zeros(pins.shape[0]) if b is None else np.concatenate([b, np.zeros(pins.shape[0])])
         soft = None
         d = None
         if self.limits is not None:
@@ -358,7 +372,7 @@ class CondensedQPBuilder:
         H_w = 0.5 * (H_w + H_w.T)
         g_w = np.einsum("kji,kj->ki", Psi, g.reshape(N, n_u)).reshape(-1)
         if A is not None:
-            A = np.einsum("kj,kji->ki", A.reshape(N, n_u), Psi).reshape(1, -1)
+            A = np.einsum("mkj,kji->mki", A.reshape(-1, N, n_u), Psi).reshape(A.shape[0], -1)
         G = h = None
         if d is not None:
             C = self.limits.C

@@ -91,6 +91,10 @@ class ISMPCConfig:
             idle arm lighter than its model further from hanging (navigation-sine at links × 0.85:
             an arm 1.08 rad from hanging, where the default keeps both within 0.3); "start": all at
             x^k, the paper's (docs/ROBUSTNESS.md).
+        joint_stops: The arm joints' position limits are mechanical stops that carry load (a real
+            arm's, the MuJoCo plant's): a joint its motor holds on a stop at its most is kept there
+            in the plan, and the stop gives what the motor does not (:mod:`wipmpc.ismpc.joint_stops`;
+            condensed only). Off: every load is the motor's, the paper's model.
     """
 
     horizon: int = 25
@@ -122,6 +126,7 @@ class ISMPCConfig:
     reference_feedforward: bool = False
     dropout_steps: int = DEFAULT_DROPOUT_STEPS
     held_torque: str = "friction"
+    joint_stops: bool = False
 
     def __post_init__(self) -> None:
         sd = self.stage_dt
@@ -149,6 +154,8 @@ class ISMPCConfig:
             raise ConfigError("ISMPCConfig.pitch_coupling", "needs the condensed formulation and W_pitch = 0")
         if self.posture_margin and self.formulation != "condensed":
             raise ConfigError("ISMPCConfig.posture_margin", "needs the condensed formulation")
+        if self.joint_stops and self.formulation != "condensed":
+            raise ConfigError("ISMPCConfig.joint_stops", "needs the condensed formulation")
         e = self.estimator
         if d and e is not None and e.delay_steps not in (0, d):
             raise ConfigError(
@@ -207,6 +214,7 @@ class ISMPCConfig:
         reference_feedforward: bool = False,
         dropout_steps: int = DEFAULT_DROPOUT_STEPS,
         held_torque: str = "friction",
+        joint_stops: bool = False,
     ) -> ISMPCConfig:
         """Builds a config, broadcasting scalar weights to the diagonal of the right size.
 
@@ -249,4 +257,5 @@ class ISMPCConfig:
             reference_feedforward=bool(reference_feedforward),
             dropout_steps=dropout_steps,
             held_torque=held_torque,
+            joint_stops=bool(joint_stops),
         )

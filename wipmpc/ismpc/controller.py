@@ -35,6 +35,7 @@ from wipmpc.ismpc.estimator import make_estimator
 from wipmpc.ismpc.feedforward import FEEDFORWARD_GROUND_ONLY, reference_inputs
 from wipmpc.ismpc.feedforward import applies as feedforward_applies
 from wipmpc.ismpc.heading import heading_of_step
+from wipmpc.ismpc.joint_stops import JointStops
 from wipmpc.ismpc.latency import LatencyCompensation
 from wipmpc.ismpc.measurement import DropoutBridge, checked_input
 from wipmpc.ismpc.posture import PostureMargin, TorqueMarginPosture
@@ -106,6 +107,8 @@ class Plan:
         nu_filtered: The state observer's ν̂ at the measured state (``[estimator] observer``,
             :mod:`wipmpc.ismpc.observer`): the plan started from (q̃, ν̂) instead of the measured
             ν̃ (through the latency prediction under a latency); None without the observer.
+        on_stop: Per arm joint, +1 / −1 when the step held it on its lower / upper stop, 0 when
+            free (``joint_stops``, :mod:`wipmpc.ismpc.joint_stops`); None without.
     """
 
     t: float
@@ -128,6 +131,7 @@ class Plan:
     nu_filtered: np.ndarray | None = field(default=None, repr=False, compare=False)
     predicted_state: bool = field(default=False, compare=False)
     delay_steps: int | None = field(default=None, compare=False)
+    on_stop: np.ndarray | None = field(default=None, compare=False)
 
     @functools.cached_property
     def qp(self) -> QP:
@@ -204,6 +208,9 @@ class ISMPC:
         self._nu_filtered: np.ndarray | None = None
         self._friction: np.ndarray | None = None  # (b, τ_c) per actuator as estimated (Plan.friction)
         self._actuator_v = robot.idx_v_actuators
+        self.stops = None  # arm joints resting on a stop that carries their load (joint_stops)
+        if config.joint_stops:
+            self.stops = JointStops(robot.q_a_lower, robot.q_a_upper, robot.tau_limit[2:])
         self.posture = None
         if config.posture_margin > 0:
             self.posture = TorqueMarginPosture(
@@ -267,6 +274,10 @@ class ISMPC:
             self.latency.reset()
         if self.posture is not None:
             self.posture.reset()
+        if self.stops is not None:
+            self.stops.reset()
+            if self.estimator is not None:
+                self.estimator.hold_rows(np.zeros(0, dtype=np.int64))
 
     def step(self, t: float, state: RobotState) -> np.ndarray:
         """Computes the torques to apply over [t, t + δ) [N·m], in τ order (wheels, then q_a) (see :meth:`plan`)."""
@@ -368,6 +379,8 @@ class ISMPC:
             if self.estimator is not None:
                 self.estimator.skip(t, self._last_plan)
         elif self.estimator is not None:  # ŵ from the last interval, into eqs. (9), (10)-(13), (15), (17)
+            if self.stops is not None:  # the rows of joints the last interval held on a stop: its reaction's
+                self.estimator.hold_rows(3 + np.flatnonzero(self.stops.side))
             self.estimator.update(t, state, self._last_plan)
             self._adaptation_due = True  # θ̂ enters the model after this step (_write_adaptation)
             friction = self.estimator.friction_estimate
@@ -467,6 +480,9 @@ class ISMPC:
             q_pref = self.posture.update(
                 q, self.pitch.w if self.estimator is not None else None, t + dt * np.arange(N), self.reference.evaluate
             )
+        held = None
+        if self.stops is not None:  # near a stop its load presses it into: the stop carries it (joint_stops)
+            held = self.stops.update(q, nu, self._holding_torque)
         problem = self._builder.build(
             StageData(
                 model=model,
@@ -491,6 +507,7 @@ class ISMPC:
                 nu_bar=aux.nu[:N] if cfg.torque_configuration else None,
                 q_a_preferred=q_pref,
                 u_ref=u_ref,
+                held=held,
             )
         )
         t2 = time.perf_counter()
@@ -590,6 +607,11 @@ class ISMPC:
                 held = tau_cmd + held_torque_friction(self.pitch.friction, robot.G_pin, self._actuator_v, nu, nu_bar)
             if held is not None:
                 tau_cmd = within_limits(held, tau_cmd, robot.tau_limit)
+        on_stop = None if self.stops is None else self.stops.side.copy()
+        if on_stop is not None and on_stop.any() and result.ok:  # τ_M away from the stop, which takes the rest
+            tau_cmd = tau_cmd.copy()
+            joints = 2 + np.flatnonzero(on_stop)  # τ order: wheels, then q_a
+            tau_cmd[joints] = self.stops.motor_torques()[joints - 2]
         tau = np.minimum(np.maximum(tau_cmd, -robot.tau_limit), robot.tau_limit)  # saturated at ±τ_M
         self._previous = prediction
         self._trust.update(U, aux.u if result.ok else None)
@@ -623,6 +645,7 @@ class ISMPC:
             predicted_state=self._measured is None,
             delay_steps=None if self._identifier is None else self._identifier.delay,
             nu_filtered=None if self._nu_filtered is None else self._nu_filtered.copy(),
+            on_stop=on_stop,
         )
         self._last_plan = plan
         return plan
@@ -638,6 +661,10 @@ class ISMPC:
         if result.x.size == problem.full_qp_size:
             return result.x
         return np.concatenate([result.x, np.zeros(problem.n_slack)])
+
+    def _holding_torque(self, q: np.ndarray) -> np.ndarray:
+        """The arm torques of eq. (17) that hold q at rest (ν = 0, u = 0; ŵ and friction as modelled) [N·m]."""
+        return self.pitch.torque(q, np.zeros(self.robot.nv), np.zeros(self.robot.n_u))[2:]
 
     def initial_auxiliary(self, q: np.ndarray, nu: np.ndarray) -> Trajectory:
         """The first auxiliary trajectory (footnote 2's zero inputs): x^k held at every sample.

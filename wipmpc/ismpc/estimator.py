@@ -407,6 +407,7 @@ class DisturbanceEstimator:
         self.theta = np.zeros(self.robot.nv + self._Q_friction.size)  # (w, Δb, Δτ_c) when friction is estimated
         self.P_theta = self._P0_theta.copy()
         self.updates = 0
+        self._held_rows = np.zeros(0, dtype=np.int64)  # rows on a joint stop (hold_rows)
         self.friction_gate.reset()
         self._cache: tuple[bytes, np.ndarray, np.ndarray] | None = None  # (bits of (q, ν), M, c)
         self._inertia_cache: tuple[bytes, np.ndarray] | None = None  # (bits of q, M)
@@ -576,10 +577,20 @@ class DisturbanceEstimator:
             nv = self.robot.nv
             f = self.regressor(0.5 * (nu0 + nu1))[:, nv:] @ self.theta[nv:] if self.estimates_friction else 0.0
             if not self.adaptation.impulsive(float(t), y - f - self.w, dt):
-                self.adaptation.update(y0 - f, columns, dt)
+                fit, regressor = y0 - f, columns
+                if self._held_rows.size:  # a stop's reaction on these rows: no information on θ
+                    fit, regressor = fit.copy(), regressor.copy()
+                    fit[self._held_rows] = 0.0
+                    regressor[self._held_rows] = 0.0
+                self.adaptation.update(fit, regressor, dt)
             y = y0 + columns @ self._xi_model  # ŵ: what the controller's model misses
         if not np.isfinite(y).all():
             return self.w
+        if self._held_rows.size:  # rows a stop's reaction λ ≥ 0 entered: the residual says nothing of w there
+            y = y.copy()
+            rows = self._held_rows
+            predicted = self.regressor(0.5 * (nu0 + nu1)) @ self.theta if self.estimates_friction else self.w
+            y[rows] = predicted[rows]
         # over a gap of n intervals the mean residual y counts for each of them: n updates with it,
         # each with one interval's R; that keeps the weights of the velocity noise telescoping
         self._dt_last = dt / intervals
@@ -598,6 +609,15 @@ class DisturbanceEstimator:
             self.theta[: self.robot.nv] = self.w
         self.updates += 1
         return self.w
+
+    def hold_rows(self, rows: np.ndarray) -> None:
+        """ν-rows whose residuals carry a joint stop's reaction (:mod:`wipmpc.ismpc.joint_stops`) until changed.
+
+        The next updates take the model's prediction for those rows' residuals: ŵ (and the friction
+        corrections, θ̂) keep what they had there instead of learning the stop's reaction as a model
+        error, which would stay in the model once the joint leaves the stop.
+        """
+        self._held_rows = np.asarray(rows, dtype=np.int64).reshape(-1)
 
     def _bounded(self, w: np.ndarray) -> np.ndarray:
         """w within ±``w_max`` entrywise (np.clip's numbers)."""

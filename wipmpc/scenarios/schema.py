@@ -102,6 +102,7 @@ class MPCSpec:
     reference_feedforward: bool | None = None  # L_u about the base inputs ṙ_d needs; None: on for ground tasks
     held_torque: str = "friction"  # eq. (17)'s friction at the step's middle; "midpoint": all of it; "start": x^k
     controller_model: str = "nominal"  # the robot file's model; "plant": the plant's own (wipmpc.problem.plant_model)
+    joint_stops: bool | None = None  # arm limits are stops that carry load (wipmpc.ismpc.joint_stops); None: on MuJoCo
 
 
 @dataclass(frozen=True)
@@ -308,6 +309,7 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
         reference_feedforward=m.boolean("reference_feedforward", None),
         held_torque=m.string("held_torque", "friction", choices=("friction", "midpoint", "start")),
         controller_model=m.string("controller_model", "nominal", choices=CONTROLLER_MODELS),
+        joint_stops=m.boolean("joint_stops", None),
         latency_steps=ck.bounded(
             m, "latency_steps", 0, 0, ck.MAX_DELAY_STEPS, "control steps", nonnegative=True, integer=True
         ),
