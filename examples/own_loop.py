@@ -2,12 +2,19 @@
 
 Here the "robot" is the reduced-model plant; on hardware, replace ``plant.step`` by sending the
 torques to the motors and reading back the state estimate. ``controller.prepare()`` between two
-steps is optional: the same torques (to rounding), and the next ``step`` returns sooner.
+steps is optional: the same torques (to rounding), and the next ``step`` returns sooner. The loop
+runs with the linear-algebra library on one thread (its small matrices make OpenBLAS's workers spin:
+under load a step's median went from 1.2 ms to 10 ms with the default threads).
+
+The controller of a scenario file, as ``wipmpc run`` simulates it:
+``problem = build_problem(load_scenario("navigation-sine"))`` and
+``ISMPC(problem.robot, problem.task, problem.reference, problem.config)``.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.ismpc.config import ISMPCConfig
@@ -32,11 +39,12 @@ def main() -> None:
     q0[3] = controller.pitch.equilibrium_pitch(q0)  # start balanced at φ*
     plant.reset(RobotState(q=q0, nu=np.zeros(robot.nv)))
     state = plant.state
-    for k in range(250):  # 5 s at 50 Hz
-        t = k * config.dt
-        tau = controller.step(t, state)  # [N·m]: right wheel, left wheel, then q_a
-        state = plant.step(tau, config.dt)  # on hardware: send tau, then wait for the next state ...
-        controller.prepare(t + config.dt)  # ... and meanwhile do the next step's measurement-free part
+    with threadpool_limits(limits=1):  # one BLAS thread for the loop
+        for k in range(250):  # 5 s at 50 Hz
+            t = k * config.dt
+            tau = controller.step(t, state)  # [N·m]: right wheel, left wheel, then q_a
+            state = plant.step(tau, config.dt)  # on hardware: send tau, then wait for the next state ...
+            controller.prepare(t + config.dt)  # ... and meanwhile do the next step's measurement-free part
     error = np.linalg.norm(task.value(state.q) - reference.evaluate(np.array([5.0]))[0][0])
     print(f"after 5 s: pitch {state.q[3]:+.3f} rad, tracking error {1e3 * error:.1f} mm")
 

@@ -625,7 +625,15 @@ cli("report --results-md under a file", "--results-md", "report", "--scenario", 
     "--no-ablation", "--out", "{tmp}/r", "--results-md", __file__ + "/r.md")  # fmt: skip
 campaign("name with a path", "name", 'name = "fuzz"', 'name = "../../x"')
 campaign("name empty", "name", 'name = "fuzz"', 'name = ""')
-scenario("setpoint without target", "[reference] target", 'type = "sine"', 'type = "setpoint"\n#')
+scenario(
+    "setpoint without target",
+    "[reference] target",
+    text=re.sub(r"\[reference\].*?(?=\n\[mpc\])", '[reference]\ntype = "setpoint"\n', NAV, flags=re.S),
+)
+scenario(
+    "sine keys left under a setpoint", "[reference] amplitude: unknown key", 'type = "sine"', 'type = "setpoint"\n#'
+)
+scenario("misspelt reference key", "[reference] amplitud: unknown key", "amplitude = 0.2", "amplitud = 0.2")
 scenario("sine at 1e4 m/s", "[reference] speed", "speed = 0.3 ", "speed = 1e4 ")
 scenario("sine of a tiny wavelength", "[reference] wavelength", "wavelength = 1.0 ", "wavelength = 1e-9 ")
 cli("campaign --cluster not an address", "--cluster", "campaign", CAMPAIGN_FILE, "-q", "--cluster", "not an address",

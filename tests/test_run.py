@@ -204,7 +204,7 @@ def test_an_arm_task_that_misses_its_criterion_reports_the_static_load_of_its_pa
     from wipmpc.plants.reduced import ReducedModelPlant
 
     stops = ReducedModelPlant.joint_stops  # the run's plant: its limits carry no load
-    run = run_scenario("hand-circle", duration=1.0, transient=0.5, mass_scale=1.3, inertia_scale=1.3)
+    run = run_scenario("hand-circle", duration=2.5, transient=0.5, mass_scale=1.3, inertia_scale=1.3)  # past the bottom
     s = run.summary
     assert s.status == "off-track"
     assert s.static_load == pytest.approx(path_load(run.problem, stops=stops).load, rel=1e-12) and s.static_load > 1.0

@@ -220,6 +220,51 @@ class Disturbances:
 # Parsing: the [disturbances] section of a scenario file and the `wipmpc run` options.
 
 
+def parse_push_option(text: str) -> Push:
+    """Reads ``TIME:FORCE_N:DURATION_S[:BODY[:DIRECTION]]`` (the ``--push`` option).
+
+    FORCE_N is signed (positive: forward, negative: backward) or a world vector "FX,FY";
+    DIRECTION (forward/backward/left/right, of the initial heading) applies to |FORCE_N|.
+
+    Raises:
+        ConfigError: A field is missing or malformed.
+    """
+    where = f"--push {text}"
+    parts = text.split(":")
+    if not 3 <= len(parts) <= 5:
+        raise ConfigError(where, "expected TIME:FORCE_N:DURATION_S[:BODY[:DIRECTION]]")
+    try:
+        time_s, duration = float(parts[0]), float(parts[2])
+        components = [float(v) for v in parts[1].split(",")]
+    except ValueError as e:
+        raise ConfigError(where, f"TIME, FORCE_N and DURATION_S must be numbers ({e})") from e
+    if not (math.isfinite(time_s) and time_s >= 0):
+        raise ConfigError(where, f"TIME must be ≥ 0, got {parts[0]}")
+    if not (math.isfinite(duration) and 0 < duration <= 1e7):
+        raise ConfigError(where, f"DURATION_S must be > 0 and ≤ 1e7 s, got {parts[2]}")
+    if len(components) not in (1, 2) or not all(math.isfinite(c) for c in components) or not any(components):
+        raise ConfigError(where, f"FORCE_N must be a nonzero number or FX,FY, got {parts[1]}")
+    if math.hypot(*components) > 1e5:
+        raise ConfigError(where, f"FORCE_N must be ≤ 1e5 N (beyond any push a ~50 kg robot can meet), got {parts[1]}")
+    body = parts[3] if len(parts) > 3 and parts[3] else "body"
+    if len(components) == 2:
+        if len(parts) == 5:
+            raise ConfigError(where, "give a DIRECTION or a vector FX,FY, not both")
+        return Push(time_s, math.hypot(*components), duration, (components[0], components[1]), body, where)
+    force = components[0]
+    if len(parts) == 5:
+        if parts[4] not in DIRECTIONS:
+            raise ConfigError(where, f"DIRECTION '{parts[4]}' is not one of: {', '.join(DIRECTIONS)}")
+        direction = parts[4] if force > 0 else _opposite(parts[4])
+    else:
+        direction = "forward" if force > 0 else "backward"
+    return Push(time_s, abs(force), duration, direction, body, where)
+
+
+def _opposite(direction: str) -> str:
+    return {"forward": "backward", "backward": "forward", "left": "right", "right": "left"}[direction]
+
+
 def with_overrides(
     base: Disturbances,
     *,
@@ -242,9 +287,23 @@ def with_overrides(
 ) -> Disturbances:
     """``base`` with the given fields replaced; ``pushes`` are added to the base's.
 
+    ``pushes`` are :class:`Push` es or ``--push`` texts (``"TIME:FORCE_N:DURATION_S[:BODY[:DIRECTION]]"``).
+
     Raises:
         ConfigError: A value is out of range (named by its command-line option).
     """
+    if isinstance(pushes, (str, Push)):
+        pushes = (pushes,)
+    parsed = []
+    for push in pushes:
+        if isinstance(push, str):
+            push = parse_push_option(push)
+        elif not isinstance(push, Push):
+            raise ConfigError(
+                "pushes", f"each push is a Push or a text 'TIME:FORCE_N:DURATION_S[:BODY[:DIRECTION]]', got {push!r}"
+            )
+        parsed.append(push)
+    pushes = tuple(parsed)
     checks = {
         "--payload": (payload_kg, lambda v: 0 <= v <= 1e3, "a mass in [0, 1000] kg"),
         "--mass-scale": (mass_scale, lambda v: 0 < v <= 100, "a factor in (0, 100]"),

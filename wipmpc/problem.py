@@ -182,6 +182,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
             where,
             f"[reference] {scenario.reference.type} is {reference.dim}-D but the {task.kind} task is {task.dim}-D",
         )
+    check_reach(scenario, robot, task, reference)
     mpc = scenario.mpc
     sizes = {
         "K": task.dim,
@@ -272,6 +273,42 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     limits = config.state_limits or measured_limits(robot, scenario)
     checks.check_posture(scenario, robot.actuated_names, start.q[4:], limits.q_a_lower, limits.q_a_upper)
     return Problem(scenario, robot, task, reference, config, start, controller_robot, controller_task)
+
+
+#: How far beyond the heights a hand reaches at rest a reference may go before it is taken for a
+#: mistake (units, a typo) and refused [m]; a nearer one runs with the arm held at its limit (arm-limit).
+REACH_TOLERANCE_M = 0.1
+
+
+def check_reach(scenario: Scenario, robot: Robot, task: Task, reference: Reference) -> None:
+    """Refuses a hand task whose reference leaves the hand's heights by more than :data:`REACH_TOLERANCE_M`.
+
+    The heights are the task frame's at rest over the arm joints' ranges
+    (:func:`~wipmpc.experiments.feasibility.reach_heights`; the base moves it anywhere in x, y); the
+    reference is sampled every 0.05 s over the run.
+
+    Raises:
+        ConfigError: The first time at which the reference is out of reach, its height and the range.
+    """
+    if task.kind != "hand_position" or robot.n_a == 0:
+        return
+    from wipmpc.experiments.feasibility import reach_heights
+
+    duration = float(scenario.simulation.duration)
+    times = np.linspace(0.0, duration, int(min(2000, duration / 0.05)) + 1)
+    z = reference.evaluate(times)[0][:, 2]
+    low, high = reach_heights(robot, task)
+    out = (z < low - REACH_TOLERANCE_M) | (z > high + REACH_TOLERANCE_M)
+    if not out.any():
+        return
+    k = int(np.argmax(out))
+    frame = scenario.task.params.get("frame", "the task's frame")
+    raise ConfigError(
+        f"{scenario.source}: [reference]",
+        f"the target is out of reach at t = {times[k]:.2f} s: a height of {z[k]:.3f} m, where the hand "
+        f"'{frame}' reaches {low:.3f}-{high:.3f} m at rest (heights in m; within {REACH_TOLERANCE_M:g} m "
+        "of that a run goes on, the arm at its limit)",
+    )
 
 
 def plant_model(robot: Robot, scenario: Scenario) -> Robot:

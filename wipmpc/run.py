@@ -11,6 +11,7 @@ Overrides are the command line's options as keyword arguments: ``duration``, ``t
 ``fall_pitch``, ``max_steps``, ``prepare`` (the loop calls the controller's ``prepare()`` between
 steps, :mod:`wipmpc.ismpc.preparation`), ``latency_steps`` (the known latency, :mod:`wipmpc.ismpc.latency`),
 ``controller_model`` ("plant": the controller gets the plant's own model, :func:`wipmpc.problem.plant_model`),
+``joint_stops`` (the arm limits carry load, :mod:`wipmpc.ismpc.joint_stops`; unset: on with MuJoCo),
 ``criterion`` (a :class:`~wipmpc.criterion.Criterion`), ``estimator`` (on/off), ``observer`` (the
 estimator's state observer on/off, :mod:`wipmpc.ismpc.observer`), ``adaptation``
 (the estimator's inertial-parameter adaptation on/off), ``velocity_noise`` (the sensor's σ_ν, known
@@ -56,6 +57,7 @@ SCENARIO_OVERRIDES = {
     "W_pitch": ("mpc", "W_pitch"),
     "latency_steps": ("mpc", "latency_steps"),
     "controller_model": ("mpc", "controller_model"),
+    "joint_stops": ("mpc", "joint_stops"),
     "duration": ("simulation", "duration"),
     "transient": ("simulation", "transient"),
     "plant": ("simulation", "plant"),
@@ -144,7 +146,7 @@ def apply_overrides(scenario: Scenario, label: Callable[[str], str] | None = Non
     unknown = sorted(set(given) - valid)
     if unknown:
         raise UnknownNameError("override", unknown[0], sorted(valid))
-    for key in ("estimator", "adaptation", "friction_estimate", "identify_latency", "observer"):
+    for key in ("estimator", "adaptation", "friction_estimate", "identify_latency", "observer", "joint_stops"):
         if key in given and not isinstance(given[key], (bool, np.bool_)):  # "no" is truthy
             where = key if label is None else label(key)
             raise ConfigError(where, f"must be True or False, got {given[key]!r}")
@@ -320,8 +322,9 @@ def _run(
     summary = summarize(result, problem, wall_s=time.perf_counter() - start)
     if summary.status == "off-track":  # balanced but off its path: could any posture have held it?
         stops = bool(getattr(plant, "joint_stops", True))  # the reduced plant's limits carry no load
+        static, reach = _static_load(problem, stops)
         summary = dataclasses.replace(
-            summary, static_load=_static_load(problem, stops), way_load=_way_load(problem, stops)
+            summary, static_load=static, out_of_reach=reach, way_load=None if reach else _way_load(problem, stops)
         )
     run = RunResult(scenario=scenario, problem=problem, simulation=result, summary=summary, out=folder)
     if folder is not None:
@@ -338,11 +341,27 @@ def _way_load(problem: Any, stops: bool = True) -> float | None:
     return _explanation(lambda p: way_load(p, stops=stops), problem)
 
 
-def _static_load(problem: Any, stops: bool = True) -> float | None:
-    """ℓ of the run's path on its plant (an arm task), or None (a ground task, or not computable)."""
+def _static_load(problem: Any, stops: bool = True) -> tuple[float | None, dict[str, Any] | None]:
+    """(ℓ of the run's path on its plant, where the path leaves the arm's reach) of an arm task.
+
+    ℓ None: a ground task, not computable, or a point out of reach; then the second is that
+    point's time [s], target [m] and how far the closest posture found stays from it [m].
+    """
     from wipmpc.experiments.feasibility import path_load
 
-    return _explanation(lambda p: path_load(p, stops=stops), problem)
+    try:
+        load = path_load(problem, stops=stops)
+    except Exception:  # an explanation that could not be computed does not fail the run
+        return None, None
+    if load is None:
+        return None, None
+    if np.isfinite(load.load):
+        return float(load.load), None
+    return None, {
+        "t_s": load.t_s,
+        "target_m": [float(x) for x in load.target],
+        "reach_error_m": float(load.reach_error_m),
+    }
 
 
 def _explanation(compute: Callable[[Any], Any], problem: Any) -> float | None:

@@ -111,6 +111,9 @@ class Summary:
         static_load: For an arm task that stayed up but missed its criterion: ℓ, the least static load
             of its path on the plant (:func:`wipmpc.experiments.feasibility.path_load`); ℓ ≥ 1: no
             posture holds the path's worst point within the torque limits. None otherwise.
+        out_of_reach: For an arm task that stayed up but missed its criterion and whose path leaves
+            the arm's reach: the first such point's time ``t_s``, its ``target_m`` and how far the
+            closest posture found stays from it (``reach_error_m``); None otherwise.
         way_load: With ``static_load``: ℓ_way, the least largest load of a quasi-static way from the
             start posture onto the path (:func:`wipmpc.experiments.feasibility.way_load`); ℓ_way ≥ 1:
             the arm can get onto the path only with a swing. None otherwise.
@@ -146,6 +149,7 @@ class Summary:
     stage_dt_s: float = 0.0
     state_aware_model: dict[str, bool | float] = field(default_factory=dict)
     static_load: float | None = None
+    out_of_reach: dict[str, Any] | None = None
     way_load: float | None = None
     wheel_lift: dict[str, Any] | None = None
     preparation_ms: StepTimes | None = None

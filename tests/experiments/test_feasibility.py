@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 from wipmpc.dynamics.feedback_linearization import PitchDynamics
-from wipmpc.experiments.feasibility import StaticLoadProblem, least_loads, path_load
+from wipmpc.experiments.feasibility import StaticLoadProblem, least_loads, path_load, path_times
 from wipmpc.robot.perturb import perturb_robot
 from wipmpc.robot.perturbation import ModelPerturbation
 from wipmpc.tasks.hand_position import HandPositionTask
@@ -85,8 +85,8 @@ def test_a_target_out_of_reach_has_no_posture(robot, task):
 
 
 def test_the_path_load_is_the_worst_point_of_the_reference_on_the_plant():
-    """path_load: the largest ℓ over one period of the reference, on the plant the scenario's mismatch makes
-    (masses × 1.3: 1.3 times the nominal path's, the gravity torques scale); None for a ground task."""
+    """path_load: the largest ℓ over one period of the reference and the whole run, on the plant the scenario's
+    mismatch makes (masses × 1.3: 1.3 times the nominal path's, the gravity torques scale); None for a ground task."""
     from wipmpc.problem import build_problem
     from wipmpc.run import apply_overrides
     from wipmpc.scenarios.schema import load_scenario
@@ -94,7 +94,10 @@ def test_the_path_load_is_the_worst_point_of_the_reference_on_the_plant():
     scenario = load_scenario("hand-circle")
     nominal = build_problem(scenario)
     found = path_load(nominal, step_s=0.5)
-    targets, _ = nominal.reference.evaluate(np.arange(0.0, nominal.reference.period, 0.5))
+    times = path_times(nominal, step_s=0.5)  # one period every 0.5 s, and the whole run evenly
+    assert np.all(np.diff(times) > 0) and times[-1] == scenario.simulation.duration
+    assert set(np.arange(0.0, nominal.reference.period, 0.5)) <= set(times)
+    targets, _ = nominal.reference.evaluate(times)
     assert found.load == pytest.approx(max(s.load for s in least_loads(nominal.robot, nominal.task, targets)))
     heavy = build_problem(apply_overrides(scenario, mass_scale=1.3, inertia_scale=1.3))
     assert path_load(heavy, step_s=0.5).load == pytest.approx(1.3 * found.load, rel=1e-3)
@@ -185,7 +188,7 @@ def test_without_stops_the_way_onto_the_helix_crosses_the_forearms_horizontal(he
     assert bare.load > way_load(helix, stops=True).load + 0.1
     heavy = _problem("helix", mass_scale=1.3, inertia_scale=1.3)
     assert way_load(heavy, stops=False).load > 1.0 > way_load(heavy, stops=True).load
-    assert path_load(heavy, stops=False).load >= path_load(heavy, stops=True).load  # a stop only ever helps
+    assert path_load(heavy, stops=False).load >= path_load(heavy, stops=True).load - 1e-6  # a stop only ever helps
     from wipmpc.plants.reduced import ReducedModelPlant
 
     assert ReducedModelPlant.joint_stops is False

@@ -30,7 +30,7 @@ def _controller(problem) -> tuple[ISMPC, RobotState]:
         (0.0, 5, 7, "state.q has shape (5,); this robot's q = (x, y, θ, φ, q_a) has 8 entries"),
         (0.0, 8, 8, "state.nu has shape (8,); this robot's ν = (v, ω, v_φ, v_a) has 7 entries"),
         (float("nan"), 8, 7, "t must be a finite time in seconds, got nan"),
-        ("soon", 8, 7, "t must be a time in seconds, got 'soon'"),
+        ("soon", 8, 7, "t must be a time in seconds (a real number), got 'soon'"),
     ],
 )
 def test_bad_step_input_raises_one_clear_error(helix, t, q_size, nu_size, says):

@@ -5,54 +5,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from wipmpc.disturbances import DIRECTIONS, Push, SensorNoise
+from wipmpc.disturbances import SensorNoise, parse_push_option
 from wipmpc.errors import ConfigError
 from wipmpc.robot.perturbation import JOINT_FRICTION_KEYS
-
-
-def parse_push_option(text: str) -> Push:
-    """Reads ``TIME:FORCE_N:DURATION_S[:BODY[:DIRECTION]]`` (the ``--push`` option).
-
-    FORCE_N is signed (positive: forward, negative: backward) or a world vector "FX,FY";
-    DIRECTION (forward/backward/left/right, of the initial heading) applies to |FORCE_N|.
-
-    Raises:
-        ConfigError: A field is missing or malformed.
-    """
-    where = f"--push {text}"
-    parts = text.split(":")
-    if not 3 <= len(parts) <= 5:
-        raise ConfigError(where, "expected TIME:FORCE_N:DURATION_S[:BODY[:DIRECTION]]")
-    try:
-        time_s, duration = float(parts[0]), float(parts[2])
-        components = [float(v) for v in parts[1].split(",")]
-    except ValueError as e:
-        raise ConfigError(where, f"TIME, FORCE_N and DURATION_S must be numbers ({e})") from e
-    if not (math.isfinite(time_s) and time_s >= 0):
-        raise ConfigError(where, f"TIME must be ≥ 0, got {parts[0]}")
-    if not (math.isfinite(duration) and 0 < duration <= 1e7):
-        raise ConfigError(where, f"DURATION_S must be > 0 and ≤ 1e7 s, got {parts[2]}")
-    if len(components) not in (1, 2) or not all(math.isfinite(c) for c in components) or not any(components):
-        raise ConfigError(where, f"FORCE_N must be a nonzero number or FX,FY, got {parts[1]}")
-    if math.hypot(*components) > 1e5:
-        raise ConfigError(where, f"FORCE_N must be ≤ 1e5 N (beyond any push a ~50 kg robot can meet), got {parts[1]}")
-    body = parts[3] if len(parts) > 3 and parts[3] else "body"
-    if len(components) == 2:
-        if len(parts) == 5:
-            raise ConfigError(where, "give a DIRECTION or a vector FX,FY, not both")
-        return Push(time_s, math.hypot(*components), duration, (components[0], components[1]), body, where)
-    force = components[0]
-    if len(parts) == 5:
-        if parts[4] not in DIRECTIONS:
-            raise ConfigError(where, f"DIRECTION '{parts[4]}' is not one of: {', '.join(DIRECTIONS)}")
-        direction = parts[4] if force > 0 else _opposite(parts[4])
-    else:
-        direction = "forward" if force > 0 else "backward"
-    return Push(time_s, abs(force), duration, direction, body, where)
-
-
-def _opposite(direction: str) -> str:
-    return {"forward": "backward", "backward": "forward", "left": "right", "right": "left"}[direction]
 
 
 def parse_noise_option(text: str, where: str = "--noise") -> SensorNoise:

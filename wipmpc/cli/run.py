@@ -95,6 +95,13 @@ def format_summary(summary: Summary, out: Path | None = None) -> str:
                 " to spare"
             )
         )
+    if s.out_of_reach is not None:
+        r = s.out_of_reach
+        lines.append(
+            f"  the path leaves the arm's reach at t = {r['t_s']:.2f} s: no posture puts the task's point at "
+            f"({', '.join(f'{x:.3f}' for x in r['target_m'])}) m (the closest found stays "
+            f"{1e3 * r['reach_error_m']:.0f} mm off)"
+        )
     if s.way_load is not None:
         lines.append(
             f"  least load of a way onto the path ℓ_way = {s.way_load:.2f}: "
@@ -297,6 +304,12 @@ def option_label(key: str) -> str:
     "state forward through the torques it applied since [default: the scenario's [mpc] latency_steps].",
 )
 @click.option(
+    "--joint-stops/--no-joint-stops",
+    default=None,
+    help="The arm joints' URDF limits are mechanical stops that carry load: a joint its motor holds on a stop "
+    "at its most is kept there in the plan [default: the scenario's [mpc] joint_stops; unset: on with MuJoCo].",
+)
+@click.option(
     "--controller-model",
     type=RegistryChoice("wipmpc.scenarios.schema", "CONTROLLER_MODELS"),  # read on use: the CLI imports stay light
     help="The controller's model: the robot file's (nominal), or the plant's own with this run's mismatch, "
@@ -328,6 +341,7 @@ def run(
     quiet: bool,
     latency: int | None,
     controller_model: str | None,
+    joint_stops: bool | None,
     urdf_friction: str | None,
     **disturbance_options: object,
 ) -> None:
@@ -378,6 +392,7 @@ def run(
             observer=observer,
             latency_steps=latency,
             controller_model=controller_model,
+            joint_stops=joint_stops,
             urdf_friction=None
             if urdf_friction is None
             else parse_joint_friction_option(urdf_friction, "--urdf-friction"),

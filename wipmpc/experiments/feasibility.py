@@ -25,6 +25,7 @@ torque peaks, may be needed and not be possible): ℓ ≤ 1 everywhere is necess
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -47,6 +48,7 @@ class StaticLoad:
         joint: The actuated joint that carries it.
         q: That posture (reduced coordinates), or None when r_d is out of reach.
         reach_error_m: ‖h(q) − r_d‖ of the posture found (≈ 0 when r_d is reachable).
+        t_s: The time of the path the target is at [s] (:func:`path_load`), or None.
     """
 
     target: np.ndarray
@@ -54,6 +56,7 @@ class StaticLoad:
     joint: str
     q: np.ndarray | None
     reach_error_m: float
+    t_s: float | None = None
 
 
 class StaticLoadProblem:
@@ -140,6 +143,34 @@ class StaticLoadProblem:
         return best
 
 
+def reach_heights(robot: Robot, task: Task, samples: int = 300, seed: int = 0) -> tuple[float, float]:
+    """The lowest and highest height a point task's value reaches at rest, over the arm joints' ranges [m].
+
+    h(q)_z does not depend on the base's x, y, θ; at rest the pitch is φ*(q_a) (eq. 10). The
+    extremes of ``samples`` seeded arm postures within the URDF limits (revolute joints within ±π)
+    are refined by a bounded minimization from the best of them.
+    """
+    pitch = PitchDynamics(robot)
+    lo = np.maximum(np.asarray(robot.q_a_lower, dtype=float), -np.pi)
+    hi = np.minimum(np.asarray(robot.q_a_upper, dtype=float), np.pi)
+
+    def height(q_a: np.ndarray) -> float:
+        q = np.zeros(robot.nq)
+        q[4:] = np.clip(q_a, lo, hi)
+        q[3] = pitch.equilibrium_pitch(q)
+        return float(task.value(q)[2])
+
+    rng = np.random.default_rng(seed)
+    postures = np.vstack([np.zeros(robot.n_a), lo, hi, lo + (hi - lo) * rng.random((samples, robot.n_a))])
+    z = np.array([height(p) for p in postures])
+    extremes = []
+    for sign in (1.0, -1.0):  # lowest, then highest
+        start = postures[int(np.argmin(sign * z))]
+        res = minimize(lambda p, s=sign: s * height(p), start, method="L-BFGS-B", bounds=list(zip(lo, hi, strict=True)))
+        extremes.append(min(float(sign * res.fun), float(np.min(sign * z))) * sign)
+    return extremes[0], extremes[1]
+
+
 def least_loads(
     robot: Robot,
     task: Task,
@@ -171,13 +202,26 @@ def least_loads(
     return out
 
 
+def path_times(problem: Any, step_s: float = 0.15, max_points: int = 24) -> np.ndarray:
+    """The times :func:`path_load` samples the run's reference at [s], in order (see there)."""
+    duration = float(problem.scenario.simulation.duration)
+    period = min(float(getattr(problem.reference, "period", None) or duration), duration)
+    times = np.arange(0.0, period, step_s)
+    if times.size > max_points:
+        times = np.linspace(0.0, period, max_points, endpoint=False)
+    return np.unique(np.r_[times, np.linspace(0.0, duration, max_points)])
+
+
 def path_load(problem: Any, step_s: float = 0.15, max_points: int = 24, stops: bool = True) -> StaticLoad | None:
     """The worst ℓ along a run's path, on the run's plant model (its mismatch and payload).
 
-    The reference is sampled every ``step_s`` over one period from t = 0 (its ``period``, else the
-    run's duration), at most ``max_points`` times (evenly over that window when more would be
-    needed), and the search stops at a point out of reach (ℓ = inf). None for a task whose value is
-    not a point in space (a ground task: the base carries no static load of the arms).
+    The reference is sampled every ``step_s`` over one period from t = 0 (its ``period``, at most the
+    run's duration), at most
+    ``max_points`` times (evenly over the period when more would be needed), and at ``max_points``
+    times evenly over the run's whole duration (a helix that rises, a line that leaves the arm's
+    reach after the first period), in time order; the search stops at a point out of reach
+    (ℓ = inf, with its time ``t_s``). None for a task whose value is not a point in space (a ground
+    task: the base carries no static load of the arms).
 
     Args:
         problem: The run's :class:`wipmpc.problem.Problem` (its scenario's disturbances give the plant).
@@ -190,14 +234,12 @@ def path_load(problem: Any, step_s: float = 0.15, max_points: int = 24, stops: b
 
     if problem.task.dim != 3 or problem.robot.n_a == 0:
         return None
-    period = float(getattr(problem.reference, "period", None) or problem.scenario.simulation.duration)
-    times = np.arange(0.0, period, step_s)
-    if times.size > max_points:
-        times = np.linspace(0.0, period, max_points, endpoint=False)
+    times = path_times(problem, step_s, max_points)
     targets, _ = problem.reference.evaluate(times)
     plant = perturb_robot(problem.robot, problem.scenario.disturbances.perturbation)
     loads = least_loads(plant, problem.task, targets, stop_out_of_reach=True, stops=stops)
-    return max(loads, key=lambda s: s.load)
+    k = max(range(len(loads)), key=lambda i: loads[i].load)
+    return dataclasses.replace(loads[k], t_s=float(times[k]))
 
 
 @dataclass(frozen=True)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -129,6 +131,12 @@ class ISMPCConfig:
     joint_stops: bool = False
 
     def __post_init__(self) -> None:
+        h = self.horizon
+        if isinstance(h, bool) or not isinstance(h, (int, np.integer)) or h < 1:
+            raise ConfigError("ISMPCConfig.horizon", f"must be a whole number of stages ≥ 1, got {h!r}")
+        dt = self.dt
+        if isinstance(dt, bool) or not (isinstance(dt, numbers.Real) and math.isfinite(dt) and dt > 0):
+            raise ConfigError("ISMPCConfig.dt", f"must be a control period > 0 s, got {self.dt!r}")
         sd = self.stage_dt
         if sd is not None and not stage_dt_in_range(sd, self.dt):
             raise ConfigError(
@@ -162,6 +170,22 @@ class ISMPCConfig:
                 "ISMPCConfig.latency_steps",
                 f"{d} contradicts the estimator's delay_steps = {e.delay_steps}: one latency, give it once",
             )
+
+    def check_sizes(self, task_dim: int, n_a: int) -> None:
+        """Raises a one-line ConfigError unless every weight has the size of this task and robot.
+
+        K, W_r: m entries (the task's); W_u: 2 + n_a; W_p, W_v, q_a_preferred: n_a.
+        """
+        sizes = {"K": task_dim, "W_r": task_dim, "W_u": 2 + n_a, "W_p": n_a, "W_v": n_a, "q_a_preferred": n_a}
+        for name, size in sizes.items():
+            value = getattr(self, name)
+            shape = None if value is None else np.shape(value)
+            if shape != (size,):
+                raise ConfigError(
+                    f"ISMPCConfig.{name}",
+                    f"needs {size} entries for this task (m = {task_dim}) and robot (n_a = {n_a}), got "
+                    + ("none" if shape is None else f"shape {shape}"),
+                )
 
     def with_paper_rows(self) -> ISMPCConfig:
         """This config with the paper's rows (15), pitch model (9) and L_a: no state terms, no posture margin.

@@ -161,6 +161,8 @@ class ISMPC:
         self, robot: Robot, task: Task, reference: Reference, config: ISMPCConfig, workspace: QPBackend | None = None
     ) -> None:
         check_solver(config.solver)
+        config.check_sizes(task.dim, robot.n_a)
+        check_reference(reference, task.dim)
         if config.reference_feedforward and not feedforward_applies(task.dim):
             raise ConfigError("ISMPCConfig.reference_feedforward", FEEDFORWARD_GROUND_ONLY.format(m=task.dim))
         d = config.latency_steps
@@ -280,8 +282,12 @@ class ISMPC:
                 self.estimator.hold_rows(np.zeros(0, dtype=np.int64))
 
     def step(self, t: float, state: RobotState) -> np.ndarray:
-        """Computes the torques to apply over [t, t + δ) [N·m], in τ order (wheels, then q_a) (see :meth:`plan`)."""
-        return self.plan(t, state).tau
+        """Computes the torques to apply over [t, t + δ) [N·m], in τ order (wheels, then q_a) (see :meth:`plan`).
+
+        The array is the caller's (a copy of ``last_plan.tau``, which the estimator reads back as the
+        torque applied over the interval): writing into it changes nothing in the controller.
+        """
+        return self.plan(t, state).tau.copy()
 
     def prepare(self, t_next: float | None = None) -> None:
         """Does the next step's work that needs no measurement, now (the real-time iteration's preparation).
@@ -319,6 +325,8 @@ class ISMPC:
             J_theta = heading_jacobian(self.task, aux.q[1:], aux.nu[1:], J, h, cfg.K)
         self._prepared = Preparation(
             previous=previous,
+            reference=self.reference,
+            task=self.task,
             t=t,
             model_version=pitch.model_version,
             samples=samples,
@@ -450,7 +458,11 @@ class ISMPC:
         u_lin[:N] = aux.u
         u_lin[N] = 0.0
         prep, self._prepared = self._prepared, None
-        if prep is not None and not prep.serves(self._previous, pitch.model_version, pitch.estimate_version):
+        if prep is not None and not (
+            prep.serves(self._previous, pitch.model_version, pitch.estimate_version)
+            and prep.reference is self.reference
+            and prep.task is self.task
+        ):  # a replaced reference or task voids it too
             prep = None
         feedforward = cfg.reference_feedforward
         if prep is None:
@@ -680,6 +692,21 @@ class ISMPC:
         """
         N, n_u = self.config.horizon, self.robot.n_u
         return Trajectory(q=np.repeat(q[None], N + 1, 0), nu=np.repeat(nu[None], N + 1, 0), u=np.zeros((N, n_u)))
+
+
+def check_reference(reference: Reference, task_dim: int) -> None:
+    """Raises a one-line ConfigError unless ``reference`` gives (r_d, ṙ_d) of the task's m entries at t = 0."""
+    name = type(reference).__name__
+    try:
+        r, r_dot = reference.evaluate(np.zeros(1))
+    except Exception as error:  # a user's reference: whatever it raises, say where
+        raise ConfigError("ISMPC reference", f"{name}.evaluate([0.0]) raised {type(error).__name__}: {error}") from None
+    for value, what in ((r, "r_d"), (r_dot, "ṙ_d")):
+        if np.shape(value) != (1, task_dim):
+            raise ConfigError(
+                "ISMPC reference",
+                f"{name}.evaluate([0.0]) gives {what} of shape {np.shape(value)}; the task needs (1, {task_dim})",
+            )
 
 
 def make_builder(robot: Robot, config: ISMPCConfig, workspace: QPBackend) -> CondensedQPBuilder | SparseQPBuilder:

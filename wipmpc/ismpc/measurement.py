@@ -23,6 +23,7 @@ A simulation reports how many measurements were lost and how many of those were 
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any
 
 import numpy as np
@@ -37,20 +38,31 @@ from wipmpc.robot.joint_dynamics import JointFriction
 DEFAULT_DROPOUT_STEPS = 5
 
 
+def _real_vector(value: object, name: str) -> np.ndarray:
+    """``value`` as a float array, or a ValueError naming ``name`` (strings, complex numbers, objects)."""
+    raw = np.asarray(value)
+    if raw.dtype.kind not in "biuf":
+        raise ValueError(f"ISMPC.step: {name} must hold real numbers, got an array of {raw.dtype}")
+    return np.array(raw, dtype=float)
+
+
 def checked_input(robot: Robot, t: float, state: RobotState) -> tuple[float, RobotState]:
     """(t, a float copy of ``state``) once both have the robot's shapes and t is finite.
 
     Raises:
-        ValueError: t is not a finite number, or q / ν do not have 4 + n_a / 3 + n_a entries.
+        ValueError: t is not a finite real number, ``state`` has no q and ν, they hold other than
+            real numbers, or they do not have 4 + n_a / 3 + n_a entries.
     """
-    try:
-        t = float(t)
-    except (TypeError, ValueError):
-        raise ValueError(f"ISMPC.step: t must be a time in seconds, got {t!r}") from None
+    if isinstance(t, np.ndarray) and t.ndim == 0 and t.dtype.kind in "iuf":  # a 0-d array, e.g. a clock's
+        t = t.item()
+    if isinstance(t, (bool, np.bool_)) or not isinstance(t, numbers.Real):
+        raise ValueError(f"ISMPC.step: t must be a time in seconds (a real number), got {t!r}")
+    t = float(t)
     if not math.isfinite(t):
         raise ValueError(f"ISMPC.step: t must be a finite time in seconds, got {t!r}")
-    q = np.array(state.q, dtype=float)
-    nu = np.array(state.nu, dtype=float)
+    if not (hasattr(state, "q") and hasattr(state, "nu")):
+        raise ValueError(f"ISMPC.step: state must be a RobotState(q=..., nu=...), got a {type(state).__name__}")
+    q, nu = _real_vector(state.q, "state.q"), _real_vector(state.nu, "state.nu")
     n_a = robot.n_a
     if q.shape != (robot.nq,):
         raise ValueError(

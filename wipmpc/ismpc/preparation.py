@@ -36,6 +36,8 @@ class Preparation:
 
     Attributes:
         previous: The prediction it was made from (the next step's eq. (8) shifts it).
+        reference, task: The controller's reference and task it was made with (one replaced
+            since voids it: its r_d, h and J are theirs).
         t: The step time it is for [s] (the reference is evaluated at its stage times).
         model_version: The linearization model's :attr:`~PitchDynamics.model_version` then.
         samples: Pinocchio's passes at the linearization samples 0..N, made at 1..N − 1 (with the
@@ -48,6 +50,8 @@ class Preparation:
     """
 
     previous: Trajectory
+    reference: object
+    task: object
     t: float
     model_version: int
     samples: RigidBodySamples

@@ -159,6 +159,8 @@ class Robot:
     def hand_frame(self, label_or_frame: str, where: str = "") -> str:
         """A hand label of the map ("right") or a frame name, resolved to a frame name."""
         frame = self.hands.get(label_or_frame, label_or_frame)
+        if not self.model.existFrame(frame):  # the map's hand labels first, then the URDF's frames
+            raise UnknownNameError("frame", frame, [*self.hands, *(f.name for f in self.model.frames)], where)
         self.frame_id(frame, where)
         return frame
 

@@ -98,6 +98,9 @@ def _push_from_table(t: Table) -> Push:
     if t.has("force") == t.has("impulse"):
         raise t.error("force", "give exactly one of force [N] and impulse [N·s]")
     if t.has("force"):
+        value = t.get("force")
+        if ck.is_finite_number(value) and value < 0:
+            raise t.error("force", f'must be > 0, got {value}: the sign is the direction\'s (direction = "backward")')
         force = ck.bounded(t, "force", None, 0, ck.MAX_FORCE, FORCE_WHY, positive=True)
     else:
         force = ck.bounded(t, "impulse", None, 0, ck.MAX_FORCE, FORCE_WHY, positive=True) / duration

@@ -228,6 +228,7 @@ def _reference(tab: Table) -> ReferenceSpec:
         for value in params[f.name] if isinstance(params[f.name], tuple) else [params[f.name]]:
             if isinstance(value, float):
                 ck.in_range(tab._loc(f.name), value, -ck.MAX_LENGTH, ck.MAX_LENGTH, "beyond any floor the robot is on")
+    tab.finish()  # a misspelt key first: "targte" is the mistake, not the "target" it leaves missing
     for key in ("wavelength", "radius"):
         if key in params and params[key] <= 0:
             raise tab.error(key, f"must be > 0, got {params[key]}")
@@ -253,7 +254,6 @@ def _reference(tab: Table) -> ReferenceSpec:
             if key in params and len(params[key]) != n:
                 raise tab.error(key, f"needs {n} entries, as many as start")
     cls.check_params(params, tab.error)
-    tab.finish()
     return ReferenceSpec(type=kind, params=params)
 
 
@@ -328,9 +328,11 @@ def scenario_from_dict(raw: dict[str, Any], path: Path) -> Scenario:
     w.finish()
 
     s = top.table("simulation")
+    duration = ck.bounded(s, "duration", 10.0, 0, 1e7, "more than 100 days", positive=True)
     sim = SimulationSpec(
-        duration=ck.bounded(s, "duration", 10.0, 0, 1e7, "more than 100 days", positive=True),
-        transient=s.number("transient", 5.0, nonnegative=True),
+        duration=duration,
+        # unset: 5 s, or half of a shorter run (a 5-s file without transient has metrics too)
+        transient=s.number("transient", min(5.0, 0.5 * duration), nonnegative=True),
         fall_pitch=ck.bounded(s, "fall_pitch", 1.0, ck.MIN_FALL_PITCH, ck.MAX_FALL_PITCH, FALL_WHY),
         plant=s.string("plant", "reduced", choices=tuple(PLANTS)),
         substep=ck.bounded(s, "substep", 0.005, ck.MIN_DT, 0.1, "an RK4 step [s]", positive=True),

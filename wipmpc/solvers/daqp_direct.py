@@ -30,6 +30,13 @@ class DaqpWorkspace(QPBackend):
         self._models: dict[tuple[int, int, int], daqp.Model] = {}
         self.iteration_limit: int | None = None  # DAQP's iter_limit (None: its default)
 
+    def __getstate__(self) -> dict:
+        """A copy (``copy.deepcopy``, pickle) without the compiled ``daqp.Model``s: it sets them up again.
+
+        Their working sets are only warm starts: the copy's solutions are the same to DAQP's rounding.
+        """
+        return {**self.__dict__, "_models": {}}
+
     def solve(self, qp: QP, warm_start: np.ndarray | None = None) -> QPResult:
         """Solves ``qp`` (dense)."""
         H = dense(qp.H)
