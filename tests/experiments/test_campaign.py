@@ -133,7 +133,7 @@ scenarios = ["hand-circle"]
 runs = 1
 seed = 3
 plant = "reduced"
-duration = 0.5
+duration = 2.5       # past the bottom of the circle (2.25 s), the path's worst point
 transient = 0.2
 
 [criterion]          # cannot be met from the hanging start: a failed run
@@ -150,18 +150,23 @@ def test_a_failed_arm_task_reports_the_least_static_load_of_its_path(tmp_path):
     """The record of a failed hand-circle run carries ℓ of its path on its plant (masses × 1.3: the bottom of
     the circle needs 1.09 of the elbow's limit in the best posture, > 1: no controller can hold it), equal
     to :func:`path_load` of the run's problem, and the report shows it."""
-    from wipmpc.experiments.feasibility import path_load
-    from wipmpc.run import run_scenario
+    from wipmpc.experiments.feasibility import path_load, way_load
+    from wipmpc.problem import build_problem
+    from wipmpc.run import apply_overrides
+    from wipmpc.scenarios.schema import load_scenario
 
     campaign = load_campaign(_write(tmp_path, HAND))
     result = run_campaign(campaign, tmp_path / "out", workers=1, progress=False)
     record = result.records[0]
     assert not record["success"] and record["static_load"] > 1.0
-    run = run_scenario("hand-circle", duration=0.5, transient=0.2, mass_scale=1.3, inertia_scale=1.3)
-    expected = path_load(run.problem, stops=False)  # the reduced plant: no joint stops
+    scenario = apply_overrides(
+        load_scenario("hand-circle"), duration=2.5, transient=0.2, mass_scale=1.3, inertia_scale=1.3
+    )
+    problem = build_problem(scenario)
+    expected = path_load(problem, stops=False)  # the reduced plant: no joint stops
     assert record["static_load"] == pytest.approx(expected.load, rel=1e-9)
     assert f"| {record['static_load']:.2f} |" in (result.out / "results.md").read_text()
-    assert record["way_load"] == pytest.approx(run.summary.way_load, rel=1e-9)
+    assert record["way_load"] == pytest.approx(way_load(problem, stops=False).load, rel=1e-9)
     assert f"| {record['way_load']:.2f} |" in (result.out / "results.md").read_text()
 
 

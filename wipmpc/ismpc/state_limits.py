@@ -26,9 +26,9 @@ Infeasibility behaviour:
   ±τ_M, sets ``Plan.qp_ok = False`` and counts it in ``ISMPC.qp_failures`` (the ``qp_failures``
   of summary.json).
 * The reduced plant has no joint stops: there the limits hold only through the controller (the
-  MuJoCo plant has the URDF's limits as MuJoCo's soft stops). Each run's summary.json reports the
-  largest excursion beyond each limit, measured in the plant (``joint_limits``), and joints.png
-  draws the limits dashed.
+  MuJoCo plant has the URDF's limits as stiff stops, ``MujocoSettings.limit_solref``). Each run's
+  summary.json reports the largest excursion beyond each limit, measured in the plant
+  (``joint_limits``), and joints.png draws the limits dashed.
 """
 
 from __future__ import annotations

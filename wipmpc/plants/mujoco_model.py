@@ -35,6 +35,10 @@ class MujocoSettings:
         cone: "elliptic" or "pyramidal" friction cone.
         impratio: Ratio of frictional to normal constraint impedance (elliptic cones).
         noslip_iterations: Iterations of MuJoCo's post-hoc no-slip solver (0 = off).
+        limit_solref: (time constant [s], damping ratio) of the arm joints' position limits, the
+            mechanical stops. MuJoCo's default (0.02 s) is a soft range: an idle elbow holding 1.4 kg
+            sank 0.016 rad past its stop; at 0.005 s (a stiff stop, ≥ 2 × the 1-ms step) it sinks 16
+            times less.
     """
 
     integrator: str = "RK4"
@@ -44,6 +48,7 @@ class MujocoSettings:
     cone: str = "elliptic"
     impratio: float = 1.0
     noslip_iterations: int = 0
+    limit_solref: tuple[float, float] = (0.005, 1.0)
 
 
 GROUND_TOUCH = 2  # contype bit of the collision geometry that must not touch the floor
@@ -225,6 +230,8 @@ def build_spec(
             setattr(sphere, key, value)
 
     # Motors in τ order; the wheel gear carries the sign of the joint axis along body y (B_pin).
+    for joint_name in robot.actuated_names:  # the arm joints' limits: stiff mechanical stops
+        _joint_of(spec, joint_name).solref_limit = list(settings.limit_solref)
     for k, joint_name in enumerate(robot.actuator_names):
         iv = robot.model.joints[robot.model.getJointId(joint_name)].idx_v
         gear = float(robot.B_pin[iv, k])
