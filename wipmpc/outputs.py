@@ -61,8 +61,9 @@ def write_csv(log: SimulationLog, path: Path) -> None:
     """One row per control step: t, q, ν, τ, r, r_d."""
     nq, nv = log.q.shape[1], log.nu.shape[1]
     n_a = nq - 4
-    q_names = ["x", "y", "theta", "phi"] + [f"q_a{i}" for i in range(n_a)]
-    nu_names = ["v", "omega", "v_phi"] + [f"v_a{i}" for i in range(n_a)]
+    arm = list(log.actuator_names[2:]) if len(log.actuator_names) == 2 + n_a else [f"a{i}" for i in range(n_a)]
+    q_names = ["x", "y", "theta", "phi"] + [f"q_{name}" for name in arm]  # by joint, as the torques
+    nu_names = ["v", "omega", "v_phi"] + [f"v_{name}" for name in arm]
     tau_names = [f"tau_{n}" for n in log.actuator_names]
     m = log.r.shape[1]
     header = ["t", *q_names, *nu_names[:nv], *tau_names, *[f"r{i}" for i in range(m)], *[f"r_d{i}" for i in range(m)]]

@@ -47,8 +47,14 @@ def test_run_writes_summary_series_and_plots(tmp_path: Path):
     assert len(s["torque_nm"]["max_abs"]) == len(s["torque_nm"]["limit"]) == 6
     with np.load(out / "timeseries.npz") as z:
         assert z["t"].shape == (51,) and z["q"].shape == (51, 8) and z["tau"].shape == (51, 6)
+        z_q = z["q"]
     csv = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=1)
     assert csv.shape[0] == 51
+    header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert len(header) == csv.shape[1]
+    for joint in ("right_elbow_joint", "left_shoulder_pitch_joint"):  # arm columns by joint name
+        assert {f"q_{joint}", f"v_{joint}", f"tau_{joint}"} <= set(header)
+    np.testing.assert_allclose(csv[:, header.index("q_right_elbow_joint")], z_q[:, 5], rtol=1e-8, atol=1e-12)
     for png in ("tracking_torques.png", "pitch.png", "strobe.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
