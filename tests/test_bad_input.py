@@ -634,6 +634,11 @@ scenario(
     "sine keys left under a setpoint", "[reference] amplitude: unknown key", 'type = "sine"', 'type = "setpoint"\n#'
 )
 scenario("misspelt reference key", "[reference] amplitud: unknown key", "amplitude = 0.2", "amplitud = 0.2")
+scenario("push force with a sign", 'direction = "backward"', "", "\n[[disturbances.push]]\ntime = 2.0\nforce = -50.0\n")
+HAND = (SCENARIO_DIR / "hand-posture.toml").read_text()
+scenario("hand frame unknown", "frame 'lefty'; valid: right, left, ", text=_sub(HAND, '"right"', '"lefty"'))
+OUT_OF_REACH = "[reference]: the target is out of reach at t = 0.00 s: a height of 950.000 m"
+scenario("hand target in mm", OUT_OF_REACH, text=_sub(HAND, "0.95]", "950.0]"))
 scenario("sine at 1e4 m/s", "[reference] speed", "speed = 0.3 ", "speed = 1e4 ")
 scenario("sine of a tiny wavelength", "[reference] wavelength", "wavelength = 1.0 ", "wavelength = 1e-9 ")
 cli("campaign --cluster not an address", "--cluster", "campaign", CAMPAIGN_FILE, "-q", "--cluster", "not an address",

@@ -265,3 +265,60 @@ def test_bad_overrides_from_code_are_refused_before_the_run(override, key) -> No
     negative δ blamed on stage_dt, before)."""
     with pytest.raises(ConfigError, match=key):
         run_scenario("navigation-sine", **override)
+
+
+HAND_LINE = """
+name = "hand-line-up"
+[robot]
+description = "alter_ego"
+[task]
+type = "hand_position"
+frame = "right"
+[reference]
+type = "line"
+start = [0.3, -0.189, {z0}]
+velocity = [0.0, 0.0, {vz}]
+[simulation]
+duration = {duration}
+"""
+
+
+def test_a_path_that_climbs_past_the_arm_says_when_it_leaves_the_reach(tmp_path: Path) -> None:
+    """A hand line rising past the 1.13 m the right hand reaches at rest: within 0.1 m beyond, the run
+    goes on and its verdict says at which time and point the path left the reach; beyond that the
+    file is refused before the run with that time and the reachable heights. A 3-s file without
+    transient takes half the run as its transient."""
+    from wipmpc.cli.run import format_summary
+    from wipmpc.experiments.feasibility import reach_heights
+
+    path = tmp_path / "line.toml"
+    path.write_text(HAND_LINE.format(z0=1.08, vz=0.04, duration=3.0))  # 1.08 -> 1.20 m
+    run = run_scenario(path, plots=False)
+    assert run.scenario.simulation.transient == 1.5
+    s = run.summary
+    assert s.status == "off-track" and s.static_load is None
+    low, high = reach_heights(run.problem.robot, run.problem.task)
+    assert 1.1 < high < 1.16 and low < 0.5
+    reach = s.out_of_reach
+    assert reach is not None and reach["target_m"][2] > high
+    assert reach["t_s"] == pytest.approx((reach["target_m"][2] - 1.08) / 0.04, abs=1e-9)  # the sampled time's
+    assert (high - 1.08) / 0.04 < reach["t_s"] < (high - 1.08) / 0.04 + 0.5  # the first sample past the reach
+    assert f"the path leaves the arm's reach at t = {reach['t_s']:.2f} s" in format_summary(s)
+    path.write_text(HAND_LINE.format(z0=1.0, vz=0.1, duration=4.0))  # 1.0 -> 1.4 m
+    with pytest.raises(ConfigError) as info:
+        run_scenario(path, plots=False)
+    t_out = (high + 0.1 - 1.0) / 0.1
+    message = str(info.value)
+    assert message.startswith(f"{path}: [reference]: the target is out of reach at t = ")
+    assert float(message.split("t = ")[1].split(" s")[0]) == pytest.approx(t_out, abs=0.03)
+    assert f"reaches {low:.3f}-{high:.3f} m at rest" in message
+
+
+def test_pushes_given_as_command_line_texts():
+    run = run_scenario("navigation-sine", duration=2.0, transient=1.0, pushes=["1:30:0.1:body:left"], plots=False)
+    (push,) = run.scenario.disturbances.pushes
+    assert (push.time_s, push.force_n, push.duration_s, push.body, push.direction) == (1.0, 30.0, 0.1, "body", "left")
+    with pytest.raises(ConfigError, match="each push is a Push or a text"):
+        run_scenario("navigation-sine", duration=2.0, transient=1.0, pushes=[3.0], plots=False)
+    with pytest.raises(ConfigError, match="--push 1:30"):
+        run_scenario("navigation-sine", duration=2.0, transient=1.0, pushes=["1:30"], plots=False)

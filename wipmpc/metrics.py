@@ -164,7 +164,23 @@ def summarize(result: SimulationResult, problem: Problem, wall_s: float = math.n
             "pitch_model": problem.config.pitch_coupling,
             "posture_margin": problem.config.posture_margin,
         },
+        joint_stops=stop_summary(log, problem),
     )
+
+
+def stop_summary(log, problem) -> dict[str, Any]:
+    """Whether the controller took the arm limits as stops (``[mpc] joint_stops``), and how long it held each joint.
+
+    ``held_s``: per arm joint held at least one step, the time it spent held there, on its lower or upper
+    stop [s] (:mod:`wipmpc.ismpc.joint_stops`).
+    """
+    out: dict[str, Any] = {"enabled": bool(problem.config.joint_stops), "held_s": {}}
+    held = log.extra.get("on_stop")
+    if held is not None and len(held):
+        seconds = np.count_nonzero(np.asarray(held), axis=0) * float(problem.config.dt)
+        names = list(log.actuator_names[2:])
+        out["held_s"] = {names[j]: float(seconds[j]) for j in np.flatnonzero(seconds)}
+    return out
 
 
 def violated_limits(joints: dict) -> list[str]:

@@ -166,6 +166,7 @@ def simulate(
     estimates: list[np.ndarray] = []  # ŵ of the disturbance estimator, per step
     frictions: list[np.ndarray] = []  # its (b, τ_c) per actuated joint, when it estimates friction
     inertial: list[np.ndarray] = []  # θ̂ of the inertial-parameter adaptation, per step
+    on_stop: list[np.ndarray] = []  # the arm joints each step held on a stop (joint_stops)
     delays: list[int] = []  # the identified latency d̂ per step ([estimator] identify_delay)
     preparations: list[float] = []  # the wall time of the prepare() each step used [ms] (NaN: none)
     plant.reset(problem.initial_state)
@@ -207,6 +208,8 @@ def simulate(
                     frictions.append(plan.friction)
                 if plan.inertial is not None:
                     inertial.append(plan.inertial)
+                if getattr(plan, "on_stop", None) is not None:
+                    on_stop.append(plan.on_stop)
                 if getattr(plan, "delay_steps", None) is not None:
                     delays.append(plan.delay_steps)
                 r_d, _ = problem.reference.evaluate(np.array([t]))
@@ -288,6 +291,8 @@ def simulate(
         log.extra["disturbance"] = np.array(estimates[:n], dtype=float).reshape(-1, nv)
     if delays:
         log.extra["delay_steps"] = np.array(delays[:n], dtype=float)
+    if on_stop:
+        log.extra["on_stop"] = np.array(on_stop[:n], dtype=float).reshape(-1, robot.n_a)
     if prepare:
         log.extra["preparation_ms"] = np.array(preparations[:n], dtype=float)
     if frictions:

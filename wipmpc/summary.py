@@ -111,6 +111,8 @@ class Summary:
         static_load: For an arm task that stayed up but missed its criterion: ℓ, the least static load
             of its path on the plant (:func:`wipmpc.experiments.feasibility.path_load`); ℓ ≥ 1: no
             posture holds the path's worst point within the torque limits. None otherwise.
+        joint_stops: ``enabled``: whether the controller took the arm joints' limits as stops that
+            carry load (``[mpc] joint_stops``); ``held_s``: per joint it held on a stop, for how long [s].
         out_of_reach: For an arm task that stayed up but missed its criterion and whose path leaves
             the arm's reach: the first such point's time ``t_s``, its ``target_m`` and how far the
             closest posture found stays from it (``reach_error_m``); None otherwise.
@@ -148,6 +150,7 @@ class Summary:
     latency_steps: int = 0
     stage_dt_s: float = 0.0
     state_aware_model: dict[str, bool | float] = field(default_factory=dict)
+    joint_stops: dict[str, Any] | None = None
     static_load: float | None = None
     out_of_reach: dict[str, Any] | None = None
     way_load: float | None = None

@@ -160,9 +160,12 @@ def test_helix_under_heavy_links_raises_the_arm_straight_on_the_elbows_stop(join
         plots=False,
     ).summary
     rms = summary.tracking_error_m.rms_after_transient
+    assert summary.joint_stops["enabled"] is joint_stops
     if joint_stops:
         assert summary.status == "ok", summary.message
         assert rms < 0.025
+        assert summary.joint_stops["held_s"]["right_elbow_joint"] > 3.0  # the straight arm on its stop
     else:
         assert summary.status == "off-track"
         assert rms > 0.1
+        assert summary.joint_stops["held_s"] == {}

@@ -95,6 +95,12 @@ def format_summary(summary: Summary, out: Path | None = None) -> str:
                 " to spare"
             )
         )
+    held = (s.joint_stops or {}).get("held_s") or {}
+    if held:
+        lines.append(
+            "  arm joints held on their stops (the stop carrying their load): "
+            + ", ".join(f"{name} {seconds:.1f} s" for name, seconds in held.items())
+        )
     if s.out_of_reach is not None:
         r = s.out_of_reach
         lines.append(
