@@ -292,7 +292,8 @@ def simulate(
     if delays:
         log.extra["delay_steps"] = np.array(delays[:n], dtype=float)
     if on_stop:
-        log.extra["on_stop"] = np.array(on_stop[:n], dtype=float).reshape(-1, robot.n_a)
+        held = on_stop[:n]
+        log.extra["on_stop"] = np.array(held, dtype=float).reshape(len(held), robot.n_a)
     if prepare:
         log.extra["preparation_ms"] = np.array(preparations[:n], dtype=float)
     if frictions:

@@ -211,7 +211,7 @@ class ISMPC:
         self._friction: np.ndarray | None = None  # (b, τ_c) per actuator as estimated (Plan.friction)
         self._actuator_v = robot.idx_v_actuators
         self.stops = None  # arm joints resting on a stop that carries their load (joint_stops)
-        if config.joint_stops:
+        if config.joint_stops and robot.n_a:  # (a robot without arm joints has no stop to rest on)
             self.stops = JointStops(robot.q_a_lower, robot.q_a_upper, robot.tau_limit[2:])
         self.posture = None
         if config.posture_margin > 0:
