@@ -48,3 +48,20 @@ def process_pool(max_workers: int) -> ProcessPoolExecutor:
         initializer=die_with_parent,
         initargs=(os.getpid(),),
     )
+
+
+def stop_pool(pool: ProcessPoolExecutor, timeout_s: float = 5.0) -> None:
+    """Ends ``pool`` now: queued calls cancelled, its workers terminated (the runs in progress are lost).
+
+    ``shutdown(wait=True)`` after a Ctrl-C waited for each worker's run to end, and could hang for
+    good when the interrupt had reached a worker too (its result pipe left half-read); the workers
+    are this process's only multiprocessing children.
+    """
+    workers = multiprocessing.active_children()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in workers:
+        process.terminate()
+    for process in workers:
+        process.join(timeout_s)
+        if process.is_alive():
+            process.kill()

@@ -366,3 +366,36 @@ def test_compare_pairs_two_campaigns_run_by_run(pool_run, tmp_path):
         compare_campaigns(a, b)
     bad = CliRunner().invoke(main, ["compare", str(a), str(tmp_path / "nothing")])
     assert bad.exit_code == 2 and "not a campaign results folder" in bad.output
+
+
+def test_results_md_keeps_its_columns_for_a_fall_and_counts_each_scenario(tmp_path):
+    """A fall's "|φ| = 1.04 rad > 1.0" in the why cell: escaped, every row of the failures table has the
+    header's cells; the per-scenario counts and the falls agree with the records."""
+    import re
+
+    from wipmpc.experiments.campaign.aggregate import aggregate, format_markdown, format_table
+
+    campaign = load_campaign(
+        _write(tmp_path, HAND.replace('scenarios = ["hand-circle"]', 'scenarios = ["hand-circle", "helix"]'))
+    )
+    records = {
+        0: {"index": 0, "run_seed": 1, "scenario": "hand-circle", "status": "fell", "success": False,
+            "message": "|φ| = 1.04 rad > 1.0 at t = 2.00 s", "command": "wipmpc run hand-circle"},
+        1: {"index": 1, "run_seed": 2, "scenario": "helix", "status": "ok", "success": True, "message": "",
+            "tracking_rms_m": 0.002, "tracking_max_m": 0.004, "command": "wipmpc run helix"},
+        2: {"index": 2, "run_seed": 3, "scenario": "hand-circle", "status": "ok", "success": True, "message": "",
+            "tracking_rms_m": 0.003, "tracking_max_m": 0.005, "command": "wipmpc run hand-circle"},
+    }  # fmt: skip
+    agg = aggregate(campaign, records)
+    assert agg["falls"] == 1
+    assert agg["by_scenario"] == {
+        "hand-circle": {"done": 2, "successes": 1, "falls": 1},
+        "helix": {"done": 1, "successes": 1, "falls": 0},
+    }
+    md = format_markdown(agg)
+    assert "| hand-circle | 2 | 1 | 1 |" in md and ", 1 fell" in md
+    cells = lambda row: len(re.split(r"(?<!\\)\|", row)) - 2  # noqa: E731
+    header = next(line for line in md.splitlines() if line.startswith("| run | seed |"))
+    (row,) = [line for line in md.splitlines() if line.startswith("| 0 | 1 | fell |")]
+    assert cells(row) == cells(header) == 9
+    assert "by scenario: hand-circle 1/2, helix 1/1" in format_table(agg)

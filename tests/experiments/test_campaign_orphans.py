@@ -77,6 +77,44 @@ def test_sigkilled_campaign_leaves_no_worker_and_resumes(tmp_path: Path):
     assert sorted(result.skipped + result.executed) == [0, 1, 2, 3]
 
 
+SLOW = CAMPAIGN.replace("duration = 1.5", "duration = 30.0").replace("runs = 4", "runs = 3")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_ctrl_c_ends_a_campaign_at_once_with_the_tables_of_the_runs_done(tmp_path: Path):
+    """SIGINT (to the process group, as a terminal's Ctrl-C) while runs of 30 s are in progress: exit 130
+    within seconds, no worker left, results.md of the runs done; before, shutdown waited for the runs (and
+    hung for good when the interrupt had reached a worker mid-result)."""
+    path = tmp_path / "c.toml"
+    path.write_text(SLOW)
+    out = tmp_path / "out"
+    (out / "runs").mkdir(parents=True)
+    # one run done already (a resume), so that the tables have a run to show
+    run_campaign(load_campaign(path), out, workers=1, progress=False, only=[0])
+    cmd = [sys.executable, "-m", "wipmpc", "campaign", str(path), "--out", str(out), "--workers", "2", "-q"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while len(_children(proc.pid)) < 3 and time.monotonic() < deadline:  # two workers, the resource tracker
+            time.sleep(0.05)
+        workers = _children(proc.pid)
+        time.sleep(3.0)  # inside their runs
+        os.killpg(proc.pid, signal.SIGINT)
+        sent = time.monotonic()
+        _, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert time.monotonic() - sent < 10.0
+    while any(_alive(p) for p in workers) and time.monotonic() - sent < 15.0:  # (and the resource tracker)
+        time.sleep(0.05)
+    assert not [p for p in workers if _alive(p)]
+    assert "Traceback" not in err.decode()
+    assert "1 of 3 runs done" in (out / "results.md").read_text()
+
+
 def test_records_that_are_not_utf8_are_skipped_and_a_foreign_campaign_json_refused(tmp_path):
     """A run file or campaign.json of bytes that are not UTF-8: skipped, or refused as no campaign's record."""
     from wipmpc.errors import ConfigError

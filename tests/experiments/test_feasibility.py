@@ -94,9 +94,14 @@ def test_the_path_load_is_the_worst_point_of_the_reference_on_the_plant():
     scenario = load_scenario("hand-circle")
     nominal = build_problem(scenario)
     found = path_load(nominal, step_s=0.5)
-    times = path_times(nominal, step_s=0.5)  # one period every 0.5 s, and the whole run evenly
-    assert np.all(np.diff(times) > 0) and times[-1] == scenario.simulation.duration
-    assert set(np.arange(0.0, nominal.reference.period, 0.5)) <= set(times)
+    times = path_times(nominal, step_s=0.5)  # one period every 0.5 s: the circle repeats over the run
+    np.testing.assert_array_equal(times, np.arange(0.0, nominal.reference.period, 0.5))
+    helix = build_problem(load_scenario("helix"))  # rises: one period and the whole run
+    rising = path_times(helix)
+    assert np.all(np.diff(rising) > 0) and rising[-1] == helix.scenario.simulation.duration
+    assert rising.size <= 24 and np.sum(rising < helix.reference.period) >= 16
+    setpoint = build_problem(load_scenario("hand-posture"))
+    assert path_times(setpoint).size == 1  # one target
     targets, _ = nominal.reference.evaluate(times)
     assert found.load == pytest.approx(max(s.load for s in least_loads(nominal.robot, nominal.task, targets)))
     heavy = build_problem(apply_overrides(scenario, mass_scale=1.3, inertia_scale=1.3))

@@ -203,23 +203,38 @@ def least_loads(
 
 
 def path_times(problem: Any, step_s: float = 0.15, max_points: int = 24) -> np.ndarray:
-    """The times :func:`path_load` samples the run's reference at [s], in order (see there)."""
+    """The times :func:`path_load` samples the run's reference at [s], in order (see there).
+
+    Two thirds of ``max_points`` at most over one period, the rest evenly over the whole run unless
+    the reference repeats itself with its period over the run (a circle; not a rising helix or a
+    line); one time per distinct target (a set-point's is one).
+    """
     duration = float(problem.scenario.simulation.duration)
-    period = min(float(getattr(problem.reference, "period", None) or duration), duration)
+    reference = problem.reference
+    period = min(float(getattr(reference, "period", None) or duration), duration)
     times = np.arange(0.0, period, step_s)
-    if times.size > max_points:
-        times = np.linspace(0.0, period, max_points, endpoint=False)
-    return np.unique(np.r_[times, np.linspace(0.0, duration, max_points)])
+    per_period = max(1, (2 * max_points) // 3)
+    if times.size > per_period:
+        times = np.linspace(0.0, period, per_period, endpoint=False)
+    run = np.linspace(0.0, duration, max_points - times.size + 1)
+    if period < duration:  # does the path repeat over the run? then one period shows it all
+        shown = run[run + period <= duration]
+        now, later = reference.evaluate(shown)[0], reference.evaluate(shown + period)[0]
+        if now.size and np.allclose(now, later, atol=1e-6):
+            run = np.zeros(0)
+    times = np.unique(np.r_[times, run])
+    _, first = np.unique(np.round(reference.evaluate(times)[0], 9), axis=0, return_index=True)
+    return times[np.sort(first)]
 
 
 def path_load(problem: Any, step_s: float = 0.15, max_points: int = 24, stops: bool = True) -> StaticLoad | None:
     """The worst ℓ along a run's path, on the run's plant model (its mismatch and payload).
 
     The reference is sampled every ``step_s`` over one period from t = 0 (its ``period``, at most the
-    run's duration), at most
-    ``max_points`` times (evenly over the period when more would be needed), and at ``max_points``
-    times evenly over the run's whole duration (a helix that rises, a line that leaves the arm's
-    reach after the first period), in time order; the search stops at a point out of reach
+    run's duration), at most two thirds of ``max_points`` times (evenly over the period when more
+    would be needed), and with the rest evenly over the run's whole duration unless the path repeats
+    itself (a helix that rises, a line that leaves the arm's reach after the first period), once per
+    distinct target, in time order (:func:`path_times`); the search stops at a point out of reach
     (ℓ = inf, with its time ``t_s``). None for a task whose value is not a point in space (a ground
     task: the base carries no static load of the arms).
 

@@ -66,6 +66,15 @@ def aggregate(campaign: Campaign, records: dict[int, dict[str, Any]]) -> dict[st
         "worst": None
         if worst is None
         else {k: worst.get(k) for k in ("index", "run_seed", "tracking_max_m", "tracking_rms_m", "sampled", "command")},
+        "falls": sum(r.get("status") == "fell" for r in rs),
+        "by_scenario": {
+            name: {
+                "done": sum(r["scenario"] == name for r in rs),
+                "successes": sum(r["scenario"] == name for r in ok),
+                "falls": sum(r["scenario"] == name and r.get("status") == "fell" for r in rs),
+            }
+            for name in campaign.scenarios
+        },
         "failures": failures,
         "failure_seeds": [f["run_seed"] for f in failures],
         "distributions": describe(campaign),
@@ -178,7 +187,14 @@ def format_table(agg: dict[str, Any]) -> str:
         f"base seed {agg['base_seed']}",
         f"  latency known to the controller: {'yes' if agg.get('latency_known') else 'no'}"
         + (", controller on each plant's own model (an oracle)" if agg.get("controller_model") == "plant" else ""),
+        *(
+            ["  by scenario: " + ", ".join(f"{k} {v['successes']}/{v['done']}" for k, v in agg["by_scenario"].items())]
+            + ([f"  fell: {agg['falls']}"] if agg.get("falls") else [])
+            if agg.get("by_scenario")
+            else []
+        ),
         f"  {'tracking error [mm]':24s} {'p50':>8s} {'p90':>8s} {'p99':>8s} {'max':>8s}",
+        "  (of the successful runs)",
     ]
     for key, label in (("tracking_rms_m", "RMS after transient"), ("tracking_max_m", "max after transient")):
         p = agg[key]
@@ -211,8 +227,16 @@ def format_markdown(agg: dict[str, Any]) -> str:
         f"{agg['done']} of {agg['runs']} runs done. Latency known to the controller: "
         f"**{'yes' if agg.get('latency_known') else 'no'}**.",
         "",
-        f"**Success rate: {agg['successes']}/{agg['done']} = {'n/a' if rate is None else f'{100 * rate:.1f} %'}**",
+        f"**Success rate: {agg['successes']}/{agg['done']} = {'n/a' if rate is None else f'{100 * rate:.1f} %'}**"
+        + (f", {agg['falls']} fell" if agg.get("falls") is not None else ""),
         "",
+        *(
+            ["| scenario | runs done | successes | fell |", "| --- | --- | --- | --- |"]
+            + [f"| {k} | {v['done']} | {v['successes']} | {v['falls']} |" for k, v in agg["by_scenario"].items()]
+            + [""]
+            if agg.get("by_scenario")
+            else []
+        ),
         "| parameter | distribution |",
         "| --- | --- |",
         *[f"| {k} | {v} |" for k, v in agg["distributions"].items()],
@@ -256,10 +280,15 @@ def format_markdown(agg: dict[str, Any]) -> str:
             shown = "" if load is None else f"{load:.2f}"
             way_shown = "" if way is None else f"{way:.2f}"
             out.append(
-                f"| {f['index']} | {f['run_seed']} | {f['status']} | {f['message']} | "
+                f"| {f['index']} | {f['run_seed']} | {f['status']} | {_cell(f['message'])} | "
                 f"{'' if impulse is None else f'{impulse:.2f}'} | {share} | {shown} | {way_shown} | `{f['command']}` |"
             )
     return "\n".join(out) + "\n"
+
+
+def _cell(text: str) -> str:
+    """``text`` for a Markdown table cell: its pipes escaped (a fall's "|φ| = 1.04 rad" split the row)."""
+    return str(text).replace("|", "\\|").replace("\n", " ")
 
 
 def write_tables(campaign: Campaign, records: dict[int, dict[str, Any]], agg: dict[str, Any], out: Path) -> list[Path]:

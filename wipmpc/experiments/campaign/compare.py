@@ -109,7 +109,11 @@ def compare_campaigns(a: Path, b: Path) -> Comparison:
     differ = []
     for i in common:
         x, y = ra[i], rb[i]
-        if x.get("run_seed") != y.get("run_seed") or x.get("scenario") != y.get("scenario"):
+        if x.get("scenario") != y.get("scenario"):
+            raise ConfigError(
+                "B", f"run {i} is not the same draw as in A (scenario {y.get('scenario')} against {x.get('scenario')})"
+            )
+        if x.get("run_seed") != y.get("run_seed"):
             raise ConfigError(
                 "B", f"run {i} is not the same draw as in A (seed {y.get('run_seed')} against {x.get('run_seed')})"
             )
@@ -145,14 +149,15 @@ def format_comparison(c: Comparison) -> str:
         return "n/a" if x is None else f"{1e3 * x:.1f}"
 
     sa, sb = c.successes()
+    width = max([18, *(len(s) for s in c.by_scenario)])  # whole scenario names
     lines = [
-        f"A = {c.names[0]} ({c.a}): {sa}/{c.paired} successes, {c.falls[0]} falls",
-        f"B = {c.names[1]} ({c.b}): {sb}/{c.paired} successes, {c.falls[1]} falls",
-        f"  {'A/B':18s} " + " ".join(f"{k:>9s}" for k in OUTCOMES),
-        f"  {'all':18s} " + " ".join(f"{c.outcomes[k]:9d}" for k in OUTCOMES),
+        f"A = {c.names[0]} ({c.a}): {sa}/{c.paired} successes, {c.falls[0]} falls (of the runs both have)",
+        f"B = {c.names[1]} ({c.b}): {sb}/{c.paired} successes, {c.falls[1]} falls (of the runs both have)",
+        f"  {'A/B':{width}s} " + " ".join(f"{k:>9s}" for k in OUTCOMES),
+        f"  {'all':{width}s} " + " ".join(f"{c.outcomes[k]:9d}" for k in OUTCOMES),
     ]
     for scenario, counts in c.by_scenario.items():
-        lines.append(f"  {scenario[:18]:18s} " + " ".join(f"{counts[k]:9d}" for k in OUTCOMES))
+        lines.append(f"  {scenario:{width}s} " + " ".join(f"{counts[k]:9d}" for k in OUTCOMES))
     if c.differ:
         lines.append("  verdicts that differ (index scenario A/B, RMS after the transient A → B [mm]):")
         for i, scenario, outcome, x, y in c.differ:

@@ -249,6 +249,14 @@ def run_campaign(
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(failures=sum(not r["success"] for r in done.values()))
+    except KeyboardInterrupt:  # Ctrl-C: the tables of the runs done (a resume runs the others)
+        if bar is not None:
+            bar.close()
+            bar = None
+        records = {i: done[i] for i in sorted(done) if i < campaign.runs}
+        if records:
+            write_tables(campaign, records, aggregate(campaign, records), out)
+        raise
     finally:
         if bar is not None:
             bar.close()
@@ -269,16 +277,21 @@ def _execute(
         return
     from concurrent.futures import as_completed
 
-    from wipmpc.pool import process_pool
+    from wipmpc.pool import process_pool, stop_pool
 
     n = max(1, min(workers or os.cpu_count() or 1, len(specs)))
     pool = process_pool(n)  # spawn (workers start clean); they end if this process is killed
+    finished = False
     try:
         futures = [pool.submit(execute_run, spec) for spec in specs]
         for future in as_completed(futures):
             yield future.result()
+        finished = True
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        if finished:
+            pool.shutdown(wait=True)
+        else:  # interrupted (Ctrl-C) or failed: end the runs in progress instead of waiting for them
+            stop_pool(pool)
 
 
 def _execute_dask(specs: list[RunSpec], address: str, timeout_s: float) -> Iterator[dict[str, Any]]:

@@ -64,7 +64,10 @@ def run_report(
     studies = [load_horizon_study(Path(p), out) for p in horizon_studies]  # fail early on a bad file
     entries: list[Entry] = []
     started = time.perf_counter()
+    interrupted = False
     for name in names:
+        if interrupted:
+            break
         scenario = load_scenario(name)
         for stable in (True, False) if ablation else (True,):
             folder = scenario.name if stable else f"{scenario.name}-no-stability"
@@ -93,10 +96,15 @@ def run_report(
             entries.append(entry)
             if progress is not None:
                 progress(f"{folder}: {status_text(summary)}, {'meets' if entry.met else 'MISSES'} {entry.criterion}")
+            if summary["status"] == "interrupted":  # Ctrl-C inside a run: the report of what ran, then stop
+                interrupted = True
+                break
     command = command_line(duration_s, scenarios, video, ablation, out, results_md, horizon_studies)
     write_report(entries, out, command, wall_s=time.perf_counter() - started, studies=studies)
-    if results_md is not None:
+    if results_md is not None and not interrupted:  # the results table of a whole report only
         write_results_md(entries, Path(results_md), command, studies=studies)
+    if interrupted:
+        raise KeyboardInterrupt  # the command line's exit 130, the report so far written
     return entries
 
 
