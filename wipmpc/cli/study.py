@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import contextlib
+import multiprocessing
 import os
 import signal
 from collections.abc import Iterator
@@ -108,7 +109,7 @@ def _forwarded_signals(pool: Any) -> Iterator[list[int]]:
         first = not received
         received.append(signum)
         if first:
-            for process in list(getattr(pool, "_processes", {}).values()):
+            for process in multiprocessing.active_children():  # the pool's workers (public API)
                 with contextlib.suppress(OSError):
                     os.kill(process.pid, signal.SIGINT)
 
