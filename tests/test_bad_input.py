@@ -634,8 +634,6 @@ scenario(
     "sine keys left under a setpoint", "[reference] amplitude: unknown key", 'type = "sine"', 'type = "setpoint"\n#'
 )
 scenario("misspelt reference key", "[reference] amplitud: unknown key", "amplitude = 0.2", "amplitud = 0.2")
-cli("study horizon shorter than the transient", "--duration", "study", "horizon", "navigation-sine", "--horizons", "10",
-    "--duration", "3", "--out", "{tmp}/hz")  # fmt: skip
 scenario("push force with a sign", 'direction = "backward"', "", "\n[[disturbances.push]]\ntime = 2.0\nforce = -50.0\n")
 HAND = (SCENARIO_DIR / "hand-posture.toml").read_text()
 scenario("hand frame unknown", "frame 'lefty'; valid: right, left, ", text=_sub(HAND, '"right"', '"lefty"'))

@@ -77,7 +77,7 @@ def test_sigkilled_campaign_leaves_no_worker_and_resumes(tmp_path: Path):
     assert sorted(result.skipped + result.executed) == [0, 1, 2, 3]
 
 
-SLOW = CAMPAIGN.replace("duration = 1.5", "duration = 30.0").replace("runs = 4", "runs = 3")
+SLOW = CAMPAIGN.replace("duration = 1.5", "duration = 120.0").replace("runs = 4", "runs = 3")
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
@@ -89,16 +89,26 @@ def test_ctrl_c_ends_a_campaign_at_once_with_the_tables_of_the_runs_done(tmp_pat
     path.write_text(SLOW)
     out = tmp_path / "out"
     (out / "runs").mkdir(parents=True)
-    # one run done already (a resume), so that the tables have a run to show
-    run_campaign(load_campaign(path), out, workers=1, progress=False, only=[0])
+    # one run done already (a resume), so that the tables have a run to show: a short one
+    short = tmp_path / "short.toml"
+    short.write_text(SLOW.replace("duration = 120.0", "duration = 1.0"))
+    first = run_campaign(load_campaign(short), out, workers=1, progress=False, only=[0])
+    (out / "runs" / "run-00000.json").write_text(
+        (out / "runs" / "run-00000.json")
+        .read_text()
+        .replace(load_campaign(short).fingerprint, load_campaign(path).fingerprint)
+    )
+    (out / "campaign.json").unlink()
+    assert first.records
     cmd = [sys.executable, "-m", "wipmpc", "campaign", str(path), "--out", str(out), "--workers", "2", "-q"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     try:
         deadline = time.monotonic() + 60
-        while len(_children(proc.pid)) < 3 and time.monotonic() < deadline:  # two workers, the resource tracker
+        while len(_children(proc.pid)) < 2 and time.monotonic() < deadline:  # the workers are up
             time.sleep(0.05)
+        time.sleep(3.0)  # inside their 120-s runs
         workers = _children(proc.pid)
-        time.sleep(3.0)  # inside their runs
+        assert proc.poll() is None, "the campaign ended before it could be interrupted"
         os.killpg(proc.pid, signal.SIGINT)
         sent = time.monotonic()
         _, err = proc.communicate(timeout=20)

@@ -153,6 +153,9 @@ def test_horizon_study_runs_and_writes(tmp_path: Path) -> None:
     assert len(data["runs"]) == 6 and "conclusion" in data and data["pitch_weight"] == DEFAULT_PITCH_WEIGHT
     assert (tmp_path / "horizon.png").read_bytes()[:8] == PNG_SIGNATURE
     assert len(run_horizon_study("navigation-sine", horizons=(5,), duration_s=0.1, pitch_weight=0.0).runs) == 2
+    # shorter than the 5-s transient: measured from t = 0 (it read a balanced run as "task lost")
+    assert study.transient_s == 0.0
+    assert all(r.rms_error_m is not None and np.isfinite(r.rms_error_m) for r in study.runs if r.balanced)
     with pytest.raises(ConfigError, match="pitch-weight"):
         run_horizon_study("navigation-sine", horizons=(5,), duration_s=0.1, pitch_weight=-1.0)
     res = CliRunner().invoke(main, ["study", "horizon", "--help"])

@@ -190,13 +190,11 @@ def run_horizon_study(
     if not (math.isfinite(pitch_weight) and pitch_weight >= 0):
         raise ConfigError("--pitch-weight", f"must be ≥ 0, got {pitch_weight}")
     duration = None if duration_s is None else float(duration_s)
-    transient = base.simulation.transient
-    if duration is not None and duration <= transient:  # every run's error window would be empty
-        raise ConfigError(
-            "--duration",
-            f"{duration:g} s is not longer than {scenario_name}'s transient ({transient:g} s): no sample would be "
-            "left for the tracking error (a run that balances would read as task lost); give a longer --duration",
-        )
+    # a run no longer than the transient is measured from t = 0 (as the report does), not judged on no sample:
+    # a balanced run read as "task lost" and the conclusion stood on it
+    transient = 0.0 if duration is not None and duration <= base.simulation.transient else None
+    if transient is not None:
+        base = base.with_overrides(simulation={"transient": transient})
     variants = [(True, 0.0), (False, 0.0)]  # the paper's cost
     if pitch_weight > 0:
         variants.append((False, float(pitch_weight)))
