@@ -77,12 +77,12 @@ def test_sigkilled_campaign_leaves_no_worker_and_resumes(tmp_path: Path):
     assert sorted(result.skipped + result.executed) == [0, 1, 2, 3]
 
 
-SLOW = CAMPAIGN.replace("duration = 1.5", "duration = 120.0").replace("runs = 4", "runs = 3")
+SLOW = CAMPAIGN.replace("duration = 1.5", "duration = 400.0").replace("runs = 4", "runs = 3")
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_ctrl_c_ends_a_campaign_at_once_with_the_tables_of_the_runs_done(tmp_path: Path):
-    """SIGINT (to the process group, as a terminal's Ctrl-C) while runs of 30 s are in progress: exit 130
+    """SIGINT (to the process group, as a terminal's Ctrl-C) while runs of 400 s are in progress: exit 130
     within seconds, no worker left, results.md of the runs done; before, shutdown waited for the runs (and
     hung for good when the interrupt had reached a worker mid-result)."""
     path = tmp_path / "c.toml"
@@ -91,7 +91,7 @@ def test_ctrl_c_ends_a_campaign_at_once_with_the_tables_of_the_runs_done(tmp_pat
     (out / "runs").mkdir(parents=True)
     # one run done already (a resume), so that the tables have a run to show: a short one
     short = tmp_path / "short.toml"
-    short.write_text(SLOW.replace("duration = 120.0", "duration = 1.0"))
+    short.write_text(SLOW.replace("duration = 400.0", "duration = 1.0"))
     first = run_campaign(load_campaign(short), out, workers=1, progress=False, only=[0])
     (out / "runs" / "run-00000.json").write_text(
         (out / "runs" / "run-00000.json")
@@ -101,12 +101,19 @@ def test_ctrl_c_ends_a_campaign_at_once_with_the_tables_of_the_runs_done(tmp_pat
     (out / "campaign.json").unlink()
     assert first.records
     cmd = [sys.executable, "-m", "wipmpc", "campaign", str(path), "--out", str(out), "--workers", "2", "-q"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        # a test run in the background (`make test &`) has SIGINT ignored, and the child would inherit that
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     try:
         deadline = time.monotonic() + 60
         while len(_children(proc.pid)) < 2 and time.monotonic() < deadline:  # the workers are up
             time.sleep(0.05)
-        time.sleep(3.0)  # inside their 120-s runs
+        time.sleep(3.0)  # inside their 400-s runs (30 s of wall or more each)
         workers = _children(proc.pid)
         assert proc.poll() is None, "the campaign ended before it could be interrupted"
         os.killpg(proc.pid, signal.SIGINT)
