@@ -634,6 +634,9 @@ scenario(
     "sine keys left under a setpoint", "[reference] amplitude: unknown key", 'type = "sine"', 'type = "setpoint"\n#'
 )
 scenario("misspelt reference key", "[reference] amplitud: unknown key", "amplitude = 0.2", "amplitud = 0.2")
+scenario("payload heavier than the robot", "kg is more than the robot's own 21.3 kg", "",
+         '\n[disturbances.payload]\nmass = 300.0\nframe = "right"\n')  # fmt: skip
+cli("--payload heavier than the robot", "--payload", "run", "navigation-sine", "--payload", "300", "-q")
 scenario("push force with a sign", 'direction = "backward"', "", "\n[[disturbances.push]]\ntime = 2.0\nforce = -50.0\n")
 HAND = (SCENARIO_DIR / "hand-posture.toml").read_text()
 scenario("hand frame unknown", "frame 'lefty'; valid: right, left, ", text=_sub(HAND, '"right"', '"lefty"'))

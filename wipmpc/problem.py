@@ -224,6 +224,13 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     payload = scenario.disturbances.perturbation
     if payload.payload_mass > 0:
         robot.hand_frame(payload.payload_frame, checks.where_of(scenario, "disturbances.payload.frame"))
+        own = float(sum(inertia.mass for inertia in robot.model.inertias))
+        if payload.payload_mass > own:  # a hand carrying more than the whole robot: a unit or a typo
+            by_option = checks.where_of(scenario, "disturbances.payload.frame")  # --payload sets both
+            raise ConfigError(
+                by_option if by_option.startswith("--") else checks.where_of(scenario, "disturbances.payload.mass"),
+                f"{payload.payload_mass:g} kg is more than the robot's own {own:.1f} kg (a payload in grams?)",
+            )
     for push in scenario.disturbances.pushes:  # bad names fail here, before the run
         robot.frame_id(robot.point_frame(push.body), push.origin or f"{where}: [disturbances] push body")
     if mpc.controller_model not in CONTROLLER_MODELS:
