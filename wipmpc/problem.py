@@ -12,7 +12,7 @@ from wipmpc.dynamics.feedback_linearization import PitchDynamics
 from wipmpc.dynamics.reduced_model import RobotState
 from wipmpc.errors import ConfigError
 from wipmpc.ismpc.budget import DEFAULT_SOLVER_ITERATIONS, StepBudget
-from wipmpc.ismpc.config import ISMPCConfig
+from wipmpc.ismpc.config import ISMPCConfig, weight_sizes
 from wipmpc.ismpc.defaults import default_stage_dt, paper_weights
 from wipmpc.ismpc.feedforward import FEEDFORWARD_GROUND_ONLY
 from wipmpc.ismpc.feedforward import applies as feedforward_applies
@@ -184,15 +184,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
         )
     check_reach(scenario, robot, task, reference)
     mpc = scenario.mpc
-    sizes = {
-        "K": task.dim,
-        "W_r": task.dim,
-        "W_u": robot.n_u,
-        "W_p": robot.n_a,
-        "W_v": robot.n_a,
-        "q_a_preferred": robot.n_a,
-    }
-    for key, size in sizes.items():
+    for key, size in weight_sizes(task.dim, robot.n_a).items():
         value = getattr(mpc, key)
         if isinstance(value, list) and len(value) != size:
             section = "mpc" if key == "K" else "weights"
@@ -224,7 +216,7 @@ def build_problem(scenario: Scenario, robot: Robot | None = None) -> Problem:
     payload = scenario.disturbances.perturbation
     if payload.payload_mass > 0:
         robot.hand_frame(payload.payload_frame, checks.where_of(scenario, "disturbances.payload.frame"))
-        own = float(sum(inertia.mass for inertia in robot.model.inertias))
+        own = robot.total_mass
         if payload.payload_mass > own:  # a hand carrying more than the whole robot: a unit or a typo
             by_option = checks.where_of(scenario, "disturbances.payload.frame")  # --payload sets both
             raise ConfigError(

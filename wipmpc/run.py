@@ -349,10 +349,7 @@ def _static_load(problem: Any, stops: bool = True) -> tuple[float | None, dict[s
     """
     from wipmpc.experiments.feasibility import path_load
 
-    try:
-        load = path_load(problem, stops=stops)
-    except Exception:  # an explanation that could not be computed does not fail the run
-        return None, None
+    load = _computed(lambda p: path_load(p, stops=stops), problem)
     if load is None:
         return None, None
     if np.isfinite(load.load):
@@ -364,12 +361,17 @@ def _static_load(problem: Any, stops: bool = True) -> tuple[float | None, dict[s
     }
 
 
-def _explanation(compute: Callable[[Any], Any], problem: Any) -> float | None:
-    """``compute(problem).load`` as a float, or None when there is none or it could not be computed."""
+def _computed(compute: Callable[[Any], Any], problem: Any) -> Any:
+    """``compute(problem)``, or None when it could not be computed."""
     try:
-        load = compute(problem)
+        return compute(problem)
     except Exception:  # an explanation that could not be computed does not fail the run
         return None
+
+
+def _explanation(compute: Callable[[Any], Any], problem: Any) -> float | None:
+    """``compute(problem).load`` as a float, or None when there is none or it could not be computed."""
+    load = _computed(compute, problem)
     return None if load is None or not np.isfinite(load.load) else float(load.load)
 
 

@@ -1,4 +1,4 @@
-"""Atomic writes of result files, and the records already in a results folder."""
+"""Atomic writes of result files, the records already in a results folder, Markdown table cells."""
 
 from __future__ import annotations
 
@@ -14,6 +14,11 @@ from wipmpc.summary import jsonable
 PLANTS = ("reduced", "mujoco")
 PUSH_DIRECTIONS = ("random", "forward_backward", "any", *DIRECTIONS)
 _RUN_FILE = "run-{:05d}.json"
+
+
+def markdown_cell(text: str) -> str:
+    """``text`` for a Markdown table cell: pipes escaped, line breaks as spaces (either split the row)."""
+    return str(text).replace("|", "\\|").replace("\n", " ")
 
 
 def write_json_atomic(path: Path, data: Any) -> None:

@@ -23,6 +23,11 @@ DEFAULT_ESTIMATOR = EstimatorConfig()  # offset-free by default (docs/ROBUSTNESS
 DEFAULT_SOLVER = "daqp"  # exact, iteration-limited (quadprog can cycle on degenerate QPs); docs/PERFORMANCE.md
 
 
+def weight_sizes(task_dim: int, n_a: int) -> dict[str, int]:
+    """The number of entries of each weight for a task of ``task_dim`` and a robot of ``n_a`` arm joints."""
+    return {"K": task_dim, "W_r": task_dim, "W_u": 2 + n_a, "W_p": n_a, "W_v": n_a, "q_a_preferred": n_a}
+
+
 @dataclass(frozen=True)
 class ISMPCConfig:
     """IS-MPC parameters.
@@ -174,10 +179,9 @@ class ISMPCConfig:
     def check_sizes(self, task_dim: int, n_a: int) -> None:
         """Raises a one-line ConfigError unless every weight has the size of this task and robot.
 
-        K, W_r: m entries (the task's); W_u: 2 + n_a; W_p, W_v, q_a_preferred: n_a.
+        K, W_r: m entries (the task's); W_u: 2 + n_a; W_p, W_v, q_a_preferred: n_a (:func:`weight_sizes`).
         """
-        sizes = {"K": task_dim, "W_r": task_dim, "W_u": 2 + n_a, "W_p": n_a, "W_v": n_a, "q_a_preferred": n_a}
-        for name, size in sizes.items():
+        for name, size in weight_sizes(task_dim, n_a).items():
             value = getattr(self, name)
             shape = None if value is None else np.shape(value)
             if shape != (size,):

@@ -276,10 +276,8 @@ class ISMPC:
             self.latency.reset()
         if self.posture is not None:
             self.posture.reset()
-        if self.stops is not None:
+        if self.stops is not None:  # (the estimator's reset above clears its held rows)
             self.stops.reset()
-            if self.estimator is not None:
-                self.estimator.hold_rows(np.zeros(0, dtype=np.int64))
 
     def step(self, t: float, state: RobotState) -> np.ndarray:
         """Computes the torques to apply over [t, t + δ) [N·m], in τ order (wheels, then q_a) (see :meth:`plan`).

@@ -25,8 +25,9 @@ off the stop, and a plan that moves the rest of the arm would need more. While h
   torque no motor had, and the robot fell);
 * drops its torque row (15) on the stop's side: what the motor does not give there, λ_j ≥ 0 does;
   the row on the other side stays;
-* applies ``motor`` τ_M away from the stop on that joint instead of eq. (17)'s row: less than the
-  load, so a joint within the band settles on its stop, which then takes the rest;
+* applies ``motor`` τ_M (by default all of τ_M) away from the stop on that joint instead of eq.
+  (17)'s row: a load beyond it settles the joint on its stop, which then takes the rest, and a load
+  that falls below it lifts the joint off;
 * keeps the joint's rows of the disturbance estimate out of the update (its residual is λ_j, not a
   model error: :meth:`~wipmpc.ismpc.estimator.DisturbanceEstimator.hold_rows`).
 

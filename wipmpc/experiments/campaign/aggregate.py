@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from wipmpc.experiments.campaign.spec import Campaign
-from wipmpc.experiments.files import write_json_atomic, write_text_atomic
+from wipmpc.experiments.files import markdown_cell, write_json_atomic, write_text_atomic
 
 
 def _percentiles(values: list[float]) -> dict[str, float | None]:
@@ -280,15 +280,10 @@ def format_markdown(agg: dict[str, Any]) -> str:
             shown = "" if load is None else f"{load:.2f}"
             way_shown = "" if way is None else f"{way:.2f}"
             out.append(
-                f"| {f['index']} | {f['run_seed']} | {f['status']} | {_cell(f['message'])} | "
+                f"| {f['index']} | {f['run_seed']} | {f['status']} | {markdown_cell(f['message'])} | "
                 f"{'' if impulse is None else f'{impulse:.2f}'} | {share} | {shown} | {way_shown} | `{f['command']}` |"
             )
     return "\n".join(out) + "\n"
-
-
-def _cell(text: str) -> str:
-    """``text`` for a Markdown table cell: its pipes escaped (a fall's "|φ| = 1.04 rad" split the row)."""
-    return str(text).replace("|", "\\|").replace("\n", " ")
 
 
 def write_tables(campaign: Campaign, records: dict[int, dict[str, Any]], agg: dict[str, Any], out: Path) -> list[Path]:

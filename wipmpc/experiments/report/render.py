@@ -13,16 +13,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from wipmpc.dynamics.static_loads import arm_static_loads
+from wipmpc.experiments.files import markdown_cell
 from wipmpc.experiments.report.content import page_blocks
 from wipmpc.experiments.report.entry import Entry
 from wipmpc.summary import jsonable
 
 if TYPE_CHECKING:
     from wipmpc.experiments.horizon import HorizonStudy
-
-
-def _md_cell(text: str) -> str:
-    return text.replace("|", "\\|")
 
 
 def render_markdown(blocks: list[tuple[str, Any]], root: Path) -> str:
@@ -35,9 +32,9 @@ def render_markdown(blocks: list[tuple[str, Any]], root: Path) -> str:
             out += [value, ""]
         elif kind == "table":
             header, rows = value
-            out.append("| " + " | ".join(_md_cell(h) for h in header) + " |")
+            out.append("| " + " | ".join(markdown_cell(h) for h in header) + " |")
             out.append("|" + "|".join("---" for _ in header) + "|")
-            out += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in rows]
+            out += ["| " + " | ".join(markdown_cell(c) for c in row) + " |" for row in rows]
             out.append("")
         elif kind == "img":
             path, alt = value
